@@ -1,0 +1,448 @@
+"""The Estimator: state, buffers and precomputed grids around the pure spectral stages.
+
+Methods (paper Table II, plus this project's own):
+
+``regression``
+    Local maxima of the power spectrum on each ring, one per half-plane,
+    and a first-order line fit through the origin (paper Sec. III-A, Fig. 9).
+``constrained``
+    The same, keeping only maxima inside the boundary constraints that the
+    vehicle's longitudinal dynamics put on alpha and beta given the previous
+    frame's estimate (eqs. 26-34).
+``weighted``
+    Weighted least squares with ``w = w_s * w_p`` (eqs. 35-37): w_p the
+    normalised power of each point, w_s a weight that falls linearly to zero
+    toward the direction pi/2 + beta where a rounded cam turn spreads its
+    energy (Fig. 11d).
+``combined``
+    Boundary constraints and weights together (the paper's best).
+``ridge``
+    This project's robust ridge fit: seed directions from the angular
+    profile of the whitened spectrum, ridge points only near them, a
+    weighted fit of the ridge direction with outlier rejection. The default.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .. import physics
+from . import _spectrum as S
+from ._result import EstimateResult
+
+__all__ = ["METHODS", "DEFAULT_METHOD", "Estimator", "estimate"]
+
+METHODS = ("regression", "constrained", "weighted", "combined", "ridge")
+DEFAULT_METHOD = "ridge"
+
+#: metres per second in one unit of speed
+_UNIT_MPS = {"km/h": 1.0 / 3.6, "m/s": 1.0, "mph": 0.44704}
+_G = 9.8  # m/s^2, as in the paper's eq. 28
+_MIN_POINTS = 4
+
+
+class Estimator:
+    """Estimate (u, v) frame after frame from modulated-motion-blur frames.
+
+    Parameters
+    ----------
+    vc : float
+        Modulation speed of the sensor (> 0). u and v come out in its unit.
+    method : str
+        One of :data:`METHODS`; ``"ridge"`` by default.
+    speed_unit : str
+        Unit of vc (``"km/h"``, ``"m/s"``, ``"mph"``). Only the boundary
+        constraints use it, to turn the vehicle's acceleration limits into
+        speed steps.
+    frame_interval : float
+        Time between frames in seconds (paper: 1/30 s), for the constraints.
+    max_accel, max_decel : float
+        Acceleration limits in units of g (paper eq. 28: 0.3 g and 1.3 g).
+    max_lateral_accel : float
+        Lateral acceleration limit in g, for the constraint on beta.
+    rho_min, rho_max : float
+        Band of spatial frequencies used, in cycles per pixel.
+
+    Examples
+    --------
+    >>> from mmbvel import Estimator
+    >>> from mmbvel.sim import render_frame, load_texture, SensorConfig
+    >>> tex = load_texture("polyhaven_asphalt_02")
+    >>> frame = render_frame(tex, SensorConfig(vc=25.0), u=40.0, v=2.0)
+    >>> est = Estimator(vc=25.0)
+    >>> r = est.estimate(frame)
+    >>> round(r.u), round(r.v)
+    (40, 2)
+    """
+
+    def __init__(
+        self,
+        vc: float,
+        method: str = DEFAULT_METHOD,
+        *,
+        speed_unit: str = "km/h",
+        frame_interval: float = 1.0 / 30.0,
+        max_accel: float = 0.3,
+        max_decel: float = 1.3,
+        max_lateral_accel: float = 1.3,
+        rho_min: float = 0.03,
+        rho_max: float = 0.45,
+    ):
+        try:
+            vc = float(vc)
+        except (TypeError, ValueError):
+            raise ValueError(f"vc must be a number, got {vc!r}") from None
+        if not (vc > 0 and math.isfinite(vc)):
+            raise ValueError(f"vc must be a positive finite number, got {vc!r}")
+        if method not in METHODS:
+            raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+        if speed_unit not in _UNIT_MPS:
+            raise ValueError(f"speed_unit must be one of {', '.join(_UNIT_MPS)}, not {speed_unit!r}")
+        if not frame_interval > 0:
+            raise ValueError(f"frame_interval must be positive, got {frame_interval!r}")
+        if not 0 < rho_min < rho_max <= 0.5:
+            raise ValueError("need 0 < rho_min < rho_max <= 0.5 cycles per pixel")
+        self.vc = vc
+        self.method = method
+        self.speed_unit = speed_unit
+        self.frame_interval = frame_interval
+        # speed change bounds per frame in the unit of vc (eqs. 28-29)
+        k = _G * frame_interval / _UNIT_MPS[speed_unit]
+        self.du_up = max_accel * k
+        self.du_down = max_decel * k
+        self.dv_max = max_lateral_accel * k
+        self.rho_min = rho_min
+        self.rho_max = rho_max
+        self._shape = None
+        self._previous: EstimateResult | None = None
+        self._prev_sigma_gamma = (math.inf, math.inf)
+        self._last_sigma_gamma = (math.inf, math.inf)
+
+    # ---------------------------------------------------------------- state
+    def reset(self) -> None:
+        """Forget the previous frame (the constrained methods start afresh)."""
+        self._previous = None
+        self._prev_sigma_gamma = (math.inf, math.inf)
+
+    @property
+    def previous(self) -> EstimateResult | None:
+        """The last valid estimate, which the constrained methods use."""
+        return self._previous
+
+    def _prepare(self, shape) -> None:
+        if self._shape == shape:
+            return
+        self._shape = shape
+        self._window = S.hann_window(shape)
+        self._grid = S.polar_grid(shape, rho_min=self.rho_min, rho_max=self.rho_max)
+        self._theta = self._grid.theta
+
+    # ------------------------------------------------------------- estimate
+    def estimate(self, frame) -> EstimateResult:
+        """Estimate the velocity from one frame; updates the state of the constrained methods.
+
+        Parameters
+        ----------
+        frame : array_like
+            Grey (H x W) or colour (H x W x 3, BGR) image, any integer or
+            float dtype; 16-bit frames are scaled to 8-bit grey levels.
+
+        Returns
+        -------
+        EstimateResult
+            ``valid`` is False (and u, v None) when the frame holds no
+            usable modulated blur; ``error`` then says why.
+        """
+        try:
+            gray = S.to_gray_float(frame)
+        except ValueError as exc:
+            return EstimateResult.invalid(str(exc), self.method)
+        reason = S.check_frame(gray)
+        if reason:
+            return EstimateResult.invalid(reason, self.method)
+        self._prepare(gray.shape)
+        edges = S.edge_filter(gray)
+        if float(edges.std()) < 0.05:
+            return EstimateResult.invalid("no texture: the frame has no detail to measure", self.method)
+        P = S.power_spectrum(edges * self._window)
+        white = S.whiten_rings(S.polar_spectrum(P, self._grid))
+        result = self._estimate_from_spectrum(white)
+        if result.valid:
+            self._previous = result
+            self._prev_sigma_gamma = self._last_sigma_gamma
+        return result
+
+    def _estimate_from_spectrum(self, white: np.ndarray) -> EstimateResult:
+        grid = self._grid
+        th = self._theta
+        half = math.pi / 2
+        profile = S.angular_profile(white)
+        contrast = _profile_contrast(profile)
+        if contrast < 1.3:
+            return EstimateResult.invalid(
+                f"no blur ridges in the spectrum (angular contrast {contrast:.2f}): no texture, pure noise or no blur",
+                self.method,
+            )
+        method = self.method
+        prev = self._previous
+        windows = [(-half, 0.0), (0.0, half)]
+        if method in ("constrained", "combined") and prev is not None:
+            windows = self._constraint_windows(prev)
+        elif method == "ridge":
+            seeds = _seed_directions(profile, th)
+            if seeds is None:
+                return EstimateResult.invalid(
+                    "only one blur direction found: no modulation in the frame (or |v| >= vc)", self.method
+                )
+            windows = [(s - w, s + w) for s, w in seeds]
+
+        gammas, sigmas, counts, peaks = [], [], [], []
+        for i, (lo, hi) in enumerate(windows):
+            wx, wy, pw, tp = S.ridge_points(white, grid, lo, hi)
+            if wx.size < _MIN_POINTS and method in ("constrained", "combined") and prev is not None:
+                # the constraint lost the ridge (e.g. after a bad frame): release it
+                lo, hi = (-half, 0.0) if i == 0 else (0.0, half)
+                wx, wy, pw, tp = S.ridge_points(white, grid, lo, hi)
+            if wx.size < _MIN_POINTS:
+                which = "up-stroke" if i == 0 else "return-stroke"
+                return EstimateResult.invalid(
+                    f"the {which} ridge was not found ({wx.size} ridge points): no usable modulated blur",
+                    self.method,
+                )
+            if method == "ridge":
+                g, sg = _robust_direction_fit(wx, wy, pw, tp)
+            else:
+                weights = None
+                if method in ("weighted", "combined"):
+                    beta_prev = prev.beta if prev is not None else 0.0
+                    weights = _paper_weights(tp, pw, beta_prev)
+                g, sg = S.fit_ridge_line(wx, wy, weights)
+            gammas.append(g)
+            sigmas.append(sg)
+            counts.append(int(wx.size))
+            peaks.append(float(np.median(pw)))
+        return self._result(gammas, sigmas, counts, peaks, contrast)
+
+    def _constraint_windows(self, prev: EstimateResult):
+        """Admissible ridge directions from the previous estimate (paper eqs. 26-34)."""
+        vc = self.vc
+        u_prev = max(prev.u, 1e-6)
+        a_prev, b_prev = prev.alpha, prev.beta
+        # eq. 30-31: alpha bounds from the admissible change of u
+        a_lo = math.atan(vc / (u_prev + self.du_up))
+        a_hi = math.atan(vc / max(u_prev - self.du_down, 1e-6))
+        d_aL = abs(a_lo - a_prev)
+        d_aU = abs(a_hi - a_prev)
+        s_a, s_b = _angle_sigmas(self._prev_sigma_gamma, (prev.gamma1, prev.gamma2))
+        widen = s_a + s_b  # eq. 34
+        alpha_lo = a_prev - d_aL - widen
+        alpha_hi = min(a_prev + d_aU + widen, math.pi / 2)
+        # the same for beta with the lateral acceleration limit
+        v_prev = prev.v
+        d_b = abs(math.atan2(abs(v_prev) + self.dv_max, u_prev) - math.atan2(abs(v_prev), u_prev))
+        beta_lo = b_prev - d_b - widen
+        beta_hi = b_prev + d_b + widen
+        half = math.pi / 2
+        # ridge 1: theta1 = beta + alpha - pi/2; ridge 2: theta2 = beta - alpha + pi/2
+        w1 = (max(beta_lo + alpha_lo - half, -half), min(beta_hi + alpha_hi - half, 0.0))
+        w2 = (max(beta_lo - alpha_hi + half, 0.0), min(beta_hi - alpha_lo + half, half))
+        return [w1, w2]
+
+    def _result(self, gammas, sigmas, counts, peaks, contrast) -> EstimateResult:
+        g1, g2 = gammas
+        s1, s2 = sigmas
+        self._last_sigma_gamma = (s1, s2)
+        vc = self.vc
+        if not (math.isfinite(g1) and math.isfinite(g2)):
+            return EstimateResult.invalid("ridge fit failed (degenerate ridge points)", self.method)
+        if g1 > 0 or g2 < 0:
+            # the up-stroke ridge must lie at theta <= 0, the return at theta >= 0
+            g1, g2 = min(g1, 0.0), max(g2, 0.0)
+        u, v = physics.velocity_from_ridge_slopes(g1, g2, vc)
+        J = physics.jacobian_velocity_wrt_ridge_slopes(g1, g2, vc)
+        C = J @ np.diag([s1 * s1, s2 * s2]) @ J.T  # eqs. 13-18 in the ridge slopes
+        sigma_u = math.sqrt(max(C[0, 0], 0.0))
+        sigma_v = math.sqrt(max(C[1, 1], 0.0))
+        if not math.isfinite(v):
+            # standstill: both ridges on the omega_x axis; v is not observable
+            v = 0.0
+            sigma_v = vc
+        # v is bounded by the stroke: |v| < vc for a V; sigma_v cannot exceed that span
+        sigma_v = min(sigma_v, 2 * vc) if math.isfinite(sigma_v) else 2 * vc
+        if not math.isfinite(u) or u > 50 * vc:
+            return EstimateResult.invalid(
+                "ridges nearly parallel to the omega_y axis: speed beyond the measurable range (u >> vc) "
+                "or no modulation",
+                self.method,
+            )
+        with np.errstate(divide="ignore"):
+            m1 = -1.0 / g1 if g1 != 0 else math.inf
+            m2 = -1.0 / g2 if g2 != 0 else -math.inf
+        alpha, beta = physics.angles_from_slopes(m1, m2)
+        quality = float(np.clip((min(peaks) - 3.0) / 30.0, 0.0, 1.0) * np.clip((contrast - 1.3) / 2.0, 0.0, 1.0))
+        quality = float(np.clip(quality * min(1.0, min(counts) / 20.0), 0.0, 1.0))
+        return EstimateResult(
+            u=float(u),
+            v=float(v),
+            sigma_u=float(sigma_u),
+            sigma_v=float(sigma_v),
+            m1=float(m1),
+            m2=float(m2),
+            alpha=float(alpha),
+            beta=float(beta),
+            gamma1=float(g1),
+            gamma2=float(g2),
+            quality=quality,
+            valid=True,
+            error=None,
+            method=self.method,
+            n_points=(counts[0], counts[1]),
+        )
+
+
+def estimate(frame, vc: float, method: str = DEFAULT_METHOD, **options) -> EstimateResult:
+    """Estimate the velocity from one frame, with no memory of earlier frames.
+
+    Parameters
+    ----------
+    frame : array_like
+        Grey or colour (BGR) frame.
+    vc : float
+        Modulation speed; u and v come out in its unit.
+    method : str
+        One of :data:`METHODS`.
+    **options
+        Further keyword arguments of :class:`Estimator`.
+
+    Returns
+    -------
+    EstimateResult
+
+    Examples
+    --------
+    >>> import mmbvel
+    >>> from mmbvel.sim import render_frame, load_texture
+    >>> frame = render_frame(load_texture("polyhaven_asphalt_04"), u=30.0, v=-2.0)
+    >>> r = mmbvel.estimate(frame, vc=25.0)
+    >>> r.valid, round(r.u)
+    (True, 30)
+    """
+    return Estimator(vc, method, **options).estimate(frame)
+
+
+# ------------------------------------------------------------------ helpers
+def _profile_contrast(profile: np.ndarray) -> float:
+    """Peak of the angular profile over its median: 1 for a spectrum with no ridges."""
+    med = float(np.median(profile))
+    return float(profile.max()) / med if med > 0 else 0.0
+
+
+def _smooth_circular(x: np.ndarray, sigma_bins: float) -> np.ndarray:
+    n = x.size
+    r = int(math.ceil(3 * sigma_bins))
+    k = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma_bins) ** 2)
+    k /= k.sum()
+    xp = np.concatenate([x[-r:], x, x[:r]])
+    return np.convolve(xp, k, mode="valid")[:n]
+
+
+def _seed_directions(profile: np.ndarray, theta: np.ndarray):
+    """The two ridge directions (and search half-widths) from the angular profile.
+
+    The up-stroke ridge lies at theta < 0, the return stroke's at theta > 0.
+    Returns None when the profile has a single peak away from theta = 0 (a
+    single blur direction: no modulation).
+    """
+    n = profile.size
+    dth = float(theta[1] - theta[0])
+    sm = _smooth_circular(profile, max(1.0, math.radians(0.5) / dth))
+    base = float(np.median(sm))
+    # local maxima with prominence
+    is_max = (sm > np.roll(sm, 1)) & (sm >= np.roll(sm, -1)) & (sm > base * 1.15)
+    idx = np.nonzero(is_max)[0]
+    if idx.size == 0:
+        return None
+    neg = [i for i in idx if theta[i] < 0]
+    pos = [i for i in idx if theta[i] >= 0]
+    zero = int(np.argmin(np.abs(theta)))
+    if not neg or not pos:
+        # one peak only: a merged pair at standstill/crawl straddles theta = 0
+        i = int(idx[np.argmax(sm[idx])])
+        if abs(theta[i]) > math.radians(6.0):
+            return None
+        w = _peak_halfwidth(sm, i, base) * dth + math.radians(4.0)
+        return [(-0.5 * w, 0.5 * w), (0.5 * w, 0.5 * w)]
+    i1 = max(neg, key=lambda i: sm[i])
+    i2 = max(pos, key=lambda i: sm[i])
+    # reject a single ridge seen across the +-90 degree wrap as two
+    sep = abs(theta[i2] - theta[i1])
+    if min(sep, math.pi - sep) < math.radians(1.0):
+        return None
+    out = []
+    for i in (i1, i2):
+        hw = _peak_halfwidth(sm, i, base) * dth
+        out.append((float(theta[i]), float(min(max(1.5 * hw, math.radians(2.0)), math.radians(20.0)))))
+    del zero, n
+    return out
+
+
+def _peak_halfwidth(sm: np.ndarray, i: int, base: float) -> float:
+    """Half-width (bins) of a circular profile's peak at its half height above base."""
+    n = sm.size
+    level = base + 0.5 * (sm[i] - base)
+    lo = 0
+    while lo < n // 4 and sm[(i - lo - 1) % n] > level:
+        lo += 1
+    hi = 0
+    while hi < n // 4 and sm[(i + hi + 1) % n] > level:
+        hi += 1
+    return 0.5 * (lo + hi) + 0.5
+
+
+def _robust_direction_fit(wx, wy, power, theta):
+    """Weighted mean direction of ridge points with iterative 3-sigma rejection.
+
+    Each point's direction error shrinks with radius (the ridge's angular
+    width goes as 1/rho) and with power; weights ``rho^2 * min(power, 100)``.
+    Returns ``(gamma, sigma_gamma)`` with ``gamma = tan(theta)``.
+    """
+    rho2 = wx * wx + wy * wy
+    w = rho2 * np.minimum(power, 100.0)
+    keep = np.ones(theta.size, dtype=bool)
+    t_hat = float(np.average(theta, weights=w))
+    for _ in range(3):
+        r = theta - t_hat
+        s = 1.4826 * float(np.median(np.abs(r[keep] - np.median(r[keep])))) + 1e-6
+        new_keep = np.abs(r) < 3.0 * s
+        if new_keep.sum() < _MIN_POINTS:
+            break
+        keep = new_keep
+        t_hat = float(np.average(theta[keep], weights=w[keep]))
+    tk, wk = theta[keep], w[keep]
+    r = tk - t_hat
+    n = tk.size
+    var = float(np.sum(wk * wk * r * r)) / float(wk.sum()) ** 2 * n / max(n - 1, 1)
+    sigma_t = math.sqrt(var)
+    c2 = math.cos(t_hat) ** 2
+    return math.tan(t_hat), sigma_t / max(c2, 1e-12)
+
+
+def _paper_weights(theta: np.ndarray, power: np.ndarray, beta_prev: float) -> np.ndarray:
+    """w = w_s * w_p (paper eq. 35, Fig. 11d)."""
+    w_p = power / power.max()
+    # angular distance (mod pi) from the direction pi/2 + beta that a rounded turn fills
+    d = np.mod(theta - (math.pi / 2 + beta_prev) + math.pi / 2, math.pi) - math.pi / 2
+    w_s = np.abs(d) / (math.pi / 2)
+    return np.maximum(w_s * w_p, 1e-9)
+
+
+def _angle_sigmas(sigma_gamma, gammas):
+    """sigma_alpha and sigma_beta from the ridge slopes' standard errors (alpha, beta are half-sums of the ridge angles)."""
+    (s1, s2), (g1, g2) = sigma_gamma, gammas
+    st1 = s1 / (1 + g1 * g1)  # d atan(gamma) = d gamma / (1 + gamma^2)
+    st2 = s2 / (1 + g2 * g2)
+    s = 0.5 * math.hypot(st1, st2)
+    s = min(s, 0.2) if math.isfinite(s) else 0.2
+    return s, s

@@ -1,0 +1,266 @@
+"""Pure stages of the spectral estimator (paper Sec. III): from frame to ridge lines.
+
+Each function takes arrays and returns arrays; the :class:`~mmbvel.Estimator`
+owns the precomputed grids and calls them in order:
+
+    check_frame -> edge_filter -> apply window -> power_spectrum
+    -> polar_spectrum -> whiten_rings -> angular_profile / ridge_points
+    -> fit_ridge_line -> velocity (mmbvel.physics)
+
+Geometry: a frame of H rows and W columns has the half-plane spectrum of
+``rfft2`` (omega_x >= 0). A point of the polar grid is
+``(omega_x, omega_y) = rho (cos theta, sin theta)`` in cycles per pixel with
+theta in [-90, 90) degrees. A blur segment of slope m = dy/dx becomes a ridge
+at ``theta = atan(-1/m)``: the up-stroke (m1 > 0) lies at theta < 0, the
+return stroke (m2 < 0) at theta > 0 whenever |v| < vc.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "PolarGrid",
+    "check_frame",
+    "to_gray_float",
+    "edge_filter",
+    "hann_window",
+    "power_spectrum",
+    "polar_grid",
+    "polar_spectrum",
+    "whiten_rings",
+    "angular_profile",
+    "ridge_points",
+    "fit_ridge_line",
+]
+
+MIN_SIDE = 32
+
+
+def to_gray_float(frame) -> np.ndarray:
+    """Convert a frame (2-D grey, or H x W x 3/4 colour in BGR order) to float32 grey.
+
+    Integer frames keep their grey levels (16-bit frames are scaled to the
+    8-bit range) so thresholds mean the same for every bit depth.
+    """
+    a = np.asarray(frame)
+    if a.ndim == 3 and a.shape[2] in (3, 4):
+        import cv2
+
+        a8 = a[..., :3]
+        if a8.dtype not in (np.uint8, np.uint16, np.float32):
+            a8 = a8.astype(np.float32)
+        a = cv2.cvtColor(np.ascontiguousarray(a8), cv2.COLOR_BGR2GRAY)
+    if a.ndim == 3 and a.shape[2] == 1:
+        a = a[..., 0]
+    if a.ndim != 2:
+        raise ValueError(f"a frame must be a 2-D grey image or an H x W x 3 colour image, got shape {a.shape}")
+    if a.dtype == np.uint16:
+        return a.astype(np.float32) / np.float32(257.0)
+    if a.dtype == np.bool_:
+        return a.astype(np.float32) * np.float32(255.0)
+    return a.astype(np.float32, copy=False)
+
+
+def check_frame(gray: np.ndarray) -> str | None:
+    """Why a grey frame cannot hold a usable blur, or None if it may.
+
+    Checks size, non-finite values, a blank (constant) frame and saturation.
+    """
+    h, w = gray.shape
+    if h < MIN_SIDE or w < MIN_SIDE:
+        return f"frame too small ({h} x {w}); at least {MIN_SIDE} x {MIN_SIDE} pixels are needed"
+    if not np.all(np.isfinite(gray)):
+        return "frame contains non-finite values"
+    lo, hi = float(gray.min()), float(gray.max())
+    if hi - lo < 1e-6:
+        return "blank frame: no texture (constant grey level)"
+    sat_hi = float(np.mean(gray >= hi)) if hi >= 254.5 else 0.0
+    sat_lo = float(np.mean(gray <= lo)) if lo <= 0.5 else 0.0
+    if sat_hi > 0.5 or sat_lo > 0.5:
+        return f"saturated frame: {100 * max(sat_hi, sat_lo):.0f}% of pixels clipped"
+    return None
+
+
+def edge_filter(gray: np.ndarray, *, sigma: float = 4.0) -> np.ndarray:
+    """High-pass the frame: subtract a Gaussian local mean (an isotropic edge filter).
+
+    Removes illumination gradients and the mean so the window does not leak
+    low-frequency power across the spectrum; isotropic, so it reweights the
+    spectrum's rings without moving its ridges.
+    """
+    import cv2
+
+    g = np.asarray(gray, dtype=np.float32)
+    return g - cv2.GaussianBlur(g, (0, 0), sigma, borderType=cv2.BORDER_REFLECT)
+
+
+def hann_window(shape) -> np.ndarray:
+    """Separable 2-D Hann window (float32)."""
+    h, w = shape
+    return np.outer(np.hanning(h), np.hanning(w)).astype(np.float32)
+
+
+def power_spectrum(windowed: np.ndarray, *, fft=None) -> np.ndarray:
+    """Half-plane power spectrum ``|rfft2|^2`` with the omega_y axis centred (fftshift on rows).
+
+    Returns
+    -------
+    P : ndarray, shape (H, W // 2 + 1), float32
+        Row ``H // 2`` is omega_y = 0, column 0 is omega_x = 0.
+    """
+    if fft is None:
+        from scipy import fft as _sfft
+
+        F = _sfft.rfft2(windowed, workers=1)
+    else:
+        F = fft(windowed)
+    P = (F.real * F.real + F.imag * F.imag).astype(np.float32, copy=False)
+    return np.fft.fftshift(P, axes=0)
+
+
+@dataclass(frozen=True)
+class PolarGrid:
+    """A polar sampling of the half-plane spectrum of an H x W frame."""
+
+    shape: tuple[int, int]
+    rho: np.ndarray  # (n_rho,) cycles/px
+    theta: np.ndarray  # (n_theta,) radians in [-pi/2, pi/2)
+    map_x: np.ndarray  # (n_rho, n_theta) float32 column into the padded spectrum
+    map_y: np.ndarray  # (n_rho, n_theta) float32 row
+
+    @property
+    def dtheta(self) -> float:
+        return float(self.theta[1] - self.theta[0])
+
+
+def polar_grid(shape, *, rho_min: float = 0.03, rho_max: float = 0.45, n_theta: int = 720) -> PolarGrid:
+    """Build the polar grid and the remap tables of :func:`polar_spectrum`.
+
+    Rings are spaced one frequency bin of the shorter side apart.
+    """
+    h, w = shape
+    d_rho = 1.0 / min(h, w)
+    rho = np.arange(rho_min, rho_max + 1e-9, d_rho)
+    theta = -np.pi / 2 + np.arange(n_theta) * (np.pi / n_theta)
+    R, TH = np.meshgrid(rho, theta, indexing="ij")
+    # +1: the padded spectrum has one mirrored column at omega_x = -1 bin
+    map_x = (R * np.cos(TH) * w + 1.0).astype(np.float32)
+    map_y = (R * np.sin(TH) * h + h // 2).astype(np.float32)
+    return PolarGrid(shape=(h, w), rho=rho, theta=theta, map_x=map_x, map_y=map_y)
+
+
+def polar_spectrum(P: np.ndarray, grid: PolarGrid) -> np.ndarray:
+    """Sample the half-plane spectrum on the polar grid (bilinear).
+
+    A mirrored column for omega_x = -1 bin, ``P(-1, wy) = P(1, -wy)``, is
+    prepended so rays near theta = +-90 degrees interpolate correctly.
+    """
+    import cv2
+
+    h = P.shape[0]
+    rows = (2 * (h // 2) - np.arange(h)) % h  # index of -omega_y
+    mirror = P[rows, 1:2]
+    Pp = np.ascontiguousarray(np.concatenate([mirror, P], axis=1), dtype=np.float32)
+    return cv2.remap(Pp, grid.map_x, grid.map_y, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+
+def whiten_rings(polar: np.ndarray) -> np.ndarray:
+    """Divide each ring by its median power: removes the texture's and the edge filter's radial spectrum.
+
+    After whitening, background (texture away from the ridges, and noise) is
+    about 1 everywhere and the ridges stand out by their gain |K|^2 over it.
+    """
+    med = np.median(polar, axis=1, keepdims=True)
+    med = np.maximum(med, np.finfo(np.float32).tiny)
+    return polar / med
+
+
+def angular_profile(white: np.ndarray, ring_weights: np.ndarray | None = None, *, clip: float = 50.0) -> np.ndarray:
+    """Mean whitened power along each direction (paper Figs. 14e, 18d: the "sum along the angular direction")."""
+    x = np.minimum(white, clip)
+    if ring_weights is None:
+        return x.mean(axis=0)
+    return (ring_weights[:, None] * x).sum(axis=0) / ring_weights.sum()
+
+
+def ridge_points(white: np.ndarray, grid: PolarGrid, lo: float, hi: float, *, threshold: float | None = None):
+    """Per ring, the direction of greatest whitened power within [lo, hi] (radians).
+
+    The local maximum is refined to sub-bin precision by a parabola through
+    the logarithm of the three samples around it.
+
+    Returns
+    -------
+    wx, wy : ndarray
+        Ridge points in cycles per pixel.
+    power : ndarray
+        Whitened power at each point.
+    theta : ndarray
+        Direction of each point (radians).
+    """
+    th = grid.theta
+    sel = np.nonzero((th >= lo) & (th <= hi))[0]
+    if sel.size < 3:
+        empty = np.empty(0)
+        return empty, empty, empty, empty
+    sub = white[:, sel]
+    k = np.argmax(sub, axis=1)
+    peak = sub[np.arange(sub.shape[0]), k]
+    n_window = sel.size
+    if threshold is None:
+        # the largest of n_window exponential background samples (median 1) rarely exceeds this
+        threshold = (math.log(n_window) + 3.0) / math.log(2.0)
+    # sub-bin refinement on log power
+    km = np.clip(k, 1, n_window - 2)
+    y0 = np.log(np.maximum(sub[np.arange(sub.shape[0]), km - 1], 1e-12))
+    y1 = np.log(np.maximum(sub[np.arange(sub.shape[0]), km], 1e-12))
+    y2 = np.log(np.maximum(sub[np.arange(sub.shape[0]), km + 1], 1e-12))
+    den = y0 - 2 * y1 + y2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        off = np.where(den < 0, 0.5 * (y0 - y2) / den, 0.0)
+    off = np.clip(off, -0.5, 0.5)
+    interior = (k >= 1) & (k <= n_window - 2)
+    theta = th[sel[0]] + (km + off) * grid.dtheta
+    keep = (peak > threshold) & interior
+    rho = grid.rho[keep]
+    theta = theta[keep]
+    return rho * np.cos(theta), rho * np.sin(theta), peak[keep], theta
+
+
+def fit_ridge_line(wx: np.ndarray, wy: np.ndarray, weights: np.ndarray | None = None):
+    """Least-squares line through the origin, ``omega_y = gamma omega_x`` (paper eqs. 36-37).
+
+    Parameters
+    ----------
+    wx, wy : ndarray
+        Ridge points.
+    weights : ndarray, optional
+        The diagonal of W (eq. 35); unweighted (the paper's first-order
+        regression) when None.
+
+    Returns
+    -------
+    gamma : float
+        ``(Ox^T W Ox)^-1 Ox^T W Oy`` (eq. 37).
+    sigma_gamma : float
+        Its standard error from the weighted residual spread.
+    """
+    n = wx.size
+    if n < 2:
+        return math.nan, math.inf
+    w = np.ones(n) if weights is None else np.asarray(weights, dtype=float)
+    w = w / w.mean()
+    sxx = float(np.sum(w * wx * wx))
+    if sxx <= 0:
+        return math.nan, math.inf
+    gamma = float(np.sum(w * wx * wy)) / sxx  # eq. 37
+    r = wy - gamma * wx
+    n_eff = w.sum() ** 2 / np.sum(w * w)
+    s2 = float(np.sum(w * r * r)) / max(w.sum() * (1.0 - 1.0 / n_eff), 1e-12)
+    # sandwich form: robust to weights that are not inverse variances
+    var = s2 * float(np.sum(w * w * wx * wx)) / sxx**2
+    return gamma, math.sqrt(max(var, 0.0))
