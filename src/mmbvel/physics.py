@@ -107,7 +107,7 @@ def ridge_slopes_from_velocity(u, v, vc):
 def velocity_from_ridge_slopes(gamma1, gamma2, vc):
     """Velocity from the ridge slopes; eqs. 7-8 rewritten with ``m = -1/gamma``.
 
-    ``u = 2 vc g1 g2 / (g1 - g2)`` and ``v = vc (g1 + g2) / (g1 - g2)`` with
+    ``u = 2 vc g1 g2 / (g1 - g2)`` and ``v = -vc (g1 + g2) / (g1 - g2)`` with
     g1 <= 0 <= g2. At standstill (g1 = g2 = 0) u is 0 and v is undefined
     (returned as nan).
     """
@@ -205,10 +205,11 @@ def jacobian_velocity_wrt_angles(alpha, beta, vc):
     """
     alpha = np.asarray(alpha, dtype=float)
     beta = np.asarray(beta, dtype=float)
+    vc = np.asarray(vc, dtype=float)
     s2 = np.sin(alpha) ** 2
-    row_u = np.stack([-1.0 / s2, np.zeros_like(alpha + beta)], -1)
-    row_v = np.stack([-np.tan(beta) / s2, 1.0 / (np.cos(beta) ** 2 * np.tan(alpha))], -1)
-    return vc * np.stack([row_u, row_v], -2)
+    row_u = np.stack([-vc / s2, np.zeros_like(alpha + beta + vc)], -1)
+    row_v = np.stack([-vc * np.tan(beta) / s2, vc / (np.cos(beta) ** 2 * np.tan(alpha))], -1)
+    return np.stack(np.broadcast_arrays(row_u, row_v), -2)
 
 
 def jacobian_velocity_wrt_angles_exact(alpha, beta, vc):

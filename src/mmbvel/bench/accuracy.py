@@ -39,24 +39,25 @@ class AccuracyCase:
 def make_cases(
     *,
     textures=None,
-    n_speeds: int = 12,
+    n_speeds: int = 20,
     u_range=(3.0, 100.0),
     v_max: float = 5.0,
     half_stroke_range=(20.0, 60.0),
     noise_sigma: float = 2.0,
     seed: int = 2017,
 ) -> list[AccuracyCase]:
-    """Cases spread over speed (log-uniform), lateral speed, stroke and texture, seeded."""
+    """Cases spread evenly over speed, randomly over lateral speed and stroke, for every texture; seeded."""
     rng = np.random.default_rng(seed)
     textures = list(textures) if textures is not None else list_textures() + ["procedural"]
     cases = []
     for ti, tex in enumerate(textures):
-        us = np.exp(np.linspace(math.log(u_range[0]), math.log(u_range[1]), n_speeds))
-        for u in us:
+        # evenly over the range, jittered within each step, so every band of Table IV is sampled alike
+        edges = np.linspace(u_range[0], u_range[1], n_speeds + 1)
+        for lo, hi in zip(edges[:-1], edges[1:]):
             cases.append(
                 AccuracyCase(
                     texture=tex,
-                    u=float(u * rng.uniform(0.97, 1.03)) if u < u_range[1] else float(u),
+                    u=float(rng.uniform(lo, hi)),
                     v=float(rng.uniform(-v_max, v_max)),
                     half_stroke=float(rng.uniform(*half_stroke_range)),
                     noise_sigma=noise_sigma,

@@ -41,6 +41,9 @@ DEFAULT_METHOD = "ridge"
 _UNIT_MPS = {"km/h": 1.0 / 3.6, "m/s": 1.0, "mph": 0.44704}
 _G = 9.8  # m/s^2, as in the paper's eq. 28
 _MIN_POINTS = 4
+_MIN_BALANCE = 0.15
+_AXIS_DEG = 87.0  # both ridges closer than this to the omega_y axis: no V
+_MAX_U_OVER_VC = 15.0  # beyond, the V is too flat to measure (error grows as u^2/vc, eq. 20)
 
 
 class Estimator:
@@ -198,9 +201,16 @@ class Estimator:
                 )
             windows = [(s - w, s + w) for s, w in seeds]
 
-        gammas, sigmas, counts, peaks = [], [], [], []
+        pairs = None
+        if method == "ridge" and windows[0][1] >= windows[1][0]:
+            # the two search windows overlap (crawling): find both ridges ring by ring together
+            pairs = S.ridge_point_pairs(white, grid, windows[0][0], windows[1][1])
+        gammas, sigmas, counts, peaks, energies = [], [], [], [], []
         for i, (lo, hi) in enumerate(windows):
-            wx, wy, pw, tp = S.ridge_points(white, grid, lo, hi)
+            if pairs is not None:
+                wx, wy, pw, tp = pairs[i]
+            else:
+                wx, wy, pw, tp = S.ridge_points(white, grid, lo, hi)
             if wx.size < _MIN_POINTS and method in ("constrained", "combined") and prev is not None:
                 # the constraint lost the ridge (e.g. after a bad frame): release it
                 lo, hi = (-half, 0.0) if i == 0 else (0.0, half)
@@ -223,7 +233,25 @@ class Estimator:
             sigmas.append(sg)
             counts.append(int(wx.size))
             peaks.append(float(np.median(pw)))
-        return self._result(gammas, sigmas, counts, peaks, contrast)
+            energies.append(float(np.sum(np.maximum(pw - 1.0, 0.0))))
+        # Both strokes last T/2 whatever the phase, so both ridges carry about equal
+        # energy; one ridge far weaker than the other is a single blur direction.
+        balance = min(energies) / max(max(energies), 1e-12)
+        if balance < _MIN_BALANCE:
+            weak = "up-stroke" if energies[0] < energies[1] else "return-stroke"
+            return EstimateResult.invalid(
+                f"only one blur direction: the {weak} ridge has {100 * balance:.0f}% of the other's energy "
+                "(no modulation, or |v| >= vc)",
+                self.method,
+            )
+        result = self._result(gammas, sigmas, counts, peaks, contrast)
+        if pairs is not None and result.valid:
+            # ridges resolved only on the outer rings: speckle can split one ridge in two,
+            # so a crawl cannot be told from standstill better than about u itself
+            from dataclasses import replace
+
+            result = replace(result, sigma_u=max(result.sigma_u, 0.5 * result.u))
+        return result
 
     def _constraint_windows(self, prev: EstimateResult):
         """Admissible ridge directions from the previous estimate (paper eqs. 26-34)."""
@@ -271,7 +299,13 @@ class Estimator:
             sigma_v = vc
         # v is bounded by the stroke: |v| < vc for a V; sigma_v cannot exceed that span
         sigma_v = min(sigma_v, 2 * vc) if math.isfinite(sigma_v) else 2 * vc
-        if not math.isfinite(u) or u > 50 * vc:
+        near_axis = math.radians(_AXIS_DEG)
+        if abs(math.atan(g1)) > near_axis and abs(math.atan(g2)) > near_axis:
+            return EstimateResult.invalid(
+                "only one blur direction: both ridges lie along the omega_y axis (no modulation, or u >> vc)",
+                self.method,
+            )
+        if not math.isfinite(u) or u > _MAX_U_OVER_VC * vc:
             return EstimateResult.invalid(
                 "ridges nearly parallel to the omega_y axis: speed beyond the measurable range (u >> vc) "
                 "or no modulation",

@@ -76,12 +76,14 @@ def check_frame(gray: np.ndarray) -> str | None:
     if not np.all(np.isfinite(gray)):
         return "frame contains non-finite values"
     lo, hi = float(gray.min()), float(gray.max())
-    if hi - lo < 1e-6:
-        return "blank frame: no texture (constant grey level)"
     sat_hi = float(np.mean(gray >= hi)) if hi >= 254.5 else 0.0
     sat_lo = float(np.mean(gray <= lo)) if lo <= 0.5 else 0.0
-    if sat_hi > 0.5 or sat_lo > 0.5:
-        return f"saturated frame: {100 * max(sat_hi, sat_lo):.0f}% of pixels clipped"
+    if sat_hi > 0.5:
+        return f"saturated frame: {100 * sat_hi:.0f}% of pixels at full scale"
+    if sat_lo > 0.5:
+        return f"black frame: {100 * sat_lo:.0f}% of pixels at zero (underexposed or covered)"
+    if hi - lo < 1e-6:
+        return "blank frame: no texture (constant grey level)"
     return None
 
 
@@ -229,6 +231,58 @@ def ridge_points(white: np.ndarray, grid: PolarGrid, lo: float, hi: float, *, th
     rho = grid.rho[keep]
     theta = theta[keep]
     return rho * np.cos(theta), rho * np.sin(theta), peak[keep], theta
+
+
+def ridge_point_pairs(white: np.ndarray, grid: PolarGrid, lo: float, hi: float, *, threshold: float | None = None):
+    """Per ring, the two strongest separate local maxima within [lo, hi]: two ridges close together.
+
+    At a crawl the two ridges straddle theta = 0 only a few degrees apart and
+    merge on the inner rings; only rings where both appear as distinct maxima
+    are used. Returns two tuples ``(wx, wy, power, theta)``, the first for
+    the lower direction (up-stroke), the second for the upper.
+    """
+    th = grid.theta
+    sel = np.nonzero((th >= lo) & (th <= hi))[0]
+    empty = (np.empty(0),) * 4
+    if sel.size < 5:
+        return empty, empty
+    sub = white[:, sel]
+    n_window = sel.size
+    if threshold is None:
+        threshold = (math.log(n_window) + 3.0) / math.log(2.0)
+    left, mid, right = sub[:, :-2], sub[:, 1:-1], sub[:, 2:]
+    is_max = (mid > left) & (mid >= right) & (mid > threshold)
+    out = ([], []), ([], [])
+    rows = np.nonzero(is_max.sum(axis=1) >= 2)[0]
+    pts = [[], []]
+    for i in rows:
+        ks = np.nonzero(is_max[i])[0] + 1
+        vals = sub[i, ks]
+        top = ks[np.argsort(vals)[-2:]]
+        k1, k2 = sorted(int(k) for k in top)
+        if k2 - k1 < 2:
+            continue
+        # the dip between must be real: below half the weaker peak
+        dip = float(sub[i, k1:k2 + 1].min())
+        if dip > 0.5 * min(sub[i, k1], sub[i, k2]):
+            continue
+        for j, k in enumerate((k1, k2)):
+            y0, y1, y2 = (math.log(max(float(sub[i, k + d]), 1e-12)) for d in (-1, 0, 1))
+            den = y0 - 2 * y1 + y2
+            off = 0.5 * (y0 - y2) / den if den < 0 else 0.0
+            off = min(max(off, -0.5), 0.5)
+            t = th[sel[0]] + (k + off) * grid.dtheta
+            pts[j].append((grid.rho[i], t, float(sub[i, k])))
+    del out
+    res = []
+    for j in range(2):
+        if not pts[j]:
+            res.append(empty)
+            continue
+        a = np.array(pts[j])
+        rho, t, p = a[:, 0], a[:, 1], a[:, 2]
+        res.append((rho * np.cos(t), rho * np.sin(t), p, t))
+    return res[0], res[1]
 
 
 def fit_ridge_line(wx: np.ndarray, wy: np.ndarray, weights: np.ndarray | None = None):

@@ -390,7 +390,8 @@ def _render_with_yaw(texture, sensor, motion, zoom):
     radius = math.hypot(H / 2, W / 2)
     # steps: translation plus rotation of the frame's corners
     _, px, py = psf_path(sensor, motion)
-    n = max(px.size, int(math.ceil(abs(motion.yaw_rate) * T * radius / sensor.max_step_px)) + 1)
+    # a corner moves by the translation step plus the rotation step: bound their sum
+    n = int(math.ceil(px.size * 1.0 + abs(motion.yaw_rate) * T * radius / sensor.max_step_px)) + 1
     t, px, py = psf_path(sensor, motion, n=n)
     margin = int(math.ceil(max(np.abs(px).max(), np.abs(py).max()) + abs(motion.yaw_rate) * T * radius)) + 4
     ox, oy = motion.origin

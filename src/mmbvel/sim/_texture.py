@@ -105,5 +105,13 @@ def procedural_asphalt(shape=(1024, 1024), *, seed: int = 0, contrast: float = 1
         stones += np.fft.irfft2(np.fft.rfft2(imp) * disc, s=shape)
     stones /= stones.std() or 1.0
     tex = 0.5 * bg + stones
-    tex = (tex - tex.mean()) / tex.std() * contrast + mean
-    return np.clip(tex, 0.0, 255.0)
+    tex = (tex - tex.mean()) / tex.std()
+    # clipping to 0..255 lowers the spread; rescale until the clipped result has the asked-for contrast
+    gain = contrast
+    for _ in range(8):
+        out = np.clip(tex * gain + mean, 0.0, 255.0)
+        sd = out.std()
+        if sd <= 0 or abs(sd - contrast) < 0.002 * contrast:
+            break
+        gain *= contrast / sd
+    return out

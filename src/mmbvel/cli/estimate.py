@@ -1,0 +1,87 @@
+"""``mmbvel estimate``: velocity of each frame file, one JSON object per line."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+from ._common import positive_float
+
+_HELP = """\
+Estimate u and v from each FRAME (PNG, JPEG, TIFF; colour is converted to
+grey, 16-bit is read as such) and print one JSON object per frame, one per
+line, in the order given:
+
+  {"file": "f.png", "u": 20.1, "v": -0.4, "valid": true, "sigma_u": 0.2, "sigma_v": 0.1, ...}
+
+u >= 0 is the ground's speed along +x (image columns, to the right), v along
++y (image rows, downward); both in the unit of --vc. When a frame holds no
+usable modulated blur (no texture, no modulation, saturated, unreadable),
+"valid" is false, u and v are null and "error" says why; the next frame is
+processed all the same. Exit status: 0 when every frame was read, 1 when any
+could not be read, 2 for bad arguments.
+
+Frames are independent unless --sequence is given, which lets the
+constrained methods use the previous frame's estimate (paper eqs. 26-34).
+"""
+
+
+def add_parser(sub):
+    from ..estimator import DEFAULT_METHOD, METHODS
+
+    p = sub.add_parser(
+        "estimate",
+        help="estimate velocity from frame files (JSON lines)",
+        description=_HELP,
+        formatter_class=__import__("argparse").RawDescriptionHelpFormatter,
+    )
+    p.add_argument("frames", nargs="+", metavar="FRAME", help="image files")
+    p.add_argument("--vc", required=True, type=positive_float("--vc"), help="modulation (stroke) speed, > 0; sets the unit of u and v")
+    p.add_argument("--method", default=DEFAULT_METHOD, choices=METHODS, help=f"estimator (default: {DEFAULT_METHOD})")
+    p.add_argument("--sequence", action="store_true", help="treat the frames as consecutive (constrained methods use the previous estimate)")
+    p.add_argument("--fps", type=positive_float("--fps"), default=30.0, help="frame rate for --sequence constraints (default 30)")
+    p.add_argument("--speed-unit", default="km/h", choices=("km/h", "m/s", "mph"), help="unit of --vc, used only by the constraints' acceleration limits (default km/h)")
+    p.set_defaults(run=run)
+    return p
+
+
+def run(args) -> int:
+    from ..estimator import Estimator
+    from ..io import FrameReadError, read_frame
+
+    est = Estimator(args.vc, args.method, speed_unit=args.speed_unit, frame_interval=1.0 / args.fps)
+    status = 0
+    out = sys.stdout
+    for path in args.frames:
+        try:
+            frame = read_frame(path)
+        except FrameReadError as exc:
+            status = 1
+            record = {"file": path, "u": None, "v": None, "valid": False, "sigma_u": None, "sigma_v": None, "error": str(exc)}
+        else:
+            if not args.sequence:
+                est.reset()
+            try:
+                result = est.estimate(frame)
+                record = {"file": path, **_clean(result.to_dict())}
+            except Exception as exc:  # an estimator bug must not stop the stream
+                record = {"file": path, "u": None, "v": None, "valid": False, "sigma_u": None, "sigma_v": None,
+                          "error": f"internal error: {type(exc).__name__}: {exc}"}
+        out.write(json.dumps(record, allow_nan=False) + "\n")
+        out.flush()
+    return status
+
+
+def _clean(d: dict) -> dict:
+    order = ["u", "v", "valid", "sigma_u", "sigma_v", "error"]
+    res = {k: d.get(k) for k in order}
+    for k, val in d.items():
+        if k not in res:
+            res[k] = val
+    for k, val in res.items():
+        if isinstance(val, float) and not math.isfinite(val):
+            res[k] = None
+        elif isinstance(val, float):
+            res[k] = round(val, 6)
+    return res

@@ -1,0 +1,149 @@
+"""The command-line contract of the image-model spec: JSON lines, errors, exit statuses."""
+
+import json
+import shutil
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+
+from mmbvel.cli.main import main
+
+
+@pytest.fixture
+def frames(tmp_path, render):
+    """A good 8-bit frame, a 16-bit TIFF, a colour JPEG and a few bad files."""
+    good = render("polyhaven_asphalt_floor", 40.0, 2.0, seed=1)
+    paths = {}
+    paths["good"] = tmp_path / "good.png"
+    cv2.imwrite(str(paths["good"]), good)
+    paths["tiff16"] = tmp_path / "deep.tif"
+    cv2.imwrite(str(paths["tiff16"]), good.astype(np.uint16) * 257)
+    paths["colour"] = tmp_path / "colour.jpg"
+    cv2.imwrite(str(paths["colour"]), cv2.cvtColor(good, cv2.COLOR_GRAY2BGR), [cv2.IMWRITE_JPEG_QUALITY, 97])
+    paths["blank"] = tmp_path / "blank.png"
+    cv2.imwrite(str(paths["blank"]), np.full((192, 256), 77, np.uint8))
+    paths["empty"] = tmp_path / "empty.png"
+    paths["empty"].write_bytes(b"")
+    paths["text"] = tmp_path / "notes.png"
+    paths["text"].write_text("not an image")
+    data = paths["good"].read_bytes()
+    paths["truncated"] = tmp_path / "cut.png"
+    paths["truncated"].write_bytes(data[: len(data) // 2])
+    paths["missing"] = tmp_path / "missing.png"
+    return paths
+
+
+def _lines(capsys):
+    out = capsys.readouterr()
+    return [json.loads(line) for line in out.out.splitlines()], out.err
+
+
+def test_estimate_prints_one_json_object_per_frame(frames, capsys):
+    """Readable frames: exit 0, keys of the spec, values near the truth, 16-bit and colour read alike."""
+    files = [str(frames[k]) for k in ("good", "tiff16", "colour", "blank")]
+    status = main(["estimate", *files, "--vc", "25"])
+    lines, _ = _lines(capsys)
+    assert status == 0
+    assert [d["file"] for d in lines] == files
+    for d in lines:
+        assert {"file", "u", "v", "valid", "sigma_u", "sigma_v"} <= set(d)
+    for d in lines[:3]:
+        assert d["valid"] is True
+        assert d["u"] == pytest.approx(40.0, abs=1.5)
+        assert d["v"] == pytest.approx(2.0, abs=0.8)
+    blank = lines[3]
+    assert blank["valid"] is False and blank["u"] is None and blank["v"] is None and "blank" in blank["error"]
+
+
+def test_unreadable_files_are_reported_and_the_stream_goes_on(frames, capsys):
+    """Empty, non-image, truncated, missing files: valid=false with an error; later frames still run; exit 1."""
+    bad = [str(frames[k]) for k in ("empty", "text", "truncated", "missing")]
+    status = main(["estimate", *bad, str(frames["good"]), "--vc", "25"])
+    lines, err = _lines(capsys)
+    assert status == 1
+    assert len(lines) == 5
+    for d, word in zip(lines[:4], ("empty", "not a readable image", "truncated", "no such file")):
+        assert d["valid"] is False and d["u"] is None and word in d["error"]
+    assert lines[4]["valid"] is True
+    assert "Traceback" not in err
+
+
+@pytest.mark.parametrize("vc", ["0", "-5", "abc", "nan", "inf"])
+def test_bad_vc_exits_2(frames, capsys, vc):
+    """vc <= 0 or not a number is a usage error: exit 2, a message, no traceback."""
+    with pytest.raises(SystemExit) as exc:
+        main(["estimate", str(frames["good"]), "--vc", vc])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "--vc" in err and "Traceback" not in err
+
+
+def test_missing_vc_and_bad_method_exit_2(frames, capsys):
+    """Leaving out --vc or naming an unknown method is a usage error."""
+    for argv in (["estimate", str(frames["good"])], ["estimate", str(frames["good"]), "--vc", "25", "--method", "x"]):
+        with pytest.raises(SystemExit) as exc:
+            main(argv)
+        assert exc.value.code == 2
+    assert "Traceback" not in capsys.readouterr().err
+
+
+def test_help_explains_units_and_signs(capsys):
+    """--help says which way u and v point and that they share vc's unit."""
+    with pytest.raises(SystemExit) as exc:
+        main(["estimate", "--help"])
+    assert exc.value.code == 0
+    text = capsys.readouterr().out
+    assert "unit of --vc" in text and "downward" in text
+
+
+def test_simulate_then_estimate_round_trip(tmp_path, capsys):
+    """mmbvel simulate writes a frame whose estimate is the velocity asked for."""
+    out = tmp_path / "f.png"
+    assert main(["simulate", "--u", "30", "--v", "-2", "--vc", "25", "--noise", "2", "--seed", "3", "-o", str(out)]) == 0
+    capsys.readouterr()
+    assert main(["estimate", str(out), "--vc", "25"]) == 0
+    (d,), _ = _lines(capsys)
+    assert d["u"] == pytest.approx(30.0, abs=0.75) and d["v"] == pytest.approx(-2.0, abs=0.8)
+
+
+def test_simulate_sequence_writes_truth(tmp_path, capsys):
+    """--frames N writes N frames and a truth.csv; the estimate in --sequence mode tracks them."""
+    out = tmp_path / "seq"
+    assert main(["simulate", "--u", "50", "--vc", "25", "--frames", "3", "--noise", "2", "-o", str(out)]) == 0
+    files = sorted(str(p) for p in out.glob("frame_*.png"))
+    assert len(files) == 3 and (out / "truth.csv").read_text().count("\n") == 4
+    capsys.readouterr()
+    assert main(["estimate", *files, "--vc", "25", "--sequence", "--method", "combined"]) == 0
+    lines, _ = _lines(capsys)
+    assert all(abs(d["u"] - 50.0) < 2.0 for d in lines)
+
+
+def test_simulate_bad_arguments(tmp_path, capsys):
+    """A bad texture or size is a one-line usage error with exit 2."""
+    assert main(["simulate", "--u", "10", "--texture", "no_such_texture", "-o", str(tmp_path / "x.png")]) == 2
+    assert main(["simulate", "--u", "10", "--size", "big", "-o", str(tmp_path / "x.png")]) == 2
+    err = capsys.readouterr().err
+    assert "no_such_texture" in err and "--size" in err and "Traceback" not in err
+
+
+def _console_script():
+    from pathlib import Path
+
+    exe = Path(sys.executable).parent / "mmbvel"
+    return str(exe) if exe.exists() else shutil.which("mmbvel")
+
+
+@pytest.mark.skipif(_console_script() is None, reason="console script not installed")
+def test_installed_console_script(frames):
+    """The installed `mmbvel` command follows the contract in a real process."""
+    exe = _console_script()
+    proc = subprocess.run([exe, "estimate", str(frames["good"]), str(frames["missing"]), "--vc", "25"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1
+    lines = [json.loads(s) for s in proc.stdout.splitlines()]
+    assert lines[0]["valid"] is True and lines[1]["valid"] is False
+    proc = subprocess.run([exe, "estimate", str(frames["good"]), "--vc", "-1"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr

@@ -1,0 +1,186 @@
+"""The estimator recovers rendered velocities, reports honest validity, and rejects bad frames."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import mmbvel
+from mmbvel import physics
+from mmbvel.estimator import METHODS, Estimator, EstimateResult, estimate
+
+CASES = [
+    ("polyhaven_asphalt_02", 8.0, 2.0, 30.0),
+    ("polyhaven_asphalt_floor", 25.0, -3.0, 45.0),
+    ("skimage_gravel", 50.0, 4.0, 30.0),
+    ("polyhaven_aerial_asphalt_01", 90.0, -2.0, 55.0),
+]
+
+
+@pytest.mark.parametrize("name,u,v,hs", CASES)
+def test_default_method_recovers_velocity(render, name, u, v, hs):
+    """Render a known (u, v) with noise sigma 2 and recover it within the paper's error level."""
+    frame = render(name, u, v, half_stroke=hs, seed=int(u))
+    r = estimate(frame, vc=25.0)
+    assert r.valid, r.error
+    assert r.method == mmbvel.DEFAULT_METHOD
+    assert abs(r.u - u) <= max(0.025 * u, 0.5)
+    assert abs(r.v - v) <= 0.83
+    # the reported sigma is positive and not absurdly small compared with the error
+    assert r.sigma_u > 0 and r.sigma_v > 0
+    assert abs(r.u - u) < 6 * r.sigma_u + 0.02 * u
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_every_method_recovers_a_clean_case(render, method):
+    """Each of the paper's four regressions and the default recover a medium-speed frame."""
+    frame = render("polyhaven_asphalt_floor", 40.0, 2.0, half_stroke=40.0, seed=3)
+    r = Estimator(25.0, method).estimate(frame)
+    assert r.valid, r.error
+    assert r.method == method
+    assert abs(r.u - 40.0) < 2.0
+    assert abs(r.v - 2.0) < 1.0
+
+
+def test_unit_follows_vc(render):
+    """u and v come out in the unit of vc: the same frame with vc in m/s gives m/s."""
+    frame = render("skimage_gravel", 36.0, 3.6, seed=1)
+    kmh = estimate(frame, vc=25.0)
+    mps = estimate(frame, vc=25.0 / 3.6)
+    assert mps.u == pytest.approx(kmh.u / 3.6, rel=1e-6)
+    assert mps.v == pytest.approx(kmh.v / 3.6, rel=1e-6, abs=1e-9)
+
+
+def test_slopes_and_angles_are_consistent(render):
+    """m1, m2, alpha, beta, gamma in the result obey eqs. 6-10 and give back u, v."""
+    frame = render("polyhaven_asphalt_02", 30.0, -2.0, seed=4)
+    r = estimate(frame, vc=25.0)
+    assert r.m1 == pytest.approx(-1.0 / r.gamma1)
+    assert r.m2 == pytest.approx(-1.0 / r.gamma2)
+    u, v = physics.velocity_from_slopes(r.m1, r.m2, 25.0)
+    assert (u, v) == (pytest.approx(r.u), pytest.approx(r.v))
+    a, b = physics.angles_from_slopes(r.m1, r.m2)
+    assert (a, b) == (pytest.approx(r.alpha), pytest.approx(r.beta))
+    assert r.slip_angle == pytest.approx(math.atan2(r.v, r.u))
+
+
+def test_sigma_matches_paper_covariance_chain():
+    """Propagating through the ridge slopes equals the paper's chain C_M -> C_theta -> C_U (eqs. 13-18)."""
+    g1, g2, s1, s2, vc = -1.3, 1.7, 0.02, 0.03, 25.0
+    J = physics.jacobian_velocity_wrt_ridge_slopes(g1, g2, vc)
+    C_gamma = J @ np.diag([s1**2, s2**2]) @ J.T
+    m1, m2 = -1 / g1, -1 / g2
+    C_paper = physics.velocity_covariance(m1, m2, s1 / g1**2, s2 / g2**2, vc)
+    np.testing.assert_allclose(C_gamma, C_paper, rtol=1e-9)
+
+
+def test_result_is_frozen_and_json_ready(render):
+    """The result cannot be modified and serialises to JSON with no NaN."""
+    r = estimate(render("skimage_gravel", 20.0, 1.0, seed=5), vc=25.0)
+    with pytest.raises(AttributeError):
+        r.u = 1.0
+    d = r.to_dict()
+    json.dumps(d, allow_nan=False)
+    assert set(["u", "v", "sigma_u", "sigma_v", "valid", "error", "m1", "m2", "alpha", "beta"]) <= set(d)
+
+
+def test_function_and_class_agree(render):
+    """mmbvel.estimate equals a fresh Estimator's first estimate."""
+    frame = render("polyhaven_asphalt_floor", 60.0, 1.0, seed=6)
+    a = estimate(frame, vc=25.0, method="combined")
+    b = Estimator(25.0, "combined").estimate(frame)
+    assert a == b
+
+
+def test_bit_depth_and_colour_give_the_same_answer(render):
+    """A 16-bit or a colour copy of a frame is read as the same grey image."""
+    frame = render("polyhaven_asphalt_02", 35.0, 2.0, seed=7)
+    r8 = estimate(frame, vc=25.0)
+    r16 = estimate(frame.astype(np.uint16) * 257, vc=25.0)
+    rgb = estimate(np.repeat(frame[:, :, None], 3, axis=2), vc=25.0)
+    assert r16.u == pytest.approx(r8.u, rel=1e-4)
+    assert rgb.u == pytest.approx(r8.u, rel=1e-3)
+
+
+def test_sequence_state_and_reset(render):
+    """The constrained method carries the previous estimate; reset() forgets it."""
+    est = Estimator(25.0, "constrained")
+    assert est.previous is None
+    r1 = est.estimate(render("skimage_gravel", 45.0, 0.0, seed=8))
+    assert est.previous == r1
+    r2 = est.estimate(render("skimage_gravel", 45.0, 0.0, seed=9))
+    assert r2.valid and abs(r2.u - 45.0) < 2.0
+    est.reset()
+    assert est.previous is None
+
+
+def test_standstill_reports_small_u_and_large_sigma_v(render):
+    """u = 0: both segments vertical; u is near 0 and v is flagged as poorly known."""
+    r = estimate(render("polyhaven_asphalt_02", 0.0, 0.0, seed=10), vc=25.0)
+    assert r.valid, r.error
+    assert r.u < 1.5
+    assert r.sigma_v > 1.0
+    assert r.sigma_u >= 0.3 * r.u
+
+
+@pytest.mark.parametrize(
+    "kind,needle",
+    [
+        ("blank", "blank"),
+        ("saturated", "saturated"),
+        ("black", "black"),
+        ("noise", "ridge"),
+        ("small", "too small"),
+        ("nan", "non-finite"),
+    ],
+)
+def test_bad_frames_are_invalid_with_a_reason(kind, needle):
+    """Blank, saturated, pure-noise, tiny and NaN frames give valid=False, no numbers, a clear error."""
+    rng = np.random.default_rng(11)
+    frame = {
+        "blank": np.full((192, 256), 90, np.uint8),
+        "saturated": np.full((192, 256), 255, np.uint8),
+        "black": np.zeros((192, 256), np.uint8),
+        "noise": rng.integers(0, 256, (192, 256)).astype(np.uint8),
+        "small": rng.integers(0, 256, (16, 20)).astype(np.uint8),
+        "nan": np.where(rng.random((192, 256)) < 0.01, np.nan, 100.0),
+    }[kind]
+    for method in METHODS:
+        r = estimate(frame, vc=25.0, method=method)
+        assert not r.valid
+        assert r.u is None and r.v is None and r.sigma_u is None
+        assert needle in r.error
+
+
+def test_no_modulation_is_invalid(textures):
+    """A plain motion blur (one slope only, vc ~ 0 in the scene) must not produce a number."""
+    from mmbvel.sim import SensorConfig, render_frame
+
+    sensor = SensorConfig(vc=1e-3, exposure=0.012, noise_sigma=2.0)
+    for v in (0.0, 4.0, -3.0):
+        frame = render_frame(textures["polyhaven_asphalt_02"], sensor, u=40.0, v=v, rng=12)
+        for method in METHODS:
+            r = estimate(frame, vc=25.0, method=method)
+            assert not r.valid, (v, method, r)
+            assert r.u is None
+
+
+def test_wrong_arguments_raise_clear_errors():
+    """vc <= 0, a bad method or unit are ValueErrors naming the problem."""
+    with pytest.raises(ValueError, match="vc must be a positive"):
+        Estimator(0.0)
+    with pytest.raises(ValueError, match="vc must be a positive"):
+        Estimator(float("nan"))
+    with pytest.raises(ValueError, match="unknown method"):
+        Estimator(25.0, "hough")
+    with pytest.raises(ValueError, match="speed_unit"):
+        Estimator(25.0, speed_unit="furlong/fortnight")
+    r = estimate(np.zeros((4, 4, 4, 4)), vc=25.0)
+    assert not r.valid and "2-D" in r.error
+
+
+def test_invalid_result_constructor():
+    """EstimateResult.invalid carries the reason and no numbers."""
+    r = EstimateResult.invalid("because", "ridge")
+    assert (r.valid, r.u, r.error, r.slip_angle) == (False, None, "because", None)
