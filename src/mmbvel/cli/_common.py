@@ -6,8 +6,7 @@ import math
 import sys
 
 
-def positive_float(name: str):
-    """An argparse type for a positive finite float, with a message naming the option."""
+def _number(name: str, *, positive: bool):
     import argparse
 
     def parse(text: str) -> float:
@@ -15,27 +14,22 @@ def positive_float(name: str):
             x = float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not (x > 0 and math.isfinite(x)):
-            raise argparse.ArgumentTypeError(f"{name} must be a positive number, got {text!r}")
+        if not math.isfinite(x) or (positive and not x > 0):
+            need = "a positive number" if positive else "finite"
+            raise argparse.ArgumentTypeError(f"{name} must be {need}, got {text!r}")
         return x
 
     return parse
+
+
+def positive_float(name: str):
+    """An argparse type for a positive finite float, with a message naming the option."""
+    return _number(name, positive=True)
 
 
 def finite_float(name: str):
-    """An argparse type for any finite float."""
-    import argparse
-
-    def parse(text: str) -> float:
-        try:
-            x = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not math.isfinite(x):
-            raise argparse.ArgumentTypeError(f"{name} must be finite, got {text!r}")
-        return x
-
-    return parse
+    """An argparse type for any finite float, with a message naming the option."""
+    return _number(name, positive=False)
 
 
 def progress(iterable, *, desc: str = "", total=None, enabled=None):
