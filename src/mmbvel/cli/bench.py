@@ -20,7 +20,7 @@ speed band (like Table IV), with the targets for the default method.
 def add_parser(sub):
     from ..estimator import METHODS
 
-    p = sub.add_parser("bench", help="benchmarks (accuracy)", description=_HELP,
+    p = sub.add_parser("bench", help="benchmarks (accuracy, speed)", description=_HELP,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     bsub = p.add_subparsers(dest="bench", metavar="BENCH")
     a = bsub.add_parser("accuracy", help="velocity errors per method and speed band", description=_HELP,
@@ -35,8 +35,48 @@ def add_parser(sub):
     a.add_argument("--seed", type=int, default=2017, help="random seed (default 2017)")
     a.add_argument("--json", metavar="FILE", help="also write the per-frame records and summaries as JSON")
     a.set_defaults(run=run_accuracy)
+    sp = bsub.add_parser("speed", help="per-frame latency of every method against phaseCorrelate and rfft2",
+                         description=_SPEED_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sp.add_argument("--quick", action="store_true", help="fewer repeats and a short memory stream")
+    sp.add_argument("--repeats", type=int, default=2000, help="timed calls per method (default 2000)")
+    sp.add_argument("--stream-frames", type=int, default=100_000, help="frames in the memory-growth stream (default 100000)")
+    sp.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS, help="methods to time (default all)")
+    sp.add_argument("--json", action="store_true", help="print the report as JSON instead of text")
+    sp.set_defaults(run=run_speed)
     p.set_defaults(run=lambda args: (p.print_help(), 2)[1])
     return p
+
+
+_SPEED_HELP = """\
+mmbvel bench speed: single-threaded per-frame latency (median, p99) and frames
+per second of every method on 256 x 192 frames, with two references timed in
+the same run (cv2.phaseCorrelate of consecutive frames, a bare scipy rfft2 of
+one frame) and the ratios; memory over a long stream; cost against frame size
+from 128 x 96 to 1024 x 768, normalised by the FFT's n log n. Targets: combined
+<= 0.8 x phaseCorrelate, the default method <= 2 ms and <= 4 x phaseCorrelate.
+Timings are noisy on shared machines: compare ratios from one run.
+"""
+
+
+def run_speed(args) -> int:
+    from ..bench.speed import format_speed, run_speed
+    from .main import UsageError
+
+    repeats, stream = args.repeats, args.stream_frames
+    if args.quick:
+        repeats, stream = min(repeats, 300), min(stream, 3000)
+    if repeats < 10 or stream < 10:
+        raise UsageError("--repeats and --stream-frames must be at least 10")
+    if not args.json:
+        print(f"speed benchmark: {repeats} timed calls per method, memory over {stream} frames ...", file=sys.stderr, flush=True)
+    rep = run_speed(methods=tuple(args.methods), repeats=repeats, stream_frames=stream,
+                    size_repeats=max(repeats // 10, 20),
+                    progress=lambda it: progress(it, desc="memory stream", total=stream))
+    if args.json:
+        print(json.dumps(rep, indent=1))
+    else:
+        print(format_speed(rep))
+    return 0
 
 
 def run_accuracy(args) -> int:

@@ -30,6 +30,7 @@ import numpy as np
 
 from .. import physics
 from . import _spectrum as S
+from ._fft import make_rfft2
 from ._result import EstimateResult
 
 __all__ = ["METHODS", "DEFAULT_METHOD", "Estimator", "estimate"]
@@ -42,6 +43,9 @@ _UNIT_MPS = {"km/h": 1.0 / 3.6, "m/s": 1.0, "mph": 0.44704}
 _G = 9.8  # m/s^2, as in the paper's eq. 28
 _MIN_POINTS = 4
 _MIN_BALANCE = 0.15
+_SEED_RELATIVE = 0.2  # a seed peak needs this share of the strongest peak's height
+_MARGIN_PAPER = 6.0
+_MARGIN_RIDGE = 4.0
 _AXIS_DEG = 87.0  # both ridges closer than this to the omega_y axis: no V
 _MAX_U_OVER_VC = 15.0  # beyond, the V is too flat to measure (error grows as u^2/vc, eq. 20)
 
@@ -67,6 +71,9 @@ class Estimator:
         Lateral acceleration limit in g, for the constraint on beta.
     rho_min, rho_max : float
         Band of spatial frequencies used, in cycles per pixel.
+    fft_backend : str
+        ``"scipy"`` (default), ``"numpy"``, or the optional ``"pyfftw"`` /
+        ``"mkl_fft"`` when installed.
 
     Examples
     --------
@@ -92,6 +99,7 @@ class Estimator:
         max_lateral_accel: float = 1.3,
         rho_min: float = 0.03,
         rho_max: float = 0.45,
+        fft_backend: str = "scipy",
     ):
         try:
             vc = float(vc)
@@ -118,6 +126,8 @@ class Estimator:
         self.dv_max = max_lateral_accel * k
         self.rho_min = rho_min
         self.rho_max = rho_max
+        make_rfft2((8, 8), fft_backend)  # fail now, with a clear message, for an unknown backend
+        self.fft_backend = fft_backend
         self._shape = None
         self._previous: EstimateResult | None = None
         self._prev_sigma_gamma = (math.inf, math.inf)
@@ -141,6 +151,10 @@ class Estimator:
         self._window = S.hann_window(shape)
         self._grid = S.polar_grid(shape, rho_min=self.rho_min, rho_max=self.rho_max)
         self._theta = self._grid.theta
+        self._edges = np.empty(shape, np.float32)
+        self._fft = make_rfft2(shape, self.fft_backend)
+        # undo the edge filter's anisotropic gain (eq. 25 holds for the unfiltered frame)
+        self._inv_gain = (1.0 / np.maximum(S.edge_filter_gain(shape), 1e-4)).astype(np.float32)
 
     # ------------------------------------------------------------- estimate
     def estimate(self, frame) -> EstimateResult:
@@ -166,10 +180,12 @@ class Estimator:
         if reason:
             return EstimateResult.invalid(reason, self.method)
         self._prepare(gray.shape)
-        edges = S.edge_filter(gray)
-        if float(edges.std()) < 0.05:
+        edges = S.edge_filter(gray, out=self._edges)
+        edges *= self._window
+        P = S.power_spectrum(edges, fft=self._fft, shift=False)
+        P *= self._inv_gain
+        if float(P.sum()) < 1e-3 * P.size:
             return EstimateResult.invalid("no texture: the frame has no detail to measure", self.method)
-        P = S.power_spectrum(edges * self._window)
         white = S.whiten_rings(S.polar_spectrum(P, self._grid))
         result = self._estimate_from_spectrum(white)
         if result.valid:
@@ -201,26 +217,28 @@ class Estimator:
                 )
             windows = [(s - w, s + w) for s, w in seeds]
 
+        # the paper's methods take every local maximum that stands out on its own; the seeded
+        # ridge windows hold few false alarms, so a lower level keeps more true points
+        margin = _MARGIN_RIDGE if method == "ridge" else _MARGIN_PAPER
         pairs = None
         if method == "ridge" and windows[0][1] >= windows[1][0]:
             # the two search windows overlap (crawling): find both ridges ring by ring together
-            pairs = S.ridge_point_pairs(white, grid, windows[0][0], windows[1][1])
+            pairs = S.ridge_point_pairs(white, grid, windows[0][0], windows[1][1], margin=margin)
         gammas, sigmas, counts, peaks, energies = [], [], [], [], []
+        failure = None
         for i, (lo, hi) in enumerate(windows):
             if pairs is not None:
                 wx, wy, pw, tp = pairs[i]
             else:
-                wx, wy, pw, tp = S.ridge_points(white, grid, lo, hi)
+                wx, wy, pw, tp = S.ridge_points(white, grid, lo, hi, margin=margin)
             if wx.size < _MIN_POINTS and method in ("constrained", "combined") and prev is not None:
                 # the constraint lost the ridge (e.g. after a bad frame): release it
                 lo, hi = (-half, 0.0) if i == 0 else (0.0, half)
-                wx, wy, pw, tp = S.ridge_points(white, grid, lo, hi)
+                wx, wy, pw, tp = S.ridge_points(white, grid, lo, hi, margin=margin)
             if wx.size < _MIN_POINTS:
                 which = "up-stroke" if i == 0 else "return-stroke"
-                return EstimateResult.invalid(
-                    f"the {which} ridge was not found ({wx.size} ridge points): no usable modulated blur",
-                    self.method,
-                )
+                failure = f"the {which} ridge was not found ({wx.size} ridge points): no usable modulated blur"
+                break
             if method == "ridge":
                 g, sg = _robust_direction_fit(wx, wy, pw, tp)
             else:
@@ -234,16 +252,21 @@ class Estimator:
             counts.append(int(wx.size))
             peaks.append(float(np.median(pw)))
             energies.append(float(np.sum(np.maximum(pw - 1.0, 0.0))))
-        # Both strokes last T/2 whatever the phase, so both ridges carry about equal
-        # energy; one ridge far weaker than the other is a single blur direction.
-        balance = min(energies) / max(max(energies), 1e-12)
-        if balance < _MIN_BALANCE:
-            weak = "up-stroke" if energies[0] < energies[1] else "return-stroke"
-            return EstimateResult.invalid(
-                f"only one blur direction: the {weak} ridge has {100 * balance:.0f}% of the other's energy "
-                "(no modulation, or |v| >= vc)",
-                self.method,
-            )
+        if failure is None:
+            # Both strokes last T/2 whatever the phase, so both ridges carry about equal
+            # energy; one ridge far weaker than the other is a single blur direction.
+            balance = min(energies) / max(max(energies), 1e-12)
+            if balance < _MIN_BALANCE:
+                weak = "up-stroke" if energies[0] < energies[1] else "return-stroke"
+                failure = (
+                    f"only one blur direction: the {weak} ridge has {100 * balance:.0f}% of the other's energy "
+                    "(no modulation, or |v| >= vc)"
+                )
+        if failure is not None:
+            if pairs is not None:
+                # one ridge along omega_x that never splits in two: the V is closed, u ~ 0
+                return self._standstill_result(windows[1][1], contrast)
+            return EstimateResult.invalid(failure, self.method)
         result = self._result(gammas, sigmas, counts, peaks, contrast)
         if pairs is not None and result.valid:
             # ridges resolved only on the outer rings: speckle can split one ridge in two,
@@ -252,6 +275,31 @@ class Estimator:
 
             result = replace(result, sigma_u=max(result.sigma_u, 0.5 * result.u))
         return result
+
+    def _standstill_result(self, merged_halfwidth: float, contrast: float) -> EstimateResult:
+        """Standstill: a single ridge on the omega_x axis; u is 0 to within the ridge's width, v unknown."""
+        vc = self.vc
+        # the two ridges (at +-atan(u / vc)) would have split beyond about this width
+        slack = math.radians(4.0)
+        sigma_u = vc * math.tan(max(merged_halfwidth - slack, math.radians(0.5)) / 2)
+        self._last_sigma_gamma = (sigma_u / vc, sigma_u / vc)
+        return EstimateResult(
+            u=0.0,
+            v=0.0,
+            sigma_u=float(sigma_u),
+            sigma_v=float(vc),
+            m1=math.inf,
+            m2=-math.inf,
+            alpha=math.pi / 2,
+            beta=0.0,
+            gamma1=0.0,
+            gamma2=0.0,
+            quality=float(np.clip((contrast - 1.3) / 2.0, 0.0, 1.0) * 0.5),
+            valid=True,
+            error=None,
+            method=self.method,
+            n_points=(0, 0),
+        )
 
     def _constraint_windows(self, prev: EstimateResult):
         """Admissible ridge directions from the previous estimate (paper eqs. 26-34)."""
@@ -398,6 +446,9 @@ def _seed_directions(profile: np.ndarray, theta: np.ndarray):
     idx = np.nonzero(is_max)[0]
     if idx.size == 0:
         return None
+    # both strokes carry equal energy: a bump far below the strongest peak is not the other ridge
+    top = float(sm[idx].max())
+    idx = idx[sm[idx] - base >= _SEED_RELATIVE * (top - base)]
     neg = [i for i in idx if theta[i] < 0]
     pos = [i for i in idx if theta[i] >= 0]
     zero = int(np.argmin(np.abs(theta)))

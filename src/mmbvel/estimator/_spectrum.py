@@ -87,17 +87,42 @@ def check_frame(gray: np.ndarray) -> str | None:
     return None
 
 
-def edge_filter(gray: np.ndarray, *, sigma: float = 4.0) -> np.ndarray:
-    """High-pass the frame: subtract a Gaussian local mean (an isotropic edge filter).
+def edge_filter(gray: np.ndarray, *, size: int = 9, out: np.ndarray | None = None) -> np.ndarray:
+    """High-pass the frame: subtract its local mean over a ``size`` x ``size`` box (an edge filter).
 
     Removes illumination gradients and the mean so the window does not leak
-    low-frequency power across the spectrum; isotropic, so it reweights the
-    spectrum's rings without moving its ridges.
+    low-frequency power across the spectrum. The box's slight anisotropy
+    only touches the innermost rings, which the estimator does not use
+    (its response is within a few per cent of 1 beyond 2/size cycles/px).
     """
     import cv2
 
     g = np.asarray(gray, dtype=np.float32)
-    return g - cv2.GaussianBlur(g, (0, 0), sigma, borderType=cv2.BORDER_REFLECT)
+    blur = cv2.blur(g, (size, size), borderType=cv2.BORDER_REFLECT)
+    if out is None:
+        return g - blur
+    np.subtract(g, blur, out=out)
+    return out
+
+
+def edge_filter_gain(shape, *, size: int = 9) -> np.ndarray:
+    """Power gain |H|^2 of :func:`edge_filter` on the unshifted half-plane grid of an H x W frame.
+
+    ``H = 1 - D(wx) D(wy)`` with ``D`` the box's Dirichlet kernel. Dividing a
+    spectrum by it undoes the box's anisotropy, so the filter only serves to
+    keep low-frequency power from leaking through the window.
+    """
+    h, w = shape
+    fy = np.fft.fftfreq(h)[:, None]
+    fx = np.fft.rfftfreq(w)[None, :]
+
+    def dirichlet(f):
+        num = np.sin(np.pi * size * f)
+        den = size * np.sin(np.pi * f)
+        return np.where(np.abs(den) > 1e-12, num / np.where(np.abs(den) > 1e-12, den, 1.0), 1.0)
+
+    H = 1.0 - dirichlet(fx) * dirichlet(fy)
+    return (H * H).astype(np.float32)
 
 
 def hann_window(shape) -> np.ndarray:
@@ -106,13 +131,25 @@ def hann_window(shape) -> np.ndarray:
     return np.outer(np.hanning(h), np.hanning(w)).astype(np.float32)
 
 
-def power_spectrum(windowed: np.ndarray, *, fft=None) -> np.ndarray:
-    """Half-plane power spectrum ``|rfft2|^2`` with the omega_y axis centred (fftshift on rows).
+def power_spectrum(windowed: np.ndarray, *, fft=None, shift: bool = True) -> np.ndarray:
+    """Half-plane power spectrum ``|rfft2|^2`` (float32).
+
+    Parameters
+    ----------
+    windowed : ndarray, shape (H, W)
+        The edge-filtered, windowed frame (float32).
+    fft : callable, optional
+        A real 2-D FFT (see :func:`mmbvel.estimator._fft.make_rfft2`);
+        scipy.fft by default.
+    shift : bool
+        Centre the omega_y axis (fftshift on rows), for display: row
+        ``H // 2`` is then omega_y = 0. The estimator uses the unshifted
+        layout (row 0 is omega_y = 0), which its polar maps wrap around.
 
     Returns
     -------
-    P : ndarray, shape (H, W // 2 + 1), float32
-        Row ``H // 2`` is omega_y = 0, column 0 is omega_x = 0.
+    P : ndarray, shape (H, W // 2 + 1)
+        Column 0 is omega_x = 0.
     """
     if fft is None:
         from scipy import fft as _sfft
@@ -120,8 +157,13 @@ def power_spectrum(windowed: np.ndarray, *, fft=None) -> np.ndarray:
         F = _sfft.rfft2(windowed, workers=1)
     else:
         F = fft(windowed)
-    P = (F.real * F.real + F.imag * F.imag).astype(np.float32, copy=False)
-    return np.fft.fftshift(P, axes=0)
+    if F.dtype == np.complex64:
+        v = F.view(np.float32)
+        P = v[:, 0::2] * v[:, 0::2]
+        P += v[:, 1::2] * v[:, 1::2]
+    else:
+        P = (F.real * F.real + F.imag * F.imag).astype(np.float32)
+    return np.fft.fftshift(P, axes=0) if shift else P
 
 
 @dataclass(frozen=True)
@@ -139,44 +181,40 @@ class PolarGrid:
         return float(self.theta[1] - self.theta[0])
 
 
-def polar_grid(shape, *, rho_min: float = 0.03, rho_max: float = 0.45, n_theta: int = 720) -> PolarGrid:
+def polar_grid(shape, *, rho_min: float = 0.03, rho_max: float = 0.45, n_theta: int = 360) -> PolarGrid:
     """Build the polar grid and the remap tables of :func:`polar_spectrum`.
 
-    Rings are spaced one frequency bin of the shorter side apart.
+    Rings are spaced one frequency bin of the shorter side apart; the maps
+    address the unshifted half-plane spectrum (row 0 is omega_y = 0) and
+    wrap negative omega_y rows around, as the FFT lays them out.
     """
     h, w = shape
     d_rho = 1.0 / min(h, w)
     rho = np.arange(rho_min, rho_max + 1e-9, d_rho)
     theta = -np.pi / 2 + np.arange(n_theta) * (np.pi / n_theta)
     R, TH = np.meshgrid(rho, theta, indexing="ij")
-    # +1: the padded spectrum has one mirrored column at omega_x = -1 bin
-    map_x = (R * np.cos(TH) * w + 1.0).astype(np.float32)
-    map_y = (R * np.sin(TH) * h + h // 2).astype(np.float32)
+    # omega_x >= 0 on every ray, so bilinear interpolation never needs column -1
+    map_x = (R * np.cos(TH) * w).astype(np.float32)
+    map_y = np.mod(R * np.sin(TH) * h, h).astype(np.float32)
     return PolarGrid(shape=(h, w), rho=rho, theta=theta, map_x=map_x, map_y=map_y)
 
 
 def polar_spectrum(P: np.ndarray, grid: PolarGrid) -> np.ndarray:
-    """Sample the half-plane spectrum on the polar grid (bilinear).
-
-    A mirrored column for omega_x = -1 bin, ``P(-1, wy) = P(1, -wy)``, is
-    prepended so rays near theta = +-90 degrees interpolate correctly.
-    """
+    """Sample the unshifted half-plane spectrum on the polar grid (bilinear, rows wrapping)."""
     import cv2
 
-    h = P.shape[0]
-    rows = (2 * (h // 2) - np.arange(h)) % h  # index of -omega_y
-    mirror = P[rows, 1:2]
-    Pp = np.ascontiguousarray(np.concatenate([mirror, P], axis=1), dtype=np.float32)
-    return cv2.remap(Pp, grid.map_x, grid.map_y, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return cv2.remap(P, grid.map_x, grid.map_y, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
 
 
-def whiten_rings(polar: np.ndarray) -> np.ndarray:
+def whiten_rings(polar: np.ndarray, *, step: int = 3) -> np.ndarray:
     """Divide each ring by its median power: removes the texture's and the edge filter's radial spectrum.
 
     After whitening, background (texture away from the ridges, and noise) is
     about 1 everywhere and the ridges stand out by their gain |K|^2 over it.
+    The median is taken over every ``step``-th direction, which is as robust
+    and three times cheaper.
     """
-    med = np.median(polar, axis=1, keepdims=True)
+    med = np.median(polar[:, ::step], axis=1, keepdims=True)
     med = np.maximum(med, np.finfo(np.float32).tiny)
     return polar / med
 
@@ -189,7 +227,7 @@ def angular_profile(white: np.ndarray, ring_weights: np.ndarray | None = None, *
     return (ring_weights[:, None] * x).sum(axis=0) / ring_weights.sum()
 
 
-def ridge_points(white: np.ndarray, grid: PolarGrid, lo: float, hi: float, *, threshold: float | None = None):
+def ridge_points(white: np.ndarray, grid: PolarGrid, lo: float, hi: float, *, threshold=None, margin: float = 5.0):
     """Per ring, the direction of greatest whitened power within [lo, hi] (radians).
 
     The local maximum is refined to sub-bin precision by a parabola through
@@ -214,8 +252,7 @@ def ridge_points(white: np.ndarray, grid: PolarGrid, lo: float, hi: float, *, th
     peak = sub[np.arange(sub.shape[0]), k]
     n_window = sel.size
     if threshold is None:
-        # the largest of n_window exponential background samples (median 1) rarely exceeds this
-        threshold = (math.log(n_window) + 3.0) / math.log(2.0)
+        threshold = _noise_threshold(grid, hi - lo, margin)
     # sub-bin refinement on log power
     km = np.clip(k, 1, n_window - 2)
     y0 = np.log(np.maximum(sub[np.arange(sub.shape[0]), km - 1], 1e-12))
@@ -227,13 +264,26 @@ def ridge_points(white: np.ndarray, grid: PolarGrid, lo: float, hi: float, *, th
     off = np.clip(off, -0.5, 0.5)
     interior = (k >= 1) & (k <= n_window - 2)
     theta = th[sel[0]] + (km + off) * grid.dtheta
-    keep = (peak > threshold) & interior
+    keep = (peak > np.asarray(threshold)) & interior
     rho = grid.rho[keep]
     theta = theta[keep]
     return rho * np.cos(theta), rho * np.sin(theta), peak[keep], theta
 
 
-def ridge_point_pairs(white: np.ndarray, grid: PolarGrid, lo: float, hi: float, *, threshold: float | None = None):
+def _noise_threshold(grid: PolarGrid, span: float, margin: float = 5.0) -> np.ndarray:
+    """Per ring, a level the background rarely exceeds anywhere within ``span`` radians.
+
+    Whitened background power is exponential with median 1; the arc of a
+    ring of radius rho spans about ``span * rho * min(H, W)`` independent
+    frequency bins, whose largest value stays below ``(ln n + 3) / ln 2``
+    with probability ``1 - exp(-exp(-margin))`` (0.7 % for margin 5).
+    Independent of the polar grid's sampling.
+    """
+    n_ind = np.maximum(span * grid.rho * min(grid.shape), 2.0)
+    return (np.log(n_ind) + margin) / math.log(2.0)
+
+
+def ridge_point_pairs(white: np.ndarray, grid: PolarGrid, lo: float, hi: float, *, threshold=None, margin: float = 5.0):
     """Per ring, the two strongest separate local maxima within [lo, hi]: two ridges close together.
 
     At a crawl the two ridges straddle theta = 0 only a few degrees apart and
@@ -247,11 +297,10 @@ def ridge_point_pairs(white: np.ndarray, grid: PolarGrid, lo: float, hi: float, 
     if sel.size < 5:
         return empty, empty
     sub = white[:, sel]
-    n_window = sel.size
     if threshold is None:
-        threshold = (math.log(n_window) + 3.0) / math.log(2.0)
+        threshold = _noise_threshold(grid, hi - lo, margin)
     left, mid, right = sub[:, :-2], sub[:, 1:-1], sub[:, 2:]
-    is_max = (mid > left) & (mid >= right) & (mid > threshold)
+    is_max = (mid > left) & (mid >= right) & (mid > np.broadcast_to(np.reshape(threshold, (-1, 1)), mid.shape))
     out = ([], []), ([], [])
     rows = np.nonzero(is_max.sum(axis=1) >= 2)[0]
     pts = [[], []]

@@ -1,0 +1,258 @@
+"""Speed benchmark: per-frame latency of every method against references measured in the same run.
+
+References: one ``cv2.phaseCorrelate`` of consecutive frames (what a ground
+optical-flow sensor does per frame pair) and one bare real 2-D FFT of a frame
+(the floor for any spectral method). Everything runs single-threaded.
+"""
+
+from __future__ import annotations
+
+import gc
+import math
+import os
+import platform
+import time
+import tracemalloc
+
+import numpy as np
+
+from ..estimator import DEFAULT_METHOD, METHODS, Estimator
+from ..sim import MotionState, SensorConfig, load_texture, render_frame
+
+__all__ = ["single_thread", "make_frames", "time_calls", "run_speed", "format_speed", "machine_info"]
+
+SIZES = ((128, 96), (256, 192), (512, 384), (1024, 768))
+
+
+def single_thread() -> None:
+    """Pin OpenCV and the FFT to one thread (scipy.fft already uses workers=1 here)."""
+    import cv2
+
+    cv2.setNumThreads(1)
+    try:
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(1)
+    except ImportError:
+        pass
+
+
+def make_frames(n: int = 16, shape=(192, 256), *, seed: int = 0, texture: str = "polyhaven_asphalt_02"):
+    """n consecutive-looking 8-bit frames of a drive at 20-90 km/h (vc = 25 km/h, noise 2)."""
+    rng = np.random.default_rng(seed)
+    tex = load_texture(texture)
+    sensor = SensorConfig(vc=25.0, noise_sigma=2.0, shape=shape).with_half_stroke(40.0 * shape[1] / 256)
+    frames = []
+    for k in range(n):
+        u = 20.0 + 70.0 * k / max(n - 1, 1)
+        frames.append(render_frame(tex, sensor, MotionState(u=u, v=2.0, origin=(k * 31.0, k * 7.0)), rng=rng))
+    return frames
+
+
+def time_calls(fn, frames, *, repeats: int, warmup: int = 20) -> np.ndarray:
+    """Per-call wall time (seconds) of ``fn(frame_index)`` over ``repeats`` calls after a warm-up."""
+    n = len(frames)
+    for i in range(warmup):
+        fn(i % n)
+    out = np.empty(repeats)
+    clock = time.perf_counter
+    gc_was = gc.isenabled()
+    gc.disable()
+    try:
+        for i in range(repeats):
+            t0 = clock()
+            fn(i % n)
+            out[i] = clock() - t0
+    finally:
+        if gc_was:
+            gc.enable()
+    return out
+
+
+def _stats(t: np.ndarray) -> dict:
+    return dict(
+        median_ms=float(np.median(t) * 1e3),
+        p99_ms=float(np.percentile(t, 99) * 1e3),
+        mean_ms=float(t.mean() * 1e3),
+        fps=float(1.0 / t.mean()),
+    )
+
+
+def _references(frames, repeats):
+    import cv2
+    from scipy import fft as sfft
+
+    h, w = frames[0].shape
+    win = cv2.createHanningWindow((w, h), cv2.CV_32F)
+    n = len(frames)
+
+    def phase(i):
+        a = frames[i].astype(np.float32)
+        b = frames[(i + 1) % n].astype(np.float32)
+        cv2.phaseCorrelate(a, b, win)
+
+    f32 = [f.astype(np.float32) for f in frames]
+
+    def rfft(i):
+        sfft.rfft2(f32[i], workers=1)
+
+    return {
+        "phaseCorrelate (frame pair)": _stats(time_calls(phase, frames, repeats=repeats)),
+        "rfft2 (one frame)": _stats(time_calls(rfft, frames, repeats=repeats)),
+    }
+
+
+def _rss_mb() -> float:
+    try:
+        with open("/proc/self/statm") as fh:
+            return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except (OSError, ValueError):
+        import resource
+
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def machine_info() -> dict:
+    """The machine and library versions, for the report."""
+    import cv2
+    import scipy
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    from .. import __version__
+
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "opencv": cv2.__version__,
+        "mmbvel": __version__,
+        "platform": platform.platform(),
+    }
+
+
+def run_speed(
+    *,
+    methods=METHODS,
+    repeats: int = 2000,
+    stream_frames: int = 100_000,
+    sizes=SIZES,
+    size_repeats: int = 300,
+    progress=None,
+) -> dict:
+    """Measure latency, references, memory over a long stream and cost against frame size.
+
+    Returns
+    -------
+    dict
+        ``machine``, ``methods`` (latency stats and ratios), ``references``,
+        ``memory`` (RSS before/after a stream of ``stream_frames`` frames and
+        the tracemalloc peak of one frame), ``sizes`` (time per frame against
+        frame size, and normalised by n log n).
+    """
+    single_thread()
+    frames = make_frames()
+    report = {"machine": machine_info(), "frame_shape": list(frames[0].shape), "repeats": repeats}
+    refs = _references(frames, repeats)
+    report["references"] = refs
+    pc = refs["phaseCorrelate (frame pair)"]["median_ms"]
+    ff = refs["rfft2 (one frame)"]["median_ms"]
+    res = {}
+    for m in methods:
+        est = Estimator(25.0, m)
+        st = _stats(time_calls(lambda i: est.estimate(frames[i]), frames, repeats=repeats))
+        st["x_phaseCorrelate"] = st["median_ms"] / pc
+        st["x_rfft2"] = st["median_ms"] / ff
+        res[m] = st
+    report["methods"] = res
+
+    # memory: one frame's allocations, then RSS over a long stream
+    est = Estimator(25.0, DEFAULT_METHOD)
+    est.estimate(frames[0])
+    tracemalloc.start()
+    est.estimate(frames[1])
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    samples = []
+    rss0 = _rss_mb()
+    step = max(stream_frames // 10, 1)
+    it = range(stream_frames)
+    if progress:
+        it = progress(it)
+    for i in it:
+        est.estimate(frames[i % len(frames)])
+        if i % step == step - 1:
+            samples.append(round(_rss_mb(), 2))
+    report["memory"] = {
+        "method": DEFAULT_METHOD,
+        "frames": stream_frames,
+        "rss_start_mb": round(rss0, 2),
+        "rss_samples_mb": samples,
+        "rss_growth_mb": round((samples[-1] if samples else rss0) - (samples[0] if samples else rss0), 2),
+        "peak_alloc_per_frame_kb": round(peak / 1024, 1),
+    }
+
+    # cost against frame size
+    rows = []
+    from scipy import fft as sfft
+
+    for w, h in sizes:
+        fr = make_frames(4, (h, w))
+        f32 = [f.astype(np.float32) for f in fr]
+        row = {"size": f"{w}x{h}", "pixels": w * h}
+        row["rfft2_ms"] = float(np.median(time_calls(lambda i: sfft.rfft2(f32[i], workers=1), fr, repeats=size_repeats)) * 1e3)
+        for m in sorted({DEFAULT_METHOD, "combined"}):
+            est = Estimator(25.0, m)
+            row[f"{m}_ms"] = float(np.median(time_calls(lambda i: est.estimate(fr[i]), fr, repeats=size_repeats)) * 1e3)
+        rows.append(row)
+    base = next(r for r in rows if r["size"] == "256x192") if any(r["size"] == "256x192" for r in rows) else rows[0]
+    nlogn0 = base["pixels"] * math.log(base["pixels"])
+    for r in rows:
+        scale = r["pixels"] * math.log(r["pixels"]) / nlogn0
+        for k in list(r):
+            if k.endswith("_ms"):
+                r[k.replace("_ms", "_per_nlogn")] = round(r[k] / scale / base[k], 3)
+    report["sizes"] = rows
+    return report
+
+
+def format_speed(rep: dict) -> str:
+    """Plain-text report of :func:`run_speed`."""
+    m = rep["machine"]
+    lines = [
+        f"machine: {m['cpu']} ({m['cores']} cores), {m['platform']}",
+        f"python {m['python']}, numpy {m['numpy']}, scipy {m['scipy']}, opencv {m['opencv']}, mmbvel {m['mmbvel']}",
+        f"single-threaded; frames {rep['frame_shape'][1]} x {rep['frame_shape'][0]}; {rep['repeats']} timed calls each",
+        "",
+        f"{'':<30} {'median ms':>9} {'p99 ms':>8} {'frames/s':>9} {'x phaseCorr':>11} {'x rfft2':>8}",
+    ]
+    for name, s in rep["references"].items():
+        lines.append(f"{name:<30} {s['median_ms']:>9.3f} {s['p99_ms']:>8.3f} {s['fps']:>9.0f}")
+    for name, s in rep["methods"].items():
+        lines.append(
+            f"{'method ' + name:<30} {s['median_ms']:>9.3f} {s['p99_ms']:>8.3f} {s['fps']:>9.0f} {s['x_phaseCorrelate']:>11.2f} {s['x_rfft2']:>8.1f}"
+        )
+    mem = rep["memory"]
+    lines += [
+        "",
+        f"memory ({mem['method']}, {mem['frames']} frames): RSS {mem['rss_start_mb']:.1f} MB at start, "
+        f"samples {mem['rss_samples_mb']}, growth {mem['rss_growth_mb']:+.2f} MB; "
+        f"peak allocation within one frame {mem['peak_alloc_per_frame_kb']:.0f} kB",
+        "",
+        "cost against frame size (median ms; in brackets: time / (n log n), relative to 256x192)",
+    ]
+    keys = [k for k in rep["sizes"][0] if k.endswith("_ms")]
+    lines.append(f"{'size':>10} " + " ".join(f"{k[:-3]:>22}" for k in keys))
+    for r in rep["sizes"]:
+        cells = [f"{r[k]:>10.3f} ({r[k.replace('_ms', '_per_nlogn')]:>5.2f})".rjust(22) for k in keys]
+        lines.append(f"{r['size']:>10} " + " ".join(cells))
+    return "\n".join(lines)

@@ -1,0 +1,63 @@
+"""One small interface to the real 2-D FFT, so the backend can be swapped.
+
+``scipy`` (pocketfft, BSD) is the default and always available. ``numpy`` is
+a fallback; ``pyfftw`` (GPL) and ``mkl_fft`` (proprietary MKL) are used only
+when the user installs them (optional extras, never required).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["BACKENDS", "available_backends", "make_rfft2"]
+
+BACKENDS = ("scipy", "numpy", "pyfftw", "mkl_fft")
+
+
+def available_backends() -> list[str]:
+    """The backends that can be imported here."""
+    out = ["scipy", "numpy"]
+    for name in ("pyfftw", "mkl_fft"):
+        try:
+            __import__(name)
+            out.append(name)
+        except ImportError:
+            pass
+    return out
+
+
+def make_rfft2(shape, backend: str = "scipy"):
+    """A function ``f(x) -> complex array (H, W//2 + 1)`` computing the real 2-D FFT of float32 x.
+
+    The function may reuse its output buffer between calls (pyfftw does):
+    use the result before the next call.
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown FFT backend {backend!r}; choose one of {', '.join(BACKENDS)}")
+    if backend == "scipy":
+        from scipy import fft as sfft
+
+        def f(x):
+            return sfft.rfft2(x, workers=1, overwrite_x=True)
+
+        return f
+    if backend == "numpy":
+        return lambda x: np.fft.rfft2(x)
+    if backend == "pyfftw":
+        try:
+            import pyfftw
+        except ImportError:
+            raise ValueError("FFT backend 'pyfftw' is not installed (pip install pyfftw)") from None
+        a = pyfftw.empty_aligned(shape, dtype="float32")
+        plan = pyfftw.builders.rfft2(a, threads=1, planner_effort="FFTW_MEASURE")
+
+        def f(x):
+            a[...] = x
+            return plan()
+
+        return f
+    try:
+        import mkl_fft
+    except ImportError:
+        raise ValueError("FFT backend 'mkl_fft' is not installed (pip install mkl_fft)") from None
+    return lambda x: mkl_fft.rfft2(x)
