@@ -184,3 +184,19 @@ def test_invalid_result_constructor():
     """EstimateResult.invalid carries the reason and no numbers."""
     r = EstimateResult.invalid("because", "ridge")
     assert (r.valid, r.u, r.error, r.slip_angle) == (False, None, "because", None)
+
+
+def test_inline_propagation_matches_physics():
+    """The estimator's scalar u, v, sigma formulas equal physics.velocity_from_ridge_slopes and its Jacobian."""
+    from mmbvel.estimator._estimator import _velocity_and_sigma
+
+    rng = np.random.default_rng(13)
+    for _ in range(20):
+        u, v, vc = rng.uniform(1, 120), rng.uniform(-8, 8), rng.uniform(10, 40)
+        g1, g2 = physics.ridge_slopes_from_velocity(u, v, vc)
+        s1, s2 = rng.uniform(1e-4, 0.05, 2)
+        uu, vv, su, sv = _velocity_and_sigma(g1, g2, s1, s2, vc)
+        J = physics.jacobian_velocity_wrt_ridge_slopes(g1, g2, vc)
+        C = J @ np.diag([s1**2, s2**2]) @ J.T
+        assert (uu, vv) == (pytest.approx(u), pytest.approx(v))
+        assert (su, sv) == (pytest.approx(math.sqrt(C[0, 0])), pytest.approx(math.sqrt(C[1, 1])))

@@ -28,7 +28,6 @@ import math
 
 import numpy as np
 
-from .. import physics
 from . import _spectrum as S
 from ._fft import make_rfft2
 from ._result import EstimateResult
@@ -74,6 +73,13 @@ class Estimator:
     fft_backend : str
         ``"scipy"`` (default), ``"numpy"``, or the optional ``"pyfftw"`` /
         ``"mkl_fft"`` when installed.
+    highpass : str
+        What stands for the paper's edge filter before the window: ``"mean"``
+        (default) removes the mean, which with the Hann window keeps all
+        leakage inside the innermost ring used (rho_min); ``"box"`` subtracts
+        a 9 x 9 local mean (:func:`~mmbvel.estimator._spectrum.edge_filter`)
+        and divides its gain back out of the spectrum. Both measure the same
+        in ``mmbvel bench accuracy``; "mean" is cheaper.
 
     Examples
     --------
@@ -100,6 +106,7 @@ class Estimator:
         rho_min: float = 0.03,
         rho_max: float = 0.45,
         fft_backend: str = "scipy",
+        highpass: str = "mean",
     ):
         try:
             vc = float(vc)
@@ -128,7 +135,11 @@ class Estimator:
         self.rho_max = rho_max
         make_rfft2((8, 8), fft_backend)  # fail now, with a clear message, for an unknown backend
         self.fft_backend = fft_backend
+        if highpass not in ("mean", "box"):
+            raise ValueError(f"highpass must be 'mean' or 'box', not {highpass!r}")
+        self.highpass = highpass
         self._shape = None
+        self._gray = None
         self._previous: EstimateResult | None = None
         self._prev_sigma_gamma = (math.inf, math.inf)
         self._last_sigma_gamma = (math.inf, math.inf)
@@ -152,6 +163,7 @@ class Estimator:
         self._grid = S.polar_grid(shape, rho_min=self.rho_min, rho_max=self.rho_max)
         self._theta = self._grid.theta
         self._edges = np.empty(shape, np.float32)
+        self._gray = np.empty(shape, np.float32)
         self._fft = make_rfft2(shape, self.fft_backend)
         # undo the edge filter's anisotropic gain (eq. 25 holds for the unfiltered frame)
         self._inv_gain = (1.0 / np.maximum(S.edge_filter_gain(shape), 1e-4)).astype(np.float32)
@@ -173,17 +185,22 @@ class Estimator:
             usable modulated blur; ``error`` then says why.
         """
         try:
-            gray = S.to_gray_float(frame)
+            gray = S.to_gray_float(frame, out=self._gray if self._shape == np.shape(frame)[:2] else None)
         except ValueError as exc:
             return EstimateResult.invalid(str(exc), self.method)
         reason = S.check_frame(gray)
         if reason:
             return EstimateResult.invalid(reason, self.method)
         self._prepare(gray.shape)
-        edges = S.edge_filter(gray, out=self._edges)
+        if self.highpass == "box":
+            edges = S.edge_filter(gray, out=self._edges)
+        else:
+            # the mean is all the window cannot keep from leaking past the innermost ring used
+            edges = np.subtract(gray, np.float32(gray.mean()), out=self._edges)
         edges *= self._window
         P = S.power_spectrum(edges, fft=self._fft, shift=False)
-        P *= self._inv_gain
+        if self.highpass == "box":
+            P *= self._inv_gain
         if float(P.sum()) < 1e-3 * P.size:
             return EstimateResult.invalid("no texture: the frame has no detail to measure", self.method)
         white = S.whiten_rings(S.polar_spectrum(P, self._grid))
@@ -250,7 +267,7 @@ class Estimator:
             gammas.append(g)
             sigmas.append(sg)
             counts.append(int(wx.size))
-            peaks.append(float(np.median(pw)))
+            peaks.append(_median(pw))
             energies.append(float(np.sum(np.maximum(pw - 1.0, 0.0))))
         if failure is None:
             # Both strokes last T/2 whatever the phase, so both ridges carry about equal
@@ -333,19 +350,17 @@ class Estimator:
         vc = self.vc
         if not (math.isfinite(g1) and math.isfinite(g2)):
             return EstimateResult.invalid("ridge fit failed (degenerate ridge points)", self.method)
-        if g1 > 0 or g2 < 0:
-            # the up-stroke ridge must lie at theta <= 0, the return at theta >= 0
-            g1, g2 = min(g1, 0.0), max(g2, 0.0)
-        u, v = physics.velocity_from_ridge_slopes(g1, g2, vc)
-        J = physics.jacobian_velocity_wrt_ridge_slopes(g1, g2, vc)
-        C = J @ np.diag([s1 * s1, s2 * s2]) @ J.T  # eqs. 13-18 in the ridge slopes
-        sigma_u = math.sqrt(max(C[0, 0], 0.0))
-        sigma_v = math.sqrt(max(C[1, 1], 0.0))
-        if not math.isfinite(v):
-            # standstill: both ridges on the omega_x axis; v is not observable
-            v = 0.0
-            sigma_v = vc
-        # v is bounded by the stroke: |v| < vc for a V; sigma_v cannot exceed that span
+        if g1 > 2 * s1 or g2 < -2 * s2:
+            return EstimateResult.invalid(
+                "both ridges on one side of omega_x: not a V (|v| >= vc, or vc is wrong)", self.method
+            )
+        # within their noise of the omega_x axis (a crawl): the ridges cannot have crossed it
+        g1, g2 = min(g1, 0.0), max(g2, 0.0)
+        d = g1 - g2
+        if d == 0.0:
+            return self._standstill_result(math.radians(4.5), contrast)
+        u, v, sigma_u, sigma_v = _velocity_and_sigma(g1, g2, s1, s2, vc)
+        # |v| < vc for a V: sigma_v beyond twice that says no more than "unknown"
         sigma_v = min(sigma_v, 2 * vc) if math.isfinite(sigma_v) else 2 * vc
         near_axis = math.radians(_AXIS_DEG)
         if abs(math.atan(g1)) > near_axis and abs(math.atan(g2)) > near_axis:
@@ -359,12 +374,11 @@ class Estimator:
                 "or no modulation",
                 self.method,
             )
-        with np.errstate(divide="ignore"):
-            m1 = -1.0 / g1 if g1 != 0 else math.inf
-            m2 = -1.0 / g2 if g2 != 0 else -math.inf
-        alpha, beta = physics.angles_from_slopes(m1, m2)
-        quality = float(np.clip((min(peaks) - 3.0) / 30.0, 0.0, 1.0) * np.clip((contrast - 1.3) / 2.0, 0.0, 1.0))
-        quality = float(np.clip(quality * min(1.0, min(counts) / 20.0), 0.0, 1.0))
+        m1 = -1.0 / g1 if g1 != 0 else math.inf
+        m2 = -1.0 / g2 if g2 != 0 else -math.inf
+        a1, a2 = math.atan(m1), math.atan(m2)
+        alpha, beta = 0.5 * (a1 - a2), 0.5 * (a1 + a2)  # eqs. 9-10
+        quality = _clip01((min(peaks) - 3.0) / 30.0) * _clip01((contrast - 1.3) / 2.0) * min(1.0, min(counts) / 20.0)
         return EstimateResult(
             u=float(u),
             v=float(v),
@@ -417,7 +431,7 @@ def estimate(frame, vc: float, method: str = DEFAULT_METHOD, **options) -> Estim
 # ------------------------------------------------------------------ helpers
 def _profile_contrast(profile: np.ndarray) -> float:
     """Peak of the angular profile over its median: 1 for a spectrum with no ridges."""
-    med = float(np.median(profile))
+    med = _median(profile)
     return float(profile.max()) / med if med > 0 else 0.0
 
 
@@ -495,23 +509,58 @@ def _robust_direction_fit(wx, wy, power, theta):
     """
     rho2 = wx * wx + wy * wy
     w = rho2 * np.minimum(power, 100.0)
-    keep = np.ones(theta.size, dtype=bool)
-    t_hat = float(np.average(theta, weights=w))
+    t_hat = float(np.dot(theta, w) / w.sum())
+    tk, wk = theta, w
     for _ in range(3):
         r = theta - t_hat
-        s = 1.4826 * float(np.median(np.abs(r[keep] - np.median(r[keep])))) + 1e-6
-        new_keep = np.abs(r) < 3.0 * s
-        if new_keep.sum() < _MIN_POINTS:
+        s = 1.4826 * _median(np.abs(r - _median(r))) + 1e-6
+        keep = np.abs(r) < 3.0 * s
+        if np.count_nonzero(keep) < _MIN_POINTS:
             break
-        keep = new_keep
-        t_hat = float(np.average(theta[keep], weights=w[keep]))
-    tk, wk = theta[keep], w[keep]
+        tk, wk = theta[keep], w[keep]
+        t_new = float(np.dot(tk, wk) / wk.sum())
+        if t_new == t_hat:
+            break
+        t_hat = t_new
     r = tk - t_hat
     n = tk.size
-    var = float(np.sum(wk * wk * r * r)) / float(wk.sum()) ** 2 * n / max(n - 1, 1)
+    sw = float(wk.sum())
+    var = float(np.dot(wk * wk, r * r)) / (sw * sw) * n / max(n - 1, 1)
     sigma_t = math.sqrt(var)
     c2 = math.cos(t_hat) ** 2
     return math.tan(t_hat), sigma_t / max(c2, 1e-12)
+
+
+def _velocity_and_sigma(g1: float, g2: float, s1: float, s2: float, vc: float):
+    """u, v and their sigmas from the ridge slopes and their standard errors.
+
+    Eqs. 7-8 with ``m = -1/gamma`` and the covariance propagation of eqs.
+    13-18 done in one step through d(u, v)/d(gamma1, gamma2); scalar math
+    of :func:`mmbvel.physics.velocity_from_ridge_slopes` and
+    :func:`mmbvel.physics.jacobian_velocity_wrt_ridge_slopes` (a test
+    checks they agree).
+    """
+    d = g1 - g2
+    u = 2.0 * vc * g1 * g2 / d
+    v = -vc * (g1 + g2) / d
+    d2 = d * d
+    du1, du2 = -2.0 * vc * g2 * g2 / d2, 2.0 * vc * g1 * g1 / d2
+    dv1, dv2 = 2.0 * vc * g2 / d2, -2.0 * vc * g1 / d2
+    return u, v, math.hypot(du1 * s1, du2 * s2), math.hypot(dv1 * s1, dv2 * s2)
+
+
+def _clip01(x: float) -> float:
+    return 0.0 if x < 0.0 else 1.0 if x > 1.0 else float(x)
+
+
+def _median(x: np.ndarray) -> float:
+    """Median of a small 1-D array (np.partition; np.median's overhead dominates here)."""
+    n = x.size
+    h = n // 2
+    if n % 2:
+        return float(np.partition(x, h)[h])
+    p = np.partition(x, (h - 1, h))
+    return 0.5 * float(p[h - 1] + p[h])
 
 
 def _paper_weights(theta: np.ndarray, power: np.ndarray, beta_prev: float) -> np.ndarray:

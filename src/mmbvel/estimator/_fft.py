@@ -40,7 +40,8 @@ def make_rfft2(shape, backend: str = "scipy"):
         def f(x):
             return sfft.rfft2(x, workers=1, overwrite_x=True)
 
-        return f
+        fast = _pocketfft_direct(shape)
+        return fast or f
     if backend == "numpy":
         return lambda x: np.fft.rfft2(x)
     if backend == "pyfftw":
@@ -61,3 +62,27 @@ def make_rfft2(shape, backend: str = "scipy"):
     except ImportError:
         raise ValueError("FFT backend 'mkl_fft' is not installed (pip install mkl_fft)") from None
     return lambda x: mkl_fft.rfft2(x)
+
+
+def _pocketfft_direct(shape):
+    """scipy's pocketfft r2c without the dispatch layer (~30 us less per call), if it checks out.
+
+    It is a private entry point, so it is used only when its result matches
+    the public ``scipy.fft.rfft2`` on a test array; otherwise None.
+    """
+    try:
+        from scipy import fft as sfft
+        from scipy.fft._pocketfft import pypocketfft as pp
+
+        x = np.random.default_rng(0).standard_normal(shape).astype(np.float32)
+        ref = sfft.rfft2(x, workers=1)
+
+        def f(a):
+            return pp.r2c(a, (0, 1), True, 1, None, 1)
+
+        got = f(x.copy())
+        if got.shape == ref.shape and got.dtype == ref.dtype and np.allclose(got, ref, rtol=1e-4, atol=1e-3):
+            return f
+    except Exception:  # any change in the private API: fall back to the public one
+        return None
+    return None

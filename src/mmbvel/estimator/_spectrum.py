@@ -40,11 +40,12 @@ __all__ = [
 MIN_SIDE = 32
 
 
-def to_gray_float(frame) -> np.ndarray:
+def to_gray_float(frame, *, out: np.ndarray | None = None) -> np.ndarray:
     """Convert a frame (2-D grey, or H x W x 3/4 colour in BGR order) to float32 grey.
 
     Integer frames keep their grey levels (16-bit frames are scaled to the
-    8-bit range) so thresholds mean the same for every bit depth.
+    8-bit range) so thresholds mean the same for every bit depth. ``out``,
+    a float32 array of the frame's shape, is filled and returned when given.
     """
     a = np.asarray(frame)
     if a.ndim == 3 and a.shape[2] in (3, 4):
@@ -58,11 +59,16 @@ def to_gray_float(frame) -> np.ndarray:
         a = a[..., 0]
     if a.ndim != 2:
         raise ValueError(f"a frame must be a 2-D grey image or an H x W x 3 colour image, got shape {a.shape}")
+    if a.dtype.kind not in "uifb":
+        raise ValueError(f"a frame must hold numbers, got dtype {a.dtype}")
+    if out is None or out.shape != a.shape:
+        out = np.empty(a.shape, np.float32)
+    np.copyto(out, a, casting="unsafe")
     if a.dtype == np.uint16:
-        return a.astype(np.float32) / np.float32(257.0)
-    if a.dtype == np.bool_:
-        return a.astype(np.float32) * np.float32(255.0)
-    return a.astype(np.float32, copy=False)
+        out *= np.float32(1.0 / 257.0)
+    elif a.dtype == np.bool_:
+        out *= np.float32(255.0)
+    return out
 
 
 def check_frame(gray: np.ndarray) -> str | None:
@@ -70,18 +76,22 @@ def check_frame(gray: np.ndarray) -> str | None:
 
     Checks size, non-finite values, a blank (constant) frame and saturation.
     """
+    import cv2
+
     h, w = gray.shape
     if h < MIN_SIDE or w < MIN_SIDE:
         return f"frame too small ({h} x {w}); at least {MIN_SIDE} x {MIN_SIDE} pixels are needed"
-    if not np.all(np.isfinite(gray)):
+    lo, hi, _, _ = cv2.minMaxLoc(gray)
+    if not (math.isfinite(lo) and math.isfinite(hi)) or not np.isfinite(float(gray.sum())):
         return "frame contains non-finite values"
-    lo, hi = float(gray.min()), float(gray.max())
-    sat_hi = float(np.mean(gray >= hi)) if hi >= 254.5 else 0.0
-    sat_lo = float(np.mean(gray <= lo)) if lo <= 0.5 else 0.0
-    if sat_hi > 0.5:
-        return f"saturated frame: {100 * sat_hi:.0f}% of pixels at full scale"
-    if sat_lo > 0.5:
-        return f"black frame: {100 * sat_lo:.0f}% of pixels at zero (underexposed or covered)"
+    if hi >= 254.5:
+        sat_hi = float(np.count_nonzero(gray >= hi)) / gray.size
+        if sat_hi > 0.5:
+            return f"saturated frame: {100 * sat_hi:.0f}% of pixels at full scale"
+    if lo <= 0.5:
+        sat_lo = float(np.count_nonzero(gray <= lo)) / gray.size
+        if sat_lo > 0.5:
+            return f"black frame: {100 * sat_lo:.0f}% of pixels at zero (underexposed or covered)"
     if hi - lo < 1e-6:
         return "blank frame: no texture (constant grey level)"
     return None
@@ -157,12 +167,10 @@ def power_spectrum(windowed: np.ndarray, *, fft=None, shift: bool = True) -> np.
         F = _sfft.rfft2(windowed, workers=1)
     else:
         F = fft(windowed)
-    if F.dtype == np.complex64:
-        v = F.view(np.float32)
-        P = v[:, 0::2] * v[:, 0::2]
-        P += v[:, 1::2] * v[:, 1::2]
-    else:
-        P = (F.real * F.real + F.imag * F.imag).astype(np.float32)
+    P = F.real * F.real
+    P += F.imag * F.imag
+    if P.dtype != np.float32:
+        P = P.astype(np.float32)
     return np.fft.fftshift(P, axes=0) if shift else P
 
 
@@ -214,8 +222,10 @@ def whiten_rings(polar: np.ndarray, *, step: int = 3) -> np.ndarray:
     The median is taken over every ``step``-th direction, which is as robust
     and three times cheaper.
     """
-    med = np.median(polar[:, ::step], axis=1, keepdims=True)
-    med = np.maximum(med, np.finfo(np.float32).tiny)
+    sub = polar[:, ::step]
+    k = sub.shape[1] // 2
+    med = np.partition(sub, k, axis=1)[:, k : k + 1]  # the (upper) median, without np.median's overhead
+    np.maximum(med, np.finfo(np.float32).tiny, out=med)
     return polar / med
 
 
@@ -243,31 +253,37 @@ def ridge_points(white: np.ndarray, grid: PolarGrid, lo: float, hi: float, *, th
         Direction of each point (radians).
     """
     th = grid.theta
-    sel = np.nonzero((th >= lo) & (th <= hi))[0]
-    if sel.size < 3:
-        empty = np.empty(0)
+    a, b = _angle_slice(grid, lo, hi)
+    empty = np.empty(0)
+    if b - a < 3:
         return empty, empty, empty, empty
-    sub = white[:, sel]
+    sub = white[:, a:b]
     k = np.argmax(sub, axis=1)
-    peak = sub[np.arange(sub.shape[0]), k]
-    n_window = sel.size
+    rows = np.arange(sub.shape[0])
+    peak = sub[rows, k]
     if threshold is None:
         threshold = _noise_threshold(grid, hi - lo, margin)
-    # sub-bin refinement on log power
-    km = np.clip(k, 1, n_window - 2)
-    y0 = np.log(np.maximum(sub[np.arange(sub.shape[0]), km - 1], 1e-12))
-    y1 = np.log(np.maximum(sub[np.arange(sub.shape[0]), km], 1e-12))
-    y2 = np.log(np.maximum(sub[np.arange(sub.shape[0]), km + 1], 1e-12))
+    keep = (peak > threshold) & (k >= 1) & (k <= b - a - 2)
+    rows, k, peak = rows[keep], k[keep], peak[keep]
+    if rows.size == 0:
+        return empty, empty, empty, empty
+    # sub-bin refinement: a parabola through the log power of the three samples at the peak
+    y0 = np.log(np.maximum(sub[rows, k - 1], 1e-12))
+    y1 = np.log(peak)
+    y2 = np.log(np.maximum(sub[rows, k + 1], 1e-12))
     den = y0 - 2 * y1 + y2
-    with np.errstate(divide="ignore", invalid="ignore"):
-        off = np.where(den < 0, 0.5 * (y0 - y2) / den, 0.0)
-    off = np.clip(off, -0.5, 0.5)
-    interior = (k >= 1) & (k <= n_window - 2)
-    theta = th[sel[0]] + (km + off) * grid.dtheta
-    keep = (peak > np.asarray(threshold)) & interior
-    rho = grid.rho[keep]
-    theta = theta[keep]
-    return rho * np.cos(theta), rho * np.sin(theta), peak[keep], theta
+    off = np.clip(0.5 * (y0 - y2) / np.where(den < 0, den, -1.0), -0.5, 0.5) * (den < 0)
+    theta = th[a] + (k + off) * grid.dtheta
+    rho = grid.rho[rows]
+    return rho * np.cos(theta), rho * np.sin(theta), peak, theta
+
+
+def _angle_slice(grid: PolarGrid, lo: float, hi: float):
+    """Index range [a, b) of the grid directions within [lo, hi]."""
+    th0, dth, n = float(grid.theta[0]), grid.dtheta, grid.theta.size
+    a = max(int(math.ceil((lo - th0) / dth - 1e-9)), 0)
+    b = min(int(math.floor((hi - th0) / dth + 1e-9)) + 1, n)
+    return a, b
 
 
 def _noise_threshold(grid: PolarGrid, span: float, margin: float = 5.0) -> np.ndarray:
@@ -292,11 +308,11 @@ def ridge_point_pairs(white: np.ndarray, grid: PolarGrid, lo: float, hi: float, 
     the lower direction (up-stroke), the second for the upper.
     """
     th = grid.theta
-    sel = np.nonzero((th >= lo) & (th <= hi))[0]
+    a, b = _angle_slice(grid, lo, hi)
     empty = (np.empty(0),) * 4
-    if sel.size < 5:
+    if b - a < 5:
         return empty, empty
-    sub = white[:, sel]
+    sub = white[:, a:b]
     if threshold is None:
         threshold = _noise_threshold(grid, hi - lo, margin)
     left, mid, right = sub[:, :-2], sub[:, 1:-1], sub[:, 2:]
@@ -320,7 +336,7 @@ def ridge_point_pairs(white: np.ndarray, grid: PolarGrid, lo: float, hi: float, 
             den = y0 - 2 * y1 + y2
             off = 0.5 * (y0 - y2) / den if den < 0 else 0.0
             off = min(max(off, -0.5), 0.5)
-            t = th[sel[0]] + (k + off) * grid.dtheta
+            t = th[a] + (k + off) * grid.dtheta
             pts[j].append((grid.rho[i], t, float(sub[i, k])))
     del out
     res = []
