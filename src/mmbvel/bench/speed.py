@@ -19,7 +19,7 @@ import numpy as np
 from ..estimator import DEFAULT_METHOD, METHODS, Estimator
 from ..sim import MotionState, SensorConfig, load_texture, render_frame
 
-__all__ = ["single_thread", "make_frames", "time_calls", "run_speed", "format_speed", "machine_info"]
+__all__ = ["single_thread", "make_frames", "time_calls", "time_interleaved", "run_speed", "format_speed", "machine_info"]
 
 SIZES = ((128, 96), (256, 192), (512, 384), (1024, 768))
 
@@ -37,15 +37,21 @@ def single_thread() -> None:
         pass
 
 
-def make_frames(n: int = 16, shape=(192, 256), *, seed: int = 0, texture: str = "polyhaven_asphalt_02"):
-    """n consecutive-looking 8-bit frames of a drive at 20-90 km/h (vc = 25 km/h, noise 2)."""
+def make_frames(n: int = 16, shape=(192, 256), *, seed: int = 0, texture: str = "polyhaven_asphalt_02", u0: float = 50.0):
+    """2n 8-bit frames of a gentle drive around u0 km/h (vc = 25 km/h, noise 2) that cycles smoothly.
+
+    Speed rises by 0.25 km/h a frame (0.2 g at 30 frames/s) for n frames
+    and falls back for n, so cycling through the list never jumps and the
+    constrained methods time their normal path.
+    """
     rng = np.random.default_rng(seed)
     tex = load_texture(texture)
     sensor = SensorConfig(vc=25.0, noise_sigma=2.0, shape=shape).with_half_stroke(40.0 * shape[1] / 256)
     frames = []
-    for k in range(n):
-        u = 20.0 + 70.0 * k / max(n - 1, 1)
-        frames.append(render_frame(tex, sensor, MotionState(u=u, v=2.0, origin=(k * 31.0, k * 7.0)), rng=rng))
+    steps = list(range(n)) + list(range(n - 1, -1, -1))
+    for j, k in enumerate(steps):
+        u = u0 + 0.25 * k
+        frames.append(render_frame(tex, sensor, MotionState(u=u, v=2.0, origin=(j * 31.0, j * 7.0)), rng=rng))
     return frames
 
 
@@ -78,7 +84,37 @@ def _stats(t: np.ndarray) -> dict:
     )
 
 
-def _references(frames, repeats):
+def time_interleaved(fns: dict, frames, *, repeats: int, block: int = 25, warmup: int = 20) -> dict:
+    """Per-call times of several functions, measured in alternating blocks.
+
+    A shared machine's speed drifts; alternating short blocks of each
+    function makes the drift hit all of them alike, so their ratios hold.
+    """
+    n = len(frames)
+    for fn in fns.values():
+        for i in range(warmup):
+            fn(i % n)
+    out = {k: [] for k in fns}
+    clock = time.perf_counter
+    gc_was = gc.isenabled()
+    gc.disable()
+    try:
+        i = 0
+        while min(len(v) for v in out.values()) < repeats:
+            for k, fn in fns.items():
+                times = out[k]
+                for _ in range(block):
+                    t0 = clock()
+                    fn(i % n)
+                    times.append(clock() - t0)
+                    i += 1
+    finally:
+        if gc_was:
+            gc.enable()
+    return {k: np.array(v[:repeats]) for k, v in out.items()}
+
+
+def _reference_fns(frames):
     import cv2
     from scipy import fft as sfft
 
@@ -91,15 +127,10 @@ def _references(frames, repeats):
         b = frames[(i + 1) % n].astype(np.float32)
         cv2.phaseCorrelate(a, b, win)
 
-    f32 = [f.astype(np.float32) for f in frames]
-
     def rfft(i):
-        sfft.rfft2(f32[i], workers=1)
+        sfft.rfft2(frames[i].astype(np.float32), workers=1)
 
-    return {
-        "phaseCorrelate (frame pair)": _stats(time_calls(phase, frames, repeats=repeats)),
-        "rfft2 (one frame)": _stats(time_calls(rfft, frames, repeats=repeats)),
-    }
+    return {"phaseCorrelate (frame pair)": phase, "rfft2 (one frame)": rfft}
 
 
 def _rss_mb() -> float:
@@ -162,14 +193,18 @@ def run_speed(
     single_thread()
     frames = make_frames()
     report = {"machine": machine_info(), "frame_shape": list(frames[0].shape), "repeats": repeats}
-    refs = _references(frames, repeats)
+    fns = _reference_fns(frames)
+    ests = {m: Estimator(25.0, m) for m in methods}
+    for m, est in ests.items():
+        fns[m] = (lambda e: (lambda i: e.estimate(frames[i])))(est)
+    times = time_interleaved(fns, frames, repeats=repeats)
+    refs = {k: _stats(times[k]) for k in ("phaseCorrelate (frame pair)", "rfft2 (one frame)")}
     report["references"] = refs
     pc = refs["phaseCorrelate (frame pair)"]["median_ms"]
     ff = refs["rfft2 (one frame)"]["median_ms"]
     res = {}
     for m in methods:
-        est = Estimator(25.0, m)
-        st = _stats(time_calls(lambda i: est.estimate(frames[i]), frames, repeats=repeats))
+        st = _stats(times[m])
         st["x_phaseCorrelate"] = st["median_ms"] / pc
         st["x_rfft2"] = st["median_ms"] / ff
         res[m] = st
@@ -206,13 +241,14 @@ def run_speed(
     from scipy import fft as sfft
 
     for w, h in sizes:
-        fr = make_frames(4, (h, w))
-        f32 = [f.astype(np.float32) for f in fr]
+        fr = make_frames(2, (h, w))
         row = {"size": f"{w}x{h}", "pixels": w * h}
-        row["rfft2_ms"] = float(np.median(time_calls(lambda i: sfft.rfft2(f32[i], workers=1), fr, repeats=size_repeats)) * 1e3)
+        fns = {"rfft2": (lambda i, fr=fr: sfft.rfft2(fr[i].astype(np.float32), workers=1))}
         for m in sorted({DEFAULT_METHOD, "combined"}):
-            est = Estimator(25.0, m)
-            row[f"{m}_ms"] = float(np.median(time_calls(lambda i: est.estimate(fr[i]), fr, repeats=size_repeats)) * 1e3)
+            fns[m] = (lambda e, fr=fr: (lambda i: e.estimate(fr[i])))(Estimator(25.0, m))
+        t = time_interleaved(fns, fr, repeats=size_repeats, block=10)
+        for k, v in t.items():
+            row[f"{k}_ms"] = float(np.median(v) * 1e3)
         rows.append(row)
     base = next(r for r in rows if r["size"] == "256x192") if any(r["size"] == "256x192" for r in rows) else rows[0]
     nlogn0 = base["pixels"] * math.log(base["pixels"])

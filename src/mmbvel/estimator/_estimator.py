@@ -74,12 +74,13 @@ class Estimator:
         ``"scipy"`` (default), ``"numpy"``, or the optional ``"pyfftw"`` /
         ``"mkl_fft"`` when installed.
     highpass : str
-        What stands for the paper's edge filter before the window: ``"mean"``
-        (default) removes the mean, which with the Hann window keeps all
-        leakage inside the innermost ring used (rho_min); ``"box"`` subtracts
-        a 9 x 9 local mean (:func:`~mmbvel.estimator._spectrum.edge_filter`)
-        and divides its gain back out of the spectrum. Both measure the same
-        in ``mmbvel bench accuracy``; "mean" is cheaper.
+        What stands for the paper's edge filter: ``"window"`` (default) uses
+        no spatial filter, since the Hann window already confines the mean
+        and any smooth shading to the three innermost frequency bins, inside
+        rho_min; ``"box"`` subtracts a 9 x 9 local mean
+        (:func:`~mmbvel.estimator._spectrum.edge_filter`) and divides its
+        gain back out of the spectrum. Both measure the same in ``mmbvel
+        bench accuracy``; "window" is cheaper.
 
     Examples
     --------
@@ -106,7 +107,7 @@ class Estimator:
         rho_min: float = 0.03,
         rho_max: float = 0.45,
         fft_backend: str = "scipy",
-        highpass: str = "mean",
+        highpass: str = "window",
     ):
         try:
             vc = float(vc)
@@ -135,8 +136,8 @@ class Estimator:
         self.rho_max = rho_max
         make_rfft2((8, 8), fft_backend)  # fail now, with a clear message, for an unknown backend
         self.fft_backend = fft_backend
-        if highpass not in ("mean", "box"):
-            raise ValueError(f"highpass must be 'mean' or 'box', not {highpass!r}")
+        if highpass not in ("window", "box"):
+            raise ValueError(f"highpass must be 'window' or 'box', not {highpass!r}")
         self.highpass = highpass
         self._shape = None
         self._gray = None
@@ -188,22 +189,23 @@ class Estimator:
             gray = S.to_gray_float(frame, out=self._gray if self._shape == np.shape(frame)[:2] else None)
         except ValueError as exc:
             return EstimateResult.invalid(str(exc), self.method)
-        reason = S.check_frame(gray)
+        reason = S.check_frame(gray, finite=np.asarray(frame).dtype.kind in "uib")
         if reason:
             return EstimateResult.invalid(reason, self.method)
         self._prepare(gray.shape)
         if self.highpass == "box":
             edges = S.edge_filter(gray, out=self._edges)
         else:
-            # the mean is all the window cannot keep from leaking past the innermost ring used
-            edges = np.subtract(gray, np.float32(gray.mean()), out=self._edges)
+            # No spatial filter: the Hann window confines the mean and any smooth shading to
+            # the innermost three frequency bins, inside rho_min, and float32 keeps their
+            # rounding far below the ridges.
+            edges = gray
         edges *= self._window
         P = S.power_spectrum(edges, fft=self._fft, shift=False)
         if self.highpass == "box":
             P *= self._inv_gain
-        if float(P.sum()) < 1e-3 * P.size:
-            return EstimateResult.invalid("no texture: the frame has no detail to measure", self.method)
-        white = S.whiten_rings(S.polar_spectrum(P, self._grid))
+        polar = S.polar_spectrum(P, self._grid)
+        white = S.whiten_rings(polar, out=polar)
         result = self._estimate_from_spectrum(white)
         if result.valid:
             self._previous = result
@@ -212,22 +214,24 @@ class Estimator:
 
     def _estimate_from_spectrum(self, white: np.ndarray) -> EstimateResult:
         grid = self._grid
-        th = self._theta
         half = math.pi / 2
-        profile = S.angular_profile(white)
-        contrast = _profile_contrast(profile)
-        if contrast < 1.3:
-            return EstimateResult.invalid(
-                f"no blur ridges in the spectrum (angular contrast {contrast:.2f}): no texture, pure noise or no blur",
-                self.method,
-            )
         method = self.method
+        contrast = math.inf  # the paper's methods need no angular profile: their points stand alone
+        if method == "ridge":
+            profile = S.angular_profile(white)
+            contrast = _profile_contrast(profile)
+            if contrast < 1.3:
+                return EstimateResult.invalid(
+                    f"no blur ridges in the spectrum (angular contrast {contrast:.2f}): "
+                    "no texture, pure noise or no blur",
+                    self.method,
+                )
         prev = self._previous
         windows = [(-half, 0.0), (0.0, half)]
         if method in ("constrained", "combined") and prev is not None:
             windows = self._constraint_windows(prev)
         elif method == "ridge":
-            seeds = _seed_directions(profile, th)
+            seeds = _seed_directions(profile, self._theta)
             if seeds is None:
                 return EstimateResult.invalid(
                     "only one blur direction found: no modulation in the frame (or |v| >= vc)", self.method

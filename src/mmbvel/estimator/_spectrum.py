@@ -71,10 +71,11 @@ def to_gray_float(frame, *, out: np.ndarray | None = None) -> np.ndarray:
     return out
 
 
-def check_frame(gray: np.ndarray) -> str | None:
+def check_frame(gray: np.ndarray, *, finite: bool = False) -> str | None:
     """Why a grey frame cannot hold a usable blur, or None if it may.
 
-    Checks size, non-finite values, a blank (constant) frame and saturation.
+    Checks size, non-finite values (skipped when ``finite``, e.g. for frames
+    converted from integers), a blank (constant) frame and saturation.
     """
     import cv2
 
@@ -82,7 +83,7 @@ def check_frame(gray: np.ndarray) -> str | None:
     if h < MIN_SIDE or w < MIN_SIDE:
         return f"frame too small ({h} x {w}); at least {MIN_SIDE} x {MIN_SIDE} pixels are needed"
     lo, hi, _, _ = cv2.minMaxLoc(gray)
-    if not (math.isfinite(lo) and math.isfinite(hi)) or not np.isfinite(float(gray.sum())):
+    if not finite and not (math.isfinite(lo) and math.isfinite(hi) and math.isfinite(float(gray.sum()))):
         return "frame contains non-finite values"
     if hi >= 254.5:
         sat_hi = float(np.count_nonzero(gray >= hi)) / gray.size
@@ -167,8 +168,8 @@ def power_spectrum(windowed: np.ndarray, *, fft=None, shift: bool = True) -> np.
         F = _sfft.rfft2(windowed, workers=1)
     else:
         F = fft(windowed)
-    P = F.real * F.real
-    P += F.imag * F.imag
+    P = np.abs(F)
+    np.square(P, out=P)
     if P.dtype != np.float32:
         P = P.astype(np.float32)
     return np.fft.fftshift(P, axes=0) if shift else P
@@ -214,7 +215,7 @@ def polar_spectrum(P: np.ndarray, grid: PolarGrid) -> np.ndarray:
     return cv2.remap(P, grid.map_x, grid.map_y, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
 
 
-def whiten_rings(polar: np.ndarray, *, step: int = 3) -> np.ndarray:
+def whiten_rings(polar: np.ndarray, *, step: int = 3, out: np.ndarray | None = None) -> np.ndarray:
     """Divide each ring by its median power: removes the texture's and the edge filter's radial spectrum.
 
     After whitening, background (texture away from the ridges, and noise) is
@@ -226,7 +227,9 @@ def whiten_rings(polar: np.ndarray, *, step: int = 3) -> np.ndarray:
     k = sub.shape[1] // 2
     med = np.partition(sub, k, axis=1)[:, k : k + 1]  # the (upper) median, without np.median's overhead
     np.maximum(med, np.finfo(np.float32).tiny, out=med)
-    return polar / med
+    if out is None:
+        return polar / med
+    return np.divide(polar, med, out=out)
 
 
 def angular_profile(white: np.ndarray, ring_weights: np.ndarray | None = None, *, clip: float = 50.0) -> np.ndarray:
@@ -286,6 +289,9 @@ def _angle_slice(grid: PolarGrid, lo: float, hi: float):
     return a, b
 
 
+_THRESHOLDS: dict = {}
+
+
 def _noise_threshold(grid: PolarGrid, span: float, margin: float = 5.0) -> np.ndarray:
     """Per ring, a level the background rarely exceeds anywhere within ``span`` radians.
 
@@ -295,8 +301,15 @@ def _noise_threshold(grid: PolarGrid, span: float, margin: float = 5.0) -> np.nd
     with probability ``1 - exp(-exp(-margin))`` (0.7 % for margin 5).
     Independent of the polar grid's sampling.
     """
-    n_ind = np.maximum(span * grid.rho * min(grid.shape), 2.0)
-    return (np.log(n_ind) + margin) / math.log(2.0)
+    key = (id(grid.rho), grid.rho.size, grid.shape, round(span, 6), margin)
+    t = _THRESHOLDS.get(key)
+    if t is None:
+        n_ind = np.maximum(span * grid.rho * min(grid.shape), 2.0)
+        t = (np.log(n_ind) + margin) / math.log(2.0)
+        if len(_THRESHOLDS) > 4096:
+            _THRESHOLDS.clear()
+        _THRESHOLDS[key] = t
+    return t
 
 
 def ridge_point_pairs(white: np.ndarray, grid: PolarGrid, lo: float, hi: float, *, threshold=None, margin: float = 5.0):
@@ -371,15 +384,25 @@ def fit_ridge_line(wx: np.ndarray, wy: np.ndarray, weights: np.ndarray | None = 
     n = wx.size
     if n < 2:
         return math.nan, math.inf
-    w = np.ones(n) if weights is None else np.asarray(weights, dtype=float)
-    w = w / w.mean()
-    sxx = float(np.sum(w * wx * wx))
+    if weights is None:
+        w = np.ones(n)
+        sw = float(n)
+    else:
+        w = np.asarray(weights, dtype=float)
+        sw = float(w.sum())
+        if not sw > 0:
+            return math.nan, math.inf
+        w = w * (n / sw)  # normalise to mean 1
+        sw = float(n)
+    wx_ = w * wx
+    sxx = float(np.dot(wx_, wx))
     if sxx <= 0:
         return math.nan, math.inf
-    gamma = float(np.sum(w * wx * wy)) / sxx  # eq. 37
+    gamma = float(np.dot(wx_, wy)) / sxx  # eq. 37
     r = wy - gamma * wx
-    n_eff = w.sum() ** 2 / np.sum(w * w)
-    s2 = float(np.sum(w * r * r)) / max(w.sum() * (1.0 - 1.0 / n_eff), 1e-12)
+    sww = float(np.dot(w, w))
+    n_eff = sw * sw / sww
+    s2 = float(np.dot(w * r, r)) / max(sw * (1.0 - 1.0 / n_eff), 1e-12)
     # sandwich form: robust to weights that are not inverse variances
-    var = s2 * float(np.sum(w * w * wx * wx)) / sxx**2
+    var = s2 * float(np.dot(wx_, wx_)) / sxx**2
     return gamma, math.sqrt(max(var, 0.0))

@@ -1,0 +1,81 @@
+"""The benchmarks run end to end on tiny samples (no timing asserts: CI machines are noisy)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from mmbvel.bench.accuracy import check_targets, format_report, make_cases, run_accuracy, summarize
+from mmbvel.bench.speed import format_speed, make_frames, run_speed, time_interleaved
+from mmbvel.cli.main import main
+from mmbvel.estimator import Estimator
+from mmbvel.estimator._fft import available_backends, make_rfft2
+
+
+def test_accuracy_benchmark_small_sample():
+    """Two textures, three speeds: every method runs, the report has both tables and the targets."""
+    cases = make_cases(textures=["skimage_gravel", "procedural"], n_speeds=3, seed=1)
+    assert len(cases) == 6 and all(3 <= c.u <= 100 for c in cases)
+    records = run_accuracy(cases, frames_per_case=2)
+    per_method, per_band = summarize(records)
+    assert set(per_method) == {"regression", "constrained", "weighted", "combined", "ridge"}
+    assert per_method["ridge"]["valid"] == 1.0
+    assert per_method["ridge"]["eu_pct"] < 3.0
+    text = format_report(records)
+    assert "Table II" in text and "Table IV" in text and "Targets" in text
+    assert all(isinstance(ok, bool) for _, ok in check_targets(per_band, per_method))
+
+
+def test_speed_benchmark_structure():
+    """The speed report names both references, every method with ratios, memory and the size sweep."""
+    rep = run_speed(methods=("combined", "ridge"), repeats=12, stream_frames=20, sizes=((128, 96), (256, 192)), size_repeats=4)
+    assert set(rep["references"]) == {"phaseCorrelate (frame pair)", "rfft2 (one frame)"}
+    for m in ("combined", "ridge"):
+        s = rep["methods"][m]
+        assert s["median_ms"] > 0 and s["x_phaseCorrelate"] > 0 and s["fps"] > 0
+    assert len(rep["memory"]["rss_samples_mb"]) == 10
+    assert [r["size"] for r in rep["sizes"]] == ["128x96", "256x192"]
+    json.dumps(rep)
+    assert "phaseCorrelate" in format_speed(rep)
+
+
+def test_time_interleaved_counts_calls():
+    """Every function is called at least `repeats` times and the times are positive."""
+    calls = {"a": 0, "b": 0}
+
+    def fa(i):
+        calls["a"] += 1
+
+    def fb(i):
+        calls["b"] += 1
+
+    t = time_interleaved({"a": fa, "b": fb}, [0, 1, 2], repeats=30, block=7, warmup=2)
+    assert t["a"].shape == (30,) and t["b"].shape == (30,)
+    assert calls["a"] >= 32 and calls["b"] >= 32 and np.all(t["a"] >= 0)
+
+
+def test_speed_frames_cycle_without_jumps():
+    """The timing drive changes speed gently, so the constrained methods keep their constraint."""
+    frames = make_frames(3)
+    est = Estimator(25.0, "combined")
+    us = [est.estimate(f).u for f in frames + frames]
+    assert np.all(np.abs(np.diff(us)) < 2.0)
+
+
+@pytest.mark.parametrize("backend", available_backends())
+def test_fft_backends_agree(backend):
+    """Every available FFT backend gives the scipy result, and an unknown one is a clear ValueError."""
+    x = np.random.default_rng(2).standard_normal((48, 64)).astype(np.float32)
+    ref = np.fft.rfft2(x)
+    got = make_rfft2(x.shape, backend)(x.copy())
+    np.testing.assert_allclose(got, ref, rtol=1e-3, atol=1e-3)
+    with pytest.raises(ValueError, match="unknown FFT backend"):
+        make_rfft2(x.shape, "fftw3000")
+
+
+def test_bench_cli_rejects_bad_arguments(capsys):
+    """Unknown texture names and too few repeats are usage errors (exit 2)."""
+    assert main(["bench", "accuracy", "--textures", "moon_dust"]) == 2
+    assert main(["bench", "speed", "--repeats", "3"]) == 2
+    err = capsys.readouterr().err
+    assert "moon_dust" in err and "--repeats" in err
