@@ -18,12 +18,26 @@ def test_accuracy_benchmark_small_sample():
     assert len(cases) == 6 and all(3 <= c.u <= 100 for c in cases)
     records = run_accuracy(cases, frames_per_case=2)
     per_method, per_band = summarize(records)
-    assert set(per_method) == {"regression", "constrained", "weighted", "combined", "ridge"}
-    assert per_method["ridge"]["valid"] == 1.0
-    assert per_method["ridge"]["eu_pct"] < 3.0
+    assert {k[1] for k in per_method if len(k) == 2} == {"regression", "constrained", "weighted", "combined", "ridge"}
+    assert per_method[("ideal", "ridge")]["valid"] == 1.0
+    assert per_method[("ideal", "ridge")]["eu_pct"] < 3.0
     text = format_report(records)
     assert "Table II" in text and "Table IV" in text and "Targets" in text
-    assert all(isinstance(ok, bool) for _, ok in check_targets(per_band, per_method))
+    assert all(isinstance(ok, bool) for _, _, ok in check_targets(per_method))
+
+
+@pytest.mark.parametrize("scenario", ["mechanism", "markings", "crawl", "roll"])
+def test_accuracy_scenarios_run(scenario):
+    """Each scenario renders and scores; markings put a feature in view, crawl includes standstill."""
+    cases = make_cases(scenario=scenario, textures=["skimage_gravel"], n_speeds=2, seed=3)
+    assert all(c.scenario == scenario for c in cases)
+    if scenario == "crawl":
+        assert cases[0].u == 0.0 and all(c.u <= 3.0 for c in cases)
+    if scenario == "markings":
+        assert all(c.feature for c in cases)
+    records = run_accuracy(cases, methods=("ridge",), frames_per_case=1)
+    per_method, _ = summarize(records)
+    assert (scenario, "ridge") in per_method
 
 
 def test_speed_benchmark_structure():

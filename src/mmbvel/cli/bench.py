@@ -14,10 +14,18 @@ road photo and a procedural asphalt (vc = 25 km/h, u evenly over 3-100 km/h,
 v within +-5 km/h, half-strokes 20-60 px, noise sigma 2), estimate them with
 every method and print the errors per method (like paper Table II) and per
 speed band (like Table IV), with the targets for the default method.
+
+Scenarios (--scenario): ideal (triangle stroke, the default); mechanism (cam
+turn rounded over 5-20 % of the exposure, random stroke phase, noise 2-6);
+markings (painted lines, doubled centre line, zebra stripes, crack, manhole);
+crawl (u 0-3 km/h); roll (paper Fig. 13: u = 30 km/h, roll 0.3-2.7 deg at
+600-11 400 r/min). Columns: slip = side-slip angle error, cov = share of
+frames with |error| <= 2 sigma, med s_u% = median sigma_u as % of u.
 """
 
 
 def add_parser(sub):
+    from ..bench.accuracy import SCENARIOS
     from ..estimator import METHODS
 
     p = sub.add_parser("bench", help="benchmarks (accuracy, speed)", description=_HELP,
@@ -26,6 +34,8 @@ def add_parser(sub):
     a = bsub.add_parser("accuracy", help="velocity errors per method and speed band", description=_HELP,
                         formatter_class=argparse.RawDescriptionHelpFormatter)
     a.add_argument("--quick", action="store_true", help="a small sample (a few textures, fewer speeds)")
+    a.add_argument("--scenario", nargs="+", default=["ideal"], choices=SCENARIOS + ("all",),
+                   help="ideal (default), mechanism, markings, crawl, roll, or all")
     a.add_argument("--speeds", type=int, default=20, help="speeds per texture, evenly over 3-100 km/h (default 20)")
     a.add_argument("--frames", type=int, default=3, help="consecutive frames per case (default 3)")
     a.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS, help="methods to compare (default all)")
@@ -80,7 +90,7 @@ def run_speed(args) -> int:
 
 
 def run_accuracy(args) -> int:
-    from ..bench.accuracy import check_targets, format_report, make_cases, run_accuracy, summarize
+    from ..bench.accuracy import SCENARIOS, format_report, make_cases, run_accuracy, summarize
     from ..sim import list_textures
     from .main import UsageError
 
@@ -96,17 +106,22 @@ def run_accuracy(args) -> int:
         n_speeds = min(n_speeds, 8)
     if n_speeds < 2 or args.frames < 1:
         raise UsageError("--speeds must be >= 2 and --frames >= 1")
-    cases = make_cases(textures=textures, n_speeds=n_speeds, noise_sigma=args.noise, seed=args.seed)
-    print(f"accuracy benchmark: {len(cases)} cases x {args.frames} frames, vc = {args.vc:g} km/h, noise sigma {args.noise:g}, seed {args.seed}", flush=True)
+    scenarios = SCENARIOS if "all" in args.scenario else tuple(dict.fromkeys(args.scenario))
+    cases = []
+    for sc in scenarios:
+        cases += make_cases(scenario=sc, textures=textures, n_speeds=n_speeds if sc != "roll" else max(n_speeds // 2, 2),
+                            noise_sigma=args.noise, seed=args.seed)
+    print(f"accuracy benchmark: {', '.join(scenarios)}: {len(cases)} cases x {args.frames} frames, vc = {args.vc:g} km/h, "
+          f"noise sigma {args.noise:g} (mechanism: 2-6), seed {args.seed}", flush=True)
     records = run_accuracy(cases, vc=args.vc, methods=tuple(args.methods), frames_per_case=args.frames,
-                           progress=lambda it: progress(it, desc="frames", total=len(cases)))
+                           progress=lambda it: progress(it, desc="cases", total=len(cases)))
     print(format_report(records))
     if args.json:
         per_method, per_band = summarize(records)
         with open(args.json, "w") as fh:
-            json.dump({"records": records, "per_method": per_method,
-                       "per_band": [{"method": m, "lo": lo, "hi": hi, **s} for (m, lo, hi), s in per_band.items()]},
+            json.dump({"records": records,
+                       "per_method": [{"key": list(k), **v} for k, v in per_method.items()],
+                       "per_band": [{"key": list(k), **v} for k, v in per_band.items()]},
                       fh, indent=1, default=float)
         print(f"wrote {args.json}", file=sys.stderr)
-    del check_targets
     return 0

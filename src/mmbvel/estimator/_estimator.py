@@ -43,6 +43,8 @@ _G = 9.8  # m/s^2, as in the paper's eq. 28
 _MIN_POINTS = 4
 _MIN_BALANCE = 0.15
 _SEED_RELATIVE = 0.2  # a seed peak needs this share of the strongest peak's height
+_SEED_MAX_THETA = math.radians(84.0)  # ridges beyond: u > 9.5 vc, outside the measurable range
+_RING_CORRELATION = 2.0  # the Hann window correlates neighbouring rings: about 2 rings per independent sample
 _MARGIN_PAPER = 6.0
 _MARGIN_RIDGE = 4.0
 _AXIS_DEG = 87.0  # both ridges closer than this to the omega_y axis: no V
@@ -464,6 +466,11 @@ def _seed_directions(profile: np.ndarray, theta: np.ndarray):
     idx = np.nonzero(is_max)[0]
     if idx.size == 0:
         return None
+    # Painted edges along the driving direction put a line on the omega_y axis (theta = +-90 deg),
+    # where no measurable V has its ridges (u > 9.5 vc): seeds come only from inside that.
+    idx = idx[np.abs(theta[idx]) <= _SEED_MAX_THETA]
+    if idx.size == 0:
+        return None
     # both strokes carry equal energy: a bump far below the strongest peak is not the other ridge
     top = float(sm[idx].max())
     idx = idx[sm[idx] - base >= _SEED_RELATIVE * (top - base)]
@@ -529,7 +536,8 @@ def _robust_direction_fit(wx, wy, power, theta):
     r = tk - t_hat
     n = tk.size
     sw = float(wk.sum())
-    var = float(np.dot(wk * wk, r * r)) / (sw * sw) * n / max(n - 1, 1)
+    # residual spread of the weighted mean, with neighbouring rings counted as one sample
+    var = float(np.dot(wk * wk, r * r)) / (sw * sw) * n / max(n - 1, 1) * _RING_CORRELATION
     sigma_t = math.sqrt(var)
     c2 = math.cos(t_hat) ** 2
     return math.tan(t_hat), sigma_t / max(c2, 1e-12)
