@@ -8,7 +8,7 @@ import pytest
 from mmbvel.bench.accuracy import check_targets, format_report, make_cases, run_accuracy, summarize
 from mmbvel.bench.speed import format_speed, make_frames, run_speed, time_interleaved
 from mmbvel.cli.main import main
-from mmbvel.estimator import Estimator
+from mmbvel.estimator import METHODS, Estimator
 from mmbvel.estimator._fft import available_backends, make_rfft2
 
 
@@ -18,7 +18,7 @@ def test_accuracy_benchmark_small_sample():
     assert len(cases) == 6 and all(3 <= c.u <= 100 for c in cases)
     records = run_accuracy(cases, frames_per_case=2)
     per_method, per_band = summarize(records)
-    assert {k[1] for k in per_method if len(k) == 2} == {"regression", "constrained", "weighted", "combined", "ridge"}
+    assert {k[1] for k in per_method if len(k) == 2} == set(METHODS)
     assert per_method[("ideal", "ridge")]["valid"] == 1.0
     assert per_method[("ideal", "ridge")]["eu_pct"] < 3.0
     text = format_report(records)

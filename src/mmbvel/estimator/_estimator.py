@@ -19,7 +19,12 @@ Methods (paper Table II, plus this project's own):
 ``ridge``
     This project's robust ridge fit: seed directions from the angular
     profile of the whitened spectrum, ridge points only near them, a
-    weighted fit of the ridge direction with outlier rejection. The default.
+    weighted fit of the ridge direction with outlier rejection.
+``spectral-fit``
+    ``ridge``, then each ridge direction refined over every spectrum sample
+    near it (a power-weighted matched-filter fit in the ridge's own frame,
+    the other ridge masked out), sigma from the scatter along the ridge.
+    The default: the most precise here (``mmbvel bench accuracy``).
 """
 
 from __future__ import annotations
@@ -34,8 +39,8 @@ from ._result import EstimateResult
 
 __all__ = ["METHODS", "DEFAULT_METHOD", "Estimator", "estimate"]
 
-METHODS = ("regression", "constrained", "weighted", "combined", "ridge")
-DEFAULT_METHOD = "ridge"
+METHODS = ("regression", "constrained", "weighted", "combined", "ridge", "spectral-fit")
+DEFAULT_METHOD = "spectral-fit"
 
 #: metres per second in one unit of speed
 _UNIT_MPS = {"km/h": 1.0 / 3.6, "m/s": 1.0, "mph": 0.44704}
@@ -44,6 +49,9 @@ _MIN_POINTS = 4
 _MIN_BALANCE = 0.15
 _SEED_RELATIVE = 0.2  # a seed peak needs this share of the strongest peak's height
 _SEED_MAX_THETA = math.radians(84.0)  # ridges beyond: u > 9.5 vc, outside the measurable range
+# spectral-fit: |error| / sigma from the chunk scatter had its 90 % quantile at 3.8 on the ideal
+# scenario with seed 99 (the benchmark uses 2017), so sigma is scaled to put that quantile at 2
+_CHUNK_SIGMA_SCALE = 1.9 * math.sqrt(2.0)
 _RING_CORRELATION = 2.0  # the Hann window correlates neighbouring rings: about 2 rings per independent sample
 _MARGIN_PAPER = 6.0
 _MARGIN_RIDGE = 4.0
@@ -59,7 +67,7 @@ class Estimator:
     vc : float
         Modulation speed of the sensor (> 0). u and v come out in its unit.
     method : str
-        One of :data:`METHODS`; ``"ridge"`` by default.
+        One of :data:`METHODS`; ``"spectral-fit"`` by default.
     speed_unit : str
         Unit of vc (``"km/h"``, ``"m/s"``, ``"mph"``). Only the boundary
         constraints use it, to turn the vehicle's acceleration limits into
@@ -143,6 +151,7 @@ class Estimator:
         self.highpass = highpass
         self._shape = None
         self._gray = None
+        self._last_pairs = True
         self._previous: EstimateResult | None = None
         self._prev_sigma_gamma = (math.inf, math.inf)
         self._last_sigma_gamma = (math.inf, math.inf)
@@ -170,6 +179,7 @@ class Estimator:
         self._fft = make_rfft2(shape, self.fft_backend)
         # undo the edge filter's anisotropic gain (eq. 25 holds for the unfiltered frame)
         self._inv_gain = (1.0 / np.maximum(S.edge_filter_gain(shape), 1e-4)).astype(np.float32)
+        self._band = S.band_grid(shape, rho_min=self.rho_min, rho_max=self.rho_max) if self.method == "spectral-fit" else None
 
     # ------------------------------------------------------------- estimate
     def estimate(self, frame) -> EstimateResult:
@@ -207,8 +217,11 @@ class Estimator:
         if self.highpass == "box":
             P *= self._inv_gain
         polar = S.polar_spectrum(P, self._grid)
-        white = S.whiten_rings(polar, out=polar)
+        med = S.ring_medians(polar)
+        white = S.whiten_rings(polar, out=polar, med=med)
         result = self._estimate_from_spectrum(white)
+        if self.method == "spectral-fit" and result.valid and not self._last_pairs:
+            result = self._refine(result, P, med)
         if result.valid:
             self._previous = result
             self._prev_sigma_gamma = self._last_sigma_gamma
@@ -219,7 +232,8 @@ class Estimator:
         half = math.pi / 2
         method = self.method
         contrast = math.inf  # the paper's methods need no angular profile: their points stand alone
-        if method == "ridge":
+        ridge_like = method in ("ridge", "spectral-fit")
+        if ridge_like:
             profile = S.angular_profile(white)
             contrast = _profile_contrast(profile)
             if contrast < 1.3:
@@ -232,7 +246,7 @@ class Estimator:
         windows = [(-half, 0.0), (0.0, half)]
         if method in ("constrained", "combined") and prev is not None:
             windows = self._constraint_windows(prev)
-        elif method == "ridge":
+        elif ridge_like:
             seeds = _seed_directions(profile, self._theta)
             if seeds is None:
                 return EstimateResult.invalid(
@@ -242,9 +256,10 @@ class Estimator:
 
         # the paper's methods take every local maximum that stands out on its own; the seeded
         # ridge windows hold few false alarms, so a lower level keeps more true points
-        margin = _MARGIN_RIDGE if method == "ridge" else _MARGIN_PAPER
+        margin = _MARGIN_RIDGE if ridge_like else _MARGIN_PAPER
         pairs = None
-        if method == "ridge" and windows[0][1] >= windows[1][0]:
+        self._last_pairs = True  # until two separate ridges are fitted, nothing to refine
+        if ridge_like and windows[0][1] >= windows[1][0]:
             # the two search windows overlap (crawling): find both ridges ring by ring together
             pairs = S.ridge_point_pairs(white, grid, windows[0][0], windows[1][1], margin=margin)
         gammas, sigmas, counts, peaks, energies = [], [], [], [], []
@@ -262,7 +277,7 @@ class Estimator:
                 which = "up-stroke" if i == 0 else "return-stroke"
                 failure = f"the {which} ridge was not found ({wx.size} ridge points): no usable modulated blur"
                 break
-            if method == "ridge":
+            if ridge_like:
                 g, sg = _robust_direction_fit(wx, wy, pw, tp)
             else:
                 weights = None
@@ -291,6 +306,7 @@ class Estimator:
                 return self._standstill_result(windows[1][1], contrast)
             return EstimateResult.invalid(failure, self.method)
         result = self._result(gammas, sigmas, counts, peaks, contrast)
+        self._last_pairs = pairs is not None
         if pairs is not None and result.valid:
             # ridges resolved only on the outer rings: speckle can split one ridge in two,
             # so a crawl cannot be told from standstill better than about u itself
@@ -298,6 +314,28 @@ class Estimator:
 
             result = replace(result, sigma_u=max(result.sigma_u, 0.5 * result.u))
         return result
+
+    def _refine(self, r: EstimateResult, P: np.ndarray, med: np.ndarray) -> EstimateResult:
+        """spectral-fit: refine both ridge directions over every spectrum sample near them."""
+        from dataclasses import replace
+
+        t1, t2 = math.atan(r.gamma1), math.atan(r.gamma2)
+        rho, m = self._grid.rho, med[:, 0]
+        n1, s1 = S.refine_ridge_direction(P, self._band, rho, m, t1, t2)
+        n2, s2 = S.refine_ridge_direction(P, self._band, rho, m, t2, t1)
+        if not (math.isfinite(s1) and math.isfinite(s2)) or n1 > 0 or n2 < 0:
+            return r  # the refinement had too little to work with: keep the ridge fit
+        g1, g2 = math.tan(n1), math.tan(n2)
+        # the chunks share the window's smoothing and the texture's speckle, so their scatter
+        # understates the error; the scale was calibrated once on a held-out seed (see the constant)
+        sg1 = s1 / math.cos(n1) ** 2 * _CHUNK_SIGMA_SCALE
+        sg2 = s2 / math.cos(n2) ** 2 * _CHUNK_SIGMA_SCALE
+        u, v, su, sv = _velocity_and_sigma(g1, g2, sg1, sg2, self.vc)
+        self._last_sigma_gamma = (sg1, sg2)
+        m1, m2 = -1.0 / g1, -1.0 / g2
+        a1, a2 = math.atan(m1), math.atan(m2)
+        return replace(r, u=float(u), v=float(v), sigma_u=float(su), sigma_v=float(min(sv, 2 * self.vc)),
+                       m1=m1, m2=m2, alpha=0.5 * (a1 - a2), beta=0.5 * (a1 + a2), gamma1=g1, gamma2=g2)
 
     def _standstill_result(self, merged_halfwidth: float, contrast: float) -> EstimateResult:
         """Standstill: a single ridge on the omega_x axis; u is 0 to within the ridge's width, v unknown."""

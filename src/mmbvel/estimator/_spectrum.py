@@ -215,7 +215,15 @@ def polar_spectrum(P: np.ndarray, grid: PolarGrid) -> np.ndarray:
     return cv2.remap(P, grid.map_x, grid.map_y, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
 
 
-def whiten_rings(polar: np.ndarray, *, step: int = 3, out: np.ndarray | None = None) -> np.ndarray:
+def ring_medians(polar: np.ndarray, *, step: int = 3) -> np.ndarray:
+    """Median power of each ring (over every ``step``-th direction), shape (n_rho, 1)."""
+    sub = polar[:, ::step]
+    k = sub.shape[1] // 2
+    med = np.partition(sub, k, axis=1)[:, k : k + 1]  # the (upper) median, without np.median's overhead
+    return np.maximum(med, np.finfo(np.float32).tiny)
+
+
+def whiten_rings(polar: np.ndarray, *, step: int = 3, out: np.ndarray | None = None, med=None) -> np.ndarray:
     """Divide each ring by its median power: removes the texture's and the edge filter's radial spectrum.
 
     After whitening, background (texture away from the ridges, and noise) is
@@ -223,10 +231,8 @@ def whiten_rings(polar: np.ndarray, *, step: int = 3, out: np.ndarray | None = N
     The median is taken over every ``step``-th direction, which is as robust
     and three times cheaper.
     """
-    sub = polar[:, ::step]
-    k = sub.shape[1] // 2
-    med = np.partition(sub, k, axis=1)[:, k : k + 1]  # the (upper) median, without np.median's overhead
-    np.maximum(med, np.finfo(np.float32).tiny, out=med)
+    if med is None:
+        med = ring_medians(polar, step=step)
     if out is None:
         return polar / med
     return np.divide(polar, med, out=out)
@@ -406,3 +412,123 @@ def fit_ridge_line(wx: np.ndarray, wy: np.ndarray, weights: np.ndarray | None = 
     # sandwich form: robust to weights that are not inverse variances
     var = s2 * float(np.dot(wx_, wx_)) / sxx**2
     return gamma, math.sqrt(max(var, 0.0))
+
+
+@dataclass(frozen=True)
+class BandGrid:
+    """Half-plane frequencies inside the ring band, in radial tiers sorted by direction.
+
+    A ridge's neighbourhood ``|q| < width`` spans a direction window of
+    about ``width / rho``: narrow on the outer tiers, where most samples are,
+    so each tier is searched by direction instead of scanning every sample.
+    """
+
+    tiers: tuple  # of (rho_lo, theta_sorted, flat_index, kx, ky, ring)
+
+
+def band_grid(shape, *, rho_min: float = 0.03, rho_max: float = 0.45, n_tiers: int = 3) -> BandGrid:
+    """The half-plane frequencies (cycles/px) with rho_min < rho < rho_max, unshifted layout, in tiers."""
+    h, w = shape
+    ky = np.fft.fftfreq(h).astype(np.float32)[:, None]
+    kx = (np.arange(w // 2 + 1) / w).astype(np.float32)[None, :]
+    KX, KY = np.broadcast_arrays(kx, ky)
+    R = np.hypot(KX, KY)
+    TH = np.arctan2(KY, KX)
+    # the omega_x = 0 column holds both signs of omega_y; fold its negative half to +pi/2's twin
+    flat = np.arange(R.size).reshape(R.shape)
+    edges = rho_min * (rho_max / rho_min) ** (np.arange(n_tiers + 1) / n_tiers)
+    # the nearest ring of the polar grid (spacing one bin of the shorter side), for whitening
+    ring = np.rint((R - rho_min) * min(h, w)).astype(np.intp)
+    tiers = []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        m = (R > lo) & (R <= hi)
+        order = np.argsort(TH[m], kind="stable")
+        tiers.append((float(lo), TH[m][order].astype(np.float64), flat[m][order], KX[m][order], KY[m][order],
+                      ring[m][order]))
+    return BandGrid(tiers=tuple(tiers))
+
+
+def _band_samples(band: BandGrid, theta: float, width: float):
+    """Flat indices, frequencies and ring numbers of band samples within ``width`` of the ridge line."""
+    parts = []
+    for lo, th, idx, kx, ky, ring in band.tiers:
+        half = math.asin(width / lo) if width < lo else math.pi / 2
+        a, b = theta - half, theta + half
+        windows = [(a, b)]
+        # directions are taken mod pi: a window past +-pi/2 continues at the other end
+        if a < -math.pi / 2:
+            windows.append((a + math.pi, math.pi / 2))
+        if b > math.pi / 2:
+            windows.append((-math.pi / 2, b - math.pi))
+        for lo_t, hi_t in windows:
+            i0, i1 = np.searchsorted(th, (lo_t, hi_t))
+            if i1 > i0:
+                parts.append((idx[i0:i1], kx[i0:i1], ky[i0:i1], ring[i0:i1]))
+    if not parts:
+        e = np.empty(0, np.float32)
+        return np.empty(0, np.intp), e, e, np.empty(0, np.intp)
+    if len(parts) == 1:
+        return parts[0]
+    return tuple(np.concatenate(c) for c in zip(*parts))
+
+
+def refine_ridge_direction(P, band: BandGrid, ring_rho, ring_med, theta: float, theta_other: float, *,
+                           width0: float = 0.012, kernel_factor: float = 0.7, iterations: int = 2,
+                           n_chunks: int = 8):
+    """Refine a ridge's direction by a power-weighted fit over every spectrum sample near it.
+
+    In the ridge's own frame (s along the ridge, q across it) the whitened
+    excess power of the samples within ``4 width0`` of the line is fitted by
+    ``q = s * d`` (weighted least squares through the origin, paper eqs.
+    36-37 turned to the ridge) with weights ``excess * exp(-(q - s d)^2 / 2k^2)``,
+    a matched filter whose width k follows the ridge's measured width;
+    iterating re-centres the kernel (a mean shift to the ridge's crest).
+    Samples within the band of the other ridge are left out: near the origin
+    the two ridges meet and would pull each other.
+
+    Returns
+    -------
+    theta : float
+        Refined direction (radians).
+    sigma : float
+        Its standard error from the scatter of the fits on ``n_chunks``
+        stretches along the ridge.
+    """
+    idx, kx, ky, ring = _band_samples(band, theta, 4 * width0)
+    med = ring_med[np.clip(ring, 0, ring_med.size - 1)]
+    p = P.ravel()[idx] / med - np.float32(1.0)
+    c, s_ = math.cos(theta), math.sin(theta)
+    q = ky * c - kx * s_
+    qo = ky * math.cos(theta_other) - kx * math.sin(theta_other)
+    sel = (np.abs(q) < 4 * width0) & (np.abs(qo) > 4 * width0) & (p > 0)
+    q, p = q[sel], p[sel]
+    s = kx[sel] * c + ky[sel] * s_
+    if q.size < 16:
+        return theta, math.inf
+    # the ridge's width across: second moment of its excess power
+    w0 = p * np.exp(-0.5 * (q / (2 * width0)) ** 2)
+    sig = math.sqrt(max(float(np.dot(w0, q * q)) / max(float(w0.sum()), 1e-12), 1e-10))
+    k = min(max(kernel_factor * sig, 0.002), 0.02)
+    d = 0.0
+    for _ in range(iterations):
+        e = q - s * d
+        w = p * np.exp(-0.5 * (e / k) ** 2)
+        ws = w * s
+        den = float(np.dot(ws, s))
+        if den <= 0:
+            return theta, math.inf
+        d += float(np.dot(ws, e)) / den
+    e = q - s * d
+    w = p * np.exp(-0.5 * (e / k) ** 2)
+    s_lo, s_hi = float(s.min()), float(s.max())
+    idx = np.minimum(((s - s_lo) * (n_chunks / max(s_hi - s_lo, 1e-12))).astype(np.intp), n_chunks - 1)
+    num = np.bincount(idx, w * s * e, n_chunks)
+    den = np.bincount(idx, w * s * s, n_chunks)
+    ok = den > 0
+    if ok.sum() < 3:
+        return theta + d, math.inf
+    dj, Wj = num[ok] / den[ok], den[ok]
+    dd = float(np.dot(Wj, dj) / Wj.sum())
+    n = int(ok.sum())
+    var = float(np.dot(Wj * Wj, (dj - dd) ** 2)) / float(Wj.sum()) ** 2 * n / (n - 1)
+    return theta + d + dd, math.sqrt(var)
