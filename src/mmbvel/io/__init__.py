@@ -1,5 +1,35 @@
-"""File formats: reading frames, writing results."""
+"""File formats: reading frames, writing results, drive logs."""
 
 from ._images import FrameReadError, read_frame, write_frame
+from ._logs import (
+    LogFormatError,
+    TimeSeries,
+    TumWriter,
+    VelocityWriter,
+    read_csv_series,
+    read_encoder,
+    read_gyro,
+    read_truth,
+    read_tum,
+    read_velocity,
+    write_csv_series,
+    yaw_quaternion,
+)
 
-__all__ = ["FrameReadError", "read_frame", "write_frame"]
+__all__ = [
+    "FrameReadError",
+    "LogFormatError",
+    "TimeSeries",
+    "TumWriter",
+    "VelocityWriter",
+    "read_csv_series",
+    "read_encoder",
+    "read_frame",
+    "read_gyro",
+    "read_truth",
+    "read_tum",
+    "read_velocity",
+    "write_csv_series",
+    "write_frame",
+    "yaw_quaternion",
+]

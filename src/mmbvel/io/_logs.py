@@ -1,0 +1,236 @@
+"""Time-series files of a drive: ground truth, gyro, wheel encoder, velocity stream, TUM trajectory.
+
+Formats (all CSV with a header line, SI units unless said otherwise):
+
+``truth.csv``     ``t,u,v,yaw_rate,x,y,heading``: s, forward and leftward
+                  velocity of the camera point (m/s), yaw rate (rad/s,
+                  counter-clockwise positive), position (m) and heading (rad,
+                  counter-clockwise from the world x axis) of the vehicle.
+``gyro.csv``      ``t,yaw_rate``: s, rad/s counter-clockwise positive.
+``encoder.csv``   ``t,speed``: s, wheel speed (m/s), no lateral component.
+``velocity.csv``  ``t,u,v,sigma_u,sigma_v,valid``: the tracker's output in
+                  the unit of vc; empty u/v cells on invalid rows.
+``trajectory.tum``  ``t x y z qx qy qz qw`` (TUM RGB-D format, space
+                  separated, no header), z = 0, a yaw-only quaternion.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+__all__ = [
+    "LogFormatError",
+    "TimeSeries",
+    "read_csv_series",
+    "write_csv_series",
+    "read_gyro",
+    "read_truth",
+    "read_encoder",
+    "VelocityWriter",
+    "TumWriter",
+    "read_velocity",
+    "read_tum",
+    "yaw_quaternion",
+]
+
+TRUTH_COLUMNS = ("t", "u", "v", "yaw_rate", "x", "y", "heading")
+GYRO_COLUMNS = ("t", "yaw_rate")
+ENCODER_COLUMNS = ("t", "speed")
+VELOCITY_COLUMNS = ("t", "u", "v", "sigma_u", "sigma_v", "valid")
+
+
+class LogFormatError(ValueError):
+    """A log file that is missing, has the wrong columns, or holds non-numbers; the message says where."""
+
+
+@dataclass(frozen=True)
+class TimeSeries:
+    """Columns of a log as float arrays, by name (``series["t"]``)."""
+
+    columns: dict
+    path: str = ""
+
+    def __getitem__(self, name):
+        return self.columns[name]
+
+    def __len__(self):
+        return len(next(iter(self.columns.values()))) if self.columns else 0
+
+    @property
+    def names(self):
+        return tuple(self.columns)
+
+
+def read_csv_series(path, required, *, allow_empty_cells=()) -> TimeSeries:
+    """Read a CSV with a header into float arrays, checking the required columns.
+
+    Empty cells in ``allow_empty_cells`` columns become NaN; anywhere else
+    they are an error, as is any text that is not a number. Times must
+    increase.
+
+    Raises
+    ------
+    LogFormatError
+        With the file, line and column of the first problem.
+    """
+    p = Path(path)
+    if not p.exists():
+        raise LogFormatError(f"no such file: {str(p)!r}")
+    with open(p, newline="") as fh:
+        reader = csv.reader(fh)
+        try:
+            header = [h.strip() for h in next(reader)]
+        except StopIteration:
+            raise LogFormatError(f"{p}: empty file (expected a header {','.join(required)})") from None
+        missing = [c for c in required if c not in header]
+        if missing:
+            raise LogFormatError(f"{p}: missing column(s) {', '.join(missing)}; the header is {','.join(header)}")
+        idx = {c: header.index(c) for c in header}
+        data = {c: [] for c in header}
+        for lineno, row in enumerate(reader, start=2):
+            if not row or all(not c.strip() for c in row):
+                continue
+            if len(row) < len(header):
+                raise LogFormatError(f"{p}:{lineno}: {len(row)} fields, the header has {len(header)}")
+            for c in header:
+                cell = row[idx[c]].strip()
+                if cell == "" and c in allow_empty_cells:
+                    data[c].append(math.nan)
+                    continue
+                if cell.lower() in ("true", "false"):
+                    data[c].append(1.0 if cell.lower() == "true" else 0.0)
+                    continue
+                try:
+                    data[c].append(float(cell))
+                except ValueError:
+                    raise LogFormatError(f"{p}:{lineno}: column {c!r} is not a number: {cell!r}") from None
+    cols = {c: np.asarray(v, dtype=float) for c, v in data.items()}
+    t = cols.get("t")
+    if t is not None and t.size > 1 and np.any(np.diff(t) <= 0):
+        k = int(np.nonzero(np.diff(t) <= 0)[0][0])
+        raise LogFormatError(f"{p}: times must increase; line {k + 3} has t = {t[k + 1]} after {t[k]}")
+    return TimeSeries(cols, str(p))
+
+
+def write_csv_series(path, columns: dict, *, fmt: str = "%.9g") -> None:
+    """Write equal-length columns to a CSV with a header (NaN becomes an empty cell)."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    names = list(columns)
+    arrs = [np.asarray(columns[n]) for n in names]
+    with open(p, "w", newline="") as fh:
+        fh.write(",".join(names) + "\n")
+        for row in zip(*arrs):
+            fh.write(",".join(_cell(x, fmt) for x in row) + "\n")
+
+
+def _cell(x, fmt):
+    if isinstance(x, (bool, np.bool_)):
+        return "true" if x else "false"
+    x = float(x)
+    return "" if not math.isfinite(x) else fmt % x
+
+
+def read_gyro(path) -> TimeSeries:
+    """A gyro log, ``t,yaw_rate`` (s, rad/s counter-clockwise positive)."""
+    return read_csv_series(path, GYRO_COLUMNS)
+
+
+def read_truth(path) -> TimeSeries:
+    """A ground-truth log, ``t,u,v,yaw_rate,x,y,heading``."""
+    return read_csv_series(path, TRUTH_COLUMNS)
+
+
+def read_encoder(path) -> TimeSeries:
+    """A wheel-encoder log, ``t,speed``."""
+    return read_csv_series(path, ENCODER_COLUMNS)
+
+
+def read_velocity(path) -> TimeSeries:
+    """A tracker velocity log, ``t,u,v,sigma_u,sigma_v,valid`` (empty cells on invalid rows)."""
+    return read_csv_series(path, VELOCITY_COLUMNS, allow_empty_cells=("u", "v", "sigma_u", "sigma_v"))
+
+
+def read_tum(path) -> np.ndarray:
+    """A TUM trajectory as an (n, 8) array ``t x y z qx qy qz qw`` (comment lines skipped)."""
+    p = Path(path)
+    if not p.exists():
+        raise LogFormatError(f"no such file: {str(p)!r}")
+    rows = []
+    with open(p) as fh:
+        for lineno, line in enumerate(fh, start=1):
+            s = line.strip()
+            if not s or s.startswith("#"):
+                continue
+            parts = s.split()
+            if len(parts) != 8:
+                raise LogFormatError(f"{p}:{lineno}: a TUM line has 8 fields (t x y z qx qy qz qw), found {len(parts)}")
+            try:
+                rows.append([float(x) for x in parts])
+            except ValueError:
+                raise LogFormatError(f"{p}:{lineno}: not a number in {s!r}") from None
+    return np.asarray(rows, dtype=float).reshape(-1, 8)
+
+
+def yaw_quaternion(heading: float):
+    """(qx, qy, qz, qw) of a rotation by ``heading`` about +z."""
+    return 0.0, 0.0, math.sin(heading / 2), math.cos(heading / 2)
+
+
+class _LineWriter:
+    """Write rows as they come, flushed, so an interrupted run keeps every row it wrote."""
+
+    def __init__(self, path, header: str | None, *, overwrite: bool = False):
+        p = Path(path)
+        if p.exists() and not overwrite:
+            raise FileExistsError(f"{str(p)!r} exists; pass overwrite=True (--overwrite) to replace it")
+        p.parent.mkdir(parents=True, exist_ok=True)
+        self.path = p
+        self._fh = open(p, "w", newline="")
+        if header:
+            self._fh.write(header + "\n")
+            self._fh.flush()
+
+    def _write(self, line: str) -> None:
+        self._fh.write(line + "\n")
+        self._fh.flush()
+
+    def close(self) -> None:
+        if not self._fh.closed:
+            self._fh.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class VelocityWriter(_LineWriter):
+    """``velocity.csv`` rows: t,u,v,sigma_u,sigma_v,valid (u, v empty when not valid)."""
+
+    def __init__(self, path, *, overwrite: bool = False):
+        super().__init__(path, ",".join(VELOCITY_COLUMNS), overwrite=overwrite)
+
+    def write(self, t, u, v, sigma_u, sigma_v, valid: bool) -> None:
+        cells = [_cell(t, "%.6f")]
+        for x in (u, v, sigma_u, sigma_v):
+            cells.append("" if (x is None or not valid) else _cell(x, "%.6g"))
+        cells.append("true" if valid else "false")
+        self._write(",".join(cells))
+
+
+class TumWriter(_LineWriter):
+    """``trajectory.tum`` lines: t x y z qx qy qz qw with z = 0 and a yaw quaternion."""
+
+    def __init__(self, path, *, overwrite: bool = False):
+        super().__init__(path, None, overwrite=overwrite)
+
+    def write(self, t, x, y, heading) -> None:
+        qx, qy, qz, qw = yaw_quaternion(heading)
+        self._write(f"{t:.6f} {x:.6f} {y:.6f} 0.000000 {qx:.9f} {qy:.9f} {qz:.9f} {qw:.9f}")
