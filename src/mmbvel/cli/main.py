@@ -18,7 +18,8 @@ in the unit you give vc in (km/h in, km/h out); exposure time and camera
 scale are not needed. Slopes: m1 = (vc + v)/u, m2 = (v - vc)/u.
 """
 
-_COMMANDS = ("estimate", "simulate", "demo", "bench")
+# subcommand modules of this package, in the order --help lists them
+_COMMANDS = ("estimate", "simulate", "simulate_drive", "track", "evaluate", "demo", "bench")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -27,10 +28,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"mmbvel {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    from . import bench, demo, estimate, simulate
+    import importlib
+    import importlib.util
 
-    for mod in (estimate, simulate, demo, bench):
-        mod.add_parser(sub)
+    for name in _COMMANDS:
+        # a command whose module is not written yet is left out; any error inside one surfaces
+        if importlib.util.find_spec(f"{__package__}.{name}") is None:
+            continue
+        importlib.import_module(f"{__package__}.{name}").add_parser(sub)
     return parser
 
 
