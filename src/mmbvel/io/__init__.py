@@ -15,6 +15,7 @@ from ._logs import (
     write_csv_series,
     yaw_quaternion,
 )
+from ._sources import IMAGE_EXTENSIONS, FrameSource, FrameSourceError, Prefetcher, open_source
 
 __all__ = [
     "FrameReadError",
@@ -32,4 +33,9 @@ __all__ = [
     "write_csv_series",
     "write_frame",
     "yaw_quaternion",
+    "IMAGE_EXTENSIONS",
+    "FrameSource",
+    "FrameSourceError",
+    "Prefetcher",
+    "open_source",
 ]

@@ -3,9 +3,10 @@
 Formats (all CSV with a header line, SI units unless said otherwise):
 
 ``truth.csv``     ``t,u,v,yaw_rate,x,y,heading``: s, forward and leftward
-                  velocity of the camera point (m/s), yaw rate (rad/s,
-                  counter-clockwise positive), position (m) and heading (rad,
-                  counter-clockwise from the world x axis) of the vehicle.
+                  velocity of the vehicle's centre of gravity in the body
+                  frame (m/s), yaw rate (rad/s, counter-clockwise positive),
+                  position of the centre of gravity (m) and heading (rad,
+                  counter-clockwise from the world x axis).
 ``gyro.csv``      ``t,yaw_rate``: s, rad/s counter-clockwise positive.
 ``encoder.csv``   ``t,speed``: s, wheel speed (m/s), no lateral component.
 ``velocity.csv``  ``t,u,v,sigma_u,sigma_v,valid``: the tracker's output in

@@ -1,0 +1,176 @@
+"""``mmbvel simulate-drive``: render a whole drive as MMB frames, with ground truth, gyro and wheel-encoder logs."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from ._common import finite_float, positive_float, progress
+
+_HELP = """\
+Drive a vehicle over a large ground tiled from a real road photo and record
+what an MMB camera under it sees, frame by frame, together with the ground
+truth, a gyro and a wheel encoder (paper Sec. V-E-4, Figs. 25-26).
+
+The motion is a built-in --scenario or a --motion log:
+  straight  speed steps 20-90 km/h on a straight road (<= 0.3 g), 66 s
+  circle1   a 20 m circle at 20 km/h, once (Fig. 25), 23 s
+  circle5   the same circle five times (Fig. 26), 113 s
+  urban     a 1.6 km loop of city blocks at 20-50 km/h with side-slip, 150 s
+  --motion highway   the bundled comma2k19 highway log (60 s, MIT, comma.ai)
+  --motion FILE.csv  columns t,u,v,yaw_rate (s, m/s forward, m/s left,
+                     rad/s counter-clockwise) or the comma2k19 columns
+Use --duration to keep only the first seconds.
+
+Speed: a frame renders in 5-20 ms; a frame whose turn during the exposure
+is rendered (|w| T r > --yaw-threshold, e.g. all of a circle) takes about
+0.2 s.
+
+Frames and signs: world X, Y (m), heading counter-clockwise from +X; body x
+forward, y left. Image +x points to the vehicle's rear, image +y to its
+right, so the estimator's (u, v) are the camera point's forward and leftward
+speed. Frame k is stamped t = k/fps, the middle of its exposure. All speeds
+are in m/s (vc too: 25 km/h = 6.944 m/s).
+
+Written to --out DIR:
+  frames/frame_000000.png ...   the MMB frames
+  truth.csv      t,u,v,yaw_rate,x,y,heading (CG; + u_cam,v_cam of the camera point)
+  gyro.csv       t,yaw_rate   at --gyro-rate, with bias and white noise
+  encoder.csv    t,speed      at the frame rate: u (1 + slip) + noise, no lateral part
+  frames_unmodulated/ ...       with --baseline-frames: a camera without stroke
+  drive.json     every setting
+
+Examples:
+  mmbvel simulate-drive --scenario circle1 --out drives/circle1
+  mmbvel simulate-drive --motion highway --duration 10 --baseline-frames --out drives/hw
+"""
+
+
+def add_parser(sub):
+    from ..sim import SCENARIOS
+
+    p = sub.add_parser("simulate-drive", help="render a drive: MMB frames, truth, gyro and encoder logs",
+                       description=_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--scenario", choices=SCENARIOS, help="a built-in drive")
+    src.add_argument("--motion", metavar="CSV", help="a motion log (CSV), or 'highway' for the bundled one")
+    p.add_argument("-o", "--out", required=True, metavar="DIR", help="output folder (must be empty or new)")
+    p.add_argument("--overwrite", action="store_true", help="write into a non-empty --out, replacing its drive files")
+    p.add_argument("--duration", metavar="S", type=positive_float("--duration"), help="keep only the first seconds of the motion")
+    p.add_argument("--fps", metavar="HZ", type=positive_float("--fps"), default=30.0, help="frame rate (default 30)")
+    p.add_argument("--vc", metavar="M/S", type=positive_float("--vc"), default=25.0 / 3.6, help="modulation speed, m/s (default 6.944 = 25 km/h)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--half-stroke", type=positive_float("--half-stroke"), metavar="PX", help="stroke amplitude vc*T/2 in pixels (default 40)")
+    g.add_argument("--exposure", type=positive_float("--exposure"), metavar="S", help="exposure time, s (instead of --half-stroke)")
+    p.add_argument("--scale", metavar="PX/M", type=positive_float("--scale"), default=1000.0, help="pixels per metre of ground (default 1000)")
+    p.add_argument("--size", metavar="WxH", default="256x192", help="frame size WxH (default 256x192)")
+    p.add_argument("--noise", metavar="SIGMA", type=finite_float("--noise"), default=2.0, help="sensor noise sigma, 8-bit grey levels (default 2)")
+    p.add_argument("--bit-depth", type=int, default=8, choices=(8, 16), help="frame bit depth (default 8)")
+    p.add_argument("--profile", default="triangle", choices=("triangle", "cam"), help="stroke profile (default triangle)")
+    p.add_argument("--turn-fraction", metavar="F", type=finite_float("--turn-fraction"), default=0.0, help="share of the exposure the cam takes to turn (0-0.5)")
+    p.add_argument("--phase", metavar="P", type=finite_float("--phase"), default=0.0, help="stroke phase against the exposure, periods")
+    p.add_argument("--texture", metavar="NAME", default="polyhaven_asphalt_02", help="bundled texture name, 'procedural', or an image file (default polyhaven_asphalt_02)")
+    p.add_argument("--camera-offset", nargs=2, type=finite_float("--camera-offset"), default=(0.0, 0.0), metavar=("X", "Y"),
+                   help="camera position from the CG in the body frame, m forward and left (default 0 0)")
+    p.add_argument("--seed", metavar="N", type=int, default=0, help="seed of the texture start point and all noise (default 0)")
+    p.add_argument("--gyro-rate", metavar="HZ", type=positive_float("--gyro-rate"), default=100.0, help="gyro sample rate, Hz (default 100)")
+    p.add_argument("--gyro-bias", metavar="RAD/S", type=finite_float("--gyro-bias"), default=0.002, help="gyro bias, rad/s (default 0.002)")
+    p.add_argument("--gyro-noise", metavar="RAD/S", type=finite_float("--gyro-noise"), default=0.005, help="gyro white noise sigma, rad/s (default 0.005)")
+    p.add_argument("--encoder-noise", metavar="M/S", type=finite_float("--encoder-noise"), default=0.05, help="wheel-speed noise sigma, m/s (default 0.05)")
+    p.add_argument("--baseline-frames", action="store_true", help="also render an unmodulated camera into frames_unmodulated/")
+    p.add_argument("--baseline-exposure", type=positive_float("--baseline-exposure"), default=0.001, metavar="S",
+                   help="exposure of the unmodulated camera, s (default 0.001)")
+    p.add_argument("--yaw-threshold", type=finite_float("--yaw-threshold"), default=0.25, metavar="PX",
+                   help="render the turn during an exposure when it moves the corners by more than PX (default 0.25; 0 = always)")
+    p.add_argument("--max-step", type=positive_float("--max-step"), default=0.25, metavar="PX",
+                   help="largest path step of the time integration, px (default 0.25; at most 0.5)")
+    p.set_defaults(run=run)
+    return p
+
+
+def run(args) -> int:
+    from dataclasses import replace
+
+    from ..io import write_csv_series, write_frame
+    from ..sim import DriveSimulator, SensorConfig, load_motion, load_texture, scenario_motion
+    from .main import UsageError
+
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {str(out)!r} is a file, not a folder")
+    if out.is_dir() and any(out.iterdir()) and not args.overwrite:
+        raise UsageError(f"--out {str(out)!r} is not empty; pass --overwrite to replace the drive in it")
+    try:
+        w, h = (int(s) for s in args.size.lower().split("x"))
+    except ValueError:
+        raise UsageError(f"--size must look like 256x192, got {args.size!r}") from None
+    try:
+        motion = scenario_motion(args.scenario) if args.scenario else load_motion(args.motion)
+    except ValueError as exc:  # LogFormatError too: it names the file and line
+        raise UsageError(f"--motion: {exc}") from None
+    if args.duration is not None:
+        if args.duration > motion.duration + 1e-9:
+            raise UsageError(f"--duration {args.duration:g} s is longer than the motion ({motion.duration:.3f} s)")
+        motion = motion.truncated(args.duration)
+    try:
+        sensor = SensorConfig(vc=args.vc, speed_unit="m/s", scale=args.scale, shape=(h, w), profile=args.profile,
+                              turn_fraction=args.turn_fraction, phase=args.phase, noise_sigma=args.noise,
+                              bit_depth=args.bit_depth, max_step_px=args.max_step)
+        sensor = replace(sensor, exposure=args.exposure) if args.exposure else sensor.with_half_stroke(args.half_stroke or 40.0)
+        texture = load_texture(args.texture, seed=args.seed)
+        sim = DriveSimulator(motion, texture, sensor, fps=args.fps, camera_offset=tuple(args.camera_offset),
+                             seed=args.seed, yaw_threshold_px=args.yaw_threshold,
+                             baseline_exposure=args.baseline_exposure if args.baseline_frames else None)
+        gyro = sim.gyro(rate=args.gyro_rate, bias=args.gyro_bias, noise=args.gyro_noise)
+        encoder = sim.encoder(noise=args.encoder_noise)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+
+    frames_dir = out / "frames"
+    base_dir = out / "frames_unmodulated"
+    if args.overwrite:
+        # only this command's own files: stale frames of a longer earlier drive would mislead
+        for d in (frames_dir, base_dir):
+            if d.is_dir():
+                for f in d.glob("frame_*.png"):
+                    f.unlink()
+    out.mkdir(parents=True, exist_ok=True)
+    write_csv_series(out / "truth.csv", sim.truth())
+    write_csv_series(out / "gyro.csv", gyro)
+    write_csv_series(out / "encoder.csv", {"t": encoder["t"], "speed": encoder["speed"]})
+    settings = sim.settings()
+    settings.update({
+        "command": "mmbvel simulate-drive",
+        "scenario": args.scenario,
+        "motion": args.motion,
+        "texture": args.texture,
+        "gyro": {"rate_hz": args.gyro_rate, "bias_radps": args.gyro_bias, "noise_radps": args.gyro_noise},
+        "encoder": {"noise_mps": args.encoder_noise, "rate_hz": args.fps,
+                    "slip_model": "0.015 + 0.005 tanh(z(t)) + 0.04 clip(du/dt / g, -0.5, 0.5), z a smooth unit random drift (0.01-0.2 Hz)",
+                    "slip_min": float(encoder["slip"].min()), "slip_max": float(encoder["slip"].max())},
+        "files": {"frames": "frames/frame_%06d.png", "truth": "truth.csv", "gyro": "gyro.csv", "encoder": "encoder.csv",
+                  "baseline_frames": "frames_unmodulated/frame_%06d.png" if args.baseline_frames else None},
+    })
+    (out / "drive.json").write_text(json.dumps(settings, indent=2) + "\n")
+
+    start = time.perf_counter()
+    frames_dir.mkdir(exist_ok=True)
+    if args.baseline_frames:
+        base_dir.mkdir(exist_ok=True)
+    for fr in progress(sim.frames(), desc="rendering", total=len(sim)):
+        write_frame(frames_dir / f"frame_{fr.index:06d}.png", fr.frame)
+        if fr.baseline is not None:
+            write_frame(base_dir / f"frame_{fr.index:06d}.png", fr.baseline)
+    elapsed = time.perf_counter() - start
+    truth = sim.truth()
+    import numpy as np
+
+    speed = np.hypot(truth["u"], truth["v"])
+    print(f"wrote {len(sim)} frames to {out}/: {sim.duration:.1f} s, {sim.distance:.0f} m, speed "
+          f"{speed.min():.2f}-{speed.max():.2f} m/s ({speed.min() * 3.6:.0f}-{speed.max() * 3.6:.0f} km/h), "
+          f"{len(sim) / max(elapsed, 1e-9):.1f} frames/s")
+    sys.stdout.flush()
+    return 0

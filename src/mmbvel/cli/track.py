@@ -1,0 +1,328 @@
+"""``mmbvel track``: velocity and dead-reckoned trajectory from a frame folder, a video or a camera."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+from ._common import finite_float, positive_float, progress
+
+_HELP = """\
+Estimate the velocity of every frame of INPUT with one estimator, smooth it
+with a Kalman filter, and dead-reckon the path with the heading from a gyro
+(paper Sec. V-E-4). INPUT is a folder of frames (PNG, JPEG, TIFF, sorted by
+name; frame k at t = k/fps), a video file (its own timestamps), or a camera
+index (0, 1, ...). Writes, flushed row by row so an interrupted run keeps
+what it did:
+
+  DIR/velocity.csv    t,u,v,sigma_u,sigma_v,valid: the CG's forward (u) and
+                      leftward (v) velocity in the unit of --vc; empty
+                      numbers and valid=false for a frame that could not be
+                      read, held no usable blur, or that the filter's gate
+                      rejected as an outlier (a warning names each one)
+  DIR/trajectory.tum  t x y z qx qy qz qw (metres, z = 0, yaw quaternion)
+
+Mount: by default image +x points to the vehicle's rear and image +y to its
+right, so the estimator's (u, v) is already (forward, left).
+--mount-rotation turns the image axes counter-clockwise seen from above
+(+90: image +x points right, and image (1, 0) becomes body (0, 1));
+--mount-mirror flips the image y axis first. The estimator gives u >= 0
+only: a blurred frame cannot tell forward from backward, so reversing
+cannot be seen. --camera-offset is the camera's position from the CG in
+metres (forward, left); with the gyro's yaw rate w it removes the lever
+arm: u_cg = u_cam + w y_c, v_cg = v_cam - w x_c.
+
+Filter: state (u, v), a random walk whose velocity steps have a sigma of
+--accel-sigma g per second (0.5 g: between the paper's +0.3 g / -1.3 g
+bounds, eqs. 28-29), measurements with the estimator's sigmas. A
+measurement whose normalised innovation exceeds --gate (chi-square, 2 dof;
+13.8 = 99.9 %) is rejected. After --reset-after seconds without an
+accepted measurement the filter restarts from the next valid frame.
+
+GYRO.csv has the header t,yaw_rate (s, rad/s, counter-clockwise positive)
+on the frames' clock. It is interpolated to the frame times and integrated
+with the trapezoid rule; a gap longer than 3 gyro periods, or a frame
+outside the log, is bridged by interpolation (held at the end samples
+outside) and flagged. Without --gyro the heading stays 0.
+
+Exit status: 0 done, 1 done but some frames could not be read, 2 bad
+arguments or input, 130 interrupted (Ctrl-C; the rows written are kept).
+"""
+
+_MAX_FRAME_WARNINGS = 100
+
+
+def add_parser(sub):
+    from ..estimator import DEFAULT_METHOD, METHODS
+
+    p = sub.add_parser("track", help="velocity stream and dead-reckoned trajectory from frames, a video or a camera",
+                       description=_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("input", metavar="INPUT", help="folder of frames, video file, or camera index")
+    p.add_argument("--vc", required=True, type=positive_float("--vc"), help="modulation (stroke) speed, > 0; sets the unit of u and v")
+    p.add_argument("-o", "--out", required=True, metavar="DIR", help="output folder for velocity.csv and trajectory.tum")
+    p.add_argument("--fps", type=positive_float("--fps"), default=None,
+                   help="frame rate: a folder's frames are k/fps apart (default 30); a video's own rate by default")
+    p.add_argument("--gyro", metavar="GYRO.csv", help="yaw-rate log t,yaw_rate (s, rad/s CCW) for the heading")
+    p.add_argument("--method", default=DEFAULT_METHOD, choices=METHODS, help=f"estimator (default: {DEFAULT_METHOD})")
+    p.add_argument("--speed-unit", default="m/s", choices=("m/s", "km/h", "mph"), help="unit of --vc and of u, v (default m/s)")
+    p.add_argument("--mount-rotation", type=finite_float("--mount-rotation"), default=0.0, metavar="DEG",
+                   help="image axes rotated from the default mount, degrees CCW seen from above (default 0)")
+    p.add_argument("--mount-mirror", action="store_true", help="the image y axis is flipped")
+    p.add_argument("--camera-offset", nargs=2, type=finite_float("--camera-offset"), default=(0.0, 0.0), metavar=("X", "Y"),
+                   help="camera position from the CG, metres forward and left (default 0 0)")
+    p.add_argument("--no-filter", action="store_true", help="write the raw per-frame estimates (no Kalman filter)")
+    p.add_argument("--accel-sigma", type=positive_float("--accel-sigma"), default=0.5, metavar="G",
+                   help="filter process noise: acceleration sigma in g (default 0.5)")
+    p.add_argument("--gate", type=positive_float("--gate"), default=None, metavar="CHI2",
+                   help="innovation gate on the NIS, chi-square 2 dof (default 13.8 = 99.9 %%)")
+    p.add_argument("--reset-after", type=positive_float("--reset-after"), default=1.0, metavar="S",
+                   help="restart the filter after this many seconds without an accepted frame (default 1)")
+    p.add_argument("--no-prefetch", action="store_true", help="decode frames in the main thread (for comparison)")
+    p.add_argument("--overwrite", action="store_true", help="replace existing velocity.csv / trajectory.tum in DIR")
+    p.set_defaults(run=run)
+    return p
+
+
+class _Stop:
+    """First Ctrl-C: finish the current frame and stop cleanly; a second one interrupts at once."""
+
+    def __init__(self):
+        self.requested = False
+        self._old = None
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            self._old = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def _handle(self, signum, frame):
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+    def __exit__(self, *exc):
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+
+
+def run(args) -> int:
+    from ..estimator import Estimator
+    from ..io import FrameSourceError, LogFormatError, Prefetcher, TumWriter, VelocityWriter, open_source, read_gyro
+    from ..tracking import CHI2_2DOF_999, GyroInterpolator, Mount, Tracker, VelocityFilter
+    from .main import UsageError
+
+    out = Path(args.out)
+    vel_path, tum_path = out / "velocity.csv", out / "trajectory.tum"
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {str(out)!r} is a file, not a folder")
+    if not args.overwrite:
+        existing = [str(p) for p in (vel_path, tum_path) if p.exists()]
+        if existing:
+            verb = "exists" if len(existing) == 1 else "exist"
+            raise UsageError(f"{' and '.join(existing)} already {verb}; pass --overwrite to replace")
+
+    gyro = None
+    if args.gyro:
+        try:
+            log = read_gyro(args.gyro)
+            gyro = GyroInterpolator(log["t"], log["yaw_rate"])
+        except LogFormatError as exc:
+            raise UsageError(f"bad gyro log: {exc}") from None
+        except ValueError as exc:
+            line = _bad_line(args.gyro, log)
+            if line:
+                raise UsageError(f"bad gyro log: {args.gyro}:{line}: not a finite number (nan or inf)") from None
+            raise UsageError(f"bad gyro log: {args.gyro}: {exc}") from None
+
+    try:
+        source = open_source(args.input, args.fps)
+    except FrameSourceError as exc:
+        raise UsageError(str(exc)) from None
+
+    try:
+        estimator = Estimator(args.vc, args.method, speed_unit=args.speed_unit, frame_interval=1.0 / source.fps)
+        mount = Mount(rotation_deg=args.mount_rotation, mirror=args.mount_mirror,
+                      offset=tuple(args.camera_offset), speed_unit=args.speed_unit)
+        vfilter = None
+        if not args.no_filter:
+            vfilter = VelocityFilter(accel_sigma=args.accel_sigma, speed_unit=args.speed_unit,
+                                     gate=args.gate or CHI2_2DOF_999, reset_after=args.reset_after)
+        tracker = Tracker(estimator, mount=mount, velocity_filter=vfilter, reset_after=args.reset_after)
+    except ValueError as exc:
+        source.close()
+        raise UsageError(str(exc)) from None
+
+    try:
+        vel = VelocityWriter(vel_path, overwrite=args.overwrite)
+        tum = TumWriter(tum_path, overwrite=args.overwrite)
+    except (FileExistsError, OSError) as exc:
+        source.close()
+        raise UsageError(str(exc)) from None
+
+    say = _Messages()
+    if gyro is None:
+        say.note("no --gyro: the heading stays 0 (a straight-line trajectory)")
+        if any(args.camera_offset):
+            say.note("--camera-offset has no effect without --gyro (no yaw rate for the lever arm)")
+    if gyro is not None and source.total:
+        lo, hi = gyro.span
+        end = (source.total - 1) / source.fps
+        if source.kind == "folder" and (hi < 0.0 or lo > end):
+            say.warn(f"the gyro log (t = {lo:.3f} to {hi:.3f} s) does not overlap the frames (t = 0 to {end:.3f} s); "
+                     "it must be on the frames' clock (frame k at k/fps)")
+    stats = _Stats()
+    status = 0
+    interrupted = False
+    frames = source if args.no_prefetch else Prefetcher(source, maxsize=8)
+    bar = progress(frames, desc="track", total=source.total)
+    say.bar = bar
+    t_wall = time.perf_counter()
+    try:
+        with _Stop() as stop:
+            for index, t, frame, error in bar:
+                rate, gap = (0.0, None) if gyro is None else gyro(t)
+                if gap is not None:
+                    stats.gyro_frames += 1
+                    if gap not in stats.gyro_gaps:
+                        stats.gyro_gaps.add(gap)
+                        say.warn(f"{source.label(index)} at t = {t:.3f} s is {gap.describe()}")
+                row = tracker.process(t, frame, rate, error=error)
+                vel.write(row.t, row.u, row.v, row.sigma_u, row.sigma_v, row.valid)
+                tum.write(row.t, row.x, row.y, row.heading)
+                stats.add(row)
+                if frame is None:
+                    status = 1
+                if not row.valid:
+                    say.frame_warning(f"{source.label(index)} at t = {t:.3f} s: {row.reason}")
+                if stop.requested:
+                    interrupted = True
+                    break
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        elapsed = time.perf_counter() - t_wall
+        if hasattr(bar, "close"):
+            bar.close()
+        if isinstance(frames, Prefetcher):
+            frames.close()
+        source.close()
+        vel.close()
+        tum.close()
+    if say.suppressed:
+        say.note(f"{say.suppressed} further frame warnings suppressed (see velocity.csv)")
+    if interrupted:
+        print("mmbvel track: interrupted; the rows written so far are kept", file=sys.stderr)
+    _summary(stats, tracker, args, gyro, elapsed, not args.no_prefetch, (vel_path, tum_path))
+    if stats.frames == 0 and not interrupted:
+        raise UsageError(f"no frames could be taken from {args.input!r}")
+    return 130 if interrupted else status
+
+
+def _bad_line(path, log) -> int | None:
+    """Line number of the first non-finite value in a gyro log (re-read: the reader skips blank lines)."""
+    import numpy as np
+
+    bad = ~(np.isfinite(log["t"]) & np.isfinite(log["yaw_rate"]))
+    if not bad.any():
+        return None
+    want = int(np.nonzero(bad)[0][0])
+    row = -1
+    with open(path, newline="") as fh:
+        for lineno, line in enumerate(fh, start=1):
+            if lineno == 1 or not line.replace(",", "").strip():
+                continue
+            row += 1
+            if row == want:
+                return lineno
+    return None
+
+
+class _Messages:
+    """Warnings and notes on stderr, written through the progress bar when there is one."""
+
+    def __init__(self):
+        self.bar = None
+        self.count = 0
+        self.suppressed = 0
+
+    def _write(self, text: str) -> None:
+        write = getattr(self.bar, "write", None)
+        if write is not None:
+            write(text, file=sys.stderr)
+        else:
+            print(text, file=sys.stderr, flush=True)
+
+    def note(self, text: str) -> None:
+        self._write(f"mmbvel track: note: {text}")
+
+    def warn(self, text: str) -> None:
+        self._write(f"mmbvel track: warning: {text}")
+
+    def frame_warning(self, text: str) -> None:
+        # one line per bad frame, but a dark tunnel must not bury the terminal
+        self.count += 1
+        if self.count <= _MAX_FRAME_WARNINGS:
+            self.warn(text)
+        else:
+            self.suppressed += 1
+
+
+class _Stats:
+    def __init__(self):
+        self.frames = 0
+        self.valid = 0
+        self.unreadable = 0
+        self.no_estimate = 0
+        self.rejected = 0
+        self.resets = 0
+        self.t_first = None
+        self.t_last = None
+        self.gyro_gaps = set()
+        self.gyro_frames = 0
+
+    def add(self, row) -> None:
+        self.frames += 1
+        self.valid += row.valid
+        self.unreadable += row.status == "unreadable"
+        self.no_estimate += row.status == "invalid"
+        self.rejected += row.status == "rejected"
+        self.resets += row.status == "reset"
+        if self.t_first is None:
+            self.t_first = row.t
+        self.t_last = row.t
+
+
+def _summary(stats: _Stats, tracker, args, gyro, elapsed: float, prefetch: bool, paths) -> None:
+    unit = args.speed_unit
+    mps = {"km/h": 1.0 / 3.6, "m/s": 1.0, "mph": 0.44704}[unit]
+    n = stats.frames
+    duration = (stats.t_last - stats.t_first) if n > 1 else 0.0
+    distance = tracker.dead_reckoner.distance
+    pct = 100.0 * stats.valid / n if n else 0.0
+    lines = [f"mmbvel track: {n} frames over {duration:.3f} s, {stats.valid} valid ({pct:.1f} %): "
+             f"{stats.unreadable} unreadable, {stats.no_estimate} without an estimate, "
+             f"{stats.rejected} rejected by the filter, {stats.resets} filter resets"]
+    if gyro is None:
+        lines.append("  gyro: none, heading held at 0")
+    else:
+        lo, hi = gyro.span
+        inside = sum(g.kind == "gap" for g in stats.gyro_gaps)
+        outside = len(stats.gyro_gaps) - inside
+        lines.append(f"  gyro: {len(gyro.t)} samples over {lo:.3f}-{hi:.3f} s; {len(stats.gyro_gaps)} gaps bridged "
+                     f"({inside} inside the log, {outside} outside its time span; {stats.gyro_frames} frames flagged)")
+    if duration > 0:
+        mean = distance / duration
+        lines.append(f"  distance {distance:.3f} m, mean speed {mean:.4g} m/s ({mean / mps:.4g} {unit})")
+    else:
+        lines.append(f"  distance {distance:.3f} m")
+    x, y, heading = tracker.dead_reckoner.x, tracker.dead_reckoner.y, tracker.dead_reckoner.heading
+    lines.append(f"  final pose x = {x:.3f} m, y = {y:.3f} m, heading = {math.degrees(heading):.2f} deg")
+    fps = n / elapsed if elapsed > 0 else math.inf
+    lines.append(f"  processing {fps:.1f} frames/s ({'decoding ahead in a thread' if prefetch else 'no prefetch'})")
+    lines.append(f"  wrote {paths[0]} and {paths[1]}")
+    print("\n".join(lines), flush=True)

@@ -1,0 +1,1 @@
+"""Bundled motion logs of real vehicles, to drive simulations (see ATTRIBUTION.md)."""

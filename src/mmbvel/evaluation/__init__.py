@@ -1,0 +1,26 @@
+"""Evaluation against ground truth: velocity and position errors, dead reckoning, the baselines (pure maths).
+
+No files and no plots here: :mod:`mmbvel.cli.evaluate` reads the logs and
+:mod:`mmbvel.plot_drive` draws the figures. Units are SI (m, s, rad, m/s);
+world X, Y with heading counter-clockwise from +X; body x forward, y left.
+"""
+
+from ._dead_reckoning import Trajectory, camera_to_cg, dead_reckon, encoder_baseline, heading_from_gyro
+from ._errors import SPEED_BANDS_KMH, align_start, position_errors, truth_at, velocity_errors
+from ._phase_correlation import PhaseCorrelationVelocities, beyond_range, phase_correlation_velocities
+
+__all__ = [
+    "SPEED_BANDS_KMH",
+    "PhaseCorrelationVelocities",
+    "Trajectory",
+    "align_start",
+    "beyond_range",
+    "camera_to_cg",
+    "dead_reckon",
+    "encoder_baseline",
+    "heading_from_gyro",
+    "phase_correlation_velocities",
+    "position_errors",
+    "truth_at",
+    "velocity_errors",
+]

@@ -1,0 +1,213 @@
+"""The tracker: estimator, mount, velocity filter and dead reckoning, one frame at a time.
+
+Pure: it takes frames and yaw rates and returns rows; reading frames and
+writing files is the caller's (``mmbvel track``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._deadreckon import DeadReckoner, Mount
+from ._kalman import VelocityFilter
+
+__all__ = ["TrackRow", "Tracker"]
+
+
+@dataclass(frozen=True)
+class TrackRow:
+    """One frame's output of :class:`Tracker`.
+
+    Attributes
+    ----------
+    t : float
+        Frame time, seconds.
+    u, v : float or None
+        Forward and leftward velocity of the vehicle's CG (after the mount
+        transform) in the unit of vc: filtered, or the raw estimate without
+        a filter. None when ``valid`` is False.
+    sigma_u, sigma_v : float or None
+        Their one-sigma uncertainties (the filter's, or the estimator's
+        rotated into the body frame).
+    valid : bool
+        False for an unreadable frame, a frame without usable modulated blur,
+        or a measurement the filter's innovation gate rejected.
+    reason : str or None
+        Why the row is not valid.
+    x, y, heading : float
+        Dead-reckoned pose (m, m, rad, counter-clockwise from the start's
+        forward direction), carried through invalid frames by the filter's
+        prediction.
+    yaw_rate : float
+        Yaw rate used for this frame, rad/s.
+    raw_u, raw_v : float or None
+        The frame's own estimate after the mount transform, when it had
+        one (also on rows the gate rejected).
+    status : str
+        ``"unreadable"``, ``"invalid"`` (no estimate), ``"rejected"`` (gated),
+        ``"initialised"``, ``"updated"``, ``"reset"`` (filter states) or
+        ``"raw"`` (valid, no filter).
+    nis : float or None
+        Normalised innovation squared of the measurement, when gated.
+    """
+
+    t: float
+    u: float | None
+    v: float | None
+    sigma_u: float | None
+    sigma_v: float | None
+    valid: bool
+    reason: str | None
+    x: float
+    y: float
+    heading: float
+    yaw_rate: float = 0.0
+    raw_u: float | None = None
+    raw_v: float | None = None
+    status: str = ""
+    nis: float | None = None
+
+
+class Tracker:
+    """Velocity and dead-reckoned path from a stream of modulated-motion-blur frames.
+
+    Parameters
+    ----------
+    estimator : mmbvel.Estimator
+        One estimator for the whole stream, so the constrained methods carry
+        the previous frame's estimate (paper eqs. 26-34); its ``speed_unit``
+        is the unit of everything here, its ``frame_interval`` should be the
+        stream's.
+    mount : Mount, optional
+        Camera mount; the default mount in the estimator's speed unit.
+    velocity_filter : VelocityFilter, "auto" or None
+        ``"auto"`` (default) builds a :class:`VelocityFilter` with its
+        defaults in the estimator's unit; None writes the raw per-frame
+        estimates (and dead-reckons on them, holding the last valid one
+        through invalid frames).
+    reset_after : float, optional
+        Seconds without a valid row after which the estimator forgets its
+        previous estimate (its boundary constraints would centre on a stale
+        speed); the filter's ``reset_after`` by default, else 1 s.
+
+    Examples
+    --------
+    >>> import mmbvel
+    >>> from mmbvel.sim import SensorConfig, MotionState, render_frame, load_texture
+    >>> tex = load_texture("polyhaven_asphalt_floor")
+    >>> sensor = SensorConfig(vc=6.944, speed_unit="m/s").with_half_stroke(40)
+    >>> tracker = Tracker(mmbvel.Estimator(6.944, speed_unit="m/s"))
+    >>> for k in range(3):
+    ...     frame = render_frame(tex, sensor, MotionState(u=10.0, origin=(-k * 10.0 * 1000 / 30, 0.0)))
+    ...     row = tracker.process(k / 30, frame)
+    >>> row.valid, round(row.u), round(row.x, 1)
+    (True, 10, 0.7)
+    """
+
+    def __init__(self, estimator, *, mount: Mount | None = None, velocity_filter="auto", reset_after: float | None = None):
+        unit = estimator.speed_unit
+        self.estimator = estimator
+        self.mount = mount if mount is not None else Mount(speed_unit=unit)
+        if self.mount.speed_unit != unit:
+            raise ValueError(f"the mount's speed_unit {self.mount.speed_unit!r} differs from the estimator's {unit!r}")
+        if isinstance(velocity_filter, str):
+            if velocity_filter != "auto":
+                raise ValueError(f"velocity_filter must be 'auto', a VelocityFilter or None, not {velocity_filter!r}")
+            velocity_filter = VelocityFilter(speed_unit=unit)
+        if velocity_filter is not None and velocity_filter.speed_unit != unit:
+            raise ValueError(f"the filter's speed_unit {velocity_filter.speed_unit!r} differs from the estimator's {unit!r}")
+        self.filter = velocity_filter
+        if reset_after is None:
+            reset_after = velocity_filter.reset_after if velocity_filter is not None else 1.0
+        self.reset_after = float(reset_after)
+        self.dead_reckoner = DeadReckoner(speed_unit=unit)
+        # a zero sigma from a degenerate fit would make the filter trust one frame forever
+        self._sigma_floor = 1e-3 * estimator.vc
+        self._sigma_unknown = 2.0 * estimator.vc  # the estimator's own "unknown" for sigma_v
+        self._last_valid_t = None
+        self._estimator_stale = False
+        self._raw_held = None
+
+    def process(self, t: float, frame=None, yaw_rate: float = 0.0, *, error: str | None = None) -> TrackRow:
+        """Track one frame.
+
+        Parameters
+        ----------
+        t : float
+            Frame time in seconds, increasing from call to call.
+        frame : array_like or None
+            The frame; None when it could not be read.
+        yaw_rate : float
+            Yaw rate at t (rad/s, counter-clockwise positive), for the
+            lever-arm term and the heading; 0 without a gyro.
+        error : str, optional
+            Why the frame is None (reported as the row's reason).
+
+        Returns
+        -------
+        TrackRow
+        """
+        t = float(t)
+        yaw_rate = float(yaw_rate)
+        if (self._last_valid_t is not None and not self._estimator_stale
+                and t - self._last_valid_t > self.reset_after):
+            self.estimator.reset()
+            self._estimator_stale = True
+
+        z = R = None
+        raw_u = raw_v = None
+        if frame is None:
+            status, reason = "unreadable", error or "no frame"
+        else:
+            try:
+                est = self.estimator.estimate(frame)
+            except Exception as exc:  # an estimator bug must not stop the stream
+                status, reason = "invalid", f"internal error: {type(exc).__name__}: {exc}"
+            else:
+                if est.valid:
+                    raw_u, raw_v = self.mount.apply(est.u, est.v, yaw_rate)
+                    z = np.array([raw_u, raw_v])
+                    R = self.mount.covariance(self._sigma(est.sigma_u), self._sigma(est.sigma_v))
+                    status, reason = "measured", None
+                else:
+                    status, reason = "invalid", est.error or "no estimate"
+
+        nis = None
+        u = v = su = sv = None
+        if self.filter is None:
+            if z is not None:
+                status = "raw"
+                u, v = raw_u, raw_v
+                su, sv = math.sqrt(R[0, 0]), math.sqrt(R[1, 1])
+                self._raw_held = (u, v)
+            dr_u, dr_v = self._raw_held if self._raw_held is not None else (None, None)
+        else:
+            step = self.filter.step(t, z, R)
+            nis = step.nis
+            if z is not None:
+                status = step.status
+                if step.accepted:
+                    u, v = (float(c) for c in self.filter.x)
+                    su, sv = self.filter.sigmas
+                else:
+                    reason = (f"outlier rejected by the filter (NIS {step.nis:.1f} > gate {self.filter.gate:.1f}; "
+                              f"estimate u={raw_u:.4g}, v={raw_v:.4g})")
+            if self.filter.initialised:
+                dr_u, dr_v = (float(c) for c in self.filter.x)
+            else:
+                dr_u = dr_v = None
+        valid = u is not None
+        if valid:
+            self._last_valid_t = t
+            self._estimator_stale = False
+        x, y, heading = self.dead_reckoner.step(t, dr_u, dr_v, yaw_rate)
+        return TrackRow(t=t, u=u, v=v, sigma_u=su, sigma_v=sv, valid=valid, reason=None if valid else reason,
+                        x=x, y=y, heading=heading, yaw_rate=yaw_rate, raw_u=raw_u, raw_v=raw_v, status=status, nis=nis)
+
+    def _sigma(self, s) -> float:
+        if s is None or not math.isfinite(s):
+            return self._sigma_unknown
+        return max(float(s), self._sigma_floor)

@@ -1,0 +1,443 @@
+"""The tracking layer and ``mmbvel track``: filter maths, mount, gyro heading, dead reckoning, frame sources, CLI."""
+
+import math
+import threading
+
+import cv2
+import numpy as np
+import pytest
+
+from mmbvel import EstimateResult
+from mmbvel.cli.main import main
+from mmbvel.io import FrameSourceError, Prefetcher, open_source, read_tum, read_velocity
+from mmbvel.sim import MotionState, SensorConfig, load_texture, render_frame
+from mmbvel.tracking import (
+    CHI2_2DOF_999,
+    DeadReckoner,
+    GyroInterpolator,
+    Mount,
+    Tracker,
+    VelocityFilter,
+    find_gyro_gaps,
+    integrate_heading,
+    kf_predict,
+    kf_update,
+)
+
+VC = 6.944  # m/s (25 km/h)
+FPS = 30.0
+U_TRUE, V_TRUE = 10.0, 0.3  # m/s
+N_FRAMES = 24
+BAD_FRAME = 12
+
+
+# ------------------------------------------------------------------ Kalman filter
+def test_kf_update_matches_a_hand_computed_example():
+    """Diagonal and correlated 2-D updates against values worked out by hand."""
+    x, P, y, nis = kf_update([10.0, 0.0], np.diag([4.0, 1.0]), [12.0, 1.0], np.diag([4.0, 1.0]))
+    # K = P (P + R)^-1 = diag(1/2, 1/2)
+    np.testing.assert_allclose(x, [11.0, 0.5])
+    np.testing.assert_allclose(P, np.diag([2.0, 0.5]))
+    np.testing.assert_allclose(y, [2.0, 1.0])
+    assert nis == pytest.approx(2.0**2 / 8.0 + 1.0**2 / 2.0)
+
+    # P = [[2, 1], [1, 2]], R = I: S^-1 = [[3, -1], [-1, 3]] / 8, K = [[5, 1], [1, 5]] / 8
+    x, P, y, nis = kf_update([0.0, 0.0], [[2.0, 1.0], [1.0, 2.0]], [1.0, 0.0], np.eye(2))
+    np.testing.assert_allclose(x, [5 / 8, 1 / 8])
+    np.testing.assert_allclose(P, np.array([[5.0, 1.0], [1.0, 5.0]]) / 8)
+    assert nis == pytest.approx(3 / 8)
+
+
+def test_kf_predict_adds_process_noise():
+    x, P = kf_predict([10.0, 1.0], np.eye(2), np.diag([0.5, 0.25]))
+    np.testing.assert_allclose(x, [10.0, 1.0])
+    np.testing.assert_allclose(P, np.diag([1.5, 1.25]))
+    x, P = kf_predict([1.0, 2.0], np.eye(2), np.zeros((2, 2)), F=[[1.0, 1.0], [0.0, 1.0]])
+    np.testing.assert_allclose(x, [3.0, 2.0])
+    np.testing.assert_allclose(P, [[2.0, 1.0], [1.0, 1.0]])
+
+
+def test_filter_reduces_the_error_of_noisy_constant_velocity():
+    """Noisy measurements of a constant (u, v): the filtered error is far below the raw one, and its sigma is honest."""
+    rng = np.random.default_rng(7)
+    f = VelocityFilter(accel_sigma=0.2, speed_unit="m/s")
+    sig = np.array([0.5, 0.3])
+    R = np.diag(sig**2)
+    truth = np.array([10.0, 0.5])
+    raw_err, filt_err, z_scores = [], [], []
+    for k in range(300):
+        z = truth + rng.normal(0.0, sig)
+        step = f.step(k / FPS, z, R)
+        assert step.accepted
+        if k >= 30:
+            raw_err.append(z - truth)
+            filt_err.append(f.x - truth)
+            z_scores.append((f.x - truth) / np.array(f.sigmas))
+    rms_raw = np.sqrt(np.mean(np.square(raw_err), axis=0))
+    rms_filt = np.sqrt(np.mean(np.square(filt_err), axis=0))
+    assert np.all(rms_filt < 0.5 * rms_raw)
+    # the filtered sigma neither hides nor exaggerates the error (a random walk model on a constant: conservative)
+    rms_z = np.sqrt(np.mean(np.square(z_scores), axis=0))
+    assert np.all((rms_z > 0.3) & (rms_z < 1.5))
+
+
+def test_gate_rejects_an_outlier_and_keeps_the_state():
+    f = VelocityFilter(speed_unit="m/s")
+    R = np.diag([0.05**2, 0.03**2])
+    for k in range(30):
+        assert f.step(k / FPS, [10.0, 0.2], R).accepted
+    before = f.x.copy()
+    step = f.step(30 / FPS, [14.0, 0.2], R)
+    assert step.status == "rejected" and step.nis > CHI2_2DOF_999
+    np.testing.assert_allclose(f.x, before)
+    assert f.step(31 / FPS, [10.02, 0.21], R).status == "updated"
+
+
+def test_filter_resets_after_a_long_run_without_updates():
+    """More than reset_after seconds without an accepted measurement: the next one restarts the filter (no gate)."""
+    f = VelocityFilter(speed_unit="m/s", reset_after=1.0)
+    R = np.diag([0.05**2, 0.03**2])
+    for k in range(30):
+        f.step(k / FPS, [10.0, 0.0], R)
+    for k in range(30, 55):
+        assert f.step(k / FPS, None).status == "predicted"
+    assert f.step(55 / FPS, [20.0, 1.0], R).status == "rejected"  # 0.87 s after the last update: gated
+    for k in range(56, 61):
+        assert f.step(k / FPS, None).status == "predicted"
+    step = f.step(61 / FPS, [20.0, 1.0], R)  # 1.07 s: reset
+    assert step.status == "reset"
+    np.testing.assert_allclose(f.x, [20.0, 1.0])
+    np.testing.assert_allclose(f.P, R)
+
+
+def test_filter_process_noise_follows_the_acceleration_sigma_and_unit():
+    f = VelocityFilter(accel_sigma=0.5, speed_unit="km/h")
+    q = 0.5 * 9.8 / FPS * 3.6  # km/h per frame
+    np.testing.assert_allclose(f.process_noise(1 / FPS), np.diag([q * q, q * q]))
+    with pytest.raises(ValueError, match="speed_unit"):
+        VelocityFilter(speed_unit="knots")
+    with pytest.raises(ValueError, match="accel_sigma"):
+        VelocityFilter(accel_sigma=0.0)
+
+
+# ------------------------------------------------------------------ mount
+def test_mount_default_is_the_identity():
+    assert Mount().apply(10.0, 0.5) == (10.0, 0.5)
+    np.testing.assert_allclose(Mount().covariance(0.2, 0.1), np.diag([0.04, 0.01]))
+
+
+def test_mount_rotation_mirror_and_offset():
+    u, v = Mount(rotation_deg=90.0).apply(1.0, 0.0)
+    assert (u, v) == pytest.approx((0.0, 1.0), abs=1e-12)  # counter-clockwise from above
+    u, v = Mount(rotation_deg=90.0).apply(0.0, 1.0)
+    assert (u, v) == pytest.approx((-1.0, 0.0), abs=1e-12)
+    assert Mount(mirror=True).apply(10.0, 0.5) == pytest.approx((10.0, -0.5))
+    # rotation covariance: the sigmas swap at 90 degrees
+    np.testing.assert_allclose(Mount(rotation_deg=90.0).covariance(1.0, 2.0), np.diag([4.0, 1.0]), atol=1e-12)
+    # lever arm: camera 2 m ahead of and 0.5 m left of the CG, turning left at 0.1 rad/s
+    m = Mount(offset=(2.0, 0.5))
+    assert m.apply(10.0, 0.0, 0.1) == pytest.approx((10.0 + 0.1 * 0.5, 0.0 - 0.1 * 2.0))
+    mk = Mount(offset=(2.0, 0.5), speed_unit="km/h")
+    assert mk.apply(36.0, 0.0, 0.1) == pytest.approx((36.0 + 0.05 * 3.6, -0.2 * 3.6))
+    with pytest.raises(ValueError, match="offset"):
+        Mount(offset=(1.0, math.nan))
+
+
+# ------------------------------------------------------------------ heading and dead reckoning
+def test_integrate_heading_on_a_constant_yaw_rate():
+    t = np.arange(0.0, 10.0 + 1e-9, 0.01)
+    tq = np.arange(0.0, 9.0, 1 / FPS) + 0.004  # frames between gyro samples
+    psi = integrate_heading(t, np.full_like(t, 0.3), tq)
+    np.testing.assert_allclose(psi, 0.3 * (tq - tq[0]), atol=1e-12)
+    # the same as the frame-by-frame dead reckoner
+    dr = DeadReckoner()
+    rates = np.interp(tq, t, np.sin(t))
+    heads = [dr.step(tk, 1.0, 0.0, r)[2] for tk, r in zip(tq, rates)]
+    np.testing.assert_allclose(heads, integrate_heading(t, np.sin(t), tq), atol=1e-12)
+
+
+def test_dead_reckoner_closes_a_circle():
+    """10 m/s forward with 0.5 m/s side slip at 0.5 rad/s: one lap returns to the start."""
+    rate, u, v = 0.5, 10.0, 0.5
+    lap = 2 * math.pi / rate
+    n = 400
+    dr = DeadReckoner()
+    for k in range(n + 1):
+        x, y, heading = dr.step(k * lap / n, u, v, rate)
+    radius = math.hypot(u, v) / rate
+    assert math.hypot(x, y) < 1e-3 * radius
+    assert heading == pytest.approx(2 * math.pi)
+    assert dr.distance == pytest.approx(2 * math.pi * radius, rel=1e-3)
+
+
+def test_dead_reckoner_units_and_unknown_velocity():
+    dr = DeadReckoner(speed_unit="km/h")
+    assert dr.step(0.0, None, None) == (0.0, 0.0, 0.0)  # nothing known: nothing invented
+    assert dr.step(1.0, 36.0, 0.0)[0] == 0.0
+    assert dr.step(2.0, 36.0, 0.0)[0] == pytest.approx(10.0)
+    assert dr.step(3.0, None, None)[0] == pytest.approx(20.0)  # held through an unknown step
+
+
+# ------------------------------------------------------------------ gyro gaps
+def test_gyro_gap_is_bridged_and_flagged():
+    t = np.round(np.arange(0.0, 2.0 + 1e-9, 0.01), 10)
+    keep = (t < 0.8) | (t > 1.2)
+    t, rate = t[keep], 0.2 * t[keep]  # a linear ramp: interpolation across the gap is exact
+    assert find_gyro_gaps(t) == [(pytest.approx(0.79), pytest.approx(1.21))]
+    g = GyroInterpolator(t, rate)
+    r, gap = g(1.0)
+    assert r == pytest.approx(0.2) and gap is not None and gap.kind == "gap"
+    assert "bridged" in gap.describe()
+    r, gap = g(0.5)
+    assert r == pytest.approx(0.1) and gap is None
+    r, gap = g(2.5)
+    assert r == pytest.approx(0.4) and gap.kind == "after"
+    r, gap = g(-0.1)
+    assert r == pytest.approx(0.0) and gap.kind == "before"
+    with pytest.raises(ValueError, match="not finite"):
+        GyroInterpolator([0.0, 0.1, 0.2], [0.0, math.nan, 0.0])
+    with pytest.raises(ValueError, match="two samples"):
+        GyroInterpolator([0.0], [0.0])
+
+
+# ------------------------------------------------------------------ the tracker with a scripted estimator
+class _Scripted:
+    """Stands in for mmbvel.Estimator: returns the given results in turn."""
+
+    vc, speed_unit = VC, "m/s"
+
+    def __init__(self, results):
+        self.results = list(results)
+        self.resets = 0
+
+    def estimate(self, frame):
+        return self.results.pop(0)
+
+    def reset(self):
+        self.resets += 1
+
+
+def _ok(u, v=0.0, s=0.05):
+    return EstimateResult(u=u, v=v, sigma_u=s, sigma_v=s, valid=True)
+
+
+def test_tracker_rows_gate_reset_and_prediction():
+    script = [_ok(10.0)] * 10 + [_ok(30.0)] + [EstimateResult.invalid("blank frame")] * 40 + [_ok(12.0)]
+    est = _Scripted(script)
+    tr = Tracker(est)
+    rows = [tr.process(k / FPS, np.zeros((4, 4))) for k in range(len(script))]
+    assert [r.status for r in rows[:2]] == ["initialised", "updated"]
+    out = rows[10]
+    assert not out.valid and out.u is None and "outlier rejected by the filter" in out.reason and out.raw_u == 30.0
+    assert rows[11].reason == "blank frame" and rows[11].status == "invalid"
+    # the filter predicts through: the position keeps growing at 10 m/s
+    assert rows[50].x == pytest.approx(50 / FPS * 10.0, rel=1e-3)
+    assert est.resets == 1  # the estimator forgot its stale previous frame once
+    assert rows[51].status == "reset" and rows[51].u == pytest.approx(12.0)
+    unread = tr.process(52 / FPS, None, error="truncated PNG file")
+    assert not unread.valid and unread.status == "unreadable" and unread.reason == "truncated PNG file"
+
+
+def test_tracker_without_filter_writes_raw_estimates():
+    est = _Scripted([_ok(10.0, 0.1), EstimateResult.invalid("no blur"), _ok(11.0, -0.1)])
+    tr = Tracker(est, velocity_filter=None, mount=Mount(rotation_deg=90.0))
+    rows = [tr.process(k / FPS, np.zeros((4, 4))) for k in range(3)]
+    assert (rows[0].u, rows[0].v) == pytest.approx((-0.1, 10.0))
+    assert rows[0].status == "raw" and not rows[1].valid
+    assert (rows[2].u, rows[2].v) == pytest.approx((0.1, 11.0))
+    assert rows[2].y == pytest.approx(10.0 * 2 / FPS + 0.5 / FPS, rel=1e-6)
+
+
+# ------------------------------------------------------------------ frame sources and the prefetcher
+def test_prefetcher_yields_in_order_and_stops_its_thread():
+    base = threading.active_count()
+    with Prefetcher(iter(range(100)), maxsize=4) as items:
+        assert list(items) == list(range(100))
+    assert threading.active_count() == base
+    # the consumer leaves early
+    with Prefetcher(iter(range(10**9)), maxsize=4) as items:
+        for i in items:
+            if i == 5:
+                break
+    assert threading.active_count() == base
+    # the consumer is interrupted
+    with pytest.raises(KeyboardInterrupt):
+        with Prefetcher(iter(range(10**9)), maxsize=4) as items:
+            for i in items:
+                if i == 3:
+                    raise KeyboardInterrupt
+    assert threading.active_count() == base
+
+
+def test_prefetcher_reraises_the_producers_exception_and_closes_it():
+    closed = []
+
+    def produce():
+        try:
+            yield 1
+            raise OSError("disk gone")
+        finally:
+            closed.append(True)
+
+    base = threading.active_count()
+    with pytest.raises(OSError, match="disk gone"):
+        with Prefetcher(produce()) as items:
+            list(items)
+    assert closed == [True] and threading.active_count() == base
+
+
+def test_folder_source_orders_by_name_and_reports_bad_files(tmp_path):
+    for i in (10, 2, 1):
+        cv2.imwrite(str(tmp_path / f"f{i}.png"), np.full((8, 8), i, np.uint8))
+    (tmp_path / "f3.png").write_bytes(b"not an image")
+    (tmp_path / "notes.txt").write_text("ignored")
+    src = open_source(tmp_path, fps=10.0)
+    assert src.total == 4 and src.kind == "folder"
+    items = list(src)
+    assert [k for k, *_ in items] == [0, 1, 2, 3]
+    assert [t for _, t, *_ in items] == pytest.approx([0.0, 0.1, 0.2, 0.3])
+    assert [int(f[0, 0]) if f is not None else None for _, _, f, _ in items] == [1, 2, None, 10]
+    assert "not a readable image" in items[2][3] and "f3.png" in src.label(2)
+
+
+def test_sources_refuse_missing_and_empty_inputs(tmp_path):
+    with pytest.raises(FrameSourceError, match="no frames"):
+        open_source(tmp_path)
+    with pytest.raises(FrameSourceError, match="no such file"):
+        open_source(tmp_path / "nothing")
+
+
+def test_video_source_uses_the_video_timestamps(tmp_path):
+    path = tmp_path / "clip.avi"
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"FFV1"), 25.0, (64, 48), isColor=False)
+    if not w.isOpened():
+        pytest.skip("this OpenCV build cannot write FFV1 video")
+    for i in range(6):
+        w.write(np.full((48, 64), 20 * i, np.uint8))
+    w.release()
+    src = open_source(str(path))
+    assert src.kind == "video" and src.fps == pytest.approx(25.0)
+    items = list(Prefetcher(src))
+    assert [t for _, t, *_ in items] == pytest.approx([i / 25.0 for i in range(6)])
+    assert all(f is not None and f.ndim == 2 for _, _, f, _ in items)
+    assert [int(f.mean() + 0.5) for _, _, f, _ in items] == [20 * i for i in range(6)]
+
+
+# ------------------------------------------------------------------ mmbvel track, end to end
+@pytest.fixture(scope="module")
+def drive(tmp_path_factory):
+    """A straight drive at (10, 0.3) m/s seen by a vc = 6.944 m/s sensor, 24 PNG frames, frame 12 corrupt."""
+    folder = tmp_path_factory.mktemp("drive")
+    tex = load_texture("polyhaven_asphalt_floor")
+    sensor = SensorConfig(vc=VC, speed_unit="m/s", noise_sigma=2.0).with_half_stroke(40)
+    rng = np.random.default_rng(3)
+    px = sensor.scale / FPS  # ground pixels per frame per m/s
+    for i in range(N_FRAMES):
+        origin = (300.0 - i * U_TRUE * px, 500.0 - i * V_TRUE * px)
+        frame = render_frame(tex, sensor, MotionState(u=U_TRUE, v=V_TRUE, origin=origin), rng=rng)
+        cv2.imwrite(str(folder / f"frame_{i:03d}.png"), frame)
+    data = (folder / f"frame_{BAD_FRAME:03d}.png").read_bytes()
+    (folder / f"frame_{BAD_FRAME:03d}.png").write_bytes(data[: len(data) // 3])
+    return folder
+
+
+def test_track_end_to_end(drive, tmp_path, capsys):
+    out = tmp_path / "out"
+    status = main(["track", str(drive), "--vc", str(VC), "--out", str(out)])
+    cap = capsys.readouterr()
+    assert status == 1  # every frame processed, one could not be read
+    assert f"frame_{BAD_FRAME:03d}.png" in cap.err and "truncated" in cap.err and "Traceback" not in cap.err
+    assert "heading stays 0" in cap.err
+    assert f"{N_FRAMES} frames" in cap.out and "1 unreadable" in cap.out and "frames/s" in cap.out
+
+    vel = read_velocity(out / "velocity.csv")
+    assert len(vel) == N_FRAMES
+    np.testing.assert_allclose(vel["t"], np.arange(N_FRAMES) / FPS, atol=1e-6)
+    valid = vel["valid"] == 1
+    assert not valid[BAD_FRAME] and valid.sum() == N_FRAMES - 1
+    assert np.isnan(vel["u"][BAD_FRAME]) and np.isnan(vel["sigma_u"][BAD_FRAME])
+    speed = math.hypot(U_TRUE, V_TRUE)
+    np.testing.assert_allclose(vel["u"][valid], U_TRUE, rtol=0.02)
+    np.testing.assert_allclose(vel["v"][valid], V_TRUE, atol=0.02 * speed)
+    assert np.all(vel["sigma_u"][valid] > 0) and np.all(vel["sigma_u"][valid] < 0.02 * U_TRUE)
+
+    tum = read_tum(out / "trajectory.tum")
+    assert tum.shape == (N_FRAMES, 8)
+    duration = (N_FRAMES - 1) / FPS
+    assert tum[-1, 1] == pytest.approx(U_TRUE * duration, rel=0.02)
+    assert tum[-1, 2] == pytest.approx(V_TRUE * duration, abs=0.02 * speed * duration)
+    np.testing.assert_allclose(tum[:, 3:7], 0.0)
+    np.testing.assert_allclose(tum[:, 7], 1.0)
+
+
+def test_track_with_gyro_mount_and_no_filter(drive, tmp_path, capsys):
+    """A constant yaw rate with a gap in the log: heading integrated, the gap bridged, flagged and counted."""
+    gyro = tmp_path / "gyro.csv"
+    t = np.round(np.arange(0.0, 1.0, 0.01), 6)
+    t = t[(t < 0.3) | (t > 0.5)]
+    gyro.write_text("t,yaw_rate\n" + "".join(f"{x:.6f},0.2\n" for x in t))
+    out = tmp_path / "out"
+    status = main(["track", str(drive), "--vc", str(VC), "--out", str(out), "--gyro", str(gyro),
+                   "--mount-rotation", "90", "--no-filter"])
+    cap = capsys.readouterr()
+    assert status == 1
+    assert "gap of the gyro log" in cap.err and "1 gaps bridged" in cap.out
+    vel = read_velocity(out / "velocity.csv")
+    valid = vel["valid"] == 1
+    # rotated mount: image (u, v) -> body (-v, u)
+    np.testing.assert_allclose(vel["v"][valid], U_TRUE, rtol=0.02)
+    np.testing.assert_allclose(vel["u"][valid], -V_TRUE, atol=0.02 * U_TRUE)
+    tum = read_tum(out / "trajectory.tum")
+    heading = 2 * np.arctan2(tum[:, 6], tum[:, 7])
+    np.testing.assert_allclose(heading, 0.2 * tum[:, 0], atol=1e-6)
+
+
+def test_track_refuses_to_overwrite(drive, tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "velocity.csv").write_text("keep me\n")
+    assert main(["track", str(drive), "--vc", str(VC), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "velocity.csv" in err and "--overwrite" in err and len(err.strip().splitlines()) == 1
+    assert (out / "velocity.csv").read_text() == "keep me\n" and not (out / "trajectory.tum").exists()
+    assert main(["track", str(drive), "--vc", str(VC), "--out", str(out), "--overwrite"]) == 1
+    assert len(read_velocity(out / "velocity.csv")) == N_FRAMES
+
+
+@pytest.mark.parametrize("body, line", [("0,0\n0.01,abc\n", 3), ("0,0\n0.01,0\n\n0.02,nan\n", 5), ("0,0\n0,0\n", 3)])
+def test_track_bad_gyro_file_exits_2_naming_file_and_line(drive, tmp_path, capsys, body, line):
+    gyro = tmp_path / "gyro.csv"
+    gyro.write_text("t,yaw_rate\n" + body)
+    out = tmp_path / "out"
+    assert main(["track", str(drive), "--vc", str(VC), "--out", str(out), "--gyro", str(gyro)]) == 2
+    err = capsys.readouterr().err
+    assert f"{gyro}:{line}" in err or (f"{gyro}" in err and f"line {line}" in err)
+    assert len(err.strip().splitlines()) == 1 and not out.exists()
+
+
+def test_track_missing_or_empty_input_exits_2(tmp_path, capsys):
+    assert main(["track", str(tmp_path / "nope"), "--vc", str(VC), "--out", str(tmp_path / "o")]) == 2
+    assert "no such file" in capsys.readouterr().err
+    (tmp_path / "empty").mkdir()
+    assert main(["track", str(tmp_path / "empty"), "--vc", str(VC), "--out", str(tmp_path / "o")]) == 2
+    assert "no frames" in capsys.readouterr().err
+
+
+def test_track_ctrl_c_keeps_rows_and_prints_the_summary(drive, tmp_path, capsys, monkeypatch):
+    calls = {"n": 0}
+    original = Tracker.process
+
+    def interrupt_at_six(self, *a, **kw):
+        calls["n"] += 1
+        if calls["n"] == 6:
+            raise KeyboardInterrupt
+        return original(self, *a, **kw)
+
+    monkeypatch.setattr(Tracker, "process", interrupt_at_six)
+    base = threading.active_count()
+    out = tmp_path / "out"
+    assert main(["track", str(drive), "--vc", str(VC), "--out", str(out)]) == 130
+    cap = capsys.readouterr()
+    assert "interrupted" in cap.err and "5 frames" in cap.out
+    assert len(read_velocity(out / "velocity.csv")) == 5 and len(read_tum(out / "trajectory.tum")) == 5
+    assert threading.active_count() == base
