@@ -179,6 +179,9 @@ class Estimator:
         self._fft = make_rfft2(shape, self.fft_backend)
         # undo the edge filter's anisotropic gain (eq. 25 holds for the unfiltered frame)
         self._inv_gain = (1.0 / np.maximum(S.edge_filter_gain(shape), 1e-4)).astype(np.float32)
+        step = 3  # every 3rd direction (1.5 degrees) for the rings' medians on the windowed path
+        self._med_map_x = np.ascontiguousarray(self._grid.map_x[:, ::step])
+        self._med_map_y = np.ascontiguousarray(self._grid.map_y[:, ::step])
         self._band = S.band_grid(shape, rho_min=self.rho_min, rho_max=self.rho_max) if self.method == "spectral-fit" else None
 
     # ------------------------------------------------------------- estimate
@@ -216,10 +219,18 @@ class Estimator:
         P = S.power_spectrum(edges, fft=self._fft, shift=False)
         if self.highpass == "box":
             P *= self._inv_gain
-        polar = S.polar_spectrum(P, self._grid)
-        med = S.ring_medians(polar)
-        white = S.whiten_rings(polar, out=polar, med=med)
-        result = self._estimate_from_spectrum(white)
+        if self.method in ("constrained", "combined") and self._previous is not None:
+            # the constraints say where both ridges must be: sample only there (and sparsely
+            # for the rings' medians), the full spectrum only if a ridge is lost
+            windows = self._constraint_windows(self._previous)
+            spec = _WindowedSpectrum(self, P, windows)
+            result = self._estimate_from_spectrum(spec, windows=windows)
+            med = spec.med
+        else:
+            polar = S.polar_spectrum(P, self._grid)
+            med = S.ring_medians(polar)
+            white = S.whiten_rings(polar, out=polar, med=med)
+            result = self._estimate_from_spectrum(white)
         if self.method == "spectral-fit" and result.valid and not self._last_pairs:
             result = self._refine(result, P, med)
         if result.valid:
@@ -227,7 +238,7 @@ class Estimator:
             self._prev_sigma_gamma = self._last_sigma_gamma
         return result
 
-    def _estimate_from_spectrum(self, white: np.ndarray) -> EstimateResult:
+    def _estimate_from_spectrum(self, white, windows=None) -> EstimateResult:
         grid = self._grid
         half = math.pi / 2
         method = self.method
@@ -243,10 +254,13 @@ class Estimator:
                     self.method,
                 )
         prev = self._previous
-        windows = [(-half, 0.0), (0.0, half)]
-        if method in ("constrained", "combined") and prev is not None:
+        if windows is not None:
+            pass  # the caller sampled the spectrum in these constraint windows
+        elif method in ("constrained", "combined") and prev is not None:
             windows = self._constraint_windows(prev)
-        elif ridge_like:
+        elif not ridge_like:
+            windows = [(-half, 0.0), (0.0, half)]
+        else:
             seeds = _seed_directions(profile, self._theta)
             if seeds is None:
                 return EstimateResult.invalid(
@@ -267,12 +281,15 @@ class Estimator:
         for i, (lo, hi) in enumerate(windows):
             if pairs is not None:
                 wx, wy, pw, tp = pairs[i]
+            elif isinstance(white, _WindowedSpectrum):
+                wx, wy, pw, tp = white.points(i, margin)
             else:
                 wx, wy, pw, tp = S.ridge_points(white, grid, lo, hi, margin=margin)
             if wx.size < _MIN_POINTS and method in ("constrained", "combined") and prev is not None:
                 # the constraint lost the ridge (e.g. after a bad frame): release it
                 lo, hi = (-half, 0.0) if i == 0 else (0.0, half)
-                wx, wy, pw, tp = S.ridge_points(white, grid, lo, hi, margin=margin)
+                full = white.full() if isinstance(white, _WindowedSpectrum) else white
+                wx, wy, pw, tp = S.ridge_points(full, grid, lo, hi, margin=margin)
             if wx.size < _MIN_POINTS:
                 which = "up-stroke" if i == 0 else "return-stroke"
                 failure = f"the {which} ridge was not found ({wx.size} ridge points): no usable modulated blur"
@@ -440,6 +457,50 @@ class Estimator:
             method=self.method,
             n_points=(counts[0], counts[1]),
         )
+
+
+class _WindowedSpectrum:
+    """The whitened polar spectrum sampled only inside the constraint windows (paper eqs. 30-34).
+
+    The rings' medians come from a sparse sampling of every direction; the
+    full polar spectrum is computed only when asked for (a lost ridge).
+    """
+
+    def __init__(self, est: "Estimator", P: np.ndarray, windows):
+        import cv2
+
+        self._est = est
+        self._P = P
+        grid = est._grid
+        sparse = cv2.remap(P, est._med_map_x, est._med_map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+        self.med = S.ring_medians(sparse, step=1)
+        self._parts = []
+        for lo, hi in windows:
+            a, b = S._angle_slice(grid, lo, hi)
+            a, b = max(a - 1, 0), min(b + 1, grid.theta.size)  # one direction of context each side
+            sub = S.PolarGrid(shape=grid.shape, rho=grid.rho, theta=grid.theta[a:b],
+                              map_x=np.ascontiguousarray(grid.map_x[:, a:b]),
+                              map_y=np.ascontiguousarray(grid.map_y[:, a:b]))
+            if b - a >= 3:
+                polar = S.polar_spectrum(P, sub)
+                white = np.divide(polar, self.med, out=polar)
+            else:
+                white = np.empty((grid.rho.size, 0), np.float32)
+            self._parts.append((white, sub, lo, hi))
+        self._full = None
+
+    def points(self, i: int, margin: float):
+        white, sub, lo, hi = self._parts[i]
+        if white.shape[1] < 3:
+            e = np.empty(0)
+            return e, e, e, e
+        return S.ridge_points(white, sub, lo, hi, margin=margin)
+
+    def full(self) -> np.ndarray:
+        if self._full is None:
+            polar = S.polar_spectrum(self._P, self._est._grid)
+            self._full = S.whiten_rings(polar, out=polar, med=self.med)
+        return self._full
 
 
 def estimate(frame, vc: float, method: str = DEFAULT_METHOD, **options) -> EstimateResult:
