@@ -200,3 +200,25 @@ def test_inline_propagation_matches_physics():
         C = J @ np.diag([s1**2, s2**2]) @ J.T
         assert (uu, vv) == (pytest.approx(u), pytest.approx(v))
         assert (su, sv) == (pytest.approx(math.sqrt(C[0, 0])), pytest.approx(math.sqrt(C[1, 1])))
+
+
+def test_windowed_constraint_path_matches_full_spectrum(render):
+    """Sampling only the constraint windows gives the same estimate as the full polar spectrum."""
+    from mmbvel.estimator import _spectrum as S
+
+    frames = [render("polyhaven_asphalt_floor", 50.0 + 0.2 * k, 1.0, seed=20 + k) for k in range(3)]
+    est = Estimator(25.0, "combined")
+    est.estimate(frames[0])
+    est.estimate(frames[1])
+    prev, prev_sg = est.previous, est._prev_sigma_gamma
+    fast = est.estimate(frames[2])
+    # the same frame through the full polar spectrum, with the same state and windows
+    est._previous, est._prev_sigma_gamma = prev, prev_sg
+    gray = S.to_gray_float(frames[2])
+    gray *= est._window
+    P = S.power_spectrum(gray, fft=est._fft, shift=False)
+    polar = S.polar_spectrum(P, est._grid)
+    white = S.whiten_rings(polar, med=S.ring_medians(polar))
+    slow = est._estimate_from_spectrum(white, windows=est._constraint_windows(prev))
+    assert fast.valid and slow.valid
+    assert fast.u == pytest.approx(slow.u, rel=1e-5) and fast.v == pytest.approx(slow.v, abs=1e-5)
