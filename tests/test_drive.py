@@ -373,3 +373,19 @@ def test_ground_patch_is_the_tiled_ground_across_seams(asphalt):
     Y = cam[1] - (s * qx + c * qy) / scale
     ref = ndimage.map_coordinates(asphalt, [origin[1] - Y * scale, origin[0] + X * scale], order=1, mode="grid-wrap")
     assert np.abs(patch[::7, ::7] - ref).max() < 0.05
+
+
+def test_with_standstill_starts_from_rest():
+    """A standstill prefix holds everything at zero, then ramps to the drive's first sample at 0.2 g."""
+    from mmbvel.sim import scenario_motion
+
+    m = scenario_motion("straight", duration=5.0)
+    s = m.with_standstill(3.0)
+    u, v, w = s.at(np.array([0.0, 1.5, 3.0]))
+    np.testing.assert_allclose([u, v, w], 0.0)
+    ramp = m.u[0] / (0.2 * 9.80665)
+    assert s.duration == pytest.approx(m.duration + 3.0 + ramp)
+    assert s.at(3.0 + ramp)[0] == pytest.approx(m.u[0])
+    assert np.max(np.abs(np.diff(s.u) / np.diff(s.t))) < 0.21 * 9.80665 + np.max(np.abs(np.gradient(m.u, m.t)))
+    with pytest.raises(ValueError, match="positive"):
+        m.with_standstill(0.0)

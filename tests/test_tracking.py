@@ -441,3 +441,24 @@ def test_track_ctrl_c_keeps_rows_and_prints_the_summary(drive, tmp_path, capsys,
     assert "interrupted" in cap.err and "5 frames" in cap.out
     assert len(read_velocity(out / "velocity.csv")) == 5 and len(read_tum(out / "trajectory.tum")) == 5
     assert threading.active_count() == base
+
+
+def test_track_stationary_start_removes_gyro_bias(drive, tmp_path, capsys):
+    """--stationary-start S: the gyro's mean over the first S s is removed and the velocity held at zero then."""
+    gyro = tmp_path / "gyro.csv"
+    t = np.round(np.arange(0.0, 1.0, 0.01), 6)
+    gyro.write_text("t,yaw_rate\n" + "".join(f"{x:.6f},0.05\n" for x in t))  # pure bias: no real turn
+    out = tmp_path / "out"
+    status = main(["track", str(drive), "--vc", str(VC), "--out", str(out), "--gyro", str(gyro),
+                   "--stationary-start", "0.1"])
+    cap = capsys.readouterr()
+    assert status == 1 and "gyro bias +0.050000 rad/s removed" in cap.err
+    vel = read_velocity(out / "velocity.csv")
+    still = vel["t"] <= 0.1
+    np.testing.assert_allclose(vel["u"][still], 0.0, atol=1e-9)
+    tum = read_tum(out / "trajectory.tum")
+    heading = 2 * np.arctan2(tum[:, 6], tum[:, 7])
+    np.testing.assert_allclose(heading, 0.0, atol=1e-9)  # the bias is gone
+    assert np.all(tum[still, 1] == 0.0)
+    assert main(["track", str(drive), "--vc", str(VC), "--out", str(tmp_path / "o2"), "--gyro", str(gyro),
+                 "--stationary-start", "-1"]) == 2

@@ -91,6 +91,9 @@ def add_parser(sub):
                    help="the error-over-distance check starts after this many metres (default 10)")
     p.add_argument("--no-phase-correlation", action="store_true", help="skip the phase-correlation baseline")
     p.add_argument("--strict", action="store_true", help="exit 1 when a target is missed")
+    p.add_argument("--stationary-start", metavar="S", type=float, default=0.0,
+                   help="remove the gyro's mean over the first S seconds (standing still) before the baselines "
+                        "dead-reckon, as `mmbvel track --stationary-start S` does")
     p.set_defaults(run=run)
     return p
 
@@ -106,6 +109,8 @@ def _usage(msg):
 
 def _read_inputs(args):
     """Every input, read and checked; missing or malformed files raise UsageError."""
+    import numpy as np
+
     from ..io import LogFormatError, read_encoder, read_gyro, read_truth, read_tum, read_velocity
 
     drive, track = Path(args.drive_dir), Path(args.track_dir)
@@ -131,6 +136,17 @@ def _read_inputs(args):
             raise _usage(f"{drive / fname if key != 'velocity' else track / fname}: no data rows")
     if data["tum"].shape[0] == 0:
         raise _usage(f"{track / 'trajectory.tum'}: no poses")
+    if args.stationary_start > 0:
+        # the baselines get the same gyro bias estimate as `mmbvel track --stationary-start`
+        from ..io import TimeSeries
+
+        g = data["gyro"]
+        still = (g["t"] >= 0.0) & (g["t"] <= args.stationary_start)
+        if np.count_nonzero(still) < 2:
+            raise _usage(f"--stationary-start {args.stationary_start:g} s: fewer than 2 gyro samples in that time")
+        cols = dict(g.columns)
+        cols["yaw_rate"] = g["yaw_rate"] - float(np.mean(g["yaw_rate"][still]))
+        data["gyro"] = TimeSeries(cols, g.path)
     cfg = {}
     cfg_path = drive / "drive.json"
     if cfg_path.is_file():

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -59,6 +60,9 @@ def add_parser(sub):
     src.add_argument("--motion", metavar="CSV", help="a motion log (CSV), or 'highway' for the bundled one")
     p.add_argument("-o", "--out", required=True, metavar="DIR", help="output folder (must be empty or new)")
     p.add_argument("--overwrite", action="store_true", help="write into a non-empty --out, replacing its drive files")
+    p.add_argument("--standstill", metavar="S", type=float, default=0.0,
+                   help="stand still for S seconds first, then start from rest at 0.2 g (for the gyro bias; "
+                        "mmbvel track --stationary-start S)")
     p.add_argument("--duration", metavar="S", type=positive_float("--duration"), help="keep only the first seconds of the motion")
     p.add_argument("--fps", metavar="HZ", type=positive_float("--fps"), default=30.0, help="frame rate (default 30)")
     p.add_argument("--vc", metavar="M/S", type=positive_float("--vc"), default=25.0 / 3.6, help="modulation speed, m/s (default 6.944 = 25 km/h)")
@@ -115,6 +119,10 @@ def run(args) -> int:
         if args.duration > motion.duration + 1e-9:
             raise UsageError(f"--duration {args.duration:g} s is longer than the motion ({motion.duration:.3f} s)")
         motion = motion.truncated(args.duration)
+    if args.standstill:
+        if not (args.standstill > 0 and math.isfinite(args.standstill)):
+            raise UsageError(f"--standstill must be a positive number of seconds, got {args.standstill!r}")
+        motion = motion.with_standstill(args.standstill)
     try:
         sensor = SensorConfig(vc=args.vc, speed_unit="m/s", scale=args.scale, shape=(h, w), profile=args.profile,
                               turn_fraction=args.turn_fraction, phase=args.phase, noise_sigma=args.noise,

@@ -68,6 +68,9 @@ def add_parser(sub):
     p.add_argument("--fps", type=positive_float("--fps"), default=None,
                    help="frame rate: a folder's frames are k/fps apart (default 30); a video's own rate by default")
     p.add_argument("--gyro", metavar="GYRO.csv", help="yaw-rate log t,yaw_rate (s, rad/s CCW) for the heading")
+    p.add_argument("--stationary-start", metavar="S", type=float, default=0.0,
+                   help="the vehicle stands still for the first S seconds: the gyro's bias is taken as its mean "
+                        "yaw rate then and removed, and the velocity is held at zero (zero-velocity updates)")
     p.add_argument("--method", default=DEFAULT_METHOD, choices=METHODS, help=f"estimator (default: {DEFAULT_METHOD})")
     p.add_argument("--speed-unit", default="m/s", choices=("m/s", "km/h", "mph"), help="unit of --vc and of u, v (default m/s)")
     p.add_argument("--mount-rotation", type=finite_float("--mount-rotation"), default=0.0, metavar="DEG",
@@ -111,11 +114,15 @@ class _Stop:
 
 
 def run(args) -> int:
+    import numpy as np
+
     from ..estimator import Estimator
     from ..io import FrameSourceError, LogFormatError, Prefetcher, TumWriter, VelocityWriter, open_source, read_gyro
     from ..tracking import CHI2_2DOF_999, GyroInterpolator, Mount, Tracker, VelocityFilter
     from .main import UsageError
 
+    if not (args.stationary_start >= 0 and np.isfinite(args.stationary_start)):
+        raise UsageError(f"--stationary-start must be >= 0 seconds, got {args.stationary_start!r}")
     out = Path(args.out)
     vel_path, tum_path = out / "velocity.csv", out / "trajectory.tum"
     if out.exists() and not out.is_dir():
@@ -130,7 +137,16 @@ def run(args) -> int:
     if args.gyro:
         try:
             log = read_gyro(args.gyro)
-            gyro = GyroInterpolator(log["t"], log["yaw_rate"])
+            rate = log["yaw_rate"]
+            gyro_bias = 0.0
+            if args.stationary_start > 0:
+                still = (log["t"] >= 0.0) & (log["t"] <= args.stationary_start)
+                if np.count_nonzero(still) < 2:
+                    raise UsageError(f"--stationary-start {args.stationary_start:g} s: the gyro log has fewer than 2 "
+                                     "samples in that time (it must be on the frames' clock, frame k at k/fps)")
+                gyro_bias = float(np.mean(rate[still]))
+                rate = rate - gyro_bias
+            gyro = GyroInterpolator(log["t"], rate)
         except LogFormatError as exc:
             raise UsageError(f"bad gyro log: {exc}") from None
         except ValueError as exc:
@@ -165,6 +181,9 @@ def run(args) -> int:
         raise UsageError(str(exc)) from None
 
     say = _Messages()
+    if args.stationary_start > 0 and gyro is not None:
+        say.note(f"stationary for the first {args.stationary_start:g} s: gyro bias {gyro_bias:+.6f} rad/s removed, "
+                 "velocity held at zero then")
     if gyro is None:
         say.note("no --gyro: the heading stays 0 (a straight-line trajectory)")
         if any(args.camera_offset):
@@ -191,7 +210,7 @@ def run(args) -> int:
                     if gap not in stats.gyro_gaps:
                         stats.gyro_gaps.add(gap)
                         say.warn(f"{source.label(index)} at t = {t:.3f} s is {gap.describe()}")
-                row = tracker.process(t, frame, rate, error=error)
+                row = tracker.process(t, frame, rate, error=error, stationary=0 < args.stationary_start and t <= args.stationary_start)
                 vel.write(row.t, row.u, row.v, row.sigma_u, row.sigma_v, row.valid)
                 tum.write(row.t, row.x, row.y, row.heading)
                 stats.add(row)

@@ -209,6 +209,23 @@ class DriveMotion:
         """du/dt at times ``t`` (m/s^2), from the samples by central differences."""
         return np.interp(np.asarray(t, dtype=float), self.t, np.gradient(self.u, self.t))
 
+    def with_standstill(self, seconds: float, *, accel_g: float = 0.2) -> "DriveMotion":
+        """The same drive after ``seconds`` of standing still, then a start from rest.
+
+        A stationary start lets the tracker estimate the gyro's bias and
+        hold the velocity at zero (``mmbvel track --stationary-start``). From
+        rest the vehicle accelerates at ``accel_g`` to the drive's first
+        sample (speed, slip and yaw rate ramp together), then drives on.
+        """
+        if not seconds > 0:
+            raise ValueError(f"standstill must be positive seconds, got {seconds!r}")
+        ramp = max(abs(float(self.u[0])) / (accel_g * GRAVITY), 0.1)
+        t0 = self.t - self.t[0] + seconds + ramp
+        t = np.concatenate([[0.0, seconds], t0])
+        z = np.zeros(2)
+        return DriveMotion(t, np.concatenate([z, self.u]), np.concatenate([z, self.v]),
+                           np.concatenate([z, self.yaw_rate]), f"{self.source} after {seconds:g} s standing")
+
     def truncated(self, duration: float) -> "DriveMotion":
         """The first ``duration`` seconds (a sample is interpolated at the cut)."""
         if not duration > 0:

@@ -131,7 +131,8 @@ class Tracker:
         self._estimator_stale = False
         self._raw_held = None
 
-    def process(self, t: float, frame=None, yaw_rate: float = 0.0, *, error: str | None = None) -> TrackRow:
+    def process(self, t: float, frame=None, yaw_rate: float = 0.0, *, error: str | None = None,
+                stationary: bool = False) -> TrackRow:
         """Track one frame.
 
         Parameters
@@ -145,6 +146,11 @@ class Tracker:
             lever-arm term and the heading; 0 without a gyro.
         error : str, optional
             Why the frame is None (reported as the row's reason).
+        stationary : bool
+            The vehicle is known to stand still (a zero-velocity update):
+            the frame is still estimated for the record (raw_u, raw_v), but
+            the filter is given (0, 0) with a tight noise instead, as a
+            stationary start lets an IMU do.
 
         Returns
         -------
@@ -174,6 +180,10 @@ class Tracker:
                     status, reason = "measured", None
                 else:
                     status, reason = "invalid", est.error or "no estimate"
+        if stationary:
+            z = np.zeros(2)
+            R = np.eye(2) * self._sigma_floor**2
+            status, reason = "stationary", None
 
         nis = None
         u = v = su = sv = None
