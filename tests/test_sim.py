@@ -362,3 +362,17 @@ def test_unknown_texture_raises():
     """An unknown texture name raises ValueError listing the choices."""
     with pytest.raises(ValueError, match="no bundled texture"):
         sim.load_texture("no_such_road_surface")
+
+
+def test_yaw_by_subintervals_matches_the_per_step_reference():
+    """The default yaw rendering (rotated ground per sub-interval) agrees with warping at every step."""
+    tex = sim.load_texture("polyhaven_asphalt_02")
+    sensor = sim.SensorConfig(bit_depth=None, shape=(96, 128)).with_half_stroke(30)
+    for yaw in (0.5, 4.0):
+        motion = sim.MotionState(u=30.0, v=2.0, yaw_rate=yaw, origin=(300.5, 400.25))
+        exact = sim.render_frame(tex, sensor, motion, exact_yaw=True)
+        fast = sim.render_frame(tex, sensor, motion)
+        still = sim.render_frame(tex, sensor, sim.MotionState(u=30.0, v=2.0, origin=(300.5, 400.25)))
+        diff = np.abs(fast - exact).mean()
+        assert diff < 0.1
+        assert diff < 0.5 * np.abs(still - exact).mean()  # the yaw is really rendered

@@ -322,7 +322,8 @@ def _ground_patch(texture, x_start, y_start, width, height, zoom):
     return cv2.remap(pad, mx, my, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP).astype(float)
 
 
-def render_frame(texture, sensor: SensorConfig | None = None, motion: MotionState | None = None, *, rng=None, **motion_kw):
+def render_frame(texture, sensor: SensorConfig | None = None, motion: MotionState | None = None, *, rng=None,
+                 exact_yaw: bool = False, **motion_kw):
     """Render one modulated-motion-blur frame.
 
     Parameters
@@ -338,6 +339,12 @@ def render_frame(texture, sensor: SensorConfig | None = None, motion: MotionStat
     rng : numpy.random.Generator or int, optional
         Source of sensor noise (seeded generator or seed). Required when
         ``sensor.noise_sigma > 0`` so every frame is reproducible.
+    exact_yaw : bool
+        With yaw: warp the ground at every path step (slow, the reference).
+        By default the exposure is cut into a few sub-intervals over which
+        the rotation moves the frame's corners by at most ``2 * max_step_px``;
+        each is a rotated ground blurred by its stretch of the path, so a
+        pixel is off its exact track by at most ``max_step_px``.
 
     Returns
     -------
@@ -377,8 +384,10 @@ def render_frame(texture, sensor: SensorConfig | None = None, motion: MotionStat
         from scipy.signal import fftconvolve
 
         img = fftconvolve(patch, kernel, mode="valid")
-    else:
+    elif exact_yaw:
         img = _render_with_yaw(texture, sensor, motion, zoom)
+    else:
+        img = _render_with_yaw_split(texture, sensor, motion, zoom)
     return _finish(img, sensor, rng)
 
 
@@ -409,6 +418,48 @@ def _render_with_yaw(texture, sensor, motion, zoom):
         my = (-s * qx + c * qy + cy + margin).astype(np.float32)
         acc += cv2.remap(patch, mx, my, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
     return acc / t.size
+
+
+def _render_with_yaw_split(texture, sensor, motion, zoom):
+    """Yaw by sub-intervals: in each, the ground at the mid-interval rotation, blurred by that stretch of path.
+
+    Within a sub-interval, ``I(q) = mean_t G(R(-psi_k)(q - c - d(t)) + c)``
+    with psi fixed at its middle value: a rotated copy of the ground
+    convolved with the sub-interval's PSF (the fast path's splat and FFT).
+    """
+    import cv2
+    from scipy.signal import fftconvolve
+
+    H, W = sensor.shape
+    T = sensor.exposure
+    radius = math.hypot(H / 2, W / 2)
+    t, px, py = psf_path(sensor, motion)
+    # the mid-interval rotation is off by at most half the interval's sweep at the corners
+    k_sub = max(1, int(math.ceil(abs(motion.yaw_rate) * T * radius / (2 * sensor.max_step_px))))
+    edges = np.linspace(0.0, T, k_sub + 1)
+    ox, oy = motion.origin
+    cx, cy = (W - 1) / 2.0, (H - 1) / 2.0
+    acc = np.zeros((H, W), dtype=np.float64)
+    for k in range(k_sub):
+        sel = (t >= edges[k]) & (t < edges[k + 1]) if k < k_sub - 1 else (t >= edges[k])
+        if not np.any(sel):
+            continue
+        kernel, kx0, ky0 = psf_kernel(px[sel], py[sel])
+        kh, kw = kernel.shape
+        psi = motion.yaw_rate * 0.5 * (edges[k] + edges[k + 1])
+        c, s = math.cos(psi), math.sin(psi)
+        # the rotated ground H_k on the image grid from x0 = -(kx0 + kw - 1), y0 = -(ky0 + kh - 1)
+        x0, y0 = -(kx0 + kw - 1), -(ky0 + kh - 1)
+        gw, gh = W + kw - 1, H + kh - 1
+        margin = int(math.ceil(abs(psi) * radius + max(kw, kh))) + 4
+        ground = _ground_patch(texture, ox + x0 - margin, oy + y0 - margin, gw + 2 * margin + 1, gh + 2 * margin + 1,
+                               zoom).astype(np.float32)
+        X, Y = np.meshgrid(np.arange(gw, dtype=np.float64) + x0 - cx, np.arange(gh, dtype=np.float64) + y0 - cy)
+        mx = (c * X + s * Y + cx - x0 + margin).astype(np.float32)
+        my = (-s * X + c * Y + cy - y0 + margin).astype(np.float32)
+        rotated = cv2.remap(ground, mx, my, interpolation=cv2.INTER_LANCZOS4, borderMode=cv2.BORDER_REFLECT)
+        acc += fftconvolve(rotated, kernel, mode="valid") * (np.count_nonzero(sel) / t.size)
+    return acc
 
 
 def _finish(img, sensor, rng):
