@@ -222,3 +222,20 @@ def test_windowed_constraint_path_matches_full_spectrum(render):
     slow = est._estimate_from_spectrum(white, windows=est._constraint_windows(prev))
     assert fast.valid and slow.valid
     assert fast.u == pytest.approx(slow.u, rel=1e-5) and fast.v == pytest.approx(slow.v, abs=1e-5)
+
+
+def test_zebra_stripes_do_not_pass_for_a_crawl():
+    """Painted stripes across the road put a strong line at theta = 0; the V beside it is still found."""
+    from mmbvel.sim import MotionState, SensorConfig, load_texture, render_frame
+    from mmbvel.sim._features import add_crosswalk
+
+    # on this low-contrast asphalt the stripes' line outshone the V and the frame read as a crawl (u ~ 0.1)
+    ground = add_crosswalk(load_texture("polyhaven_asphalt_05"), seed=1)
+    sensor = SensorConfig(vc=25.0, noise_sigma=2.0).with_half_stroke(25)
+    errors = []
+    for k, u in enumerate((30.0, 60.0)):
+        frame = render_frame(ground, sensor, MotionState(u=u, v=0.4, origin=(384.0 + 17 * k, 416.0)), rng=k)
+        r = estimate(frame, vc=25.0)
+        assert r.valid, r.error
+        errors.append(abs(r.u - u) / u)
+    assert max(errors) < 0.05

@@ -48,6 +48,7 @@ _G = 9.8  # m/s^2, as in the paper's eq. 28
 _MIN_POINTS = 4
 _MIN_BALANCE = 0.15
 _SEED_RELATIVE = 0.2  # a seed peak needs this share of the strongest peak's height
+_ALT_RELATIVE = 0.1  # a V beside a stronger line at theta = 0 needs this share of its height
 _SEED_MAX_THETA = math.radians(84.0)  # ridges beyond: u > 9.5 vc, outside the measurable range
 # spectral-fit: |error| / sigma from the chunk scatter had its 90 % quantile at 3.8 on the ideal
 # scenario with seed 99 (the benchmark uses 2017), so sigma is scaled to put that quantile at 2
@@ -262,12 +263,25 @@ class Estimator:
             windows = [(-half, 0.0), (0.0, half)]
         else:
             seeds = _seed_directions(profile, self._theta)
+            # A strong straight edge across the driving direction (zebra stripes) puts a line at
+            # theta = 0 that can outshine the V: try the best V away from theta = 0 first.
+            alt = _seed_directions(profile, self._theta, exclude_zero=math.radians(3.0))
+            if alt is not None and alt != seeds and alt[0][0] + alt[0][1] < alt[1][0] - alt[1][1]:
+                first = self._fit_windows(white, [(s_ - w_, s_ + w_) for s_, w_ in alt], ridge_like, prev, contrast)
+                if first.valid:
+                    return first
             if seeds is None:
                 return EstimateResult.invalid(
                     "only one blur direction found: no modulation in the frame (or |v| >= vc)", self.method
                 )
             windows = [(s - w, s + w) for s, w in seeds]
+        return self._fit_windows(white, windows, ridge_like, prev, contrast)
 
+    def _fit_windows(self, white, windows, ridge_like, prev, contrast) -> EstimateResult:
+        """Ridge points in the two windows, a line through each, and the velocity."""
+        grid = self._grid
+        half = math.pi / 2
+        method = self.method
         # the paper's methods take every local maximum that stands out on its own; the seeded
         # ridge windows hold few false alarms, so a lower level keeps more true points
         margin = _MARGIN_RIDGE if ridge_like else _MARGIN_PAPER
@@ -549,12 +563,14 @@ def _smooth_circular(x: np.ndarray, sigma_bins: float) -> np.ndarray:
     return np.convolve(xp, k, mode="valid")[:n]
 
 
-def _seed_directions(profile: np.ndarray, theta: np.ndarray):
+def _seed_directions(profile: np.ndarray, theta: np.ndarray, *, exclude_zero: float = 0.0):
     """The two ridge directions (and search half-widths) from the angular profile.
 
     The up-stroke ridge lies at theta < 0, the return stroke's at theta > 0.
     Returns None when the profile has a single peak away from theta = 0 (a
-    single blur direction: no modulation).
+    single blur direction: no modulation). ``exclude_zero`` ignores peaks
+    within that angle of theta = 0 (and then never returns the merged pair
+    of a crawl).
     """
     n = profile.size
     dth = float(theta[1] - theta[0])
@@ -570,12 +586,21 @@ def _seed_directions(profile: np.ndarray, theta: np.ndarray):
     idx = idx[np.abs(theta[idx]) <= _SEED_MAX_THETA]
     if idx.size == 0:
         return None
+    if exclude_zero > 0:
+        # the V beside a line at theta = 0 must still stand out against that line (zebra stripes),
+        # unlike speckle bumps beside the merged ridge of a crawl
+        top_all = float(sm[idx].max())
+        idx = idx[(np.abs(theta[idx]) >= exclude_zero) & (sm[idx] - base >= _ALT_RELATIVE * (top_all - base))]
+        if idx.size == 0:
+            return None
     # both strokes carry equal energy: a bump far below the strongest peak is not the other ridge
     top = float(sm[idx].max())
     idx = idx[sm[idx] - base >= _SEED_RELATIVE * (top - base)]
     neg = [i for i in idx if theta[i] < 0]
     pos = [i for i in idx if theta[i] >= 0]
     zero = int(np.argmin(np.abs(theta)))
+    if (not neg or not pos) and exclude_zero > 0:
+        return None
     if not neg or not pos:
         # one peak only: a merged pair at standstill/crawl straddles theta = 0
         i = int(idx[np.argmax(sm[idx])])
