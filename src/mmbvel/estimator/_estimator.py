@@ -240,7 +240,6 @@ class Estimator:
         return result
 
     def _estimate_from_spectrum(self, white, windows=None) -> EstimateResult:
-        grid = self._grid
         half = math.pi / 2
         method = self.method
         contrast = math.inf  # the paper's methods need no angular profile: their points stand alone
