@@ -33,6 +33,7 @@ import math
 
 import numpy as np
 
+from ..units import mps_per_unit
 from . import _spectrum as S
 from ._fft import make_rfft2
 from ._result import EstimateResult
@@ -42,8 +43,6 @@ __all__ = ["METHODS", "DEFAULT_METHOD", "Estimator", "estimate"]
 METHODS = ("regression", "constrained", "weighted", "combined", "ridge", "spectral-fit")
 DEFAULT_METHOD = "spectral-fit"
 
-#: metres per second in one unit of speed
-_UNIT_MPS = {"km/h": 1.0 / 3.6, "m/s": 1.0, "mph": 0.44704}
 _G = 9.8  # m/s^2, as in the paper's eq. 28
 _MIN_POINTS = 4
 _MIN_BALANCE = 0.15
@@ -128,8 +127,7 @@ class Estimator:
             raise ValueError(f"vc must be a positive finite number, got {vc!r}")
         if method not in METHODS:
             raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
-        if speed_unit not in _UNIT_MPS:
-            raise ValueError(f"speed_unit must be one of {', '.join(_UNIT_MPS)}, not {speed_unit!r}")
+        mps = mps_per_unit(speed_unit)
         if not frame_interval > 0:
             raise ValueError(f"frame_interval must be positive, got {frame_interval!r}")
         if not 0 < rho_min < rho_max <= 0.5:
@@ -139,7 +137,7 @@ class Estimator:
         self.speed_unit = speed_unit
         self.frame_interval = frame_interval
         # speed change bounds per frame in the unit of vc (eqs. 28-29)
-        k = _G * frame_interval / _UNIT_MPS[speed_unit]
+        k = _G * frame_interval / mps
         self.du_up = max_accel * k
         self.du_down = max_decel * k
         self.dv_max = max_lateral_accel * k
@@ -175,14 +173,15 @@ class Estimator:
         self._window = S.hann_window(shape)
         self._grid = S.polar_grid(shape, rho_min=self.rho_min, rho_max=self.rho_max)
         self._theta = self._grid.theta
-        self._edges = np.empty(shape, np.float32)
         self._gray = np.empty(shape, np.float32)
         self._fft = make_rfft2(shape, self.fft_backend)
-        # undo the edge filter's anisotropic gain (eq. 25 holds for the unfiltered frame)
-        self._inv_gain = (1.0 / np.maximum(S.edge_filter_gain(shape), 1e-4)).astype(np.float32)
-        step = 3  # every 3rd direction (1.5 degrees) for the rings' medians on the windowed path
-        self._med_map_x = np.ascontiguousarray(self._grid.map_x[:, ::step])
-        self._med_map_y = np.ascontiguousarray(self._grid.map_y[:, ::step])
+        if self.highpass == "box":
+            # undo the edge filter's anisotropic gain (eq. 25 holds for the unfiltered frame)
+            self._edges = np.empty(shape, np.float32)
+            self._inv_gain = (1.0 / np.maximum(S.edge_filter_gain(shape), 1e-4)).astype(np.float32)
+        # the windowed path samples the same directions for the rings' medians as whiten_rings
+        self._med_map_x = np.ascontiguousarray(self._grid.map_x[:, :: S.MEDIAN_STEP])
+        self._med_map_y = np.ascontiguousarray(self._grid.map_y[:, :: S.MEDIAN_STEP])
         self._band = S.band_grid(shape, rho_min=self.rho_min, rho_max=self.rho_max) if self.method == "spectral-fit" else None
 
     # ------------------------------------------------------------- estimate
@@ -362,10 +361,8 @@ class Estimator:
         sg2 = s2 / math.cos(n2) ** 2 * _CHUNK_SIGMA_SCALE
         u, v, su, sv = _velocity_and_sigma(g1, g2, sg1, sg2, self.vc)
         self._last_sigma_gamma = (sg1, sg2)
-        m1, m2 = -1.0 / g1, -1.0 / g2
-        a1, a2 = math.atan(m1), math.atan(m2)
         return replace(r, u=float(u), v=float(v), sigma_u=float(su), sigma_v=float(min(sv, 2 * self.vc)),
-                       m1=m1, m2=m2, alpha=0.5 * (a1 - a2), beta=0.5 * (a1 + a2), gamma1=g1, gamma2=g2)
+                       **_v_geometry(g1, g2))
 
     def _standstill_result(self, merged_halfwidth: float, contrast: float) -> EstimateResult:
         """Standstill: a single ridge on the omega_x axis; u is 0 to within the ridge's width, v unknown."""
@@ -448,22 +445,13 @@ class Estimator:
                 "or no modulation",
                 self.method,
             )
-        m1 = -1.0 / g1 if g1 != 0 else math.inf
-        m2 = -1.0 / g2 if g2 != 0 else -math.inf
-        a1, a2 = math.atan(m1), math.atan(m2)
-        alpha, beta = 0.5 * (a1 - a2), 0.5 * (a1 + a2)  # eqs. 9-10
         quality = _clip01((min(peaks) - 3.0) / 30.0) * _clip01((contrast - 1.3) / 2.0) * min(1.0, min(counts) / 20.0)
         return EstimateResult(
             u=float(u),
             v=float(v),
             sigma_u=float(sigma_u),
             sigma_v=float(sigma_v),
-            m1=float(m1),
-            m2=float(m2),
-            alpha=float(alpha),
-            beta=float(beta),
-            gamma1=float(g1),
-            gamma2=float(g2),
+            **_v_geometry(g1, g2),
             quality=quality,
             valid=True,
             error=None,
@@ -571,7 +559,6 @@ def _seed_directions(profile: np.ndarray, theta: np.ndarray, *, exclude_zero: fl
     within that angle of theta = 0 (and then never returns the merged pair
     of a crawl).
     """
-    n = profile.size
     dth = float(theta[1] - theta[0])
     sm = _smooth_circular(profile, max(1.0, math.radians(0.5) / dth))
     base = float(np.median(sm))
@@ -597,7 +584,6 @@ def _seed_directions(profile: np.ndarray, theta: np.ndarray, *, exclude_zero: fl
     idx = idx[sm[idx] - base >= _SEED_RELATIVE * (top - base)]
     neg = [i for i in idx if theta[i] < 0]
     pos = [i for i in idx if theta[i] >= 0]
-    zero = int(np.argmin(np.abs(theta)))
     if (not neg or not pos) and exclude_zero > 0:
         return None
     if not neg or not pos:
@@ -617,7 +603,6 @@ def _seed_directions(profile: np.ndarray, theta: np.ndarray, *, exclude_zero: fl
     for i in (i1, i2):
         hw = _peak_halfwidth(sm, i, base) * dth
         out.append((float(theta[i]), float(min(max(1.5 * hw, math.radians(2.0)), math.radians(20.0)))))
-    del zero, n
     return out
 
 
@@ -682,6 +667,15 @@ def _velocity_and_sigma(g1: float, g2: float, s1: float, s2: float, vc: float):
     du1, du2 = -2.0 * vc * g2 * g2 / d2, 2.0 * vc * g1 * g1 / d2
     dv1, dv2 = 2.0 * vc * g2 / d2, -2.0 * vc * g1 / d2
     return u, v, math.hypot(du1 * s1, du2 * s2), math.hypot(dv1 * s1, dv2 * s2)
+
+
+def _v_geometry(g1: float, g2: float) -> dict:
+    """The V's slopes and angles from the ridge slopes: m = -1/gamma (eq. 6), alpha, beta (eqs. 9-10)."""
+    m1 = -1.0 / g1 if g1 != 0 else math.inf
+    m2 = -1.0 / g2 if g2 != 0 else -math.inf
+    a1, a2 = math.atan(m1), math.atan(m2)
+    return dict(m1=float(m1), m2=float(m2), alpha=0.5 * (a1 - a2), beta=0.5 * (a1 + a2),
+                gamma1=float(g1), gamma2=float(g2))
 
 
 def _clip01(x: float) -> float:

@@ -38,6 +38,8 @@ __all__ = [
 ]
 
 MIN_SIDE = 32
+#: rings' medians are taken over every MEDIAN_STEP-th direction of the polar grid
+MEDIAN_STEP = 3
 
 
 def to_gray_float(frame, *, out: np.ndarray | None = None) -> np.ndarray:
@@ -215,7 +217,7 @@ def polar_spectrum(P: np.ndarray, grid: PolarGrid) -> np.ndarray:
     return cv2.remap(P, grid.map_x, grid.map_y, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
 
 
-def ring_medians(polar: np.ndarray, *, step: int = 3) -> np.ndarray:
+def ring_medians(polar: np.ndarray, *, step: int = MEDIAN_STEP) -> np.ndarray:
     """Median power of each ring (over every ``step``-th direction), shape (n_rho, 1)."""
     sub = polar[:, ::step]
     k = sub.shape[1] // 2
@@ -223,7 +225,7 @@ def ring_medians(polar: np.ndarray, *, step: int = 3) -> np.ndarray:
     return np.maximum(med, np.finfo(np.float32).tiny)
 
 
-def whiten_rings(polar: np.ndarray, *, step: int = 3, out: np.ndarray | None = None, med=None) -> np.ndarray:
+def whiten_rings(polar: np.ndarray, *, step: int = MEDIAN_STEP, out: np.ndarray | None = None, med=None) -> np.ndarray:
     """Divide each ring by its median power: removes the texture's and the edge filter's radial spectrum.
 
     After whitening, background (texture away from the ridges, and noise) is
@@ -307,7 +309,7 @@ def _noise_threshold(grid: PolarGrid, span: float, margin: float = 5.0) -> np.nd
     with probability ``1 - exp(-exp(-margin))`` (0.7 % for margin 5).
     Independent of the polar grid's sampling.
     """
-    key = (id(grid.rho), grid.rho.size, grid.shape, round(span, 6), margin)
+    key = (float(grid.rho[0]), float(grid.rho[-1]), grid.rho.size, grid.shape, round(span, 9), margin)
     t = _THRESHOLDS.get(key)
     if t is None:
         n_ind = np.maximum(span * grid.rho * min(grid.shape), 2.0)
@@ -336,7 +338,6 @@ def ridge_point_pairs(white: np.ndarray, grid: PolarGrid, lo: float, hi: float, 
         threshold = _noise_threshold(grid, hi - lo, margin)
     left, mid, right = sub[:, :-2], sub[:, 1:-1], sub[:, 2:]
     is_max = (mid > left) & (mid >= right) & (mid > np.broadcast_to(np.reshape(threshold, (-1, 1)), mid.shape))
-    out = ([], []), ([], [])
     rows = np.nonzero(is_max.sum(axis=1) >= 2)[0]
     pts = [[], []]
     for i in rows:
@@ -357,7 +358,6 @@ def ridge_point_pairs(white: np.ndarray, grid: PolarGrid, lo: float, hi: float, 
             off = min(max(off, -0.5), 0.5)
             t = th[a] + (k + off) * grid.dtheta
             pts[j].append((grid.rho[i], t, float(sub[i, k])))
-    del out
     res = []
     for j in range(2):
         if not pts[j]:

@@ -241,6 +241,8 @@ def camera_to_cg(u_cam, v_cam, yaw_rate, offset) -> tuple[np.ndarray, np.ndarray
     Rigid body: ``v_cam = v_cg + omega x r``, with ``omega x r = (-r_z ry, r_z rx)``
     for a yaw rate r_z, so ``u_cg = u_cam + r_z ry`` and ``v_cg = v_cam - r_z rx``.
     """
-    rx, ry = float(offset[0]), float(offset[1])
-    w = np.asarray(yaw_rate, dtype=float)
-    return np.asarray(u_cam, dtype=float) + w * ry, np.asarray(v_cam, dtype=float) - w * rx
+    from ..tracking import Mount  # the tracker's lever-arm term, so both use one formula
+
+    u, v = Mount(offset=(float(offset[0]), float(offset[1]))).apply(
+        np.asarray(u_cam, dtype=float), np.asarray(v_cam, dtype=float), np.asarray(yaw_rate, dtype=float))
+    return np.asarray(u, dtype=float), np.asarray(v, dtype=float)

@@ -21,6 +21,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ..units import SPEED_UNITS, mps_per_unit
+
 __all__ = [
     "SPEED_UNITS",
     "SensorConfig",
@@ -32,8 +34,6 @@ __all__ = [
     "exposure_for_half_stroke",
 ]
 
-#: Speed units understood by the simulator, as metres per second per unit.
-SPEED_UNITS = {"km/h": 1.0 / 3.6, "m/s": 1.0, "mph": 0.44704}
 
 _PROFILES = ("triangle", "cam")
 
@@ -95,8 +95,7 @@ class SensorConfig:
     max_step_px: float = 0.1
 
     def __post_init__(self):
-        if self.speed_unit not in SPEED_UNITS:
-            raise ValueError(f"speed_unit must be one of {sorted(SPEED_UNITS)}, not {self.speed_unit!r}")
+        mps_per_unit(self.speed_unit)  # a clear ValueError for an unknown unit
         if not (self.vc > 0 and math.isfinite(self.vc)):
             raise ValueError(f"vc must be a positive number, got {self.vc!r}")
         if not self.exposure > 0:
@@ -236,7 +235,6 @@ def psf_path(sensor: SensorConfig, motion: MotionState, *, n: int | None = None)
         ``sensor.max_step_px`` apart (when n is None).
     """
     T = sensor.exposure
-    k = sensor.px_per_unit_time
     if n is None:
         # bound the speed, then refine until the largest step is small enough
         n = 64
@@ -250,7 +248,6 @@ def psf_path(sensor: SensorConfig, motion: MotionState, *, n: int | None = None)
         return t, x, y
     t = (np.arange(n) + 0.5) * T / n
     x, y = _path_at(t, sensor, motion)
-    del k
     return t, x, y
 
 

@@ -19,9 +19,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..units import mps_per_unit
+
 __all__ = ["DeadReckoner", "Mount", "integrate_heading"]
 
-_UNIT_MPS = {"km/h": 1.0 / 3.6, "m/s": 1.0, "mph": 0.44704}
 
 
 @dataclass(frozen=True)
@@ -81,8 +82,7 @@ class Mount:
             raise ValueError(f"rotation_deg must be finite, got {self.rotation_deg!r}")
         if len(self.offset) != 2 or not all(math.isfinite(c) for c in self.offset):
             raise ValueError(f"offset must be two finite numbers (forward, left) in metres, got {self.offset!r}")
-        if self.speed_unit not in _UNIT_MPS:
-            raise ValueError(f"speed_unit must be one of {', '.join(_UNIT_MPS)}, not {self.speed_unit!r}")
+        mps_per_unit(self.speed_unit)  # a clear ValueError for an unknown unit
 
     @property
     def matrix(self) -> np.ndarray:
@@ -108,10 +108,13 @@ class Mount:
         u_cg, v_cg : float or ndarray
             In the same unit as the input.
         """
-        (a, b), (c, d) = self.matrix
-        u_cam = a * u_img + b * v_img
-        v_cam = c * u_img + d * v_img
-        k = 1.0 / _UNIT_MPS[self.speed_unit]  # m/s of the lever arm into the speed unit
+        if self.rotation_deg == 0.0 and not self.mirror:
+            u_cam, v_cam = u_img, v_img  # the default mount: no mixing of u and v (nor of a missing one)
+        else:
+            (a, b), (c, d) = self.matrix
+            u_cam = a * u_img + b * v_img
+            v_cam = c * u_img + d * v_img
+        k = 1.0 / mps_per_unit(self.speed_unit)  # m/s of the lever arm into the speed unit
         x_c, y_c = self.offset
         u_cg = u_cam + yaw_rate * y_c * k
         v_cg = v_cam - yaw_rate * x_c * k
@@ -211,10 +214,8 @@ class DeadReckoner:
     """
 
     def __init__(self, *, speed_unit: str = "m/s", x0: float = 0.0, y0: float = 0.0, heading0: float = 0.0):
-        if speed_unit not in _UNIT_MPS:
-            raise ValueError(f"speed_unit must be one of {', '.join(_UNIT_MPS)}, not {speed_unit!r}")
         self.speed_unit = speed_unit
-        self._mps = _UNIT_MPS[speed_unit]
+        self._mps = mps_per_unit(speed_unit)
         self.x, self.y, self.heading = float(x0), float(y0), float(heading0)
         self.distance = 0.0
         self.t = None

@@ -19,13 +19,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..units import mps_per_unit
+
 __all__ = ["CHI2_2DOF_999", "FilterStep", "VelocityFilter", "kf_predict", "kf_update"]
 
 #: chi-square quantile for 2 degrees of freedom at 99.9 %: -2 ln(0.001)
 CHI2_2DOF_999 = -2.0 * math.log(1e-3)  # 13.8155...
 
 _G = 9.8  # m/s^2, as in the paper's eq. 28
-_UNIT_MPS = {"km/h": 1.0 / 3.6, "m/s": 1.0, "mph": 0.44704}
 
 
 def kf_predict(x, P, Q, F=None):
@@ -193,8 +194,6 @@ class VelocityFilter:
                  reset_after: float = 1.0):
         if not (accel_sigma > 0 and math.isfinite(accel_sigma)):
             raise ValueError(f"accel_sigma must be a positive number of g, got {accel_sigma!r}")
-        if speed_unit not in _UNIT_MPS:
-            raise ValueError(f"speed_unit must be one of {', '.join(_UNIT_MPS)}, not {speed_unit!r}")
         if gate is not None and not gate > 0:
             raise ValueError(f"gate must be positive (or None), got {gate!r}")
         if not reset_after > 0:
@@ -204,7 +203,7 @@ class VelocityFilter:
         self.gate = gate
         self.reset_after = float(reset_after)
         # speed change (one sigma) per second of random walk, in the speed unit
-        self._rate = self.accel_sigma * _G / _UNIT_MPS[speed_unit]
+        self._rate = self.accel_sigma * _G / mps_per_unit(speed_unit)
         self.x = None
         self.P = None
         self.Q = np.zeros((2, 2))
