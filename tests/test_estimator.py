@@ -239,3 +239,15 @@ def test_zebra_stripes_do_not_pass_for_a_crawl():
         assert r.valid, r.error
         errors.append(abs(r.u - u) / u)
     assert max(errors) < 0.05
+
+
+def test_set_modulation_speed_follows_the_sensor(render):
+    """An Estimator whose vc is changed between frames measures frames rendered at the new vc."""
+    est = Estimator(25.0)
+    r1 = est.estimate(render("skimage_gravel", 40.0, 1.0, vc=25.0, seed=5))
+    est.set_modulation_speed(40.0)
+    r2 = est.estimate(render("skimage_gravel", 40.0, 1.0, vc=40.0, seed=6))
+    assert r1.valid and r2.valid
+    assert abs(r1.u - 40.0) < 1.0 and abs(r2.u - 40.0) < 1.0
+    with pytest.raises(ValueError, match="positive"):
+        est.set_modulation_speed(-1.0)

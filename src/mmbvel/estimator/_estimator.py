@@ -156,6 +156,21 @@ class Estimator:
         self._last_sigma_gamma = (math.inf, math.inf)
 
     # ---------------------------------------------------------------- state
+    def set_modulation_speed(self, vc: float) -> None:
+        """Change vc between frames (an adaptive modulation speed, paper eq. 22).
+
+        The previous estimate stays: it is a velocity, in the same unit, and
+        the boundary constraints of the next frame are computed from it with
+        the new vc.
+        """
+        try:
+            vc = float(vc)
+        except (TypeError, ValueError):
+            raise ValueError(f"vc must be a number, got {vc!r}") from None
+        if not (vc > 0 and math.isfinite(vc)):
+            raise ValueError(f"vc must be a positive finite number, got {vc!r}")
+        self.vc = vc
+
     def reset(self) -> None:
         """Forget the previous frame (the constrained methods start afresh)."""
         self._previous = None
