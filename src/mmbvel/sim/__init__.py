@@ -31,6 +31,17 @@ from ._drive import (
     motion_from_columns,
     scenario_motion,
 )
+from ._weather import (
+    PAINTINGS,
+    AirParticles,
+    add_air_particles,
+    add_ground_painting,
+    add_snow,
+    add_splashes,
+    add_wet_sheen,
+    falling_particles,
+    render_weather_frame,
+)
 
 __all__ = [
     "SPEED_UNITS",
@@ -63,4 +74,13 @@ __all__ = [
     "load_motion",
     "motion_from_columns",
     "scenario_motion",
+    "PAINTINGS",
+    "AirParticles",
+    "add_air_particles",
+    "add_ground_painting",
+    "add_snow",
+    "add_splashes",
+    "add_wet_sheen",
+    "falling_particles",
+    "render_weather_frame",
 ]
