@@ -133,3 +133,145 @@ def test_estimator_recovers_velocity_through_moderate_weather(asphalt, weather, 
         ev.append(abs(r.v - v))
     assert np.mean(eu) < 0.03 * u
     assert np.mean(ev) < 1.0
+
+
+# --------------------------------------------------------------------------- the paper's numbers, quoted
+# Rows of the paper's tables, copied verbatim from its text (shared/paper/lee-kim-kim-2017-mmb-velocity.md,
+# tab-separated), so the quoted constants are checked against the paper, not against themselves.
+PAPER_ROWS = {
+    "II": ["Regression\t1.61\t1.38", "Boundary constraints\t1.38\t1.05", "Weighted regression\t0.98\t0.90",
+           "Combination\t0.94\t0.88"],
+    "III": ["Snowy\t20\t2.01\t0.56\t0.81\t0.67\t0.58\t0.96", "Rainy\t68\t2.24\t1.30\t0.59\t0.58\t2.00\t4.73",
+            "White ground paintings\t41\t1.50\t1.60\t0.80\t0.24\t1.20\t0.18",
+            "Doubled centerline\t22\t2.25\t2.51\t0.27\t1.23\t0.21\t0.78"],
+    "IV": ["0\u201320\t0.35\t0.33\t1.72", "20-40\t0.73\t0.23\t2.01", "40-60\t0.97\t0.36\t2.15", "60-80\t1.42\t0.50\t2.03",
+           "80-100\t2.13\t0.95\t2.35"],
+    "V": ["0\t0.35\t0.31\t0.46\t0.39", "5\t0.46\t0.32\t0.60\t0.35", "10\t0.69\t0.51\t0.46\t0.38",
+          "15\t0.83\t0.73\t0.28\t0.21"],
+    "VI": ["MMB\t3.24\t3.91\t8", "MVO [33]\t24.22\t31.59\t82", "SVO [33]\t4.88\t5.61\t12", "Encoder\t5.88\t7.35\t18"],
+}
+PAPER_FILE = "/work/shared/paper/lee-kim-kim-2017-mmb-velocity.md"
+
+
+def _numbers(row):
+    return [float(x) for x in row.split("\t")[1:]]
+
+
+def test_quoted_paper_values_equal_the_papers():
+    from mmbvel import report
+
+    names = ("regression", "constrained", "weighted", "combined")
+    for name, row in zip(names, PAPER_ROWS["II"]):
+        assert report.PAPER_TABLE_II[name] == tuple(_numbers(row))
+    envs = ("snowy", "rainy", "white ground paintings", "doubled centerline")
+    for env, row in zip(envs, PAPER_ROWS["III"]):
+        assert report.PAPER_TABLE_III[env] == tuple(_numbers(row))
+    for band, row in zip(((0, 20), (20, 40), (40, 60), (60, 80), (80, 100)), PAPER_ROWS["IV"]):
+        assert report.PAPER_TABLE_IV[band] == tuple(_numbers(row))
+    for theta, row in zip((0, 5, 10, 15), PAPER_ROWS["V"]):
+        assert report.PAPER_TABLE_V[theta] == tuple(_numbers(row))
+    for name, row in zip(("MMB", "MVO", "SVO", "Encoder"), PAPER_ROWS["VI"]):
+        assert report.PAPER_TABLE_VI[name] == tuple(_numbers(row))
+    assert [r[3] for r in report.PAPER_TABLE_I] == [22.5, 13.4, 15.2, 6.3, 32.3]
+    assert report.PAPER_VC_KMH == 25.0
+
+
+def test_the_copied_rows_are_in_the_paper():
+    import os
+
+    if not os.path.exists(PAPER_FILE):
+        pytest.skip("the paper's text is not on this machine")
+    from pathlib import Path
+
+    text = Path(PAPER_FILE).read_text(encoding="utf-8")
+    for rows in PAPER_ROWS.values():
+        for row in rows:
+            assert row in text, row
+
+
+# --------------------------------------------------------------------------- `mmbvel paper`
+SECTION_HEADINGS = ("## Fig. 8", "## Table I ", "## Table II ", "## Table III", "## Table IV", "## Table V ",
+                    "## Fig. 13", "## Table VI", "## Eq. 22")
+
+
+@pytest.fixture(scope="module")
+def quick_report(tmp_path_factory):
+    """A --quick run shrunk further by the hidden --scale knob (the real --quick takes about a minute and a half)."""
+    from mmbvel.cli.main import main
+
+    out = tmp_path_factory.mktemp("paper") / "report"
+    assert main(["paper", "--out", str(out), "--quick", "--scale", "0.15", "--seed", "5"]) == 0
+    return out
+
+
+def test_quick_report_has_every_section_with_numbers(quick_report):
+    import json
+    import re
+
+    md = (quick_report / "report.md").read_text()
+    for h in SECTION_HEADINGS:
+        assert h in md, h
+    assert "nan" not in md.lower().replace("nanmean", "")
+    assert md.count("*Simulated stand-in:*") >= 6
+    assert "seed: 5" in md and "wall time:" in md and "numpy" in md and "CPU" in md
+    # every section has a markdown table whose "this implementation" cells hold numbers
+    for part in md.split("\n## ")[1:]:
+        rows = [r for r in part.splitlines() if r.startswith("| ") and not r.startswith("| quantity")]
+        assert len(rows) >= 3, part[:40]
+        assert any(re.search(r"\d\.\d", r) for r in rows[2:]), part[:40]
+    # figures written and shown
+    for png in re.findall(r"!\[[^]]*\]\(([^)]+)\)", md):
+        assert (quick_report / png).stat().st_size > 1000
+    data = json.loads((quick_report / "report.json").read_text())
+    res = data["results"]
+    for sc in ("ideal", "mechanism"):
+        for m, st in res["accuracy"][sc]["per_method"].items():
+            assert st["eu_mean"] is not None and st["eu_mean"] < 5.0, (sc, m)
+    for env, d in res["table3"].items():
+        assert d["weather"]["methods"]["spectral-fit"]["e_u"] is not None, env
+    for theta, d in res["table5"].items():
+        assert d["methods"]["spectral-fit"]["body_v"]["mean"] is not None, theta
+    assert all(x is not None for row in res["fig13"]["e_u"]["spectral-fit"] for x in row)
+    for name, d in res["table6"].items():
+        assert d["mmb"]["max"] is not None and d["encoder"]["max"] is not None, name
+    for u, d in res["optimal_vc"]["speeds"].items():
+        assert d["adaptive"]["e_u"]["mean"] is not None, u
+    assert data["settings"]["seed"] == 5
+
+
+def test_adaptive_vc_follows_the_speed(quick_report):
+    import json
+
+    res = json.loads((quick_report / "report.json").read_text())["results"]["optimal_vc"]
+    for u, d in res["speeds"].items():
+        assert d["fixed"]["vc_mean"] == 25.0
+        assert abs(d["adaptive"]["vc_mean"] - max(float(u), 10.0)) < 0.1 * float(u) + 1.0
+
+
+def test_paper_refuses_to_overwrite_a_non_empty_folder(tmp_path, capsys):
+    from mmbvel.cli.main import main
+
+    (tmp_path / "old.txt").write_text("keep me")
+    assert main(["paper", "--out", str(tmp_path), "--sections", "fig8"]) == 2
+    err = capsys.readouterr().err
+    assert "exists and is not empty; pass --force" in err and "Traceback" not in err
+    assert (tmp_path / "old.txt").read_text() == "keep me"
+    assert main(["paper", "--out", str(tmp_path / "old.txt")]) == 2
+    assert "is a file" in capsys.readouterr().err
+    assert main(["paper", "--out", str(tmp_path / "new"), "--sections", "table9"]) == 2
+    assert "unknown section" in capsys.readouterr().err
+    assert main(["paper", "--out", str(tmp_path), "--sections", "fig8", "--force", "--no-figures"]) == 0
+    assert "## Fig. 8" in (tmp_path / "report.md").read_text()
+
+
+def test_paper_without_matplotlib_writes_the_report_and_says_so(tmp_path, monkeypatch):
+    import mmbvel.report
+    from mmbvel.cli.main import main
+
+    def missing(*a, **k):
+        raise ImportError("No module named 'matplotlib'")
+
+    monkeypatch.setattr(mmbvel.report, "plot_figures", missing)
+    assert main(["paper", "--out", str(tmp_path / "r"), "--sections", "fig8"]) == 0
+    md = (tmp_path / "r" / "report.md").read_text()
+    assert "no figures: matplotlib is not installed" in md and "![" not in md
