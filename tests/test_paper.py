@@ -215,7 +215,10 @@ def test_quick_report_has_every_section_with_numbers(quick_report):
     assert md.count("*Simulated stand-in:*") >= 6
     assert "seed: 5" in md and "wall time:" in md and "numpy" in md and "CPU" in md
     # every section has a markdown table whose "this implementation" cells hold numbers
+    assert "## Where this implementation does worse than the paper" in md
     for part in md.split("\n## ")[1:]:
+        if part.startswith("Where this implementation"):
+            continue  # the closing list, not a table
         rows = [r for r in part.splitlines() if r.startswith("| ") and not r.startswith("| quantity")]
         assert len(rows) >= 3, part[:40]
         assert any(re.search(r"\d\.\d", r) for r in rows[2:]), part[:40]

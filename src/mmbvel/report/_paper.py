@@ -1044,7 +1044,53 @@ def format_markdown(rep: PaperReport, figures: dict | None = None, *, notes=()) 
                          f"{_f(100 * ad['valid'], 0)} %"])
         L += _table(["speed", "paper", "this implementation", "how it was measured"], rows) + [""]
         figs("optimal_vc")
+    L += _worse_than_paper(R)
     return "\n".join(L) + "\n"
+
+
+def _worse_than_paper(R) -> list:
+    """A closing list of the comparable numbers where this implementation is worse than the paper (computed)."""
+    found = []
+    acc = R.get("accuracy")
+    if acc:
+        for m, (pm, _) in PAPER_TABLE_II.items():
+            st = acc["mechanism"]["per_method"].get(m)
+            if st and st["eu_mean"] > pm:
+                found.append(f"Table II, `{m}` on the cam stand-in: mean |e_u| {st['eu_mean']:.2f} km/h against "
+                             f"{pm:.2f} (valid {100 * st['valid']:.0f} %)")
+        for (lo, hi), p in PAPER_TABLE_IV.items():
+            st = acc["mechanism"]["per_band"].get((DEFAULT_METHOD, lo, hi))
+            if st and st["eu_pct"] > p[2]:
+                found.append(f"Table IV {lo}-{hi} km/h, `{DEFAULT_METHOD}` on the cam stand-in: {st['eu_pct']:.2f} % "
+                             f"against {p[2]:.2f} %")
+    t3 = R.get("table3")
+    if t3:
+        for env, p in PAPER_TABLE_III.items():
+            for m in (DEFAULT_METHOD, "weighted"):
+                d = t3[env]["weather"]["methods"][m]
+                if d["e_u"] > p[5] or d["e_v"] > p[6]:
+                    found.append(f"Table III {env}, `{m}`: |e_u| {d['e_u']:.2f}, |e_v| {d['e_v']:.2f} km/h against "
+                                 f"{p[5]:.2f}, {p[6]:.2f}")
+    t5 = R.get("table5")
+    if t5:
+        for theta, p in PAPER_TABLE_V.items():
+            q = t5[theta]["methods"][DEFAULT_METHOD]
+            if q["img_v"]["mean"] > p[0] or q["img_slip"]["mean"] > p[2]:
+                found.append(f"Table V {theta} deg: |e_v| {q['img_v']['mean']:.2f} km/h, |e_beta| "
+                             f"{q['img_slip']['mean']:.2f} deg against {p[0]:.2f}, {p[2]:.2f}")
+    t6 = R.get("table6", {}).get("urban")
+    if t6:
+        if t6["mmb"]["max"] > PAPER_TABLE_VI["MMB"][2]:
+            found.append(f"Table VI urban: MMB max error {t6['mmb']['max']:.2f} m against {PAPER_TABLE_VI['MMB'][2]:g}")
+        if t6["mmb"]["mean"] >= t6["encoder"]["mean"]:
+            found.append(f"Table VI urban: MMB mean error {t6['mmb']['mean']:.2f} m is not below the encoder's "
+                         f"{t6['encoder']['mean']:.2f} m here (the paper: 3.24 against 5.88); both share the gyro, "
+                         "whose heading drift dominates over this distance")
+    out = ["## Where this implementation does worse than the paper", "",
+           "Computed from the tables above (the comparable numbers only; the stand-ins differ from the paper's "
+           "roads, so read these as pointers, not verdicts):", ""]
+    out += [f"- {x}" for x in found] if found else ["- nowhere among the comparable numbers"]
+    return out + [""]
 
 
 # --------------------------------------------------------------------------- figures
