@@ -21,10 +21,13 @@ Methods (paper Table II, plus this project's own):
     profile of the whitened spectrum, ridge points only near them, a
     weighted fit of the ridge direction with outlier rejection.
 ``spectral-fit``
-    ``ridge``, then each ridge direction refined over every spectrum sample
-    near it (a power-weighted matched-filter fit in the ridge's own frame,
-    the other ridge masked out), sigma from the scatter along the ridge.
-    The default: the most precise here (``mmbvel bench accuracy``).
+    ``ridge``, then a maximum-likelihood fit of the V-shaped PSF's power
+    spectrum (paper eq. 24: texture level times ``|K(omega)|^2`` plus
+    background, blurred by the window's kernel) to every spectrum sample
+    near both ridges, by Fisher scoring on Whittle's likelihood
+    (:mod:`mmbvel.estimator._model`); sigma from the Fisher information.
+    The default: the most precise here (``mmbvel bench accuracy``), and the
+    slowest (about 5 ms a frame; ``ridge`` takes about 1 ms).
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ import numpy as np
 
 from ..units import mps_per_unit
 from . import _spectrum as S
+from . import _model as M
 from ._fft import make_rfft2
 from ._result import EstimateResult
 
@@ -49,9 +53,25 @@ _MIN_BALANCE = 0.15
 _SEED_RELATIVE = 0.2  # a seed peak needs this share of the strongest peak's height
 _ALT_RELATIVE = 0.1  # a V beside a stronger line at theta = 0 needs this share of its height
 _SEED_MAX_THETA = math.radians(84.0)  # ridges beyond: u > 9.5 vc, outside the measurable range
-# spectral-fit: |error| / sigma from the chunk scatter had its 90 % quantile at 3.8 on the ideal
-# scenario with seed 99 (the benchmark uses 2017), so sigma is scaled to put that quantile at 2
-_CHUNK_SIGMA_SCALE = 1.9 * math.sqrt(2.0)
+# spectral-fit: spectrum samples within this distance (cycles/px) of either ridge line enter the fit
+_FIT_HALF_WIDTH = 0.036
+_FIT_GROUPS = 8  # radial groups, each with its own texture level and background
+_FIT_H_CANDIDATES = (15.0, 25.0, 40.0, 65.0, 100.0)  # half-stroke amplitudes (px) tried first
+_FIT_CLIP = 8.0  # samples above 8 x the model (probability e^-8 for speckle) are spectral lines: clipped
+_FIT_MIN_DEVIANCE = 50.0
+_FIT_COARSE_STEP = 3  # the H search and the first steps on every third sample
+_FIT_COARSE_ITERATIONS = 3
+_FIT_MIN_SEED = 0.04  # below u = 0.04 vc (a crawl, standstill) the fit starts from there
+_FIT_AXIS_BINS = 1.5  # samples within 1.5 bins of either frequency axis stay out of the fit
+_CRAWL_SIGMA_U = 0.009
+_CRAWL_SIGMA_V = 0.004
+_FIT_RIDGE_WIDTHS = 3.0  # stage 2 keeps samples within 3 / (segment length) of each ridge line...
+_FIT_MIN_HALF_WIDTH = 0.012  # ...but at least this (3 bins of a 256-wide frame)
+_FIT_ITERATIONS = 2  # then Fisher-scoring steps on every sample
+# The Fisher information counts every sample as independent; the Hann window correlates
+# neighbouring bins (4 bins per independent sample in 2-D). Calibrated on the ideal scenario
+# with seed 99 (the benchmark uses 2017): see _FIT_SIGMA_SCALE's test.
+_FIT_SIGMA_SCALE = 2.0
 _RING_CORRELATION = 2.0  # the Hann window correlates neighbouring rings: about 2 rings per independent sample
 _MARGIN_PAPER = 6.0
 _MARGIN_RIDGE = 4.0
@@ -198,6 +218,10 @@ class Estimator:
         self._med_map_x = np.ascontiguousarray(self._grid.map_x[:, :: S.MEDIAN_STEP])
         self._med_map_y = np.ascontiguousarray(self._grid.map_y[:, :: S.MEDIAN_STEP])
         self._band = S.band_grid(shape, rho_min=self.rho_min, rho_max=self.rho_max) if self.method == "spectral-fit" else None
+        if self._band is not None:
+            h, w = shape
+            self._mark = np.zeros(h * (w // 2 + 1), bool)
+            self._blur4 = M.window_blur(shape)
 
     # ------------------------------------------------------------- estimate
     def estimate(self, frame) -> EstimateResult:
@@ -246,8 +270,8 @@ class Estimator:
             med = S.ring_medians(polar)
             white = S.whiten_rings(polar, out=polar, med=med)
             result = self._estimate_from_spectrum(white)
-        if self.method == "spectral-fit" and result.valid and not self._last_pairs:
-            result = self._refine(result, P, med)
+        if self.method == "spectral-fit" and result.valid:
+            result = self._model_fit(result, P, med)
         if result.valid:
             self._previous = result
             self._prev_sigma_gamma = self._last_sigma_gamma
@@ -359,24 +383,102 @@ class Estimator:
             result = replace(result, sigma_u=max(result.sigma_u, 0.5 * result.u))
         return result
 
-    def _refine(self, r: EstimateResult, P: np.ndarray, med: np.ndarray) -> EstimateResult:
-        """spectral-fit: refine both ridge directions over every spectrum sample near them."""
+    def _fit_samples(self, t1: float, t2: float, w1: float, w2: float, med: np.ndarray):
+        """Whitened spectrum samples within w1 of ridge line t1 or w2 of t2, with frequencies and radial groups."""
+        i1, kx1, ky1, ring1 = S.band_samples(self._band, t1, w1)
+        i2, kx2, ky2, ring2 = S.band_samples(self._band, t2, w2)
+        if w1 < _FIT_HALF_WIDTH or w2 < _FIT_HALF_WIDTH:
+            # the tiers' direction windows are wider than the strip near their inner edge
+            q1 = np.abs(ky1 * math.cos(t1) - kx1 * math.sin(t1)) <= w1
+            q2 = np.abs(ky2 * math.cos(t2) - kx2 * math.sin(t2)) <= w2
+            i1, kx1, ky1, ring1 = i1[q1], kx1[q1], ky1[q1], ring1[q1]
+            i2, kx2, ky2, ring2 = i2[q2], kx2[q2], ky2[q2], ring2[q2]
+        # Straight painted edges along the image axes (lane lines, zebra stripes) put spectral
+        # lines on the axes, which no texture model holds: the fit leaves the axes' bins out
+        h, w = self._shape
+        if _FIT_AXIS_BINS:
+            # (the omega_x axis only when neither ridge lies along it, as when crawling)
+            ax = _FIT_AXIS_BINS / w
+            ay = _FIT_AXIS_BINS / h if min(abs(t1), abs(t2)) > math.radians(8.0) else -1.0
+            k1 = (kx1 > ax) & (np.abs(ky1) > ay)
+            k2 = (kx2 > ax) & (np.abs(ky2) > ay)
+            i1, kx1, ky1, ring1 = i1[k1], kx1[k1], ky1[k1], ring1[k1]
+            i2, kx2, ky2, ring2 = i2[k2], kx2[k2], ky2[k2], ring2[k2]
+        # the union of both neighbourhoods (they meet near the origin)
+        mark = self._mark
+        mark[i1] = True
+        new = ~mark[i2]
+        mark[i1] = False
+        kx = np.concatenate([kx1, kx2[new]])
+        ky = np.concatenate([ky1, ky2[new]])
+        ring = np.concatenate([ring1, ring2[new]])
+        idx = np.concatenate([i1, i2[new]])
+        ring_med = med[:, 0]
+        ring = np.clip(ring, 0, ring_med.size - 1)
+        p = self._P.ravel()[idx] / ring_med[ring]
+        group = ring * _FIT_GROUPS // ring_med.size
+        return p, kx, ky, group
+
+    def _model_fit(self, r: EstimateResult, P: np.ndarray, med: np.ndarray) -> EstimateResult:
+        """spectral-fit: maximum-likelihood fit of the V-PSF's power spectrum near both ridges.
+
+        Stage 1 fits every third sample within ``_FIT_HALF_WIDTH`` of either
+        ridge, starting from the ridge fit and a few half-stroke lengths;
+        stage 2 refits all samples within a few ridge widths (which the
+        segments' lengths from stage 1 give) of each ridge.
+        """
         from dataclasses import replace
 
+        self._P = P
+        vc = self.vc
+        if r.u < _FIT_MIN_SEED * vc:
+            # standstill or a crawl: the ridges overlap along omega_x; start from a small V
+            r0 = r
+            v0 = min(max(r.v, -0.5 * vc), 0.5 * vc)
+            u0 = _FIT_MIN_SEED * vc
+            r = replace(r, u=u0, v=v0, gamma1=-u0 / (vc + v0), gamma2=-u0 / (v0 - vc))
+        else:
+            r0 = None
         t1, t2 = math.atan(r.gamma1), math.atan(r.gamma2)
-        rho, m = self._grid.rho, med[:, 0]
-        n1, s1 = S.refine_ridge_direction(P, self._band, rho, m, t1, t2)
-        n2, s2 = S.refine_ridge_direction(P, self._band, rho, m, t2, t1)
-        if not (math.isfinite(s1) and math.isfinite(s2)) or n1 > 0 or n2 < 0:
-            return r  # the refinement had too little to work with: keep the ridge fit
-        g1, g2 = math.tan(n1), math.tan(n2)
-        # the chunks share the window's smoothing and the texture's speckle, so their scatter
-        # understates the error; the scale was calibrated once on a held-out seed (see the constant)
-        sg1 = s1 / math.cos(n1) ** 2 * _CHUNK_SIGMA_SCALE
-        sg2 = s2 / math.cos(n2) ** 2 * _CHUNK_SIGMA_SCALE
-        u, v, su, sv = _velocity_and_sigma(g1, g2, sg1, sg2, self.vc)
-        self._last_sigma_gamma = (sg1, sg2)
-        return replace(r, u=float(u), v=float(v), sigma_u=float(su), sigma_v=float(min(sv, 2 * self.vc)),
+        p, kx, ky, group = self._fit_samples(t1, t2, _FIT_HALF_WIDTH, _FIT_HALF_WIDTH, med)
+        sl = slice(None, None, _FIT_COARSE_STEP)
+        h0 = 40.0
+        coarse = M.fit_psf_power(p[sl], kx[sl], ky[sl], group[sl], _FIT_GROUPS, (h0 * r.u / vc, h0 * r.v / vc, h0),
+                                 h_candidates=_FIT_H_CANDIDATES, blur=self._blur4, clip=_FIT_CLIP,
+                                 iterations=_FIT_COARSE_ITERATIONS, covariance=False)
+        U, V, H = coarse.U, coarse.V, coarse.H
+        if not (math.isfinite(U) and math.isfinite(V) and H > 1.0):
+            return r0 or r
+        # ridge j lies across the segment (U, V +- H): its width goes as 1 / length
+        widths = [min(max(_FIT_RIDGE_WIDTHS / math.hypot(U, V + sgn * H), _FIT_MIN_HALF_WIDTH), _FIT_HALF_WIDTH)
+                  for sgn in (1.0, -1.0)]
+        g1, g2 = -abs(U) / (V + H), -abs(U) / (V - H)
+        t1, t2 = math.atan(g1), math.atan(g2)
+        p, kx, ky, group = self._fit_samples(t1, t2, widths[0], widths[1], med)
+        fit = M.fit_psf_power(p, kx, ky, group, _FIT_GROUPS, (U, V, H), blur=self._blur4, clip=_FIT_CLIP,
+                              iterations=_FIT_ITERATIONS)
+        U, V, H = fit.U, fit.V, fit.H
+        if not (math.isfinite(U) and math.isfinite(V) and H > 1.0) or fit.deviance < _FIT_MIN_DEVIANCE:
+            return r0 or r  # the model did not take hold: keep the ridge fit and its sigma
+        u, v = vc * abs(U) / H, vc * V / H
+        # the fit must stay near the ridges it was seeded from
+        ref = r0 or r
+        if abs(u - ref.u) > max(8.0 * ref.sigma_u, 0.1 * ref.u) + 0.02 * vc or \
+                abs(v - ref.v) > max(8.0 * ref.sigma_v, 0.2 * vc):
+            return ref
+        Jac = np.array([[vc / H, 0.0, -vc * abs(U) / H**2], [0.0, vc / H, -vc * V / H**2]])
+        cov = Jac @ fit.cov @ Jac.T * _FIT_SIGMA_SCALE**2
+        su, sv = math.sqrt(max(cov[0, 0], 0.0)), math.sqrt(max(cov[1, 1], 0.0))
+        if r0 is not None or self._last_pairs:
+            # Crawling, the ridges overlap: v then shows only in how far apart they lean (which
+            # vanishes with u) and in the segments' lengths, which the window's blur muddles.
+            # Floors calibrated on the crawl scenario with seed 99 (the benchmark uses 2017).
+            su = max(su, _CRAWL_SIGMA_U * vc)
+            sv = max(sv, _CRAWL_SIGMA_V * vc * vc / max(u, 0.01 * vc))
+        g1, g2 = -abs(U) / (V + H), -abs(U) / (V - H)
+        # slopes' sigmas for the constraint windows of the next frame
+        self._last_sigma_gamma = (su / max(u, 1e-9) * abs(g1), su / max(u, 1e-9) * abs(g2))
+        return replace(r, u=float(u), v=float(v), sigma_u=float(su), sigma_v=float(min(sv, 2 * vc)),
                        **_v_geometry(g1, g2))
 
     def _standstill_result(self, merged_halfwidth: float, contrast: float) -> EstimateResult:

@@ -35,6 +35,9 @@ __all__ = [
     "angular_profile",
     "ridge_points",
     "fit_ridge_line",
+    "BandGrid",
+    "band_grid",
+    "band_samples",
 ]
 
 MIN_SIDE = 32
@@ -448,7 +451,7 @@ def band_grid(shape, *, rho_min: float = 0.03, rho_max: float = 0.45, n_tiers: i
     return BandGrid(tiers=tuple(tiers))
 
 
-def _band_samples(band: BandGrid, theta: float, width: float):
+def band_samples(band: BandGrid, theta: float, width: float):
     """Flat indices, frequencies and ring numbers of band samples within ``width`` of the ridge line."""
     parts = []
     for lo, th, idx, kx, ky, ring in band.tiers:
@@ -470,65 +473,3 @@ def _band_samples(band: BandGrid, theta: float, width: float):
     if len(parts) == 1:
         return parts[0]
     return tuple(np.concatenate(c) for c in zip(*parts))
-
-
-def refine_ridge_direction(P, band: BandGrid, ring_rho, ring_med, theta: float, theta_other: float, *,
-                           width0: float = 0.012, kernel_factor: float = 0.7, iterations: int = 2,
-                           n_chunks: int = 8):
-    """Refine a ridge's direction by a power-weighted fit over every spectrum sample near it.
-
-    In the ridge's own frame (s along the ridge, q across it) the whitened
-    excess power of the samples within ``4 width0`` of the line is fitted by
-    ``q = s * d`` (weighted least squares through the origin, paper eqs.
-    36-37 turned to the ridge) with weights ``excess * exp(-(q - s d)^2 / 2k^2)``,
-    a matched filter whose width k follows the ridge's measured width;
-    iterating re-centres the kernel (a mean shift to the ridge's crest).
-    Samples within the band of the other ridge are left out: near the origin
-    the two ridges meet and would pull each other.
-
-    Returns
-    -------
-    theta : float
-        Refined direction (radians).
-    sigma : float
-        Its standard error from the scatter of the fits on ``n_chunks``
-        stretches along the ridge.
-    """
-    idx, kx, ky, ring = _band_samples(band, theta, 4 * width0)
-    med = ring_med[np.clip(ring, 0, ring_med.size - 1)]
-    p = P.ravel()[idx] / med - np.float32(1.0)
-    c, s_ = math.cos(theta), math.sin(theta)
-    q = ky * c - kx * s_
-    qo = ky * math.cos(theta_other) - kx * math.sin(theta_other)
-    sel = (np.abs(q) < 4 * width0) & (np.abs(qo) > 4 * width0) & (p > 0)
-    q, p = q[sel], p[sel]
-    s = kx[sel] * c + ky[sel] * s_
-    if q.size < 16:
-        return theta, math.inf
-    # the ridge's width across: second moment of its excess power
-    w0 = p * np.exp(-0.5 * (q / (2 * width0)) ** 2)
-    sig = math.sqrt(max(float(np.dot(w0, q * q)) / max(float(w0.sum()), 1e-12), 1e-10))
-    k = min(max(kernel_factor * sig, 0.002), 0.02)
-    d = 0.0
-    for _ in range(iterations):
-        e = q - s * d
-        w = p * np.exp(-0.5 * (e / k) ** 2)
-        ws = w * s
-        den = float(np.dot(ws, s))
-        if den <= 0:
-            return theta, math.inf
-        d += float(np.dot(ws, e)) / den
-    e = q - s * d
-    w = p * np.exp(-0.5 * (e / k) ** 2)
-    s_lo, s_hi = float(s.min()), float(s.max())
-    idx = np.minimum(((s - s_lo) * (n_chunks / max(s_hi - s_lo, 1e-12))).astype(np.intp), n_chunks - 1)
-    num = np.bincount(idx, w * s * e, n_chunks)
-    den = np.bincount(idx, w * s * s, n_chunks)
-    ok = den > 0
-    if ok.sum() < 3:
-        return theta + d, math.inf
-    dj, Wj = num[ok] / den[ok], den[ok]
-    dd = float(np.dot(Wj, dj) / Wj.sum())
-    n = int(ok.sum())
-    var = float(np.dot(Wj * Wj, (dj - dd) ** 2)) / float(Wj.sum()) ** 2 * n / (n - 1)
-    return theta + d + dd, math.sqrt(var)

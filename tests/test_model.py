@@ -1,0 +1,131 @@
+"""The model-based stage: |K|^2 of the stroke path, its gradient, and the Whittle fit."""
+
+import math
+
+import numpy as np
+import pytest
+
+from mmbvel.estimator import _model as M
+from mmbvel.sim import MotionState, SensorConfig, modulation_displacement
+
+
+def _freqs(n=300, seed=0):
+    rng = np.random.default_rng(seed)
+    return rng.uniform(0.0, 0.45, n), rng.uniform(-0.45, 0.45, n)
+
+
+def _brute_force_power(kx, ky, U, V, H, phase, turn, profile):
+    """|mean_t exp(-2 pi i omega . p(t))|^2 over a fine time grid of the simulator's own stroke."""
+    sensor = SensorConfig(vc=1.0, exposure=1.0, profile=profile, turn_fraction=turn, phase=phase)
+    t = (np.arange(20000) + 0.5) / 20000
+    m = modulation_displacement(t, sensor)  # in vc T units: 0.5 at the top of a full stroke
+    px = 2 * U * t
+    py = 2 * V * t + 2 * H * m
+    e = np.exp(-2j * np.pi * (np.outer(kx, px) + np.outer(ky, py)))
+    return np.abs(e.mean(axis=1)) ** 2
+
+
+@pytest.mark.parametrize("phase,turn", [(0.0, 0.0), (0.2, 0.0), (0.0, 0.12), (0.37, 0.18)])
+def test_stroke_pieces_cover_the_exposure(phase, turn):
+    f, s = M.stroke_pieces(phase, turn)
+    assert f.sum() == pytest.approx(1.0)
+    assert np.all(f > 0)
+    assert np.all(np.abs(s) <= 1.0 + 1e-12)
+    # one full period: the stroke comes back where it started
+    assert np.dot(f, s) == pytest.approx(0.0, abs=1e-12)
+
+
+@pytest.mark.parametrize("phase,turn,profile", [(0.0, 0.0, "triangle"), (0.3, 0.0, "triangle"),
+                                                (0.0, 0.1, "cam"), (0.6, 0.2, "cam")])
+def test_psf_power_matches_the_simulated_path(phase, turn, profile):
+    """The closed form equals the power spectrum of the simulator's path sampled finely in time."""
+    kx, ky = _freqs(200)
+    U, V, H = 35.0, 4.0, 30.0
+    want = _brute_force_power(kx, ky, U, V, H, phase, turn, profile)
+    got = M.psf_power(kx, ky, U, V, H, *M.stroke_pieces(phase, turn, n_turn=12))
+    # a cam turn cut into 12 linear pieces is close to the half-sine ramp, not equal to it
+    tol = 1e-6 if turn == 0 else 3e-3
+    assert np.max(np.abs(got - want)) < tol
+
+
+def test_fast_v_power_equals_the_general_form():
+    kx, ky = _freqs()
+    kx[0] = ky[0] = 0.0  # the origin: sinc(0) = 1
+    G, dG = M.psf_power(kx, ky, 60.0, 5.0, 40.0, *M.stroke_pieces(), jacobian=True)
+    G32, dG32 = M.v_power(kx.astype(np.float32), ky.astype(np.float32), 60.0, 5.0, 40.0, jacobian=True)
+    assert G[0] == pytest.approx(1.0)
+    assert np.max(np.abs(G32 - G)) < 1e-5
+    assert np.max(np.abs(dG32 - dG)) < 1e-4 * np.max(np.abs(dG))
+
+
+@pytest.mark.parametrize("pieces", [M.stroke_pieces(), M.stroke_pieces(0.25), M.stroke_pieces(0.4, 0.15)])
+def test_psf_power_jacobian_matches_finite_differences(pieces):
+    kx, ky = _freqs(seed=1)
+    theta = np.array([50.0, -3.0, 35.0])
+    _, dG = M.psf_power(kx, ky, *theta, *pieces, jacobian=True)
+    for k in range(3):
+        h = 1e-5
+        tp, tm = theta.copy(), theta.copy()
+        tp[k] += h
+        tm[k] -= h
+        fd = (M.psf_power(kx, ky, *tp, *pieces) - M.psf_power(kx, ky, *tm, *pieces)) / (2 * h)
+        assert np.max(np.abs(fd - dG[k])) < 1e-6 * max(1.0, np.max(np.abs(fd)))
+
+
+def _synthetic_spectrum(theta, rng, shape=(192, 256), blur=True):
+    """Samples near the two ridges of a known V, exponentially distributed about b |K|^2 + c."""
+    h, w = shape
+    ky, kx = np.meshgrid(np.fft.fftfreq(h), np.arange(w // 2 + 1) / w, indexing="ij")
+    kx, ky = kx.ravel(), ky.ravel()
+    rho = np.hypot(kx, ky)
+    U, V, H = theta
+    near = np.zeros(kx.size, bool)
+    for d in ((U, V + H), (U, V - H)):
+        q = np.abs(kx * d[0] + ky * d[1]) / math.hypot(*d)  # distance to the ridge line across d
+        near |= q < 0.03
+    sel = near & (rho > 0.03) & (rho < 0.45)
+    kx, ky, rho = kx[sel], ky[sel], rho[sel]
+    group = np.minimum((rho - 0.03) / 0.42 * 6, 5).astype(int)
+    b = 40.0 * (0.1 / rho) ** 0.5  # the texture's level falls off with frequency
+    Mtrue = b * M._blurred_power(*_cubature(kx, ky, shape), kx.size, theta, None, False) + 1.0
+    p = Mtrue * rng.exponential(size=kx.size)
+    return p, kx, ky, group
+
+
+def _cubature(kx, ky, shape):
+    bx, by = M.window_blur(shape)
+    kx, ky = kx.astype(np.float32), ky.astype(np.float32)
+    return (np.concatenate([kx + bx, kx - bx, kx, kx]).astype(np.float32),
+            np.concatenate([ky, ky, ky + by, ky - by]).astype(np.float32))
+
+
+def test_whittle_fit_recovers_a_known_v_with_honest_sigma():
+    """Periodograms drawn about a known model: the fit is unbiased and its Fisher sigma is the spread."""
+    theta = (30.0, 3.0, 25.0)  # u = 1.2 vc, v = 0.12 vc
+    rng = np.random.default_rng(42)
+    z_u, errs = [], []
+    for _ in range(25):
+        p, kx, ky, group = _synthetic_spectrum(theta, rng)
+        # a ridge fit's slopes (2 % off) and a wrong stroke length
+        start = (40.0 * 1.02 * theta[0] / theta[2], 40.0 * (theta[1] / theta[2] + 0.02), 40.0)
+        fit = M.fit_psf_power(p, kx, ky, group, 6, start, blur=M.window_blur((192, 256)), clip=0.0,
+                              iterations=4, h_candidates=(15.0, 25.0, 40.0, 65.0))
+        ratio = fit.U / fit.H
+        J = np.array([1 / fit.H, 0.0, -fit.U / fit.H**2])
+        sigma = math.sqrt(J @ fit.cov @ J)
+        errs.append(ratio - theta[0] / theta[2])
+        z_u.append(errs[-1] / sigma)
+        assert fit.deviance > 100
+    errs, z_u = np.array(errs), np.array(z_u)
+    assert abs(errs.mean()) < 3 * errs.std() / math.sqrt(errs.size)  # unbiased
+    assert 0.6 < z_u.std() < 1.5  # the Fisher sigma describes the scatter
+    assert np.abs(errs).mean() < 0.01 * theta[0] / theta[2]
+
+
+def test_whittle_fit_sees_no_v_in_flat_speckle():
+    """Pure speckle with no ridges: the deviance (evidence for the V) stays small."""
+    rng = np.random.default_rng(3)
+    p, kx, ky, group = _synthetic_spectrum((30.0, 3.0, 25.0), rng)
+    p = rng.exponential(size=p.size) * 5.0
+    fit = M.fit_psf_power(p, kx, ky, group, 6, (30.0, 3.0, 25.0), blur=M.window_blur((192, 256)), iterations=3)
+    assert fit.deviance < 50.0
