@@ -81,8 +81,10 @@ def add_parser(sub):
                    help="camera position from the CG in the body frame, m forward and left (default 0 0)")
     p.add_argument("--seed", metavar="N", type=int, default=0, help="seed of the texture start point and all noise (default 0)")
     p.add_argument("--gyro-rate", metavar="HZ", type=positive_float("--gyro-rate"), default=100.0, help="gyro sample rate, Hz (default 100)")
-    p.add_argument("--gyro-bias", metavar="RAD/S", type=finite_float("--gyro-bias"), default=0.002, help="gyro bias, rad/s (default 0.002)")
-    p.add_argument("--gyro-noise", metavar="RAD/S", type=finite_float("--gyro-noise"), default=0.005, help="gyro white noise sigma, rad/s (default 0.005)")
+    p.add_argument("--gyro-bias", metavar="RAD/S", type=finite_float("--gyro-bias"), default=0.002, help="gyro bias, rad/s (default 0.002; removed by a --standstill)")
+    p.add_argument("--gyro-noise", metavar="RAD/S", type=finite_float("--gyro-noise"), default=0.0012,
+                   help="gyro white noise sigma per sample, rad/s (default 0.0012: an automotive-grade MEMS part, "
+                        "about 0.01 deg/s/sqrt(Hz) at 100 Hz; a consumer-grade one is about 0.005)")
     p.add_argument("--encoder-noise", metavar="M/S", type=finite_float("--encoder-noise"), default=0.05, help="wheel-speed noise sigma, m/s (default 0.05)")
     p.add_argument("--baseline-frames", action="store_true", help="also render an unmodulated camera into frames_unmodulated/")
     p.add_argument("--baseline-exposure", type=positive_float("--baseline-exposure"), default=0.001, metavar="S",

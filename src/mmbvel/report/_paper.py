@@ -557,8 +557,8 @@ def experiment_table6(settings: PaperSettings, progress=None) -> dict:
     photo, after a standstill (the gyro's bias is taken there, as ``mmbvel
     track --stationary-start`` does), tracked frame by frame by
     :class:`mmbvel.tracking.Tracker` (the default estimator, its Kalman
-    filter) with the simulated MEMS gyro (bias 0.002 rad/s, noise 0.005
-    rad/s), and compared with the truth by :mod:`mmbvel.evaluation`, like
+    filter) with the simulated MEMS gyro (:data:`mmbvel.sim.GYRO_BIAS`,
+    :data:`mmbvel.sim.GYRO_NOISE`), and compared with the truth by :mod:`mmbvel.evaluation`, like
     ``mmbvel simulate-drive | track | evaluate``.
     """
     from ..evaluation import align_start, encoder_baseline, position_errors, truth_at, velocity_errors
@@ -975,6 +975,8 @@ def format_markdown(rep: PaperReport, figures: dict | None = None, *, notes=()) 
 
     # ---- Table VI
     if "table6" in R:
+        from ..sim import GYRO_BIAS, GYRO_NOISE
+
         r = R["table6"]
         L += ["## Table VI and Figs. 25-27 – dead reckoning", "", _STANDIN, "",
               "Drives rendered by `mmbvel.sim.DriveSimulator` (`circle1`, `circle5`: radius 20 m at 20 km/h with "
@@ -982,7 +984,8 @@ def format_markdown(rep: PaperReport, figures: dict | None = None, *, notes=()) 
               "length like the paper's 2.95 km) over `polyhaven_asphalt_02`, vc = 25 km/h, after a standstill "
               "whose gyro mean is removed as the bias. Tracked frame by frame by `mmbvel.tracking.Tracker` "
               "(default estimator, Kalman filter, zero-velocity updates at rest) with the simulated MEMS gyro "
-              "(bias 0.002 rad/s, noise 0.005 rad/s); the encoder baseline is the wheel speed (slip -1 to 4 %, "
+              f"(bias {GYRO_BIAS} rad/s, noise {GYRO_NOISE} rad/s per sample at 100 Hz); "
+              "the encoder baseline is the wheel speed (slip -1 to 4 %, "
               "noise 0.05 m/s) with the same gyro and no lateral velocity; errors by `mmbvel.evaluation` "
               "(`align_start`, `position_errors`), like `mmbvel simulate-drive | track | evaluate`. The paper's "
               "MVO and SVO rows are quoted; they are not run here.", ""]

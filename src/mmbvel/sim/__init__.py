@@ -14,6 +14,8 @@ from ._texture import list_textures, load_texture, procedural_asphalt, texture_p
 from ._drive import (
     BUNDLED_MOTIONS,
     GRAVITY,
+    GYRO_BIAS,
+    GYRO_NOISE,
     SCENARIOS,
     SLIP_RANGE,
     DriveFrame,
@@ -58,6 +60,8 @@ __all__ = [
     "texture_path",
     "BUNDLED_MOTIONS",
     "GRAVITY",
+    "GYRO_BIAS",
+    "GYRO_NOISE",
     "SCENARIOS",
     "SLIP_RANGE",
     "DriveFrame",

@@ -551,8 +551,16 @@ def camera_velocity(u, v, yaw_rate, camera_offset=(0.0, 0.0)):
     return u - w * yc, v + w * xc
 
 
-def gyro_samples(motion: DriveMotion, *, rate: float = 100.0, duration: float | None = None, bias: float = 0.002,
-                 noise: float = 0.005, rng=None):
+#: Default gyro bias, rad/s (0.11 deg/s: a MEMS part before calibration; a standstill removes it)
+GYRO_BIAS = 0.002
+#: Default gyro white noise per sample at 100 Hz, rad/s: an automotive-grade MEMS yaw-rate sensor
+#: of about 0.01 deg/s/sqrt(Hz) noise density (0.01 * sqrt(50 Hz) = 0.07 deg/s). A consumer-grade
+#: part is about 4 x noisier (0.005 rad/s); pass ``noise=`` (``--gyro-noise``) for one.
+GYRO_NOISE = 0.0012
+
+
+def gyro_samples(motion: DriveMotion, *, rate: float = 100.0, duration: float | None = None,
+                 bias: float = GYRO_BIAS, noise: float = GYRO_NOISE, rng=None):
     """A MEMS yaw-rate gyro: the true yaw rate plus a constant bias and white noise.
 
     Parameters
@@ -862,7 +870,7 @@ class DriveSimulator:
                 "x": x.copy(), "y": y.copy(), "heading": psi.copy(), "u_cam": self._u_cam.copy(),
                 "v_cam": self._v_cam.copy()}
 
-    def gyro(self, *, rate: float = 100.0, bias: float = 0.002, noise: float = 0.005) -> dict:
+    def gyro(self, *, rate: float = 100.0, bias: float = GYRO_BIAS, noise: float = GYRO_NOISE) -> dict:
         """Gyro log over the drive, ``{"t", "yaw_rate"}`` (see :func:`gyro_samples`); seeded by ``seed``."""
         t, w = gyro_samples(self.motion, rate=rate, duration=self.duration, bias=bias, noise=noise,
                             rng=np.random.default_rng([self.seed, 2]))
