@@ -251,3 +251,25 @@ def test_set_modulation_speed_follows_the_sensor(render):
     assert abs(r1.u - 40.0) < 1.0 and abs(r2.u - 40.0) < 1.0
     with pytest.raises(ValueError, match="positive"):
         est.set_modulation_speed(-1.0)
+
+
+def test_cam_stroke_model_removes_the_turn_bias(textures):
+    """A cam's rounded turn reads u high with the triangle model; the cam model of that turn does not."""
+    from mmbvel.sim import MotionState, SensorConfig, render_frame
+
+    sensor = SensorConfig(vc=25.0, noise_sigma=2.0, profile="cam", turn_fraction=0.15).with_half_stroke(40.0)
+    bias = {"triangle": [], 0.15: []}
+    for k in range(3):
+        rng = np.random.default_rng(100 + k)
+        frame = render_frame(textures["polyhaven_asphalt_02"], sensor,
+                             MotionState(u=50.0, v=2.0, origin=tuple(rng.uniform(0, 900, 2))), rng=rng)
+        for stroke in bias:
+            r = Estimator(25.0, stroke=stroke).estimate(frame)
+            assert r.valid, r.error
+            bias[stroke].append(r.u - 50.0)
+    assert np.mean(bias["triangle"]) > 0.5  # +1.7 %: the turn's fan pulls both ridges outward
+    assert abs(np.mean(bias[0.15])) < 0.3
+    with pytest.raises(ValueError, match="turn fraction"):
+        Estimator(25.0, stroke=0.6)
+    with pytest.raises(ValueError, match="stroke"):
+        Estimator(25.0, stroke="sine")

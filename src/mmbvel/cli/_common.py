@@ -32,6 +32,25 @@ def finite_float(name: str):
     return _number(name, positive=False)
 
 
+def stroke_arg(text: str):
+    """An argparse type for --stroke: "triangle", "cam", or a cam's turn share in [0, 0.45)."""
+    import argparse
+
+    if text in ("triangle", "cam"):
+        return text
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--stroke must be 'triangle', 'cam' or a turn share, got {text!r}") from None
+    if not 0.0 <= x < 0.45:
+        raise argparse.ArgumentTypeError(f"--stroke: a cam's turn share must be in [0, 0.45), got {text!r}")
+    return x
+
+
+STROKE_HELP = ("stroke the spectral-fit model assumes: triangle (default), a cam's turn share of the exposure "
+               "(e.g. 0.1; exact but ~4 x slower), or cam (turn share fitted per frame; ~12 x slower)")
+
+
 def progress(iterable, *, desc: str = "", total=None, enabled=None):
     """Wrap in a tqdm bar on stderr when it is a terminal and tqdm is installed."""
     if enabled is None:

@@ -61,6 +61,8 @@ _FIT_CLIP = 8.0  # samples above 8 x the model (probability e^-8 for speckle) ar
 _FIT_MIN_DEVIANCE = 50.0
 _FIT_COARSE_STEP = 3  # the H search and the first steps on every third sample
 _FIT_COARSE_ITERATIONS = 3
+_FIT_TURN_CANDIDATES = (0.05, 0.1, 0.15, 0.2)  # cam turn shares tried with stroke="cam"
+_FIT_TURN_PIECES = 3  # pieces a cam's top turn is cut into in the model (2 biases u by -1 % at a 0.15 turn)
 _FIT_MIN_SEED = 0.04  # below u = 0.04 vc (a crawl, standstill) the fit starts from there
 _FIT_AXIS_BINS = 1.5  # samples within 1.5 bins of either frequency axis stay out of the fit
 _CRAWL_SIGMA_U = 0.009
@@ -103,6 +105,14 @@ class Estimator:
     fft_backend : str
         ``"scipy"`` (default), ``"numpy"``, or the optional ``"pyfftw"`` /
         ``"mkl_fft"`` when installed.
+    stroke : str or float
+        The stroke the model of ``spectral-fit`` assumes: ``"triangle"``
+        (default, the image model's instant turns), a number (a cam whose
+        turns last that share of the exposure, paper Fig. 11), or ``"cam"``
+        (the turn share is fitted per frame among 0, 0.05 ... 0.2, assuming
+        the stroke is locked to the exposure). The cam's model is exact but
+        slow in numpy: about 20 ms a frame for a known turn share, 60 ms
+        for ``"cam"``.
     highpass : str
         What stands for the paper's edge filter: ``"window"`` (default) uses
         no spatial filter, since the Hann window already confines the mean
@@ -138,6 +148,7 @@ class Estimator:
         rho_max: float = 0.45,
         fft_backend: str = "scipy",
         highpass: str = "window",
+        stroke="triangle",
     ):
         try:
             vc = float(vc)
@@ -168,6 +179,17 @@ class Estimator:
         if highpass not in ("window", "box"):
             raise ValueError(f"highpass must be 'window' or 'box', not {highpass!r}")
         self.highpass = highpass
+        if isinstance(stroke, str):
+            if stroke not in ("triangle", "cam"):
+                raise ValueError(f"stroke must be 'triangle', 'cam' or a turn fraction in [0, 0.45), not {stroke!r}")
+        else:
+            try:
+                stroke = float(stroke)
+            except (TypeError, ValueError):
+                raise ValueError(f"stroke must be 'triangle', 'cam' or a turn fraction, not {stroke!r}") from None
+            if not 0.0 <= stroke < 0.45:
+                raise ValueError(f"a cam's turn fraction must be in [0, 0.45), got {stroke!r}")
+        self.stroke = stroke
         self._shape = None
         self._gray = None
         self._last_pairs = True
@@ -214,12 +236,15 @@ class Estimator:
             # undo the edge filter's anisotropic gain (eq. 25 holds for the unfiltered frame)
             self._edges = np.empty(shape, np.float32)
             self._inv_gain = (1.0 / np.maximum(S.edge_filter_gain(shape), 1e-4)).astype(np.float32)
-        # the windowed path samples the same directions for the rings' medians as whiten_rings
-        self._med_map_x = np.ascontiguousarray(self._grid.map_x[:, :: S.MEDIAN_STEP])
-        self._med_map_y = np.ascontiguousarray(self._grid.map_y[:, :: S.MEDIAN_STEP])
+        h, w = shape
+        self._power = np.empty((h, w // 2 + 1), np.float32)  # the power spectrum, refilled every frame
+        # the windowed path samples the same directions for the rings' medians as whiten_rings,
+        # and the constraint windows' directions, in one remap: the maps of both, by window width
+        self._maps = np.stack([self._grid.map_x, self._grid.map_y])
+        self._n_med = self._maps[:, :, :: S.MEDIAN_STEP].shape[2]
+        self._window_maps: dict = {}
         self._band = S.band_grid(shape, rho_min=self.rho_min, rho_max=self.rho_max) if self.method == "spectral-fit" else None
         if self._band is not None:
-            h, w = shape
             self._mark = np.zeros(h * (w // 2 + 1), bool)
             self._blur4 = M.window_blur(shape)
 
@@ -255,7 +280,7 @@ class Estimator:
             # rounding far below the ridges.
             edges = gray
         edges *= self._window
-        P = S.power_spectrum(edges, fft=self._fft, shift=False)
+        P = S.power_spectrum(edges, fft=self._fft, shift=False, out=self._power)
         if self.highpass == "box":
             P *= self._inv_gain
         if self.method in ("constrained", "combined") and self._previous is not None:
@@ -449,14 +474,26 @@ class Estimator:
         U, V, H = coarse.U, coarse.V, coarse.H
         if not (math.isfinite(U) and math.isfinite(V) and H > 1.0):
             return r0 or r
+        pieces = None
+        if self.stroke != "triangle":
+            # a cam: the turns fan energy beside each ridge; pick the turn share the spectrum likes best
+            turns = _FIT_TURN_CANDIDATES if self.stroke == "cam" else (self.stroke,)
+            best = (coarse.deviance, None, (U, V, H)) if self.stroke == "cam" else None
+            for w in turns:
+                pc = M.stroke_pieces(0.0, w, n_turn=_FIT_TURN_PIECES)
+                f = M.fit_psf_power(p[sl], kx[sl], ky[sl], group[sl], _FIT_GROUPS, (U, V, H), pieces=pc,
+                                    blur=self._blur4, clip=_FIT_CLIP, iterations=2, covariance=False)
+                if best is None or f.deviance > best[0]:
+                    best = (f.deviance, pc, (f.U, f.V, f.H))
+            _, pieces, (U, V, H) = best
         # ridge j lies across the segment (U, V +- H): its width goes as 1 / length
         widths = [min(max(_FIT_RIDGE_WIDTHS / math.hypot(U, V + sgn * H), _FIT_MIN_HALF_WIDTH), _FIT_HALF_WIDTH)
                   for sgn in (1.0, -1.0)]
         g1, g2 = -abs(U) / (V + H), -abs(U) / (V - H)
         t1, t2 = math.atan(g1), math.atan(g2)
         p, kx, ky, group = self._fit_samples(t1, t2, widths[0], widths[1], med)
-        fit = M.fit_psf_power(p, kx, ky, group, _FIT_GROUPS, (U, V, H), blur=self._blur4, clip=_FIT_CLIP,
-                              iterations=_FIT_ITERATIONS)
+        fit = M.fit_psf_power(p, kx, ky, group, _FIT_GROUPS, (U, V, H), pieces=pieces, blur=self._blur4,
+                              clip=_FIT_CLIP, iterations=_FIT_ITERATIONS)
         U, V, H = fit.U, fit.V, fit.H
         if not (math.isfinite(U) and math.isfinite(V) and H > 1.0) or fit.deviance < _FIT_MIN_DEVIANCE:
             return r0 or r  # the model did not take hold: keep the ridge fit and its sigma
@@ -580,8 +617,12 @@ class Estimator:
 class _WindowedSpectrum:
     """The whitened polar spectrum sampled only inside the constraint windows (paper eqs. 30-34).
 
-    The rings' medians come from a sparse sampling of every direction; the
-    full polar spectrum is computed only when asked for (a lost ridge).
+    One remap samples every MEDIAN_STEP-th direction (for the rings'
+    medians) and both windows' directions; both windows' ridge points come
+    from one pass over all rings (:func:`~mmbvel.estimator._spectrum.ridge_points_windows`),
+    the same points as :func:`~mmbvel.estimator._spectrum.ridge_points` on
+    the full whitened spectrum. The full polar spectrum is computed only
+    when asked for (a lost ridge).
     """
 
     def __init__(self, est: "Estimator", P: np.ndarray, windows):
@@ -589,30 +630,35 @@ class _WindowedSpectrum:
 
         self._est = est
         self._P = P
-        grid = est._grid
-        sparse = cv2.remap(P, est._med_map_x, est._med_map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
-        self.med = S.ring_medians(sparse, step=1)
-        self._parts = []
-        for lo, hi in windows:
-            a, b = S._angle_slice(grid, lo, hi)
-            a, b = max(a - 1, 0), min(b + 1, grid.theta.size)  # one direction of context each side
-            sub = S.PolarGrid(shape=grid.shape, rho=grid.rho, theta=grid.theta[a:b],
-                              map_x=np.ascontiguousarray(grid.map_x[:, a:b]),
-                              map_y=np.ascontiguousarray(grid.map_y[:, a:b]))
-            if b - a >= 3:
-                polar = S.polar_spectrum(P, sub)
-                white = np.divide(polar, self.med, out=polar)
-            else:
-                white = np.empty((grid.rho.size, 0), np.float32)
-            self._parts.append((white, sub, lo, hi))
+        self._windows = windows
+        cols, n = S.window_columns(est._grid, windows)
+        n_med = est._n_med
+        m = len(windows)
+        maps = est._window_maps.get((m, n))
+        if maps is None:
+            # the medians' directions stay; each frame writes its windows' after them
+            maps = np.empty((2, est._grid.rho.size, n_med + m * n), np.float32)
+            maps[:, :, :n_med] = est._maps[:, :, :: S.MEDIAN_STEP]
+            est._window_maps[(m, n)] = maps
+        for j in range(m):
+            a, b = cols[j * n], cols[j * n + n - 1] + 1  # each window's columns: a range, then repeats
+            c = n_med + j * n
+            maps[:, :, c : c + b - a] = est._maps[:, :, a:b]
+            if b - a < n:
+                maps[:, :, c + b - a : c + n] = est._maps[:, :, b - 1 : b]
+        samples = cv2.remap(P, maps[0], maps[1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+        self.med = S.ring_medians(samples[:, :n_med], step=1)
+        white = np.divide(samples[:, n_med:], self.med)
+        self._white = white.reshape(white.shape[0], len(windows), n)
+        self._points = None
+        self._margin = None
         self._full = None
 
     def points(self, i: int, margin: float):
-        white, sub, lo, hi = self._parts[i]
-        if white.shape[1] < 3:
-            e = np.empty(0)
-            return e, e, e, e
-        return S.ridge_points(white, sub, lo, hi, margin=margin)
+        if self._points is None or margin != self._margin:
+            self._points = S.ridge_points_windows(self._white, self._est._grid, self._windows, margin=margin)
+            self._margin = margin
+        return self._points[i]
 
     def full(self) -> np.ndarray:
         if self._full is None:
