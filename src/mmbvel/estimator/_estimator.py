@@ -631,7 +631,7 @@ class _WindowedSpectrum:
         self._est = est
         self._P = P
         self._windows = windows
-        cols, n = S.window_columns(est._grid, windows)
+        slices, n = S.window_columns(est._grid, windows)
         n_med = est._n_med
         m = len(windows)
         maps = est._window_maps.get((m, n))
@@ -640,8 +640,7 @@ class _WindowedSpectrum:
             maps = np.empty((2, est._grid.rho.size, n_med + m * n), np.float32)
             maps[:, :, :n_med] = est._maps[:, :, :: S.MEDIAN_STEP]
             est._window_maps[(m, n)] = maps
-        for j in range(m):
-            a, b = cols[j * n], cols[j * n + n - 1] + 1  # each window's columns: a range, then repeats
+        for j, (a, b) in enumerate(slices):
             c = n_med + j * n
             maps[:, :, c : c + b - a] = est._maps[:, :, a:b]
             if b - a < n:

@@ -65,10 +65,13 @@ def make_rfft2(shape, backend: str = "scipy"):
 
 
 def _pocketfft_direct(shape):
-    """scipy's pocketfft r2c without the dispatch layer (~30 us less per call), if it checks out.
+    """scipy's pocketfft r2c without the dispatch layer, into one output buffer, if it checks out.
 
-    It is a private entry point, so it is used only when its result matches
-    the public ``scipy.fft.rfft2`` on a test array; otherwise None.
+    About 10 us less per 256 x 192 frame than ``scipy.fft.rfft2``, and no
+    200 kB allocation per call. It is a private entry point, so it is used
+    only when its result equals the public ``scipy.fft.rfft2`` on a test
+    array; otherwise None. Float32 input only (the estimator's); anything
+    else goes through the public function.
     """
     try:
         from scipy import fft as sfft
@@ -76,12 +79,17 @@ def _pocketfft_direct(shape):
 
         x = np.random.default_rng(0).standard_normal(shape).astype(np.float32)
         ref = sfft.rfft2(x, workers=1)
+        h, w = shape
+        buf = np.empty((h, w // 2 + 1), np.complex64)
 
         def f(a):
-            return pp.r2c(a, (0, 1), True, 1, None, 1)
+            if a.dtype != np.float32 or a.shape != (h, w):
+                return sfft.rfft2(a, workers=1)
+            # r2c(a, axes, forward, inorm (0: unnormalised), out, nthreads)
+            return pp.r2c(a, (0, 1), True, 0, buf, 1)
 
         got = f(x.copy())
-        if got.shape == ref.shape and got.dtype == ref.dtype and np.allclose(got, ref, rtol=1e-4, atol=1e-3):
+        if got.shape == ref.shape and got.dtype == ref.dtype and np.array_equal(got, ref):
             return f
     except Exception:  # any change in the private API: fall back to the public one
         return None

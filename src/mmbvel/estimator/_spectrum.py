@@ -34,6 +34,8 @@ __all__ = [
     "whiten_rings",
     "angular_profile",
     "ridge_points",
+    "window_columns",
+    "ridge_points_windows",
     "fit_ridge_line",
     "BandGrid",
     "band_grid",
@@ -43,6 +45,7 @@ __all__ = [
 MIN_SIDE = 32
 #: rings' medians are taken over every MEDIAN_STEP-th direction of the polar grid
 MEDIAN_STEP = 3
+_TINY32 = np.finfo(np.float32).tiny
 
 
 def to_gray_float(frame, *, out: np.ndarray | None = None) -> np.ndarray:
@@ -147,7 +150,7 @@ def hann_window(shape) -> np.ndarray:
     return np.outer(np.hanning(h), np.hanning(w)).astype(np.float32)
 
 
-def power_spectrum(windowed: np.ndarray, *, fft=None, shift: bool = True) -> np.ndarray:
+def power_spectrum(windowed: np.ndarray, *, fft=None, shift: bool = True, out: np.ndarray | None = None) -> np.ndarray:
     """Half-plane power spectrum ``|rfft2|^2`` (float32).
 
     Parameters
@@ -161,6 +164,9 @@ def power_spectrum(windowed: np.ndarray, *, fft=None, shift: bool = True) -> np.
         Centre the omega_y axis (fftshift on rows), for display: row
         ``H // 2`` is then omega_y = 0. The estimator uses the unshifted
         layout (row 0 is omega_y = 0), which its polar maps wrap around.
+    out : ndarray, optional
+        A float32 (H, W // 2 + 1) array to fill (unshifted layout only), so
+        the estimator allocates nothing per frame.
 
     Returns
     -------
@@ -173,7 +179,10 @@ def power_spectrum(windowed: np.ndarray, *, fft=None, shift: bool = True) -> np.
         F = _sfft.rfft2(windowed, workers=1)
     else:
         F = fft(windowed)
-    P = np.abs(F)
+    if out is not None and not shift and F.dtype == np.complex64 and out.dtype == np.float32 and out.shape == F.shape:
+        P = np.abs(F, out=out)
+    else:
+        P = np.abs(F)
     np.square(P, out=P)
     if P.dtype != np.float32:
         P = P.astype(np.float32)
@@ -224,8 +233,10 @@ def ring_medians(polar: np.ndarray, *, step: int = MEDIAN_STEP) -> np.ndarray:
     """Median power of each ring (over every ``step``-th direction), shape (n_rho, 1)."""
     sub = polar[:, ::step]
     k = sub.shape[1] // 2
-    med = np.partition(sub, k, axis=1)[:, k : k + 1]  # the (upper) median, without np.median's overhead
-    return np.maximum(med, np.finfo(np.float32).tiny)
+    # the (upper) median, without np.median's overhead; numpy's vectorised sort of a few
+    # hundred floats a row beats np.partition, and the k-th value is the same
+    med = np.sort(sub, axis=1)[:, k : k + 1]
+    return np.maximum(med, _TINY32)
 
 
 def whiten_rings(polar: np.ndarray, *, step: int = MEDIAN_STEP, out: np.ndarray | None = None, med=None) -> np.ndarray:
@@ -292,6 +303,78 @@ def ridge_points(white: np.ndarray, grid: PolarGrid, lo: float, hi: float, *, th
     return rho * np.cos(theta), rho * np.sin(theta), peak, theta
 
 
+def window_columns(grid: PolarGrid, windows) -> tuple[list, int]:
+    """The polar grid's directions that :func:`ridge_points_windows` samples.
+
+    Returns each window's index range ``(a, b)`` of directions within
+    ``(lo, hi)`` (radians), and the widest window's count ``n``: window j
+    is sampled on directions ``a .. b - 1`` then ``b - 1`` repeated up to n
+    (an empty window on direction ``min(a, n_theta - 1)``, n times; unused).
+    """
+    slices = [_angle_slice(grid, lo, hi) for lo, hi in windows]
+    n = max(max(b - a for a, b in slices), 1)
+    last = grid.theta.size - 1
+    return [(a, b) if b > a else (min(a, last), min(a, last) + 1) for a, b in slices], n
+
+
+def ridge_points_windows(white: np.ndarray, grid: PolarGrid, windows, *, margin: float = 5.0) -> list:
+    """:func:`ridge_points` of several direction windows in one pass over all rings.
+
+    Parameters
+    ----------
+    white : ndarray, shape (n_rho, m, n)
+        Whitened power in the m windows, sampled on the directions that
+        :func:`window_columns` gives (each padded to n by repeating its last
+        direction, which never wins the arg-max over the original).
+    grid : PolarGrid
+        The full polar grid.
+    windows : sequence of m ``(lo, hi)``
+        Direction windows in radians.
+    margin : float
+        As for :func:`ridge_points`.
+
+    Returns
+    -------
+    list of m tuples ``(wx, wy, power, theta)``
+        Each as :func:`ridge_points` gives it on the full whitened spectrum
+        (the same values: the same operations on the same samples).
+    """
+    n_rho, m, n = white.shape
+    slices = [_angle_slice(grid, lo, hi) for lo, hi in windows]
+    widths = np.array([b - a for a, b in slices])
+    theta0 = grid.theta[[min(a, grid.theta.size - 1) for a, _ in slices]]
+    spans = np.array([hi - lo for lo, hi in windows], dtype=float)
+    threshold = _noise_thresholds(grid, spans, margin)  # (n_rho, m)
+    k = white.argmax(axis=2)
+    # the peak and its two neighbours on every ring of every window, by flat index
+    idx = k + np.arange(0, n_rho * m * n, n).reshape(n_rho, m)
+    y = np.take(white.reshape(-1), idx + _NEIGHBOURS, mode="clip")  # (3, n_rho, m)
+    keep = (y[1] > threshold) & (k >= 1) & (k <= widths - 2)
+    # the kept points, window by window (then ring by ring, as ridge_points orders them)
+    j, rows = np.nonzero(keep.T)
+    k = k[rows, j]
+    y = y[:, rows, j]
+    peak = y[1]
+    # sub-bin refinement: a parabola through the log power of the three samples at the peak
+    y0, y1, y2 = np.log(np.maximum(y, 1e-12))  # kept peaks exceed the threshold: log(peak) as is
+    den = y0 - 2 * y1 + y2
+    off = np.minimum(np.maximum(0.5 * (y0 - y2) / np.where(den < 0, den, -1.0), -0.5), 0.5) * (den < 0)
+    theta = theta0[j] + (k + off) * grid.dtheta
+    rho = grid.rho[rows]
+    wx = rho * np.cos(theta)
+    wy = rho * np.sin(theta)
+    out = []
+    end = 0
+    for count in np.count_nonzero(keep, axis=0).tolist():
+        s = slice(end, end + count)
+        out.append((wx[s], wy[s], peak[s], theta[s]))
+        end += count
+    return out
+
+
+_NEIGHBOURS = np.array([-1, 0, 1]).reshape(3, 1, 1)
+
+
 def _angle_slice(grid: PolarGrid, lo: float, hi: float):
     """Index range [a, b) of the grid directions within [lo, hi]."""
     th0, dth, n = float(grid.theta[0]), grid.dtheta, grid.theta.size
@@ -321,6 +404,12 @@ def _noise_threshold(grid: PolarGrid, span: float, margin: float = 5.0) -> np.nd
             _THRESHOLDS.clear()
         _THRESHOLDS[key] = t
     return t
+
+
+def _noise_thresholds(grid: PolarGrid, spans: np.ndarray, margin: float = 5.0) -> np.ndarray:
+    """:func:`_noise_threshold` of several spans at once, shape (n_rho, len(spans))."""
+    n_ind = np.maximum(np.multiply.outer(grid.rho, spans) * min(grid.shape), 2.0)
+    return (np.log(n_ind) + margin) / math.log(2.0)
 
 
 def ridge_point_pairs(white: np.ndarray, grid: PolarGrid, lo: float, hi: float, *, threshold=None, margin: float = 5.0):
