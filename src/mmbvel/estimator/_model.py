@@ -113,6 +113,10 @@ def psf_power(kx, ky, U: float, V: float, H: float, f, s, *, jacobian: bool = Fa
     jacobian : bool
         Also return ``d|K|^2 / d(U, V, H)`` as a (3, n) array.
     """
+    kx = np.asarray(kx)
+    ky = np.asarray(ky)
+    dt = np.float32 if kx.dtype == np.float32 else np.float64  # float32 in: computed in float32 (fast)
+    kx, ky = kx.astype(dt, copy=False), ky.astype(dt, copy=False)
     f = np.asarray(f, dtype=float)
     s = np.asarray(s, dtype=float)
     dx = 2.0 * f * U
@@ -120,29 +124,40 @@ def psf_power(kx, ky, U: float, V: float, H: float, f, s, *, jacobian: bool = Fa
     # centres of the pieces along the path
     cx = np.cumsum(dx) - 0.5 * dx
     cy = np.cumsum(dy) - 0.5 * dy
-    kx = kx[:, None]
-    ky = ky[:, None]
-    a = kx * dx + ky * dy
-    phase = kx * cx + ky * cy
-    sn = np.sinc(a)
-    e = np.exp(-1j * _TWO_PI * phase)
-    fe = f * e
-    K = np.einsum("nj,nj->n", fe, sn)
-    G = K.real * K.real + K.imag * K.imag
-    if not jacobian:
-        return G
-    # sinc'(a) = (cos(pi a) - sinc(a)) / a, 0 at a = 0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ds = np.where(np.abs(a) > 1e-9, (np.cos(np.pi * a) - sn) / a, 0.0)
-    # d a_j / dU = 2 f_j kx, d c_j / dU = kx C_j (and the same with ky for V); for H: s_j and Cs_j
+    # d a_j / dU = 2 f_j kx, d c_j / dU = kx C_j (the same with ky for V); for H: 2 f_j s_j and Cs_j
     C = 2.0 * (np.cumsum(f) - 0.5 * f)
     Cs = 2.0 * (np.cumsum(f * s) - 0.5 * f * s)
-    A = np.einsum("nj,nj->n", fe, 2.0 * f * ds - 1j * _TWO_PI * C * sn)
-    B = np.einsum("nj,nj->n", fe, 2.0 * f * s * ds - 1j * _TWO_PI * Cs * sn)
-    Kc = np.conj(K)
-    gA = 2.0 * (Kc * A).real
-    gB = 2.0 * (Kc * B).real
-    kx, ky = kx[:, 0], ky[:, 0]
+    n = kx.size
+    Kr = np.zeros(n, dt)
+    Ki = np.zeros(n, dt)
+    if jacobian:
+        Ar, Ai, Br, Bi = (np.zeros(n, dt) for _ in range(4))
+    pi = dt(math.pi)
+    for j in range(f.size):
+        a = kx * dt(dx[j]) + ky * dt(dy[j])
+        a[a == 0] = dt(1e-9)  # sinc and its slope are smooth through 0
+        pa = pi * a
+        sa = np.sin(pa)
+        sn = sa / pa
+        ph = (kx * dt(cx[j]) + ky * dt(cy[j])) * dt(_TWO_PI)
+        c, si = np.cos(ph), np.sin(ph)
+        fj = dt(f[j])
+        w = fj * sn
+        Kr += w * c  # K = sum_j f_j sinc(a_j) exp(-i ph_j)
+        Ki -= w * si
+        if jacobian:
+            ds = (np.cos(pa) - sn) / a  # sinc'(a)
+            # f_j exp(-i ph) (x - i y) with x = 2 f_j (s_j) sinc', y = 2 pi C_j sinc
+            for (R, I, xs, cj) in ((Ar, Ai, 1.0, C[j]), (Br, Bi, s[j], Cs[j])):
+                x = ds * dt(2.0 * f[j] * xs)
+                y = sn * dt(_TWO_PI * cj)
+                R += fj * (x * c - y * si)
+                I -= fj * (x * si + y * c)
+    G = Kr * Kr + Ki * Ki
+    if not jacobian:
+        return G
+    gA = 2 * (Kr * Ar + Ki * Ai)  # 2 Re(conj(K) dK)
+    gB = 2 * (Kr * Br + Ki * Bi)
     return G, np.stack([kx * gA, ky * gA, ky * gB])
 
 
@@ -306,7 +321,7 @@ def fit_psf_power(p, kx, ky, group, n_groups: int, theta0, *, pieces=None, itera
     theta = np.array(theta0, dtype=float)
     order = np.argsort(group, kind="stable")
     group = np.asarray(group)[order]
-    dtype = np.float32 if pieces is None else np.float64
+    dtype = np.float32
     p = np.asarray(p, dtype=np.float32)[order]
     kx = np.asarray(kx, dtype=dtype)[order]
     ky = np.asarray(ky, dtype=dtype)[order]
