@@ -273,3 +273,66 @@ def test_cam_stroke_model_removes_the_turn_bias(textures):
         Estimator(25.0, stroke=0.6)
     with pytest.raises(ValueError, match="stroke"):
         Estimator(25.0, stroke="sine")
+
+
+@pytest.mark.parametrize("method", ["constrained", "combined"])
+def test_windowed_fast_path_matches_straightforward(render, method):
+    """The constrained methods' fast path (8-bit frames, one remap, both windows in one pass) gives the
+    u and v of the straightforward one (float frame, full polar spectrum, ridge_points and
+    fit_ridge_line window by window) to float rounding."""
+    from mmbvel.estimator import _spectrum as S
+
+    frames = [render("skimage_gravel", 40.0 + 0.25 * k, 1.5, seed=40 + k) for k in range(6)]
+    est = Estimator(25.0, method)
+    est.estimate(frames[0])
+    for frame in frames[1:]:
+        prev, prev_sg = est.previous, est._prev_sigma_gamma
+        fast = est.estimate(frame)
+        # the same frame the long way round, from the same state and windows
+        after, after_sg = est.previous, est._prev_sigma_gamma
+        est._previous, est._prev_sigma_gamma = prev, prev_sg
+        gray = S.to_gray_float(frame.astype(np.float64))
+        gray *= est._window
+        P = S.power_spectrum(gray, fft=est._fft, shift=False)
+        polar = S.polar_spectrum(P, est._grid)
+        white = S.whiten_rings(polar, med=S.ring_medians(polar))
+        slow = est._estimate_from_spectrum(white, windows=est._constraint_windows(prev))
+        est._previous, est._prev_sigma_gamma = after, after_sg
+        assert fast.valid and slow.valid
+        assert fast.n_points == slow.n_points
+        assert fast.u == pytest.approx(slow.u, rel=1e-6) and fast.v == pytest.approx(slow.v, rel=1e-6, abs=1e-9)
+        assert fast.sigma_u == pytest.approx(slow.sigma_u, rel=1e-6)
+        assert fast.quality == pytest.approx(slow.quality, rel=1e-6)
+
+
+def test_ridge_points_windows_match_ridge_points(render):
+    """Both windows' ridge points in one pass are ridge_points' on the full whitened spectrum."""
+    import cv2
+
+    from mmbvel.estimator import _spectrum as S
+
+    frame = render("polyhaven_asphalt_02", 55.0, -2.0, seed=3)
+    est = Estimator(25.0, "combined")
+    est.estimate(frame)
+    gray = S.to_gray_float(frame) * est._window
+    P = S.power_spectrum(gray, fft=est._fft, shift=False)
+    grid = est._grid
+    polar = S.polar_spectrum(P, grid)
+    med = S.ring_medians(polar)
+    white = S.whiten_rings(polar, med=med)
+    # windows of different widths, one too narrow for any point
+    windows = [(-1.2, -0.95), (1.0, 1.3), (0.2, 0.205)]
+    slices, n = S.window_columns(grid, windows)
+    cols = np.concatenate([np.r_[a:b, [b - 1] * (n - (b - a))] for a, b in slices]).astype(np.intp)
+    samples = cv2.remap(P, np.ascontiguousarray(grid.map_x[:, cols]), np.ascontiguousarray(grid.map_y[:, cols]),
+                        cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+    sampled = (samples / med).reshape(grid.rho.size, len(windows), n)
+    *arrays, counts = S.ridge_points_windows(sampled, grid, windows, margin=6.0)
+    start = 0
+    for (lo, hi), c in zip(windows, counts):
+        ref = S.ridge_points(white, grid, lo, hi, margin=6.0)
+        assert c == ref[0].size
+        for got, want in zip(arrays, ref):
+            np.testing.assert_allclose(got[start : start + c], want, rtol=1e-12, atol=0)
+        start += c
+    assert counts[0] >= 10 and counts[1] >= 10 and counts[2] == 0

@@ -264,22 +264,38 @@ class Estimator:
             ``valid`` is False (and u, v None) when the frame holds no
             usable modulated blur; ``error`` then says why.
         """
-        try:
-            gray = S.to_gray_float(frame, out=self._gray if self._shape == np.shape(frame)[:2] else None)
-        except ValueError as exc:
-            return EstimateResult.invalid(str(exc), self.method)
-        reason = S.check_frame(gray, finite=np.asarray(frame).dtype.kind in "uib")
-        if reason:
-            return EstimateResult.invalid(reason, self.method)
-        self._prepare(gray.shape)
-        if self.highpass == "box":
-            edges = S.edge_filter(gray, out=self._edges)
+        if (
+            type(frame) is np.ndarray
+            and frame.dtype == np.uint8
+            and frame.shape == self._shape
+            and frame.flags.c_contiguous
+            and self.highpass == "window"
+        ):
+            # an 8-bit grey frame like the last (a stream): the checks on its bytes (the same
+            # grey levels, a quarter of the memory), then as below
+            reason = S.check_frame(frame, finite=True)
+            if reason:
+                return EstimateResult.invalid(reason, self.method)
+            edges = self._gray
+            np.copyto(edges, frame, casting="unsafe")
+            edges *= self._window
         else:
-            # No spatial filter: the Hann window confines the mean and any smooth shading to
-            # the innermost three frequency bins, inside rho_min, and float32 keeps their
-            # rounding far below the ridges.
-            edges = gray
-        edges *= self._window
+            try:
+                gray = S.to_gray_float(frame, out=self._gray if self._shape == np.shape(frame)[:2] else None)
+            except ValueError as exc:
+                return EstimateResult.invalid(str(exc), self.method)
+            reason = S.check_frame(gray, finite=np.asarray(frame).dtype.kind in "uib")
+            if reason:
+                return EstimateResult.invalid(reason, self.method)
+            self._prepare(gray.shape)
+            if self.highpass == "box":
+                edges = S.edge_filter(gray, out=self._edges)
+            else:
+                # No spatial filter: the Hann window confines the mean and any smooth shading to
+                # the innermost three frequency bins, inside rho_min, and float32 keeps their
+                # rounding far below the ridges.
+                edges = gray
+            edges *= self._window
         P = S.power_spectrum(edges, fft=self._fft, shift=False, out=self._power)
         if self.highpass == "box":
             P *= self._inv_gain
@@ -354,6 +370,14 @@ class Estimator:
             pairs = S.ridge_point_pairs(white, grid, windows[0][0], windows[1][1], margin=margin)
         gammas, sigmas, counts, peaks, energies = [], [], [], [], []
         failure = None
+        if pairs is None and not ridge_like and isinstance(white, _WindowedSpectrum):
+            # both constraint windows in one pass (the loop's fits, to rounding); the loop
+            # only when a window lost its ridge
+            beta_prev = prev.beta if prev is not None else 0.0
+            fitted = white.line_fits(margin, beta_prev if method in ("weighted", "combined") else None)
+            if fitted is not None:
+                gammas, sigmas, counts, peaks, energies = fitted
+                windows = ()
         for i, (lo, hi) in enumerate(windows):
             if pairs is not None:
                 wx, wy, pw, tp = pairs[i]
@@ -632,6 +656,7 @@ class _WindowedSpectrum:
         self._P = P
         self._windows = windows
         slices, n = S.window_columns(est._grid, windows)
+        self._slices = slices
         n_med = est._n_med
         m = len(windows)
         maps = est._window_maps.get((m, n))
@@ -654,10 +679,61 @@ class _WindowedSpectrum:
         self._full = None
 
     def points(self, i: int, margin: float):
+        """``(wx, wy, power, theta)`` of window i, as :func:`~mmbvel.estimator._spectrum.ridge_points` gives them."""
         if self._points is None or margin != self._margin:
-            self._points = S.ridge_points_windows(self._white, self._est._grid, self._windows, margin=margin)
+            *arrays, counts = S.ridge_points_windows(self._white, self._est._grid, self._windows, margin=margin,
+                                                     slices=self._slices)
+            self._points, a = [], 0
+            for c in counts:
+                self._points.append(tuple(x[a : a + c] for x in arrays))
+                a += c
             self._margin = margin
         return self._points[i]
+
+    def line_fits(self, margin: float, beta_prev: float | None):
+        """The paper's line fits in all windows at once, or None if a window has too few points.
+
+        Returns ``(gammas, sigmas, counts, peaks, energies)``, lists with an
+        entry per window: what :meth:`Estimator._fit_windows` gathers window
+        by window from :func:`~mmbvel.estimator._spectrum.fit_ridge_line`
+        (weighted by :func:`_paper_weights` when ``beta_prev`` is given), to
+        rounding: the sums run over every ring with zero weight where no
+        point was kept.
+        """
+        wx, wy, pw, tp, keep = S.ridge_lanes(self._white, self._est._grid, self._windows, margin=margin,
+                                               slices=self._slices)
+        n = np.add.reduce(keep, axis=1, dtype=float)
+        counts = [int(c) for c in n.tolist()]
+        if min(counts) < _MIN_POINTS:
+            return None
+        if beta_prev is None:
+            w = keep.astype(float)
+        else:
+            # _paper_weights, each window's power normalised by its own strongest point
+            w_p = pw / np.maximum.reduce(np.where(keep, pw, np.float32(0.0)), axis=1, keepdims=True)
+            d = np.mod(tp - (math.pi / 2 + beta_prev) + math.pi / 2, math.pi) - math.pi / 2
+            w = np.maximum(np.abs(d) / (math.pi / 2) * w_p, 1e-9)
+            w *= keep
+            w *= (n / np.add.reduce(w, axis=1))[:, None]  # mean 1 over each window's points
+        # fit_ridge_line in every window (eq. 37 and the sandwich variance)
+        wx_ = w * wx
+        sxx = np.add.reduce(wx_ * wx, axis=1)
+        gamma = np.add.reduce(wx_ * wy, axis=1) / sxx
+        r = wy - gamma[:, None] * wx
+        n_eff = n * n / np.add.reduce(w * w, axis=1)
+        s2 = np.add.reduce(w * r * r, axis=1) / np.maximum(n * (1.0 - 1.0 / n_eff), 1e-12)
+        var = s2 * np.add.reduce(wx_ * wx_, axis=1) / (sxx * sxx)
+        gammas = gamma.tolist()
+        if not all(x > 0 for x in sxx.tolist()) or not all(map(math.isfinite, gammas)):
+            return None
+        # the median power of each window's points (as _median) and its energy above the background
+        srt = np.sort(np.where(keep, pw, np.float32(np.inf)), axis=1)
+        peaks = []
+        for j, c in enumerate(counts):
+            h = c // 2
+            peaks.append(float(srt[j, h]) if c % 2 else 0.5 * float(srt[j, h - 1] + srt[j, h]))
+        energies = np.add.reduce(np.maximum(pw - 1.0, 0.0) * keep, axis=1, dtype=float).tolist()
+        return gammas, np.sqrt(np.maximum(var, 0.0)).tolist(), counts, peaks, energies
 
     def full(self) -> np.ndarray:
         if self._full is None:

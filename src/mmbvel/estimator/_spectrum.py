@@ -36,6 +36,7 @@ __all__ = [
     "ridge_points",
     "window_columns",
     "ridge_points_windows",
+    "ridge_lanes",
     "fit_ridge_line",
     "BandGrid",
     "band_grid",
@@ -317,7 +318,7 @@ def window_columns(grid: PolarGrid, windows) -> tuple[list, int]:
     return [(a, b) if b > a else (min(a, last), min(a, last) + 1) for a, b in slices], n
 
 
-def ridge_points_windows(white: np.ndarray, grid: PolarGrid, windows, *, margin: float = 5.0) -> list:
+def ridge_points_windows(white: np.ndarray, grid: PolarGrid, windows, *, margin: float = 5.0, slices=None):
     """:func:`ridge_points` of several direction windows in one pass over all rings.
 
     Parameters
@@ -332,44 +333,83 @@ def ridge_points_windows(white: np.ndarray, grid: PolarGrid, windows, *, margin:
         Direction windows in radians.
     margin : float
         As for :func:`ridge_points`.
+    slices : list, optional
+        The windows' direction ranges as :func:`window_columns` gives them.
 
     Returns
     -------
-    list of m tuples ``(wx, wy, power, theta)``
-        Each as :func:`ridge_points` gives it on the full whitened spectrum
-        (the same values: the same operations on the same samples).
+    wx, wy, power, theta : ndarray
+        The points of all windows, window after window, each window's as
+        :func:`ridge_points` gives them on the full whitened spectrum (the
+        same operations on the same samples; only the noise threshold is
+        computed another way, equal to rounding).
+    counts : list of int
+        The number of points of each window.
+
+    Notes
+    -----
+    Every ring of every window is refined, kept or not, and the kept
+    points picked out at the end: a few more numbers, far fewer numpy
+    calls, which is what costs at this size.
+    """
+    wx, wy, peak, theta, keep = ridge_lanes(white, grid, windows, margin=margin, slices=slices)
+    # window by window, then ring by ring, as ridge_points orders them
+    return wx[keep], wy[keep], peak[keep], theta[keep], np.add.reduce(keep, axis=1).tolist()
+
+
+def ridge_lanes(white: np.ndarray, grid: PolarGrid, windows, *, margin: float = 5.0, slices=None):
+    """The work of :func:`ridge_points_windows` before the kept points are picked out.
+
+    Returns ``wx, wy, power, theta, keep``, each of shape (m, n_rho): the
+    refined peak of every ring in every window, and whether it is a ridge
+    point. ``slices``: the windows' direction ranges from
+    :func:`window_columns`, if at hand.
     """
     n_rho, m, n = white.shape
-    slices = [_angle_slice(grid, lo, hi) for lo, hi in windows]
-    widths = np.array([b - a for a, b in slices])
-    theta0 = grid.theta[[min(a, grid.theta.size - 1) for a, _ in slices]]
-    spans = np.array([hi - lo for lo, hi in windows], dtype=float)
-    threshold = _noise_thresholds(grid, spans, margin)  # (n_rho, m)
+    if slices is None:
+        slices = window_columns(grid, windows)[0]
+    # per window: its first direction, the last arg-max a point may have (one direction of
+    # context each side), log2 of its span for the threshold
+    consts = np.array([(grid.theta[a], b - a - 2, math.log2(hi - lo) if hi > lo else -math.inf)
+                       for (a, b), (lo, hi) in zip(slices, windows)])
+    theta0, k_max, log_span = consts[:, 0:1], consts[:, 1:2], consts[:, 2:3]
+    log_bins, offsets = _window_tables(grid, m, n)
+    # _noise_threshold's level, (ln max(span rho min(H, W), 2) + margin) / ln 2, in log2 terms
+    threshold = np.maximum(log_bins + log_span, 1.0)
+    threshold += margin / math.log(2.0)
     k = white.argmax(axis=2)
     # the peak and its two neighbours on every ring of every window, by flat index
-    idx = k + np.arange(0, n_rho * m * n, n).reshape(n_rho, m)
-    y = np.take(white.reshape(-1), idx + _NEIGHBOURS, mode="clip")  # (3, n_rho, m)
-    keep = (y[1] > threshold) & (k >= 1) & (k <= widths - 2)
-    # the kept points, window by window (then ring by ring, as ridge_points orders them)
-    j, rows = np.nonzero(keep.T)
-    k = k[rows, j]
-    y = y[:, rows, j]
+    y = white.reshape(-1).take(k + offsets, mode="clip").transpose(0, 2, 1)  # (3, m, n_rho)
+    k = k.T
     peak = y[1]
-    # sub-bin refinement: a parabola through the log power of the three samples at the peak
-    y0, y1, y2 = np.log(np.maximum(y, 1e-12))  # kept peaks exceed the threshold: log(peak) as is
+    keep = (peak > threshold) & (k >= 1) & (k <= k_max)
+    # sub-bin refinement as in ridge_points (kept peaks exceed the threshold: log(peak) as there)
+    y0, y1, y2 = np.log(np.maximum(y, 1e-12))
     den = y0 - 2 * y1 + y2
-    off = np.minimum(np.maximum(0.5 * (y0 - y2) / np.where(den < 0, den, -1.0), -0.5), 0.5) * (den < 0)
-    theta = theta0[j] + (k + off) * grid.dtheta
-    rho = grid.rho[rows]
+    neg = den < 0
+    off = np.minimum(np.maximum(0.5 * (y0 - y2) / np.where(neg, den, -1.0), -0.5), 0.5) * neg
+    theta = theta0 + (k + off) * float(grid.theta[1] - grid.theta[0])  # grid.dtheta
+    rho = grid.rho
     wx = rho * np.cos(theta)
     wy = rho * np.sin(theta)
-    out = []
-    end = 0
-    for count in np.count_nonzero(keep, axis=0).tolist():
-        s = slice(end, end + count)
-        out.append((wx[s], wy[s], peak[s], theta[s]))
-        end += count
-    return out
+    return wx, wy, peak, theta, keep
+
+
+_WINDOW_TABLES: dict = {}
+
+
+def _window_tables(grid: PolarGrid, m: int, n: int):
+    """log2 of each ring's independent bins per radian, and flat offsets of the (peak - 1, peak, peak + 1) samples."""
+    key = (id(grid), m, n)
+    t = _WINDOW_TABLES.get(key)
+    if t is None or t[0] is not grid:
+        n_rho = grid.rho.size
+        log_bins = np.log2(grid.rho * min(grid.shape))
+        offsets = np.arange(0, n_rho * m * n, n).reshape(n_rho, m) + _NEIGHBOURS
+        if len(_WINDOW_TABLES) > 256:
+            _WINDOW_TABLES.clear()
+        t = _WINDOW_TABLES[key] = (grid, log_bins, offsets)
+    return t[1], t[2]
 
 
 _NEIGHBOURS = np.array([-1, 0, 1]).reshape(3, 1, 1)
@@ -404,12 +444,6 @@ def _noise_threshold(grid: PolarGrid, span: float, margin: float = 5.0) -> np.nd
             _THRESHOLDS.clear()
         _THRESHOLDS[key] = t
     return t
-
-
-def _noise_thresholds(grid: PolarGrid, spans: np.ndarray, margin: float = 5.0) -> np.ndarray:
-    """:func:`_noise_threshold` of several spans at once, shape (n_rho, len(spans))."""
-    n_ind = np.maximum(np.multiply.outer(grid.rho, spans) * min(grid.shape), 2.0)
-    return (np.log(n_ind) + margin) / math.log(2.0)
 
 
 def ridge_point_pairs(white: np.ndarray, grid: PolarGrid, lo: float, hi: float, *, threshold=None, margin: float = 5.0):
