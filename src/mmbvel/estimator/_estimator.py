@@ -664,6 +664,8 @@ class _WindowedSpectrum:
             # the medians' directions stay; each frame writes its windows' after them
             maps = np.empty((2, est._grid.rho.size, n_med + m * n), np.float32)
             maps[:, :, :n_med] = est._maps[:, :, :: S.MEDIAN_STEP]
+            if len(est._window_maps) >= 16:  # widths wander after a lost ridge: keep memory flat
+                est._window_maps.clear()
             est._window_maps[(m, n)] = maps
         for j, (a, b) in enumerate(slices):
             c = n_med + j * n
