@@ -48,7 +48,7 @@ def stroke_arg(text: str):
 
 
 STROKE_HELP = ("stroke the spectral-fit model assumes: triangle (default), a cam's turn share of the exposure "
-               "(e.g. 0.1; exact but ~4 x slower), or cam (turn share fitted per frame; ~12 x slower)")
+               "(e.g. 0.1; exact, about 2 x slower), or cam (turn share fitted per frame; about 3.5 x slower)")
 
 
 def progress(iterable, *, desc: str = "", total=None, enabled=None):

@@ -111,8 +111,8 @@ class Estimator:
         turns last that share of the exposure, paper Fig. 11), or ``"cam"``
         (the turn share is fitted per frame among 0, 0.05 ... 0.2, assuming
         the stroke is locked to the exposure). The cam's model is exact but
-        slow in numpy: about 20 ms a frame for a known turn share, 60 ms
-        for ``"cam"``.
+        slower: about 8 ms a frame for a known turn share, 14 ms for
+        ``"cam"`` (4 ms for the triangle).
     highpass : str
         What stands for the paper's edge filter: ``"window"`` (default) uses
         no spatial filter, since the Hann window already confines the mean
@@ -432,36 +432,33 @@ class Estimator:
             result = replace(result, sigma_u=max(result.sigma_u, 0.5 * result.u))
         return result
 
-    def _fit_samples(self, t1: float, t2: float, w1: float, w2: float, med: np.ndarray):
-        """Whitened spectrum samples within w1 of ridge line t1 or w2 of t2, with frequencies and radial groups."""
-        i1, kx1, ky1, ring1 = S.band_samples(self._band, t1, w1)
-        i2, kx2, ky2, ring2 = S.band_samples(self._band, t2, w2)
-        if w1 < _FIT_HALF_WIDTH or w2 < _FIT_HALF_WIDTH:
-            # the tiers' direction windows are wider than the strip near their inner edge
-            q1 = np.abs(ky1 * math.cos(t1) - kx1 * math.sin(t1)) <= w1
-            q2 = np.abs(ky2 * math.cos(t2) - kx2 * math.sin(t2)) <= w2
-            i1, kx1, ky1, ring1 = i1[q1], kx1[q1], ky1[q1], ring1[q1]
-            i2, kx2, ky2, ring2 = i2[q2], kx2[q2], ky2[q2], ring2[q2]
+    def _fit_samples(self, lines, med: np.ndarray):
+        """Whitened spectrum samples within ``w`` of any ridge line ``(theta, w)`` of ``lines``.
+
+        Returns the samples divided by their ring's median, their frequencies
+        and their radial groups.
+        """
+        h, w = self._shape
         # Straight painted edges along the image axes (lane lines, zebra stripes) put spectral
         # lines on the axes, which no texture model holds: the fit leaves the axes' bins out
-        h, w = self._shape
-        if _FIT_AXIS_BINS:
-            # (the omega_x axis only when neither ridge lies along it, as when crawling)
-            ax = _FIT_AXIS_BINS / w
-            ay = _FIT_AXIS_BINS / h if min(abs(t1), abs(t2)) > math.radians(8.0) else -1.0
-            k1 = (kx1 > ax) & (np.abs(ky1) > ay)
-            k2 = (kx2 > ax) & (np.abs(ky2) > ay)
-            i1, kx1, ky1, ring1 = i1[k1], kx1[k1], ky1[k1], ring1[k1]
-            i2, kx2, ky2, ring2 = i2[k2], kx2[k2], ky2[k2], ring2[k2]
-        # the union of both neighbourhoods (they meet near the origin)
+        # (the omega_x axis only when no ridge lies along it, as when crawling)
+        ax = _FIT_AXIS_BINS / w
+        ay = _FIT_AXIS_BINS / h if min(abs(t) for t, _ in lines) > math.radians(8.0) else -1.0
         mark = self._mark
-        mark[i1] = True
-        new = ~mark[i2]
-        mark[i1] = False
-        kx = np.concatenate([kx1, kx2[new]])
-        ky = np.concatenate([ky1, ky2[new]])
-        ring = np.concatenate([ring1, ring2[new]])
-        idx = np.concatenate([i1, i2[new]])
+        parts = []
+        for t, wd in lines:
+            i, kx, ky, ring = S.band_samples(self._band, t, wd)
+            keep = (kx > ax) & (np.abs(ky) > ay)
+            if wd < _FIT_HALF_WIDTH:
+                # the tiers' direction windows are wider than the strip near their inner edge
+                keep &= np.abs(ky * math.cos(t) - kx * math.sin(t)) <= wd
+            # the union of the neighbourhoods (they meet near the origin)
+            keep &= ~mark[i]
+            i = i[keep]
+            mark[i] = True
+            parts.append((i, kx[keep], ky[keep], ring[keep]))
+        idx, kx, ky, ring = (np.concatenate(c) for c in zip(*parts))
+        mark[idx] = False
         ring_med = med[:, 0]
         ring = np.clip(ring, 0, ring_med.size - 1)
         p = self._P.ravel()[idx] / ring_med[ring]
@@ -489,7 +486,7 @@ class Estimator:
         else:
             r0 = None
         t1, t2 = math.atan(r.gamma1), math.atan(r.gamma2)
-        p, kx, ky, group = self._fit_samples(t1, t2, _FIT_HALF_WIDTH, _FIT_HALF_WIDTH, med)
+        p, kx, ky, group = self._fit_samples([(t1, _FIT_HALF_WIDTH), (t2, _FIT_HALF_WIDTH)], med)
         sl = slice(None, None, _FIT_COARSE_STEP)
         h0 = 40.0
         coarse = M.fit_psf_power(p[sl], kx[sl], ky[sl], group[sl], _FIT_GROUPS, (h0 * r.u / vc, h0 * r.v / vc, h0),
@@ -515,7 +512,7 @@ class Estimator:
                   for sgn in (1.0, -1.0)]
         g1, g2 = -abs(U) / (V + H), -abs(U) / (V - H)
         t1, t2 = math.atan(g1), math.atan(g2)
-        p, kx, ky, group = self._fit_samples(t1, t2, widths[0], widths[1], med)
+        p, kx, ky, group = self._fit_samples([(t1, widths[0]), (t2, widths[1])], med)
         fit = M.fit_psf_power(p, kx, ky, group, _FIT_GROUPS, (U, V, H), pieces=pieces, blur=self._blur4,
                               clip=_FIT_CLIP, iterations=_FIT_ITERATIONS)
         U, V, H = fit.U, fit.V, fit.H
