@@ -78,7 +78,7 @@ _RING_CORRELATION = 2.0  # the Hann window correlates neighbouring rings: about 
 _MARGIN_PAPER = 6.0
 _MARGIN_RIDGE = 4.0
 _AXIS_DEG = 87.0  # both ridges closer than this to the omega_y axis: no V
-_MAX_U_OVER_VC = 15.0  # beyond, the V is too flat to measure (error grows as u^2/vc, eq. 20)
+_MAX_U_OVER_VC = 10.0  # beyond, the V is too flat to measure (error grows as u^2/vc, eq. 20); a plain blur can fake it
 
 
 class Estimator:
