@@ -51,6 +51,28 @@ STROKE_HELP = ("stroke the spectral-fit model assumes: triangle (default), a cam
                "(e.g. 0.1; exact, about 2 x slower), or cam (turn share fitted per frame; about 3.5 x slower)")
 
 
+def jsonable(x, *, skip=()):
+    """Plain JSON types from numpy values and containers (NaN and inf become null); dict keys in ``skip`` dropped."""
+    import numpy as np
+
+    if isinstance(x, dict):
+        def key(k):
+            return k if isinstance(k, str) else "-".join(str(c) for c in k) if isinstance(k, tuple) else str(k)
+
+        return {key(k): jsonable(v, skip=skip) for k, v in x.items() if k not in skip}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v, skip=skip) for v in x]
+    if isinstance(x, np.ndarray):
+        return jsonable(x.tolist(), skip=skip)
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (int, np.integer)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(x) else None
+    return x
+
+
 def progress(iterable, *, desc: str = "", total=None, enabled=None):
     """Wrap in a tqdm bar on stderr when it is a terminal and tqdm is installed."""
     if enabled is None:

@@ -8,7 +8,7 @@ import math
 import sys
 from pathlib import Path
 
-from ._common import positive_float
+from ._common import jsonable, positive_float
 
 _HELP = """\
 Compare what `mmbvel track` wrote (TRACK_DIR/velocity.csv, trajectory.tum)
@@ -493,21 +493,7 @@ def _format(res, notes):
 
 
 def _jsonable(x):
-    import numpy as np
-
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items() if k != "series"}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return [_jsonable(v) for v in x.tolist()]
-    if isinstance(x, (bool, np.bool_)):
-        return bool(x)
-    if isinstance(x, (int, np.integer)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        return float(x) if math.isfinite(x) else None
-    return x
+    return jsonable(x, skip=("series",))
 
 
 def _plots(out, data, curves):

@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 from pathlib import Path
 
-from ._common import progress
+from ._common import jsonable, progress
 
 _HELP = """\
 Recompute each result of Lee, Kim & Kim (2017) with this implementation and
@@ -48,22 +47,7 @@ def add_parser(sub):
 
 
 def _jsonable(x):
-    import numpy as np
-
-    if isinstance(x, dict):
-        return {(k if isinstance(k, str) else "-".join(str(c) for c in k) if isinstance(k, tuple) else str(k)): _jsonable(v)
-                for k, v in x.items() if k not in ("curves", "series")}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, (bool, np.bool_)):
-        return bool(x)
-    if isinstance(x, (int, np.integer)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        return float(x) if math.isfinite(x) else None
-    return x
+    return jsonable(x, skip=("curves", "series"))
 
 
 def run(args) -> int:

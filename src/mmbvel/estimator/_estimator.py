@@ -150,12 +150,7 @@ class Estimator:
         highpass: str = "window",
         stroke="triangle",
     ):
-        try:
-            vc = float(vc)
-        except (TypeError, ValueError):
-            raise ValueError(f"vc must be a number, got {vc!r}") from None
-        if not (vc > 0 and math.isfinite(vc)):
-            raise ValueError(f"vc must be a positive finite number, got {vc!r}")
+        vc = _check_vc(vc)
         if method not in METHODS:
             raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
         mps = mps_per_unit(speed_unit)
@@ -205,12 +200,7 @@ class Estimator:
         the boundary constraints of the next frame are computed from it with
         the new vc.
         """
-        try:
-            vc = float(vc)
-        except (TypeError, ValueError):
-            raise ValueError(f"vc must be a number, got {vc!r}") from None
-        if not (vc > 0 and math.isfinite(vc)):
-            raise ValueError(f"vc must be a positive finite number, got {vc!r}")
+        vc = _check_vc(vc)
         self.vc = vc
 
     def reset(self) -> None:
@@ -772,6 +762,16 @@ def estimate(frame, vc: float, method: str = DEFAULT_METHOD, **options) -> Estim
 
 
 # ------------------------------------------------------------------ helpers
+def _check_vc(vc) -> float:
+    try:
+        vc = float(vc)
+    except (TypeError, ValueError):
+        raise ValueError(f"vc must be a number, got {vc!r}") from None
+    if not (vc > 0 and math.isfinite(vc)):
+        raise ValueError(f"vc must be a positive finite number, got {vc!r}")
+    return vc
+
+
 def _profile_contrast(profile: np.ndarray) -> float:
     """Peak of the angular profile over its median: 1 for a spectrum with no ridges."""
     med = _median(profile)
