@@ -264,19 +264,24 @@ def _solve_linear(G, p, w, starts, sizes):
 
 
 def _fisher(dG, G, b, w, starts, sizes):
-    """Fisher information of (U, V, H, b_1..b_k, c_1..c_k) under Whittle's likelihood (weights 1/M^2)."""
+    """Fisher information of (U, V, H, b_1..b_k, c_1..c_k) under Whittle's likelihood (weights 1/M^2).
+
+    Sums in float32 (thousands of positive terms: relative error ~1e-6),
+    the small matrix in float64.
+    """
     k = sizes.size
-    wd = w.astype(float)
-    J3 = (dG * b).astype(float)
-    Gd = G.astype(float)
+    J3 = dG * b
+    Jw = J3 * w
+    wG = w * G
+    red = np.add.reduceat
     F = np.zeros((3 + 2 * k, 3 + 2 * k))
-    F[:3, :3] = (J3 * wd) @ J3.T
-    F[:3, 3:3 + k] = np.add.reduceat(J3 * (wd * Gd), starts, axis=1)
-    F[:3, 3 + k:] = np.add.reduceat(J3 * wd, starts, axis=1)
+    F[:3, :3] = Jw @ J3.T
+    F[:3, 3:3 + k] = red(Jw * G, starts, axis=1)
+    F[:3, 3 + k:] = red(Jw, starts, axis=1)
     d = np.arange(k)
-    F[3 + d, 3 + d] = np.add.reduceat(wd * Gd * Gd, starts)
-    F[3 + d, 3 + k + d] = np.add.reduceat(wd * Gd, starts)
-    F[3 + k + d, 3 + k + d] = np.add.reduceat(wd, starts)
+    F[3 + d, 3 + d] = red(wG * G, starts)
+    F[3 + d, 3 + k + d] = red(wG, starts)
+    F[3 + k + d, 3 + k + d] = red(w, starts)
     return np.triu(F) + np.triu(F, 1).T, J3
 
 
@@ -337,7 +342,7 @@ def fit_psf_power(p, kx, ky, group, n_groups: int, theta0, *, pieces=None, itera
     sizes = sizes_all[sizes_all > 0]
     starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
 
-    def evaluate(th, w, M_prev, jac):
+    def evaluate(th, w, M_prev, jac, with_nll=True):
         out = _blurred_power(kx_all, ky_all, n if blurred else None, th, pieces, jac)
         G, dG = out if jac else (out, None)
         pc = p if (not clip or M_prev is None) else np.minimum(p, clip * M_prev)
@@ -345,7 +350,7 @@ def fit_psf_power(p, kx, ky, group, n_groups: int, theta0, *, pieces=None, itera
         M = b * G + c
         if clip:
             pc = np.minimum(p, clip * M)
-        nll = float(np.sum(np.log(M)) + np.sum(pc / M))
+        nll = float(np.sum(np.log(M)) + np.sum(pc / M)) if with_nll else math.nan
         return nll, G, dG, b, M, pc
 
     ones = np.ones_like(p)
@@ -362,16 +367,18 @@ def fit_psf_power(p, kx, ky, group, n_groups: int, theta0, *, pieces=None, itera
     w = ones
     converged = False
     F = None
-    for it in range(max(iterations, 1)):
-        nll, G, dG, b, M, pc = evaluate(theta, w, M, True)
+    n_eval = max(iterations, 1)
+    for it in range(n_eval):
+        # the likelihood's value only for the deviance, at the last evaluation
+        nll, G, dG, b, M, pc = evaluate(theta, w, M, True, with_nll=it == n_eval - 1)
         w = 1.0 / (M * M)
         # Gauss-Newton on (U, V, H) and every group's level and background together (the
         # levels trade off against the width H: alternating between them converges slowly)
         F, J3 = _fisher(dG, G, b, w, starts, sizes)
         if iterations == 0:
             break
-        r = (pc - M).astype(float) * w
-        g = np.concatenate([J3 @ r, np.add.reduceat(r * G, starts), np.add.reduceat(r, starts)])
+        r = (pc - M) * w
+        g = np.concatenate([J3 @ r, np.add.reduceat(r * G, starts), np.add.reduceat(r, starts)]).astype(float)
         try:
             step = np.linalg.solve(F + 1e-9 * np.diag(np.diag(F)), g)[:3]
         except np.linalg.LinAlgError:
