@@ -336,3 +336,23 @@ def test_ridge_points_windows_match_ridge_points(render):
             np.testing.assert_allclose(got[start : start + c], want, rtol=1e-12, atol=0)
         start += c
     assert counts[0] >= 10 and counts[1] >= 10 and counts[2] == 0
+
+
+def test_a_rival_direction_as_strong_as_a_ridge_makes_the_frame_ambiguous():
+    """The ambiguity score is the strongest rival's height over the ridge's, on the ridge's side only."""
+    from mmbvel.estimator._estimator import _ambiguity
+
+    theta = np.linspace(-np.pi / 2, np.pi / 2, 360, endpoint=False)
+
+    def bump(t0, h):
+        return h * np.exp(-0.5 * ((theta - t0) / math.radians(1.0)) ** 2)
+
+    ridges = (math.radians(-60.0), math.radians(55.0))
+    clean = 1.0 + bump(ridges[0], 5.0) + bump(ridges[1], 5.0)
+    assert _ambiguity(clean, theta, ridges) < 0.05
+    # a grid line on the up-stroke's side, 90 % of the ridge's height: ambiguous
+    grid = clean + bump(math.radians(-40.0), 4.5)
+    assert _ambiguity(grid, theta, ridges) == pytest.approx(0.9, abs=0.05)
+    # zebra stripes (a line at theta = 0) are left to the seeds, not counted as a rival
+    zebra = clean + bump(0.0, 20.0)
+    assert _ambiguity(zebra, theta, ridges) < 0.05

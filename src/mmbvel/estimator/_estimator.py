@@ -52,6 +52,7 @@ _MIN_POINTS = 4
 _MIN_BALANCE = 0.15
 _SEED_RELATIVE = 0.2  # a seed peak needs this share of the strongest peak's height
 _ALT_RELATIVE = 0.1  # a V beside a stronger line at theta = 0 needs this share of its height
+_AMBIGUOUS = 0.8  # a rival direction at 80 % of a ridge's height (above the median) makes the frame ambiguous
 _SEED_MAX_THETA = math.radians(84.0)  # ridges beyond: u > 9.5 vc, outside the measurable range
 # spectral-fit: spectrum samples within this distance (cycles/px) of either ridge line enter the fit
 _FIT_HALF_WIDTH = 0.036
@@ -337,13 +338,33 @@ class Estimator:
             if alt is not None and alt != seeds and alt[0][0] + alt[0][1] < alt[1][0] - alt[1][1]:
                 first = self._fit_windows(white, [(s_ - w_, s_ + w_) for s_, w_ in alt], ridge_like, prev, contrast)
                 if first.valid:
-                    return first
+                    return self._unambiguous(first, profile)
             if seeds is None:
                 return EstimateResult.invalid(
                     "only one blur direction found: no modulation in the frame (or |v| >= vc)", self.method
                 )
             windows = [(s - w, s + w) for s, w in seeds]
-        return self._fit_windows(white, windows, ridge_like, prev, contrast)
+        result = self._fit_windows(white, windows, ridge_like, prev, contrast)
+        return self._unambiguous(result, profile) if ridge_like else result
+
+    def _unambiguous(self, r: EstimateResult, profile: np.ndarray) -> EstimateResult:
+        """Invalid when another direction on a ridge's side of the profile is nearly as strong as that ridge.
+
+        Painted grids (a manhole cover), zebra stripes or cracks add straight
+        spectral lines; when one is within ``_AMBIGUOUS`` of a ridge's height
+        the frame cannot tell which is the ridge, and a wrong pick reads u
+        off by 5-40 %. A crawl (both ridges in one window) is not checked.
+        """
+        if not r.valid or self._last_pairs:
+            return r
+        a = _ambiguity(profile, self._theta, (math.atan(r.gamma1), math.atan(r.gamma2)))
+        if a < _AMBIGUOUS:
+            return r
+        return EstimateResult.invalid(
+            f"ambiguous ridges: another direction is {100 * a:.0f}% as strong as a ridge "
+            "(painted lines, a grid or a crack in view?)",
+            self.method,
+        )
 
     def _fit_windows(self, white, windows, ridge_like, prev, contrast) -> EstimateResult:
         """Ridge points in the two windows, a line through each, and the velocity."""
@@ -841,6 +862,31 @@ def _seed_directions(profile: np.ndarray, theta: np.ndarray, *, exclude_zero: fl
         hw = _peak_halfwidth(sm, i, base) * dth
         out.append((float(theta[i]), float(min(max(1.5 * hw, math.radians(2.0)), math.radians(20.0)))))
     return out
+
+
+def _ambiguity(profile: np.ndarray, theta: np.ndarray, ridges) -> float:
+    """Height of the strongest rival direction on a ridge's side of the profile, over that ridge's (worst ridge).
+
+    Rivals are local maxima of the smoothed profile more than 3 degrees from
+    the ridge, within +-84 degrees and at least 3 degrees from theta = 0 (a
+    line there is zebra stripes, which the seeds handle); heights above the
+    profile's median.
+    """
+    dth = float(theta[1] - theta[0])
+    sm = _smooth_circular(profile, max(1.0, math.radians(0.5) / dth))
+    base = float(np.median(sm))
+    is_max = (sm > np.roll(sm, 1)) & (sm >= np.roll(sm, -1))
+    idx = np.nonzero(is_max)[0]
+    t_all = theta[idx]
+    idx = idx[(np.abs(t_all) <= _SEED_MAX_THETA) & (np.abs(t_all) > math.radians(3.0))]
+    worst = 0.0
+    for t in ridges:
+        j = int(np.argmin(np.abs(theta - t)))
+        h = float(sm[max(j - 2, 0):j + 3].max()) - base
+        rivals = idx[(np.sign(theta[idx]) == np.sign(t)) & (np.abs(theta[idx] - t) > math.radians(3.0))]
+        if rivals.size and h > 0:
+            worst = max(worst, (float(sm[rivals].max()) - base) / h)
+    return worst
 
 
 def _peak_halfwidth(sm: np.ndarray, i: int, base: float) -> float:
