@@ -356,3 +356,21 @@ def test_a_rival_direction_as_strong_as_a_ridge_makes_the_frame_ambiguous():
     # zebra stripes (a line at theta = 0) are left to the seeds, not counted as a rival
     zebra = clean + bump(0.0, 20.0)
     assert _ambiguity(zebra, theta, ridges) < 0.05
+
+
+def test_cam_model_fits_an_unlocked_stroke(textures):
+    """stroke='cam' fits the turn share and the stroke's phase: a cam out of phase with the exposure reads right."""
+    from mmbvel.sim import MotionState, SensorConfig, render_frame
+
+    sensor = SensorConfig(vc=25.0, noise_sigma=2.0, profile="cam", turn_fraction=0.12, phase=0.3).with_half_stroke(40.0)
+    errs = {"triangle": [], "cam": []}
+    for k in range(3):
+        rng = np.random.default_rng(200 + k)
+        frame = render_frame(textures["polyhaven_asphalt_floor"], sensor,
+                             MotionState(u=60.0, v=-2.0, origin=tuple(rng.uniform(0, 900, 2))), rng=rng)
+        for stroke in errs:
+            r = Estimator(25.0, stroke=stroke).estimate(frame)
+            assert r.valid, r.error
+            errs[stroke].append(r.u - 60.0)
+    assert np.mean(errs["triangle"]) > 0.6  # the turn's fan: about +1.5 %
+    assert abs(np.mean(errs["cam"])) < 0.5 * np.mean(errs["triangle"])

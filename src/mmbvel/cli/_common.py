@@ -48,7 +48,8 @@ def stroke_arg(text: str):
 
 
 STROKE_HELP = ("stroke the spectral-fit model assumes: triangle (default), a cam's turn share of the exposure "
-               "(e.g. 0.1; exact, about 2 x slower), or cam (turn share fitted per frame; about 3.5 x slower)")
+               "of a stroke locked to the exposure (e.g. 0.1; exact, about 2 x slower), or cam (turn share and stroke "
+               "phase fitted per frame; about 6 x slower)")
 
 
 def jsonable(x, *, skip=()):

@@ -63,6 +63,7 @@ _FIT_MIN_DEVIANCE = 50.0
 _FIT_COARSE_STEP = 3  # the H search and the first steps on every third sample
 _FIT_COARSE_ITERATIONS = 3
 _FIT_TURN_CANDIDATES = (0.05, 0.1, 0.15, 0.2)  # cam turn shares tried with stroke="cam"
+_FIT_PHASE_CANDIDATES = (0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875)  # stroke phases tried with stroke="cam"
 _FIT_TURN_PIECES = 3  # pieces a cam's top turn is cut into in the model (2 biases u by -1 % at a 0.15 turn)
 _FIT_MIN_SEED = 0.04  # below u = 0.04 vc (a crawl, standstill) the fit starts from there
 _FIT_AXIS_BINS = 1.5  # samples within 1.5 bins of either frequency axis stay out of the fit
@@ -110,10 +111,11 @@ class Estimator:
         The stroke the model of ``spectral-fit`` assumes: ``"triangle"``
         (default, the image model's instant turns), a number (a cam whose
         turns last that share of the exposure, paper Fig. 11), or ``"cam"``
-        (the turn share is fitted per frame among 0, 0.05 ... 0.2, assuming
-        the stroke is locked to the exposure). The cam's model is exact but
-        slower: about 8 ms a frame for a known turn share, 14 ms for
-        ``"cam"`` (4 ms for the triangle).
+        (the turn share, among 0, 0.05 ... 0.2, and then the stroke's phase
+        against the exposure, in eighths, are fitted per frame: for a stroke
+        not locked to the exposure). A number assumes a locked stroke. The
+        cam's model is exact but slower: about 8 ms a frame for a known turn
+        share, 25 ms for ``"cam"`` (4 ms for the triangle).
     highpass : str
         What stands for the paper's edge filter: ``"window"`` (default) uses
         no spatial filter, since the Hann window already confines the mean
@@ -508,16 +510,24 @@ class Estimator:
             return r0 or r
         pieces = None
         if self.stroke != "triangle":
-            # a cam: the turns fan energy beside each ridge; pick the turn share the spectrum likes best
-            turns = _FIT_TURN_CANDIDATES if self.stroke == "cam" else (self.stroke,)
-            best = (coarse.deviance, None, (U, V, H)) if self.stroke == "cam" else None
-            for w in turns:
-                pc = M.stroke_pieces(0.0, w, n_turn=_FIT_TURN_PIECES)
-                f = M.fit_psf_power(p[sl], kx[sl], ky[sl], group[sl], _FIT_GROUPS, (U, V, H), pieces=pc,
+            # A cam: the turns fan energy beside each ridge, and a stroke not locked to the exposure
+            # splits one segment in two. Pick the turn share, then the phase, the spectrum likes best.
+            best = [coarse.deviance, None, (U, V, H), 0.0, 0.0]
+
+            def trial(phase, turn):
+                pc = M.stroke_pieces(phase, turn, n_turn=_FIT_TURN_PIECES)
+                f = M.fit_psf_power(p[sl], kx[sl], ky[sl], group[sl], _FIT_GROUPS, best[2], pieces=pc,
                                     blur=self._blur4, clip=_FIT_CLIP, iterations=2, covariance=False)
-                if best is None or f.deviance > best[0]:
-                    best = (f.deviance, pc, (f.U, f.V, f.H))
-            _, pieces, (U, V, H) = best
+                if best[1] is None and self.stroke != "cam" or f.deviance > best[0]:
+                    best[:] = [f.deviance, pc, (f.U, f.V, f.H), phase, turn]
+
+            for w in _FIT_TURN_CANDIDATES if self.stroke == "cam" else (self.stroke,):
+                trial(0.0, w)
+            if self.stroke == "cam":
+                w = best[4]
+                for ph in _FIT_PHASE_CANDIDATES:
+                    trial(ph, w)
+            pieces, (U, V, H) = best[1], best[2]
         # ridge j lies across the segment (U, V +- H): its width goes as 1 / length
         widths = [min(max(_FIT_RIDGE_WIDTHS / math.hypot(U, V + sgn * H), _FIT_MIN_HALF_WIDTH), _FIT_HALF_WIDTH)
                   for sgn in (1.0, -1.0)]
