@@ -147,3 +147,26 @@ def test_installed_console_script(frames):
     assert lines[0]["valid"] is True and lines[1]["valid"] is False
     proc = subprocess.run([exe, "estimate", str(frames["good"]), "--vc", "-1"], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
+
+
+def test_estimate_stroke_option(tmp_path, textures, capsys):
+    """--stroke picks the cam model for a cam frame (closer than the triangle's); a bad value exits 2."""
+    from mmbvel.sim import MotionState, SensorConfig, render_frame
+
+    rng = np.random.default_rng(31)
+    sensor = SensorConfig(vc=25.0, noise_sigma=2.0, profile="cam", turn_fraction=0.15).with_half_stroke(40.0)
+    frame = render_frame(textures["polyhaven_asphalt_02"], sensor, MotionState(u=50.0, v=1.0, origin=(300.0, 200.0)), rng=rng)
+    path = tmp_path / "cam.png"
+    cv2.imwrite(str(path), frame)
+    got = {}
+    for stroke in ("triangle", "0.15"):
+        assert main(["estimate", str(path), "--vc", "25", "--stroke", stroke]) == 0
+        (row,), _ = _lines(capsys)
+        assert row["valid"], row
+        got[stroke] = row["u"]
+    assert abs(got["0.15"] - 50.0) < abs(got["triangle"] - 50.0)
+    with pytest.raises(SystemExit) as exc:
+        main(["estimate", str(path), "--vc", "25", "--stroke", "0.9"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "turn share" in err and "Traceback" not in err
