@@ -52,6 +52,7 @@ _MIN_POINTS = 4
 _MIN_BALANCE = 0.15
 _SEED_RELATIVE = 0.2  # a seed peak needs this share of the strongest peak's height
 _ALT_RELATIVE = 0.1  # a V beside a stronger line at theta = 0 needs this share of its height
+_ZERO_LINE = math.radians(8.0)  # a V beside a line at theta = 0 is sought beyond this (u > ~0.14 vc)
 _AMBIGUOUS = 0.8  # a rival direction at 80 % of a ridge's height (above the median) makes the frame ambiguous
 _SEED_MAX_THETA = math.radians(84.0)  # ridges beyond: u > 9.5 vc, outside the measurable range
 # spectral-fit: spectrum samples within this distance (cycles/px) of either ridge line enter the fit
@@ -336,16 +337,22 @@ class Estimator:
             seeds = _seed_directions(profile, self._theta)
             # A strong straight edge across the driving direction (zebra stripes) puts a line at
             # theta = 0 that can outshine the V: try the best V away from theta = 0 first.
-            alt = _seed_directions(profile, self._theta, exclude_zero=math.radians(3.0))
+            # (the line's shoulders reach several degrees out: peaks within _ZERO_LINE of it are its own)
+            alt = _seed_directions(profile, self._theta, exclude_zero=_ZERO_LINE)
             if alt is not None and alt != seeds and alt[0][0] + alt[0][1] < alt[1][0] - alt[1][1]:
-                first = self._fit_windows(white, [(s_ - w_, s_ + w_) for s_, w_ in alt], ridge_like, prev, contrast)
+                gap = math.radians(3.0)  # the windows stay off the line itself
+                alt_windows = [(max(alt[0][0] - alt[0][1], -_SEED_MAX_THETA), min(alt[0][0] + alt[0][1], -gap)),
+                               (max(alt[1][0] - alt[1][1], gap), min(alt[1][0] + alt[1][1], _SEED_MAX_THETA))]
+                first = self._fit_windows(white, alt_windows, ridge_like, prev, contrast)
                 if first.valid:
                     return self._unambiguous(first, profile)
             if seeds is None:
                 return EstimateResult.invalid(
                     "only one blur direction found: no modulation in the frame (or |v| >= vc)", self.method
                 )
-            windows = [(s - w, s + w) for s, w in seeds]
+            # painted edges along x put a line on the omega_y axis: the windows stop short of it
+            lim = _SEED_MAX_THETA
+            windows = [(max(s - w, -lim), min(s + w, lim)) for s, w in seeds]
         result = self._fit_windows(white, windows, ridge_like, prev, contrast)
         return self._unambiguous(result, profile) if ridge_like else result
 
