@@ -33,6 +33,7 @@ Methods (paper Table II, plus this project's own):
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -447,8 +448,6 @@ class Estimator:
         if pairs is not None and result.valid:
             # ridges resolved only on the outer rings: speckle can split one ridge in two,
             # so a crawl cannot be told from standstill better than about u itself
-            from dataclasses import replace
-
             result = replace(result, sigma_u=max(result.sigma_u, 0.5 * result.u))
         return result
 
@@ -485,6 +484,33 @@ class Estimator:
         group = ring * _FIT_GROUPS // ring_med.size
         return p, kx, ky, group
 
+    def _fit_stroke(self, p, kx, ky, group, uvh, deviance: float):
+        """A cam's stroke model for ``spectral-fit``: its pieces and the (U, V, H) fitted with them.
+
+        A cam's turns fan energy beside each ridge, and a stroke not locked to
+        the exposure splits one segment in two. A known turn share is taken as
+        it is; with ``stroke="cam"`` the turn share, then the phase, that the
+        spectrum likes best (largest deviance) is kept, the triangle's
+        ``deviance`` being the one to beat.
+        """
+        cam = self.stroke == "cam"
+        best, pieces, turn = (deviance if cam else -math.inf), None, 0.0
+
+        def consider(phase: float, w: float) -> None:
+            nonlocal best, pieces, uvh, turn
+            pc = M.stroke_pieces(phase, w, n_turn=_FIT_TURN_PIECES)
+            f = M.fit_psf_power(p, kx, ky, group, _FIT_GROUPS, uvh, pieces=pc, blur=self._blur4, clip=_FIT_CLIP,
+                                iterations=2, covariance=False)
+            if f.deviance > best:
+                best, pieces, uvh, turn = f.deviance, pc, (f.U, f.V, f.H), w
+
+        for w in _FIT_TURN_CANDIDATES if cam else (self.stroke,):
+            consider(0.0, w)
+        if cam:
+            for phase in _FIT_PHASE_CANDIDATES:
+                consider(phase, turn)
+        return pieces, uvh
+
     def _model_fit(self, r: EstimateResult, P: np.ndarray, med: np.ndarray) -> EstimateResult:
         """spectral-fit: maximum-likelihood fit of the V-PSF's power spectrum near both ridges.
 
@@ -493,8 +519,6 @@ class Estimator:
         stage 2 refits all samples within a few ridge widths (which the
         segments' lengths from stage 1 give) of each ridge.
         """
-        from dataclasses import replace
-
         self._P = P
         vc = self.vc
         if r.u < _FIT_MIN_SEED * vc:
@@ -517,24 +541,7 @@ class Estimator:
             return r0 or r
         pieces = None
         if self.stroke != "triangle":
-            # A cam: the turns fan energy beside each ridge, and a stroke not locked to the exposure
-            # splits one segment in two. Pick the turn share, then the phase, the spectrum likes best.
-            best = [coarse.deviance, None, (U, V, H), 0.0, 0.0]
-
-            def trial(phase, turn):
-                pc = M.stroke_pieces(phase, turn, n_turn=_FIT_TURN_PIECES)
-                f = M.fit_psf_power(p[sl], kx[sl], ky[sl], group[sl], _FIT_GROUPS, best[2], pieces=pc,
-                                    blur=self._blur4, clip=_FIT_CLIP, iterations=2, covariance=False)
-                if best[1] is None and self.stroke != "cam" or f.deviance > best[0]:
-                    best[:] = [f.deviance, pc, (f.U, f.V, f.H), phase, turn]
-
-            for w in _FIT_TURN_CANDIDATES if self.stroke == "cam" else (self.stroke,):
-                trial(0.0, w)
-            if self.stroke == "cam":
-                w = best[4]
-                for ph in _FIT_PHASE_CANDIDATES:
-                    trial(ph, w)
-            pieces, (U, V, H) = best[1], best[2]
+            pieces, (U, V, H) = self._fit_stroke(p[sl], kx[sl], ky[sl], group[sl], (U, V, H), coarse.deviance)
         # ridge j lies across the segment (U, V +- H): its width goes as 1 / length
         widths = [min(max(_FIT_RIDGE_WIDTHS / math.hypot(U, V + sgn * H), _FIT_MIN_HALF_WIDTH), _FIT_HALF_WIDTH)
                   for sgn in (1.0, -1.0)]

@@ -326,14 +326,13 @@ def fit_psf_power(p, kx, ky, group, n_groups: int, theta0, *, pieces=None, itera
     theta = np.array(theta0, dtype=float)
     order = np.argsort(group, kind="stable")
     group = np.asarray(group)[order]
-    dtype = np.float32
     p = np.asarray(p, dtype=np.float32)[order]
-    kx = np.asarray(kx, dtype=dtype)[order]
-    ky = np.asarray(ky, dtype=dtype)[order]
+    kx = np.asarray(kx, dtype=np.float32)[order]
+    ky = np.asarray(ky, dtype=np.float32)[order]
     n = p.size
     blurred = blur is not None
     if blurred:
-        bx, by = (dtype(b) for b in blur)
+        bx, by = (np.float32(b) for b in blur)
         kx_all = np.concatenate([kx + bx, kx - bx, kx, kx])
         ky_all = np.concatenate([ky, ky, ky + by, ky - by])
     else:
