@@ -374,3 +374,35 @@ def test_cam_model_fits_an_unlocked_stroke(textures):
             errs[stroke].append(r.u - 60.0)
     assert np.mean(errs["triangle"]) > 0.6  # the turn's fan: about +1.5 %
     assert abs(np.mean(errs["cam"])) < 0.5 * np.mean(errs["triangle"])
+
+
+def test_a_stream_starts_from_the_last_half_stroke_and_notices_a_new_sensor(textures):
+    """spectral-fit on a stream reuses the last frame's H; a different sensor (H) gets the full search.
+
+    Either way the answer is the one a fresh Estimator gives, to well within sigma.
+    """
+    from mmbvel.sim import MotionState, SensorConfig, render_frame
+
+    tex = textures["polyhaven_asphalt_floor"]
+    frames = []
+    for j, hs in enumerate((40.0, 40.0, 40.0, 25.0, 25.0, 55.0)):
+        rng = np.random.default_rng(200 + j)
+        sensor = SensorConfig(vc=25.0, noise_sigma=2.0).with_half_stroke(hs)
+        u = 45.0 + 3.0 * j
+        frames.append((u, hs, render_frame(tex, sensor, MotionState(u=u, v=1.5, origin=(40.0 * j, 9.0 * j)), rng=rng)))
+    stream = Estimator(25.0)
+    for u, hs, frame in frames:
+        r = stream.estimate(frame)
+        single = Estimator(25.0)
+        fresh = single.estimate(frame)
+        assert r.valid and fresh.valid, (r.error, fresh.error)
+        assert abs(r.u - u) < max(3 * r.sigma_u, 0.01 * u)
+        assert abs(r.u - fresh.u) < 0.5 * r.sigma_u
+        # (the fitted H of long, narrow ridges runs 10-20 % off the true stroke; u hardly depends on it)
+        assert stream._h_prev == pytest.approx(single._h_prev, rel=0.1)
+    # a new vc at a fixed exposure scales the stroke's amplitude
+    h = stream._h_prev
+    stream.set_modulation_speed(50.0)
+    assert stream._h_prev == pytest.approx(2 * h)
+    stream.reset()
+    assert stream._h_prev is None

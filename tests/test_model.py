@@ -129,3 +129,56 @@ def test_whittle_fit_sees_no_v_in_flat_speckle():
     p = rng.exponential(size=p.size) * 5.0
     fit = M.fit_psf_power(p, kx, ky, group, 6, (30.0, 3.0, 25.0), blur=M.window_blur((192, 256)), iterations=3)
     assert fit.deviance < 50.0
+
+
+@pytest.mark.parametrize("points", [3, 4])
+@pytest.mark.parametrize("pieces", [None, M.stroke_pieces(0.3, 0.1)])
+def test_blurred_power_gradient_matches_finite_differences(points, pieces):
+    """The cubature-averaged model's gradient (the shifts taken out of the sums) is its derivative."""
+    kx, ky = _freqs(seed=2)
+    kx = kx + 0.01  # float64: the differences stay far above rounding
+    off = M.window_cubature((192, 256), points)
+    assert off.shape == (points, 2)
+    # the rule has the Hann kernel's moments: mean 0, variance (1/sqrt(3) bins)^2 on each axis
+    np.testing.assert_allclose(off.mean(axis=0), 0.0, atol=1e-12)
+    np.testing.assert_allclose((off * [256, 192]).var(axis=0), [1 / 3, 1 / 3], rtol=1e-9)
+    kx_all = np.concatenate([kx + d for d in off[:, 0]])
+    ky_all = np.concatenate([ky + d for d in off[:, 1]])
+    theta = np.array([50.0, -3.0, 35.0])
+    G, dG = M._blurred_power(kx_all, ky_all, kx.size, theta, pieces, True, off)
+    point = M._blurred_power(kx_all, ky_all, None, theta, pieces, False)
+    np.testing.assert_allclose(G, point.reshape(points, -1).mean(axis=0), rtol=1e-5, atol=1e-7)
+    # the ideal V's closed form is float32 throughout (its constants too): a wider step, a looser bound
+    h, tol = (1e-2, 1e-3) if pieces is None else (1e-3, 1e-5)
+    for k in range(3):
+        tp, tm = theta.copy(), theta.copy()
+        tp[k] += h
+        tm[k] -= h
+        fd = (M._blurred_power(kx_all, ky_all, kx.size, tp, pieces, False, off)
+              - M._blurred_power(kx_all, ky_all, kx.size, tm, pieces, False, off)) / (2 * h)
+        assert np.max(np.abs(fd - dG[k])) < tol * np.max(np.abs(fd))
+
+
+def test_scoring_step_equals_the_full_gauss_newton_solve():
+    """The levels profiled out by the Schur complement give the full system's step and covariance."""
+    rng = np.random.default_rng(5)
+    n, k = 400, 4
+    sizes = np.array([90, 110, 120, 80])
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    gidx = np.repeat(np.arange(k), sizes)
+    G = rng.uniform(0.0, 1.0, n).astype(np.float32)
+    dG = rng.normal(size=(3, n)).astype(np.float32)
+    b = rng.uniform(1.0, 3.0, k)[gidx].astype(np.float32)
+    w = rng.uniform(0.2, 1.0, n).astype(np.float32)
+    r = rng.normal(size=n).astype(np.float32)
+    S, g = M._scoring(dG, G, b, w, r, starts)
+    # the full Jacobian of (U, V, H, b_1..b_k, c_1..c_k) and its Fisher information
+    J = np.zeros((3 + 2 * k, n))
+    J[:3] = dG * b
+    J[3 + gidx, np.arange(n)] = G
+    J[3 + k + gidx, np.arange(n)] = 1.0
+    F = (J * w) @ J.T
+    step = np.linalg.solve(F, J @ r)[:3]
+    np.testing.assert_allclose(M._inv3(S) @ g, step, rtol=1e-4, atol=1e-8)
+    np.testing.assert_allclose(M._inv3(S), np.linalg.inv(F)[:3, :3], rtol=1e-4)
+    assert M._inv3(np.zeros((3, 3))) is None

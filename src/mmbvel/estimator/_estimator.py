@@ -33,7 +33,7 @@ Methods (paper Table II, plus this project's own):
 from __future__ import annotations
 
 import math
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -64,6 +64,7 @@ _FIT_CLIP = 8.0  # samples above 8 x the model (probability e^-8 for speckle) ar
 _FIT_MIN_DEVIANCE = 50.0
 _FIT_COARSE_STEP = 3  # the H search and the first steps on every third sample
 _FIT_COARSE_ITERATIONS = 3
+_FIT_SCAN_BLUR = True
 _FIT_TURN_CANDIDATES = (0.05, 0.1, 0.15, 0.2)  # cam turn shares tried with stroke="cam"
 _FIT_PHASE_CANDIDATES = (0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875)  # stroke phases tried with stroke="cam"
 _FIT_TURN_PIECES = 3  # pieces a cam's top turn is cut into in the model (2 biases u by -1 % at a 0.15 turn)
@@ -74,6 +75,13 @@ _CRAWL_SIGMA_V = 0.004
 _FIT_RIDGE_WIDTHS = 3.0  # stage 2 keeps samples within 3 / (segment length) of each ridge line...
 _FIT_MIN_HALF_WIDTH = 0.012  # ...but at least this (3 bins of a 256-wide frame)
 _FIT_ITERATIONS = 2  # then Fisher-scoring steps on every sample
+_FIT_WARM = True  # start from the last frame's H on a stream
+_FIT_WARM_ITERATIONS = 2  # steps from the last frame's H (a stream), with no H search
+_FIT_WARM_H_TOL = 0.15  # ...kept when H moved less than this from there
+_FIT_WARM_SETTLED = 1.0  # ...at once when the last step was under 1 sigma; else only when under
+_FIT_WARM_MAX_STEP = 3.0  # 3 sigma (a wrong H creeps: 4-6 sigma a step) and neither H / 1.5 nor 1.5 H
+_FIT_WARM_H_CHECK = 1.5  # explains the frame better (a new sensor or exposure),
+_FIT_WARM_CHECK_STEP = 4  # compared on every 4th sample
 # The Fisher information counts every sample as independent; the Hann window correlates
 # neighbouring bins (4 bins per independent sample in 2-D). Calibrated on the ideal scenario
 # with seed 99 (the benchmark uses 2017): see _FIT_SIGMA_SCALE's test.
@@ -195,6 +203,7 @@ class Estimator:
         self._last_pairs = True
         self._previous: EstimateResult | None = None
         self._prev_sigma_gamma = (math.inf, math.inf)
+        self._h_prev: float | None = None  # spectral-fit: the last frame's half-stroke, px
         self._last_sigma_gamma = (math.inf, math.inf)
 
     # ---------------------------------------------------------------- state
@@ -206,12 +215,15 @@ class Estimator:
         the new vc.
         """
         vc = _check_vc(vc)
+        if self._h_prev is not None:
+            self._h_prev *= vc / self.vc  # the stroke's amplitude goes with its speed at a fixed exposure
         self.vc = vc
 
     def reset(self) -> None:
         """Forget the previous frame (the constrained methods start afresh)."""
         self._previous = None
         self._prev_sigma_gamma = (math.inf, math.inf)
+        self._h_prev = None
 
     @property
     def previous(self) -> EstimateResult | None:
@@ -222,6 +234,7 @@ class Estimator:
         if self._shape == shape:
             return
         self._shape = shape
+        self._h_prev = None
         self._window = S.hann_window(shape)
         self._grid = S.polar_grid(shape, rho_min=self.rho_min, rho_max=self.rho_max)
         self._theta = self._grid.theta
@@ -241,7 +254,7 @@ class Estimator:
         self._band = S.band_grid(shape, rho_min=self.rho_min, rho_max=self.rho_max) if self.method == "spectral-fit" else None
         if self._band is not None:
             self._mark = np.zeros(h * (w // 2 + 1), bool)
-            self._blur4 = M.window_blur(shape)
+            self._blur4 = M.window_cubature(shape, 4)
 
     # ------------------------------------------------------------- estimate
     def estimate(self, frame) -> EstimateResult:
@@ -321,6 +334,7 @@ class Estimator:
         if ridge_like:
             profile = S.angular_profile(white)
             contrast = _profile_contrast(profile)
+            peaks = _profile_peaks(profile, self._theta)
             if contrast < 1.3:
                 return EstimateResult.invalid(
                     f"no blur ridges in the spectrum (angular contrast {contrast:.2f}): "
@@ -335,18 +349,18 @@ class Estimator:
         elif not ridge_like:
             windows = [(-half, 0.0), (0.0, half)]
         else:
-            seeds = _seed_directions(profile, self._theta)
+            seeds = _seed_directions(peaks, self._theta)
             # A strong straight edge across the driving direction (zebra stripes) puts a line at
             # theta = 0 that can outshine the V: try the best V away from theta = 0 first.
             # (the line's shoulders reach several degrees out: peaks within _ZERO_LINE of it are its own)
-            alt = _seed_directions(profile, self._theta, exclude_zero=_ZERO_LINE)
+            alt = _seed_directions(peaks, self._theta, exclude_zero=_ZERO_LINE)
             if alt is not None and alt != seeds and alt[0][0] + alt[0][1] < alt[1][0] - alt[1][1]:
                 gap = math.radians(3.0)  # the windows stay off the line itself
                 alt_windows = [(max(alt[0][0] - alt[0][1], -_SEED_MAX_THETA), min(alt[0][0] + alt[0][1], -gap)),
                                (max(alt[1][0] - alt[1][1], gap), min(alt[1][0] + alt[1][1], _SEED_MAX_THETA))]
                 first = self._fit_windows(white, alt_windows, ridge_like, prev, contrast)
                 if first.valid:
-                    return self._unambiguous(first, profile)
+                    return self._unambiguous(first, peaks)
             if seeds is None:
                 return EstimateResult.invalid(
                     "only one blur direction found: no modulation in the frame (or |v| >= vc)", self.method
@@ -355,9 +369,9 @@ class Estimator:
             lim = _SEED_MAX_THETA
             windows = [(max(s - w, -lim), min(s + w, lim)) for s, w in seeds]
         result = self._fit_windows(white, windows, ridge_like, prev, contrast)
-        return self._unambiguous(result, profile) if ridge_like else result
+        return self._unambiguous(result, peaks) if ridge_like else result
 
-    def _unambiguous(self, r: EstimateResult, profile: np.ndarray) -> EstimateResult:
+    def _unambiguous(self, r: EstimateResult, profile) -> EstimateResult:
         """Invalid when another direction on a ridge's side of the profile is nearly as strong as that ridge.
 
         Painted grids (a manhole cover), zebra stripes or cracks add straight
@@ -479,7 +493,7 @@ class Estimator:
         idx, kx, ky, ring = (np.concatenate(c) for c in zip(*parts))
         mark[idx] = False
         ring_med = med[:, 0]
-        ring = np.clip(ring, 0, ring_med.size - 1)
+        ring = np.minimum(ring, ring_med.size - 1)  # ring >= 0: the band starts at rho_min
         p = self._P.ravel()[idx] / ring_med[ring]
         group = ring * _FIT_GROUPS // ring_med.size
         return p, kx, ky, group
@@ -529,27 +543,39 @@ class Estimator:
             r = replace(r, u=u0, v=v0, gamma1=-u0 / (vc + v0), gamma2=-u0 / (v0 - vc))
         else:
             r0 = None
-        t1, t2 = math.atan(r.gamma1), math.atan(r.gamma2)
-        p, kx, ky, group = self._fit_samples([(t1, _FIT_HALF_WIDTH), (t2, _FIT_HALF_WIDTH)], med)
-        sl = slice(None, None, _FIT_COARSE_STEP)
-        h0 = 40.0
-        coarse = M.fit_psf_power(p[sl], kx[sl], ky[sl], group[sl], _FIT_GROUPS, (h0 * r.u / vc, h0 * r.v / vc, h0),
-                                 h_candidates=_FIT_H_CANDIDATES, blur=self._blur4, clip=_FIT_CLIP,
-                                 iterations=_FIT_COARSE_ITERATIONS, covariance=False)
-        U, V, H = coarse.U, coarse.V, coarse.H
-        if not (math.isfinite(U) and math.isfinite(V) and H > 1.0):
-            return r0 or r
-        pieces = None
-        if self.stroke != "triangle":
-            pieces, (U, V, H) = self._fit_stroke(p[sl], kx[sl], ky[sl], group[sl], (U, V, H), coarse.deviance)
-        # ridge j lies across the segment (U, V +- H): its width goes as 1 / length
-        widths = [min(max(_FIT_RIDGE_WIDTHS / math.hypot(U, V + sgn * H), _FIT_MIN_HALF_WIDTH), _FIT_HALF_WIDTH)
-                  for sgn in (1.0, -1.0)]
-        g1, g2 = -abs(U) / (V + H), -abs(U) / (V - H)
-        t1, t2 = math.atan(g1), math.atan(g2)
-        p, kx, ky, group = self._fit_samples([(t1, widths[0]), (t2, widths[1])], med)
-        fit = M.fit_psf_power(p, kx, ky, group, _FIT_GROUPS, (U, V, H), pieces=pieces, blur=self._blur4,
-                              clip=_FIT_CLIP, iterations=_FIT_ITERATIONS)
+        fit = None
+        if _FIT_WARM and r0 is None and self._h_prev is not None and self.stroke != "cam":
+            # a stream from one sensor: the half-stroke H (px) stays put from frame to frame, so
+            # the fit starts from the last frame's H and the ridge stage's slopes (no H search)
+            H = self._h_prev
+            pieces = None if self.stroke == "triangle" else M.stroke_pieces(0.0, self.stroke, n_turn=_FIT_TURN_PIECES)
+            fit, (p, kx, ky, group) = self._fine_fit(H * r.u / vc, H * r.v / vc, H, pieces, med, _FIT_WARM_ITERATIONS)
+            ok = math.isfinite(fit.U) and math.isfinite(fit.V) and abs(fit.H / H - 1.0) < _FIT_WARM_H_TOL
+            if ok and fit.last_step_z >= _FIT_WARM_SETTLED:
+                # still moving: check that no other H (a new sensor or exposure) explains the frame better
+                sl = slice(None, None, _FIT_WARM_CHECK_STEP)
+                hs = (H / _FIT_WARM_H_CHECK, H, H * _FIT_WARM_H_CHECK)
+                ok = fit.last_step_z < _FIT_WARM_MAX_STEP and M.best_half_stroke(
+                    p[sl], kx[sl], ky[sl], group[sl], _FIT_GROUPS, (fit.U / fit.H, fit.V / fit.H), hs,
+                    pieces=pieces, clip=_FIT_CLIP) == 1
+            if not ok:
+                fit = None  # the full search decides
+        if fit is None:
+            t1, t2 = math.atan(r.gamma1), math.atan(r.gamma2)
+            p, kx, ky, group = self._fit_samples([(t1, _FIT_HALF_WIDTH), (t2, _FIT_HALF_WIDTH)], med)
+            sl = slice(None, None, _FIT_COARSE_STEP)
+            h0 = 40.0
+            coarse = M.fit_psf_power(p[sl], kx[sl], ky[sl], group[sl], _FIT_GROUPS,
+                                     (h0 * r.u / vc, h0 * r.v / vc, h0), h_candidates=_FIT_H_CANDIDATES,
+                                     blur=self._blur4, clip=_FIT_CLIP, iterations=_FIT_COARSE_ITERATIONS,
+                                     covariance=False, scan_blur=_FIT_SCAN_BLUR)
+            U, V, H = coarse.U, coarse.V, coarse.H
+            if not (math.isfinite(U) and math.isfinite(V) and H > 1.0):
+                return r0 or r
+            pieces = None
+            if self.stroke != "triangle":
+                pieces, (U, V, H) = self._fit_stroke(p[sl], kx[sl], ky[sl], group[sl], (U, V, H), coarse.deviance)
+            fit = self._fine_fit(U, V, H, pieces, med, _FIT_ITERATIONS)[0]
         U, V, H = fit.U, fit.V, fit.H
         if not (math.isfinite(U) and math.isfinite(V) and H > 1.0) or fit.deviance < _FIT_MIN_DEVIANCE:
             return r0 or r  # the model did not take hold: keep the ridge fit and its sigma
@@ -568,11 +594,27 @@ class Estimator:
             # Floors calibrated on the crawl scenario with seed 99 (the benchmark uses 2017).
             su = max(su, _CRAWL_SIGMA_U * vc)
             sv = max(sv, _CRAWL_SIGMA_V * vc * vc / max(u, 0.01 * vc))
+        else:
+            self._h_prev = H  # the next frame's start (crawls leave it: their H is poorly measured)
         g1, g2 = -abs(U) / (V + H), -abs(U) / (V - H)
         # slopes' sigmas for the constraint windows of the next frame
         self._last_sigma_gamma = (su / max(u, 1e-9) * abs(g1), su / max(u, 1e-9) * abs(g2))
         return replace(r, u=float(u), v=float(v), sigma_u=float(su), sigma_v=float(min(sv, 2 * vc)),
                        **_v_geometry(g1, g2))
+
+    def _fine_fit(self, U: float, V: float, H: float, pieces, med: np.ndarray, iterations: int):
+        """Stage 2 of :meth:`_model_fit`: all samples within a few ridge widths of each ridge, from (U, V, H).
+
+        Returns the fit and its samples ``(p, kx, ky, group)``.
+        """
+        # ridge j lies across the segment (U, V +- H): its width goes as 1 / length
+        widths = [min(max(_FIT_RIDGE_WIDTHS / math.hypot(U, V + sgn * H), _FIT_MIN_HALF_WIDTH), _FIT_HALF_WIDTH)
+                  for sgn in (1.0, -1.0)]
+        t1, t2 = math.atan(-abs(U) / (V + H)), math.atan(-abs(U) / (V - H))
+        samples = self._fit_samples([(t1, widths[0]), (t2, widths[1])], med)
+        fit = M.fit_psf_power(*samples, _FIT_GROUPS, (U, V, H), pieces=pieces, blur=self._blur4,
+                              clip=_FIT_CLIP, iterations=iterations)
+        return fit, samples
 
     def _standstill_result(self, merged_halfwidth: float, contrast: float) -> EstimateResult:
         """Standstill: a single ridge on the omega_x axis; u is 0 to within the ridge's width, v unknown."""
@@ -832,7 +874,30 @@ def _smooth_circular(x: np.ndarray, sigma_bins: float) -> np.ndarray:
     return np.convolve(xp, k, mode="valid")[:n]
 
 
-def _seed_directions(profile: np.ndarray, theta: np.ndarray, *, exclude_zero: float = 0.0):
+@dataclass(frozen=True)
+class _Peaks:
+    """An angular profile smoothed by 0.5 degrees, its median and its local maxima (shared by the seeds and checks)."""
+
+    sm: np.ndarray
+    base: float
+    maxima: np.ndarray  # indices of the local maxima of sm
+    dth: float
+
+
+def _profile_peaks(profile, theta: np.ndarray) -> _Peaks:
+    if isinstance(profile, _Peaks):
+        return profile
+    dth = float(theta[1] - theta[0])
+    sm = _smooth_circular(profile, max(1.0, math.radians(0.5) / dth))
+    base = _median(sm)
+    # local maxima of the circular profile: above the left neighbour, not below the right one
+    left = np.concatenate([sm[-1:], sm[:-1]])
+    right = np.concatenate([sm[1:], sm[:1]])
+    is_max = (sm > left) & (sm >= right)
+    return _Peaks(sm=sm, base=base, maxima=np.nonzero(is_max)[0], dth=dth)
+
+
+def _seed_directions(profile, theta: np.ndarray, *, exclude_zero: float = 0.0):
     """The two ridge directions (and search half-widths) from the angular profile.
 
     The up-stroke ridge lies at theta < 0, the return stroke's at theta > 0.
@@ -841,12 +906,10 @@ def _seed_directions(profile: np.ndarray, theta: np.ndarray, *, exclude_zero: fl
     within that angle of theta = 0 (and then never returns the merged pair
     of a crawl).
     """
-    dth = float(theta[1] - theta[0])
-    sm = _smooth_circular(profile, max(1.0, math.radians(0.5) / dth))
-    base = float(np.median(sm))
+    pk = _profile_peaks(profile, theta)
+    sm, base, dth = pk.sm, pk.base, pk.dth
     # local maxima with prominence
-    is_max = (sm > np.roll(sm, 1)) & (sm >= np.roll(sm, -1)) & (sm > base * 1.15)
-    idx = np.nonzero(is_max)[0]
+    idx = pk.maxima[sm[pk.maxima] > base * 1.15]
     if idx.size == 0:
         return None
     # Painted edges along the driving direction put a line on the omega_y axis (theta = +-90 deg),
@@ -896,11 +959,8 @@ def _ambiguity(profile: np.ndarray, theta: np.ndarray, ridges) -> float:
     line there is zebra stripes, which the seeds handle); heights above the
     profile's median.
     """
-    dth = float(theta[1] - theta[0])
-    sm = _smooth_circular(profile, max(1.0, math.radians(0.5) / dth))
-    base = float(np.median(sm))
-    is_max = (sm > np.roll(sm, 1)) & (sm >= np.roll(sm, -1))
-    idx = np.nonzero(is_max)[0]
+    pk = _profile_peaks(profile, theta)
+    sm, base, idx = pk.sm, pk.base, pk.maxima
     t_all = theta[idx]
     idx = idx[(np.abs(t_all) <= _SEED_MAX_THETA) & (np.abs(t_all) > math.radians(3.0))]
     worst = 0.0

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["stroke_pieces", "psf_power", "v_power", "window_blur", "PsfFit", "fit_psf_power", "HANN_BLUR_BINS"]
+__all__ = ["stroke_pieces", "psf_power", "v_power", "window_blur", "window_cubature", "best_half_stroke", "PsfFit", "fit_psf_power", "HANN_BLUR_BINS"]
 
 #: RMS width, in frequency bins, of the Hann window's spectral power kernel (1 / sqrt(3))
 HANN_BLUR_BINS = 1.0 / math.sqrt(3.0)
@@ -94,7 +94,7 @@ def stroke_pieces(phase: float = 0.0, turn_fraction: float = 0.0, *, n_turn: int
     return np.array([o[1] for o in out]), np.array([o[2] for o in out])
 
 
-def psf_power(kx, ky, U: float, V: float, H: float, f, s, *, jacobian: bool = False):
+def psf_power(kx, ky, U: float, V: float, H: float, f, s, *, jacobian: bool = False, parts: bool = False):
     """``|K(omega)|^2`` of the piecewise-linear stroke path (paper eq. 24's PSF term), and its gradient.
 
     The path is ``p(t) = (2 U t, 2 V t + H m(t))`` for t in [0, 1] with the
@@ -112,6 +112,9 @@ def psf_power(kx, ky, U: float, V: float, H: float, f, s, *, jacobian: bool = Fa
         Pieces of the stroke.
     jacobian : bool
         Also return ``d|K|^2 / d(U, V, H)`` as a (3, n) array.
+    parts : bool
+        With ``jacobian``, return ``(G, gA, gB)`` instead, the gradient being
+        ``(kx gA, ky gA, ky gB)`` (the fit's inner loop).
     """
     kx = np.asarray(kx)
     ky = np.asarray(ky)
@@ -158,7 +161,57 @@ def psf_power(kx, ky, U: float, V: float, H: float, f, s, *, jacobian: bool = Fa
         return G
     gA = 2 * (Kr * Ar + Ki * Ai)  # 2 Re(conj(K) dK)
     gB = 2 * (Kr * Br + Ki * Bi)
+    if parts:
+        return G, gA, gB
     return G, np.stack([kx * gA, ky * gA, ky * gB])
+
+
+def _v_parts(kx, ky, U: float, V: float, H: float, jacobian: bool):
+    """The ideal V's ``4 |K|^2`` and, with ``jacobian``, ``A, B`` with ``d(4 |K|^2)/d(U, V, H) = 2 pi (kx A, ky A, ky B)``.
+
+    float32, with as few array operations as the closed form allows (the
+    fit's inner loop); see :func:`v_power`.
+    """
+    f32 = np.float32
+    pi = math.pi
+    xu = kx * f32(pi * U)
+    pa = ky * f32(pi * (V + H))
+    pa += xu
+    pb = ky * f32(pi * (V - H))
+    pb += xu
+    # pi a = 0 exactly would divide 0 by 0: a nudge far below any real value (sinc is smooth there)
+    pa += f32(1e-30)
+    pb += f32(1e-30)
+    sa, ca, sb, cb = np.sin(pa), np.cos(pa), np.sin(pb), np.cos(pb)
+    Sa = sa / pa
+    Sb = sb / pb
+    C = ca * cb
+    C -= sa * sb  # cos(pi (a + b))
+    SaSb = Sa * Sb
+    G = Sa * Sa
+    G += Sb * Sb
+    t = SaSb * C
+    G += t
+    G += t
+    if not jacobian:
+        return G, None, None
+    # sinc'(a) = pi (cos(pi a) - sinc(a)) / (pi a); the pi goes into the 2 pi outside
+    dSa = ca - Sa
+    dSa /= pa
+    dSb = cb - Sb
+    dSb /= pb
+    t = sa * cb
+    t += ca * sb
+    t *= SaSb  # S_a S_b sin(pi (a + b))
+    Ga = Sb * C
+    Ga += Sa
+    Ga *= dSa
+    Ga -= t
+    Gb = Sa * C
+    Gb += Sb
+    Gb *= dSb
+    Gb -= t
+    return G, Ga + Gb, Ga - Gb
 
 
 def v_power(kx, ky, U: float, V: float, H: float, *, jacobian: bool = False):
@@ -169,56 +222,85 @@ def v_power(kx, ky, U: float, V: float, H: float, *, jacobian: bool = False):
     with ``S = sinc``. The same as :func:`psf_power` with the ideal
     :func:`stroke_pieces`, at a fraction of the cost.
     """
-    f32 = np.float32
-    U, V, H = f32(U), f32(V), f32(H)
-    xu = kx * U
-    a = xu + ky * (V + H)
-    b = xu + ky * (V - H)
-    # a = 0 exactly would divide 0 by 0: nudge it (sinc and its slope are smooth there)
-    a[a == 0] = f32(1e-6)
-    b[b == 0] = f32(1e-6)
-    pa, pb = f32(math.pi) * a, f32(math.pi) * b
-    sa, ca, sb, cb = np.sin(pa), np.cos(pa), np.sin(pb), np.cos(pb)
-    Sa = sa / pa
-    Sb = sb / pb
-    C = ca * cb - sa * sb  # cos(pi (a + b))
-    SaSb = Sa * Sb
-    G = Sa * Sa
-    G += Sb * Sb
-    G += 2 * SaSb * C
-    G *= f32(0.25)
+    kx = np.asarray(kx, dtype=np.float32)
+    ky = np.asarray(ky, dtype=np.float32)
+    G, A, B = _v_parts(kx, ky, U, V, H, jacobian)
+    G *= np.float32(0.25)
     if not jacobian:
         return G
-    # sinc'(a) = (cos(pi a) - sinc(a)) / a
-    dSa = (ca - Sa) / a
-    dSb = (cb - Sb) / b
-    t = f32(math.pi) * SaSb * (sa * cb + ca * sb)  # pi S_a S_b sin(pi (a + b))
-    Ga = dSa * (Sa + Sb * C)
-    Ga -= t
-    Gb = dSb * (Sb + Sa * C)
-    Gb -= t
-    gs = Ga + Gb
-    gs *= f32(0.5)
-    Ga -= Gb
-    Ga *= f32(0.5)
-    return G, np.stack([kx * gs, ky * gs, ky * Ga])
+    k = np.float32(math.pi / 2)  # (2 pi) / 4
+    return G, np.stack([k * kx * A, k * ky * A, k * ky * B])
 
 
-def _power(kx, ky, theta, pieces, jacobian):
+def _parts(kx, ky, theta, pieces, jacobian):
+    """``(G, A, B, c, k)``: ``|K|^2 = c G`` and ``d|K|^2/d(U, V, H) = c k (kx A, ky A, ky B)``."""
     if pieces is None:
-        return v_power(kx, ky, *theta, jacobian=jacobian)
-    return psf_power(kx, ky, *theta, *pieces, jacobian=jacobian)
-
-
-def _blurred_power(kx4, ky4, n, theta, pieces, jacobian):
-    """The model power, averaged over the 4 cubature points when ``n`` is given (``kx4, ky4``: 4 stacked copies)."""
-    out = _power(kx4, ky4, theta, pieces, jacobian)
-    if n is None:
-        return out
+        G, A, B = _v_parts(kx, ky, *theta, jacobian)
+        return G, A, B, 0.25, 2.0 * math.pi
     if not jacobian:
-        return out.reshape(4, n).mean(axis=0)
-    G, dG = out
-    return G.reshape(4, n).mean(axis=0), dG.reshape(3, 4, n).mean(axis=1)
+        return psf_power(kx, ky, *theta, *pieces), None, None, 1.0, 1.0
+    return (*psf_power(kx, ky, *theta, *pieces, jacobian=True, parts=True), 1.0, 1.0)
+
+
+def _blurred_power(kx4, ky4, n, theta, pieces, jacobian, offsets=None):
+    """The model power averaged over m cubature points, or at the points when ``n`` is None.
+
+    ``kx4, ky4`` are the m stacked shifted copies of the n samples: with
+    ``offsets`` (m x 2, cycles/px) ``kx4 = [kx + dx_1, ..., kx + dx_m]``;
+    without, the 4-point rule ``[kx + bx, kx - bx, kx, kx]``,
+    ``[ky, ky, ky + by, ky - by]``. Returns ``|K|^2`` and, with
+    ``jacobian``, its (3, n) gradient in (U, V, H).
+    """
+    G, A, B, c, k = _parts(kx4, ky4, theta, pieces, jacobian)
+    f32 = np.float32
+    if n is None:
+        G *= f32(c)
+        if not jacobian:
+            return G
+        kA = f32(c * k) * A
+        return G, np.stack([kx4 * kA, ky4 * kA, f32(c * k) * ky4 * B])
+    m = kx4.size // n
+    Gm = G.reshape(m, n).sum(axis=0)
+    Gm *= f32(c / m)
+    if not jacobian:
+        return Gm
+    if offsets is None:
+        bx, by = float(kx4[0] - kx4[2 * n]), float(ky4[2 * n] - ky4[0])
+        offsets = np.array([[bx, 0.0], [-bx, 0.0], [0.0, by], [0.0, -by]])
+    Am, Bm = A.reshape(m, n), B.reshape(m, n)
+    kx = kx4[:n] - f32(offsets[0, 0])
+    ky = ky4[:n] - f32(offsets[0, 1])
+    off = offsets.astype(np.float32)
+    # mean over the points of (kx_j A_j, ky_j A_j, ky_j B_j), the shifts taken out of the sums
+    sA = Am.sum(axis=0)
+    dG = np.empty((3, n), np.float32)
+    np.multiply(kx, sA, out=dG[0])
+    dG[0] += off[:, 0] @ Am
+    np.multiply(ky, sA, out=dG[1])
+    dG[1] += off[:, 1] @ Am
+    np.multiply(ky, Bm.sum(axis=0), out=dG[2])
+    dG[2] += off[:, 1] @ Bm
+    dG *= f32(c * k / m)
+    return Gm, dG
+
+
+def window_cubature(shape, points: int = 4) -> np.ndarray:
+    """Cubature offsets (m x 2, cycles/px) of the Hann window's spectral kernel for :func:`fit_psf_power`.
+
+    Both rules match the kernel's mean and second moments (RMS width
+    ``HANN_BLUR_BINS`` bins on each axis, no correlation): 4 points at
+    ``+-sqrt(2)`` RMS widths on each axis (odd moments vanish too), or 3 at
+    the corners of a triangle of radius ``sqrt(2)`` RMS widths (25 % less work).
+    """
+    h, w = shape
+    r = HANN_BLUR_BINS * math.sqrt(2.0)
+    if points == 4:
+        pts = [(r, 0.0), (-r, 0.0), (0.0, r), (0.0, -r)]
+    elif points == 3:
+        pts = [(r * math.cos(a), r * math.sin(a)) for a in (0.0, 2 * math.pi / 3, 4 * math.pi / 3)]
+    else:
+        raise ValueError(f"points must be 3 or 4, not {points!r}")
+    return np.array([(x / w, y / h) for x, y in pts])
 
 
 def window_blur(shape):
@@ -246,48 +328,157 @@ class PsfFit:
     deviance: float  #: 2 (nll of the no-ridge model - nll of the fit): the evidence for the V
     n: int  #: number of spectrum samples used
     converged: bool
+    #: the last Fisher-scoring step in (U, V, H) divided by those parameters' sigmas (how far from converged)
+    last_step_z: float = math.inf
 
 
 def _solve_linear(G, p, w, starts, sizes):
-    """Per group (contiguous runs from ``starts``), weighted least squares of p on (G, 1): level b, background c."""
-    wG = w * G
-    wp = w * p
-    red = np.add.reduceat
-    sw, sg, sgg, sp, sgp = (red(w, starts), red(wG, starts), red(wG * G, starts), red(wp, starts),
-                            red(wp * G, starts))
-    det = sgg * sw - sg * sg
-    ok = det > 1e-9 * np.maximum(sgg * sw, 1e-300)
-    safe = np.where(ok, det, 1.0)
-    b = np.where(ok, (sgp * sw - sg * sp) / safe, 0.0)
-    c = np.where(ok, (sgg * sp - sg * sgp) / safe, sp / np.maximum(sw, 1e-300))
-    return np.repeat(np.maximum(b, 1e-6), sizes), np.repeat(np.maximum(c, 1e-3), sizes)
+    """Per group (contiguous runs from ``starts``), weighted least squares of p on (G, 1): level b, background c.
 
-
-def _fisher(dG, G, b, w, starts, sizes):
-    """Fisher information of (U, V, H, b_1..b_k, c_1..c_k) under Whittle's likelihood (weights 1/M^2).
-
-    Sums in float32 (thousands of positive terms: relative error ~1e-6),
-    the small matrix in float64.
+    Returns b and c per sample (``sizes``: the groups' lengths). The five
+    sums of every group come from one reduction; the 2 x 2 solves in float64.
     """
-    k = sizes.size
+    X = np.empty((5, G.size), np.float32)
+    X[0] = w
+    np.multiply(w, G, out=X[1])
+    np.multiply(X[1], G, out=X[2])
+    np.multiply(w, p, out=X[3])
+    np.multiply(X[3], G, out=X[4])
+    sw, sg, sgg, sp, sgp = np.add.reduceat(X, starts, axis=1).astype(float)
+    det = sgg * sw - sg * sg
+    ok = det > 1e-9 * sgg * sw
+    if not ok.all():  # G flat within a group: its mean alone
+        det[~ok] = 1.0
+    bc = np.array([(sgp * sw - sg * sp) / det, (sgg * sp - sg * sgp) / det])
+    if not ok.all():
+        bc[0, ~ok] = 0.0
+        bc[1, ~ok] = sp[~ok] / np.maximum(sw[~ok], 1e-300)
+    np.maximum(bc, ((1e-6,), (1e-3,)), out=bc)
+    b, c = np.repeat(bc.astype(np.float32), sizes, axis=1)  # (fancy indexing is 10 x slower)
+    return b, c
+
+
+def _inv3(S):
+    """Inverse of a symmetric positive 3 x 3 matrix by its adjugate (numpy's solvers cost 20-40 us here), or None."""
+    (a, b, c), (_, d, e), (_, _, f) = S.tolist()
+    A, B, C = d * f - e * e, c * e - b * f, b * e - c * d
+    det = a * A + b * B + c * C
+    if not det > 1e-12 * abs(a * d * f) or not math.isfinite(det):
+        return None
+    D, E, F = a * f - c * c, b * c - a * e, a * d - b * b
+    return np.array([[A, B, C], [B, D, E], [C, E, F]]) / det
+
+
+def _scoring(dG, G, b, w, r, starts):
+    """Fisher information and score of (U, V, H) with every group's level and background profiled out.
+
+    Under Whittle's likelihood (weights ``w = 1 / M^2``, residual ``r = (p - M) w``)
+    the information of (U, V, H, b_1..b_k, c_1..c_k) is ``[[A, B], [B^T, D]]``
+    with D block-diagonal (2 x 2 a group); the Schur complement
+    ``A - B D^-1 B^T`` is the information of (U, V, H) alone, and its
+    inverse their covariance. Sums in float32 (thousands of positive terms:
+    relative error ~1e-6), the small matrices in float64.
+
+    Returns
+    -------
+    S : ndarray
+        3 x 3 information of (U, V, H), the levels profiled out.
+    g : ndarray
+        The matching score: the Gauss-Newton step is ``S^-1 g``.
+    """
     J3 = dG * b
-    Jw = J3 * w
-    wG = w * G
-    red = np.add.reduceat
-    F = np.zeros((3 + 2 * k, 3 + 2 * k))
-    F[:3, :3] = Jw @ J3.T
-    F[:3, 3:3 + k] = red(Jw * G, starts, axis=1)
-    F[:3, 3 + k:] = red(Jw, starts, axis=1)
-    d = np.arange(k)
-    F[3 + d, 3 + d] = red(wG * G, starts)
-    F[3 + d, 3 + k + d] = red(wG, starts)
-    F[3 + k + d, 3 + k + d] = red(w, starts)
-    return np.triu(F) + np.triu(F, 1).T, J3
+    X = np.empty((11, G.size), np.float32)
+    Jw = X[3:6]
+    np.multiply(J3, w, out=Jw)
+    np.multiply(Jw, G, out=X[0:3])
+    np.multiply(w, G, out=X[7])
+    np.multiply(X[7], G, out=X[6])
+    X[8] = w
+    np.multiply(r, G, out=X[9])
+    X[10] = r
+    A = (Jw @ J3.T).astype(float)
+    gt = (J3 @ r).astype(float)
+    sums = np.add.reduceat(X, starts, axis=1).astype(float)
+    Bb, Bc = sums[0:3], sums[3:6]
+    dgg, dg, d1, gb, gc = sums[6:]
+    det = dgg * d1 - dg * dg
+    ok = det > 1e-9 * np.maximum(dgg * d1, 1e-300)
+    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+    # rows of B D^-1, group by group
+    Pb = Bb * (d1 * inv) - Bc * (dg * inv)
+    Pc = Bc * (dgg * inv) - Bb * (dg * inv)
+    S = A - Pb @ Bb.T - Pc @ Bc.T
+    g = gt - Pb @ gb - Pc @ gc
+    return 0.5 * (S + S.T), g
+
+
+class _Problem:
+    """The samples of one fit, sorted by group, with the cubature's shifted copies and the model evaluation."""
+
+    def __init__(self, p, kx, ky, group, n_groups, blur, pieces, clip):
+        group = np.asarray(group)
+        # radix sort on a small integer type (the groups are few)
+        order = np.argsort(group.astype(np.uint8 if n_groups <= 256 else np.int32), kind="stable")
+        group = group[order]
+        self.p = np.asarray(p, dtype=np.float32)[order]
+        kx = np.asarray(kx, dtype=np.float32)[order]
+        ky = np.asarray(ky, dtype=np.float32)[order]
+        self.n = self.p.size
+        self.kx0, self.ky0 = kx, ky
+        self.offsets = None
+        if blur is not None:
+            offsets = np.asarray(blur, dtype=float)
+            if offsets.shape == (2,):  # (bx, by): the 4-point rule
+                bx, by = offsets
+                offsets = np.array([[bx, 0.0], [-bx, 0.0], [0.0, by], [0.0, -by]])
+            self.offsets = offsets
+            self.kx = np.concatenate([kx + np.float32(dx) for dx in offsets[:, 0]])
+            self.ky = np.concatenate([ky + np.float32(dy) for dy in offsets[:, 1]])
+        else:
+            self.kx, self.ky = kx, ky
+        sizes_all = np.bincount(group, minlength=n_groups)
+        self.sizes = sizes = sizes_all[sizes_all > 0]
+        self.starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+        self.pieces, self.clip = pieces, clip
+
+    def evaluate(self, th, w, M_prev, jac, with_nll=True, blur=True):
+        """Model, levels and (optionally) the likelihood at ``th``; levels by least squares with weights ``w``.
+
+        ``blur=False`` evaluates the model at the samples' own frequencies only (a quick comparison).
+        """
+        if self.offsets is not None and blur:
+            out = _blurred_power(self.kx, self.ky, self.n, th, self.pieces, jac, self.offsets)
+        else:
+            out = _blurred_power(self.kx0, self.ky0, None, th, self.pieces, jac)
+        G, dG = out if jac else (out, None)
+        p, clip = self.p, self.clip
+        pc = p if (not clip or M_prev is None) else np.minimum(p, clip * M_prev)
+        b, c = _solve_linear(G, pc, w, self.starts, self.sizes)
+        M = b * G
+        M += c
+        if clip:
+            pc = np.minimum(p, clip * M)
+        nll = float(np.sum(np.log(M)) + np.sum(pc / M)) if with_nll else math.nan
+        return nll, G, dG, b, M, pc
+
+
+def best_half_stroke(p, kx, ky, group, n_groups: int, ratios, h_candidates, *, pieces=None,
+                     clip: float = 8.0) -> int:
+    """Index of the half-stroke of ``h_candidates`` whose V (``U = ru H``, ``V = rv H``) explains the samples best.
+
+    A quick comparison: the model unblurred, levels by unweighted least
+    squares (as the first stage of :func:`fit_psf_power` does).
+    """
+    pr = _Problem(p, kx, ky, group, n_groups, None, pieces, clip)
+    ones = np.ones_like(pr.p)
+    ru, rv = ratios
+    nll = [pr.evaluate(np.array([ru * h, rv * h, h]), ones, None, False)[0] for h in h_candidates]
+    return int(np.argmin(nll))
 
 
 def fit_psf_power(p, kx, ky, group, n_groups: int, theta0, *, pieces=None, iterations: int = 2,
                   blur=None, clip: float = 8.0, h_candidates=None,
-                  covariance: bool = True) -> PsfFit:
+                  covariance: bool = True, scan_blur: bool = True) -> PsfFit:
     """Maximum-likelihood (Whittle) fit of ``b_g |K|^2 + c_g`` to whitened periodogram samples.
 
     Parameters
@@ -318,39 +509,17 @@ def fit_psf_power(p, kx, ky, group, n_groups: int, theta0, *, pieces=None, itera
         Half-stroke amplitudes (px) to try first, keeping U/H and V/H.
     covariance : bool
         Compute the covariance (the Fisher information of all parameters).
+    scan_blur : bool
+        Blur the model while trying ``h_candidates`` too (False: 4 times cheaper, coarser).
 
     Returns
     -------
     PsfFit
     """
     theta = np.array(theta0, dtype=float)
-    order = np.argsort(group, kind="stable")
-    group = np.asarray(group)[order]
-    p = np.asarray(p, dtype=np.float32)[order]
-    kx = np.asarray(kx, dtype=np.float32)[order]
-    ky = np.asarray(ky, dtype=np.float32)[order]
-    n = p.size
-    blurred = blur is not None
-    if blurred:
-        bx, by = (np.float32(b) for b in blur)
-        kx_all = np.concatenate([kx + bx, kx - bx, kx, kx])
-        ky_all = np.concatenate([ky, ky, ky + by, ky - by])
-    else:
-        kx_all, ky_all = kx, ky
-    sizes_all = np.bincount(group, minlength=n_groups)
-    sizes = sizes_all[sizes_all > 0]
-    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-
-    def evaluate(th, w, M_prev, jac, with_nll=True):
-        out = _blurred_power(kx_all, ky_all, n if blurred else None, th, pieces, jac)
-        G, dG = out if jac else (out, None)
-        pc = p if (not clip or M_prev is None) else np.minimum(p, clip * M_prev)
-        b, c = _solve_linear(G, pc, w, starts, sizes)
-        M = b * G + c
-        if clip:
-            pc = np.minimum(p, clip * M)
-        nll = float(np.sum(np.log(M)) + np.sum(pc / M)) if with_nll else math.nan
-        return nll, G, dG, b, M, pc
+    pr = _Problem(p, kx, ky, group, n_groups, blur, pieces, clip)
+    p, starts, sizes = pr.p, pr.starts, pr.sizes
+    evaluate = pr.evaluate
 
     ones = np.ones_like(p)
     if h_candidates is not None:
@@ -358,30 +527,30 @@ def fit_psf_power(p, kx, ky, group, n_groups: int, theta0, *, pieces=None, itera
         best = None
         for h in h_candidates:
             th = np.array([ru * h, rv * h, h])
-            nll = evaluate(th, ones, None, False)[0]
+            nll = evaluate(th, ones, None, False, blur=scan_blur)[0]
             if best is None or nll < best[0]:
                 best = (nll, th)
         theta = best[1]
     M = None
     w = ones
     converged = False
-    F = None
+    S = None
+    step_z = math.inf
     n_eval = max(iterations, 1)
     for it in range(n_eval):
         # the likelihood's value only for the deviance, at the last evaluation
         nll, G, dG, b, M, pc = evaluate(theta, w, M, True, with_nll=it == n_eval - 1)
         w = 1.0 / (M * M)
+        r = (pc - M) * w
         # Gauss-Newton on (U, V, H) and every group's level and background together (the
         # levels trade off against the width H: alternating between them converges slowly)
-        F, J3 = _fisher(dG, G, b, w, starts, sizes)
+        S, g = _scoring(dG, G, b, w, r, starts)
         if iterations == 0:
             break
-        r = (pc - M) * w
-        g = np.concatenate([J3 @ r, np.add.reduceat(r * G, starts), np.add.reduceat(r, starts)]).astype(float)
-        try:
-            step = np.linalg.solve(F + 1e-9 * np.diag(np.diag(F)), g)[:3]
-        except np.linalg.LinAlgError:
+        Si = _inv3(S)
+        if Si is None:
             break
+        step = Si @ g
         # a trust region: H within a factor 1.4, the direction of the V within 20 %
         scale = 1.0
         if abs(step[2]) > 0.4 * theta[2]:
@@ -391,17 +560,19 @@ def fit_psf_power(p, kx, ky, group, n_groups: int, theta0, *, pieces=None, itera
             scale = min(scale, lim / math.hypot(step[0], step[1]))
         theta = theta + scale * step
         theta[2] = max(theta[2], 1.0)
+        # the step in units of the parameters' sigmas (Si is their covariance)
+        step_z = float(np.max(np.abs(scale * step) / np.sqrt(np.maximum(np.diag(Si), 1e-300))))
         converged = scale == 1.0 and abs(step[2]) < 1e-2 * theta[2] and math.hypot(step[0], step[1]) < 1e-3 * theta[2]
-    # the covariance from the Fisher information of all parameters (the levels included), taken
-    # at the last evaluation (the final step moves the parameters by a fraction of their sigma)
+    # the covariance from the Fisher information of all parameters (the levels profiled out),
+    # taken at the last evaluation (the final step moves the parameters by a fraction of their sigma)
     cov = np.full((3, 3), np.inf)
-    if covariance and F is not None:
-        try:
-            cov = np.linalg.inv(F)[:3, :3]
-        except np.linalg.LinAlgError:
-            pass
+    if covariance and S is not None:
+        Si = _inv3(S)
+        if Si is not None:
+            cov = Si
     # the no-ridge model: one level per group
-    c0 = np.repeat(np.maximum(np.add.reduceat(pc.astype(float), starts) / sizes, 1e-3), sizes)
-    nll0 = float(np.sum(np.log(c0)) + np.sum(pc / c0))
+    c0 = np.maximum(np.add.reduceat(pc, starts, dtype=float) / sizes, 1e-3)
+    nll0 = float(np.sum(sizes * np.log(c0)) + np.sum(np.add.reduceat(pc, starts, dtype=float) / c0))
     return PsfFit(U=float(theta[0]), V=float(theta[1]), H=float(theta[2]), cov=cov,
-                  deviance=2.0 * (nll0 - nll), n=int(p.size), converged=bool(converged))
+                  deviance=2.0 * (nll0 - nll), n=int(p.size), converged=bool(converged),
+                  last_step_z=step_z)

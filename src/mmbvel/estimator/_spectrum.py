@@ -259,7 +259,7 @@ def angular_profile(white: np.ndarray, ring_weights: np.ndarray | None = None, *
     """Mean whitened power along each direction (paper Figs. 14e, 18d: the "sum along the angular direction")."""
     x = np.minimum(white, clip)
     if ring_weights is None:
-        return x.mean(axis=0)
+        return np.add.reduce(x, axis=0) / x.shape[0]  # the mean, without np.mean's overhead
     return (ring_weights[:, None] * x).sum(axis=0) / ring_weights.sum()
 
 
@@ -298,7 +298,7 @@ def ridge_points(white: np.ndarray, grid: PolarGrid, lo: float, hi: float, *, th
     y1 = np.log(peak)
     y2 = np.log(np.maximum(sub[rows, k + 1], 1e-12))
     den = y0 - 2 * y1 + y2
-    off = np.clip(0.5 * (y0 - y2) / np.where(den < 0, den, -1.0), -0.5, 0.5) * (den < 0)
+    off = np.minimum(np.maximum(0.5 * (y0 - y2) / np.where(den < 0, den, -1.0), -0.5), 0.5) * (den < 0)
     theta = th[a] + (k + off) * grid.dtheta
     rho = grid.rho[rows]
     return rho * np.cos(theta), rho * np.sin(theta), peak, theta
