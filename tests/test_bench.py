@@ -53,6 +53,22 @@ def test_speed_benchmark_structure():
     assert "phaseCorrelate" in format_speed(rep)
 
 
+def test_speed_report_checks_the_targets_and_times_independent_frames():
+    """With the default method, the report times it on a stream and on unrelated frames, and states the targets."""
+    from mmbvel.bench.speed import check_speed
+
+    rep = run_speed(methods=("combined", "spectral-fit"), repeats=10, stream_frames=20, sizes=((256, 192), (512, 384)),
+                    size_repeats=3)
+    assert "spectral-fit (independent frames)" in rep["methods"]
+    checks = check_speed(rep)
+    assert [t.split(" ")[0] for t, _ in checks] == ["combined", "spectral-fit", "spectral-fit", "memory", "cost"]
+    # each verdict is the comparison its text states
+    s = rep["methods"]["spectral-fit"]
+    assert checks[1][1] == (s["median_ms"] <= 2.0) and checks[2][1] == (s["x_phaseCorrelate"] <= 4.0)
+    text = format_speed(rep)
+    assert "Targets" in text and ("[PASS]" in text or "[FAIL]" in text)
+
+
 def test_time_interleaved_counts_calls():
     """Every function is called at least `repeats` times and the times are positive."""
     calls = {"a": 0, "b": 0}

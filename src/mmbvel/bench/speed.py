@@ -197,13 +197,18 @@ def run_speed(
     ests = {m: Estimator(25.0, m) for m in methods}
     for m, est in ests.items():
         fns[m] = (lambda e: (lambda i: e.estimate(frames[i])))(est)
+    cold = None
+    if DEFAULT_METHOD in methods:
+        # the default on unrelated frames: no previous frame to start from (reset before each)
+        cold = f"{DEFAULT_METHOD} (independent frames)"
+        fns[cold] = (lambda e: (lambda i: (e.reset(), e.estimate(frames[i]))))(Estimator(25.0, DEFAULT_METHOD))
     times = time_interleaved(fns, frames, repeats=repeats)
     refs = {k: _stats(times[k]) for k in ("phaseCorrelate (frame pair)", "rfft2 (one frame)")}
     report["references"] = refs
     pc = refs["phaseCorrelate (frame pair)"]["median_ms"]
     ff = refs["rfft2 (one frame)"]["median_ms"]
     res = {}
-    for m in methods:
+    for m in list(methods) + ([cold] if cold else []):
         st = _stats(times[m])
         st["x_phaseCorrelate"] = st["median_ms"] / pc
         st["x_rfft2"] = st["median_ms"] / ff
@@ -261,6 +266,27 @@ def run_speed(
     return report
 
 
+def check_speed(rep: dict) -> list:
+    """The speed issue's targets against a report of :func:`run_speed`: ``[(text, passed), ...]``."""
+    out = []
+    ms = rep["methods"]
+    if "combined" in ms:
+        x = ms["combined"]["x_phaseCorrelate"]
+        out.append((f"combined {x:.2f} x phaseCorrelate <= 0.8 x", x <= 0.8))
+    if DEFAULT_METHOD in ms:
+        s = ms[DEFAULT_METHOD]
+        out.append((f"{DEFAULT_METHOD} (default, on a stream) {s['median_ms']:.2f} ms <= 2 ms", s["median_ms"] <= 2.0))
+        out.append((f"{DEFAULT_METHOD} (default, on a stream) {s['x_phaseCorrelate']:.2f} x phaseCorrelate <= 4 x",
+                    s["x_phaseCorrelate"] <= 4.0))
+    mem = rep["memory"]
+    out.append((f"memory growth over {mem['frames']} frames {mem['rss_growth_mb']:+.2f} MB <= 1 MB",
+                mem["rss_growth_mb"] <= 1.0))
+    worst = max(r[k] for r in rep["sizes"] for k in r if k.endswith("_per_nlogn") and not k.startswith("rfft2")
+                and r["pixels"] >= 256 * 192)
+    out.append((f"cost per n log n from 256x192 up at most {worst:.2f} x that at 256x192 <= 1.2", worst <= 1.2))
+    return out
+
+
 def format_speed(rep: dict) -> str:
     """Plain-text report of :func:`run_speed`."""
     m = rep["machine"]
@@ -269,13 +295,13 @@ def format_speed(rep: dict) -> str:
         f"python {m['python']}, numpy {m['numpy']}, scipy {m['scipy']}, opencv {m['opencv']}, mmbvel {m['mmbvel']}",
         f"single-threaded; frames {rep['frame_shape'][1]} x {rep['frame_shape'][0]}; {rep['repeats']} timed calls each",
         "",
-        f"{'':<30} {'median ms':>9} {'p99 ms':>8} {'frames/s':>9} {'x phaseCorr':>11} {'x rfft2':>8}",
+        f"{'':<42} {'median ms':>9} {'p99 ms':>8} {'frames/s':>9} {'x phaseCorr':>11} {'x rfft2':>8}",
     ]
     for name, s in rep["references"].items():
-        lines.append(f"{name:<30} {s['median_ms']:>9.3f} {s['p99_ms']:>8.3f} {s['fps']:>9.0f}")
+        lines.append(f"{name:<42} {s['median_ms']:>9.3f} {s['p99_ms']:>8.3f} {s['fps']:>9.0f}")
     for name, s in rep["methods"].items():
         lines.append(
-            f"{'method ' + name:<30} {s['median_ms']:>9.3f} {s['p99_ms']:>8.3f} {s['fps']:>9.0f} {s['x_phaseCorrelate']:>11.2f} {s['x_rfft2']:>8.1f}"
+            f"{'method ' + name:<42} {s['median_ms']:>9.3f} {s['p99_ms']:>8.3f} {s['fps']:>9.0f} {s['x_phaseCorrelate']:>11.2f} {s['x_rfft2']:>8.1f}"
         )
     mem = rep["memory"]
     lines += [
@@ -291,4 +317,9 @@ def format_speed(rep: dict) -> str:
     for r in rep["sizes"]:
         cells = [f"{r[k]:>10.3f} ({r[k.replace('_ms', '_per_nlogn')]:>5.2f})".rjust(22) for k in keys]
         lines.append(f"{r['size']:>10} " + " ".join(cells))
+    lines += ["", "Targets (the speed issue):"]
+    lines += [f"  [{'PASS' if ok else 'FAIL'}] {text}" for text, ok in check_speed(rep)]
+    if f"{DEFAULT_METHOD} (independent frames)" in rep["methods"]:
+        lines.append(f"  (independent frames have no previous half-stroke to start from: "
+                     f"{rep['methods'][DEFAULT_METHOD + ' (independent frames)']['median_ms']:.2f} ms)")
     return "\n".join(lines)

@@ -59,7 +59,8 @@ _SEED_MAX_THETA = math.radians(84.0)  # ridges beyond: u > 9.5 vc, outside the m
 # spectral-fit: spectrum samples within this distance (cycles/px) of either ridge line enter the fit
 _FIT_HALF_WIDTH = 0.036
 _FIT_GROUPS = 8  # radial groups, each with its own texture level and background
-_FIT_H_CANDIDATES = (15.0, 25.0, 40.0, 65.0, 100.0)  # half-stroke amplitudes (px) tried first
+# half-stroke amplitudes tried first, px of a 256-pixel-wide frame (scaled with the frame's width)
+_FIT_H_CANDIDATES = (15.0, 25.0, 40.0, 65.0, 100.0)
 _FIT_CLIP = 8.0  # samples above 8 x the model (probability e^-8 for speckle) are spectral lines: clipped
 _FIT_MIN_DEVIANCE = 50.0
 _FIT_COARSE_STEP = 3  # the H search and the first steps on every third sample
@@ -72,7 +73,7 @@ _FIT_MIN_SEED = 0.04  # below u = 0.04 vc (a crawl, standstill) the fit starts f
 _FIT_AXIS_BINS = 1.5  # samples within 1.5 bins of either frequency axis stay out of the fit
 _CRAWL_SIGMA_U = 0.009
 _CRAWL_SIGMA_V = 0.004
-_FIT_RIDGE_WIDTHS = 3.0  # stage 2 keeps samples within 3 / (segment length) of each ridge line...
+_FIT_RIDGE_WIDTHS = 2.0  # stage 2 keeps samples within 2 / (segment length) of each ridge line...
 _FIT_MIN_HALF_WIDTH = 0.012  # ...but at least this (3 bins of a 256-wide frame)
 _FIT_ITERATIONS = 2  # then Fisher-scoring steps on every sample
 _FIT_WARM = True  # start from the last frame's H on a stream
@@ -564,9 +565,10 @@ class Estimator:
             t1, t2 = math.atan(r.gamma1), math.atan(r.gamma2)
             p, kx, ky, group = self._fit_samples([(t1, _FIT_HALF_WIDTH), (t2, _FIT_HALF_WIDTH)], med)
             sl = slice(None, None, _FIT_COARSE_STEP)
-            h0 = 40.0
+            scale = self._shape[1] / 256.0
+            h0 = 40.0 * scale
             coarse = M.fit_psf_power(p[sl], kx[sl], ky[sl], group[sl], _FIT_GROUPS,
-                                     (h0 * r.u / vc, h0 * r.v / vc, h0), h_candidates=_FIT_H_CANDIDATES,
+                                     (h0 * r.u / vc, h0 * r.v / vc, h0), h_candidates=[h * scale for h in _FIT_H_CANDIDATES],
                                      blur=self._blur4, clip=_FIT_CLIP, iterations=_FIT_COARSE_ITERATIONS,
                                      covariance=False, scan_blur=_FIT_SCAN_BLUR)
             U, V, H = coarse.U, coarse.V, coarse.H
