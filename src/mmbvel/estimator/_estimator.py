@@ -65,7 +65,6 @@ _FIT_CLIP = 8.0  # samples above 8 x the model (probability e^-8 for speckle) ar
 _FIT_MIN_DEVIANCE = 50.0
 _FIT_COARSE_STEP = 3  # the H search and the first steps on every third sample
 _FIT_COARSE_ITERATIONS = 3
-_FIT_SCAN_BLUR = True
 _FIT_TURN_CANDIDATES = (0.05, 0.1, 0.15, 0.2)  # cam turn shares tried with stroke="cam"
 _FIT_PHASE_CANDIDATES = (0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875)  # stroke phases tried with stroke="cam"
 _FIT_TURN_PIECES = 3  # pieces a cam's top turn is cut into in the model (2 biases u by -1 % at a 0.15 turn)
@@ -565,12 +564,12 @@ class Estimator:
             t1, t2 = math.atan(r.gamma1), math.atan(r.gamma2)
             p, kx, ky, group = self._fit_samples([(t1, _FIT_HALF_WIDTH), (t2, _FIT_HALF_WIDTH)], med)
             sl = slice(None, None, _FIT_COARSE_STEP)
-            scale = self._shape[1] / 256.0
+            scale = self._shape[1] / 256.0  # the half-strokes tried first scale with the frame's width
             h0 = 40.0 * scale
             coarse = M.fit_psf_power(p[sl], kx[sl], ky[sl], group[sl], _FIT_GROUPS,
                                      (h0 * r.u / vc, h0 * r.v / vc, h0), h_candidates=[h * scale for h in _FIT_H_CANDIDATES],
                                      blur=self._blur4, clip=_FIT_CLIP, iterations=_FIT_COARSE_ITERATIONS,
-                                     covariance=False, scan_blur=_FIT_SCAN_BLUR)
+                                     covariance=False)
             U, V, H = coarse.U, coarse.V, coarse.H
             if not (math.isfinite(U) and math.isfinite(V) and H > 1.0):
                 return r0 or r

@@ -424,7 +424,6 @@ class _Problem:
         kx = np.asarray(kx, dtype=np.float32)[order]
         ky = np.asarray(ky, dtype=np.float32)[order]
         self.n = self.p.size
-        self.kx0, self.ky0 = kx, ky
         self.offsets = None
         if blur is not None:
             offsets = np.asarray(blur, dtype=float)
@@ -432,8 +431,9 @@ class _Problem:
                 bx, by = offsets
                 offsets = np.array([[bx, 0.0], [-bx, 0.0], [0.0, by], [0.0, -by]])
             self.offsets = offsets
-            self.kx = np.concatenate([kx + np.float32(dx) for dx in offsets[:, 0]])
-            self.ky = np.concatenate([ky + np.float32(dy) for dy in offsets[:, 1]])
+            off = offsets.astype(np.float32)
+            self.kx = (kx[None, :] + off[:, :1]).ravel()  # the m shifted copies, one after another
+            self.ky = (ky[None, :] + off[:, 1:]).ravel()
         else:
             self.kx, self.ky = kx, ky
         sizes_all = np.bincount(group, minlength=n_groups)
@@ -441,15 +441,12 @@ class _Problem:
         self.starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
         self.pieces, self.clip = pieces, clip
 
-    def evaluate(self, th, w, M_prev, jac, with_nll=True, blur=True):
-        """Model, levels and (optionally) the likelihood at ``th``; levels by least squares with weights ``w``.
-
-        ``blur=False`` evaluates the model at the samples' own frequencies only (a quick comparison).
-        """
-        if self.offsets is not None and blur:
+    def evaluate(self, th, w, M_prev, jac, with_nll=True):
+        """Model, levels and (optionally) the likelihood at ``th``; levels by least squares with weights ``w``."""
+        if self.offsets is not None:
             out = _blurred_power(self.kx, self.ky, self.n, th, self.pieces, jac, self.offsets)
         else:
-            out = _blurred_power(self.kx0, self.ky0, None, th, self.pieces, jac)
+            out = _blurred_power(self.kx, self.ky, None, th, self.pieces, jac)
         G, dG = out if jac else (out, None)
         p, clip = self.p, self.clip
         pc = p if (not clip or M_prev is None) else np.minimum(p, clip * M_prev)
@@ -478,7 +475,7 @@ def best_half_stroke(p, kx, ky, group, n_groups: int, ratios, h_candidates, *, p
 
 def fit_psf_power(p, kx, ky, group, n_groups: int, theta0, *, pieces=None, iterations: int = 2,
                   blur=None, clip: float = 8.0, h_candidates=None,
-                  covariance: bool = True, scan_blur: bool = True) -> PsfFit:
+                  covariance: bool = True) -> PsfFit:
     """Maximum-likelihood (Whittle) fit of ``b_g |K|^2 + c_g`` to whitened periodogram samples.
 
     Parameters
@@ -509,8 +506,6 @@ def fit_psf_power(p, kx, ky, group, n_groups: int, theta0, *, pieces=None, itera
         Half-stroke amplitudes (px) to try first, keeping U/H and V/H.
     covariance : bool
         Compute the covariance (the Fisher information of all parameters).
-    scan_blur : bool
-        Blur the model while trying ``h_candidates`` too (False: 4 times cheaper, coarser).
 
     Returns
     -------
@@ -527,7 +522,7 @@ def fit_psf_power(p, kx, ky, group, n_groups: int, theta0, *, pieces=None, itera
         best = None
         for h in h_candidates:
             th = np.array([ru * h, rv * h, h])
-            nll = evaluate(th, ones, None, False, blur=scan_blur)[0]
+            nll = evaluate(th, ones, None, False)[0]
             if best is None or nll < best[0]:
                 best = (nll, th)
         theta = best[1]
@@ -561,7 +556,7 @@ def fit_psf_power(p, kx, ky, group, n_groups: int, theta0, *, pieces=None, itera
         theta = theta + scale * step
         theta[2] = max(theta[2], 1.0)
         # the step in units of the parameters' sigmas (Si is their covariance)
-        step_z = float(np.max(np.abs(scale * step) / np.sqrt(np.maximum(np.diag(Si), 1e-300))))
+        step_z = max(abs(scale * float(step[j])) / math.sqrt(max(float(Si[j, j]), 1e-300)) for j in range(3))
         converged = scale == 1.0 and abs(step[2]) < 1e-2 * theta[2] and math.hypot(step[0], step[1]) < 1e-3 * theta[2]
     # the covariance from the Fisher information of all parameters (the levels profiled out),
     # taken at the last evaluation (the final step moves the parameters by a fraction of their sigma)
@@ -571,8 +566,9 @@ def fit_psf_power(p, kx, ky, group, n_groups: int, theta0, *, pieces=None, itera
         if Si is not None:
             cov = Si
     # the no-ridge model: one level per group
-    c0 = np.maximum(np.add.reduceat(pc, starts, dtype=float) / sizes, 1e-3)
-    nll0 = float(np.sum(sizes * np.log(c0)) + np.sum(np.add.reduceat(pc, starts, dtype=float) / c0))
+    sp = np.add.reduceat(pc, starts, dtype=float)
+    c0 = np.maximum(sp / sizes, 1e-3)
+    nll0 = float(np.dot(sizes, np.log(c0)) + np.sum(sp / c0))
     return PsfFit(U=float(theta[0]), V=float(theta[1]), H=float(theta[2]), cov=cov,
                   deviance=2.0 * (nll0 - nll), n=int(p.size), converged=bool(converged),
                   last_step_z=step_z)
