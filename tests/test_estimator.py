@@ -406,3 +406,47 @@ def test_a_stream_starts_from_the_last_half_stroke_and_notices_a_new_sensor(text
     assert stream._h_prev == pytest.approx(2 * h)
     stream.reset()
     assert stream._h_prev is None
+
+
+def _scratch(frame, angle_deg, contrast=-40.0, seed=0):
+    """A sharp straight line across the frame (a scratch on the lens: it does not move with the ground)."""
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    out = frame.astype(np.float32)
+    h, w = out.shape
+    c = np.array([w / 2 + rng.uniform(-30, 30), h / 2 + rng.uniform(-20, 20)])
+    d = np.array([math.cos(math.radians(angle_deg)), math.sin(math.radians(angle_deg))]) * 2 * w
+    cv2.line(out, tuple(int(x) for x in c - d), tuple(int(x) for x in c + d), float(out.mean() + contrast), 2, cv2.LINE_AA)
+    return np.clip(out, 0, 255).astype(np.uint8)
+
+
+@pytest.mark.parametrize("angle", [20.0, 50.0, 110.0, 140.0])
+def test_a_scratched_lens_is_masked_and_the_v_beside_it_measured(render, angle):
+    """A sharp line (not blurred: fixed on the lens) outshines the ridges; it is masked, not taken for one."""
+    u = 45.0
+    frame = _scratch(render("polyhaven_asphalt_02", u, 2.0, half_stroke=40.0, seed=int(angle)), angle, seed=int(angle))
+    est = Estimator(25.0)
+    r = est.estimate(frame)
+    assert r.valid, r.error
+    assert len(est._lines) >= 1
+    assert abs(r.u - u) < max(3 * r.sigma_u, 0.015 * u)
+    assert abs(r.v - 2.0) < 0.8
+
+
+def test_sharp_frames_and_plain_blurs_are_not_a_v(textures):
+    """No modulation: a nearly sharp frame (short exposure) or a plain blur, with or without a scratch, is invalid.
+
+    (A sharp texture's speckle used to read as a flat V at 150-200 km/h.)
+    """
+    from mmbvel.sim import MotionState, SensorConfig, render_frame
+
+    for k, (u, exposure) in enumerate(((10.0, 0.006), (10.0, 0.012), (80.0, 0.012))):
+        sensor = SensorConfig(vc=1e-3, exposure=exposure, noise_sigma=2.0)
+        for name in ("polyhaven_asphalt_02", "skimage_gravel"):
+            rng = np.random.default_rng(40 + k)
+            frame = render_frame(textures[name], sensor, MotionState(u=u, v=0.0, origin=(250.0, 310.0)), rng=rng)
+            for f in (frame, _scratch(frame, 35.0 + 20 * k, seed=k)):
+                r = Estimator(25.0).estimate(f)
+                assert not r.valid, (name, u, exposure, r)
+                assert r.error

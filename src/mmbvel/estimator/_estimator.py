@@ -75,6 +75,16 @@ _CRAWL_SIGMA_V = 0.004
 _FIT_RIDGE_WIDTHS = 2.0  # stage 2 keeps samples within 2 / (segment length) of each ridge line...
 _FIT_MIN_HALF_WIDTH = 0.012  # ...but at least this (3 bins of a 256-wide frame)
 _FIT_ITERATIONS = 2  # then Fisher-scoring steps on every sample
+_FIT_FALLBACK = "invalid"  # when the fit fails: "ridge" (its result) or "invalid"
+# a fitted half-stroke below this (px of a 256-wide frame) is one blur direction split by speckle,
+# not a modulation (sharp frames and plain motion blurs read as flat V's at 150-200 km/h)
+_FIT_MIN_H = 8.0
+_LINE_BINS = 2.0  # a sharp line's spectrum is masked this many bins each side (scratched lens)
+_MAX_LINES = 2
+_LINE_OUTER_RHO = 0.3  # ...when, beyond this radius (cycles/px), it is still this many times the
+_LINE_MIN_OUTER = 5.0  # background (scratches: 12-140; painted lines on the ground, blurred: 0.7-2)
+_LINE_MIN_DEVIANCE = 0.3  # the V found beside a masked line needs this deviance a sample (real: 5 % below)
+_LINE_TRIGGERS = ("only one blur direction", "ambiguous ridges")
 _FIT_WARM = True  # start from the last frame's H on a stream
 _FIT_WARM_ITERATIONS = 2  # steps from the last frame's H (a stream), with no H search
 _FIT_WARM_H_TOL = 0.15  # ...kept when H moved less than this from there
@@ -204,6 +214,8 @@ class Estimator:
         self._previous: EstimateResult | None = None
         self._prev_sigma_gamma = (math.inf, math.inf)
         self._h_prev: float | None = None  # spectral-fit: the last frame's half-stroke, px
+        self._lines: tuple = ()  # directions of sharp lines masked in this frame
+        self._fit_devn = math.inf  # the last accepted fit's deviance per sample
         self._last_sigma_gamma = (math.inf, math.inf)
 
     # ---------------------------------------------------------------- state
@@ -318,9 +330,18 @@ class Estimator:
             polar = S.polar_spectrum(P, self._grid)
             med = S.ring_medians(polar)
             white = S.whiten_rings(polar, out=polar, med=med)
+            self._lines = ()
             result = self._estimate_from_spectrum(white)
+            if not result.valid and self.method == "spectral-fit":
+                result = self._without_fixed_lines(white, result)
         if self.method == "spectral-fit" and result.valid:
+            self._fit_devn = math.inf
             result = self._model_fit(result, P, med)
+            if self._lines and result.valid and self._fit_devn < _LINE_MIN_DEVIANCE:
+                # the second chance, beside a masked line, must be a clear V
+                result = EstimateResult.invalid(
+                    f"a sharp line (a scratch on the lens?) was masked, and the V beside it is too weak "
+                    f"(deviance {self._fit_devn:.2f} a sample)", self.method)
         if result.valid:
             self._previous = result
             self._prev_sigma_gamma = self._last_sigma_gamma
@@ -370,6 +391,53 @@ class Estimator:
             windows = [(max(s - w, -lim), min(s + w, lim)) for s, w in seeds]
         result = self._fit_windows(white, windows, ridge_like, prev, contrast)
         return self._unambiguous(result, peaks) if ridge_like else result
+
+    def _without_fixed_lines(self, white: np.ndarray, failed: EstimateResult) -> EstimateResult:
+        """A frame spoiled by a sharp straight line (a scratch on the lens, a wire): the V beside it.
+
+        A line that does not move with the ground is not blurred: its
+        spectrum is a narrow line through the origin, far stronger than the
+        ridges, and the frame reads as one blur direction or as ambiguous.
+        Such a line keeps its power out to the outer rings, where a painted
+        line on the road, blurred like the texture, has none left (outside
+        the ridges): so the strongest direction is masked (every sample
+        within ``_LINE_BINS`` bins of its line) only when it is still
+        ``_LINE_MIN_OUTER`` times the background beyond ``_LINE_OUTER_RHO``,
+        and the V sought again, up to ``_MAX_LINES`` times; the fit then
+        leaves those samples out too. The frame stays invalid unless a
+        balanced, unambiguous V is found.
+        """
+        err = failed.error or ""
+        if not any(k in err for k in _LINE_TRIGGERS):
+            return failed
+        grid = self._grid
+        h, w = self._shape
+        band = _LINE_BINS / max(h, w)
+        rho = grid.rho[:, None]
+        half = np.arcsin(np.minimum(band / rho, 1.0))  # the line's half-width in angle, ring by ring
+        masked = white.copy()
+        lines = []
+        for _ in range(_MAX_LINES):
+            pk = _profile_peaks(S.angular_profile(masked), self._theta)
+            inside = pk.maxima[np.abs(self._theta[pk.maxima]) <= _SEED_MAX_THETA]
+            if inside.size == 0:
+                break
+            t = float(self._theta[inside[np.argmax(pk.sm[inside])]])
+            d = np.abs((self._theta[None, :] - t + math.pi / 2) % math.pi - math.pi / 2)
+            # a sharp line keeps its power out to the outer rings; a painted line on the ground is
+            # blurred with the texture, and there only a ridge is left
+            near = d <= half
+            on = white[near & (grid.rho > _LINE_OUTER_RHO)[:, None]]
+            if not (on.size and _median(on) >= _LINE_MIN_OUTER):
+                break
+            masked[near] = 1.0  # the whitened background level
+            lines.append(t)
+            self._lines = tuple(lines)
+            r = self._estimate_from_spectrum(masked)
+            if r.valid:
+                return r
+        self._lines = ()
+        return failed
 
     def _unambiguous(self, r: EstimateResult, profile) -> EstimateResult:
         """Invalid when another direction on a ridge's side of the profile is nearly as strong as that ridge.
@@ -485,6 +553,8 @@ class Estimator:
             if wd < _FIT_HALF_WIDTH:
                 # the tiers' direction windows are wider than the strip near their inner edge
                 keep &= np.abs(ky * math.cos(t) - kx * math.sin(t)) <= wd
+            for tl in self._lines:  # a masked sharp line's samples stay out
+                keep &= np.abs(ky * math.cos(tl) - kx * math.sin(tl)) > _LINE_BINS / max(h, w)
             # the union of the neighbourhoods (they meet near the origin)
             keep &= ~mark[i]
             i = i[keep]
@@ -572,20 +642,25 @@ class Estimator:
                                      covariance=False)
             U, V, H = coarse.U, coarse.V, coarse.H
             if not (math.isfinite(U) and math.isfinite(V) and H > 1.0):
-                return r0 or r
+                return r0 or self._no_fit(r, "the V model did not converge")
             pieces = None
             if self.stroke != "triangle":
                 pieces, (U, V, H) = self._fit_stroke(p[sl], kx[sl], ky[sl], group[sl], (U, V, H), coarse.deviance)
             fit = self._fine_fit(U, V, H, pieces, med, _FIT_ITERATIONS)[0]
         U, V, H = fit.U, fit.V, fit.H
         if not (math.isfinite(U) and math.isfinite(V) and H > 1.0) or fit.deviance < _FIT_MIN_DEVIANCE:
-            return r0 or r  # the model did not take hold: keep the ridge fit and its sigma
+            # the model did not take hold: the ridges are not a V's
+            return r0 or self._no_fit(r, f"the V model explains too little of the spectrum (deviance {fit.deviance:.0f})")
+        if r0 is None and H < _FIT_MIN_H * self._shape[1] / 256.0:
+            # a V this flat is one blur direction split by speckle (a plain motion blur, a sharp frame)
+            return self._no_fit(r, f"the V's half-stroke came out {H:.1f} px: too short to be the modulation "
+                                   "(a plain motion blur or a sharp frame?)")
         u, v = vc * abs(U) / H, vc * V / H
         # the fit must stay near the ridges it was seeded from
         ref = r0 or r
         if abs(u - ref.u) > max(8.0 * ref.sigma_u, 0.1 * ref.u) + 0.02 * vc or \
                 abs(v - ref.v) > max(8.0 * ref.sigma_v, 0.2 * vc):
-            return ref
+            return ref if r0 is not None else self._no_fit(r, "the V model and the ridges disagree")
         Jac = np.array([[vc / H, 0.0, -vc * abs(U) / H**2], [0.0, vc / H, -vc * V / H**2]])
         cov = Jac @ fit.cov @ Jac.T * _FIT_SIGMA_SCALE**2
         su, sv = math.sqrt(max(cov[0, 0], 0.0)), math.sqrt(max(cov[1, 1], 0.0))
@@ -597,11 +672,18 @@ class Estimator:
             sv = max(sv, _CRAWL_SIGMA_V * vc * vc / max(u, 0.01 * vc))
         else:
             self._h_prev = H  # the next frame's start (crawls leave it: their H is poorly measured)
+        self._fit_devn = fit.deviance / max(fit.n, 1)
         g1, g2 = -abs(U) / (V + H), -abs(U) / (V - H)
         # slopes' sigmas for the constraint windows of the next frame
         self._last_sigma_gamma = (su / max(u, 1e-9) * abs(g1), su / max(u, 1e-9) * abs(g2))
         return replace(r, u=float(u), v=float(v), sigma_u=float(su), sigma_v=float(min(sv, 2 * vc)),
                        **_v_geometry(g1, g2))
+
+    def _no_fit(self, r: EstimateResult, why: str) -> EstimateResult:
+        """When the model fit fails: the ridge stage's result (``_FIT_FALLBACK == "ridge"``) or invalid."""
+        if _FIT_FALLBACK == "ridge":
+            return r
+        return EstimateResult.invalid(why, self.method)
 
     def _fine_fit(self, U: float, V: float, H: float, pieces, med: np.ndarray, iterations: int):
         """Stage 2 of :meth:`_model_fit`: all samples within a few ridge widths of each ridge, from (U, V, H).
