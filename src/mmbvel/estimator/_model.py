@@ -460,13 +460,14 @@ class _Problem:
 
 
 def best_half_stroke(p, kx, ky, group, n_groups: int, ratios, h_candidates, *, pieces=None,
-                     clip: float = 8.0) -> int:
+                     clip: float = 8.0, blur=None) -> int:
     """Index of the half-stroke of ``h_candidates`` whose V (``U = ru H``, ``V = rv H``) explains the samples best.
 
-    A quick comparison: the model unblurred, levels by unweighted least
-    squares (as the first stage of :func:`fit_psf_power` does).
+    A quick comparison: levels by unweighted least squares (as the first
+    stage of :func:`fit_psf_power` does), the model unblurred unless ``blur``
+    is given.
     """
-    pr = _Problem(p, kx, ky, group, n_groups, None, pieces, clip)
+    pr = _Problem(p, kx, ky, group, n_groups, blur, pieces, clip)
     ones = np.ones_like(pr.p)
     ru, rv = ratios
     nll = [pr.evaluate(np.array([ru * h, rv * h, h]), ones, None, False)[0] for h in h_candidates]
