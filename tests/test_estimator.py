@@ -450,3 +450,31 @@ def test_sharp_frames_and_plain_blurs_are_not_a_v(textures):
                 r = Estimator(25.0).estimate(f)
                 assert not r.valid, (name, u, exposure, r)
                 assert r.error
+
+
+def test_cam_sigma_includes_the_stroke_choice(textures):
+    """stroke='cam' picks a turn and phase among candidates; sigma_u carries the spread of their slopes."""
+    from mmbvel.sim import MotionState, SensorConfig, render_frame
+
+    sensor = SensorConfig(vc=25.0, noise_sigma=4.0, profile="cam", turn_fraction=0.15, phase=0.2).with_half_stroke(35.0)
+    rng = np.random.default_rng(7)
+    frame = render_frame(textures["polyhaven_asphalt_02"], sensor,
+                         MotionState(u=50.0, v=1.0, origin=tuple(rng.uniform(0, 900, 2))), rng=rng)
+    est = Estimator(25.0, stroke="cam")
+    spreads = []
+    orig = est._fit_stroke
+
+    def spy(*a, **k):
+        out = orig(*a, **k)
+        spreads.append(est._stroke_var)
+        return out
+
+    est._fit_stroke = spy
+    r = est.estimate(frame)
+    assert r.valid, r.error
+    var_u, var_v = spreads[0]
+    assert var_u > 0 and var_v > 0 and math.isfinite(var_u)
+    # sigma is at least the spread of the candidates (added in quadrature to the fit's own)
+    assert r.sigma_u >= 25.0 * math.sqrt(var_u) * (1 - 1e-9)
+    assert r.sigma_v >= 25.0 * math.sqrt(var_v) * (1 - 1e-9)
+    assert est._stroke_var is None  # used once, for this frame

@@ -216,6 +216,7 @@ class Estimator:
         self._h_prev: float | None = None  # spectral-fit: the last frame's half-stroke, px
         self._lines: tuple = ()  # directions of sharp lines masked in this frame
         self._fit_devn = math.inf  # the last accepted fit's deviance per sample
+        self._stroke_var = None  # stroke="cam": the variance of u/vc, v/vc over the stroke candidates
         self._last_sigma_gamma = (math.inf, math.inf)
 
     # ---------------------------------------------------------------- state
@@ -576,15 +577,24 @@ class Estimator:
         it is; with ``stroke="cam"`` the turn share, then the phase, that the
         spectrum likes best (largest deviance) is kept, the triangle's
         ``deviance`` being the one to beat.
+
+        With ``"cam"``, the candidates' slopes also give the uncertainty of
+        the choice (``self._stroke_var``: the variance of u / vc and v / vc
+        over the candidates, weighted by their likelihood, the deviances
+        tempered by the sigma scale for correlated bins), which
+        :meth:`_model_fit` adds to the fit's own.
         """
         cam = self.stroke == "cam"
         best, pieces, turn = (deviance if cam else -math.inf), None, 0.0
+        tried = [(deviance, uvh[0] / uvh[2], uvh[1] / uvh[2])] if cam else []
 
         def consider(phase: float, w: float) -> None:
             nonlocal best, pieces, uvh, turn
             pc = M.stroke_pieces(phase, w, n_turn=_FIT_TURN_PIECES)
             f = M.fit_psf_power(p, kx, ky, group, _FIT_GROUPS, uvh, pieces=pc, blur=self._blur4, clip=_FIT_CLIP,
                                 iterations=2, covariance=False)
+            if math.isfinite(f.deviance) and f.H > 0:
+                tried.append((f.deviance, f.U / f.H, f.V / f.H))
             if f.deviance > best:
                 best, pieces, uvh, turn = f.deviance, pc, (f.U, f.V, f.H), w
 
@@ -593,6 +603,11 @@ class Estimator:
         if cam:
             for phase in _FIT_PHASE_CANDIDATES:
                 consider(phase, turn)
+            d = np.array([t[0] for t in tried])
+            wts = np.exp((d - d.max()) / (2.0 * _FIT_SIGMA_SCALE**2))
+            wts /= wts.sum()
+            ru, rv = np.abs([t[1] for t in tried]), np.array([t[2] for t in tried])
+            self._stroke_var = (float(wts @ (ru - wts @ ru) ** 2), float(wts @ (rv - wts @ rv) ** 2))
         return pieces, uvh
 
     def _model_fit(self, r: EstimateResult, P: np.ndarray, med: np.ndarray) -> EstimateResult:
@@ -664,6 +679,11 @@ class Estimator:
         Jac = np.array([[vc / H, 0.0, -vc * abs(U) / H**2], [0.0, vc / H, -vc * V / H**2]])
         cov = Jac @ fit.cov @ Jac.T * _FIT_SIGMA_SCALE**2
         su, sv = math.sqrt(max(cov[0, 0], 0.0)), math.sqrt(max(cov[1, 1], 0.0))
+        if self.stroke == "cam" and self._stroke_var is not None:
+            # the turn and phase picked from a few candidates: their spread is part of the error
+            su = math.hypot(su, vc * math.sqrt(self._stroke_var[0]))
+            sv = math.hypot(sv, vc * math.sqrt(self._stroke_var[1]))
+            self._stroke_var = None
         if r0 is not None or self._last_pairs:
             # Crawling, the ridges overlap: v then shows only in how far apart they lean (which
             # vanishes with u) and in the segments' lengths, which the window's blur muddles.
