@@ -79,6 +79,7 @@ _FIT_FALLBACK = "invalid"  # when the fit fails: "ridge" (its result) or "invali
 # a fitted half-stroke below this (px of a 256-wide frame) is one blur direction split by speckle,
 # not a modulation (sharp frames and plain motion blurs read as flat V's at 150-200 km/h)
 _FIT_MIN_H = 8.0
+_FIT_FLAT_V = 2.0  # ...when the V is flatter than U = 2 H (u > 2 vc)
 _LINE_BINS = 2.0  # a sharp line's spectrum is masked this many bins each side (scratched lens)
 _MAX_LINES = 2
 _LINE_OUTER_RHO = 0.3  # ...when, beyond this radius (cycles/px), it is still this many times the
@@ -666,10 +667,11 @@ class Estimator:
         if not (math.isfinite(U) and math.isfinite(V) and H > 1.0) or fit.deviance < _FIT_MIN_DEVIANCE:
             # the model did not take hold: the ridges are not a V's
             return r0 or self._no_fit(r, f"the V model explains too little of the spectrum (deviance {fit.deviance:.0f})")
-        if r0 is None and H < _FIT_MIN_H * self._shape[1] / 256.0:
-            # a V this flat is one blur direction split by speckle (a plain motion blur, a sharp frame)
-            return self._no_fit(r, f"the V's half-stroke came out {H:.1f} px: too short to be the modulation "
-                                   "(a plain motion blur or a sharp frame?)")
+        if r0 is None and H < _FIT_MIN_H * self._shape[1] / 256.0 and abs(U) > _FIT_FLAT_V * H:
+            # a V this short and flat is one blur direction split by speckle (a plain motion blur, a
+            # sharp frame); a short stroke at low speed still makes a clear, steep V
+            return self._no_fit(r, f"the V came out flat with a half-stroke of {H:.1f} px: too short to be the "
+                                   "modulation (a plain motion blur or a sharp frame?)")
         u, v = vc * abs(U) / H, vc * V / H
         # the fit must stay near the ridges it was seeded from
         ref = r0 or r
