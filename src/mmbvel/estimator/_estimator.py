@@ -617,7 +617,11 @@ class Estimator:
         Stage 1 fits every third sample within ``_FIT_HALF_WIDTH`` of either
         ridge, starting from the ridge fit and a few half-stroke lengths;
         stage 2 refits all samples within a few ridge widths (which the
-        segments' lengths from stage 1 give) of each ridge.
+        segments' lengths from stage 1 give) of each ridge. On a stream the
+        previous frame's half-stroke replaces stage 1 when the fit from it
+        settles (see ``_FIT_WARM_*``). A fit that fails, strays from its
+        seed, or gives a flat V with a tiny half-stroke makes the frame
+        invalid (crawls keep the ridge stage's standstill result).
         """
         self._P = P
         vc = self.vc
