@@ -75,7 +75,6 @@ _CRAWL_SIGMA_V = 0.004
 _FIT_RIDGE_WIDTHS = 2.0  # stage 2 keeps samples within 2 / (segment length) of each ridge line...
 _FIT_MIN_HALF_WIDTH = 0.012  # ...but at least this (3 bins of a 256-wide frame)
 _FIT_ITERATIONS = 2  # then Fisher-scoring steps on every sample
-_FIT_FALLBACK = "invalid"  # when the fit fails: "ridge" (its result) or "invalid"
 # a fitted half-stroke below this (px of a 256-wide frame) is one blur direction split by speckle,
 # not a modulation (sharp frames and plain motion blurs read as flat V's at 150-200 km/h)
 _FIT_MIN_H = 8.0
@@ -216,7 +215,6 @@ class Estimator:
         self._prev_sigma_gamma = (math.inf, math.inf)
         self._h_prev: float | None = None  # spectral-fit: the last frame's half-stroke, px
         self._lines: tuple = ()  # directions of sharp lines masked in this frame
-        self._fit_devn = math.inf  # the last accepted fit's deviance per sample
         self._stroke_var = None  # stroke="cam": the variance of u/vc, v/vc over the stroke candidates
         self._last_sigma_gamma = (math.inf, math.inf)
 
@@ -337,13 +335,7 @@ class Estimator:
             if not result.valid and self.method == "spectral-fit":
                 result = self._without_fixed_lines(white, result)
         if self.method == "spectral-fit" and result.valid:
-            self._fit_devn = math.inf
             result = self._model_fit(result, P, med)
-            if self._lines and result.valid and self._fit_devn < _LINE_MIN_DEVIANCE:
-                # the second chance, beside a masked line, must be a clear V
-                result = EstimateResult.invalid(
-                    f"a sharp line (a scratch on the lens?) was masked, and the V beside it is too weak "
-                    f"(deviance {self._fit_devn:.2f} a sample)", self.method)
         if result.valid:
             self._previous = result
             self._prev_sigma_gamma = self._last_sigma_gamma
@@ -357,13 +349,13 @@ class Estimator:
         if ridge_like:
             profile = S.angular_profile(white)
             contrast = _profile_contrast(profile)
-            peaks = _profile_peaks(profile, self._theta)
             if contrast < 1.3:
                 return EstimateResult.invalid(
                     f"no blur ridges in the spectrum (angular contrast {contrast:.2f}): "
                     "no texture, pure noise or no blur",
                     self.method,
                 )
+            peaks = _profile_peaks(profile, self._theta)
         prev = self._previous
         if windows is not None:
             pass  # the caller sampled the spectrum in these constraint windows
@@ -554,9 +546,9 @@ class Estimator:
             keep = (kx > ax) & (np.abs(ky) > ay)
             if wd < _FIT_HALF_WIDTH:
                 # the tiers' direction windows are wider than the strip near their inner edge
-                keep &= np.abs(ky * math.cos(t) - kx * math.sin(t)) <= wd
+                keep &= _line_distance(kx, ky, t) <= wd
             for tl in self._lines:  # a masked sharp line's samples stay out
-                keep &= np.abs(ky * math.cos(tl) - kx * math.sin(tl)) > _LINE_BINS / max(h, w)
+                keep &= _line_distance(kx, ky, tl) > _LINE_BINS / max(h, w)
             # the union of the neighbourhoods (they meet near the origin)
             keep &= ~mark[i]
             i = i[keep]
@@ -662,7 +654,7 @@ class Estimator:
                                      covariance=False)
             U, V, H = coarse.U, coarse.V, coarse.H
             if not (math.isfinite(U) and math.isfinite(V) and H > 1.0):
-                return r0 or self._no_fit(r, "the V model did not converge")
+                return r0 or EstimateResult.invalid("the V model did not converge", self.method)
             pieces = None
             if self.stroke != "triangle":
                 pieces, (U, V, H) = self._fit_stroke(p[sl], kx[sl], ky[sl], group[sl], (U, V, H), coarse.deviance)
@@ -670,18 +662,19 @@ class Estimator:
         U, V, H = fit.U, fit.V, fit.H
         if not (math.isfinite(U) and math.isfinite(V) and H > 1.0) or fit.deviance < _FIT_MIN_DEVIANCE:
             # the model did not take hold: the ridges are not a V's
-            return r0 or self._no_fit(r, f"the V model explains too little of the spectrum (deviance {fit.deviance:.0f})")
+            return r0 or EstimateResult.invalid(
+                f"the V model explains too little of the spectrum (deviance {fit.deviance:.0f})", self.method)
         if r0 is None and H < _FIT_MIN_H * self._shape[1] / 256.0 and abs(U) > _FIT_FLAT_V * H:
             # a V this short and flat is one blur direction split by speckle (a plain motion blur, a
             # sharp frame); a short stroke at low speed still makes a clear, steep V
-            return self._no_fit(r, f"the V came out flat with a half-stroke of {H:.1f} px: too short to be the "
-                                   "modulation (a plain motion blur or a sharp frame?)")
+            return EstimateResult.invalid(f"the V came out flat with a half-stroke of {H:.1f} px: too short to be "
+                                          "the modulation (a plain motion blur or a sharp frame?)", self.method)
         u, v = vc * abs(U) / H, vc * V / H
         # the fit must stay near the ridges it was seeded from
         ref = r0 or r
         if abs(u - ref.u) > max(8.0 * ref.sigma_u, 0.1 * ref.u) + 0.02 * vc or \
                 abs(v - ref.v) > max(8.0 * ref.sigma_v, 0.2 * vc):
-            return ref if r0 is not None else self._no_fit(r, "the V model and the ridges disagree")
+            return ref if r0 is not None else EstimateResult.invalid("the V model and the ridges disagree", self.method)
         Jac = np.array([[vc / H, 0.0, -vc * abs(U) / H**2], [0.0, vc / H, -vc * V / H**2]])
         cov = Jac @ fit.cov @ Jac.T * _FIT_SIGMA_SCALE**2
         su, sv = math.sqrt(max(cov[0, 0], 0.0)), math.sqrt(max(cov[1, 1], 0.0))
@@ -698,18 +691,16 @@ class Estimator:
             sv = max(sv, _CRAWL_SIGMA_V * vc * vc / max(u, 0.01 * vc))
         else:
             self._h_prev = H  # the next frame's start (crawls leave it: their H is poorly measured)
-        self._fit_devn = fit.deviance / max(fit.n, 1)
+        devn = fit.deviance / max(fit.n, 1)
+        if self._lines and devn < _LINE_MIN_DEVIANCE:
+            # the second chance, beside a masked line, must be a clear V
+            return EstimateResult.invalid(f"a sharp line (a scratch on the lens?) was masked, and the V beside it "
+                                          f"is too weak (deviance {devn:.2f} a sample)", self.method)
         g1, g2 = -abs(U) / (V + H), -abs(U) / (V - H)
         # slopes' sigmas for the constraint windows of the next frame
         self._last_sigma_gamma = (su / max(u, 1e-9) * abs(g1), su / max(u, 1e-9) * abs(g2))
         return replace(r, u=float(u), v=float(v), sigma_u=float(su), sigma_v=float(min(sv, 2 * vc)),
                        **_v_geometry(g1, g2))
-
-    def _no_fit(self, r: EstimateResult, why: str) -> EstimateResult:
-        """When the model fit fails: the ridge stage's result (``_FIT_FALLBACK == "ridge"``) or invalid."""
-        if _FIT_FALLBACK == "ridge":
-            return r
-        return EstimateResult.invalid(why, self.method)
 
     def _fine_fit(self, U: float, V: float, H: float, pieces, med: np.ndarray, iterations: int):
         """Stage 2 of :meth:`_model_fit`: all samples within a few ridge widths of each ridge, from (U, V, H).
@@ -981,6 +972,11 @@ def _smooth_circular(x: np.ndarray, sigma_bins: float) -> np.ndarray:
     k /= k.sum()
     xp = np.concatenate([x[-r:], x, x[:r]])
     return np.convolve(xp, k, mode="valid")[:n]
+
+
+def _line_distance(kx, ky, theta: float):
+    """Distance (cycles/px) of frequencies from the line through the origin in direction ``theta``."""
+    return np.abs(ky * math.cos(theta) - kx * math.sin(theta))
 
 
 @dataclass(frozen=True)

@@ -245,11 +245,10 @@ def _parts(kx, ky, theta, pieces, jacobian):
 def _blurred_power(kx4, ky4, n, theta, pieces, jacobian, offsets=None):
     """The model power averaged over m cubature points, or at the points when ``n`` is None.
 
-    ``kx4, ky4`` are the m stacked shifted copies of the n samples: with
-    ``offsets`` (m x 2, cycles/px) ``kx4 = [kx + dx_1, ..., kx + dx_m]``;
-    without, the 4-point rule ``[kx + bx, kx - bx, kx, kx]``,
-    ``[ky, ky, ky + by, ky - by]``. Returns ``|K|^2`` and, with
-    ``jacobian``, its (3, n) gradient in (U, V, H).
+    ``kx4, ky4`` are the m stacked shifted copies of the n samples,
+    ``kx4 = [kx + dx_1, ..., kx + dx_m]`` for the ``offsets`` (m x 2,
+    cycles/px; see :func:`window_cubature`), which the gradient needs.
+    Returns ``|K|^2`` and, with ``jacobian``, its (3, n) gradient in (U, V, H).
     """
     G, A, B, c, k = _parts(kx4, ky4, theta, pieces, jacobian)
     f32 = np.float32
@@ -265,8 +264,7 @@ def _blurred_power(kx4, ky4, n, theta, pieces, jacobian, offsets=None):
     if not jacobian:
         return Gm
     if offsets is None:
-        bx, by = float(kx4[0] - kx4[2 * n]), float(ky4[2 * n] - ky4[0])
-        offsets = np.array([[bx, 0.0], [-bx, 0.0], [0.0, by], [0.0, -by]])
+        raise ValueError("the blurred model's gradient needs the cubature's offsets")
     Am, Bm = A.reshape(m, n), B.reshape(m, n)
     kx = kx4[:n] - f32(offsets[0, 0])
     ky = ky4[:n] - f32(offsets[0, 1])
@@ -292,15 +290,18 @@ def window_cubature(shape, points: int = 4) -> np.ndarray:
     ``+-sqrt(2)`` RMS widths on each axis (odd moments vanish too), or 3 at
     the corners of a triangle of radius ``sqrt(2)`` RMS widths (25 % less work).
     """
+    if points == 4:
+        return _four_point(*window_blur(shape))
+    if points != 3:
+        raise ValueError(f"points must be 3 or 4, not {points!r}")
     h, w = shape
     r = HANN_BLUR_BINS * math.sqrt(2.0)
-    if points == 4:
-        pts = [(r, 0.0), (-r, 0.0), (0.0, r), (0.0, -r)]
-    elif points == 3:
-        pts = [(r * math.cos(a), r * math.sin(a)) for a in (0.0, 2 * math.pi / 3, 4 * math.pi / 3)]
-    else:
-        raise ValueError(f"points must be 3 or 4, not {points!r}")
-    return np.array([(x / w, y / h) for x, y in pts])
+    return np.array([(r * math.cos(a) / w, r * math.sin(a) / h) for a in (0.0, 2 * math.pi / 3, 4 * math.pi / 3)])
+
+
+def _four_point(bx: float, by: float) -> np.ndarray:
+    """The 4-point rule's offsets ``(+-bx, 0)``, ``(0, +-by)`` (see :func:`window_blur`)."""
+    return np.array([[bx, 0.0], [-bx, 0.0], [0.0, by], [0.0, -by]])
 
 
 def window_blur(shape):
@@ -428,8 +429,7 @@ class _Problem:
         if blur is not None:
             offsets = np.asarray(blur, dtype=float)
             if offsets.shape == (2,):  # (bx, by): the 4-point rule
-                bx, by = offsets
-                offsets = np.array([[bx, 0.0], [-bx, 0.0], [0.0, by], [0.0, -by]])
+                offsets = _four_point(*offsets)
             self.offsets = offsets
             off = offsets.astype(np.float32)
             self.kx = (kx[None, :] + off[:, :1]).ravel()  # the m shifted copies, one after another
@@ -458,6 +458,17 @@ class _Problem:
         nll = float(np.sum(np.log(M)) + np.sum(pc / M)) if with_nll else math.nan
         return nll, G, dG, b, M, pc
 
+    def best_h(self, ratios, h_candidates) -> int:
+        """Index of the half-stroke whose V (``U = ru H``, ``V = rv H``) fits best, levels unweighted."""
+        ones = np.ones_like(self.p)
+        ru, rv = ratios
+        best, best_nll = 0, math.inf
+        for i, h in enumerate(h_candidates):
+            nll = self.evaluate(np.array([ru * h, rv * h, h]), ones, None, False)[0]
+            if i == 0 or nll < best_nll:  # the first on ties (and when the likelihood is undefined)
+                best, best_nll = i, nll
+        return best
+
 
 def best_half_stroke(p, kx, ky, group, n_groups: int, ratios, h_candidates, *, pieces=None,
                      clip: float = 8.0, blur=None) -> int:
@@ -467,11 +478,7 @@ def best_half_stroke(p, kx, ky, group, n_groups: int, ratios, h_candidates, *, p
     stage of :func:`fit_psf_power` does), the model unblurred unless ``blur``
     is given.
     """
-    pr = _Problem(p, kx, ky, group, n_groups, blur, pieces, clip)
-    ones = np.ones_like(pr.p)
-    ru, rv = ratios
-    nll = [pr.evaluate(np.array([ru * h, rv * h, h]), ones, None, False)[0] for h in h_candidates]
-    return int(np.argmin(nll))
+    return _Problem(p, kx, ky, group, n_groups, blur, pieces, clip).best_h(ratios, h_candidates)
 
 
 def fit_psf_power(p, kx, ky, group, n_groups: int, theta0, *, pieces=None, iterations: int = 2,
@@ -517,20 +524,14 @@ def fit_psf_power(p, kx, ky, group, n_groups: int, theta0, *, pieces=None, itera
     p, starts, sizes = pr.p, pr.starts, pr.sizes
     evaluate = pr.evaluate
 
-    ones = np.ones_like(p)
     if h_candidates is not None:
         ru, rv = theta[0] / theta[2], theta[1] / theta[2]
-        best = None
-        for h in h_candidates:
-            th = np.array([ru * h, rv * h, h])
-            nll = evaluate(th, ones, None, False)[0]
-            if best is None or nll < best[0]:
-                best = (nll, th)
-        theta = best[1]
+        h = h_candidates[pr.best_h((ru, rv), h_candidates)]
+        theta = np.array([ru * h, rv * h, h])
     M = None
-    w = ones
+    w = np.ones_like(p)
     converged = False
-    S = None
+    S = Si = None
     step_z = math.inf
     n_eval = max(iterations, 1)
     for it in range(n_eval):
@@ -563,7 +564,8 @@ def fit_psf_power(p, kx, ky, group, n_groups: int, theta0, *, pieces=None, itera
     # taken at the last evaluation (the final step moves the parameters by a fraction of their sigma)
     cov = np.full((3, 3), np.inf)
     if covariance and S is not None:
-        Si = _inv3(S)
+        if iterations == 0:
+            Si = _inv3(S)  # (the loop stopped before inverting)
         if Si is not None:
             cov = Si
     # the no-ridge model: one level per group
