@@ -234,7 +234,13 @@ def test_quick_report_has_every_section_with_numbers(quick_report):
         assert d["weather"]["methods"]["spectral-fit"]["e_u"] is not None, env
     for theta, d in res["table5"].items():
         assert d["methods"]["spectral-fit"]["body_v"]["mean"] is not None, theta
-    assert all(x is not None for row in res["fig13"]["e_u"]["spectral-fit"] for x in row)
+    # Fig. 13: a cell without a number is one whose frames were all invalid (heavy roll: "false
+    # rather than wrong"), never a silent gap; the mildest roll is measured throughout
+    f13 = res["fig13"]
+    for eu_row, ok_row in zip(f13["e_u"]["spectral-fit"], f13["valid"]["spectral-fit"]):
+        for x, ok in zip(eu_row, ok_row):
+            assert (x is not None) == (ok > 0), (x, ok)
+    assert all(x is not None for x in f13["e_u"]["spectral-fit"][0])
     for name, d in res["table6"].items():
         assert d["mmb"]["max"] is not None and d["encoder"]["max"] is not None, name
     for u, d in res["optimal_vc"]["speeds"].items():

@@ -92,10 +92,15 @@ _FIT_WARM_SETTLED = 1.0  # ...at once when the last step was under 1 sigma; else
 _FIT_WARM_MAX_STEP = 3.0  # 3 sigma (a wrong H creeps: 4-6 sigma a step) and neither H / 1.5 nor 1.5 H
 _FIT_WARM_H_CHECK = 1.5  # explains the frame better (a new sensor or exposure),
 _FIT_WARM_CHECK_STEP = 4  # compared on every 4th sample
-# The Fisher information counts every sample as independent; the Hann window correlates
-# neighbouring bins (4 bins per independent sample in 2-D). Calibrated on the ideal scenario
-# with seed 99 (the benchmark uses 2017): see _FIT_SIGMA_SCALE's test.
-_FIT_SIGMA_SCALE = 2.0
+# The Fisher information counts every sample as independent; the window correlates
+# neighbouring bins (the Tukey window about 2.2 bins per independent sample in 2-D, Hann 4).
+# Calibrated on the ideal scenario with seed 99 (the benchmark uses 2017): there the 90 %
+# quantile of |e_u| / sigma_u is 2.29 unscaled, and 2 sigma at this scale covers 95 %.
+_FIT_SIGMA_SCALE = 1.5
+# stroke="cam" picks the turn share and phase among a few candidates, whose remaining misfit
+# adds to the error: calibrated on the mechanism scenario with seed 99 (90 % quantile of
+# |e_u| / sigma_u 3.9 unscaled, with the candidates' spread added).
+_FIT_SIGMA_SCALE_CAM = 2.0
 _RING_CORRELATION = 2.0  # the Hann window correlates neighbouring rings: about 2 rings per independent sample
 _MARGIN_PAPER = 6.0
 _MARGIN_RIDGE = 4.0
@@ -247,7 +252,16 @@ class Estimator:
             return
         self._shape = shape
         self._h_prev = None
-        self._window = S.hann_window(shape)
+        if self.method == "spectral-fit":
+            # the model-based fit keeps more of the frame under a Tukey window (see tukey_window);
+            # the paper's methods keep their Hann window
+            rows, cols = S.tukey_1d(shape[0]), S.tukey_1d(shape[1])
+            self._window = np.outer(rows, cols).astype(np.float32)
+            self._kernel_widths = (S.kernel_width_bins(cols), S.kernel_width_bins(rows))
+            self._window_sum = float(self._window.sum(dtype=np.float64))
+        else:
+            self._window = S.hann_window(shape)
+            self._window_sum = None
         self._grid = S.polar_grid(shape, rho_min=self.rho_min, rho_max=self.rho_max)
         self._theta = self._grid.theta
         self._gray = np.empty(shape, np.float32)
@@ -266,7 +280,19 @@ class Estimator:
         self._band = S.band_grid(shape, rho_min=self.rho_min, rho_max=self.rho_max) if self.method == "spectral-fit" else None
         if self._band is not None:
             self._mark = np.zeros(h * (w // 2 + 1), bool)
-            self._blur4 = M.window_cubature(shape, 4)
+            self._blur4 = M.window_cubature(shape, 4, widths=self._kernel_widths)
+
+    def _apply_window(self, edges: np.ndarray) -> None:
+        """Window the frame in place; under the Tukey window, about its window-weighted mean.
+
+        The Tukey window's flat middle and short tapers leak a frame's mean
+        (some 100 grey levels, far above the texture) along both frequency
+        axes, where it would read as a standstill's merged ridge; taken out
+        first, the windowed frame has no DC at all.
+        """
+        if self._window_sum is not None:
+            edges -= np.float32(float(np.vdot(self._window, edges)) / self._window_sum)
+        edges *= self._window
 
     # ------------------------------------------------------------- estimate
     def estimate(self, frame) -> EstimateResult:
@@ -298,7 +324,7 @@ class Estimator:
                 return EstimateResult.invalid(reason, self.method)
             edges = self._gray
             np.copyto(edges, frame, casting="unsafe")
-            edges *= self._window
+            self._apply_window(edges)
         else:
             try:
                 gray = S.to_gray_float(frame, out=self._gray if self._shape == np.shape(frame)[:2] else None)
@@ -315,7 +341,7 @@ class Estimator:
                 # the innermost three frequency bins, inside rho_min, and float32 keeps their
                 # rounding far below the ridges.
                 edges = gray
-            edges *= self._window
+            self._apply_window(edges)
         P = S.power_spectrum(edges, fft=self._fft, shift=False, out=self._power)
         if self.highpass == "box":
             P *= self._inv_gain
@@ -597,7 +623,7 @@ class Estimator:
             for phase in _FIT_PHASE_CANDIDATES:
                 consider(phase, turn)
             d = np.array([t[0] for t in tried])
-            wts = np.exp((d - d.max()) / (2.0 * _FIT_SIGMA_SCALE**2))
+            wts = np.exp((d - d.max()) / (2.0 * _FIT_SIGMA_SCALE_CAM**2))
             wts /= wts.sum()
             ru, rv = np.abs([t[1] for t in tried]), np.array([t[2] for t in tried])
             self._stroke_var = (float(wts @ (ru - wts @ ru) ** 2), float(wts @ (rv - wts @ rv) ** 2))
@@ -676,7 +702,7 @@ class Estimator:
                 abs(v - ref.v) > max(8.0 * ref.sigma_v, 0.2 * vc):
             return ref if r0 is not None else EstimateResult.invalid("the V model and the ridges disagree", self.method)
         Jac = np.array([[vc / H, 0.0, -vc * abs(U) / H**2], [0.0, vc / H, -vc * V / H**2]])
-        cov = Jac @ fit.cov @ Jac.T * _FIT_SIGMA_SCALE**2
+        cov = Jac @ fit.cov @ Jac.T * (_FIT_SIGMA_SCALE_CAM if self.stroke == "cam" else _FIT_SIGMA_SCALE) ** 2
         su, sv = math.sqrt(max(cov[0, 0], 0.0)), math.sqrt(max(cov[1, 1], 0.0))
         if self.stroke == "cam" and self._stroke_var is not None:
             # the turn and phase picked from a few candidates: their spread is part of the error

@@ -15,7 +15,7 @@ into short pieces). The periodogram of a stationary texture is
 exponentially distributed about its mean, so the fit maximises Whittle's
 likelihood ``-sum(log M + p / M)`` by Fisher scoring (iteratively reweighted
 Gauss-Newton with weights ``1 / M^2``); the linear parameters are solved
-exactly at each step. The periodogram of a Hann-windowed frame is the
+exactly at each step. The periodogram of a windowed frame is the
 spectrum convolved with the window's kernel, so the model is averaged over a
 4-point cubature of that kernel (:func:`window_blur`): without it the fit
 gets narrow ridges' widths, and so H, wrong, and u with them. Samples far
@@ -282,21 +282,32 @@ def _blurred_power(kx4, ky4, n, theta, pieces, jacobian, offsets=None):
     return Gm, dG
 
 
-def window_cubature(shape, points: int = 4) -> np.ndarray:
-    """Cubature offsets (m x 2, cycles/px) of the Hann window's spectral kernel for :func:`fit_psf_power`.
+def window_cubature(shape, points: int = 4, *, widths=None) -> np.ndarray:
+    """Cubature offsets (m x 2, cycles/px) of the window's spectral kernel for :func:`fit_psf_power`.
 
     Both rules match the kernel's mean and second moments (RMS width
-    ``HANN_BLUR_BINS`` bins on each axis, no correlation): 4 points at
-    ``+-sqrt(2)`` RMS widths on each axis (odd moments vanish too), or 3 at
-    the corners of a triangle of radius ``sqrt(2)`` RMS widths (25 % less work).
+    ``widths`` bins on each axis, no correlation): 4 points at ``+-sqrt(2)``
+    RMS widths on each axis (odd moments vanish too), or 3 at the corners of
+    a triangle of radius ``sqrt(2)`` RMS widths (25 % less work).
+
+    Parameters
+    ----------
+    shape : (int, int)
+        Frame rows H and columns W.
+    points : int
+        3 or 4.
+    widths : (float, float), optional
+        The kernel's RMS widths in bins along omega_x (columns) and omega_y
+        (rows), e.g. from
+        :func:`~mmbvel.estimator._spectrum.kernel_width_bins`; the Hann
+        window's ``HANN_BLUR_BINS`` on both by default.
     """
+    bx, by = window_blur(shape, widths=widths)
     if points == 4:
-        return _four_point(*window_blur(shape))
+        return _four_point(bx, by)
     if points != 3:
         raise ValueError(f"points must be 3 or 4, not {points!r}")
-    h, w = shape
-    r = HANN_BLUR_BINS * math.sqrt(2.0)
-    return np.array([(r * math.cos(a) / w, r * math.sin(a) / h) for a in (0.0, 2 * math.pi / 3, 4 * math.pi / 3)])
+    return np.array([(bx * math.cos(a), by * math.sin(a)) for a in (0.0, 2 * math.pi / 3, 4 * math.pi / 3)])
 
 
 def _four_point(bx: float, by: float) -> np.ndarray:
@@ -304,18 +315,20 @@ def _four_point(bx: float, by: float) -> np.ndarray:
     return np.array([[bx, 0.0], [-bx, 0.0], [0.0, by], [0.0, -by]])
 
 
-def window_blur(shape):
-    """Cubature offsets (cycles/px) of the Hann window's spectral kernel for :func:`fit_psf_power`.
+def window_blur(shape, *, widths=None):
+    """Cubature offsets ``(bx, by)`` (cycles/px) of the window's spectral kernel for :func:`fit_psf_power`.
 
     The periodogram of a windowed frame is its spectrum convolved with the
-    window's kernel, of RMS width 1/sqrt(3) bins on each axis; averaging the
-    model at ``(+-bx, 0)`` and ``(0, +-by)`` with ``b = sqrt(2)`` RMS widths
-    matches that kernel's second moments. It matters where the ridges are
-    narrower than a few bins (long strokes at high speed): without it the
-    fit makes the ridges' width, so H, come out wrong.
+    window's kernel, of RMS width ``widths`` bins on each axis (Hann:
+    1/sqrt(3)); averaging the model at ``(+-bx, 0)`` and ``(0, +-by)`` with
+    ``b = sqrt(2)`` RMS widths matches that kernel's second moments. It
+    matters where the ridges are narrower than a few bins (long strokes at
+    high speed): without it the fit makes the ridges' width, so H, come out
+    wrong.
     """
     h, w = shape
-    return (HANN_BLUR_BINS * math.sqrt(2.0) / w, HANN_BLUR_BINS * math.sqrt(2.0) / h)
+    wx, wy = (HANN_BLUR_BINS, HANN_BLUR_BINS) if widths is None else widths
+    return (wx * math.sqrt(2.0) / w, wy * math.sqrt(2.0) / h)
 
 
 @dataclass(frozen=True)
