@@ -478,3 +478,27 @@ def test_cam_sigma_includes_the_stroke_choice(textures):
     assert r.sigma_u >= 25.0 * math.sqrt(var_u) * (1 - 1e-9)
     assert r.sigma_v >= 25.0 * math.sqrt(var_v) * (1 - 1e-9)
     assert est._stroke_var is None  # used once, for this frame
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_a_noisy_frame_with_too_few_ridge_points_is_seeded_from_the_angular_profile(seed):
+    """Noise sigma 6: too few ridge points stand out, but the profile holds the ridge and the fit measures it.
+
+    (Such frames were invalid: "the up-stroke ridge was not found".) The
+    quality says the evidence is weak.
+    """
+    from mmbvel.sim import MotionState, SensorConfig, load_texture, render_frame
+
+    rng = np.random.default_rng(seed)
+    u, v = rng.uniform(30, 80), rng.uniform(-3, 3)
+    sensor = SensorConfig(vc=25.0, noise_sigma=6.0).with_half_stroke(35.0)
+    frame = render_frame(load_texture("polyhaven_asphalt_01"), sensor,
+                         MotionState(u=u, v=v, origin=tuple(rng.uniform(0, 900, 2))), rng=rng)
+    r = Estimator(25.0).estimate(frame)
+    assert r.valid, r.error
+    assert min(r.n_points) < 4  # the ridge stage alone would have given up
+    assert abs(r.u - u) < 3 * r.sigma_u
+    assert abs(r.v - v) < 3 * r.sigma_v
+    assert r.quality < 0.1
+    # the ridge stage's own verdict on the same frame
+    assert not Estimator(25.0, "ridge").estimate(frame).valid

@@ -52,6 +52,10 @@ _G = 9.8  # m/s^2, as in the paper's eq. 28
 _MIN_POINTS = 4
 _MIN_BALANCE = 0.15
 _SEED_RELATIVE = 0.2  # a seed peak needs this share of the strongest peak's height
+# a ridge with too few points may take its direction from the angular profile when its peak there
+# is this many times the profile's median (noisy true V's: 1.3-2.0, mostly above 1.45; a plain
+# blur's speckle bumps read as a V: 1.2-1.7, mostly below)
+_PROFILE_SEED_MIN = 1.45
 _ALT_RELATIVE = 0.1  # a V beside a stronger line at theta = 0 needs this share of its height
 _ZERO_LINE = math.radians(8.0)  # a V beside a line at theta = 0 is sought beyond this (u > ~0.14 vc)
 _AMBIGUOUS = 0.8  # a rival direction at 80 % of a ridge's height (above the median) makes the frame ambiguous
@@ -220,6 +224,7 @@ class Estimator:
         self._prev_sigma_gamma = (math.inf, math.inf)
         self._h_prev: float | None = None  # spectral-fit: the last frame's half-stroke, px
         self._lines: tuple = ()  # directions of sharp lines masked in this frame
+        self._peaks = None  # this frame's angular profile, smoothed, and its maxima
         self._stroke_var = None  # stroke="cam": the variance of u/vc, v/vc over the stroke candidates
         self._last_sigma_gamma = (math.inf, math.inf)
 
@@ -382,6 +387,7 @@ class Estimator:
                     self.method,
                 )
             peaks = _profile_peaks(profile, self._theta)
+            self._peaks = peaks
         prev = self._previous
         if windows is not None:
             pass  # the caller sampled the spectrum in these constraint windows
@@ -399,7 +405,7 @@ class Estimator:
                 gap = math.radians(3.0)  # the windows stay off the line itself
                 alt_windows = [(max(alt[0][0] - alt[0][1], -_SEED_MAX_THETA), min(alt[0][0] + alt[0][1], -gap)),
                                (max(alt[1][0] - alt[1][1], gap), min(alt[1][0] + alt[1][1], _SEED_MAX_THETA))]
-                first = self._fit_windows(white, alt_windows, ridge_like, prev, contrast)
+                first = self._fit_windows(white, alt_windows, ridge_like, prev, contrast, profile_seeds=False)
                 if first.valid:
                     return self._unambiguous(first, peaks)
             if seeds is None:
@@ -459,6 +465,24 @@ class Estimator:
         self._lines = ()
         return failed
 
+    def _profile_ridge(self, lo: float, hi: float, pw: np.ndarray):
+        """A ridge's direction from the angular profile where too few ridge points stand out (a noisy frame).
+
+        The strongest local maximum of the smoothed profile within the
+        window ``(lo, hi)``, if it is ``_PROFILE_SEED_MIN`` times the median; its slope
+        ``gamma = tan(theta)``, a sigma of its half-width, and its height
+        (the median of the points there are, if any). None if no peak.
+        """
+        pk = self._peaks
+        th = self._theta
+        idx = pk.maxima[(th[pk.maxima] >= lo) & (th[pk.maxima] <= hi) & (pk.sm[pk.maxima] >= pk.base * _PROFILE_SEED_MIN)]
+        if idx.size == 0:
+            return None
+        i = int(idx[np.argmax(pk.sm[idx])])
+        g = math.tan(float(th[i]))
+        hw = max(_peak_halfwidth(pk.sm, i, pk.base) * pk.dth, math.radians(1.0))
+        return g, (1.0 + g * g) * hw, (_median(pw) if pw.size else float(pk.sm[i]))
+
     def _unambiguous(self, r: EstimateResult, profile) -> EstimateResult:
         """Invalid when another direction on a ridge's side of the profile is nearly as strong as that ridge.
 
@@ -478,8 +502,13 @@ class Estimator:
             self.method,
         )
 
-    def _fit_windows(self, white, windows, ridge_like, prev, contrast) -> EstimateResult:
-        """Ridge points in the two windows, a line through each, and the velocity."""
+    def _fit_windows(self, white, windows, ridge_like, prev, contrast, *, profile_seeds: bool = True) -> EstimateResult:
+        """Ridge points in the two windows, a line through each, and the velocity.
+
+        With ``profile_seeds`` (spectral-fit, the seeds' own windows), a window
+        with too few ridge points takes its ridge's direction from the angular
+        profile (:meth:`_profile_ridge`): the model fit then has to confirm it.
+        """
         grid = self._grid
         half = math.pi / 2
         method = self.method
@@ -514,9 +543,22 @@ class Estimator:
                 full = white.full() if isinstance(white, _WindowedSpectrum) else white
                 wx, wy, pw, tp = S.ridge_points(full, grid, lo, hi, margin=margin)
             if wx.size < _MIN_POINTS:
-                which = "up-stroke" if i == 0 else "return-stroke"
-                failure = f"the {which} ridge was not found ({wx.size} ridge points): no usable modulated blur"
-                break
+                seed = None
+                if profile_seeds and method == "spectral-fit" and pairs is None and not isinstance(white, _WindowedSpectrum):
+                    seed = self._profile_ridge(lo, hi, pw)
+                if seed is None:
+                    which = "up-stroke" if i == 0 else "return-stroke"
+                    failure = f"the {which} ridge was not found ({wx.size} ridge points): no usable modulated blur"
+                    break
+                # too noisy for ridge points, but the angular profile holds the ridge: its direction
+                # seeds the model fit, which then has to explain the spectrum on its own
+                g, sg, pk = seed
+                gammas.append(g)
+                sigmas.append(sg)
+                counts.append(int(wx.size))
+                peaks.append(pk)
+                energies.append(math.nan)
+                continue
             if ridge_like:
                 g, sg = _robust_direction_fit(wx, wy, pw, tp)
             else:
@@ -533,7 +575,8 @@ class Estimator:
         if failure is None:
             # Both strokes last T/2 whatever the phase, so both ridges carry about equal
             # energy; one ridge far weaker than the other is a single blur direction.
-            balance = min(energies) / max(max(energies), 1e-12)
+            # (a ridge seeded from the profile has no points to weigh: the seeds' heights were compared)
+            balance = 1.0 if any(math.isnan(e) for e in energies) else min(energies) / max(max(energies), 1e-12)
             if balance < _MIN_BALANCE:
                 weak = "up-stroke" if energies[0] < energies[1] else "return-stroke"
                 failure = (
@@ -823,7 +866,8 @@ class Estimator:
                 "or no modulation",
                 self.method,
             )
-        quality = _clip01((min(peaks) - 3.0) / 30.0) * _clip01((contrast - 1.3) / 2.0) * min(1.0, min(counts) / 20.0)
+        quality = (_clip01((min(peaks) - 3.0) / 30.0) * _clip01((contrast - 1.3) / 2.0)
+                   * min(1.0, max(min(counts), _MIN_POINTS) / 20.0))
         return EstimateResult(
             u=float(u),
             v=float(v),
