@@ -700,7 +700,9 @@ class Estimator:
             # the fit starts from the last frame's H and the ridge stage's slopes (no H search)
             H = self._h_prev
             pieces = None if self.stroke == "triangle" else M.stroke_pieces(0.0, self.stroke, n_turn=_FIT_TURN_PIECES)
-            fit, (p, kx, ky, group) = self._fine_fit(H * r.u / vc, H * r.v / vc, H, pieces, med, _FIT_WARM_ITERATIONS)
+            # (a first step under 1 sigma: the start was at the optimum, and one step suffices)
+            fit, (p, kx, ky, group) = self._fine_fit(H * r.u / vc, H * r.v / vc, H, pieces, med, _FIT_WARM_ITERATIONS,
+                                                     settle=_FIT_WARM_SETTLED)
             ok = math.isfinite(fit.U) and math.isfinite(fit.V) and abs(fit.H / H - 1.0) < _FIT_WARM_H_TOL
             if ok and fit.last_step_z >= _FIT_WARM_SETTLED:
                 # still moving: check that no other H (a new sensor or exposure) explains the frame better
@@ -771,7 +773,7 @@ class Estimator:
         return replace(r, u=float(u), v=float(v), sigma_u=float(su), sigma_v=float(min(sv, 2 * vc)),
                        **_v_geometry(g1, g2))
 
-    def _fine_fit(self, U: float, V: float, H: float, pieces, med: np.ndarray, iterations: int):
+    def _fine_fit(self, U: float, V: float, H: float, pieces, med: np.ndarray, iterations: int, settle=None):
         """Stage 2 of :meth:`_model_fit`: all samples within a few ridge widths of each ridge, from (U, V, H).
 
         Returns the fit and its samples ``(p, kx, ky, group)``.
@@ -782,7 +784,7 @@ class Estimator:
         t1, t2 = math.atan(-abs(U) / (V + H)), math.atan(-abs(U) / (V - H))
         samples = self._fit_samples([(t1, widths[0]), (t2, widths[1])], med)
         fit = M.fit_psf_power(*samples, _FIT_GROUPS, (U, V, H), pieces=pieces, blur=self._blur4,
-                              clip=_FIT_CLIP, iterations=iterations)
+                              clip=_FIT_CLIP, iterations=iterations, settle=settle)
         return fit, samples
 
     def _standstill_result(self, merged_halfwidth: float, contrast: float) -> EstimateResult:

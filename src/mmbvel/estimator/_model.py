@@ -496,7 +496,7 @@ def best_half_stroke(p, kx, ky, group, n_groups: int, ratios, h_candidates, *, p
 
 def fit_psf_power(p, kx, ky, group, n_groups: int, theta0, *, pieces=None, iterations: int = 2,
                   blur=None, clip: float = 8.0, h_candidates=None,
-                  covariance: bool = True) -> PsfFit:
+                  covariance: bool = True, settle: float | None = None) -> PsfFit:
     """Maximum-likelihood (Whittle) fit of ``b_g |K|^2 + c_g`` to whitened periodogram samples.
 
     Parameters
@@ -527,6 +527,9 @@ def fit_psf_power(p, kx, ky, group, n_groups: int, theta0, *, pieces=None, itera
         Half-stroke amplitudes (px) to try first, keeping U/H and V/H.
     covariance : bool
         Compute the covariance (the Fisher information of all parameters).
+    settle : float, optional
+        Stop before ``iterations`` once a step moves (U, V, H) by less than
+        this many of their sigmas (a start already at the optimum).
 
     Returns
     -------
@@ -549,7 +552,7 @@ def fit_psf_power(p, kx, ky, group, n_groups: int, theta0, *, pieces=None, itera
     n_eval = max(iterations, 1)
     for it in range(n_eval):
         # the likelihood's value only for the deviance, at the last evaluation
-        nll, G, dG, b, M, pc = evaluate(theta, w, M, True, with_nll=it == n_eval - 1)
+        nll, G, dG, b, M, pc = evaluate(theta, w, M, True, with_nll=settle is not None or it == n_eval - 1)
         w = 1.0 / (M * M)
         r = (pc - M) * w
         # Gauss-Newton on (U, V, H) and every group's level and background together (the
@@ -573,6 +576,8 @@ def fit_psf_power(p, kx, ky, group, n_groups: int, theta0, *, pieces=None, itera
         # the step in units of the parameters' sigmas (Si is their covariance)
         step_z = max(abs(scale * float(step[j])) / math.sqrt(max(float(Si[j, j]), 1e-300)) for j in range(3))
         converged = scale == 1.0 and abs(step[2]) < 1e-2 * theta[2] and math.hypot(step[0], step[1]) < 1e-3 * theta[2]
+        if settle is not None and step_z < settle:
+            break
     # the covariance from the Fisher information of all parameters (the levels profiled out),
     # taken at the last evaluation (the final step moves the parameters by a fraction of their sigma)
     cov = np.full((3, 3), np.inf)
