@@ -103,6 +103,20 @@ def test_fft_backends_agree(backend):
         make_rfft2(x.shape, "fftw3000")
 
 
+@pytest.mark.parametrize("backend", available_backends())
+@pytest.mark.parametrize("shape", [(48, 64), (47, 64), (48, 63), (33, 41)])
+def test_power_spectra_of_every_backend_agree(backend, shape):
+    """|rfft2|^2 into the estimator's buffer, for even and odd sides (opencv: unpacked from cv2.dft's CCS layout)."""
+    from mmbvel.estimator._fft import make_power2
+
+    x = np.random.default_rng(3).standard_normal(shape).astype(np.float32) * 40
+    ref = np.abs(np.fft.rfft2(x.astype(np.float64))) ** 2
+    out = np.full((shape[0], shape[1] // 2 + 1), np.nan, np.float32)
+    got = make_power2(shape, backend)(x.copy(), out)
+    assert got is out
+    np.testing.assert_allclose(got, ref, rtol=1e-4, atol=1e-5 * ref.max())
+
+
 def test_bench_cli_rejects_bad_arguments(capsys):
     """Unknown texture names and too few repeats are usage errors (exit 2)."""
     assert main(["bench", "accuracy", "--textures", "moon_dust"]) == 2

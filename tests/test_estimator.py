@@ -216,7 +216,7 @@ def test_windowed_constraint_path_matches_full_spectrum(render):
     est._previous, est._prev_sigma_gamma = prev, prev_sg
     gray = S.to_gray_float(frames[2])
     gray *= est._window
-    P = S.power_spectrum(gray, fft=est._fft, shift=False)
+    P = est._power_fn(gray, np.empty_like(est._power))
     polar = S.polar_spectrum(P, est._grid)
     white = S.whiten_rings(polar, med=S.ring_medians(polar))
     slow = est._estimate_from_spectrum(white, windows=est._constraint_windows(prev))
@@ -293,7 +293,7 @@ def test_windowed_fast_path_matches_straightforward(render, method):
         est._previous, est._prev_sigma_gamma = prev, prev_sg
         gray = S.to_gray_float(frame.astype(np.float64))
         gray *= est._window
-        P = S.power_spectrum(gray, fft=est._fft, shift=False)
+        P = est._power_fn(gray, np.empty_like(est._power))
         polar = S.polar_spectrum(P, est._grid)
         white = S.whiten_rings(polar, med=S.ring_medians(polar))
         slow = est._estimate_from_spectrum(white, windows=est._constraint_windows(prev))
@@ -315,7 +315,7 @@ def test_ridge_points_windows_match_ridge_points(render):
     est = Estimator(25.0, "combined")
     est.estimate(frame)
     gray = S.to_gray_float(frame) * est._window
-    P = S.power_spectrum(gray, fft=est._fft, shift=False)
+    P = est._power_fn(gray, np.empty_like(est._power))
     grid = est._grid
     polar = S.polar_spectrum(P, grid)
     med = S.ring_medians(polar)

@@ -40,7 +40,7 @@ import numpy as np
 from ..units import mps_per_unit
 from . import _spectrum as S
 from . import _model as M
-from ._fft import make_rfft2
+from ._fft import DEFAULT_BACKEND, make_power2, make_rfft2
 from ._result import EstimateResult
 
 __all__ = ["METHODS", "DEFAULT_METHOD", "Estimator", "estimate"]
@@ -134,8 +134,9 @@ class Estimator:
     rho_min, rho_max : float
         Band of spatial frequencies used, in cycles per pixel.
     fft_backend : str
-        ``"scipy"`` (default), ``"numpy"``, or the optional ``"pyfftw"`` /
-        ``"mkl_fft"`` when installed.
+        ``"opencv"`` (default: ``cv2.dft``'s packed real transform, the
+        fastest here), ``"scipy"``, ``"numpy"``, or the optional
+        ``"pyfftw"`` / ``"mkl_fft"`` when installed.
     stroke : str or float
         The stroke the model of ``spectral-fit`` assumes: ``"triangle"``
         (default, the image model's instant turns), a number (a cam whose
@@ -178,7 +179,7 @@ class Estimator:
         max_lateral_accel: float = 1.3,
         rho_min: float = 0.03,
         rho_max: float = 0.45,
-        fft_backend: str = "scipy",
+        fft_backend: str = DEFAULT_BACKEND,
         highpass: str = "window",
         stroke="triangle",
     ):
@@ -270,7 +271,7 @@ class Estimator:
         self._grid = S.polar_grid(shape, rho_min=self.rho_min, rho_max=self.rho_max)
         self._theta = self._grid.theta
         self._gray = np.empty(shape, np.float32)
-        self._fft = make_rfft2(shape, self.fft_backend)
+        self._power_fn = make_power2(shape, self.fft_backend)
         if self.highpass == "box":
             # undo the edge filter's anisotropic gain (eq. 25 holds for the unfiltered frame)
             self._edges = np.empty(shape, np.float32)
@@ -347,7 +348,7 @@ class Estimator:
                 # rounding far below the ridges.
                 edges = gray
             self._apply_window(edges)
-        P = S.power_spectrum(edges, fft=self._fft, shift=False, out=self._power)
+        P = self._power_fn(edges, self._power)  # |rfft2|^2, unshifted (row 0 is omega_y = 0)
         if self.highpass == "box":
             P *= self._inv_gain
         if self.method in ("constrained", "combined") and self._previous is not None:

@@ -1,22 +1,25 @@
 """One small interface to the real 2-D FFT, so the backend can be swapped.
 
-``scipy`` (pocketfft, BSD) is the default and always available. ``numpy`` is
-a fallback; ``pyfftw`` (GPL) and ``mkl_fft`` (proprietary MKL) are used only
-when the user installs them (optional extras, never required).
+``opencv`` (``cv2.dft``, a dependency anyway) is the default for the power
+spectrum: its packed real transform is about twice as fast as pocketfft on a
+256 x 192 frame. ``scipy`` (pocketfft, BSD) is always available too;
+``numpy`` is a fallback; ``pyfftw`` (GPL) and ``mkl_fft`` (proprietary MKL)
+are used only when the user installs them (optional extras, never required).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["BACKENDS", "available_backends", "make_rfft2"]
+__all__ = ["BACKENDS", "DEFAULT_BACKEND", "available_backends", "make_rfft2", "make_power2"]
 
-BACKENDS = ("scipy", "numpy", "pyfftw", "mkl_fft")
+BACKENDS = ("opencv", "scipy", "numpy", "pyfftw", "mkl_fft")
+DEFAULT_BACKEND = "opencv"
 
 
 def available_backends() -> list[str]:
     """The backends that can be imported here."""
-    out = ["scipy", "numpy"]
+    out = ["opencv", "scipy", "numpy"]
     for name in ("pyfftw", "mkl_fft"):
         try:
             __import__(name)
@@ -34,6 +37,14 @@ def make_rfft2(shape, backend: str = "scipy"):
     """
     if backend not in BACKENDS:
         raise ValueError(f"unknown FFT backend {backend!r}; choose one of {', '.join(BACKENDS)}")
+    if backend == "opencv":
+        import cv2
+
+        def f(x):
+            F = cv2.dft(np.ascontiguousarray(x, dtype=np.float32), flags=cv2.DFT_COMPLEX_OUTPUT)
+            return (F[..., 0] + 1j * F[..., 1]).astype(np.complex64)[:, : shape[1] // 2 + 1]
+
+        return f
     if backend == "scipy":
         from scipy import fft as sfft
 
@@ -94,3 +105,59 @@ def _pocketfft_direct(shape):
     except Exception:  # any change in the private API: fall back to the public one
         return None
     return None
+
+
+def make_power2(shape, backend: str = DEFAULT_BACKEND):
+    """A function ``g(x, out) -> out`` filling ``out`` (float32, H x (W//2 + 1)) with ``|rfft2(x)|^2``.
+
+    The half-plane power spectrum of a float32 frame, the estimator's first
+    stage, in the layout of ``numpy.fft.rfft2`` (row 0 is omega_y = 0,
+    column 0 is omega_x = 0). With ``"opencv"`` it comes straight from
+    ``cv2.dft``'s packed (CCS) real transform: columns 1 .. W/2 - 1 hold
+    the complex values as (re, im) pairs, and the first column (and the
+    last, for an even W) holds the real transform of the columns omega_x = 0
+    (and W/2), itself packed along the rows. The other backends square
+    :func:`make_rfft2`'s output.
+    """
+    h, w = shape
+    if backend != "opencv":
+        fft = make_rfft2(shape, backend)
+
+        def g(x, out):
+            F = fft(x)
+            if F.dtype == np.complex64 and out.dtype == np.float32:
+                np.abs(F, out=out)
+            else:
+                out[...] = np.abs(F)
+            np.square(out, out=out)
+            return out
+
+        return g
+    import cv2
+
+    nk = (w - 1) // 2  # complex columns k = 1 .. nk
+    nm = (h - 1) // 2  # complex rows m = 1 .. nm of a packed column
+    buf = np.empty((h, w), np.float32)
+    col = np.empty(h // 2 + 1, np.float32)
+
+    def packed_column(c, k, out):
+        # a real column's DFT packed along the rows: DC, (re, im) pairs, and for an even H the Nyquist row
+        col[0] = c[0] * c[0]
+        np.square(c[1 : 2 * nm : 2], out=col[1 : nm + 1])
+        col[1 : nm + 1] += c[2 : 2 * nm + 1 : 2] ** 2
+        if h % 2 == 0:
+            col[h // 2] = c[h - 1] * c[h - 1]
+        out[: h // 2 + 1, k] = col
+        out[h // 2 + 1 :, k] = col[1 : (h + 1) // 2][::-1]  # the real column's conjugate symmetry
+
+    def g(x, out):
+        cv2.dft(x, dst=buf)
+        inner = out[:, 1 : nk + 1]
+        np.abs(buf[:, 1 : 2 * nk + 1].view(np.complex64), out=inner)  # the (re, im) pairs
+        np.square(inner, out=inner)
+        packed_column(buf[:, 0], 0, out)
+        if w % 2 == 0:
+            packed_column(buf[:, w - 1], w // 2, out)
+        return out
+
+    return g
