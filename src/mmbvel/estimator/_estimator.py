@@ -71,7 +71,7 @@ _FIT_COARSE_STEP = 3  # the H search and the first steps on every third sample
 _FIT_COARSE_ITERATIONS = 3
 _FIT_TURN_CANDIDATES = (0.05, 0.1, 0.15, 0.2)  # cam turn shares tried with stroke="cam"
 _FIT_PHASE_CANDIDATES = (0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875)  # stroke phases tried with stroke="cam"
-_FIT_TURN_PIECES = 3  # pieces a cam's top turn is cut into in the model (2 biases u by -1 % at a 0.15 turn)
+_FIT_TURN_PIECES = 6  # pieces a cam's top turn is cut into in the model (3 bias u by -0.35 % at a 0.2 turn, 6 by +0.03 %)
 _FIT_MIN_SEED = 0.04  # below u = 0.04 vc (a crawl, standstill) the fit starts from there
 _FIT_AXIS_BINS = 1.5  # samples within 1.5 bins of either frequency axis stay out of the fit
 _CRAWL_SIGMA_U = 0.009
@@ -102,9 +102,9 @@ _FIT_WARM_CHECK_STEP = 4  # compared on every 4th sample
 # quantile of |e_u| / sigma_u is 2.29 unscaled, and 2 sigma at this scale covers 95 %.
 _FIT_SIGMA_SCALE = 1.5
 # stroke="cam" picks the turn share and phase among a few candidates, whose remaining misfit
-# adds to the error: calibrated on the mechanism scenario with seed 99 (90 % quantile of
-# |e_u| / sigma_u 3.9 unscaled, with the candidates' spread added).
-_FIT_SIGMA_SCALE_CAM = 2.0
+# adds to the error: calibrated on the mechanism scenario with seed 99 (the 90 % quantile of
+# |e_u| / sigma_u is 3.9 unscaled, with the candidates' spread added, and 2.04 at a scale of 2.0).
+_FIT_SIGMA_SCALE_CAM = 2.2
 _RING_CORRELATION = 2.0  # the Hann window correlates neighbouring rings: about 2 rings per independent sample
 _MARGIN_PAPER = 6.0
 _MARGIN_RIDGE = 4.0
