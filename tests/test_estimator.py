@@ -502,3 +502,26 @@ def test_a_noisy_frame_with_too_few_ridge_points_is_seeded_from_the_angular_prof
     assert r.quality < 0.1
     # the ridge stage's own verdict on the same frame
     assert not Estimator(25.0, "ridge").estimate(frame).valid
+
+
+@pytest.mark.parametrize("name, u, exposure", [
+    ("polyhaven_asphalt_floor", 40.0, 0.012),  # read as a V at 180 km/h: the plain blur explained it better
+    ("polyhaven_brushed_concrete", 120.0, 0.008),  # at 149 km/h, likewise
+    ("skimage_gravel", 20.0, 0.004),  # at 68 km/h with v = -24 (one arm along x: a ridge on the omega_y axis)
+    ("polyhaven_aerial_asphalt_01", 5.0, 0.008),  # at 247 km/h, likewise
+])
+def test_plain_blurs_once_read_as_a_v_are_invalid(name, u, exposure):
+    """No modulation (vc = 0): a plain blur, with and without a scratch, is not a V, however the speckle falls."""
+    from mmbvel.sim import MotionState, SensorConfig, list_textures, load_texture, render_frame
+
+    ti = list_textures().index(name)
+    ui = (5.0, 20.0, 40.0, 80.0, 120.0).index(u)
+    ei = (0.004, 0.008, 0.012).index(exposure)
+    rng = np.random.default_rng([ti, ui, ei])
+    sensor = SensorConfig(vc=1e-3, exposure=exposure, noise_sigma=2.0)
+    frame = render_frame(load_texture(name), sensor, MotionState(u=u, v=0.0, origin=tuple(rng.uniform(100, 600, 2))),
+                         rng=rng)
+    for f in (frame, _scratch(frame, float(rng.uniform(0, 180)), seed=ti)):
+        r = Estimator(25.0).estimate(f)
+        assert not r.valid, (r.u, r.v)
+        assert r.error

@@ -67,6 +67,11 @@ _FIT_GROUPS = 8  # radial groups, each with its own texture level and background
 _FIT_H_CANDIDATES = (15.0, 25.0, 40.0, 65.0, 100.0)
 _FIT_CLIP = 8.0  # samples above 8 x the model (probability e^-8 for speckle) are spectral lines: clipped
 _FIT_MIN_DEVIANCE = 50.0
+# the V must beat a plain blur along its path (the stroke shrunk 10-fold), compared on every
+# _PLAIN_STEP-th sample with unweighted levels: true V's, noise 2-6, win by 0.03-1 a sample;
+# plain blurs read as a V by -0.07-0.7 (the first two of which this removes)
+_PLAIN_MIN_EVIDENCE = 0.0
+_PLAIN_STEP = 4
 _FIT_COARSE_STEP = 3  # the H search and the first steps on every third sample
 _FIT_COARSE_ITERATIONS = 3
 _FIT_TURN_CANDIDATES = (0.05, 0.1, 0.15, 0.2)  # cam turn shares tried with stroke="cam"
@@ -730,7 +735,7 @@ class Estimator:
             pieces = None
             if self.stroke != "triangle":
                 pieces, (U, V, H) = self._fit_stroke(p[sl], kx[sl], ky[sl], group[sl], (U, V, H), coarse.deviance)
-            fit = self._fine_fit(U, V, H, pieces, med, _FIT_ITERATIONS)[0]
+            fit, (p, kx, ky, group) = self._fine_fit(U, V, H, pieces, med, _FIT_ITERATIONS)
         U, V, H = fit.U, fit.V, fit.H
         if not (math.isfinite(U) and math.isfinite(V) and H > 1.0) or fit.deviance < _FIT_MIN_DEVIANCE:
             # the model did not take hold: the ridges are not a V's
@@ -741,7 +746,19 @@ class Estimator:
             # sharp frame); a short stroke at low speed still makes a clear, steep V
             return EstimateResult.invalid(f"the V came out flat with a half-stroke of {H:.1f} px: too short to be "
                                           "the modulation (a plain motion blur or a sharp frame?)", self.method)
+        sl = slice(None, None, _PLAIN_STEP)
+        if r0 is None and M.plain_blur_evidence(p[sl], kx[sl], ky[sl], group[sl], _FIT_GROUPS, (U, V, H), pieces=pieces,
+                                                clip=_FIT_CLIP, rounds=1) < _PLAIN_MIN_EVIDENCE:
+            # the stroke adds nothing a plain blur along the same path would not explain
+            return EstimateResult.invalid("the V explains the spectrum no better than a plain motion blur: "
+                                          "no modulation in the frame", self.method)
         u, v = vc * abs(U) / H, vc * V / H
+        if r0 is None and max(abs(math.atan(abs(U) / (V + H))), abs(math.atan(abs(U) / (V - H)))) > _SEED_MAX_THETA:
+            # a ridge beyond the directions the seeds may take, next to the omega_y axis (whose bins the fit
+            # leaves out): one arm lies along the driving direction, a plain blur split by a speckle bump
+            return EstimateResult.invalid(
+                f"the V model put a ridge next to the omega_y axis (v = {v:.3g}, u = {u:.3g}): one arm along the "
+                "driving direction, a plain motion blur (no modulation?) or |v| too close to vc", self.method)
         # the fit must stay near the ridges it was seeded from
         ref = r0 or r
         if abs(u - ref.u) > max(8.0 * ref.sigma_u, 0.1 * ref.u) + 0.02 * vc or \

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["stroke_pieces", "psf_power", "v_power", "window_blur", "window_cubature", "best_half_stroke", "PsfFit", "fit_psf_power", "HANN_BLUR_BINS"]
+__all__ = ["stroke_pieces", "psf_power", "v_power", "window_blur", "window_cubature", "best_half_stroke", "plain_blur_evidence", "PsfFit", "fit_psf_power", "HANN_BLUR_BINS"]
 
 #: RMS width, in frequency bins, of the Hann window's spectral power kernel (1 / sqrt(3))
 HANN_BLUR_BINS = 1.0 / math.sqrt(3.0)
@@ -481,6 +481,30 @@ class _Problem:
             if i == 0 or nll < best_nll:  # the first on ties (and when the likelihood is undefined)
                 best, best_nll = i, nll
         return best
+
+
+def plain_blur_evidence(p, kx, ky, group, n_groups: int, theta, *, shrink: float = 10.0, pieces=None,
+                        clip: float = 8.0, rounds: int = 2) -> float:
+    """How much better the V ``theta = (U, V, H)`` explains the samples than a plain motion blur.
+
+    The plain blur is the same path with the stroke shrunk ``shrink``-fold
+    (``H / shrink``, U and V kept): one blur direction. Returns the deviance
+    difference ``2 (nll_plain - nll_V)`` over the samples, the levels of each
+    model solved by ``rounds`` rounds of reweighted least squares, the model
+    unblurred. A true V wins by thousands; a plain blur whose speckle was
+    read as a flat V does not win at all.
+    """
+    pr = _Problem(p, kx, ky, group, n_groups, None, pieces, clip)
+    U, V, H = (float(x) for x in theta)
+    nll = []
+    for h in (H, H / shrink):
+        w = np.ones_like(pr.p)
+        Mm = None
+        for k in range(rounds):
+            val, _, _, _, Mm, _ = pr.evaluate(np.array([U, V, h]), w, Mm, False, with_nll=k == rounds - 1)
+            w = 1.0 / (Mm * Mm)
+        nll.append(val)
+    return 2.0 * (nll[1] - nll[0])
 
 
 def best_half_stroke(p, kx, ky, group, n_groups: int, ratios, h_candidates, *, pieces=None,
