@@ -525,3 +525,30 @@ def test_plain_blurs_once_read_as_a_v_are_invalid(name, u, exposure):
         r = Estimator(25.0).estimate(f)
         assert not r.valid, (r.u, r.v)
         assert r.error
+
+
+def test_heavy_jpeg_does_not_read_as_a_standstill():
+    """Quality 30: the 8 x 8 block grid puts a line along omega_x; a crawl is never read from it, a V may be."""
+    import cv2
+
+    from mmbvel.estimator import _spectrum as S
+    from mmbvel.sim import MotionState, SensorConfig, list_textures, load_texture, render_frame
+
+    rng = np.random.default_rng(5)
+    texs = list_textures()
+    n_wrong = n_valid = 0
+    for k in range(12):
+        u, v = rng.uniform(3, 12), rng.uniform(-5, 5)
+        sensor = SensorConfig(vc=25.0, noise_sigma=2.0).with_half_stroke(rng.uniform(20, 60))
+        f = render_frame(load_texture(texs[k % len(texs)]), sensor,
+                         MotionState(u=u, v=v, origin=tuple(rng.uniform(0, 1024, 2))), rng=rng)
+        assert S.blockiness(f) < 1.1  # uncompressed
+        g = cv2.imdecode(cv2.imencode(".jpg", f, [cv2.IMWRITE_JPEG_QUALITY, 30])[1], cv2.IMREAD_GRAYSCALE)
+        assert S.blockiness(g) > 3.0
+        r = Estimator(25.0).estimate(g)
+        if r.valid:
+            n_valid += 1
+            n_wrong += abs(r.u - u) > 3 * r.sigma_u + 0.2
+        else:
+            assert r.error
+    assert n_wrong == 0, (n_wrong, n_valid)

@@ -72,6 +72,9 @@ _FIT_MIN_DEVIANCE = 50.0
 # plain blurs read as a V by -0.07-0.7 (the first two of which this removes)
 _PLAIN_MIN_EVIDENCE = 0.0
 _PLAIN_STEP = 4
+# a crawl's result is refused on frames with a JPEG block grid this strong (1.01-1.04 uncompressed,
+# 1.6-3.8 at quality 90-75, where crawls still read right; 3-500 at 50-30, where half read wrong)
+_BLOCKY_MAX = 3.0
 _FIT_COARSE_STEP = 3  # the H search and the first steps on every third sample
 _FIT_COARSE_ITERATIONS = 3
 _FIT_TURN_CANDIDATES = (0.05, 0.1, 0.15, 0.2)  # cam turn shares tried with stroke="cam"
@@ -373,6 +376,15 @@ class Estimator:
                 result = self._without_fixed_lines(white, result)
         if self.method == "spectral-fit" and result.valid:
             result = self._model_fit(result, P, med)
+        if result.valid and self._last_pairs and self.method in ("ridge", "spectral-fit"):
+            # a standstill or a crawl lives on the omega_x axis, where a JPEG's 8 x 8 block grid puts its
+            # own line (half of the 3-12 km/h frames read as a crawl at quality 50 and below)
+            b = S.blockiness(S.to_gray_float(frame))
+            if b >= _BLOCKY_MAX:
+                result = EstimateResult.invalid(
+                    f"the frame is JPEG-compressed so heavily (blockiness {b:.1f}) that its 8 x 8 block grid "
+                    "reads as a standstill: no crawl can be told from it (save frames with less compression)",
+                    self.method)
         if result.valid:
             self._previous = result
             self._prev_sigma_gamma = self._last_sigma_gamma

@@ -31,6 +31,7 @@ __all__ = [
     "tukey_window",
     "TUKEY_ALPHA",
     "kernel_width_bins",
+    "blockiness",
     "power_spectrum",
     "polar_grid",
     "polar_spectrum",
@@ -190,6 +191,28 @@ def tukey_window(shape, alpha: float = TUKEY_ALPHA) -> np.ndarray:
     """
     h, w = shape
     return np.outer(tukey_1d(h, alpha), tukey_1d(w, alpha)).astype(np.float32)
+
+
+def blockiness(gray, block: int = 8) -> float:
+    """How strongly a frame shows a JPEG block grid: 1 for none, 2-3 for quality 75, 5-500 for 50-30.
+
+    The mean absolute difference between neighbouring columns (rows) is
+    averaged by the column's phase on a ``block``-pixel grid; the ratio of
+    the strongest phase to the median phase, the larger over both axes.
+    Any grid offset counts (a crop of a JPEG). Uncompressed frames give
+    1.01-1.04.
+    """
+    g = np.asarray(gray, dtype=np.float32)
+    out = 1.0
+    for d in (np.abs(np.diff(g, axis=1)).mean(axis=0), np.abs(np.diff(g, axis=0)).mean(axis=1)):
+        n = d.size // block * block
+        if n < 2 * block:
+            continue
+        ph = d[:n].reshape(-1, block).mean(axis=0)
+        med = float(np.median(ph))
+        top = float(ph.max())
+        out = max(out, top / med if med > 0 else (math.inf if top > 0 else 1.0))
+    return out
 
 
 def kernel_width_bins(window_1d) -> float:
