@@ -152,13 +152,14 @@ class Estimator:
         (the turn share, among 0, 0.05 ... 0.2, and then the stroke's phase
         against the exposure, in eighths, are fitted per frame: for a stroke
         not locked to the exposure). A number assumes a locked stroke. The
-        cam's model is exact but slower: about 8 ms a frame for a known turn
-        share, 25 ms for ``"cam"`` (4 ms for the triangle).
+        cam's model is exact but slower: about 3 times the triangle's time a
+        frame for a known turn share, 15 times for ``"cam"``.
     highpass : str
         What stands for the paper's edge filter: ``"window"`` (default) uses
-        no spatial filter, since the Hann window already confines the mean
-        and any smooth shading to the three innermost frequency bins, inside
-        rho_min; ``"box"`` subtracts a 9 x 9 local mean
+        no spatial filter, since the window already confines any smooth
+        shading to the innermost frequency bins, inside rho_min (the Hann
+        window of the paper's methods; ``spectral-fit``'s Tukey window after
+        taking out the frame's mean); ``"box"`` subtracts a 9 x 9 local mean
         (:func:`~mmbvel.estimator._spectrum.edge_filter`) and divides its
         gain back out of the spectrum. Both measure the same in ``mmbvel
         bench accuracy``; "window" is cheaper.
@@ -351,9 +352,9 @@ class Estimator:
             if self.highpass == "box":
                 edges = S.edge_filter(gray, out=self._edges)
             else:
-                # No spatial filter: the Hann window confines the mean and any smooth shading to
-                # the innermost three frequency bins, inside rho_min, and float32 keeps their
-                # rounding far below the ridges.
+                # No spatial filter: the window confines the mean and any smooth shading to the
+                # innermost frequency bins, inside rho_min (the Tukey window once the mean is out:
+                # see _apply_window), and float32 keeps their rounding far below the ridges.
                 edges = gray
             self._apply_window(edges)
         P = self._power_fn(edges, self._power)  # |rfft2|^2, unshifted (row 0 is omega_y = 0)
