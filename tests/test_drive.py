@@ -389,3 +389,24 @@ def test_with_standstill_starts_from_rest():
     assert np.max(np.abs(np.diff(s.u) / np.diff(s.t))) < 0.21 * 9.80665 + np.max(np.abs(np.gradient(m.u, m.t)))
     with pytest.raises(ValueError, match="positive"):
         m.with_standstill(0.0)
+
+
+def test_the_start_from_rest_reads_a_small_v():
+    """The urban drive's first frames of motion (u 0.2-0.6 m/s, vc 6.9 m/s): v stays near 0 within its sigma.
+
+    (Under spectral-fit's Tukey window these crawls read v up to 2.8 m/s off, 3.6 sigma; they are
+    measured under the Hann window.)
+    """
+    from mmbvel.sim import DriveSimulator, SensorConfig, load_texture, scenario_motion
+
+    motion = scenario_motion("urban").with_standstill(10.0)
+    sensor = SensorConfig(vc=25.0 / 3.6, speed_unit="m/s", scale=1000.0, shape=(192, 256), noise_sigma=2.0,
+                          bit_depth=8, max_step_px=0.25).with_half_stroke(40.0)
+    sim = DriveSimulator(motion, load_texture("polyhaven_asphalt_02", seed=0), sensor, fps=30.0, seed=0)
+    truth = sim.truth()
+    est = mmbvel.Estimator(25.0 / 3.6)
+    for k in range(303, 310):
+        r = est.estimate(sim.render(k).frame)
+        assert r.valid, r.error
+        e_v = abs(r.v - truth["v_cam"][k])
+        assert e_v < 3 * r.sigma_v and e_v < 0.5, (k, r.v, r.sigma_v)

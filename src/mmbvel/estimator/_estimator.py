@@ -109,6 +109,7 @@ _FIT_WARM_CHECK_STEP = 4  # compared on every 4th sample
 # Calibrated on the ideal scenario with seed 99 (the benchmark uses 2017): there the 90 %
 # quantile of |e_u| / sigma_u is 2.29 unscaled, and 2 sigma at this scale covers 95 %.
 _FIT_SIGMA_SCALE = 1.5
+_FIT_SIGMA_SCALE_HANN = 2.0  # the same under the Hann window (crawls), calibrated on seed 99 in session 2
 # stroke="cam" picks the turn share and phase among a few candidates, whose remaining misfit
 # adds to the error: calibrated on the mechanism scenario with seed 99 (the 90 % quantile of
 # |e_u| / sigma_u is 3.9 unscaled, with the candidates' spread added, and 2.04 at a scale of 2.0).
@@ -235,6 +236,7 @@ class Estimator:
         self._h_prev: float | None = None  # spectral-fit: the last frame's half-stroke, px
         self._lines: tuple = ()  # directions of sharp lines masked in this frame
         self._peaks = None  # this frame's angular profile, smoothed, and its maxima
+        self._fit_scale = _FIT_SIGMA_SCALE  # the sigma scale of the window in use
         self._stroke_var = None  # stroke="cam": the variance of u/vc, v/vc over the stroke candidates
         self._last_sigma_gamma = (math.inf, math.inf)
 
@@ -296,6 +298,9 @@ class Estimator:
         if self._band is not None:
             self._mark = np.zeros(h * (w // 2 + 1), bool)
             self._blur4 = M.window_cubature(shape, 4, widths=self._kernel_widths)
+            # crawls are measured under the Hann window (see _crawl_under_hann)
+            self._hann = S.hann_window(shape)
+            self._blur4_hann = M.window_cubature(shape, 4)
 
     def _apply_window(self, edges: np.ndarray) -> None:
         """Window the frame in place; under the Tukey window, about its window-weighted mean.
@@ -376,7 +381,10 @@ class Estimator:
             if not result.valid and self.method == "spectral-fit":
                 result = self._without_fixed_lines(white, result)
         if self.method == "spectral-fit" and result.valid:
-            result = self._model_fit(result, P, med)
+            if self._last_pairs:
+                result = self._crawl_under_hann(frame)
+            else:
+                result = self._model_fit(result, P, med)
         if result.valid and self._last_pairs and self.method in ("ridge", "spectral-fit"):
             # a standstill or a crawl lives on the omega_x axis, where a JPEG's 8 x 8 block grid puts its
             # own line (half of the 3-12 km/h frames read as a crawl at quality 50 and below)
@@ -436,6 +444,40 @@ class Estimator:
             windows = [(max(s - w, -lim), min(s + w, lim)) for s, w in seeds]
         result = self._fit_windows(white, windows, ridge_like, prev, contrast)
         return self._unambiguous(result, peaks) if ridge_like else result
+
+    def _crawl_under_hann(self, frame) -> EstimateResult:
+        """spectral-fit on a standstill or crawl: the frame again under the Hann window.
+
+        A crawl's two ridges overlap along the omega_x axis, and v shows only
+        in how far apart they lean. The Tukey window's steeper edges leak the
+        texture at the frame's border along both axes, onto exactly those
+        ridges: on a drive's start from rest (u 0.2-0.5 m/s, vc 6.9 m/s) v
+        read up to 2.8 m/s off under it, 0.3 under Hann, whose floors were
+        calibrated there. So the ridge stage and the fit run again on the
+        Hann-windowed spectrum (whichever they find, crawl or V).
+        """
+        gray = S.to_gray_float(frame)  # a fresh copy: the buffers hold the Tukey-windowed frame
+        if self.highpass == "box":
+            gray = S.edge_filter(gray)
+        gray *= self._hann
+        P = self._power_fn(gray, self._power)
+        if self.highpass == "box":
+            P *= self._inv_gain
+        polar = S.polar_spectrum(P, self._grid)
+        med = S.ring_medians(polar)
+        white = S.whiten_rings(polar, out=polar, med=med)
+        self._lines = ()
+        r = self._estimate_from_spectrum(white)
+        if not r.valid:
+            r = self._without_fixed_lines(white, r)
+        if not r.valid:
+            return r
+        saved = self._blur4, self._fit_scale
+        self._blur4, self._fit_scale = self._blur4_hann, _FIT_SIGMA_SCALE_HANN
+        try:
+            return self._model_fit(r, P, med)
+        finally:
+            self._blur4, self._fit_scale = saved
 
     def _without_fixed_lines(self, white: np.ndarray, failed: EstimateResult) -> EstimateResult:
         """A frame spoiled by a sharp straight line (a scratch on the lens, a wire): the V beside it.
@@ -778,7 +820,7 @@ class Estimator:
                 abs(v - ref.v) > max(8.0 * ref.sigma_v, 0.2 * vc):
             return ref if r0 is not None else EstimateResult.invalid("the V model and the ridges disagree", self.method)
         Jac = np.array([[vc / H, 0.0, -vc * abs(U) / H**2], [0.0, vc / H, -vc * V / H**2]])
-        cov = Jac @ fit.cov @ Jac.T * (_FIT_SIGMA_SCALE_CAM if self.stroke == "cam" else _FIT_SIGMA_SCALE) ** 2
+        cov = Jac @ fit.cov @ Jac.T * (_FIT_SIGMA_SCALE_CAM if self.stroke == "cam" else self._fit_scale) ** 2
         su, sv = math.sqrt(max(cov[0, 0], 0.0)), math.sqrt(max(cov[1, 1], 0.0))
         if self.stroke == "cam" and self._stroke_var is not None:
             # the turn and phase picked from a few candidates: their spread is part of the error
