@@ -72,6 +72,7 @@ _FIT_MIN_DEVIANCE = 50.0
 # plain blurs read as a V by -0.07-0.7 (the first two of which this removes)
 _PLAIN_MIN_EVIDENCE = 0.0
 _PLAIN_STEP = 4
+_PLAIN_FLAT = 3.0  # ...checked on flat V's (u > 3 vc, ridges beyond 72 deg), where a plain blur along x can fake one
 # a crawl's result is refused on frames with a JPEG block grid this strong (1.01-1.04 uncompressed,
 # 1.6-3.8 at quality 90-75, where crawls still read right; 3-500 at 50-30, where half read wrong)
 _BLOCKY_MAX = 3.0
@@ -802,7 +803,7 @@ class Estimator:
             return EstimateResult.invalid(f"the V came out flat with a half-stroke of {H:.1f} px: too short to be "
                                           "the modulation (a plain motion blur or a sharp frame?)", self.method)
         sl = slice(None, None, _PLAIN_STEP)
-        if r0 is None and M.plain_blur_evidence(p[sl], kx[sl], ky[sl], group[sl], _FIT_GROUPS, (U, V, H), pieces=pieces,
+        if r0 is None and abs(U) > _PLAIN_FLAT * H and M.plain_blur_evidence(p[sl], kx[sl], ky[sl], group[sl], _FIT_GROUPS, (U, V, H), pieces=pieces,
                                                 clip=_FIT_CLIP, rounds=1) < _PLAIN_MIN_EVIDENCE:
             # the stroke adds nothing a plain blur along the same path would not explain
             return EstimateResult.invalid("the V explains the spectrum no better than a plain motion blur: "
