@@ -803,13 +803,14 @@ class Estimator:
             return EstimateResult.invalid(f"the V came out flat with a half-stroke of {H:.1f} px: too short to be "
                                           "the modulation (a plain motion blur or a sharp frame?)", self.method)
         sl = slice(None, None, _PLAIN_STEP)
-        if r0 is None and abs(U) > _PLAIN_FLAT * H and M.plain_blur_evidence(p[sl], kx[sl], ky[sl], group[sl], _FIT_GROUPS, (U, V, H), pieces=pieces,
-                                                clip=_FIT_CLIP, rounds=1) < _PLAIN_MIN_EVIDENCE:
+        if r0 is None and abs(U) > _PLAIN_FLAT * H and M.plain_blur_evidence(
+                p[sl], kx[sl], ky[sl], group[sl], _FIT_GROUPS, (U, V, H), pieces=pieces, clip=_FIT_CLIP,
+                rounds=1) < _PLAIN_MIN_EVIDENCE:
             # the stroke adds nothing a plain blur along the same path would not explain
             return EstimateResult.invalid("the V explains the spectrum no better than a plain motion blur: "
                                           "no modulation in the frame", self.method)
         u, v = vc * abs(U) / H, vc * V / H
-        if r0 is None and max(abs(math.atan(abs(U) / (V + H))), abs(math.atan(abs(U) / (V - H)))) > _SEED_MAX_THETA:
+        if r0 is None and max(math.atan2(abs(U), abs(V + H)), math.atan2(abs(U), abs(V - H))) > _SEED_MAX_THETA:
             # a ridge beyond the directions the seeds may take, next to the omega_y axis (whose bins the fit
             # leaves out): one arm lies along the driving direction, a plain blur split by a speckle bump
             return EstimateResult.invalid(
