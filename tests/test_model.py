@@ -182,3 +182,50 @@ def test_scoring_step_equals_the_full_gauss_newton_solve():
     np.testing.assert_allclose(M._inv3(S) @ g, step, rtol=1e-4, atol=1e-8)
     np.testing.assert_allclose(M._inv3(S), np.linalg.inv(F)[:3, :3], rtol=1e-4)
     assert M._inv3(np.zeros((3, 3))) is None
+
+
+def test_window_kernel_widths_and_the_tukey_window():
+    """The main-lobe RMS width of |W|^2: Hann 1/sqrt(3) bins; the Tukey window is flat inside, tapered, narrower."""
+    from mmbvel.estimator import _spectrum as S
+
+    assert S.kernel_width_bins(np.hanning(256)) == pytest.approx(1 / math.sqrt(3), rel=2e-3)
+    w = S.tukey_1d(256, 0.5)
+    assert np.all(w[70:186] == 1.0) and 0 < w[0] < 0.01 and np.allclose(w, w[::-1])
+    assert S.kernel_width_bins(w) == pytest.approx(0.439, abs=2e-3)
+    assert S.kernel_width_bins(S.tukey_1d(192, 0.5)) == pytest.approx(S.kernel_width_bins(w), rel=1e-3)
+    # alpha 1 is a Hann window (at pixel centres)
+    np.testing.assert_allclose(S.tukey_1d(64, 1.0), 0.5 - 0.5 * np.cos(2 * np.pi * (np.arange(64) + 0.5) / 64))
+    with pytest.raises(ValueError, match="alpha"):
+        S.tukey_1d(16, 1.5)
+    # the 4-point rule under the Tukey window has the widths given
+    off = M.window_cubature((192, 256), 4, widths=(0.439, 0.439))
+    np.testing.assert_allclose((off * [256, 192]).var(axis=0), [0.439**2, 0.439**2], rtol=1e-9)
+
+
+def test_spectral_fit_windows_the_frame_about_its_mean():
+    """Under the Tukey window the frame's weighted mean is taken out first: the windowed frame has no DC."""
+    from mmbvel import Estimator
+
+    rng = np.random.default_rng(0)
+    frame = (120 + 30 * rng.standard_normal((192, 256))).clip(0, 255).astype(np.uint8)
+    est = Estimator(25.0)
+    est.estimate(frame)
+    x = frame.astype(np.float32)
+    est._apply_window(x)
+    assert abs(float(x.sum())) < 1e-3 * float(np.abs(x).sum())
+    assert float(est._window[96, 128]) == 1.0  # a flat middle: the Tukey window, not Hann
+    paper = Estimator(25.0, "combined")
+    paper.estimate(frame)
+    assert float(paper._window[0, 0]) == 0.0  # the paper's methods keep the Hann window
+
+
+def test_plain_blur_evidence_tells_a_v_from_a_plain_blur():
+    """Samples drawn about a V favour the V; samples about the same path with no stroke favour the plain blur."""
+    rng = np.random.default_rng(5)
+    theta = (80.0, 2.0, 20.0)  # a flat V: u = 4 vc
+    p, kx, ky, group = _synthetic_spectrum(theta, rng)
+    assert M.plain_blur_evidence(p, kx, ky, group, 6, theta) > 100
+    plain = (80.0, 2.0, 2.0)
+    Mplain = 40.0 * M._blurred_power(*_cubature(kx, ky, (192, 256)), kx.size, plain, None, False) + 1.0
+    q = Mplain * rng.exponential(size=kx.size)
+    assert M.plain_blur_evidence(q, kx, ky, group, 6, theta) < 0
