@@ -273,9 +273,8 @@ class Estimator:
         if self.method == "spectral-fit":
             # the model-based fit keeps more of the frame under a Tukey window (see tukey_window);
             # the paper's methods keep their Hann window
-            rows, cols = S.tukey_1d(shape[0]), S.tukey_1d(shape[1])
-            self._window = np.outer(rows, cols).astype(np.float32)
-            self._kernel_widths = (S.kernel_width_bins(cols), S.kernel_width_bins(rows))
+            self._window = S.tukey_window(shape)
+            self._kernel_widths = (S.kernel_width_bins(S.tukey_1d(shape[1])), S.kernel_width_bins(S.tukey_1d(shape[0])))
             self._window_sum = float(self._window.sum(dtype=np.float64))
         else:
             self._window = S.hann_window(shape)
@@ -374,13 +373,7 @@ class Estimator:
             result = self._estimate_from_spectrum(spec, windows=windows)
             med = spec.med
         else:
-            polar = S.polar_spectrum(P, self._grid)
-            med = S.ring_medians(polar)
-            white = S.whiten_rings(polar, out=polar, med=med)
-            self._lines = ()
-            result = self._estimate_from_spectrum(white)
-            if not result.valid and self.method == "spectral-fit":
-                result = self._without_fixed_lines(white, result)
+            result, med = self._full_spectrum_result(P)
         if self.method == "spectral-fit" and result.valid:
             if self._last_pairs:
                 result = self._crawl_under_hann(frame)
@@ -446,6 +439,20 @@ class Estimator:
         result = self._fit_windows(white, windows, ridge_like, prev, contrast)
         return self._unambiguous(result, peaks) if ridge_like else result
 
+    def _full_spectrum_result(self, P: np.ndarray):
+        """The ridge stage on the whole (ring-whitened polar) spectrum; spectral-fit's masked-line retry.
+
+        Returns the result and the rings' medians.
+        """
+        polar = S.polar_spectrum(P, self._grid)
+        med = S.ring_medians(polar)
+        white = S.whiten_rings(polar, out=polar, med=med)
+        self._lines = ()
+        result = self._estimate_from_spectrum(white)
+        if not result.valid and self.method == "spectral-fit":
+            result = self._without_fixed_lines(white, result)
+        return result, med
+
     def _crawl_under_hann(self, frame) -> EstimateResult:
         """spectral-fit on a standstill or crawl: the frame again under the Hann window.
 
@@ -464,13 +471,7 @@ class Estimator:
         P = self._power_fn(gray, self._power)
         if self.highpass == "box":
             P *= self._inv_gain
-        polar = S.polar_spectrum(P, self._grid)
-        med = S.ring_medians(polar)
-        white = S.whiten_rings(polar, out=polar, med=med)
-        self._lines = ()
-        r = self._estimate_from_spectrum(white)
-        if not r.valid:
-            r = self._without_fixed_lines(white, r)
+        r, med = self._full_spectrum_result(P)
         if not r.valid:
             return r
         saved = self._blur4, self._fit_scale
