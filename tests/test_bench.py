@@ -123,3 +123,22 @@ def test_bench_cli_rejects_bad_arguments(capsys):
     assert main(["bench", "speed", "--repeats", "3"]) == 2
     err = capsys.readouterr().err
     assert "moon_dust" in err and "--repeats" in err
+
+
+def test_accuracy_benchmark_with_the_cam_stroke_model(capsys):
+    """--stroke cam: spectral-fit fits the turn and phase on mechanism frames and reads them closer than the triangle."""
+    cases = make_cases(scenario="mechanism", textures=["polyhaven_asphalt_02"], n_speeds=4, seed=5)
+    err = {}
+    for stroke in ("triangle", "cam"):
+        per_method, _ = summarize(run_accuracy(cases, methods=("spectral-fit",), frames_per_case=1, stroke=stroke))
+        s = per_method[("mechanism", "spectral-fit")]
+        assert s["valid"] >= 0.75
+        err[stroke] = s["eu_pct"]
+    assert err["cam"] < err["triangle"]
+    assert main(["bench", "accuracy", "--scenario", "mechanism", "--textures", "skimage_gravel", "--speeds", "2",
+                 "--frames", "1", "--methods", "spectral-fit", "--stroke", "cam"]) == 0
+    out = capsys.readouterr().out
+    assert "stroke model cam" in out
+    with pytest.raises(SystemExit) as exc:
+        main(["bench", "accuracy", "--stroke", "oval"])
+    assert exc.value.code == 2 and "--stroke must be" in capsys.readouterr().err

@@ -184,26 +184,73 @@ def test_scoring_step_equals_the_full_gauss_newton_solve():
     assert M._inv3(np.zeros((3, 3))) is None
 
 
-def test_window_kernel_widths_and_the_tukey_window():
-    """The main-lobe RMS width of |W|^2: Hann 1/sqrt(3) bins; the Tukey window is flat inside, tapered, narrower."""
+def test_window_kernel_widths():
+    """The main-lobe RMS width of |W|^2: Hann 1/sqrt(3) bins, no window (the periodic component's) 0.335 bins."""
     from mmbvel.estimator import _spectrum as S
 
     assert S.kernel_width_bins(np.hanning(256)) == pytest.approx(1 / math.sqrt(3), rel=2e-3)
-    w = S.tukey_1d(256, 0.5)
-    assert np.all(w[70:186] == 1.0) and 0 < w[0] < 0.01 and np.allclose(w, w[::-1])
-    assert S.kernel_width_bins(w) == pytest.approx(0.439, abs=2e-3)
-    assert S.kernel_width_bins(S.tukey_1d(192, 0.5)) == pytest.approx(S.kernel_width_bins(w), rel=1e-3)
-    # alpha 1 is a Hann window (at pixel centres)
-    np.testing.assert_allclose(S.tukey_1d(64, 1.0), 0.5 - 0.5 * np.cos(2 * np.pi * (np.arange(64) + 0.5) / 64))
-    with pytest.raises(ValueError, match="alpha"):
-        S.tukey_1d(16, 1.5)
-    # the 4-point rule under the Tukey window has the widths given
-    off = M.window_cubature((192, 256), 4, widths=(0.439, 0.439))
-    np.testing.assert_allclose((off * [256, 192]).var(axis=0), [0.439**2, 0.439**2], rtol=1e-9)
+    assert S.kernel_width_bins(np.ones(256)) == pytest.approx(0.335, abs=2e-3)
+    assert S.kernel_width_bins(np.ones(192)) == pytest.approx(S.kernel_width_bins(np.ones(256)), rel=1e-3)
+    # the 4-point rule has the widths given
+    off = M.window_cubature((192, 256), 4, widths=(0.335, 0.335))
+    np.testing.assert_allclose((off * [256, 192]).var(axis=0), [0.335**2, 0.335**2], rtol=1e-9)
 
 
-def test_spectral_fit_windows_the_frame_about_its_mean():
-    """Under the Tukey window the frame's weighted mean is taken out first: the windowed frame has no DC."""
+def _periodic_component(x):
+    """Moisan's periodic component, straight from its definition: solve laplacian(s) = jumps at the borders."""
+    h, w = x.shape
+    b = np.zeros_like(x, dtype=float)
+    b[0, :] += x[-1, :] - x[0, :]
+    b[-1, :] -= x[-1, :] - x[0, :]
+    b[:, 0] += x[:, -1] - x[:, 0]
+    b[:, -1] -= x[:, -1] - x[:, 0]
+    q, r = np.meshgrid(np.arange(h), np.arange(w), indexing="ij")
+    lap = 2 * np.cos(2 * np.pi * q / h) + 2 * np.cos(2 * np.pi * r / w) - 4
+    lap[0, 0] = 1.0
+    s_hat = np.fft.fft2(b) / lap
+    s_hat[0, 0] = 0.0
+    return x - np.real(np.fft.ifft2(s_hat))
+
+
+@pytest.mark.parametrize("shape", [(192, 256), (97, 130), (64, 63)])
+@pytest.mark.parametrize("backend", ["opencv", "numpy", "scipy"])
+def test_the_periodic_components_power_spectrum(shape, backend):
+    """make_periodic_power equals |rfft2|^2 of the periodic component found by solving its Poisson equation."""
+    from mmbvel.estimator import _spectrum as S
+
+    rng = np.random.default_rng(shape[1])
+    x = (100 + 30 * rng.standard_normal(shape) + np.linspace(0, 60, shape[1])[None, :]).astype(np.float32)
+    p = _periodic_component(x.astype(float))
+    # the periodic component's discrete Laplacian, taken periodically, is the frame's inside the borders
+    lap = lambda a: np.roll(a, 1, 0) + np.roll(a, -1, 0) + np.roll(a, 1, 1) + np.roll(a, -1, 1) - 4 * a
+    np.testing.assert_allclose(lap(p)[1:-1, 1:-1], lap(x.astype(float))[1:-1, 1:-1], atol=1e-6)
+    want = np.abs(np.fft.rfft2(p)) ** 2
+    want[0, 0] = 0.0
+    out = np.empty(want.shape, np.float32)
+    got = S.make_periodic_power(shape, backend)(x.copy(), out)
+    assert got is out
+    np.testing.assert_allclose(got, want, rtol=2e-4, atol=2e-6 * want.max())
+
+
+def test_the_periodic_component_has_no_cross_from_the_borders():
+    """A smooth frame with a ramp: the plain DFT's cross along both axes is gone, the texture's bins are not."""
+    from scipy.ndimage import gaussian_filter
+
+    from mmbvel.estimator import _spectrum as S
+
+    rng = np.random.default_rng(3)
+    x = (gaussian_filter(rng.standard_normal((192, 256)), 3) * 400 + np.linspace(0, 80, 256)[None, :]).astype(np.float32)
+    x -= x.mean()
+    raw = np.abs(np.fft.rfft2(x)) ** 2
+    per = S.make_periodic_power(x.shape, "opencv")(x.copy(), np.empty(raw.shape, np.float32))
+    # along omega_y = 0 at high omega_x the plain DFT holds the ramp's jump (~1/k^2), the periodic component none
+    assert per[0, 60:].mean() < 1e-3 * raw[0, 60:].mean()
+    # the texture itself, at low frequencies off the axes, is kept
+    np.testing.assert_allclose(per[3:12, 3:12].sum(), raw[3:12, 3:12].sum(), rtol=0.1)
+
+
+def test_spectral_fit_takes_no_window_only_the_mean():
+    """spectral-fit takes the frame's mean out and no window (its spectrum is the periodic component's)."""
     from mmbvel import Estimator
 
     rng = np.random.default_rng(0)
@@ -213,7 +260,7 @@ def test_spectral_fit_windows_the_frame_about_its_mean():
     x = frame.astype(np.float32)
     est._apply_window(x)
     assert abs(float(x.sum())) < 1e-3 * float(np.abs(x).sum())
-    assert float(est._window[96, 128]) == 1.0  # a flat middle: the Tukey window, not Hann
+    np.testing.assert_allclose(x, frame - frame.mean(), atol=1e-3)  # nothing else
     paper = Estimator(25.0, "combined")
     paper.estimate(frame)
     assert float(paper._window[0, 0]) == 0.0  # the paper's methods keep the Hann window

@@ -112,11 +112,14 @@ def make_cases(
     return cases
 
 
-def run_accuracy(cases, *, vc: float = 25.0, methods=METHODS, frames_per_case: int = 3, fps: float = 30.0, progress=None):
+def run_accuracy(cases, *, vc: float = 25.0, methods=METHODS, frames_per_case: int = 3, fps: float = 30.0, progress=None,
+                 stroke="triangle"):
     """Render every case and estimate it with every method.
 
     Each case is ``frames_per_case`` consecutive frames at ``fps`` (so the
     constrained methods see a previous frame); every frame is scored.
+    ``stroke`` is the stroke model ``spectral-fit`` assumes (see
+    :class:`~mmbvel.Estimator`): ``"cam"`` for a sensor known to have a cam.
 
     Returns
     -------
@@ -146,7 +149,8 @@ def run_accuracy(cases, *, vc: float = 25.0, methods=METHODS, frames_per_case: i
             ox, oy = tw / 2 - 128 + rng.uniform(-40, 40), th / 2 - 96 + rng.uniform(-40, 40)
         else:
             ox, oy = rng.uniform(0, 1024, size=2)
-        ests = {m: Estimator(vc, m, frame_interval=1.0 / fps) for m in methods}
+        ests = {m: Estimator(vc, m, frame_interval=1.0 / fps, **({"stroke": stroke} if m == "spectral-fit" else {}))
+                for m in methods}
         dx_frame = case.u / 3.6 * sensor.scale / fps  # ground travel between frames in px
         dy_frame = case.v / 3.6 * sensor.scale / fps
         for k in range(frames_per_case):
@@ -291,7 +295,7 @@ def check_targets(per_method, method=DEFAULT_METHOD):
     return out
 
 
-def format_report(records, *, unit: str = "km/h") -> str:
+def format_report(records, *, unit: str = "km/h", stroke="triangle") -> str:
     """Plain-text tables per scenario: per method (like paper Table II) and per speed band (like Table IV)."""
     per_method, per_band = summarize(records)
     lines = []
@@ -328,7 +332,8 @@ def format_report(records, *, unit: str = "km/h") -> str:
         lines.append("")
     checks = check_targets(per_method)
     if checks:
-        lines.append(f"Targets for the default method ({DEFAULT_METHOD}):")
+        model = "" if stroke == "triangle" else f", stroke model {stroke}"
+        lines.append(f"Targets for the default method ({DEFAULT_METHOD}{model}):")
         for sc, text, ok in checks:
             lines.append(f"  [{'PASS' if ok else 'FAIL'}] {sc}: {text}")
     return "\n".join(lines)

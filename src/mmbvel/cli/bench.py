@@ -6,7 +6,7 @@ import argparse
 import json
 import sys
 
-from ._common import positive_float, progress
+from ._common import positive_float, progress, stroke_arg
 
 _HELP = """\
 mmbvel bench accuracy: render frames of known velocity from every bundled real
@@ -43,6 +43,9 @@ def add_parser(sub):
     a.add_argument("--noise", type=float, default=2.0, help="noise sigma, 8-bit grey levels (default 2)")
     a.add_argument("--vc", type=positive_float("--vc"), default=25.0, help="modulation speed, km/h (default 25)")
     a.add_argument("--seed", type=int, default=2017, help="random seed (default 2017)")
+    a.add_argument("--stroke", type=stroke_arg, default="triangle",
+                   help="stroke model of spectral-fit: triangle (default), a cam's turn share, or cam (turn share and "
+                        "phase fitted per frame: a sensor with a cam, as in the mechanism scenario)")
     a.add_argument("--json", metavar="FILE", help="also write the per-frame records and summaries as JSON")
     a.set_defaults(run=run_accuracy)
     sp = bsub.add_parser("speed", help="per-frame latency of every method against phaseCorrelate and rfft2",
@@ -112,10 +115,10 @@ def run_accuracy(args) -> int:
         cases += make_cases(scenario=sc, textures=textures, n_speeds=n_speeds if sc != "roll" else max(n_speeds // 2, 2),
                             noise_sigma=args.noise, seed=args.seed)
     print(f"accuracy benchmark: {', '.join(scenarios)}: {len(cases)} cases x {args.frames} frames, vc = {args.vc:g} km/h, "
-          f"noise sigma {args.noise:g} (mechanism: 2-6), seed {args.seed}", flush=True)
+          f"noise sigma {args.noise:g} (mechanism: 2-6), seed {args.seed}, spectral-fit stroke model {args.stroke}", flush=True)
     records = run_accuracy(cases, vc=args.vc, methods=tuple(args.methods), frames_per_case=args.frames,
-                           progress=lambda it: progress(it, desc="cases", total=len(cases)))
-    print(format_report(records))
+                           progress=lambda it: progress(it, desc="cases", total=len(cases)), stroke=args.stroke)
+    print(format_report(records, stroke=args.stroke))
     if args.json:
         per_method, per_band = summarize(records)
         with open(args.json, "w") as fh:

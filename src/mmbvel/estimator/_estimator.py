@@ -23,11 +23,13 @@ Methods (paper Table II, plus this project's own):
 ``spectral-fit``
     ``ridge``, then a maximum-likelihood fit of the V-shaped PSF's power
     spectrum (paper eq. 24: texture level times ``|K(omega)|^2`` plus
-    background, blurred by the window's kernel) to every spectrum sample
-    near both ridges, by Fisher scoring on Whittle's likelihood
-    (:mod:`mmbvel.estimator._model`); sigma from the Fisher information.
-    The default: the most precise here (``mmbvel bench accuracy``), and the
-    slowest (about 5 ms a frame; ``ridge`` takes about 1 ms).
+    background, blurred by the rectangular window's kernel) to every
+    spectrum sample near both ridges, by Fisher scoring on Whittle's
+    likelihood (:mod:`mmbvel.estimator._model`); sigma from the Fisher
+    information. Its spectrum is the frame's periodic component's
+    (:func:`~mmbvel.estimator._spectrum.make_periodic_power`): no window, so
+    every pixel counts. The default: the most precise here (``mmbvel bench
+    accuracy``), and the slowest (about 3 ms a frame; ``ridge`` 1.4 ms).
 """
 
 from __future__ import annotations
@@ -79,7 +81,9 @@ _BLOCKY_MAX = 3.0
 _FIT_COARSE_STEP = 3  # the H search and the first steps on every third sample
 _FIT_COARSE_ITERATIONS = 3
 _FIT_TURN_CANDIDATES = (0.05, 0.1, 0.15, 0.2)  # cam turn shares tried with stroke="cam"
-_FIT_PHASE_CANDIDATES = (0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875)  # stroke phases tried with stroke="cam"
+# stroke phases tried with stroke="cam": a phase phi and 0.5 - phi give the same |K|^2 (the path turned
+# by 180 degrees), so these with phase 0 (the turns') cover every eighth of the period
+_FIT_PHASE_CANDIDATES = (0.125, 0.25, 0.625, 0.75)
 _FIT_TURN_PIECES = 6  # pieces a cam's top turn is cut into in the model (3 bias u by -0.35 % at a 0.2 turn, 6 by +0.03 %)
 _FIT_MIN_SEED = 0.04  # below u = 0.04 vc (a crawl, standstill) the fit starts from there
 _FIT_AXIS_BINS = 1.5  # samples within 1.5 bins of either frequency axis stay out of the fit
@@ -95,7 +99,8 @@ _FIT_FLAT_V = 2.0  # ...when the V is flatter than U = 2 H (u > 2 vc)
 _LINE_BINS = 2.0  # a sharp line's spectrum is masked this many bins each side (scratched lens)
 _MAX_LINES = 2
 _LINE_OUTER_RHO = 0.3  # ...when, beyond this radius (cycles/px), it is still this many times the
-_LINE_MIN_OUTER = 5.0  # background (scratches: 12-140; painted lines on the ground, blurred: 0.7-2)
+_LINE_MIN_OUTER = 3.0  # background (scratches on the periodic component: 3.7-10; 12-140 under a Tukey window, which
+# does not spread a sharp line over its sidelobes; on 42 scratched frames 28 read right, 29 then)
 _LINE_MIN_DEVIANCE = 0.3  # the V found beside a masked line needs this deviance a sample (real: 5 % below)
 _LINE_TRIGGERS = ("only one blur direction", "ambiguous ridges")
 _FIT_WARM = True  # start from the last frame's H on a stream
@@ -105,15 +110,16 @@ _FIT_WARM_SETTLED = 1.0  # ...at once when the last step was under 1 sigma; else
 _FIT_WARM_MAX_STEP = 3.0  # 3 sigma (a wrong H creeps: 4-6 sigma a step) and neither H / 1.5 nor 1.5 H
 _FIT_WARM_H_CHECK = 1.5  # explains the frame better (a new sensor or exposure),
 _FIT_WARM_CHECK_STEP = 4  # compared on every 4th sample
-# The Fisher information counts every sample as independent; the window correlates
-# neighbouring bins (the Tukey window about 2.2 bins per independent sample in 2-D, Hann 4).
-# Calibrated on the ideal scenario with seed 99 (the benchmark uses 2017): there the 90 %
-# quantile of |e_u| / sigma_u is 2.29 unscaled, and 2 sigma at this scale covers 95 %.
-_FIT_SIGMA_SCALE = 1.5
-_FIT_SIGMA_SCALE_HANN = 2.0  # the same under the Hann window (crawls), calibrated on seed 99 in session 2
+# The Fisher information counts every sample as independent, which they are for the periodic
+# component's spectrum of a stationary texture; what the model leaves out (the texture's own
+# structure within a group, its anisotropy) adds to the error. Calibrated on the ideal scenario
+# with seed 99 (the benchmark uses 2017): there the 90 % quantile of |e_u| / sigma_u is 2.03
+# unscaled, and 2 sigma at this scale covers 95 %.
+_FIT_SIGMA_SCALE = 1.25
 # stroke="cam" picks the turn share and phase among a few candidates, whose remaining misfit
-# adds to the error: calibrated on the mechanism scenario with seed 99 (the 90 % quantile of
-# |e_u| / sigma_u is 3.9 unscaled, with the candidates' spread added, and 2.04 at a scale of 2.0).
+# adds to the error: calibrated on the mechanism scenario with seed 99 (with the candidates'
+# spread added, the 90 % quantile of |e_u| / sigma_u is 1.77 at a scale of 1.8 and 1.52 at 2.2,
+# where 2 sigma covers 95.8 %).
 _FIT_SIGMA_SCALE_CAM = 2.2
 _RING_CORRELATION = 2.0  # the Hann window correlates neighbouring rings: about 2 rings per independent sample
 _MARGIN_PAPER = 6.0
@@ -160,8 +166,9 @@ class Estimator:
         What stands for the paper's edge filter: ``"window"`` (default) uses
         no spatial filter, since the window already confines any smooth
         shading to the innermost frequency bins, inside rho_min (the Hann
-        window of the paper's methods; ``spectral-fit``'s Tukey window after
-        taking out the frame's mean); ``"box"`` subtracts a 9 x 9 local mean
+        window of the paper's methods; for ``spectral-fit`` the periodic
+        component, whose smooth twin takes the frame's ramps and the jumps
+        at its borders); ``"box"`` subtracts a 9 x 9 local mean
         (:func:`~mmbvel.estimator._spectrum.edge_filter`) and divides its
         gain back out of the spectrum. Both measure the same in ``mmbvel
         bench accuracy``; "window" is cheaper.
@@ -237,7 +244,6 @@ class Estimator:
         self._h_prev: float | None = None  # spectral-fit: the last frame's half-stroke, px
         self._lines: tuple = ()  # directions of sharp lines masked in this frame
         self._peaks = None  # this frame's angular profile, smoothed, and its maxima
-        self._fit_scale = _FIT_SIGMA_SCALE  # the sigma scale of the window in use
         self._stroke_var = None  # stroke="cam": the variance of u/vc, v/vc over the stroke candidates
         self._last_sigma_gamma = (math.inf, math.inf)
 
@@ -271,18 +277,19 @@ class Estimator:
         self._shape = shape
         self._h_prev = None
         if self.method == "spectral-fit":
-            # the model-based fit keeps more of the frame under a Tukey window (see tukey_window);
-            # the paper's methods keep their Hann window
-            self._window = S.tukey_window(shape)
-            self._kernel_widths = (S.kernel_width_bins(S.tukey_1d(shape[1])), S.kernel_width_bins(S.tukey_1d(shape[0])))
-            self._window_sum = float(self._window.sum(dtype=np.float64))
+            # the model-based fit takes the periodic component's spectrum, with no window (every pixel
+            # counts: see make_periodic_power); the paper's methods keep their Hann window
+            self._window = None
+            self._kernel_widths = (S.kernel_width_bins(np.ones(shape[1])), S.kernel_width_bins(np.ones(shape[0])))
         else:
             self._window = S.hann_window(shape)
-            self._window_sum = None
         self._grid = S.polar_grid(shape, rho_min=self.rho_min, rho_max=self.rho_max)
         self._theta = self._grid.theta
         self._gray = np.empty(shape, np.float32)
-        self._power_fn = make_power2(shape, self.fft_backend)
+        if self.method == "spectral-fit":
+            self._power_fn = S.make_periodic_power(shape, self.fft_backend)
+        else:
+            self._power_fn = make_power2(shape, self.fft_backend)
         if self.highpass == "box":
             # undo the edge filter's anisotropic gain (eq. 25 holds for the unfiltered frame)
             self._edges = np.empty(shape, np.float32)
@@ -298,21 +305,17 @@ class Estimator:
         if self._band is not None:
             self._mark = np.zeros(h * (w // 2 + 1), bool)
             self._blur4 = M.window_cubature(shape, 4, widths=self._kernel_widths)
-            # crawls are measured under the Hann window (see _crawl_under_hann)
-            self._hann = S.hann_window(shape)
-            self._blur4_hann = M.window_cubature(shape, 4)
 
     def _apply_window(self, edges: np.ndarray) -> None:
-        """Window the frame in place; under the Tukey window, about its window-weighted mean.
+        """Window the frame in place (the paper's methods); spectral-fit only takes out its mean.
 
-        The Tukey window's flat middle and short tapers leak a frame's mean
-        (some 100 grey levels, far above the texture) along both frequency
-        axes, where it would read as a standstill's merged ridge; taken out
-        first, the windowed frame has no DC at all.
+        (Its periodic component needs no window; without the mean, float32
+        keeps the spectrum's rounding far below the ridges.)
         """
-        if self._window_sum is not None:
-            edges -= np.float32(float(np.vdot(self._window, edges)) / self._window_sum)
-        edges *= self._window
+        if self._window is None:
+            edges -= np.float32(float(edges.mean(dtype=np.float64)))
+        else:
+            edges *= self._window
 
     # ------------------------------------------------------------- estimate
     def estimate(self, frame) -> EstimateResult:
@@ -357,12 +360,13 @@ class Estimator:
             if self.highpass == "box":
                 edges = S.edge_filter(gray, out=self._edges)
             else:
-                # No spatial filter: the window confines the mean and any smooth shading to the
-                # innermost frequency bins, inside rho_min (the Tukey window once the mean is out:
-                # see _apply_window), and float32 keeps their rounding far below the ridges.
+                # No spatial filter: the window (spectral-fit: the periodic component) confines the
+                # mean and any smooth shading to the innermost frequency bins, inside rho_min, and
+                # float32 keeps their rounding far below the ridges.
                 edges = gray
             self._apply_window(edges)
-        P = self._power_fn(edges, self._power)  # |rfft2|^2, unshifted (row 0 is omega_y = 0)
+        # |rfft2|^2 (spectral-fit: of the periodic component), unshifted (row 0 is omega_y = 0)
+        P = self._power_fn(edges, self._power)
         if self.highpass == "box":
             P *= self._inv_gain
         if self.method in ("constrained", "combined") and self._previous is not None:
@@ -375,10 +379,7 @@ class Estimator:
         else:
             result, med = self._full_spectrum_result(P)
         if self.method == "spectral-fit" and result.valid:
-            if self._last_pairs:
-                result = self._crawl_under_hann(frame)
-            else:
-                result = self._model_fit(result, P, med)
+            result = self._model_fit(result, P, med)
         if result.valid and self._last_pairs and self.method in ("ridge", "spectral-fit"):
             # a standstill or a crawl lives on the omega_x axis, where a JPEG's 8 x 8 block grid puts its
             # own line (half of the 3-12 km/h frames read as a crawl at quality 50 and below)
@@ -452,34 +453,6 @@ class Estimator:
         if not result.valid and self.method == "spectral-fit":
             result = self._without_fixed_lines(white, result)
         return result, med
-
-    def _crawl_under_hann(self, frame) -> EstimateResult:
-        """spectral-fit on a standstill or crawl: the frame again under the Hann window.
-
-        A crawl's two ridges overlap along the omega_x axis, and v shows only
-        in how far apart they lean. The Tukey window's steeper edges leak the
-        texture at the frame's border along both axes, onto exactly those
-        ridges: on a drive's start from rest (u 0.2-0.5 m/s, vc 6.9 m/s) v
-        read up to 2.8 m/s off under it, 0.3 under Hann, whose floors were
-        calibrated there. So the ridge stage and the fit run again on the
-        Hann-windowed spectrum (whichever they find, crawl or V).
-        """
-        gray = S.to_gray_float(frame)  # a fresh copy: the buffers hold the Tukey-windowed frame
-        if self.highpass == "box":
-            gray = S.edge_filter(gray)
-        gray *= self._hann
-        P = self._power_fn(gray, self._power)
-        if self.highpass == "box":
-            P *= self._inv_gain
-        r, med = self._full_spectrum_result(P)
-        if not r.valid:
-            return r
-        saved = self._blur4, self._fit_scale
-        self._blur4, self._fit_scale = self._blur4_hann, _FIT_SIGMA_SCALE_HANN
-        try:
-            return self._model_fit(r, P, med)
-        finally:
-            self._blur4, self._fit_scale = saved
 
     def _without_fixed_lines(self, white: np.ndarray, failed: EstimateResult) -> EstimateResult:
         """A frame spoiled by a sharp straight line (a scratch on the lens, a wire): the V beside it.
@@ -823,7 +796,7 @@ class Estimator:
                 abs(v - ref.v) > max(8.0 * ref.sigma_v, 0.2 * vc):
             return ref if r0 is not None else EstimateResult.invalid("the V model and the ridges disagree", self.method)
         Jac = np.array([[vc / H, 0.0, -vc * abs(U) / H**2], [0.0, vc / H, -vc * V / H**2]])
-        cov = Jac @ fit.cov @ Jac.T * (_FIT_SIGMA_SCALE_CAM if self.stroke == "cam" else self._fit_scale) ** 2
+        cov = Jac @ fit.cov @ Jac.T * (_FIT_SIGMA_SCALE_CAM if self.stroke == "cam" else _FIT_SIGMA_SCALE) ** 2
         su, sv = math.sqrt(max(cov[0, 0], 0.0)), math.sqrt(max(cov[1, 1], 0.0))
         if self.stroke == "cam" and self._stroke_var is not None:
             # the turn and phase picked from a few candidates: their spread is part of the error

@@ -28,8 +28,9 @@ __all__ = [
     "to_gray_float",
     "edge_filter",
     "hann_window",
-    "tukey_window",
-    "TUKEY_ALPHA",
+    "smooth_component_factors",
+    "smooth_component_spectrum",
+    "make_periodic_power",
     "kernel_width_bins",
     "blockiness",
     "power_spectrum",
@@ -155,42 +156,97 @@ def hann_window(shape) -> np.ndarray:
     return np.outer(np.hanning(h), np.hanning(w)).astype(np.float32)
 
 
-#: Tapered share of the :func:`tukey_window` (half of it on each side); 1 is the Hann window.
-TUKEY_ALPHA = 0.5
+def smooth_component_factors(shape):
+    """The spectra of the smooth component per unit jump at the frame's borders: ``(A, B)``.
 
+    The periodic-plus-smooth decomposition (L. Moisan, "Periodic plus smooth
+    image decomposition", J. Math. Imaging Vis. 39, 2011) splits a frame
+    ``x = p + s``: ``s`` is smooth and ``p`` periodic, so the DFT of ``p``
+    holds no cross of leakage from the jumps between opposite borders (which
+    the DFT's periodic extension sees), and needs no window. ``s`` solves
+    the discrete Poisson equation ``laplacian(s) = b``, ``b`` being the
+    jumps across the borders, so on the ``rfft2`` half-plane
 
-def tukey_1d(n: int, alpha: float = TUKEY_ALPHA) -> np.ndarray:
-    """Tukey (tapered cosine) window of ``n`` samples, float64.
+        s^(q, r) = A(q, r) d^_rows(r) + B(q, r) d^_cols(q)
 
-    Flat in the middle, with half-cosine tapers over ``alpha / 2`` of the
-    length on each side (sampled at pixel centres, so no sample is 0);
-    ``alpha = 1`` is a Hann window, ``alpha = 0`` none.
-    """
-    if not 0.0 <= alpha <= 1.0:
-        raise ValueError(f"alpha must lie in [0, 1], got {alpha!r}")
-    x = (np.arange(n) + 0.5) / n
-    w = np.ones(n)
-    if alpha > 0.0:
-        edge = np.minimum(x, 1.0 - x)
-        taper = edge < alpha / 2
-        w[taper] = 0.5 * (1.0 - np.cos(2.0 * np.pi * edge[taper] / alpha))
-    return w
+    with ``d_rows = x[-1, :] - x[0, :]``, ``d_cols = x[:, -1] - x[:, 0]``,
+    ``A = (1 - exp(2 pi i q / H)) / L``, ``B = (1 - exp(2 pi i r / W)) / L``
+    and ``L = 2 cos(2 pi q / H) + 2 cos(2 pi r / W) - 4`` (the Laplacian's
+    eigenvalues); ``s^(0, 0) = 0`` (the mean stays in ``p``).
 
-
-def tukey_window(shape, alpha: float = TUKEY_ALPHA) -> np.ndarray:
-    """Separable 2-D Tukey window (float32), the one ``spectral-fit`` uses.
-
-    The model-based fit gets its precision from the number of independent
-    spectrum samples. A Hann window weights the frame so unevenly that it
-    keeps an effective 51 % of each axis's samples (26 % of the frame);
-    the Tukey window with ``alpha = 0.5`` keeps 74 % of each axis (55 % of
-    the frame), and its tapers still keep the texture's strong low
-    frequencies from leaking over the ridges. Measured on ``mmbvel bench
-    accuracy`` (ideal scenario): 0.47 % mean |u error| with Hann, 0.33 %
-    with this window.
+    Returns
+    -------
+    A, B : ndarray, complex64, shape (H, W // 2 + 1)
     """
     h, w = shape
-    return np.outer(tukey_1d(h, alpha), tukey_1d(w, alpha)).astype(np.float32)
+    q = np.arange(h)[:, None]
+    r = np.arange(w // 2 + 1)[None, :]
+    lap = 2.0 * np.cos(2.0 * np.pi * q / h) + 2.0 * np.cos(2.0 * np.pi * r / w) - 4.0
+    lap[0, 0] = 1.0
+    A = (1.0 - np.exp(2j * np.pi * q / h)) / lap
+    B = (1.0 - np.exp(2j * np.pi * r / w)) / lap
+    A[0, 0] = B[0, 0] = 0.0
+    return A.astype(np.complex64), B.astype(np.complex64)
+
+
+def smooth_component_spectrum(x, factors, out=None) -> np.ndarray:
+    """``rfft2`` of the smooth component of frame ``x`` (see :func:`smooth_component_factors`).
+
+    ``rfft2(x) - smooth_component_spectrum(x, factors)`` is the spectrum of
+    the periodic component. Costs two 1-D FFTs of the border jumps and a few
+    passes over the half-plane.
+    """
+    A, B = factors
+    x = np.asarray(x)
+    d_rows = np.fft.rfft(x[-1, :].astype(np.float64) - x[0, :]).astype(np.complex64)
+    d_cols = np.fft.fft(x[:, -1].astype(np.float64) - x[:, 0]).astype(np.complex64)
+    if out is None:
+        out = np.empty(A.shape, np.complex64)
+    np.multiply(A, d_rows[None, :], out=out)
+    out += B * d_cols[:, None]
+    return out
+
+
+def make_periodic_power(shape, backend: str = "opencv"):
+    """A function ``g(x, out) -> out`` filling ``out`` (float32, H x (W//2 + 1)) with the periodic component's power.
+
+    ``|rfft2(p)|^2`` of the periodic component ``p`` of the float32 frame
+    ``x`` (:func:`smooth_component_factors`), in the layout of
+    :func:`power_spectrum` (unshifted) and with the DC bin set to 0:
+    ``spectral-fit``'s spectrum, which needs no window. A window keeps
+    only part of the frame's samples (Hann an effective 26 %, a Tukey 0.5
+    window 55 %) and correlates neighbouring bins; the periodic component
+    keeps them all, each bin independent for a stationary texture. Its
+    periodogram is the spectrum blurred by the rectangular window's kernel
+    (a main lobe of 0.335 bins RMS), without the cross from the borders.
+    """
+    from ._fft import make_rfft2
+
+    h, w = shape
+    nr = w // 2 + 1
+    factors = smooth_component_factors(shape)
+    smooth = np.empty((h, nr), np.complex64)
+    if backend == "opencv":
+        import cv2
+
+        full = np.empty((h, w, 2), np.float32)
+
+        def spectrum(x):
+            cv2.dft(x, dst=full, flags=cv2.DFT_COMPLEX_OUTPUT)
+            return full[:, :nr].view(np.complex64)[..., 0]
+    else:
+        spectrum = make_rfft2(shape, backend)
+
+    def g(x, out):
+        F = spectrum(x)
+        smooth_component_spectrum(x, factors, out=smooth)
+        np.subtract(F, smooth, out=smooth)
+        np.abs(smooth, out=out)
+        np.square(out, out=out)
+        out[0, 0] = 0.0
+        return out
+
+    return g
 
 
 def blockiness(gray, block: int = 8) -> float:
@@ -223,8 +279,8 @@ def kernel_width_bins(window_1d) -> float:
     this width (:func:`mmbvel.estimator._model.window_cubature`). The main
     lobe (out to the first null) holds what blurs a ridge; the far
     sidelobes of a tapered window add to the full second moment without
-    blurring the ridge's shape. Hann: 1 / sqrt(3) = 0.577 bins; Tukey 0.5:
-    0.439 bins.
+    blurring the ridge's shape. Hann: 1 / sqrt(3) = 0.577 bins; none (the
+    rectangular window of the periodic component): 0.335 bins.
     """
     w = np.asarray(window_1d, dtype=float)
     n = w.size
