@@ -139,6 +139,12 @@ def test_accuracy_benchmark_with_the_cam_stroke_model(capsys):
                  "--frames", "1", "--methods", "spectral-fit", "--stroke", "cam"]) == 0
     out = capsys.readouterr().out
     assert "stroke model cam" in out
+    # the cam's turn share known (calibrated): closer still
+    per_method, _ = summarize(run_accuracy(cases, methods=("spectral-fit",), frames_per_case=1, stroke="cam",
+                                           calibrated_turn=True))
+    assert per_method[("mechanism", "spectral-fit")]["eu_pct"] < err["triangle"]
+    assert main(["bench", "accuracy", "--calibrated-turn"]) == 2  # needs --stroke cam
+    assert "--calibrated-turn needs --stroke cam" in capsys.readouterr().err
     with pytest.raises(SystemExit) as exc:
         main(["bench", "accuracy", "--stroke", "oval"])
     assert exc.value.code == 2 and "--stroke must be" in capsys.readouterr().err

@@ -165,8 +165,13 @@ def test_estimate_stroke_option(tmp_path, textures, capsys):
         assert row["valid"], row
         got[stroke] = row["u"]
     assert abs(got["0.15"] - 50.0) < abs(got["triangle"] - 50.0)
-    with pytest.raises(SystemExit) as exc:
-        main(["estimate", str(path), "--vc", "25", "--stroke", "0.9"])
-    assert exc.value.code == 2
-    err = capsys.readouterr().err
-    assert "turn share" in err and "Traceback" not in err
+    # a cam not locked to the exposure, with its turn share known
+    assert main(["estimate", str(path), "--vc", "25", "--stroke", "cam:0.15"]) == 0
+    (row,), _ = _lines(capsys)
+    assert row["valid"] and abs(row["u"] - 50.0) < 3 * row["sigma_u"], row
+    for bad in ("0.9", "cam:0.9", "cam:wide"):
+        with pytest.raises(SystemExit) as exc:
+            main(["estimate", str(path), "--vc", "25", "--stroke", bad])
+        assert exc.value.code == 2
+        err = capsys.readouterr().err
+        assert "turn share" in err and "Traceback" not in err

@@ -376,6 +376,50 @@ def test_cam_model_fits_an_unlocked_stroke(textures):
     assert abs(np.mean(errs["cam"])) < 0.5 * np.mean(errs["triangle"])
 
 
+def test_a_known_turn_share_reads_an_unlocked_cam_closer(textures):
+    """stroke='cam' with the cam's turn_share: only the phase is fitted, and u comes out closer than with both fitted."""
+    from mmbvel.sim import MotionState, SensorConfig, render_frame
+
+    rng = np.random.default_rng(41)
+    errs = {None: [], "known": []}
+    for k in range(8):
+        turn, phase = rng.uniform(0.05, 0.2), rng.uniform(0, 1)
+        sensor = SensorConfig(vc=25.0, noise_sigma=3.0, profile="cam", turn_fraction=turn, phase=phase).with_half_stroke(35.0)
+        u = rng.uniform(30, 90)
+        frame = render_frame(textures["polyhaven_asphalt_02"], sensor,
+                             MotionState(u=u, v=1.0, origin=tuple(rng.uniform(0, 900, 2))), rng=rng)
+        for key in errs:
+            r = Estimator(25.0, stroke="cam", turn_share=turn if key else None).estimate(frame)
+            assert r.valid, r.error
+            assert abs(r.u - u) < 3 * r.sigma_u
+            errs[key].append(abs(r.u - u) / u)
+    assert np.mean(errs["known"]) < np.mean(errs[None])
+    with pytest.raises(ValueError, match="needs stroke='cam'"):
+        Estimator(25.0, turn_share=0.1)
+    with pytest.raises(ValueError, match=r"turn_share must be in \[0, 0.45\)"):
+        Estimator(25.0, stroke="cam", turn_share=0.5)
+    with pytest.raises(ValueError, match="turn_share must be a number"):
+        Estimator(25.0, stroke="cam", turn_share="wide")
+
+
+def test_a_stroke_phase_and_its_mirror_give_one_spectrum():
+    """|K|^2 of phase phi equals that of 0.5 - phi (the path turned by 180 deg), which halves the phases to try."""
+    from mmbvel.estimator import _model as M
+    from mmbvel.estimator._estimator import _canonical_phase
+
+    rng = np.random.default_rng(2)
+    kx, ky = rng.uniform(0, 0.5, 500), rng.uniform(-0.5, 0.5, 500)
+    for phase, turn in ((0.1, 0.0), (0.2, 0.12), (0.65, 0.05), (0.9, 0.2)):
+        a = M.psf_power(kx, ky, 30.0, 3.0, 25.0, *M.stroke_pieces(phase, turn, n_turn=6))
+        b = M.psf_power(kx, ky, 30.0, 3.0, 25.0, *M.stroke_pieces(0.5 - phase, turn, n_turn=6))
+        np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-9 * a.max())
+        assert 0.25 <= _canonical_phase(phase) <= 0.75
+        assert _canonical_phase(phase) == pytest.approx(_canonical_phase(0.5 - phase))
+    # but not phi + 0.5
+    c = M.psf_power(kx, ky, 30.0, 3.0, 25.0, *M.stroke_pieces(0.6, 0.1, n_turn=6))
+    assert np.abs(c - M.psf_power(kx, ky, 30.0, 3.0, 25.0, *M.stroke_pieces(0.1, 0.1, n_turn=6))).max() > 0.1 * c.max()
+
+
 def test_a_stream_starts_from_the_last_half_stroke_and_notices_a_new_sensor(textures):
     """spectral-fit on a stream reuses the last frame's H; a different sensor (H) gets the full search.
 

@@ -113,13 +113,16 @@ def make_cases(
 
 
 def run_accuracy(cases, *, vc: float = 25.0, methods=METHODS, frames_per_case: int = 3, fps: float = 30.0, progress=None,
-                 stroke="triangle"):
+                 stroke=None, calibrated_turn: bool = False):
     """Render every case and estimate it with every method.
 
     Each case is ``frames_per_case`` consecutive frames at ``fps`` (so the
     constrained methods see a previous frame); every frame is scored.
     ``stroke`` is the stroke model ``spectral-fit`` assumes (see
-    :class:`~mmbvel.Estimator`): ``"cam"`` for a sensor known to have a cam.
+    :class:`~mmbvel.Estimator`): ``"cam"`` for a sensor known to have a
+    cam, or the Estimator's keyword arguments ``{"stroke": ..., "turn_share":
+    ...}``. With ``calibrated_turn`` (and ``stroke="cam"``) it is given each
+    case's turn share, as a cam whose turn profile was measured.
 
     Returns
     -------
@@ -149,8 +152,10 @@ def run_accuracy(cases, *, vc: float = 25.0, methods=METHODS, frames_per_case: i
             ox, oy = tw / 2 - 128 + rng.uniform(-40, 40), th / 2 - 96 + rng.uniform(-40, 40)
         else:
             ox, oy = rng.uniform(0, 1024, size=2)
-        ests = {m: Estimator(vc, m, frame_interval=1.0 / fps, **({"stroke": stroke} if m == "spectral-fit" else {}))
-                for m in methods}
+        kw = dict(stroke) if isinstance(stroke, dict) else {"stroke": stroke or "triangle"}
+        if calibrated_turn and kw["stroke"] == "cam":
+            kw["turn_share"] = case.turn_fraction
+        ests = {m: Estimator(vc, m, frame_interval=1.0 / fps, **(kw if m == "spectral-fit" else {})) for m in methods}
         dx_frame = case.u / 3.6 * sensor.scale / fps  # ground travel between frames in px
         dy_frame = case.v / 3.6 * sensor.scale / fps
         for k in range(frames_per_case):

@@ -33,23 +33,37 @@ def finite_float(name: str):
 
 
 def stroke_arg(text: str):
-    """An argparse type for --stroke: "triangle", "cam", or a cam's turn share in [0, 0.45)."""
+    """An argparse type for --stroke: "triangle", "cam", "cam:SHARE", or a locked cam's turn share in [0, 0.45).
+
+    Returns the Estimator's keyword arguments ``{"stroke": ..., "turn_share": ...}``.
+    """
     import argparse
 
     if text in ("triangle", "cam"):
-        return text
+        return {"stroke": text, "turn_share": None}
+    cam = text.startswith("cam:")
     try:
-        x = float(text)
+        x = float(text[4:] if cam else text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"--stroke must be 'triangle', 'cam' or a turn share, got {text!r}") from None
+        raise argparse.ArgumentTypeError(
+            f"--stroke must be 'triangle', 'cam', 'cam:SHARE' or a turn share, got {text!r}") from None
     if not 0.0 <= x < 0.45:
         raise argparse.ArgumentTypeError(f"--stroke: a cam's turn share must be in [0, 0.45), got {text!r}")
-    return x
+    return {"stroke": "cam", "turn_share": x} if cam else {"stroke": x, "turn_share": None}
 
 
-STROKE_HELP = ("stroke the spectral-fit model assumes: triangle (default), a cam's turn share of the exposure "
-               "of a stroke locked to the exposure (e.g. 0.1; exact, about 2 x slower), or cam (turn share and stroke "
-               "phase fitted per frame; about 6 x slower)")
+def stroke_name(kw) -> str:
+    """The --stroke value back from :func:`stroke_arg`'s keyword arguments."""
+    if kw["stroke"] == "cam" and kw["turn_share"] is not None:
+        return f"cam:{kw['turn_share']:g}"
+    return str(kw["stroke"])
+
+
+STROKE_DEFAULT = {"stroke": "triangle", "turn_share": None}
+STROKE_HELP = ("stroke the spectral-fit model assumes: triangle (default); cam (a cam's rounded turns and a stroke "
+               "not locked to the exposure: the turn share and the phase fitted per frame, about 15 x slower); "
+               "cam:SHARE (the same with the cam's turn share known, e.g. cam:0.12: more precise, about 11 x slower); "
+               "or a turn share alone (e.g. 0.1: a cam whose stroke is locked to the exposure, about 3 x slower)")
 
 
 def jsonable(x, *, skip=()):

@@ -6,7 +6,7 @@ import argparse
 import json
 import sys
 
-from ._common import positive_float, progress, stroke_arg
+from ._common import STROKE_DEFAULT, STROKE_HELP, positive_float, progress, stroke_arg, stroke_name
 
 _HELP = """\
 mmbvel bench accuracy: render frames of known velocity from every bundled real
@@ -43,9 +43,10 @@ def add_parser(sub):
     a.add_argument("--noise", type=float, default=2.0, help="noise sigma, 8-bit grey levels (default 2)")
     a.add_argument("--vc", type=positive_float("--vc"), default=25.0, help="modulation speed, km/h (default 25)")
     a.add_argument("--seed", type=int, default=2017, help="random seed (default 2017)")
-    a.add_argument("--stroke", type=stroke_arg, default="triangle",
-                   help="stroke model of spectral-fit: triangle (default), a cam's turn share, or cam (turn share and "
-                        "phase fitted per frame: a sensor with a cam, as in the mechanism scenario)")
+    a.add_argument("--stroke", type=stroke_arg, default=STROKE_DEFAULT, help=STROKE_HELP)
+    a.add_argument("--calibrated-turn", action="store_true",
+                   help="with --stroke cam: spectral-fit knows each case's turn share, as for a cam whose turn "
+                        "profile was measured (the phase is still fitted per frame)")
     a.add_argument("--json", metavar="FILE", help="also write the per-frame records and summaries as JSON")
     a.set_defaults(run=run_accuracy)
     sp = bsub.add_parser("speed", help="per-frame latency of every method against phaseCorrelate and rfft2",
@@ -109,16 +110,20 @@ def run_accuracy(args) -> int:
         n_speeds = min(n_speeds, 8)
     if n_speeds < 2 or args.frames < 1:
         raise UsageError("--speeds must be >= 2 and --frames >= 1")
+    if args.calibrated_turn and args.stroke["stroke"] != "cam":
+        raise UsageError("--calibrated-turn needs --stroke cam (the turn share of a cam whose stroke is not locked)")
+    model = stroke_name(args.stroke) + (" with each case's turn share (calibrated)" if args.calibrated_turn else "")
     scenarios = SCENARIOS if "all" in args.scenario else tuple(dict.fromkeys(args.scenario))
     cases = []
     for sc in scenarios:
         cases += make_cases(scenario=sc, textures=textures, n_speeds=n_speeds if sc != "roll" else max(n_speeds // 2, 2),
                             noise_sigma=args.noise, seed=args.seed)
     print(f"accuracy benchmark: {', '.join(scenarios)}: {len(cases)} cases x {args.frames} frames, vc = {args.vc:g} km/h, "
-          f"noise sigma {args.noise:g} (mechanism: 2-6), seed {args.seed}, spectral-fit stroke model {args.stroke}", flush=True)
+          f"noise sigma {args.noise:g} (mechanism: 2-6), seed {args.seed}, spectral-fit stroke model {model}", flush=True)
     records = run_accuracy(cases, vc=args.vc, methods=tuple(args.methods), frames_per_case=args.frames,
-                           progress=lambda it: progress(it, desc="cases", total=len(cases)), stroke=args.stroke)
-    print(format_report(records, stroke=args.stroke))
+                           progress=lambda it: progress(it, desc="cases", total=len(cases)),
+                           stroke=args.stroke, calibrated_turn=args.calibrated_turn)
+    print(format_report(records, stroke=model))
     if args.json:
         per_method, per_band = summarize(records)
         with open(args.json, "w") as fh:

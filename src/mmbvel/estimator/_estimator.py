@@ -156,12 +156,18 @@ class Estimator:
     stroke : str or float
         The stroke the model of ``spectral-fit`` assumes: ``"triangle"``
         (default, the image model's instant turns), a number (a cam whose
-        turns last that share of the exposure, paper Fig. 11), or ``"cam"``
-        (the turn share, among 0, 0.05 ... 0.2, and then the stroke's phase
-        against the exposure, in eighths, are fitted per frame: for a stroke
-        not locked to the exposure). A number assumes a locked stroke. The
-        cam's model is exact but slower: about 3 times the triangle's time a
-        frame for a known turn share, 15 times for ``"cam"``.
+        turns last that share of the exposure, paper Fig. 11, with the
+        stroke locked to the exposure), or ``"cam"`` (a cam whose stroke is
+        not locked: the stroke's phase against the exposure is fitted per
+        frame, every eighth of the period, and the turn share too, among
+        0.05 ... 0.2, unless ``turn_share`` gives it). The cam's model is
+        exact but slower: about 3 times the triangle's time a frame for a
+        locked cam, 15 times for ``"cam"`` (11 with ``turn_share``).
+    turn_share : float, optional
+        With ``stroke="cam"``: the cam's turn share of the exposure, when
+        known (measured once: it is the cam's, the same in every frame).
+        One frame tells it poorly; known, the mechanism scenario of ``mmbvel
+        bench accuracy`` reads u at 1.1 % instead of 1.3 %.
     highpass : str
         What stands for the paper's edge filter: ``"window"`` (default) uses
         no spatial filter, since the window already confines any smooth
@@ -200,6 +206,7 @@ class Estimator:
         fft_backend: str = DEFAULT_BACKEND,
         highpass: str = "window",
         stroke="triangle",
+        turn_share: float | None = None,
     ):
         vc = _check_vc(vc)
         if method not in METHODS:
@@ -236,6 +243,17 @@ class Estimator:
             if not 0.0 <= stroke < 0.45:
                 raise ValueError(f"a cam's turn fraction must be in [0, 0.45), got {stroke!r}")
         self.stroke = stroke
+        if turn_share is not None:
+            if stroke != "cam":
+                raise ValueError("turn_share is the turn share of a cam whose stroke is not locked to the exposure: "
+                                 f"it needs stroke='cam', not {stroke!r} (a number for stroke is a locked cam's turn share)")
+            try:
+                turn_share = float(turn_share)
+            except (TypeError, ValueError):
+                raise ValueError(f"turn_share must be a number in [0, 0.45), not {turn_share!r}") from None
+            if not 0.0 <= turn_share < 0.45:
+                raise ValueError(f"turn_share must be in [0, 0.45), got {turn_share!r}")
+        self.turn_share = turn_share
         self._shape = None
         self._gray = None
         self._last_pairs = True
@@ -261,7 +279,7 @@ class Estimator:
         self.vc = vc
 
     def reset(self) -> None:
-        """Forget the previous frame (the constrained methods start afresh)."""
+        """Forget the previous frame (the constrained methods start afresh, spectral-fit searches for H)."""
         self._previous = None
         self._prev_sigma_gamma = (math.inf, math.inf)
         self._h_prev = None
@@ -671,10 +689,17 @@ class Estimator:
         """A cam's stroke model for ``spectral-fit``: its pieces and the (U, V, H) fitted with them.
 
         A cam's turns fan energy beside each ridge, and a stroke not locked to
-        the exposure splits one segment in two. A known turn share is taken as
-        it is; with ``stroke="cam"`` the turn share, then the phase, that the
-        spectrum likes best (largest deviance) is kept, the triangle's
-        ``deviance`` being the one to beat.
+        the exposure splits one segment in two. A known turn share with a
+        locked stroke (``stroke`` a number) is taken as it is. With
+        ``stroke="cam"`` the phase is fitted per frame: every eighth of the
+        period is tried (a phase phi and 0.5 - phi give the same spectrum),
+        each candidate fitted from the triangle's ``uvh``, and the one the
+        spectrum likes best (largest deviance; the triangle's ``deviance`` is
+        the one to beat) is kept. The turn share is the cam's, the same in
+        every frame: ``turn_share`` when given (a calibrated cam), else the
+        best of a few shares at phase 0, picked per frame before the phase
+        (one frame tells the turn share poorly: on the mechanism scenario
+        1.30 % against 1.10 % with the cam's own).
 
         With ``"cam"``, the candidates' slopes also give the uncertainty of
         the choice (``self._stroke_var``: the variance of u / vc and v / vc
@@ -682,31 +707,44 @@ class Estimator:
         tempered by the sigma scale for correlated bins), which
         :meth:`_model_fit` adds to the fit's own.
         """
-        cam = self.stroke == "cam"
-        best, pieces, turn = (deviance if cam else -math.inf), None, 0.0
-        tried = [(deviance, uvh[0] / uvh[2], uvh[1] / uvh[2])] if cam else []
-
-        def consider(phase: float, w: float) -> None:
-            nonlocal best, pieces, uvh, turn
-            pc = M.stroke_pieces(phase, w, n_turn=_FIT_TURN_PIECES)
+        if self.stroke != "cam":
+            pc = M.stroke_pieces(0.0, self.stroke, n_turn=_FIT_TURN_PIECES)
             f = M.fit_psf_power(p, kx, ky, group, _FIT_GROUPS, uvh, pieces=pc, blur=self._blur4, clip=_FIT_CLIP,
                                 iterations=2, covariance=False)
-            if math.isfinite(f.deviance) and f.H > 0:
-                tried.append((f.deviance, f.U / f.H, f.V / f.H))
-            if f.deviance > best:
-                best, pieces, uvh, turn = f.deviance, pc, (f.U, f.V, f.H), w
+            return pc, ((f.U, f.V, f.H) if f.deviance > -math.inf else uvh)
+        uvh0 = uvh
+        best = [deviance, None, uvh, 0.0, 0.0]  # deviance, pieces, (U, V, H), turn, phase
+        tried = [(deviance, uvh[0] / uvh[2], uvh[1] / uvh[2])]
+        done: dict = {}
 
-        for w in _FIT_TURN_CANDIDATES if cam else (self.stroke,):
-            consider(0.0, w)
-        if cam:
-            for phase in _FIT_PHASE_CANDIDATES:
-                consider(phase, turn)
-            d = np.array([t[0] for t in tried])
-            wts = np.exp((d - d.max()) / (2.0 * _FIT_SIGMA_SCALE_CAM**2))
-            wts /= wts.sum()
-            ru, rv = np.abs([t[1] for t in tried]), np.array([t[2] for t in tried])
-            self._stroke_var = (float(wts @ (ru - wts @ ru) ** 2), float(wts @ (rv - wts @ rv) ** 2))
-        return pieces, uvh
+        def consider(phase: float, w: float) -> None:
+            key = (round(_canonical_phase(phase), 9), round(w, 9))
+            if key in done:
+                return
+            pc = M.stroke_pieces(phase, w, n_turn=_FIT_TURN_PIECES)
+            f = M.fit_psf_power(p, kx, ky, group, _FIT_GROUPS, uvh0, pieces=pc, blur=self._blur4, clip=_FIT_CLIP,
+                                iterations=2, covariance=False)
+            d = f.deviance if math.isfinite(f.deviance) and f.H > 0 else -math.inf
+            done[key] = d
+            if d > -math.inf:
+                tried.append((d, f.U / f.H, f.V / f.H))
+            if d > best[0]:
+                best[:] = [d, pc, (f.U, f.V, f.H), w, phase]
+
+        turn = self.turn_share
+        if turn is None:
+            # the turn share at phase 0, then the phase with it
+            for w in _FIT_TURN_CANDIDATES:
+                consider(0.0, w)
+            turn = best[3]
+        for phase in (0.0,) + _FIT_PHASE_CANDIDATES:
+            consider(phase, turn)
+        d = np.array([t[0] for t in tried])
+        wts = np.exp((d - d.max()) / (2.0 * _FIT_SIGMA_SCALE_CAM**2))
+        wts /= wts.sum()
+        ru, rv = np.abs([t[1] for t in tried]), np.array([t[2] for t in tried])
+        self._stroke_var = (float(wts @ (ru - wts @ ru) ** 2), float(wts @ (rv - wts @ rv) ** 2))
+        return best[1], best[2]
 
     def _model_fit(self, r: EstimateResult, P: np.ndarray, med: np.ndarray) -> EstimateResult:
         """spectral-fit: maximum-likelihood fit of the V-PSF's power spectrum near both ridges.
@@ -1070,6 +1108,16 @@ def estimate(frame, vc: float, method: str = DEFAULT_METHOD, **options) -> Estim
 
 
 # ------------------------------------------------------------------ helpers
+def _canonical_phase(phase: float) -> float:
+    """The stroke phase in [0.25, 0.75]: a phase phi and 0.5 - phi give the same |K|^2 (the path turned 180 deg)."""
+    ph = phase % 1.0
+    if ph < 0.25:
+        return 0.5 - ph
+    if ph > 0.75:
+        return 1.5 - ph
+    return ph
+
+
 def _check_vc(vc) -> float:
     try:
         vc = float(vc)
