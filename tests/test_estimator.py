@@ -388,11 +388,11 @@ def test_a_known_turn_share_reads_an_unlocked_cam_closer(textures):
         u = rng.uniform(30, 90)
         frame = render_frame(textures["polyhaven_asphalt_02"], sensor,
                              MotionState(u=u, v=1.0, origin=tuple(rng.uniform(0, 900, 2))), rng=rng)
-        for key in errs:
+        for key, got in errs.items():
             r = Estimator(25.0, stroke="cam", turn_share=turn if key else None).estimate(frame)
             assert r.valid, r.error
             assert abs(r.u - u) < 3 * r.sigma_u
-            errs[key].append(abs(r.u - u) / u)
+            got.append(abs(r.u - u) / u)
     assert np.mean(errs["known"]) < np.mean(errs[None])
     with pytest.raises(ValueError, match="needs stroke='cam'"):
         Estimator(25.0, turn_share=0.1)

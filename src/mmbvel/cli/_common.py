@@ -59,7 +59,6 @@ def stroke_name(kw) -> str:
     return str(kw["stroke"])
 
 
-STROKE_DEFAULT = {"stroke": "triangle", "turn_share": None}
 STROKE_HELP = ("stroke the spectral-fit model assumes: triangle (default); cam (a cam's rounded turns and a stroke "
                "not locked to the exposure: the turn share and the phase fitted per frame, about 15 x slower); "
                "cam:SHARE (the same with the cam's turn share known, e.g. cam:0.12: more precise, about 11 x slower); "

@@ -6,7 +6,7 @@ import argparse
 import json
 import sys
 
-from ._common import STROKE_DEFAULT, STROKE_HELP, positive_float, progress, stroke_arg, stroke_name
+from ._common import STROKE_HELP, positive_float, progress, stroke_arg, stroke_name
 
 _HELP = """\
 mmbvel bench accuracy: render frames of known velocity from every bundled real
@@ -43,7 +43,7 @@ def add_parser(sub):
     a.add_argument("--noise", type=float, default=2.0, help="noise sigma, 8-bit grey levels (default 2)")
     a.add_argument("--vc", type=positive_float("--vc"), default=25.0, help="modulation speed, km/h (default 25)")
     a.add_argument("--seed", type=int, default=2017, help="random seed (default 2017)")
-    a.add_argument("--stroke", type=stroke_arg, default=STROKE_DEFAULT, help=STROKE_HELP)
+    a.add_argument("--stroke", type=stroke_arg, default=stroke_arg("triangle"), help=STROKE_HELP)
     a.add_argument("--calibrated-turn", action="store_true",
                    help="with --stroke cam: spectral-fit knows each case's turn share, as for a cam whose turn "
                         "profile was measured (the phase is still fitted per frame)")

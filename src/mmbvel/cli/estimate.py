@@ -6,7 +6,7 @@ import json
 import math
 import sys
 
-from ._common import STROKE_DEFAULT, STROKE_HELP, positive_float, stroke_arg
+from ._common import STROKE_HELP, positive_float, stroke_arg
 
 _HELP = """\
 Estimate u and v from each FRAME (PNG, JPEG, TIFF; colour is converted to
@@ -39,7 +39,7 @@ def add_parser(sub):
     p.add_argument("frames", nargs="+", metavar="FRAME", help="image files")
     p.add_argument("--vc", required=True, type=positive_float("--vc"), help="modulation (stroke) speed, > 0; sets the unit of u and v")
     p.add_argument("--method", default=DEFAULT_METHOD, choices=METHODS, help=f"estimator (default: {DEFAULT_METHOD})")
-    p.add_argument("--stroke", type=stroke_arg, default=STROKE_DEFAULT, help=STROKE_HELP)
+    p.add_argument("--stroke", type=stroke_arg, default=stroke_arg("triangle"), help=STROKE_HELP)
     p.add_argument("--sequence", action="store_true", help="treat the frames as consecutive (constrained methods use the previous estimate)")
     p.add_argument("--fps", type=positive_float("--fps"), default=30.0, help="frame rate for --sequence constraints (default 30)")
     p.add_argument("--speed-unit", default="km/h", choices=("km/h", "m/s", "mph"), help="unit of --vc, used only by the constraints' acceleration limits (default km/h)")

@@ -10,7 +10,7 @@ import threading
 import time
 from pathlib import Path
 
-from ._common import STROKE_DEFAULT, STROKE_HELP, finite_float, positive_float, progress, stroke_arg
+from ._common import STROKE_HELP, finite_float, positive_float, progress, stroke_arg
 
 _HELP = """\
 Estimate the velocity of every frame of INPUT with one estimator, smooth it
@@ -72,7 +72,7 @@ def add_parser(sub):
                    help="the vehicle stands still for the first S seconds: the gyro's bias is taken as its mean "
                         "yaw rate then and removed, and the velocity is held at zero (zero-velocity updates)")
     p.add_argument("--method", default=DEFAULT_METHOD, choices=METHODS, help=f"estimator (default: {DEFAULT_METHOD})")
-    p.add_argument("--stroke", type=stroke_arg, default=STROKE_DEFAULT, help=STROKE_HELP)
+    p.add_argument("--stroke", type=stroke_arg, default=stroke_arg("triangle"), help=STROKE_HELP)
     p.add_argument("--speed-unit", default="m/s", choices=("m/s", "km/h", "mph"), help="unit of --vc and of u, v (default m/s)")
     p.add_argument("--mount-rotation", type=finite_float("--mount-rotation"), default=0.0, metavar="DEG",
                    help="image axes rotated from the default mount, degrees CCW seen from above (default 0)")
