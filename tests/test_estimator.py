@@ -396,7 +396,7 @@ def test_a_known_turn_share_reads_an_unlocked_cam_closer(textures):
     assert np.mean(errs["known"]) < np.mean(errs[None])
     with pytest.raises(ValueError, match="needs stroke='cam'"):
         Estimator(25.0, turn_share=0.1)
-    with pytest.raises(ValueError, match=r"turn_share must be in \[0, 0.45\)"):
+    with pytest.raises(ValueError, match=r"turn_share \(a cam's turn fraction\) must be in \[0, 0.45\)"):
         Estimator(25.0, stroke="cam", turn_share=0.5)
     with pytest.raises(ValueError, match="turn_share must be a number"):
         Estimator(25.0, stroke="cam", turn_share="wide")

@@ -236,23 +236,13 @@ class Estimator:
             if stroke not in ("triangle", "cam"):
                 raise ValueError(f"stroke must be 'triangle', 'cam' or a turn fraction in [0, 0.45), not {stroke!r}")
         else:
-            try:
-                stroke = float(stroke)
-            except (TypeError, ValueError):
-                raise ValueError(f"stroke must be 'triangle', 'cam' or a turn fraction, not {stroke!r}") from None
-            if not 0.0 <= stroke < 0.45:
-                raise ValueError(f"a cam's turn fraction must be in [0, 0.45), got {stroke!r}")
+            stroke = _turn_fraction(stroke, "stroke", "'triangle', 'cam' or a turn fraction")
         self.stroke = stroke
         if turn_share is not None:
             if stroke != "cam":
                 raise ValueError("turn_share is the turn share of a cam whose stroke is not locked to the exposure: "
                                  f"it needs stroke='cam', not {stroke!r} (a number for stroke is a locked cam's turn share)")
-            try:
-                turn_share = float(turn_share)
-            except (TypeError, ValueError):
-                raise ValueError(f"turn_share must be a number in [0, 0.45), not {turn_share!r}") from None
-            if not 0.0 <= turn_share < 0.45:
-                raise ValueError(f"turn_share must be in [0, 0.45), got {turn_share!r}")
+            turn_share = _turn_fraction(turn_share, "turn_share", "a number")
         self.turn_share = turn_share
         self._shape = None
         self._gray = None
@@ -1108,6 +1098,17 @@ def estimate(frame, vc: float, method: str = DEFAULT_METHOD, **options) -> Estim
 
 
 # ------------------------------------------------------------------ helpers
+def _turn_fraction(x, name: str, kinds: str) -> float:
+    """A cam's turn share of the exposure as a float in [0, 0.45), or a ValueError naming the argument."""
+    try:
+        w = float(x)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be {kinds} in [0, 0.45), not {x!r}") from None
+    if not 0.0 <= w < 0.45:
+        raise ValueError(f"{name} (a cam's turn fraction) must be in [0, 0.45), got {x!r}")
+    return w
+
+
 def _canonical_phase(phase: float) -> float:
     """The stroke phase in [0.25, 0.75]: a phase phi and 0.5 - phi give the same |K|^2 (the path turned 180 deg)."""
     ph = phase % 1.0
