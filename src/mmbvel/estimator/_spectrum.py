@@ -7,6 +7,9 @@ owns the precomputed grids and calls them in order:
     -> polar_spectrum -> whiten_rings -> angular_profile / ridge_points
     -> fit_ridge_line -> velocity (mmbvel.physics)
 
+``spectral-fit`` takes no window: its spectrum is the periodic component's
+(:func:`make_periodic_power`), and its model fit is in ``_model``.
+
 Geometry: a frame of H rows and W columns has the half-plane spectrum of
 ``rfft2`` (omega_x >= 0). A point of the polar grid is
 ``(omega_x, omega_y) = rho (cos theta, sin theta)`` in cycles per pixel with
