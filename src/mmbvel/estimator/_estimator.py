@@ -161,8 +161,8 @@ class Estimator:
         not locked: the stroke's phase against the exposure is fitted per
         frame, every eighth of the period, and the turn share too, among
         0.05 ... 0.2, unless ``turn_share`` gives it). The cam's model is
-        exact but slower: about 3 times the triangle's time a frame for a
-        locked cam, 15 times for ``"cam"`` (11 with ``turn_share``).
+        exact but slower: about 2 times the triangle's time a frame for a
+        locked cam, 8 times for ``"cam"`` (7 with ``turn_share``).
     turn_share : float, optional
         With ``stroke="cam"``: the cam's turn share of the exposure, when
         known (measured once: it is the cam's, the same in every frame).

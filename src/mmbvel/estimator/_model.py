@@ -130,32 +130,29 @@ def psf_power(kx, ky, U: float, V: float, H: float, f, s, *, jacobian: bool = Fa
     # d a_j / dU = 2 f_j kx, d c_j / dU = kx C_j (the same with ky for V); for H: 2 f_j s_j and Cs_j
     C = 2.0 * (np.cumsum(f) - 0.5 * f)
     Cs = 2.0 * (np.cumsum(f * s) - 0.5 * f * s)
-    n = kx.size
-    Kr = np.zeros(n, dt)
-    Ki = np.zeros(n, dt)
+    # every piece at once: (pieces x n) arrays, the sums over the pieces as products with their weights
+    k2 = np.stack([kx, ky])
+    a = np.stack([dx, dy]).T.astype(dt) @ k2  # a_j = omega . D_j
+    a[a == 0] = dt(1e-9)  # sinc and its slope are smooth through 0
+    pa = a * dt(math.pi)
+    sn = np.sin(pa)
+    sn /= pa
+    ph = (np.stack([cx, cy]).T * _TWO_PI).astype(dt) @ k2
+    c, si = np.cos(ph), np.sin(ph)
+    fw = f.astype(dt)
+    snc, sns = sn * c, sn * si
+    Kr = fw @ snc  # K = sum_j f_j sinc(a_j) exp(-i ph_j)
+    Ki = -(fw @ sns)
     if jacobian:
-        Ar, Ai, Br, Bi = (np.zeros(n, dt) for _ in range(4))
-    pi = dt(math.pi)
-    for j in range(f.size):
-        a = kx * dt(dx[j]) + ky * dt(dy[j])
-        a[a == 0] = dt(1e-9)  # sinc and its slope are smooth through 0
-        pa = pi * a
-        sa = np.sin(pa)
-        sn = sa / pa
-        ph = (kx * dt(cx[j]) + ky * dt(cy[j])) * dt(_TWO_PI)
-        c, si = np.cos(ph), np.sin(ph)
-        fj = dt(f[j])
-        w = fj * sn
-        Kr += w * c  # K = sum_j f_j sinc(a_j) exp(-i ph_j)
-        Ki -= w * si
-        if jacobian:
-            ds = (np.cos(pa) - sn) / a  # sinc'(a)
-            # f_j exp(-i ph) (x - i y) with x = 2 f_j (s_j) sinc', y = 2 pi C_j sinc
-            for (R, I, xs, cj) in ((Ar, Ai, 1.0, C[j]), (Br, Bi, s[j], Cs[j])):
-                x = ds * dt(2.0 * f[j] * xs)
-                y = sn * dt(_TWO_PI * cj)
-                R += fj * (x * c - y * si)
-                I -= fj * (x * si + y * c)
+        ds = np.cos(pa)
+        ds -= sn
+        ds /= a  # sinc'(a)
+        dsc, dss = ds * c, ds * si
+        # f_j exp(-i ph) (x - i y) with x = 2 f_j (s_j) sinc', y = 2 pi C_j sinc
+        wx, wy = (2.0 * f * f).astype(dt), (_TWO_PI * f * C).astype(dt)
+        Ar, Ai = wx @ dsc - wy @ sns, -(wx @ dss + wy @ snc)
+        wx, wy = (2.0 * f * f * s).astype(dt), (_TWO_PI * f * Cs).astype(dt)
+        Br, Bi = wx @ dsc - wy @ sns, -(wx @ dss + wy @ snc)
     G = Kr * Kr + Ki * Ki
     if not jacobian:
         return G
