@@ -249,9 +249,13 @@ def test_the_periodic_component_has_no_cross_from_the_borders():
     np.testing.assert_allclose(per[3:12, 3:12].sum(), raw[3:12, 3:12].sum(), rtol=0.1)
 
 
-def test_spectral_fit_takes_no_window_only_the_mean():
-    """spectral-fit takes the frame's mean out and no window (its spectrum is the periodic component's)."""
+def test_spectral_fit_takes_the_frame_as_it_is():
+    """spectral-fit takes no window and leaves the mean in the DC bin, which its spectrum sets to 0.
+
+    A grey offset of 100 levels changes no other bin beyond float32 rounding.
+    """
     from mmbvel import Estimator
+    from mmbvel.estimator import _spectrum as S
 
     rng = np.random.default_rng(0)
     frame = (120 + 30 * rng.standard_normal((192, 256))).clip(0, 255).astype(np.uint8)
@@ -259,8 +263,12 @@ def test_spectral_fit_takes_no_window_only_the_mean():
     est.estimate(frame)
     x = frame.astype(np.float32)
     est._apply_window(x)
-    assert abs(float(x.sum())) < 1e-3 * float(np.abs(x).sum())
-    np.testing.assert_allclose(x, frame - frame.mean(), atol=1e-3)  # nothing else
+    np.testing.assert_array_equal(x, frame.astype(np.float32))
+    g = S.make_periodic_power(x.shape, "opencv")
+    P0 = g(x - np.float32(x.mean()), np.empty((192, 129), np.float32))
+    P1 = g(x + np.float32(100.0), np.empty((192, 129), np.float32))
+    assert P1[0, 0] == 0.0
+    np.testing.assert_allclose(P1, P0, rtol=1e-3, atol=1e-6 * float(np.median(P0)))
     paper = Estimator(25.0, "combined")
     paper.estimate(frame)
     assert float(paper._window[0, 0]) == 0.0  # the paper's methods keep the Hann window

@@ -315,14 +315,13 @@ class Estimator:
             self._blur4 = M.window_cubature(shape, 4, widths=self._kernel_widths)
 
     def _apply_window(self, edges: np.ndarray) -> None:
-        """Window the frame in place (the paper's methods); spectral-fit only takes out its mean.
+        """Window the frame in place (the paper's methods); spectral-fit takes it as it is.
 
-        (Its periodic component needs no window; without the mean, float32
-        keeps the spectrum's rounding far below the ridges.)
+        (Its periodic component needs no window, and with none the frame's
+        mean stays in the DC bin, which the spectrum sets to 0: float32
+        rounds it at about 1e-8 of a ridge bin's power elsewhere.)
         """
-        if self._window is None:
-            edges -= np.float32(float(edges.mean(dtype=np.float64)))
-        else:
+        if self._window is not None:
             edges *= self._window
 
     # ------------------------------------------------------------- estimate

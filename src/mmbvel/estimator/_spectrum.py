@@ -192,21 +192,27 @@ def smooth_component_factors(shape):
     return A.astype(np.complex64), B.astype(np.complex64)
 
 
-def smooth_component_spectrum(x, factors, out=None) -> np.ndarray:
+def smooth_component_spectrum(x, factors, out=None, tmp=None) -> np.ndarray:
     """``rfft2`` of the smooth component of frame ``x`` (see :func:`smooth_component_factors`).
 
     ``rfft2(x) - smooth_component_spectrum(x, factors)`` is the spectrum of
     the periodic component. Costs two 1-D FFTs of the border jumps and a few
-    passes over the half-plane.
+    passes over the half-plane; ``out`` and ``tmp`` (complex64, the
+    half-plane's shape) spare the allocations.
     """
     A, B = factors
     x = np.asarray(x)
-    d_rows = np.fft.rfft(x[-1, :].astype(np.float64) - x[0, :]).astype(np.complex64)
-    d_cols = np.fft.fft(x[:, -1].astype(np.float64) - x[:, 0]).astype(np.complex64)
+    # (a float32 frame's border differences are FFT'd in float32: numpy >= 2 keeps complex64)
+    d_rows = np.fft.rfft(x[-1, :] - x[0, :]).astype(np.complex64, copy=False)
+    d_cols = np.fft.fft(x[:, -1] - x[:, 0]).astype(np.complex64, copy=False)
     if out is None:
         out = np.empty(A.shape, np.complex64)
     np.multiply(A, d_rows[None, :], out=out)
-    out += B * d_cols[:, None]
+    if tmp is None:
+        out += B * d_cols[:, None]
+    else:
+        np.multiply(B, d_cols[:, None], out=tmp)
+        out += tmp
     return out
 
 
@@ -229,6 +235,7 @@ def make_periodic_power(shape, backend: str = "opencv"):
     nr = w // 2 + 1
     factors = smooth_component_factors(shape)
     smooth = np.empty((h, nr), np.complex64)
+    tmp = np.empty((h, nr), np.complex64)
     if backend == "opencv":
         import cv2
 
@@ -242,7 +249,7 @@ def make_periodic_power(shape, backend: str = "opencv"):
 
     def g(x, out):
         F = spectrum(x)
-        smooth_component_spectrum(x, factors, out=smooth)
+        smooth_component_spectrum(x, factors, out=smooth, tmp=tmp)
         np.subtract(F, smooth, out=smooth)
         np.abs(smooth, out=out)
         np.square(out, out=out)
