@@ -32,7 +32,7 @@ def available_backends() -> list[str]:
 def make_rfft2(shape, backend: str = "scipy"):
     """A function ``f(x) -> complex array (H, W//2 + 1)`` computing the real 2-D FFT of float32 x.
 
-    The function may reuse its output buffer between calls (pyfftw does):
+    The function may reuse its output buffer between calls (pyfftw and opencv do):
     use the result before the next call.
     """
     if backend not in BACKENDS:
@@ -40,9 +40,12 @@ def make_rfft2(shape, backend: str = "scipy"):
     if backend == "opencv":
         import cv2
 
+        h, w = shape
+        full = np.empty((h, w, 2), np.float32)  # cv2.dft's full complex output, reused
+
         def f(x):
-            F = cv2.dft(np.ascontiguousarray(x, dtype=np.float32), flags=cv2.DFT_COMPLEX_OUTPUT)
-            return (F[..., 0] + 1j * F[..., 1]).astype(np.complex64)[:, : shape[1] // 2 + 1]
+            cv2.dft(np.ascontiguousarray(x, dtype=np.float32), dst=full, flags=cv2.DFT_COMPLEX_OUTPUT)
+            return full[:, : w // 2 + 1].view(np.complex64)[..., 0]  # the half-plane, as a view
 
         return f
     if backend == "scipy":

@@ -236,16 +236,7 @@ def make_periodic_power(shape, backend: str = "opencv"):
     factors = smooth_component_factors(shape)
     smooth = np.empty((h, nr), np.complex64)
     tmp = np.empty((h, nr), np.complex64)
-    if backend == "opencv":
-        import cv2
-
-        full = np.empty((h, w, 2), np.float32)
-
-        def spectrum(x):
-            cv2.dft(x, dst=full, flags=cv2.DFT_COMPLEX_OUTPUT)
-            return full[:, :nr].view(np.complex64)[..., 0]
-    else:
-        spectrum = make_rfft2(shape, backend)
+    spectrum = make_rfft2(shape, backend)
 
     def g(x, out):
         F = spectrum(x)
