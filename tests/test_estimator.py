@@ -524,6 +524,36 @@ def test_cam_sigma_includes_the_stroke_choice(textures):
     assert est._stroke_var is None  # used once, for this frame
 
 
+@pytest.mark.parametrize("seed", [0, 1, 4])
+def test_a_cam_model_searches_its_own_half_stroke(textures, seed):
+    """The triangle fitted to a cam's frame takes it for a shorter stroke; the cam's model must not start there.
+
+    (Started from the triangle's H, the cam's fit stopped short, at 15-25 px
+    for this 40 px stroke, and u came out biased: -0.54 % on the mechanism
+    scenario with each frame's true turn and phase.)
+    """
+    from mmbvel.sim import MotionState, SensorConfig, render_frame
+
+    rng = np.random.default_rng(seed)
+    sensor = SensorConfig(vc=25.0, noise_sigma=3.0, profile="cam", turn_fraction=0.2, phase=0.25).with_half_stroke(40.0)
+    frame = render_frame(textures["polyhaven_asphalt_02"], sensor,
+                         MotionState(u=60.0, v=1.5, origin=tuple(rng.uniform(0, 900, 2))), rng=rng)
+    est = Estimator(25.0, stroke="cam", turn_share=0.2)
+    starts = []
+    orig = est._fit_stroke
+
+    def spy(*a, **k):
+        starts.append(a[4])  # the triangle's (U, V, H)
+        return orig(*a, **k)
+
+    est._fit_stroke = spy
+    r = est.estimate(frame)
+    assert r.valid, r.error
+    assert starts[0][2] < 26.0  # the premise: the triangle's H is short
+    assert abs(est._h_prev / 40.0 - 1.0) < 0.25, est._h_prev  # the cam's own fit's H
+    assert abs(r.u - 60.0) < 2.0 * r.sigma_u and abs(r.u - 60.0) < 0.6, r
+
+
 @pytest.mark.parametrize("name, seed", [("polyhaven_asphalt_04", 2), ("polyhaven_asphalt_track", 6)])
 def test_a_noisy_frame_with_too_few_ridge_points_is_seeded_from_the_angular_profile(name, seed):
     """Noise sigma 6: too few ridge points stand out, but the profile holds the ridge and the fit measures it.

@@ -81,9 +81,17 @@ _BLOCKY_MAX = 3.0
 _FIT_COARSE_STEP = 3  # the H search and the first steps on every third sample
 _FIT_COARSE_ITERATIONS = 3
 _FIT_TURN_CANDIDATES = (0.05, 0.1, 0.15, 0.2)  # cam turn shares tried with stroke="cam"
+_FIT_TURN_FIRST = 0.125  # ...after the phase, which is searched with this share
 # stroke phases tried with stroke="cam": a phase phi and 0.5 - phi give the same |K|^2 (the path turned
-# by 180 degrees), so these with phase 0 (the turns') cover every eighth of the period
-_FIT_PHASE_CANDIDATES = (0.125, 0.25, 0.625, 0.75)
+# by 180 degrees), so these (the canonical phases in [0.25, 0.75]) cover every eighth of the period...
+_FIT_PHASE_CANDIDATES = (0.25, 0.375, 0.5, 0.625, 0.75)
+_FIT_PHASE_REFINE = 1.0 / 16  # ...and then a sixteenth each side of the best
+# The triangle fitted to a cam's frame takes the rounded turns and a split segment for a shorter
+# stroke (15-26 px for a 40 px one): every stroke model searches its own H from the triangle's upward
+_FIT_STROKE_H_STEPS = (1.0, 1.4, 2.0, 2.8)
+_FIT_STROKE_ITERATIONS = 3  # steps from the best of them
+_FIT_TURN_H_STEPS = (0.85, 1.0, 1.2)  # the turn shares at the phase found: H near that fit's
+_FIT_STROKE_PIECES = 3  # pieces a cam's top turn is cut into while the candidates are compared (then 6)
 _FIT_TURN_PIECES = 6  # pieces a cam's top turn is cut into in the model (3 bias u by -0.35 % at a 0.2 turn, 6 by +0.03 %)
 _FIT_MIN_SEED = 0.04  # below u = 0.04 vc (a crawl, standstill) the fit starts from there
 _FIT_AXIS_BINS = 1.5  # samples within 1.5 bins of either frequency axis stay out of the fit
@@ -118,9 +126,9 @@ _FIT_WARM_CHECK_STEP = 4  # compared on every 4th sample
 _FIT_SIGMA_SCALE = 1.25
 # stroke="cam" picks the turn share and phase among a few candidates, whose remaining misfit
 # adds to the error: calibrated on the mechanism scenario with seed 99 (with the candidates'
-# spread added, the 90 % quantile of |e_u| / sigma_u is 1.77 at a scale of 1.8 and 1.52 at 2.2,
-# where 2 sigma covers 95.8 %).
-_FIT_SIGMA_SCALE_CAM = 2.2
+# spread added, the 95 % quantile of |e_u| / sigma_u is 1.96 at this scale, 2 sigma covering
+# 95.1 %; with a calibrated turn share 1.73, covering 97.0 %).
+_FIT_SIGMA_SCALE_CAM = 1.9
 _RING_CORRELATION = 2.0  # the Hann window correlates neighbouring rings: about 2 rings per independent sample
 _MARGIN_PAPER = 6.0
 _MARGIN_RIDGE = 4.0
@@ -678,17 +686,24 @@ class Estimator:
         """A cam's stroke model for ``spectral-fit``: its pieces and the (U, V, H) fitted with them.
 
         A cam's turns fan energy beside each ridge, and a stroke not locked to
-        the exposure splits one segment in two. A known turn share with a
-        locked stroke (``stroke`` a number) is taken as it is. With
-        ``stroke="cam"`` the phase is fitted per frame: every eighth of the
-        period is tried (a phase phi and 0.5 - phi give the same spectrum),
-        each candidate fitted from the triangle's ``uvh``, and the one the
-        spectrum likes best (largest deviance; the triangle's ``deviance`` is
-        the one to beat) is kept. The turn share is the cam's, the same in
-        every frame: ``turn_share`` when given (a calibrated cam), else the
-        best of a few shares at phase 0, picked per frame before the phase
-        (one frame tells the turn share poorly: on the mechanism scenario
-        1.30 % against 1.10 % with the cam's own).
+        the exposure splits one segment in two. Each stroke model searches its
+        own half-stroke H, upward from the triangle's ``uvh``
+        (``_FIT_STROKE_H_STEPS``): the triangle fitted to a cam's frame takes
+        the rounded turns and the split segment for a shorter stroke, and
+        started there the cam's fit stops short of its optimum (on the
+        mechanism scenario with each frame's own turn and phase: 1.11 % and a
+        bias of -0.54 % without the search, 0.86 % and +0.07 % with it).
+
+        A known turn share with a locked stroke (``stroke`` a number) is taken
+        as it is. With ``stroke="cam"`` the phase is fitted per frame: every
+        sixteenth of the period is tried (a phase phi and 0.5 - phi give the
+        same spectrum), and the candidate the spectrum likes best (largest
+        deviance; the triangle's ``deviance`` is the one to beat) is kept.
+        The turn share is the cam's, the same in every frame: ``turn_share``
+        when given (a calibrated cam); else the phase is found with a share of
+        ``_FIT_TURN_FIRST`` and then the share among a few at that phase (one
+        frame tells the turn share poorly: a calibrated share measures
+        better).
 
         With ``"cam"``, the candidates' slopes also give the uncertainty of
         the choice (``self._stroke_var``: the variance of u / vc and v / vc
@@ -696,44 +711,54 @@ class Estimator:
         tempered by the sigma scale for correlated bins), which
         :meth:`_model_fit` adds to the fit's own.
         """
+
+        def fit(pc, start, steps):
+            return M.fit_psf_power(p, kx, ky, group, _FIT_GROUPS, start, pieces=pc,
+                                   blur=self._blur4, clip=_FIT_CLIP,
+                                   iterations=_FIT_STROKE_ITERATIONS, covariance=False,
+                                   h_candidates=[start[2] * k for k in steps])
+
+
         if self.stroke != "cam":
             pc = M.stroke_pieces(0.0, self.stroke, n_turn=_FIT_TURN_PIECES)
-            f = M.fit_psf_power(p, kx, ky, group, _FIT_GROUPS, uvh, pieces=pc, blur=self._blur4, clip=_FIT_CLIP,
-                                iterations=2, covariance=False)
-            return pc, ((f.U, f.V, f.H) if f.deviance > -math.inf else uvh)
-        uvh0 = uvh
-        best = [deviance, None, uvh, 0.0, 0.0]  # deviance, pieces, (U, V, H), turn, phase
+            f = fit(pc, uvh, _FIT_STROKE_H_STEPS)
+            return pc, ((f.U, f.V, f.H) if f.deviance > -math.inf and f.H > 0 else uvh)
+        best = [deviance, None, uvh]  # deviance, the stroke (phase, turn share) or None (the triangle's), (U, V, H)
         tried = [(deviance, uvh[0] / uvh[2], uvh[1] / uvh[2])]
-        done: dict = {}
+        done: set = set()
 
-        def consider(phase: float, w: float) -> None:
+        def consider(phase: float, w: float, start, steps) -> None:
             key = (round(_canonical_phase(phase), 9), round(w, 9))
             if key in done:
                 return
-            pc = M.stroke_pieces(phase, w, n_turn=_FIT_TURN_PIECES)
-            f = M.fit_psf_power(p, kx, ky, group, _FIT_GROUPS, uvh0, pieces=pc, blur=self._blur4, clip=_FIT_CLIP,
-                                iterations=2, covariance=False)
+            done.add(key)
+            f = fit(M.stroke_pieces(phase, w, n_turn=_FIT_STROKE_PIECES), start, steps)
             d = f.deviance if math.isfinite(f.deviance) and f.H > 0 else -math.inf
-            done[key] = d
             if d > -math.inf:
                 tried.append((d, f.U / f.H, f.V / f.H))
             if d > best[0]:
-                best[:] = [d, pc, (f.U, f.V, f.H), w, phase]
+                best[:] = [d, (phase, w), (f.U, f.V, f.H)]
 
         turn = self.turn_share
-        if turn is None:
-            # the turn share at phase 0, then the phase with it
+        for phase in _FIT_PHASE_CANDIDATES:
+            consider(phase, _FIT_TURN_FIRST if turn is None else turn, uvh, _FIT_STROKE_H_STEPS)
+        if best[1] is not None:
+            phase, w = best[1]
+            for ph in (phase - _FIT_PHASE_REFINE, phase + _FIT_PHASE_REFINE):
+                consider(ph, w, uvh, _FIT_STROKE_H_STEPS)
+        if turn is None and best[1] is not None:
+            # the turn share at the phase found, each from that fit
+            phase, start = best[1][0], best[2]
             for w in _FIT_TURN_CANDIDATES:
-                consider(0.0, w)
-            turn = best[3]
-        for phase in (0.0,) + _FIT_PHASE_CANDIDATES:
-            consider(phase, turn)
+                consider(phase, w, start, _FIT_TURN_H_STEPS)
         d = np.array([t[0] for t in tried])
         wts = np.exp((d - d.max()) / (2.0 * _FIT_SIGMA_SCALE_CAM**2))
         wts /= wts.sum()
         ru, rv = np.abs([t[1] for t in tried]), np.array([t[2] for t in tried])
         self._stroke_var = (float(wts @ (ru - wts @ ru) ** 2), float(wts @ (rv - wts @ rv) ** 2))
-        return best[1], best[2]
+        if best[1] is None:
+            return None, uvh
+        return M.stroke_pieces(*best[1], n_turn=_FIT_TURN_PIECES), best[2]
 
     def _model_fit(self, r: EstimateResult, P: np.ndarray, med: np.ndarray) -> EstimateResult:
         """spectral-fit: maximum-likelihood fit of the V-PSF's power spectrum near both ridges.
