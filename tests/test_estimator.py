@@ -628,3 +628,69 @@ def test_heavy_jpeg_does_not_read_as_a_standstill():
         else:
             assert r.error
     assert n_wrong == 0, (n_wrong, n_valid)
+
+
+def _jpeg(frame, quality):
+    import cv2
+
+    return cv2.imdecode(cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, quality])[1], cv2.IMREAD_GRAYSCALE)
+
+
+def test_a_compressed_frame_is_fitted_on_a_band_that_ends_lower(monkeypatch):
+    """Quality 60 on one frame of every photo: the band for its blockiness keeps more frames right than the full band."""
+    from mmbvel.estimator import _estimator as E
+    from mmbvel.sim import (
+        MotionState,
+        SensorConfig,
+        list_textures,
+        load_texture,
+        render_frame,
+    )
+
+    rng = np.random.default_rng(1)
+    cases = []
+    for name in list_textures():
+        u, v = rng.uniform(20, 90), rng.uniform(-4, 4)
+        sensor = SensorConfig(vc=25.0, noise_sigma=2.0).with_half_stroke(rng.uniform(25, 50))
+        f = render_frame(load_texture(name), sensor, MotionState(u=u, v=v, origin=tuple(rng.uniform(0, 900, 2))), rng=rng)
+        cases.append((u, _jpeg(f, 60)))
+
+    def n_right():
+        n = 0
+        for u, g in cases:
+            r = Estimator(25.0).estimate(g)
+            n += r.valid and abs(r.u - u) <= 3 * r.sigma_u
+        return n
+
+    adapted = n_right()
+    monkeypatch.setattr(E, "_JPEG_BANDS", ())
+    full = n_right()
+    assert adapted >= 9 and adapted >= full + 3, (adapted, full)  # measured: 10 against 6
+
+
+def test_the_band_follows_the_compression_and_a_stream_checks_it_now_and_then(textures):
+    from mmbvel.estimator import _estimator as E
+    from mmbvel.sim import MotionState, SensorConfig, render_frame
+
+    rng = np.random.default_rng(3)
+    sensor = SensorConfig(vc=25.0, noise_sigma=2.0).with_half_stroke(35.0)
+    frame = render_frame(textures["polyhaven_asphalt_02"], sensor, MotionState(u=50.0, v=1.0, origin=(300.0, 200.0)), rng=rng)
+    est = Estimator(25.0)
+    assert est.estimate(frame).valid
+    assert est._rho_band == est.rho_max  # uncompressed: the full band
+    assert Estimator(25.0).estimate(_jpeg(frame, 85)).valid
+    for quality, rho in ((85, 0.35), (50, 0.3)):
+        e = Estimator(25.0)
+        e.estimate(_jpeg(frame, quality))
+        assert e._rho_band == rho, (quality, e._rho_band)
+    # on a stream the compression is checked every _JPEG_CHECK_EVERY frames, and after a reset
+    est.estimate(_jpeg(frame, 50))
+    assert est._rho_band == est.rho_max
+    for _ in range(E._JPEG_CHECK_EVERY - 2):
+        est.estimate(_jpeg(frame, 50))
+    assert est._rho_band == est.rho_max
+    est.estimate(_jpeg(frame, 50))
+    assert est._rho_band == 0.3
+    est.reset()
+    est.estimate(frame)
+    assert est._rho_band == est.rho_max

@@ -78,6 +78,12 @@ _PLAIN_FLAT = 3.0  # ...checked on flat V's (u > 3 vc, ridges beyond 72 deg), wh
 # a crawl's result is refused on frames with a JPEG block grid this strong (1.01-1.04 uncompressed,
 # 1.6-3.8 at quality 90-75, where crawls still read right; 3-500 at 50-30, where half read wrong)
 _BLOCKY_MAX = 3.0
+# A JPEG's quantisation removes the fine texture, and its 8 x 8 block grid puts lines across the
+# spectrum: spectral-fit's band then ends lower. (blockiness at least, band's outer radius in cycles/px):
+# quality 90-75 gives 1.3-4 (0.35: 0.60 % at quality 75, 112 of 120 frames valid, against 0.67 % and
+# 109 with the full band), 60 and below 2-40 (0.3: 96 valid at quality 60, 1.11 %, against 59 and 2.26 %)
+_JPEG_BANDS = ((4.0, 0.3), (1.5, 0.35))
+_JPEG_CHECK_EVERY = 30  # on a stream, frames between two checks (its compression does not change)
 _FIT_COARSE_STEP = 3  # the H search and the first steps on every third sample
 _FIT_COARSE_ITERATIONS = 3
 _FIT_TURN_CANDIDATES = (0.05, 0.1, 0.15, 0.2)  # cam turn shares tried with stroke="cam"
@@ -156,7 +162,11 @@ class Estimator:
     max_lateral_accel : float
         Lateral acceleration limit in g, for the constraint on beta.
     rho_min, rho_max : float
-        Band of spatial frequencies used, in cycles per pixel.
+        Band of spatial frequencies used, in cycles per pixel. On a
+        JPEG-compressed frame ``spectral-fit`` ends its band lower (0.35 at
+        quality 90-75, 0.3 below, by the frame's 8 x 8 blockiness), where
+        the quantisation has not yet taken the texture; a stream is checked
+        every 30 frames.
     fft_backend : str
         ``"opencv"`` (default: ``cv2.dft``'s packed real transform, the
         fastest here), ``"scipy"``, ``"numpy"``, or the optional
@@ -281,6 +291,7 @@ class Estimator:
         self._previous = None
         self._prev_sigma_gamma = (math.inf, math.inf)
         self._h_prev = None
+        self._jpeg_check = 0
 
     @property
     def previous(self) -> EstimateResult | None:
@@ -299,8 +310,10 @@ class Estimator:
             self._kernel_widths = (S.kernel_width_bins(np.ones(shape[1])), S.kernel_width_bins(np.ones(shape[0])))
         else:
             self._window = S.hann_window(shape)
-        self._grid = S.polar_grid(shape, rho_min=self.rho_min, rho_max=self.rho_max)
-        self._theta = self._grid.theta
+        self._bands: dict = {}
+        self._rho_band = None
+        self._jpeg_check = 0
+        self._use_band(self.rho_max)
         self._gray = np.empty(shape, np.float32)
         if self.method == "spectral-fit":
             self._power_fn = S.make_periodic_power(shape, self.fft_backend)
@@ -312,15 +325,36 @@ class Estimator:
             self._inv_gain = (1.0 / np.maximum(S.edge_filter_gain(shape), 1e-4)).astype(np.float32)
         h, w = shape
         self._power = np.empty((h, w // 2 + 1), np.float32)  # the power spectrum, refilled every frame
-        # the windowed path samples the same directions for the rings' medians as whiten_rings,
-        # and the constraint windows' directions, in one remap: the maps of both, by window width
-        self._maps = np.stack([self._grid.map_x, self._grid.map_y])
-        self._n_med = self._maps[:, :, :: S.MEDIAN_STEP].shape[2]
-        self._window_maps: dict = {}
-        self._band = S.band_grid(shape, rho_min=self.rho_min, rho_max=self.rho_max) if self.method == "spectral-fit" else None
-        if self._band is not None:
+        if self.method == "spectral-fit":
             self._mark = np.zeros(h * (w // 2 + 1), bool)
             self._blur4 = M.window_cubature(shape, 4, widths=self._kernel_widths)
+
+    def _use_band(self, rho_max: float) -> None:
+        """The polar grid, its maps and spectral-fit's band for the outer radius ``rho_max`` (kept per radius)."""
+        if rho_max == self._rho_band:
+            return
+        if rho_max not in self._bands:
+            shape = self._shape
+            grid = S.polar_grid(shape, rho_min=self.rho_min, rho_max=rho_max)
+            # the windowed path samples the same directions for the rings' medians as whiten_rings,
+            # and the constraint windows' directions, in one remap: the maps of both, by window width
+            maps = np.stack([grid.map_x, grid.map_y])
+            band = S.band_grid(shape, rho_min=self.rho_min, rho_max=rho_max) if self.method == "spectral-fit" else None
+            self._bands[rho_max] = (grid, maps, maps[:, :, :: S.MEDIAN_STEP].shape[2], band)
+        self._grid, self._maps, self._n_med, self._band = self._bands[rho_max]
+        self._theta = self._grid.theta
+        self._window_maps: dict = {}
+        self._rho_band = rho_max
+
+    def _check_compression(self, gray: np.ndarray) -> None:
+        """spectral-fit: the band's outer radius for the frame's JPEG compression (see ``_JPEG_BANDS``)."""
+        if self._jpeg_check > 0:
+            self._jpeg_check -= 1
+            return
+        self._jpeg_check = _JPEG_CHECK_EVERY - 1
+        b = S.blockiness(gray)
+        rho = next((r for level, r in _JPEG_BANDS if b >= level), self.rho_max)
+        self._use_band(min(rho, self.rho_max))
 
     def _apply_window(self, edges: np.ndarray) -> None:
         """Window the frame in place (the paper's methods); spectral-fit takes it as it is.
@@ -360,7 +394,7 @@ class Estimator:
             reason = S.check_frame(frame, finite=True)
             if reason:
                 return EstimateResult.invalid(reason, self.method)
-            edges = self._gray
+            gray = edges = self._gray
             np.copyto(edges, frame, casting="unsafe")
             self._apply_window(edges)
         else:
@@ -380,6 +414,8 @@ class Estimator:
                 # float32 keeps their rounding far below the ridges.
                 edges = gray
             self._apply_window(edges)
+        if self.method == "spectral-fit":
+            self._check_compression(gray)  # (its window is none: gray is the frame's grey levels)
         # |rfft2|^2 (spectral-fit: of the periodic component), unshifted (row 0 is omega_y = 0)
         P = self._power_fn(edges, self._power)
         if self.highpass == "box":
