@@ -77,7 +77,7 @@ _PLAIN_STEP = 4
 _PLAIN_FLAT = 3.0  # ...checked on flat V's (u > 3 vc, ridges beyond 72 deg), where a plain blur along x can fake one
 # a crawl's result is refused on frames with a JPEG block grid this strong (1.01-1.04 uncompressed,
 # 1.6-3.8 at quality 90-75, where crawls still read right; 3-500 at 50-30, where half read wrong)
-_BLOCKY_MAX = 3.0
+_BLOCKY_MAX = 6.0  # (3 before the band followed the compression: most crawls at quality 75 refused)
 # A JPEG's quantisation removes the fine texture, and its 8 x 8 block grid puts lines across the
 # spectrum: spectral-fit's band then ends lower. (blockiness at least, band's outer radius in cycles/px):
 # quality 90-75 gives 1.3-4 (0.35: 0.60 % at quality 75, 112 of 120 frames valid, against 0.67 % and
