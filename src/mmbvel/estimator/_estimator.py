@@ -76,8 +76,9 @@ _PLAIN_MIN_EVIDENCE = 0.0
 _PLAIN_STEP = 4
 _PLAIN_FLAT = 3.0  # ...checked on flat V's (u > 3 vc, ridges beyond 72 deg), where a plain blur along x can fake one
 # a crawl's result is refused on frames with a JPEG block grid this strong (1.01-1.04 uncompressed,
-# 1.6-3.8 at quality 90-75, where crawls still read right; 3-500 at 50-30, where half read wrong)
-_BLOCKY_MAX = 6.0  # (3 before the band followed the compression: most crawls at quality 75 refused)
+# 1.3-4 at quality 90-75, where crawls read right; 2-40 at 60-50, 3-500 at 50-30, where many read
+# wrong). It was 3 before the band followed the compression (_JPEG_BANDS), refusing most crawls at 75.
+_BLOCKY_MAX = 6.0
 # A JPEG's quantisation removes the fine texture, and its 8 x 8 block grid puts lines across the
 # spectrum: spectral-fit's band then ends lower. (blockiness at least, band's outer radius in cycles/px):
 # quality 90-75 gives 1.3-4 (0.35: 0.60 % at quality 75, 112 of 120 frames valid, against 0.67 % and
@@ -732,9 +733,10 @@ class Estimator:
 
         A known turn share with a locked stroke (``stroke`` a number) is taken
         as it is. With ``stroke="cam"`` the phase is fitted per frame: every
-        sixteenth of the period is tried (a phase phi and 0.5 - phi give the
-        same spectrum), and the candidate the spectrum likes best (largest
-        deviance; the triangle's ``deviance`` is the one to beat) is kept.
+        eighth of the period is tried (a phase phi and 0.5 - phi give the
+        same spectrum), then a sixteenth each side of the best, and the
+        candidate the spectrum likes best (largest deviance; the triangle's
+        ``deviance`` is the one to beat) is kept.
         The turn share is the cam's, the same in every frame: ``turn_share``
         when given (a calibrated cam); else the phase is found with a share of
         ``_FIT_TURN_FIRST`` and then the share among a few at that phase (one
@@ -753,7 +755,6 @@ class Estimator:
                                    blur=self._blur4, clip=_FIT_CLIP,
                                    iterations=_FIT_STROKE_ITERATIONS, covariance=False,
                                    h_candidates=[start[2] * k for k in steps])
-
 
         if self.stroke != "cam":
             pc = M.stroke_pieces(0.0, self.stroke, n_turn=_FIT_TURN_PIECES)
