@@ -186,7 +186,7 @@ class Estimator:
         With ``stroke="cam"``: the cam's turn share of the exposure, when
         known (measured once: it is the cam's, the same in every frame).
         One frame tells it poorly; known, the mechanism scenario of ``mmbvel
-        bench accuracy`` reads u at 1.1 % instead of 1.3 %.
+        bench accuracy`` reads u at 0.90 % instead of 1.15 %.
     highpass : str
         What stands for the paper's edge filter: ``"window"`` (default) uses
         no spatial filter, since the window already confines any smooth
@@ -749,6 +749,31 @@ class Estimator:
         tempered by the sigma scale for correlated bins), which
         :meth:`_model_fit` adds to the fit's own.
         """
+        if self.stroke != "cam":
+            pc = M.stroke_pieces(0.0, self.stroke, n_turn=_FIT_TURN_PIECES)
+            f = M.fit_psf_power(p, kx, ky, group, _FIT_GROUPS, uvh, pieces=pc, blur=self._blur4, clip=_FIT_CLIP,
+                                iterations=_FIT_STROKE_ITERATIONS, covariance=False,
+                                h_candidates=[uvh[2] * k for k in _FIT_STROKE_H_STEPS])
+            return pc, ((f.U, f.V, f.H) if f.deviance > -math.inf and f.H > 0 else uvh)
+        best, tried = self._cam_candidates(p, kx, ky, group, uvh, deviance, self.turn_share)
+        d = np.array([t[0] for t in tried])
+        wts = np.exp((d - d.max()) / (2.0 * _FIT_SIGMA_SCALE_CAM**2))
+        wts /= wts.sum()
+        ru, rv = np.abs([t[1] for t in tried]), np.array([t[2] for t in tried])
+        self._stroke_var = (float(wts @ (ru - wts @ ru) ** 2), float(wts @ (rv - wts @ rv) ** 2))
+        if best[1] is None:
+            return None, uvh
+        return M.stroke_pieces(*best[1], n_turn=_FIT_TURN_PIECES), best[2]
+
+    def _cam_candidates(self, p, kx, ky, group, uvh, deviance: float, turn):
+        """The cam's stroke candidates of :meth:`_fit_stroke`, each fitted from ``uvh`` with its own H search.
+
+        Returns ``best = [deviance, (phase, turn share) or None, (U, V, H)]``
+        (None: no candidate beat the triangle's ``deviance``) and ``tried``,
+        the ``(deviance, U / H, V / H)`` of the triangle and of every
+        candidate. ``turn`` None: the share is picked among
+        ``_FIT_TURN_CANDIDATES`` after the phase.
+        """
 
         def fit(pc, start, steps):
             return M.fit_psf_power(p, kx, ky, group, _FIT_GROUPS, start, pieces=pc,
@@ -756,11 +781,7 @@ class Estimator:
                                    iterations=_FIT_STROKE_ITERATIONS, covariance=False,
                                    h_candidates=[start[2] * k for k in steps])
 
-        if self.stroke != "cam":
-            pc = M.stroke_pieces(0.0, self.stroke, n_turn=_FIT_TURN_PIECES)
-            f = fit(pc, uvh, _FIT_STROKE_H_STEPS)
-            return pc, ((f.U, f.V, f.H) if f.deviance > -math.inf and f.H > 0 else uvh)
-        best = [deviance, None, uvh]  # deviance, the stroke (phase, turn share) or None (the triangle's), (U, V, H)
+        best = [deviance, None, uvh]
         tried = [(deviance, uvh[0] / uvh[2], uvh[1] / uvh[2])]
         done: set = set()
 
@@ -776,7 +797,6 @@ class Estimator:
             if d > best[0]:
                 best[:] = [d, (phase, w), (f.U, f.V, f.H)]
 
-        turn = self.turn_share
         for phase in _FIT_PHASE_CANDIDATES:
             consider(phase, _FIT_TURN_FIRST if turn is None else turn, uvh, _FIT_STROKE_H_STEPS)
         if best[1] is not None:
@@ -788,14 +808,7 @@ class Estimator:
             phase, start = best[1][0], best[2]
             for w in _FIT_TURN_CANDIDATES:
                 consider(phase, w, start, _FIT_TURN_H_STEPS)
-        d = np.array([t[0] for t in tried])
-        wts = np.exp((d - d.max()) / (2.0 * _FIT_SIGMA_SCALE_CAM**2))
-        wts /= wts.sum()
-        ru, rv = np.abs([t[1] for t in tried]), np.array([t[2] for t in tried])
-        self._stroke_var = (float(wts @ (ru - wts @ ru) ** 2), float(wts @ (rv - wts @ rv) ** 2))
-        if best[1] is None:
-            return None, uvh
-        return M.stroke_pieces(*best[1], n_turn=_FIT_TURN_PIECES), best[2]
+        return best, tried
 
     def _model_fit(self, r: EstimateResult, P: np.ndarray, med: np.ndarray) -> EstimateResult:
         """spectral-fit: maximum-likelihood fit of the V-PSF's power spectrum near both ridges.
