@@ -554,6 +554,32 @@ def test_a_cam_model_searches_its_own_half_stroke(textures, seed):
     assert abs(r.u - 60.0) < 2.0 * r.sigma_u and abs(r.u - 60.0) < 0.6, r
 
 
+def test_a_known_turn_share_always_takes_a_cam_candidate(textures):
+    """With the cam's share given the frame is a cam's: the triangle does not compete; without one it does."""
+    from mmbvel.sim import MotionState, SensorConfig, render_frame
+
+    rng = np.random.default_rng(2)
+    sensor = SensorConfig(vc=25.0, noise_sigma=3.0, profile="cam", turn_fraction=0.15, phase=0.3).with_half_stroke(35.0)
+    frame = render_frame(textures["polyhaven_asphalt_02"], sensor,
+                         MotionState(u=45.0, v=-1.0, origin=tuple(rng.uniform(0, 900, 2))), rng=rng)
+    est = Estimator(25.0, stroke="cam", turn_share=0.15)
+    args = []
+    orig = est._fit_stroke
+
+    def spy(*a, **k):
+        args.append(a)
+        return orig(*a, **k)
+
+    est._fit_stroke = spy
+    assert est.estimate(frame).valid
+    p, kx, ky, group, uvh, _ = args[0]
+    # a triangle that explained the frame beyond any candidate...
+    best, tried = est._cam_candidates(p, kx, ky, group, uvh, math.inf, 0.15)
+    assert best[1] is not None and best[1][1] == 0.15 and len(tried) >= 5  # ...loses to the known cam
+    best, tried = est._cam_candidates(p, kx, ky, group, uvh, math.inf, None)
+    assert best[1] is None and tried[0][0] == math.inf  # the share unknown: the triangle stands
+
+
 @pytest.mark.parametrize("name, seed", [("polyhaven_asphalt_04", 2), ("polyhaven_asphalt_track", 6)])
 def test_a_noisy_frame_with_too_few_ridge_points_is_seeded_from_the_angular_profile(name, seed):
     """Noise sigma 6: too few ridge points stand out, but the profile holds the ridge and the fit measures it.

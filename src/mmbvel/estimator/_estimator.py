@@ -756,11 +756,13 @@ class Estimator:
                                 h_candidates=[uvh[2] * k for k in _FIT_STROKE_H_STEPS])
             return pc, ((f.U, f.V, f.H) if f.deviance > -math.inf and f.H > 0 else uvh)
         best, tried = self._cam_candidates(p, kx, ky, group, uvh, deviance, self.turn_share)
-        d = np.array([t[0] for t in tried])
-        wts = np.exp((d - d.max()) / (2.0 * _FIT_SIGMA_SCALE_CAM**2))
-        wts /= wts.sum()
-        ru, rv = np.abs([t[1] for t in tried]), np.array([t[2] for t in tried])
-        self._stroke_var = (float(wts @ (ru - wts @ ru) ** 2), float(wts @ (rv - wts @ rv) ** 2))
+        self._stroke_var = (0.0, 0.0)
+        if tried:
+            d = np.array([t[0] for t in tried])
+            wts = np.exp((d - d.max()) / (2.0 * _FIT_SIGMA_SCALE_CAM**2))
+            wts /= wts.sum()
+            ru, rv = np.abs([t[1] for t in tried]), np.array([t[2] for t in tried])
+            self._stroke_var = (float(wts @ (ru - wts @ ru) ** 2), float(wts @ (rv - wts @ rv) ** 2))
         if best[1] is None:
             return None, uvh
         return M.stroke_pieces(*best[1], n_turn=_FIT_TURN_PIECES), best[2]
@@ -770,9 +772,10 @@ class Estimator:
 
         Returns ``best = [deviance, (phase, turn share) or None, (U, V, H)]``
         (None: no candidate beat the triangle's ``deviance``) and ``tried``,
-        the ``(deviance, U / H, V / H)`` of the triangle and of every
-        candidate. ``turn`` None: the share is picked among
-        ``_FIT_TURN_CANDIDATES`` after the phase.
+        the ``(deviance, U / H, V / H)`` of every candidate. ``turn`` None:
+        the share is picked among ``_FIT_TURN_CANDIDATES`` after the phase,
+        and the triangle (``uvh``, ``deviance``) competes and is in ``tried``;
+        with a ``turn`` the best candidate is taken.
         """
 
         def fit(pc, start, steps):
@@ -781,8 +784,12 @@ class Estimator:
                                    iterations=_FIT_STROKE_ITERATIONS, covariance=False,
                                    h_candidates=[start[2] * k for k in steps])
 
-        best = [deviance, None, uvh]
-        tried = [(deviance, uvh[0] / uvh[2], uvh[1] / uvh[2])]
+        # with a known share the frame is the cam's: the triangle is no candidate (it was kept on 40 of
+        # 580 mechanism frames, which read 1.4 % fast); without one it stays the one to beat, so that a
+        # triangle sensor reads as one (ideal: 0.38 %; 0.51 % when a cam's candidate is forced)
+        contender = turn is None
+        best = [deviance if contender else -math.inf, None, uvh]
+        tried = [(deviance, uvh[0] / uvh[2], uvh[1] / uvh[2])] if contender else []
         done: set = set()
 
         def consider(phase: float, w: float, start, steps) -> None:
