@@ -186,7 +186,7 @@ class Estimator:
         With ``stroke="cam"``: the cam's turn share of the exposure, when
         known (measured once: it is the cam's, the same in every frame).
         One frame tells it poorly; known, the mechanism scenario of ``mmbvel
-        bench accuracy`` reads u at 0.90 % instead of 1.15 %.
+        bench accuracy`` reads u at 0.86 % instead of 1.15 %.
     highpass : str
         What stands for the paper's edge filter: ``"window"`` (default) uses
         no spatial filter, since the window already confines any smooth
