@@ -1,6 +1,16 @@
 """The estimator: velocity from the ridge lines of a frame's power spectrum (paper Sec. III)."""
 
+from ._calibrate import DEFAULT_SHARES, TurnShareCalibration, calibrate_turn_share
 from ._estimator import DEFAULT_METHOD, METHODS, Estimator, estimate
 from ._result import EstimateResult
 
-__all__ = ["DEFAULT_METHOD", "METHODS", "Estimator", "EstimateResult", "estimate"]
+__all__ = [
+    "DEFAULT_METHOD",
+    "DEFAULT_SHARES",
+    "METHODS",
+    "EstimateResult",
+    "Estimator",
+    "TurnShareCalibration",
+    "calibrate_turn_share",
+    "estimate",
+]

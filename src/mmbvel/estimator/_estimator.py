@@ -184,7 +184,9 @@ class Estimator:
         locked cam, 8 times for ``"cam"`` (7 with ``turn_share``).
     turn_share : float, optional
         With ``stroke="cam"``: the cam's turn share of the exposure, when
-        known (measured once: it is the cam's, the same in every frame).
+        known (measured once: it is the cam's, the same in every frame; see
+        :func:`~mmbvel.estimator.calibrate_turn_share`, ``mmbvel
+        calibrate-stroke``).
         One frame tells it poorly; known, the mechanism scenario of ``mmbvel
         bench accuracy`` reads u at 0.86 % instead of 1.15 %.
     highpass : str

@@ -1,0 +1,98 @@
+"""``mmbvel calibrate-stroke``: a cam's turn share from frames at a known speed."""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import math
+import sys
+
+from ._common import positive_float, progress
+
+_HELP = """\
+Measure a cam's turn share (the part of each stroke period its rounded turns
+last) from frames taken at a known longitudinal speed --u: a rolling road,
+or a cruise at a speed measured otherwise. Every frame is estimated with the
+cam's model at each of a few turn shares (about 60 ms a frame and share);
+too small a share reads u fast and too large a one slow, and the share
+printed is where the mean error crosses zero, with its standard error.
+Then run the sensor with --stroke cam:SHARE.
+
+Give at least 10 frames, more for precision: about 30 pin the share to
+0.01-0.02, 100 to under 0.01. The frames may differ in lateral speed and
+in the stroke's phase; --u must exceed 0.1 vc.
+
+Exit status: 0 with a share, 1 when none was found (the table says why) or
+a frame could not be read, 2 for bad arguments.
+"""
+
+
+def add_parser(sub):
+    p = sub.add_parser("calibrate-stroke", help="a cam's turn share from frames at a known speed (for --stroke cam:SHARE)",
+                       description=_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    for name, kw in (
+        ("frames", {"nargs": "+", "metavar": "FRAME", "help": "image files from the sensor"}),
+        ("--vc", {"required": True, "type": positive_float("--vc"), "help": "modulation (stroke) speed, > 0; sets the unit of --u"}),
+        ("--u", {"required": True, "type": positive_float("--u"), "help": "the true longitudinal speed, in the unit of --vc"}),
+        ("--shares", {"type": _shares, "default": None,
+                      "help": "turn shares to try, comma-separated and increasing (default 0,0.05,...,0.3)"}),
+        ("--json", {"action": "store_true", "help": "print the result as one JSON object"}),
+    ):
+        p.add_argument(name, **kw)
+    p.set_defaults(run=run)
+    return p
+
+
+def _shares(text: str):
+    try:
+        out = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--shares must be comma-separated numbers, got {text!r}") from None
+    if len(out) < 2 or any(not 0.0 <= x < 0.45 for x in out) or any(b <= a for a, b in itertools.pairwise(out)):
+        raise argparse.ArgumentTypeError(f"--shares must be at least two increasing turn shares in [0, 0.45), got {text!r}")
+    return out
+
+
+def run(args) -> int:
+    from ..estimator import DEFAULT_SHARES, calibrate_turn_share
+    from ..io import FrameReadError, read_frame
+    from .main import UsageError
+
+    frames, status = [], 0
+    for path in args.frames:
+        try:
+            frames.append(read_frame(path))
+        except FrameReadError as exc:
+            print(f"mmbvel calibrate-stroke: warning: {path}: {exc} (left out)", file=sys.stderr)
+            status = 1
+    if len(frames) < 10:
+        raise UsageError(f"need at least 10 readable frames to calibrate a turn share, got {len(frames)}")
+    if not args.u > 0.1 * args.vc:
+        raise UsageError(f"--u must exceed 0.1 vc ({0.1 * args.vc:g}): at a crawl the V tells the turn share nothing")
+    shares = args.shares or DEFAULT_SHARES
+    cal = calibrate_turn_share(frames, args.vc, args.u, shares=shares,
+                               progress=lambda it: progress(it, desc="turn shares", total=len(shares)))
+    if args.json:
+        out = {"turn_share": cal.turn_share, "sigma": cal.sigma, "n_frames": cal.n_frames, "error": cal.error,
+                   "table": [{"share": s, "bias_pct": _pct(b), "bias_sigma_pct": _pct(e), "valid": n}
+                          for s, b, e, n in zip(cal.shares, cal.bias, cal.bias_sigma, cal.valid)]}
+        print(json.dumps(out, allow_nan=False))
+    else:
+        print(f"mmbvel calibrate-stroke: {cal.n_frames} frames at u = {args.u:g}, vc = {args.vc:g}")
+        print("turn share   valid   mean u error %   +-")
+        for s, b, e, n in zip(cal.shares, cal.bias, cal.bias_sigma, cal.valid):
+            print(f"{s:10.3f} {n:7d} {_fmt(b):>16} {_fmt(e, sign=''):>5}")
+        if cal.turn_share is not None:
+            print(f"turn share {cal.turn_share:.3f} +- {cal.sigma:.3f}: run with --stroke cam:{cal.turn_share:.3f}")
+        else:
+            print(f"no turn share: {cal.error}")
+    return status if cal.turn_share is not None else 1
+
+
+def _pct(x):
+    return round(100.0 * x, 4) if math.isfinite(x) else None
+
+
+def _fmt(x, sign: str = "+") -> str:
+    return f"{100.0 * x:{sign}.2f}" if math.isfinite(x) else "-"
