@@ -91,8 +91,9 @@ def calibrate_turn_share(frames, vc: float, u_true, *, shares=DEFAULT_SHARES, pr
     frames = list(frames)
     if len(frames) < 10:
         raise ValueError(f"need at least 10 frames to calibrate a turn share, got {len(frames)}")
-    u = np.broadcast_to(np.asarray(u_true, dtype=float), (len(frames),)) if np.ndim(u_true) == 0 else \
-        np.asarray(u_true, dtype=float)
+    u = np.asarray(u_true, dtype=float)
+    if u.ndim == 0:
+        u = np.full(len(frames), float(u))
     if u.shape != (len(frames),):
         raise ValueError(f"u_true must be one speed or one per frame ({len(frames)}), got {u.shape[0]}")
     if not np.all(np.isfinite(u)):

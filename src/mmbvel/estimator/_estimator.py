@@ -178,10 +178,11 @@ class Estimator:
         turns last that share of the exposure, paper Fig. 11, with the
         stroke locked to the exposure), or ``"cam"`` (a cam whose stroke is
         not locked: the stroke's phase against the exposure is fitted per
-        frame, every eighth of the period, and the turn share too, among
-        0.05 ... 0.2, unless ``turn_share`` gives it). The cam's model is
-        exact but slower: about 2 times the triangle's time a frame for a
-        locked cam, 8 times for ``"cam"`` (7 with ``turn_share``).
+        frame, every eighth of the period and then a sixteenth each side of
+        the best, and the turn share too, among 0.05 ... 0.2, unless
+        ``turn_share`` gives it). The cam's model is exact but slower: about
+        3 times the triangle's time a frame for a locked cam, 30 times for
+        ``"cam"`` (25 with ``turn_share``: about 60-75 ms here).
     turn_share : float, optional
         With ``stroke="cam"``: the cam's turn share of the exposure, when
         known (measured once: it is the cam's, the same in every frame; see
@@ -737,8 +738,8 @@ class Estimator:
         as it is. With ``stroke="cam"`` the phase is fitted per frame: every
         eighth of the period is tried (a phase phi and 0.5 - phi give the
         same spectrum), then a sixteenth each side of the best, and the
-        candidate the spectrum likes best (largest deviance; the triangle's
-        ``deviance`` is the one to beat) is kept.
+        candidate the spectrum likes best (largest deviance) is kept; without
+        a known share the triangle's ``deviance`` is the one to beat.
         The turn share is the cam's, the same in every frame: ``turn_share``
         when given (a calibrated cam); else the phase is found with a share of
         ``_FIT_TURN_FIRST`` and then the share among a few at that phase (one
@@ -753,9 +754,7 @@ class Estimator:
         """
         if self.stroke != "cam":
             pc = M.stroke_pieces(0.0, self.stroke, n_turn=_FIT_TURN_PIECES)
-            f = M.fit_psf_power(p, kx, ky, group, _FIT_GROUPS, uvh, pieces=pc, blur=self._blur4, clip=_FIT_CLIP,
-                                iterations=_FIT_STROKE_ITERATIONS, covariance=False,
-                                h_candidates=[uvh[2] * k for k in _FIT_STROKE_H_STEPS])
+            f = self._fit_stroke_model((p, kx, ky, group), pc, uvh, _FIT_STROKE_H_STEPS)
             return pc, ((f.U, f.V, f.H) if f.deviance > -math.inf and f.H > 0 else uvh)
         best, tried = self._cam_candidates(p, kx, ky, group, uvh, deviance, self.turn_share)
         self._stroke_var = (0.0, 0.0)
@@ -780,12 +779,6 @@ class Estimator:
         with a ``turn`` the best candidate is taken.
         """
 
-        def fit(pc, start, steps):
-            return M.fit_psf_power(p, kx, ky, group, _FIT_GROUPS, start, pieces=pc,
-                                   blur=self._blur4, clip=_FIT_CLIP,
-                                   iterations=_FIT_STROKE_ITERATIONS, covariance=False,
-                                   h_candidates=[start[2] * k for k in steps])
-
         # with a known share the frame is the cam's: the triangle is no candidate (it was kept on 40 of
         # 580 mechanism frames, which read 1.4 % fast); without one it stays the one to beat, so that a
         # triangle sensor reads as one (ideal: 0.38 %; 0.51 % when a cam's candidate is forced)
@@ -799,7 +792,8 @@ class Estimator:
             if key in done:
                 return
             done.add(key)
-            f = fit(M.stroke_pieces(phase, w, n_turn=_FIT_STROKE_PIECES), start, steps)
+            f = self._fit_stroke_model((p, kx, ky, group), M.stroke_pieces(phase, w, n_turn=_FIT_STROKE_PIECES),
+                                       start, steps)
             d = f.deviance if math.isfinite(f.deviance) and f.H > 0 else -math.inf
             if d > -math.inf:
                 tried.append((d, f.U / f.H, f.V / f.H))
@@ -818,6 +812,13 @@ class Estimator:
             for w in _FIT_TURN_CANDIDATES:
                 consider(phase, w, start, _FIT_TURN_H_STEPS)
         return best, tried
+
+    def _fit_stroke_model(self, samples, pieces, start, steps):
+        """One stroke model fitted to ``samples`` from ``start``: H searched at ``start``'s H times ``steps``, then
+        ``_FIT_STROKE_ITERATIONS`` Fisher steps."""
+        return M.fit_psf_power(*samples, _FIT_GROUPS, start, pieces=pieces, blur=self._blur4, clip=_FIT_CLIP,
+                               iterations=_FIT_STROKE_ITERATIONS, covariance=False,
+                               h_candidates=[start[2] * k for k in steps])
 
     def _model_fit(self, r: EstimateResult, P: np.ndarray, med: np.ndarray) -> EstimateResult:
         """spectral-fit: maximum-likelihood fit of the V-PSF's power spectrum near both ridges.
