@@ -231,6 +231,8 @@ def make_periodic_power(shape, backend: str = "opencv"):
     """
     from ._fft import make_rfft2
 
+    if backend == "opencv":
+        return _packed_periodic_power(shape)
     h, w = shape
     nr = w // 2 + 1
     factors = smooth_component_factors(shape)
@@ -244,6 +246,76 @@ def make_periodic_power(shape, backend: str = "opencv"):
         np.subtract(F, smooth, out=smooth)
         np.abs(smooth, out=out)
         np.square(out, out=out)
+        out[0, 0] = 0.0
+        return out
+
+    return g
+
+
+def _packed_periodic_power(shape):
+    """:func:`make_periodic_power` from ``cv2.dft``'s packed (CCS) real transform (half the cost of its complex output).
+
+    Columns 1 .. (W - 1) // 2 of the half-plane are (re, im) pairs of the
+    packed output; columns 0 and W / 2 (even W) are each a real column's
+    DFT packed along the rows (see :func:`~mmbvel.estimator._fft.make_power2`),
+    unpacked here into full complex columns. The smooth component
+    (:func:`smooth_component_factors`) is built as its rank-2 numerator
+    ``a(q) d_rows(r) + d_cols(q) b(r)``, one small matrix product, times
+    ``1 / L``; the border jumps' DFTs are matrix products too (1-D FFT
+    calls cost more than that at these sizes).
+    """
+    import cv2
+
+    h, w = shape
+    nr = w // 2 + 1
+    nk = (w - 1) // 2  # complex columns k = 1 .. nk
+    nm = (h - 1) // 2  # complex rows m = 1 .. nm of a packed column
+    q, r = np.arange(h), np.arange(nr)
+    lap = 2.0 * np.cos(2.0 * np.pi * q / h)[:, None] + 2.0 * np.cos(2.0 * np.pi * r / w)[None, :] - 4.0
+    lap[0, 0] = 1.0
+    inv_lap = 1.0 / lap
+    inv_lap[0, 0] = 0.0  # s^(0, 0) = 0: the mean stays in p
+    inv_lap2 = np.repeat(inv_lap.astype(np.float32), 2, axis=1)  # for the (re, im) pairs
+    left = np.empty((h, 2), np.complex64)  # [a(q), d_cols^(q)]
+    left[:, 0] = 1.0 - np.exp(2j * np.pi * q / h)
+    right = np.empty((2, nr), np.complex64)  # [d_rows^(r), b(r)]
+    right[1] = 1.0 - np.exp(2j * np.pi * r / w)
+    dft_rows = np.exp(-2j * np.pi * np.outer(np.arange(w), r) / w).astype(np.complex64)
+    dft_cols = np.exp(-2j * np.pi * np.outer(q, q) / h).astype(np.complex64)
+    d_rows, d_cols = np.empty(w, np.float32), np.empty(h, np.float32)
+    buf = np.empty((h, w), np.float32)
+    smooth = np.empty((h, nr), np.complex64)
+    smooth_pairs = smooth.view(np.float32)
+    diff = np.empty((h, 2 * nk), np.float32)
+    # columns 0 and W / 2: row m of the unpacked column is (re, im) = (c[i_re], sign c[i_im]) of
+    # the packed one, a zero appended for the real rows (m = 0, H / 2)
+    cols = [0] + ([w - 1] if w % 2 == 0 else [])
+    ks = [0] + ([w // 2] if w % 2 == 0 else [])
+    m = np.minimum(q, h - q)  # row m > H / 2 is the conjugate of row H - m
+    i_re = np.where(m == 0, 0, 2 * m - 1)
+    i_im = np.where(m == 0, h, 2 * m)
+    if h % 2 == 0:
+        i_re[h // 2], i_im[h // 2] = h - 1, h
+    sign = np.where(q > h // 2, -1.0, 1.0).astype(np.float32)[:, None]
+    packed = np.zeros((h + 1, len(cols)), np.float32)
+
+    def g(x, out):
+        cv2.dft(x, dst=buf)
+        np.subtract(x[-1], x[0], out=d_rows)
+        np.subtract(x[:, -1], x[:, 0], out=d_cols)
+        np.matmul(d_rows, dft_rows, out=right[0])
+        np.matmul(d_cols, dft_cols, out=left[:, 1])
+        np.matmul(left, right, out=smooth)
+        np.multiply(smooth_pairs, inv_lap2, out=smooth_pairs)
+        # |F - s|^2 on the (re, im) pairs as plain floats
+        np.subtract(buf[:, 1 : 2 * nk + 1], smooth_pairs[:, 2 : 2 * nk + 2], out=diff)
+        np.square(diff, out=diff)
+        np.add(diff[:, 0::2], diff[:, 1::2], out=out[:, 1 : nk + 1])
+        packed[:h] = buf[:, cols]
+        se = smooth[:, ks]
+        re = packed[i_re] - se.real
+        im = packed[i_im] * sign - se.imag
+        out[:, ks] = re * re + im * im
         out[0, 0] = 0.0
         return out
 
