@@ -258,7 +258,7 @@ def _packed_periodic_power(shape):
     Columns 1 .. (W - 1) // 2 of the half-plane are (re, im) pairs of the
     packed output; columns 0 and W / 2 (even W) are each a real column's
     DFT packed along the rows (see :func:`~mmbvel.estimator._fft.make_power2`),
-    unpacked here into full complex columns. The smooth component
+    read out here by index (rows past H / 2 are conjugates). The smooth component
     (:func:`smooth_component_factors`) is built as its rank-2 numerator
     ``a(q) d_rows(r) + d_cols(q) b(r)``, one small matrix product, times
     ``1 / L``; the border jumps' DFTs are matrix products too (1-D FFT
@@ -269,7 +269,6 @@ def _packed_periodic_power(shape):
     h, w = shape
     nr = w // 2 + 1
     nk = (w - 1) // 2  # complex columns k = 1 .. nk
-    nm = (h - 1) // 2  # complex rows m = 1 .. nm of a packed column
     q, r = np.arange(h), np.arange(nr)
     lap = 2.0 * np.cos(2.0 * np.pi * q / h)[:, None] + 2.0 * np.cos(2.0 * np.pi * r / w)[None, :] - 4.0
     lap[0, 0] = 1.0
