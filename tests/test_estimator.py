@@ -452,6 +452,44 @@ def test_a_stream_starts_from_the_last_half_stroke_and_notices_a_new_sensor(text
     assert stream._h_prev is None
 
 
+def test_a_stream_reads_the_fine_fits_samples_again_while_its_ridges_stay_put(textures):
+    """On a stream the fine fit takes the last frame's samples again while its strips move by under 10 % of
+    their width, and picks new ones when the V moves; the answers agree with fitting fresh samples."""
+    import mmbvel.estimator._estimator as E
+    from mmbvel.sim import MotionState, SensorConfig, render_frame
+
+    tex = textures["polyhaven_asphalt_02"]
+    sensor = SensorConfig(vc=25.0, noise_sigma=2.0).with_half_stroke(40.0)
+    rng = np.random.default_rng(17)
+    speeds = (50.0, 50.0, 50.0, 50.0, 70.0, 70.0)
+    frames = [render_frame(tex, sensor, MotionState(u=u, v=2.0, origin=(31.0 * j, 7.0 * j)), rng=rng)
+              for j, u in enumerate(speeds)]
+    stream = Estimator(25.0)
+    kept, results = [], []
+    for frame in frames:
+        r = stream.estimate(frame)
+        assert r.valid, r.error
+        results.append(r)
+        kept.append(stream._sample_cache[2][0])  # the flat indices of the fine fit's samples
+    assert not kept[0].flags.writeable  # shared between frames: nothing may write into them
+    reused = [kept[j] is kept[j - 1] for j in range(1, len(kept))]
+    assert sum(reused[:3]) >= 2  # the same speed: (mostly) the same samples
+    assert not reused[3]  # 50 -> 70 km/h: the ridges moved, new samples
+    # the same stream with fresh samples every frame gives the same answers, well within sigma
+    fresh = Estimator(25.0)
+    old = E._FIT_REUSE
+    E._FIT_REUSE = -1.0
+    try:
+        for frame, u, b in zip(frames, speeds, results):
+            a = fresh.estimate(frame)
+            assert a.valid, a.error
+            assert abs(a.u - b.u) < 0.5 * a.sigma_u and abs(a.v - b.v) < 0.5 * a.sigma_v
+            assert abs(b.u - u) < 3 * b.sigma_u
+    finally:
+        E._FIT_REUSE = old
+    assert fresh._sample_cache[2][0] is not kept[-1]
+
+
 def _scratch(frame, angle_deg, contrast=-40.0, seed=0):
     """A sharp straight line across the frame (a scratch on the lens: it does not move with the ground)."""
     import cv2

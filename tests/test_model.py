@@ -122,6 +122,21 @@ def test_whittle_fit_recovers_a_known_v_with_honest_sigma():
     assert np.abs(errs).mean() < 0.01 * theta[0] / theta[2]
 
 
+def test_the_fit_does_not_depend_on_the_samples_order():
+    """Samples already sorted by group (the estimator's fine fit) and the same samples shuffled fit alike."""
+    theta = (30.0, 3.0, 25.0)
+    rng = np.random.default_rng(7)
+    p, kx, ky, group = _synthetic_spectrum(theta, rng)
+    order = np.argsort(group, kind="stable")
+    shuffled = rng.permutation(p.size)
+    kw = {"blur": M.window_blur((192, 256)), "clip": 8.0, "iterations": 3}
+    a = M.fit_psf_power(p[order], kx[order], ky[order], group[order], 6, (31.0, 3.5, 26.0), **kw)
+    b = M.fit_psf_power(p[shuffled], kx[shuffled], ky[shuffled], group[shuffled], 6, (31.0, 3.5, 26.0), **kw)
+    np.testing.assert_allclose([a.U, a.V, a.H], [b.U, b.V, b.H], rtol=1e-4)
+    np.testing.assert_allclose(a.cov, b.cov, rtol=1e-3)
+    assert a.deviance == pytest.approx(b.deviance, rel=1e-4) and a.n == b.n == p.size
+
+
 def test_whittle_fit_sees_no_v_in_flat_speckle():
     """Pure speckle with no ridges: the deviance (evidence for the V) stays small."""
     rng = np.random.default_rng(3)

@@ -107,6 +107,7 @@ _CRAWL_SIGMA_V = 0.004
 _FIT_RIDGE_WIDTHS = 2.0  # stage 2 keeps samples within 2 / (segment length) of each ridge line...
 _FIT_MIN_HALF_WIDTH = 0.012  # ...but at least this (3 bins of a 256-wide frame)
 _FIT_ITERATIONS = 2  # then Fisher-scoring steps on every sample
+_FIT_REUSE = 0.1  # the fine fit takes the last frame's samples again when its strips moved less than this (x width)
 # a fitted half-stroke below this (px of a 256-wide frame) is one blur direction split by speckle,
 # not a modulation (sharp frames and plain motion blurs read as flat V's at 150-200 km/h)
 _FIT_MIN_H = 8.0
@@ -331,6 +332,7 @@ class Estimator:
         self._power = np.empty((h, w // 2 + 1), np.float32)  # the power spectrum, refilled every frame
         if self.method == "spectral-fit":
             self._mark = np.zeros(h * (w // 2 + 1), bool)
+            self._sample_cache = None  # the last fine fit's samples (see _fit_samples)
             self._blur4 = M.window_cubature(shape, 4, widths=self._kernel_widths)
 
     def _use_band(self, rho_max: float) -> None:
@@ -687,18 +689,33 @@ class Estimator:
             result = replace(result, sigma_u=max(result.sigma_u, 0.5 * result.u))
         return result
 
-    def _fit_samples(self, lines, med: np.ndarray):
+    def _fit_samples(self, lines, med: np.ndarray, *, reuse: bool = False):
         """Whitened spectrum samples within ``w`` of any ridge line ``(theta, w)`` of ``lines``.
 
         Returns the samples divided by their ring's median, their frequencies
-        and their radial groups.
+        and their radial groups. With ``reuse`` (the fine fit) they come
+        sorted by group, and the last such call's samples are taken again
+        when each of its lines lies within ``_FIT_REUSE`` of a strip's width
+        of these, in direction (at the band's outer radius) and in width:
+        only the values are read anew. On a stream the lines move by a
+        fraction of that from frame to frame (70 % of the speed benchmark's
+        frames reuse them). Which samples are taken does not depend on the
+        frame's values, so nothing is biased; the strips sit at most 10 % of
+        their width off (25 % cost a point of coverage on the ideal set).
         """
+        crawl = min(abs(t) for t, _ in lines) <= math.radians(8.0)
+        key = (self._rho_band, self._lines, crawl)
+        c = self._sample_cache
+        if reuse and c is not None and c[0] == key and self._near_lines(c[1], lines):
+            idx, kx, ky, ring, group = c[2]
+            p = self._P.ravel()[idx] / med[:, 0][ring]
+            return p, kx, ky, group
         h, w = self._shape
         # Straight painted edges along the image axes (lane lines, zebra stripes) put spectral
         # lines on the axes, which no texture model holds: the fit leaves the axes' bins out
         # (the omega_x axis only when no ridge lies along it, as when crawling)
         ax = _FIT_AXIS_BINS / w
-        ay = _FIT_AXIS_BINS / h if min(abs(t) for t, _ in lines) > math.radians(8.0) else -1.0
+        ay = -1.0 if crawl else _FIT_AXIS_BINS / h
         mark = self._mark
         parts = []
         for t, wd in lines:
@@ -718,9 +735,26 @@ class Estimator:
         mark[idx] = False
         ring_med = med[:, 0]
         ring = np.minimum(ring, ring_med.size - 1)  # ring >= 0: the band starts at rho_min
-        p = self._P.ravel()[idx] / ring_med[ring]
         group = ring * _FIT_GROUPS // ring_med.size
+        if reuse:
+            # kept for the next frames, sorted by group (as the fit needs them) once for all of them
+            order = np.argsort(group.astype(np.uint8), kind="stable")
+            idx, kx, ky, ring, group = (a[order] for a in (idx, kx, ky, ring, group))
+            for a in (idx, kx, ky, ring, group):
+                a.flags.writeable = False  # shared with the next frames' fits
+            self._sample_cache = (key, tuple(lines), (idx, kx, ky, ring, group))
+        p = self._P.ravel()[idx] / ring_med[ring]
         return p, kx, ky, group
+
+    def _near_lines(self, old, new) -> bool:
+        """Whether every ridge line of ``new`` lies within ``_FIT_REUSE`` strip widths of ``old``'s, and its width too."""
+        if len(old) != len(new):
+            return False
+        rho = self._rho_band
+        for (t0, w0), (t1, w1) in zip(old, new):
+            if abs(w1 - w0) > _FIT_REUSE * w1 or abs(t1 - t0) * rho > _FIT_REUSE * w1:
+                return False
+        return True
 
     def _fit_stroke(self, p, kx, ky, group, uvh, deviance: float):
         """A cam's stroke model for ``spectral-fit``: its pieces and the (U, V, H) fitted with them.
@@ -943,7 +977,7 @@ class Estimator:
         widths = [min(max(_FIT_RIDGE_WIDTHS / math.hypot(U, V + sgn * H), _FIT_MIN_HALF_WIDTH), _FIT_HALF_WIDTH)
                   for sgn in (1.0, -1.0)]
         t1, t2 = math.atan(-abs(U) / (V + H)), math.atan(-abs(U) / (V - H))
-        samples = self._fit_samples([(t1, widths[0]), (t2, widths[1])], med)
+        samples = self._fit_samples([(t1, widths[0]), (t2, widths[1])], med, reuse=True)
         fit = M.fit_psf_power(*samples, _FIT_GROUPS, (U, V, H), pieces=pieces, blur=self._blur4,
                               clip=_FIT_CLIP, iterations=iterations, settle=settle)
         return fit, samples

@@ -428,12 +428,14 @@ class _Problem:
 
     def __init__(self, p, kx, ky, group, n_groups, blur, pieces, clip):
         group = np.asarray(group)
-        # radix sort on a small integer type (the groups are few)
-        order = np.argsort(group.astype(np.uint8 if n_groups <= 256 else np.int32), kind="stable")
-        group = group[order]
-        self.p = np.asarray(p, dtype=np.float32)[order]
-        kx = np.asarray(kx, dtype=np.float32)[order]
-        ky = np.asarray(ky, dtype=np.float32)[order]
+        if group.size > 1 and not (group[1:] >= group[:-1]).all():
+            # radix sort on a small integer type (the groups are few)
+            order = np.argsort(group.astype(np.uint8 if n_groups <= 256 else np.int32), kind="stable")
+            group = group[order]
+            p, kx, ky = np.asarray(p)[order], np.asarray(kx)[order], np.asarray(ky)[order]
+        self.p = np.asarray(p, dtype=np.float32)
+        kx = np.asarray(kx, dtype=np.float32)
+        ky = np.asarray(ky, dtype=np.float32)
         self.n = self.p.size
         self.offsets = None
         if blur is not None:
