@@ -490,6 +490,40 @@ def test_a_stream_reads_the_fine_fits_samples_again_while_its_ridges_stay_put(te
     assert fresh._sample_cache[2][0] is not kept[-1]
 
 
+def test_a_stream_from_a_cam_is_told_from_an_ideal_stroke(textures, monkeypatch):
+    """turn_check flags a cam's rounded turns over a stream (one check a frame here), not an ideal stroke's;
+    reset() keeps the checks (they describe the sensor), a new frame size starts afresh."""
+    import mmbvel.estimator._estimator as E
+    from mmbvel.sim import MotionState, SensorConfig, render_frame
+
+    monkeypatch.setattr(E, "_TURN_CHECK_EVERY", 1)
+    tex = textures["polyhaven_asphalt_floor"]
+
+    def stream(profile, turn, seed):
+        rng = np.random.default_rng(seed)
+        sensor = SensorConfig(vc=25.0, noise_sigma=2.0, profile=profile, turn_fraction=turn).with_half_stroke(35.0)
+        est = Estimator(25.0)
+        for j in range(14):
+            frame = render_frame(tex, sensor, MotionState(u=float(rng.uniform(30, 90)), v=float(rng.uniform(-4, 4)),
+                                                          origin=tuple(rng.uniform(0, 900, 2))), rng=rng)
+            est.estimate(frame)
+        return est
+
+    cam = stream("cam", 0.15, 3)
+    check = cam.turn_check
+    assert check.checks >= 10 and check.rounded, check
+    ideal = stream("triangle", 0.0, 3)
+    check = ideal.turn_check
+    assert check.checks >= 10 and not check.rounded and check.mean_z < 1.0, check
+    cam.reset()
+    assert cam.turn_check.checks >= 10
+    small = SensorConfig(vc=25.0, noise_sigma=2.0, shape=(96, 128)).with_half_stroke(20.0)
+    cam.estimate(render_frame(tex, small, MotionState(u=50.0, v=1.0), rng=np.random.default_rng(0)))
+    assert cam.turn_check.checks == 1  # the earlier ones are gone; this frame is its own first check
+    # the cam's own model does not check: it models the turn
+    assert Estimator(25.0, stroke="cam").turn_check.checks == 0
+
+
 def _scratch(frame, angle_deg, contrast=-40.0, seed=0):
     """A sharp straight line across the frame (a scratch on the lens: it does not move with the ground)."""
     import cv2

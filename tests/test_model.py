@@ -137,6 +137,38 @@ def test_the_fit_does_not_depend_on_the_samples_order():
     assert a.deviance == pytest.approx(b.deviance, rel=1e-4) and a.n == b.n == p.size
 
 
+def test_the_turn_score_is_standard_normal_for_an_ideal_v_and_large_for_rounded_turns():
+    """Samples about the ideal V give the score test's z about N(0, 1); samples about a V whose turns are
+    rounded over 15 % of the period (a cam) give z far above, while the V's own fit hardly shows it."""
+    theta = (30.0, 3.0, 25.0)
+    shape = (192, 256)
+    blur = M.window_blur(shape)
+    rng = np.random.default_rng(11)
+    h, w = shape
+    ky, kx = np.meshgrid(np.fft.fftfreq(h), np.arange(w // 2 + 1) / w, indexing="ij")
+    kx, ky = kx.ravel(), ky.ravel()
+    rho = np.hypot(kx, ky)
+    near = np.zeros(kx.size, bool)
+    for d in ((theta[0], theta[1] + theta[2]), (theta[0], theta[1] - theta[2])):
+        near |= np.abs(kx * d[0] + ky * d[1]) / math.hypot(*d) < 0.03
+    sel = near & (rho > 0.03) & (rho < 0.45) & (kx > 0.004)
+    kx, ky, rho = kx[sel], ky[sel], rho[sel]
+    group = np.minimum((rho - 0.03) / 0.42 * 6, 5).astype(int)
+    b = 40.0 * (0.1 / rho) ** 0.5
+    kx4, ky4 = _cubature(kx, ky, shape)
+    means = {}
+    for label, pieces in (("ideal", None), ("cam", M.stroke_pieces(0.0, 0.15, n_turn=6))):
+        Mtrue = b * M._blurred_power(kx4, ky4, kx.size, theta, pieces, False) + 1.0
+        zs = []
+        for _ in range(16):
+            p = Mtrue * rng.exponential(size=kx.size)
+            fit = M.fit_psf_power(p, kx, ky, group, 6, theta, blur=blur, clip=8.0, iterations=4)
+            zs.append(M.turn_score(p, kx, ky, group, 6, (fit.U, fit.V, fit.H), blur=blur))
+        means[label] = (float(np.mean(zs)), float(np.std(zs)))
+    assert abs(means["ideal"][0]) < 0.6 and 0.5 < means["ideal"][1] < 1.6
+    assert means["cam"][0] > 2.0  # (2.8 here)
+
+
 def test_whittle_fit_sees_no_v_in_flat_speckle():
     """Pure speckle with no ridges: the deviance (evidence for the V) stays small."""
     rng = np.random.default_rng(3)

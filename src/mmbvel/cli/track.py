@@ -235,6 +235,12 @@ def run(args) -> int:
         tum.close()
     if say.suppressed:
         say.note(f"{say.suppressed} further frame warnings suppressed (see velocity.csv)")
+    check = estimator.turn_check
+    if check.rounded:
+        say.warn(f"the frames look like a stroke with rounded turns (a cam; mean turn score {check.mean_z:.2f} over "
+                 f"{check.checks} checks, where an ideal stroke gives -0.3 to +0.9): the default model reads u about "
+                 "1-3 % fast on such a sensor; measure its turn share with `mmbvel calibrate-stroke` and track with "
+                 "--stroke cam:SHARE (or --stroke SHARE for a cam locked to the exposure)")
     if interrupted:
         print("mmbvel track: interrupted; the rows written so far are kept", file=sys.stderr)
     _summary(stats, tracker, args, gyro, elapsed, not args.no_prefetch, (vel_path, tum_path))
@@ -342,6 +348,11 @@ def _summary(stats: _Stats, tracker, args, gyro, elapsed: float, prefetch: bool,
         lines.append(f"  distance {distance:.3f} m")
     x, y, heading = tracker.dead_reckoner.x, tracker.dead_reckoner.y, tracker.dead_reckoner.heading
     lines.append(f"  final pose x = {x:.3f} m, y = {y:.3f} m, heading = {math.degrees(heading):.2f} deg")
+    check = tracker.estimator.turn_check
+    if check.checks:
+        verdict = ("rounded turns (a cam): see the warning" if check.rounded else
+                   "no sign of rounded turns" if check.checks >= 10 else "too few checks for a verdict")
+        lines.append(f"  stroke check: mean turn score {check.mean_z:.2f} over {check.checks} checks ({verdict})")
     fps = n / elapsed if elapsed > 0 else math.inf
     lines.append(f"  processing {fps:.1f} frames/s ({'decoding ahead in a thread' if prefetch else 'no prefetch'})")
     lines.append(f"  wrote {paths[0]} and {paths[1]}")

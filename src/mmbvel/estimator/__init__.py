@@ -2,7 +2,7 @@
 
 from ._calibrate import DEFAULT_SHARES, TurnShareCalibration, calibrate_turn_share
 from ._estimator import DEFAULT_METHOD, METHODS, Estimator, estimate
-from ._result import EstimateResult
+from ._result import EstimateResult, TurnCheck
 
 __all__ = [
     "DEFAULT_METHOD",
@@ -10,6 +10,7 @@ __all__ = [
     "METHODS",
     "EstimateResult",
     "Estimator",
+    "TurnCheck",
     "TurnShareCalibration",
     "calibrate_turn_share",
     "estimate",

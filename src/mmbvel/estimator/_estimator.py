@@ -43,7 +43,7 @@ from ..units import mps_per_unit
 from . import _spectrum as S
 from . import _model as M
 from ._fft import DEFAULT_BACKEND, make_power2, make_rfft2
-from ._result import EstimateResult
+from ._result import EstimateResult, TurnCheck
 
 __all__ = ["METHODS", "DEFAULT_METHOD", "Estimator", "estimate"]
 
@@ -131,6 +131,10 @@ _FIT_WARM_CHECK_STEP = 4  # compared on every 4th sample
 # structure within a group, its anisotropy) adds to the error. Calibrated on the ideal scenario
 # with seed 99 (the benchmark uses 2017): there the 90 % quantile of |e_u| / sigma_u is 2.03
 # unscaled, and 2 sigma at this scale covers 95 %.
+_TURN_CHECK_EVERY = 30  # a stream's frames between two score tests for rounded turns (see TurnCheck)
+_TURN_CHECK_MIN = 10  # ...checks before a verdict
+_TURN_CHECK_IDEAL = 0.9  # the highest mean z of an ideal stroke's streams (22 streams of 20-30 frames, real photos)
+_TURN_CHECK_SD = 1.4  # one check's spread about its stream's mean (ideal strokes: 1.1-1.5)
 _FIT_SIGMA_SCALE = 1.25
 # stroke="cam" picks the turn share and phase among a few candidates, whose remaining misfit
 # adds to the error: calibrated on the mechanism scenario with seed 99 (with the candidates'
@@ -277,6 +281,8 @@ class Estimator:
         self._peaks = None  # this frame's angular profile, smoothed, and its maxima
         self._stroke_var = None  # stroke="cam": the variance of u/vc, v/vc over the stroke candidates
         self._last_sigma_gamma = (math.inf, math.inf)
+        self._turn_z: list[float] = []  # the turn checks' statistics (see turn_check)
+        self._turn_countdown = _TURN_CHECK_EVERY - 1
 
     # ---------------------------------------------------------------- state
     def set_modulation_speed(self, vc: float) -> None:
@@ -299,6 +305,21 @@ class Estimator:
         self._jpeg_check = 0
 
     @property
+    def turn_check(self) -> TurnCheck:
+        """Whether the frames seen so far look like a stroke with rounded turns (a cam): see :class:`TurnCheck`.
+
+        spectral-fit with the default (triangle) stroke checks every
+        ``_TURN_CHECK_EVERY``-th frame it fits (not crawls); the checks
+        describe the sensor, so :meth:`reset` keeps them, and a new frame
+        size starts them afresh. Each check costs about one frame's fit.
+        """
+        z = self._turn_z
+        n = len(z)
+        mean = float(np.mean(z)) if n else math.nan
+        rounded = n >= _TURN_CHECK_MIN and mean - 2.5 * _TURN_CHECK_SD / math.sqrt(n) > _TURN_CHECK_IDEAL
+        return TurnCheck(mean_z=mean, checks=n, rounded=bool(rounded))
+
+    @property
     def previous(self) -> EstimateResult | None:
         """The last valid estimate, which the constrained methods use."""
         return self._previous
@@ -308,6 +329,8 @@ class Estimator:
             return
         self._shape = shape
         self._h_prev = None
+        self._turn_z = []  # a new frame size: a new sensor, perhaps
+        self._turn_countdown = _TURN_CHECK_EVERY - 1
         if self.method == "spectral-fit":
             # the model-based fit takes the periodic component's spectrum, with no window (every pixel
             # counts: see make_periodic_power); the paper's methods keep their Hann window
@@ -957,6 +980,8 @@ class Estimator:
             sv = max(sv, _CRAWL_SIGMA_V * vc * vc / max(u, 0.01 * vc))
         else:
             self._h_prev = H  # the next frame's start (crawls leave it: their H is poorly measured)
+            if self.stroke == "triangle" and not self._lines:
+                self._check_turn(p, kx, ky, group, (U, V, H))
         devn = fit.deviance / max(fit.n, 1)
         if self._lines and devn < _LINE_MIN_DEVIANCE:
             # the second chance, beside a masked line, must be a clear V
@@ -967,6 +992,16 @@ class Estimator:
         self._last_sigma_gamma = (su / max(u, 1e-9) * abs(g1), su / max(u, 1e-9) * abs(g2))
         return replace(r, u=float(u), v=float(v), sigma_u=float(su), sigma_v=float(min(sv, 2 * vc)),
                        **_v_geometry(g1, g2))
+
+    def _check_turn(self, p, kx, ky, group, uvh) -> None:
+        """Every ``_TURN_CHECK_EVERY``-th fitted frame: the score test for rounded turns on its samples (see turn_check)."""
+        if self._turn_countdown > 0:
+            self._turn_countdown -= 1
+            return
+        self._turn_countdown = _TURN_CHECK_EVERY - 1
+        z = M.turn_score(p, kx, ky, group, _FIT_GROUPS, uvh, blur=self._blur4, clip=_FIT_CLIP)
+        if math.isfinite(z):
+            self._turn_z.append(z)
 
     def _fine_fit(self, U: float, V: float, H: float, pieces, med: np.ndarray, iterations: int, settle=None):
         """Stage 2 of :meth:`_model_fit`: all samples within a few ridge widths of each ridge, from (U, V, H).

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["stroke_pieces", "psf_power", "v_power", "window_blur", "window_cubature", "best_half_stroke", "plain_blur_evidence", "PsfFit", "fit_psf_power", "HANN_BLUR_BINS"]
+__all__ = ["stroke_pieces", "psf_power", "v_power", "window_blur", "window_cubature", "best_half_stroke", "plain_blur_evidence", "turn_score", "PsfFit", "fit_psf_power", "HANN_BLUR_BINS"]
 
 #: RMS width, in frequency bins, of the Hann window's spectral power kernel (1 / sqrt(3))
 HANN_BLUR_BINS = 1.0 / math.sqrt(3.0)
@@ -390,6 +390,10 @@ def _scoring(dG, G, b, w, r, starts):
     inverse their covariance. Sums in float32 (thousands of positive terms:
     relative error ~1e-6), the small matrices in float64.
 
+    ``dG`` may hold more rows than (U, V, H) (the gradient of the model
+    in further parameters, times nothing: the rows are multiplied by the
+    levels ``b`` here); S and g then have that many.
+
     Returns
     -------
     S : ndarray
@@ -398,20 +402,21 @@ def _scoring(dG, G, b, w, r, starts):
         The matching score: the Gauss-Newton step is ``S^-1 g``.
     """
     J3 = dG * b
-    X = np.empty((11, G.size), np.float32)
-    Jw = X[3:6]
+    k = J3.shape[0]  # (U, V, H), or more rows for a score test (see turn_score)
+    X = np.empty((2 * k + 5, G.size), np.float32)
+    Jw = X[k : 2 * k]
     np.multiply(J3, w, out=Jw)
-    np.multiply(Jw, G, out=X[0:3])
-    np.multiply(w, G, out=X[7])
-    np.multiply(X[7], G, out=X[6])
-    X[8] = w
-    np.multiply(r, G, out=X[9])
-    X[10] = r
+    np.multiply(Jw, G, out=X[0:k])
+    np.multiply(w, G, out=X[2 * k + 1])
+    np.multiply(X[2 * k + 1], G, out=X[2 * k])
+    X[2 * k + 2] = w
+    np.multiply(r, G, out=X[2 * k + 3])
+    X[2 * k + 4] = r
     A = (Jw @ J3.T).astype(float)
     gt = (J3 @ r).astype(float)
     sums = np.add.reduceat(X, starts, axis=1).astype(float)
-    Bb, Bc = sums[0:3], sums[3:6]
-    dgg, dg, d1, gb, gc = sums[6:]
+    Bb, Bc = sums[0:k], sums[k : 2 * k]
+    dgg, dg, d1, gb, gc = sums[2 * k :]
     det = dgg * d1 - dg * dg
     ok = det > 1e-9 * np.maximum(dgg * d1, 1e-300)
     inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
@@ -480,6 +485,53 @@ class _Problem:
             if i == 0 or nll < best_nll:  # the first on ties (and when the likelihood is undefined)
                 best, best_nll = i, nll
         return best
+
+
+def turn_score(p, kx, ky, group, n_groups: int, theta, *, blur=None, clip: float = 8.0, turn: float = 0.1,
+               n_turn: int = 3, rounds: int = 2) -> float:
+    """Score test of the ideal V against a V whose turns are rounded (a cam), at the V's fit ``theta``.
+
+    The Lagrange-multiplier test for adding ``lambda (|K_turn|^2 - |K|^2)``
+    to the model, ``|K_turn|^2`` being the same path with its turns rounded
+    over ``turn`` of the period (:func:`stroke_pieces`, phase 0), with
+    (U, V, H) and every group's level and background as nuisance
+    parameters, profiled out. The levels come from ``rounds`` rounds of
+    reweighted least squares at ``theta`` (which should be the fit's).
+
+    Returns
+    -------
+    float
+        The signed statistic ``z = g / sqrt(I)`` (efficient score over the
+        square root of its information): about standard normal for an
+        ideal V's spectrum, positive when the samples ask for rounded
+        turns. One frame's z says little (a cam's frames average 1-6, an
+        ideal stroke's -0.4 to +0.9 on real photos); a stream's mean says
+        more.
+    """
+    pr = _Problem(p, kx, ky, group, n_groups, blur, None, clip)
+    th = np.array(theta, dtype=float)
+    w = np.ones_like(pr.p)
+    Mm = None
+    for _ in range(max(rounds, 1)):
+        _, G, dG, b, Mm, pc = pr.evaluate(th, w, Mm, True, with_nll=False)
+        w = 1.0 / (Mm * Mm)
+    alt = _Problem(pr.p, kx, ky, group, n_groups, blur, stroke_pieces(0.0, turn, n_turn=n_turn), clip)
+    if blur is not None:
+        Gt = _blurred_power(alt.kx, alt.ky, alt.n, th, alt.pieces, False, alt.offsets)
+    else:
+        Gt = _blurred_power(alt.kx, alt.ky, None, th, alt.pieces, False)
+    # the model's derivative in lambda is b (Gt - G): _scoring multiplies every row by the levels b
+    dG4 = np.vstack([dG, (Gt - G)[None]])
+    r = (pc - Mm) * w
+    S, g = _scoring(dG4, G, b, w, r, pr.starts)
+    S3i = _inv3(S[:3, :3])
+    if S3i is None:
+        return math.nan
+    c = S[:3, 3]
+    info = float(S[3, 3] - c @ S3i @ c)
+    if not info > 0:
+        return math.nan
+    return float((g[3] - c @ S3i @ g[:3]) / math.sqrt(info))
 
 
 def plain_blur_evidence(p, kx, ky, group, n_groups: int, theta, *, shrink: float = 10.0, pieces=None,

@@ -75,3 +75,38 @@ class EstimateResult:
                 d[k] = None
         d["n_points"] = list(self.n_points)
         return d
+
+
+@dataclass(frozen=True)
+class TurnCheck:
+    """Whether a stream's frames look like a stroke whose turns are rounded (a cam), see ``Estimator.turn_check``.
+
+    The default model is the image model's ideal stroke, which turns at
+    once. A cam rounds its turns, and the ideal model then reads u about
+    1-3 % fast with sigmas that do not cover it (docs/accuracy.md,
+    mechanism). One frame cannot tell (the fit takes the rounding up into
+    a shorter half-stroke), but a stream can: every ``_TURN_CHECK_EVERY``-th
+    frame's fit gets a score test for rounded turns, and their mean says
+    more the more there are.
+
+    Attributes
+    ----------
+    mean_z : float
+        Mean of the checks' signed score statistics (nan before the first):
+        an ideal stroke's streams gave -0.3 to +0.9 on the bundled photos, a
+        cam's 0.4-6, more for longer turns.
+    checks : int
+        Frames checked so far.
+    rounded : bool
+        True once the mean stands clearly above what ideal strokes give
+        (at least 10 checks, and the mean above 0.9 by 2.5 of its standard
+        errors): then measure the turn share (``mmbvel calibrate-stroke``)
+        and run the cam's model (``stroke="cam", turn_share=...``, or the
+        share itself for a cam locked to the exposure). False says only
+        that the evidence is not there (yet): short turns (under 10 % of the
+        period) often go unflagged.
+    """
+
+    mean_z: float
+    checks: int
+    rounded: bool
