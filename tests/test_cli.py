@@ -175,3 +175,27 @@ def test_estimate_stroke_option(tmp_path, textures, capsys):
         assert exc.value.code == 2
         err = capsys.readouterr().err
         assert "turn share" in err and "Traceback" not in err
+
+
+def test_estimate_warns_of_rounded_turns_on_stderr(tmp_path, textures, capsys, monkeypatch):
+    """Independent cam frames (one check a frame here): stdout keeps one JSON object a frame, stderr warns."""
+    import mmbvel.estimator._estimator as E
+    from mmbvel.sim import MotionState, SensorConfig, render_frame
+
+    monkeypatch.setattr(E, "_TURN_CHECK_EVERY", 1)
+    rng = np.random.default_rng(5)
+    sensor = SensorConfig(vc=25.0, noise_sigma=2.0, profile="cam", turn_fraction=0.15).with_half_stroke(35.0)
+    paths = []
+    for j in range(12):
+        frame = render_frame(textures["polyhaven_asphalt_floor"], sensor,
+                             MotionState(u=float(rng.uniform(30, 90)), v=1.0, origin=tuple(rng.uniform(0, 900, 2))), rng=rng)
+        paths.append(str(tmp_path / f"cam_{j:02d}.png"))
+        cv2.imwrite(paths[-1], frame)
+    assert main(["estimate", *paths, "--vc", "25"]) == 0
+    lines, err = _lines(capsys)
+    assert [d["file"] for d in lines] == paths
+    assert "rounded turns" in err and "calibrate-stroke" in err and "Traceback" not in err
+    # the cam's own model: no check, no warning
+    assert main(["estimate", *paths[:3], "--vc", "25", "--stroke", "cam:0.15"]) == 0
+    _, err = _lines(capsys)
+    assert "rounded turns" not in err

@@ -24,6 +24,10 @@ could not be read, 2 for bad arguments.
 
 Frames are independent unless --sequence is given, which lets the
 constrained methods use the previous frame's estimate (paper eqs. 26-34).
+
+With the default stroke, every 30th frame gets a score test for rounded
+turns (a cam); when their mean over 10 or more says so, a warning on
+stderr says how to model the cam (stdout keeps one JSON object a frame).
 """
 
 
@@ -71,6 +75,13 @@ def run(args) -> int:
                           "error": f"internal error: {type(exc).__name__}: {exc}"}
         out.write(json.dumps(record, allow_nan=False) + "\n")
         out.flush()
+    check = est.turn_check
+    if check.rounded:
+        print(f"mmbvel estimate: warning: the frames look like a stroke with rounded turns (a cam; mean turn score "
+              f"{check.mean_z:.2f} over {check.checks} checked frames, where an ideal stroke gives -0.3 to +0.9): the "
+              "default model reads u about 1-3 % fast on such a sensor; measure its turn share with "
+              "`mmbvel calibrate-stroke` and estimate with --stroke cam:SHARE (or --stroke SHARE for a cam locked "
+              "to the exposure)", file=sys.stderr)
     return status
 
 
