@@ -77,3 +77,27 @@ def test_the_cli_prints_the_share_and_refuses_bad_arguments(cam_frames, tmp_path
     with pytest.raises(SystemExit) as exc:
         main(["calibrate-stroke", *paths, "--vc", "25", "--u", "50", "--shares", "0.2,0.1"])
     assert exc.value.code == 2
+
+
+def test_a_locked_cams_share_is_calibrated_with_the_locked_model(textures, tmp_path, capsys):
+    """--locked: a cam locked to the exposure (phase 0) is calibrated with the locked model, printed as --stroke SHARE."""
+    import cv2
+
+    from mmbvel.sim import MotionState, SensorConfig, render_frame
+
+    rng = np.random.default_rng(9)
+    sensor = SensorConfig(vc=25.0, noise_sigma=3.0, profile="cam", turn_fraction=0.12, phase=0.0).with_half_stroke(40.0)
+    frames = [render_frame(textures["polyhaven_asphalt_floor"], sensor,
+                           MotionState(u=50.0, v=float(rng.uniform(-3, 3)), origin=tuple(rng.uniform(0, 900, 2))), rng=rng)
+              for _ in range(12)]
+    cal = calibrate_turn_share(frames, 25.0, 50.0, shares=(0.0, 0.1, 0.2), locked=True)
+    assert abs(cal.turn_share - 0.12) < 0.03 and 0 < cal.sigma < 0.03, cal
+    assert cal.bias[0] > 0 > cal.bias[-1]
+    paths = []
+    for j, f in enumerate(frames):
+        paths.append(str(tmp_path / f"locked_{j:02d}.png"))
+        cv2.imwrite(paths[-1], f)
+    assert main(["calibrate-stroke", *paths, "--vc", "25", "--u", "50", "--shares", "0,0.1,0.2", "--locked", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["locked"] is True and out["stroke"] == f"{out['turn_share']:.3f}"
+    assert abs(out["turn_share"] - 0.12) < 0.03

@@ -17,7 +17,10 @@ or a cruise at a speed measured otherwise. Every frame is estimated with the
 cam's model at each of a few turn shares (about 60 ms a frame and share);
 too small a share reads u fast and too large a one slow, and the share
 printed is where the mean error crosses zero, with its standard error.
-Then run the sensor with --stroke cam:SHARE.
+Then run the sensor with --stroke cam:SHARE. With --locked (a stroke locked
+to the exposure: every frame starts at the bottom of the stroke) the locked
+cam's model is calibrated instead (about 15 ms a frame and share), for
+--stroke SHARE.
 
 Give at least 10 frames, more for precision: about 30 pin the share to
 0.01-0.02, 100 to under 0.01. The frames may differ in lateral speed and
@@ -37,6 +40,8 @@ def add_parser(sub):
         ("--u", {"required": True, "type": positive_float("--u"), "help": "the true longitudinal speed, in the unit of --vc"}),
         ("--shares", {"type": _shares, "default": None,
                       "help": "turn shares to try, comma-separated and increasing (default 0,0.05,...,0.3)"}),
+        ("--locked", {"action": "store_true",
+                      "help": "the stroke is locked to the exposure: calibrate the locked cam's model (--stroke SHARE)"}),
         ("--json", {"action": "store_true", "help": "print the result as one JSON object"}),
     ):
         p.add_argument(name, **kw)
@@ -71,20 +76,24 @@ def run(args) -> int:
     if not args.u > 0.1 * args.vc:
         raise UsageError(f"--u must exceed 0.1 vc ({0.1 * args.vc:g}): at a crawl the V tells the turn share nothing")
     shares = args.shares or DEFAULT_SHARES
-    cal = calibrate_turn_share(frames, args.vc, args.u, shares=shares,
+    cal = calibrate_turn_share(frames, args.vc, args.u, shares=shares, locked=args.locked,
                                progress=lambda it: progress(it, desc="turn shares", total=len(shares)))
+    flag = f"--stroke {cal.turn_share:.3f}" if args.locked and cal.turn_share is not None else \
+        f"--stroke cam:{cal.turn_share:.3f}" if cal.turn_share is not None else None
     if args.json:
         out = {"turn_share": cal.turn_share, "sigma": cal.sigma, "n_frames": cal.n_frames, "error": cal.error,
+               "locked": args.locked, "stroke": flag.split()[1] if flag else None,
                    "table": [{"share": s, "bias_pct": _pct(b), "bias_sigma_pct": _pct(e), "valid": n}
                           for s, b, e, n in zip(cal.shares, cal.bias, cal.bias_sigma, cal.valid)]}
         print(json.dumps(out, allow_nan=False))
     else:
-        print(f"mmbvel calibrate-stroke: {cal.n_frames} frames at u = {args.u:g}, vc = {args.vc:g}")
+        model = "the locked cam's model" if args.locked else "the cam's model"
+        print(f"mmbvel calibrate-stroke: {cal.n_frames} frames at u = {args.u:g}, vc = {args.vc:g}, {model}")
         print("turn share   valid   mean u error %   +-")
         for s, b, e, n in zip(cal.shares, cal.bias, cal.bias_sigma, cal.valid):
             print(f"{s:10.3f} {n:7d} {_fmt(b):>16} {_fmt(e, sign=''):>5}")
         if cal.turn_share is not None:
-            print(f"turn share {cal.turn_share:.3f} +- {cal.sigma:.3f}: run with --stroke cam:{cal.turn_share:.3f}")
+            print(f"turn share {cal.turn_share:.3f} +- {cal.sigma:.3f}: run with {flag}")
         else:
             print(f"no turn share: {cal.error}")
     return status if cal.turn_share is not None else 1

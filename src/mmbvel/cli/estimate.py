@@ -80,8 +80,8 @@ def run(args) -> int:
         print(f"mmbvel estimate: warning: the frames look like a stroke with rounded turns (a cam; mean turn score "
               f"{check.mean_z:.2f} over {check.checks} checked frames, where an ideal stroke gives -0.3 to +0.9): the "
               "default model reads u about 1-3 % fast on such a sensor; measure its turn share with "
-              "`mmbvel calibrate-stroke` and estimate with --stroke cam:SHARE (or --stroke SHARE for a cam locked "
-              "to the exposure)", file=sys.stderr)
+              "`mmbvel calibrate-stroke` and estimate with --stroke cam:SHARE (for a cam locked to the exposure: "
+              "calibrate-stroke --locked, --stroke SHARE)", file=sys.stderr)
     return status
 
 

@@ -240,7 +240,7 @@ def run(args) -> int:
         say.warn(f"the frames look like a stroke with rounded turns (a cam; mean turn score {check.mean_z:.2f} over "
                  f"{check.checks} checks, where an ideal stroke gives -0.3 to +0.9): the default model reads u about "
                  "1-3 % fast on such a sensor; measure its turn share with `mmbvel calibrate-stroke` and track with "
-                 "--stroke cam:SHARE (or --stroke SHARE for a cam locked to the exposure)")
+                 "--stroke cam:SHARE (for a cam locked to the exposure: calibrate-stroke --locked, --stroke SHARE)")
     if interrupted:
         print("mmbvel track: interrupted; the rows written so far are kept", file=sys.stderr)
     _summary(stats, tracker, args, gyro, elapsed, not args.no_prefetch, (vel_path, tum_path))

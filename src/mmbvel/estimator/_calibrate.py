@@ -63,12 +63,15 @@ class TurnShareCalibration:
     error: str | None = field(default=None)
 
 
-def calibrate_turn_share(frames, vc: float, u_true, *, shares=DEFAULT_SHARES, progress=None) -> TurnShareCalibration:
+def calibrate_turn_share(frames, vc: float, u_true, *, shares=DEFAULT_SHARES, locked: bool = False,
+                         progress=None) -> TurnShareCalibration:
     """A cam's turn share from frames of known longitudinal speed.
 
     Every frame is estimated with ``Estimator(vc, stroke="cam",
-    turn_share=s)`` for each share ``s`` (about 60 ms a frame and share), and
-    the share is where the mean relative error of u crosses zero.
+    turn_share=s)`` for each share ``s`` (about 60 ms a frame and share), or
+    with ``locked``, for a cam locked to the exposure, ``Estimator(vc,
+    stroke=s)`` (the triangle for 0; about 15 ms), and the share is where
+    the mean relative error of u crosses zero.
 
     Parameters
     ----------
@@ -81,6 +84,10 @@ def calibrate_turn_share(frames, vc: float, u_true, *, shares=DEFAULT_SHARES, pr
         > 0.1 vc: a crawl tells the share nothing.
     shares : sequence of float
         Turn shares to try, increasing, in [0, 0.45).
+    locked : bool
+        The stroke is locked to the exposure (every frame starts at the
+        bottom of the stroke): calibrate the locked cam's model, which
+        ``stroke=SHARE`` then runs.
     progress : callable, optional
         Wraps an iterable to show progress (e.g. ``tqdm.tqdm``).
 
@@ -107,7 +114,10 @@ def calibrate_turn_share(frames, vc: float, u_true, *, shares=DEFAULT_SHARES, pr
     bias, se, nvalid = [], [], []
     it = progress(shares) if progress else shares
     for s in it:
-        est = Estimator(vc, stroke="cam", turn_share=s)
+        if locked:
+            est = Estimator(vc, stroke=s if s > 0 else "triangle")
+        else:
+            est = Estimator(vc, stroke="cam", turn_share=s)
         rel = []
         for f, ut in zip(frames, u):
             est.reset()
