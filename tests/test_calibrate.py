@@ -101,3 +101,24 @@ def test_a_locked_cams_share_is_calibrated_with_the_locked_model(textures, tmp_p
     out = json.loads(capsys.readouterr().out)
     assert out["locked"] is True and out["stroke"] == f"{out['turn_share']:.3f}"
     assert abs(out["turn_share"] - 0.12) < 0.03
+
+    # the same from a speed log (frame k at k / fps), interpolated; two slow frames at its start are left out
+    log = tmp_path / "speed.csv"
+    log.write_text("t,speed\n0,1.0\n0.05,1.0\n0.1,50\n10,50\n")
+    slow = [str(tmp_path / f"slow_{j}.png") for j in range(2)]
+    for q in slow:
+        cv2.imwrite(q, frames[0])
+    assert main(["calibrate-stroke", *slow, *paths, "--vc", "25", "--speed-log", str(log), "--fps", "20",
+                 "--shares", "0,0.1,0.2", "--locked", "--json"]) == 0
+    cap = capsys.readouterr()
+    assert json.loads(cap.out)["turn_share"] == pytest.approx(out["turn_share"], abs=1e-9)
+    assert "2 frames slower than 0.1 vc" in cap.err
+    # a log that ends before the frames, one without a speed column, and neither or both of --u and --speed-log
+    short, bad = tmp_path / "short.csv", tmp_path / "bad.csv"
+    short.write_text("t,u\n0,50\n0.2,50\n")
+    bad.write_text("t,yaw_rate\n0,0\n1,0\n")
+    for extra, msg in ((["--speed-log", str(short)], "spans t = 0-0.2 s"), (["--speed-log", str(bad)], "column u or speed"),
+                       ([], "either as --u or as --speed-log"), (["--u", "50", "--speed-log", str(log)], "one of them")):
+        assert main(["calibrate-stroke", *paths, "--vc", "25", *extra]) == 2
+        err = capsys.readouterr().err
+        assert msg in err and "Traceback" not in err, err

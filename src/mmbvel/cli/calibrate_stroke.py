@@ -22,6 +22,12 @@ to the exposure: every frame starts at the bottom of the stroke) the locked
 cam's model is calibrated instead (about 15 ms a frame and share), for
 --stroke SHARE.
 
+Instead of one --u, --speed-log CSV gives a reference speed per frame from
+a log with a header: a column t (seconds, frame k at k / --fps, in the
+order given) and a column u or speed (a wheel encoder's, a GNSS speed, the
+simulator's truth.csv), in the unit of --vc; it is interpolated at each
+frame's time. Frames slower than 0.1 vc are left out.
+
 Give at least 10 frames, more for precision: about 30 pin the share to
 0.01-0.02, 100 to under 0.01. The frames may differ in lateral speed and
 in the stroke's phase; --u must exceed 0.1 vc.
@@ -37,7 +43,10 @@ def add_parser(sub):
     for name, kw in (
         ("frames", {"nargs": "+", "metavar": "FRAME", "help": "image files from the sensor"}),
         ("--vc", {"required": True, "type": positive_float("--vc"), "help": "modulation (stroke) speed, > 0; sets the unit of --u"}),
-        ("--u", {"required": True, "type": positive_float("--u"), "help": "the true longitudinal speed, in the unit of --vc"}),
+        ("--u", {"type": positive_float("--u"), "help": "the true longitudinal speed, in the unit of --vc"}),
+        ("--speed-log", {"metavar": "CSV", "help": "a reference speed per frame instead: a log with columns t and u "
+                                                   "(or speed), frame k at t = k / --fps"}),
+        ("--fps", {"type": positive_float("--fps"), "default": 30.0, "help": "frame rate for --speed-log (default 30)"}),
         ("--shares", {"type": _shares, "default": None,
                       "help": "turn shares to try, comma-separated and increasing (default 0,0.05,...,0.3)"}),
         ("--locked", {"action": "store_true",
@@ -64,19 +73,31 @@ def run(args) -> int:
     from ..io import FrameReadError, read_frame
     from .main import UsageError
 
-    frames, status = [], 0
-    for path in args.frames:
+    if (args.u is None) == (args.speed_log is None):
+        raise UsageError("give the true speed either as --u or as --speed-log, one of them")
+    speeds = None if args.speed_log is None else _speeds_at_frames(args.speed_log, len(args.frames), args.fps)
+    frames, u_true, status = [], [], 0
+    slow = 0
+    for k, path in enumerate(args.frames):
+        u = args.u if speeds is None else float(speeds[k])
+        if speeds is not None and not u > 0.1 * args.vc:
+            slow += 1
+            continue
         try:
             frames.append(read_frame(path))
+            u_true.append(u)
         except FrameReadError as exc:
             print(f"mmbvel calibrate-stroke: warning: {path}: {exc} (left out)", file=sys.stderr)
             status = 1
+    if slow:
+        print(f"mmbvel calibrate-stroke: note: {slow} frames slower than 0.1 vc ({0.1 * args.vc:g}) by the speed log "
+              "left out: at a crawl the V tells the turn share nothing", file=sys.stderr)
     if len(frames) < 10:
         raise UsageError(f"need at least 10 readable frames to calibrate a turn share, got {len(frames)}")
-    if not args.u > 0.1 * args.vc:
+    if args.u is not None and not args.u > 0.1 * args.vc:
         raise UsageError(f"--u must exceed 0.1 vc ({0.1 * args.vc:g}): at a crawl the V tells the turn share nothing")
     shares = args.shares or DEFAULT_SHARES
-    cal = calibrate_turn_share(frames, args.vc, args.u, shares=shares, locked=args.locked,
+    cal = calibrate_turn_share(frames, args.vc, u_true, shares=shares, locked=args.locked,
                                progress=lambda it: progress(it, desc="turn shares", total=len(shares)))
     flag = f"--stroke {cal.turn_share:.3f}" if args.locked and cal.turn_share is not None else \
         f"--stroke cam:{cal.turn_share:.3f}" if cal.turn_share is not None else None
@@ -88,7 +109,8 @@ def run(args) -> int:
         print(json.dumps(out, allow_nan=False))
     else:
         model = "the locked cam's model" if args.locked else "the cam's model"
-        print(f"mmbvel calibrate-stroke: {cal.n_frames} frames at u = {args.u:g}, vc = {args.vc:g}, {model}")
+        at = f"u = {args.u:g}" if args.u is not None else f"u = {min(u_true):.4g}-{max(u_true):.4g} ({args.speed_log})"
+        print(f"mmbvel calibrate-stroke: {cal.n_frames} frames at {at}, vc = {args.vc:g}, {model}")
         print("turn share   valid   mean u error %   +-")
         for s, b, e, n in zip(cal.shares, cal.bias, cal.bias_sigma, cal.valid):
             print(f"{s:10.3f} {n:7d} {_fmt(b):>16} {_fmt(e, sign=''):>5}")
@@ -97,6 +119,32 @@ def run(args) -> int:
         else:
             print(f"no turn share: {cal.error}")
     return status if cal.turn_share is not None else 1
+
+
+def _speeds_at_frames(path, n: int, fps: float):
+    """The log's speed (column u, else speed) interpolated at frame k's time k / fps, for k < n."""
+    import numpy as np
+
+    from ..io import LogFormatError, read_csv_series
+    from .main import UsageError
+
+    try:
+        log = read_csv_series(path, ("t",))
+    except LogFormatError as exc:
+        raise UsageError(f"bad speed log: {exc}") from None
+    column = "u" if "u" in log.names else "speed" if "speed" in log.names else None
+    if column is None:
+        raise UsageError(f"bad speed log: {path}: needs a column u or speed; the header is {','.join(log.names)}")
+    t, u = log["t"], log[column]
+    if len(t) < 2:
+        raise UsageError(f"bad speed log: {path}: fewer than two rows")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(u))):
+        raise UsageError(f"bad speed log: {path}: not every t and {column} is a finite number")
+    times = np.arange(n) / fps
+    if times[0] < t[0] - 1e-9 or times[-1] > t[-1] + 1e-9:
+        raise UsageError(f"bad speed log: {path} spans t = {t[0]:g}-{t[-1]:g} s, the {n} frames at {fps:g} frames/s "
+                         f"t = 0-{times[-1]:g} s (frame k is at k / --fps)")
+    return np.interp(times, t, u)
 
 
 def _pct(x):
