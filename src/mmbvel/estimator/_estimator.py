@@ -131,16 +131,16 @@ _FIT_WARM_CHECK_STEP = 4  # compared on every 4th sample
 # structure within a group, its anisotropy) adds to the error. Calibrated on the ideal scenario
 # with seed 99 (the benchmark uses 2017): there the 90 % quantile of |e_u| / sigma_u is 2.03
 # unscaled, and 2 sigma at this scale covers 95 %.
-_TURN_CHECK_EVERY = 30  # a stream's frames between two score tests for rounded turns (see TurnCheck)
-_TURN_CHECK_MIN = 10  # ...checks before a verdict
-_TURN_CHECK_IDEAL = 0.9  # the highest mean z of an ideal stroke's streams (22 streams of 20-30 frames, real photos)
-_TURN_CHECK_SD = 1.4  # one check's spread about its stream's mean (ideal strokes: 1.1-1.5)
 _FIT_SIGMA_SCALE = 1.25
 # stroke="cam" picks the turn share and phase among a few candidates, whose remaining misfit
 # adds to the error: calibrated on the mechanism scenario with seed 99 (with the candidates'
 # spread added, the 95 % quantile of |e_u| / sigma_u is 1.96 at this scale, 2 sigma covering
 # 95.1 %; with a calibrated turn share 1.73, covering 97.0 %).
 _FIT_SIGMA_SCALE_CAM = 1.9
+_TURN_CHECK_EVERY = 30  # a stream's frames between two score tests for rounded turns (see TurnCheck)
+_TURN_CHECK_MIN = 10  # ...checks before a verdict
+_TURN_CHECK_IDEAL = 0.9  # the highest mean z of an ideal stroke's streams (22 streams of 20-30 frames, real photos)
+_TURN_CHECK_SD = 1.4  # one check's spread about its stream's mean (ideal strokes: 1.1-1.5)
 _RING_CORRELATION = 2.0  # the Hann window correlates neighbouring rings: about 2 rings per independent sample
 _MARGIN_PAPER = 6.0
 _MARGIN_RIDGE = 4.0

@@ -390,9 +390,9 @@ def _scoring(dG, G, b, w, r, starts):
     inverse their covariance. Sums in float32 (thousands of positive terms:
     relative error ~1e-6), the small matrices in float64.
 
-    ``dG`` may hold more rows than (U, V, H) (the gradient of the model
-    in further parameters, times nothing: the rows are multiplied by the
-    levels ``b`` here); S and g then have that many.
+    ``dG`` may hold more rows than (U, V, H): the gradient of ``|K|^2``
+    in further parameters (every row is multiplied by the levels ``b``
+    here, as for U, V, H); S and g then have that many.
 
     Returns
     -------
