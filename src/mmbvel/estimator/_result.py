@@ -93,8 +93,9 @@ class TurnCheck:
     ----------
     mean_z : float
         Mean of the checks' signed score statistics (nan before the first):
-        an ideal stroke's streams gave -0.3 to +0.9 on the bundled photos, a
-        cam's 0.4-6, more for longer turns.
+        an ideal stroke's streams gave -0.3 to +0.9 on the bundled photos,
+        cams' mostly 1-6, more for longer turns (cams whose turns last under
+        10 % of the period often read -0.1 to 0.7).
     checks : int
         Frames checked so far.
     rounded : bool
