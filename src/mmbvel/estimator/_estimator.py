@@ -141,6 +141,8 @@ _TURN_CHECK_EVERY = 30  # a stream's frames between two score tests for rounded 
 _TURN_CHECK_MIN = 10  # ...checks before a verdict
 _TURN_CHECK_IDEAL = 0.9  # the highest mean z of an ideal stroke's streams (22 streams of 20-30 frames, real photos)
 _TURN_CHECK_SD = 1.4  # one check's spread about its stream's mean (ideal strokes: 1.1-1.5)
+_TURN_CHECK_FLOOR = 1.2  # ...and never a mean below this (a long stream's standard error shrinks; a road
+# texture unlike the bundled photos may sit a little above 0.9)
 _RING_CORRELATION = 2.0  # the Hann window correlates neighbouring rings: about 2 rings per independent sample
 _MARGIN_PAPER = 6.0
 _MARGIN_RIDGE = 4.0
@@ -316,7 +318,8 @@ class Estimator:
         z = self._turn_z
         n = len(z)
         mean = float(np.mean(z)) if n else math.nan
-        rounded = n >= _TURN_CHECK_MIN and mean - 2.5 * _TURN_CHECK_SD / math.sqrt(n) > _TURN_CHECK_IDEAL
+        rounded = (n >= _TURN_CHECK_MIN and mean > _TURN_CHECK_FLOOR
+                   and mean - 2.5 * _TURN_CHECK_SD / math.sqrt(n) > _TURN_CHECK_IDEAL)
         return TurnCheck(mean_z=mean, checks=n, rounded=bool(rounded))
 
     @property

@@ -101,7 +101,7 @@ class TurnCheck:
     rounded : bool
         True once the mean stands clearly above what ideal strokes give
         (at least 10 checks, and the mean above 0.9 by 2.5 of its standard
-        errors): then measure the turn share (``mmbvel calibrate-stroke``)
+        errors, and above 1.2): then measure the turn share (``mmbvel calibrate-stroke``)
         and run the cam's model (``stroke="cam", turn_share=...``, or the
         share itself for a cam locked to the exposure). False says only
         that the evidence is not there (yet): short turns (under 10 % of the
