@@ -515,11 +515,9 @@ def turn_score(p, kx, ky, group, n_groups: int, theta, *, blur=None, clip: float
     for _ in range(max(rounds, 1)):
         _, G, dG, b, Mm, pc = pr.evaluate(th, w, Mm, True, with_nll=False)
         w = 1.0 / (Mm * Mm)
-    alt = _Problem(pr.p, kx, ky, group, n_groups, blur, stroke_pieces(0.0, turn, n_turn=n_turn), clip)
-    if blur is not None:
-        Gt = _blurred_power(alt.kx, alt.ky, alt.n, th, alt.pieces, False, alt.offsets)
-    else:
-        Gt = _blurred_power(alt.kx, alt.ky, None, th, alt.pieces, False)
+    # the rounded stroke's |K|^2 on the same (shifted) samples
+    Gt = _blurred_power(pr.kx, pr.ky, None if pr.offsets is None else pr.n, th,
+                        stroke_pieces(0.0, turn, n_turn=n_turn), False, pr.offsets)
     # the model's derivative in lambda is b (Gt - G): _scoring multiplies every row by the levels b
     dG4 = np.vstack([dG, (Gt - G)[None]])
     r = (pc - Mm) * w

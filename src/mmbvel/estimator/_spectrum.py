@@ -182,14 +182,26 @@ def smooth_component_factors(shape):
     A, B : ndarray, complex64, shape (H, W // 2 + 1)
     """
     h, w = shape
-    q = np.arange(h)[:, None]
-    r = np.arange(w // 2 + 1)[None, :]
-    lap = 2.0 * np.cos(2.0 * np.pi * q / h) + 2.0 * np.cos(2.0 * np.pi * r / w) - 4.0
-    lap[0, 0] = 1.0
-    A = (1.0 - np.exp(2j * np.pi * q / h)) / lap
-    B = (1.0 - np.exp(2j * np.pi * r / w)) / lap
-    A[0, 0] = B[0, 0] = 0.0
+    q, r, inv_lap = _inverse_laplacian(shape)
+    A = (1.0 - np.exp(2j * np.pi * q / h))[:, None] * inv_lap
+    B = (1.0 - np.exp(2j * np.pi * r / w))[None, :] * inv_lap
     return A.astype(np.complex64), B.astype(np.complex64)
+
+
+def _inverse_laplacian(shape):
+    """``(q, r, 1 / L)`` on the ``rfft2`` half-plane: the inverse eigenvalues of the periodic discrete Laplacian.
+
+    ``L = 2 cos(2 pi q / H) + 2 cos(2 pi r / W) - 4``, with ``1 / L`` set to 0
+    at (0, 0) (the smooth component has no mean: it stays in the periodic
+    one). The row and column indices ``q``, ``r`` come with it.
+    """
+    h, w = shape
+    q, r = np.arange(h), np.arange(w // 2 + 1)
+    lap = 2.0 * np.cos(2.0 * np.pi * q / h)[:, None] + 2.0 * np.cos(2.0 * np.pi * r / w)[None, :] - 4.0
+    lap[0, 0] = 1.0
+    inv_lap = 1.0 / lap
+    inv_lap[0, 0] = 0.0
+    return q, r, inv_lap
 
 
 def smooth_component_spectrum(x, factors, out=None, tmp=None) -> np.ndarray:
@@ -269,11 +281,7 @@ def _packed_periodic_power(shape):
     h, w = shape
     nr = w // 2 + 1
     nk = (w - 1) // 2  # complex columns k = 1 .. nk
-    q, r = np.arange(h), np.arange(nr)
-    lap = 2.0 * np.cos(2.0 * np.pi * q / h)[:, None] + 2.0 * np.cos(2.0 * np.pi * r / w)[None, :] - 4.0
-    lap[0, 0] = 1.0
-    inv_lap = 1.0 / lap
-    inv_lap[0, 0] = 0.0  # s^(0, 0) = 0: the mean stays in p
+    q, r, inv_lap = _inverse_laplacian(shape)
     inv_lap2 = np.repeat(inv_lap.astype(np.float32), 2, axis=1)  # for the (re, im) pairs
     left = np.empty((h, 2), np.complex64)  # [a(q), d_cols^(q)]
     left[:, 0] = 1.0 - np.exp(2j * np.pi * q / h)
