@@ -65,6 +65,14 @@ STROKE_HELP = ("stroke the spectral-fit model assumes: triangle (default); cam (
                "or a turn share alone (e.g. 0.1: a cam whose stroke is locked to the exposure, about 3 x slower)")
 
 
+def rounded_turn_warning(check, verb: str) -> str:
+    """The warning for a stream whose stroke check says rounded turns (``Estimator.turn_check``); ``verb`` names the command to re-run."""
+    return (f"the frames look like a stroke with rounded turns (a cam; mean turn score {check.mean_z:.2f} over "
+            f"{check.checks} checks, where an ideal stroke gives -0.3 to +0.9): the default model reads u about "
+            f"1-3 % fast on such a sensor; measure its turn share with `mmbvel calibrate-stroke` and {verb} with "
+            "--stroke cam:SHARE (for a cam locked to the exposure: calibrate-stroke --locked, --stroke SHARE)")
+
+
 def jsonable(x, *, skip=()):
     """Plain JSON types from numpy values and containers (NaN and inf become null); dict keys in ``skip`` dropped."""
     import numpy as np

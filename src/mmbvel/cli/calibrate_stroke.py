@@ -99,11 +99,12 @@ def run(args) -> int:
     shares = args.shares or DEFAULT_SHARES
     cal = calibrate_turn_share(frames, args.vc, u_true, shares=shares, locked=args.locked,
                                progress=lambda it: progress(it, desc="turn shares", total=len(shares)))
-    flag = f"--stroke {cal.turn_share:.3f}" if args.locked and cal.turn_share is not None else \
-        f"--stroke cam:{cal.turn_share:.3f}" if cal.turn_share is not None else None
+    stroke = None
+    if cal.turn_share is not None:
+        stroke = f"{cal.turn_share:.3f}" if args.locked else f"cam:{cal.turn_share:.3f}"
     if args.json:
         out = {"turn_share": cal.turn_share, "sigma": cal.sigma, "n_frames": cal.n_frames, "error": cal.error,
-               "locked": args.locked, "stroke": flag.split()[1] if flag else None,
+               "locked": args.locked, "stroke": stroke,
                    "table": [{"share": s, "bias_pct": _pct(b), "bias_sigma_pct": _pct(e), "valid": n}
                           for s, b, e, n in zip(cal.shares, cal.bias, cal.bias_sigma, cal.valid)]}
         print(json.dumps(out, allow_nan=False))
@@ -115,7 +116,7 @@ def run(args) -> int:
         for s, b, e, n in zip(cal.shares, cal.bias, cal.bias_sigma, cal.valid):
             print(f"{s:10.3f} {n:7d} {_fmt(b):>16} {_fmt(e, sign=''):>5}")
         if cal.turn_share is not None:
-            print(f"turn share {cal.turn_share:.3f} +- {cal.sigma:.3f}: run with {flag}")
+            print(f"turn share {cal.turn_share:.3f} +- {cal.sigma:.3f}: run with --stroke {stroke}")
         else:
             print(f"no turn share: {cal.error}")
     return status if cal.turn_share is not None else 1

@@ -6,7 +6,7 @@ import json
 import math
 import sys
 
-from ._common import STROKE_HELP, positive_float, stroke_arg
+from ._common import STROKE_HELP, positive_float, rounded_turn_warning, stroke_arg
 
 _HELP = """\
 Estimate u and v from each FRAME (PNG, JPEG, TIFF; colour is converted to
@@ -77,11 +77,7 @@ def run(args) -> int:
         out.flush()
     check = est.turn_check
     if check.rounded:
-        print(f"mmbvel estimate: warning: the frames look like a stroke with rounded turns (a cam; mean turn score "
-              f"{check.mean_z:.2f} over {check.checks} checked frames, where an ideal stroke gives -0.3 to +0.9): the "
-              "default model reads u about 1-3 % fast on such a sensor; measure its turn share with "
-              "`mmbvel calibrate-stroke` and estimate with --stroke cam:SHARE (for a cam locked to the exposure: "
-              "calibrate-stroke --locked, --stroke SHARE)", file=sys.stderr)
+        print(f"mmbvel estimate: warning: {rounded_turn_warning(check, 'estimate')}", file=sys.stderr)
     return status
 
 

@@ -10,7 +10,14 @@ import threading
 import time
 from pathlib import Path
 
-from ._common import STROKE_HELP, finite_float, positive_float, progress, stroke_arg
+from ._common import (
+    STROKE_HELP,
+    finite_float,
+    positive_float,
+    progress,
+    rounded_turn_warning,
+    stroke_arg,
+)
 
 _HELP = """\
 Estimate the velocity of every frame of INPUT with one estimator, smooth it
@@ -237,10 +244,7 @@ def run(args) -> int:
         say.note(f"{say.suppressed} further frame warnings suppressed (see velocity.csv)")
     check = estimator.turn_check
     if check.rounded:
-        say.warn(f"the frames look like a stroke with rounded turns (a cam; mean turn score {check.mean_z:.2f} over "
-                 f"{check.checks} checks, where an ideal stroke gives -0.3 to +0.9): the default model reads u about "
-                 "1-3 % fast on such a sensor; measure its turn share with `mmbvel calibrate-stroke` and track with "
-                 "--stroke cam:SHARE (for a cam locked to the exposure: calibrate-stroke --locked, --stroke SHARE)")
+        say.warn(rounded_turn_warning(check, "track"))
     if interrupted:
         print("mmbvel track: interrupted; the rows written so far are kept", file=sys.stderr)
     _summary(stats, tracker, args, gyro, elapsed, not args.no_prefetch, (vel_path, tum_path))
