@@ -490,6 +490,50 @@ def test_a_stream_reads_the_fine_fits_samples_again_while_its_ridges_stay_put(te
     assert fresh._sample_cache[2][0] is not kept[-1]
 
 
+def test_a_stream_skips_the_ridge_stage_while_its_fit_settles_and_runs_it_every_8th_frame(textures):
+    """On a smooth stream spectral-fit fits most frames from the last frame's V without the ridge stage
+    (n_points (0, 0)), never more than _TRACK_FULL_EVERY - 1 in a row, and reads what a fresh Estimator
+    reads, well within sigma; reset() and a stopped modulation send frames down the full path."""
+    import mmbvel.estimator._estimator as E
+    from mmbvel.sim import MotionState, SensorConfig, render_frame
+
+    tex = textures["polyhaven_asphalt_floor"]
+    sensor = SensorConfig(vc=25.0, noise_sigma=2.0).with_half_stroke(40.0)
+    rng = np.random.default_rng(23)
+    speeds = [40.0 + 0.3 * j for j in range(20)]  # 0.3 km/h a frame: 0.25 g at 30 frames/s
+    frames = [render_frame(tex, sensor, MotionState(u=u, v=1.5, origin=(37.0 * j, 5.0 * j)), rng=rng)
+              for j, u in enumerate(speeds)]
+    stream = Estimator(25.0)
+    tracked, diffs, run, longest = [], [], 0, 0
+    for frame, u in zip(frames, speeds):
+        r = stream.estimate(frame)
+        fresh = Estimator(25.0).estimate(frame)
+        assert r.valid and fresh.valid, (r.error, fresh.error)
+        skipped = r.n_points == (0, 0)
+        tracked.append(skipped)
+        run = run + 1 if skipped else 0
+        longest = max(longest, run)
+        assert abs(r.u - u) < 3 * r.sigma_u and abs(r.v - 1.5) < 3 * r.sigma_v
+        # (the two fits start apart and stop once a step is under 1 sigma: on the benchmark's ideal
+        # frames they differ by 0.2 sigma on average, by 0.9 at the 99th percentile)
+        assert abs(r.u - fresh.u) < 1.2 * fresh.sigma_u and abs(r.v - fresh.v) < 1.2 * fresh.sigma_v
+        diffs.append(abs(r.u - fresh.u) / fresh.sigma_u)
+        assert 0.5 < r.sigma_u / fresh.sigma_u < 1.5
+        assert 0.0 <= r.quality <= 1.0
+    assert not tracked[0]  # a stream's first frame has nothing to start from
+    assert sum(tracked) >= 10
+    assert np.mean(diffs) < 0.4
+    assert longest <= E._TRACK_FULL_EVERY - 1
+    # reset() forgets the last frame: the next one takes the full path
+    stream.reset()
+    assert stream.estimate(frames[0]).n_points != (0, 0)
+    # the modulation stops (a plain motion blur at the same exposure): no number, tracked or not
+    plain = SensorConfig(vc=1e-3, exposure=sensor.exposure, noise_sigma=2.0)
+    for j in range(4):
+        r = stream.estimate(render_frame(tex, plain, MotionState(u=45.0, v=1.5, origin=(37.0 * j, 300.0)), rng=rng))
+        assert not r.valid and r.error
+
+
 def test_a_stream_from_a_cam_is_told_from_an_ideal_stroke(textures, monkeypatch):
     """turn_check flags a cam's rounded turns over a stream (one check a frame here), not an ideal stroke's;
     reset() keeps the checks (they describe the sensor), a new frame size starts afresh."""

@@ -126,6 +126,16 @@ _FIT_WARM_SETTLED = 1.0  # ...at once when the last step was under 1 sigma; else
 _FIT_WARM_MAX_STEP = 3.0  # 3 sigma (a wrong H creeps: 4-6 sigma a step) and neither H / 1.5 nor 1.5 H
 _FIT_WARM_H_CHECK = 1.5  # explains the frame better (a new sensor or exposure),
 _FIT_WARM_CHECK_STEP = 4  # compared on every 4th sample
+# On a stream, a frame may skip the ridge stage (the polar spectrum, the ridges' search, their
+# line fits and checks: a quarter of a frame's time) and be fitted from the last frame's V and
+# rings' medians, when that frame was a plain fit (not a crawl, no masked line) and the fit
+# settles there at once; any doubt sends the frame through the full path, as does every
+# _TRACK_FULL_EVERY-th frame (the ridge stage's checks: rivals, lines, crawls)
+_TRACK = True
+_TRACK_FULL_EVERY = 8
+_TRACK_ITERATIONS = 3  # Fisher steps at most, the last under _FIT_WARM_SETTLED sigma
+_TRACK_MIN_DEVIANCE = 0.7  # the deviance a sample must stay above this share of the last full frame's
+_TRACK_MIN_U = 0.15  # ...and u above this (x vc): slower, the crawl's checks decide
 # The Fisher information counts every sample as independent, which they are for the periodic
 # component's spectrum of a stationary texture; what the model leaves out (the texture's own
 # structure within a group, its anisotropy) adds to the error. Calibrated on the ideal scenario
@@ -285,6 +295,10 @@ class Estimator:
         self._last_sigma_gamma = (math.inf, math.inf)
         self._turn_z: list[float] = []  # the turn checks' statistics (see turn_check)
         self._turn_countdown = _TURN_CHECK_EVERY - 1
+        # spectral-fit on a stream: the last fit's (U, V, H), and the last full frame's rings' medians, band,
+        # deviance a sample and quality (see _tracked_fit)
+        self._track = None
+        self._track_left = 0  # frames that may still skip the ridge stage before a full one
 
     # ---------------------------------------------------------------- state
     def set_modulation_speed(self, vc: float) -> None:
@@ -297,6 +311,7 @@ class Estimator:
         vc = _check_vc(vc)
         if self._h_prev is not None:
             self._h_prev *= vc / self.vc  # the stroke's amplitude goes with its speed at a fixed exposure
+        self._track = None
         self.vc = vc
 
     def reset(self) -> None:
@@ -305,6 +320,7 @@ class Estimator:
         self._prev_sigma_gamma = (math.inf, math.inf)
         self._h_prev = None
         self._jpeg_check = 0
+        self._track = None
 
     @property
     def turn_check(self) -> TurnCheck:
@@ -332,6 +348,7 @@ class Estimator:
             return
         self._shape = shape
         self._h_prev = None
+        self._track = None
         self._turn_z = []  # a new frame size: a new sensor, perhaps
         self._turn_countdown = _TURN_CHECK_EVERY - 1
         if self.method == "spectral-fit":
@@ -452,7 +469,15 @@ class Estimator:
         P = self._power_fn(edges, self._power)
         if self.highpass == "box":
             P *= self._inv_gain
-        if self.method in ("constrained", "combined") and self._previous is not None:
+        result = None
+        if self._track is not None:
+            if self._track_left > 0 and self.method == "spectral-fit":
+                result = self._tracked_fit(P)
+            if result is None:
+                self._track = None  # the full path, which may start tracking again
+        if result is not None:
+            pass
+        elif self.method in ("constrained", "combined") and self._previous is not None:
             # the constraints say where both ridges must be: sample only there (and sparsely
             # for the rings' medians), the full spectrum only if a ridge is lost
             windows = self._constraint_windows(self._previous)
@@ -461,8 +486,8 @@ class Estimator:
             med = spec.med
         else:
             result, med = self._full_spectrum_result(P)
-        if self.method == "spectral-fit" and result.valid:
-            result = self._model_fit(result, P, med)
+            if self.method == "spectral-fit" and result.valid:
+                result = self._model_fit(result, P, med)
         if result.valid and self._last_pairs and self.method in ("ridge", "spectral-fit"):
             # a standstill or a crawl lives on the omega_x axis, where a JPEG's 8 x 8 block grid puts its
             # own line (half of the 3-12 km/h frames read as a crawl at quality 50 and below)
@@ -993,8 +1018,66 @@ class Estimator:
         g1, g2 = -abs(U) / (V + H), -abs(U) / (V - H)
         # slopes' sigmas for the constraint windows of the next frame
         self._last_sigma_gamma = (su / max(u, 1e-9) * abs(g1), su / max(u, 1e-9) * abs(g2))
+        if _TRACK and r0 is None and not self._lines and self.stroke != "cam" and u >= _TRACK_MIN_U * vc:
+            # a plain fit: the next frames may start from it (see _tracked_fit)
+            self._track = (U, V, H, med, self._rho_band, devn, r.quality)
+            self._track_left = _TRACK_FULL_EVERY - 1
         return replace(r, u=float(u), v=float(v), sigma_u=float(su), sigma_v=float(min(sv, 2 * vc)),
                        **_v_geometry(g1, g2))
+
+    def _tracked_fit(self, P: np.ndarray) -> EstimateResult | None:
+        """spectral-fit on a stream without the ridge stage: the fine fit from the last frame's V, or None.
+
+        The last frame was a plain fit (``self._track``: its (U, V, H), and the
+        last full frame's rings' medians, band, deviance a sample and quality). The fit starts there, on the same
+        rings' medians (the levels of every group are free, so a change of
+        gain or exposure between frames does not matter), with no H search,
+        and is taken only when it settles within ``_FIT_WARM_SETTLED`` sigma,
+        H stays within ``_FIT_WARM_H_TOL``, the V explains the samples nearly
+        as well as before (``_TRACK_MIN_DEVIANCE``) and stays clear of a
+        crawl, of a flat V and of the omega_y axis. Else None, and the frame
+        takes the full path, as every ``_TRACK_FULL_EVERY``-th frame does.
+        """
+        U0, V0, H0, med, band, devn0, q0 = self._track
+        prev = self._previous
+        if band != self._rho_band or prev is None or not prev.valid:
+            return None
+        self._track_left -= 1
+        self._P = P
+        vc = self.vc
+        pieces = None if self.stroke == "triangle" else M.stroke_pieces(0.0, self.stroke, n_turn=_FIT_TURN_PIECES)
+        fit, (p, kx, ky, group) = self._fine_fit(U0, V0, H0, pieces, med, _TRACK_ITERATIONS,
+                                                 settle=_FIT_WARM_SETTLED)
+        U, V, H = fit.U, fit.V, fit.H
+        if not (math.isfinite(U) and math.isfinite(V) and H > 1.0) or abs(H / H0 - 1.0) >= _FIT_WARM_H_TOL \
+                or fit.last_step_z >= _FIT_WARM_SETTLED:
+            return None
+        devn = fit.deviance / max(fit.n, 1)
+        if fit.deviance < _FIT_MIN_DEVIANCE or devn < _TRACK_MIN_DEVIANCE * devn0:
+            return None
+        u, v = vc * abs(U) / H, vc * V / H
+        if u < _TRACK_MIN_U * vc or \
+                max(math.atan2(abs(U), abs(V + H)), math.atan2(abs(U), abs(V - H))) > _SEED_MAX_THETA:
+            return None
+        sl = slice(None, None, _PLAIN_STEP)
+        if abs(U) > _PLAIN_FLAT * H and M.plain_blur_evidence(
+                p[sl], kx[sl], ky[sl], group[sl], _FIT_GROUPS, (U, V, H), pieces=pieces, clip=_FIT_CLIP,
+                rounds=1) < _PLAIN_MIN_EVIDENCE:
+            return None
+        Jac = np.array([[vc / H, 0.0, -vc * abs(U) / H**2], [0.0, vc / H, -vc * V / H**2]])
+        cov = Jac @ fit.cov @ Jac.T * _FIT_SIGMA_SCALE**2
+        su, sv = math.sqrt(max(cov[0, 0], 0.0)), math.sqrt(max(cov[1, 1], 0.0))
+        if not (math.isfinite(su) and math.isfinite(sv)):
+            return None
+        self._h_prev = H
+        if self.stroke == "triangle":
+            self._check_turn(p, kx, ky, group, (U, V, H))
+        g1, g2 = -abs(U) / (V + H), -abs(U) / (V - H)
+        self._last_sigma_gamma = (su / max(u, 1e-9) * abs(g1), su / max(u, 1e-9) * abs(g2))
+        self._track = (U, V, H, med, band, devn0, q0)
+        # no ridge points this frame; the quality is the last full frame's, less as the V explains less
+        return replace(prev, u=float(u), v=float(v), sigma_u=float(su), sigma_v=float(min(sv, 2 * vc)),
+                       quality=float(q0 * min(1.0, devn / devn0)), n_points=(0, 0), **_v_geometry(g1, g2))
 
     def _check_turn(self, p, kx, ky, group, uvh) -> None:
         """Every ``_TURN_CHECK_EVERY``-th fitted frame: the score test for rounded turns on its samples (see turn_check)."""

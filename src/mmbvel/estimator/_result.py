@@ -36,7 +36,8 @@ class EstimateResult:
     method : str
         The estimator that produced it.
     n_points : tuple of int
-        Ridge points used for each line.
+        Ridge points used for each line; (0, 0) for a spectral-fit frame of
+        a stream fitted from the last frame's V without the ridge stage.
     """
 
     u: float | None
