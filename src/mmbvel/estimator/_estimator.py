@@ -218,6 +218,17 @@ class Estimator:
         gain back out of the spectrum. Both measure the same in ``mmbvel
         bench accuracy``; "window" is cheaper.
 
+    Notes
+    -----
+    The estimator keeps state from frame to frame (call :meth:`reset`
+    between unrelated frames). ``spectral-fit`` on a stream starts from
+    the last frame's half-stroke, and fits most frames from the last
+    frame's V without the ridge stage (its result then reports
+    ``n_points`` (0, 0)); any doubt, and every 8th frame, takes the full
+    path with the ridge stage's checks. The constrained methods search
+    the ridges within the windows the last estimate and the acceleration
+    limits allow.
+
     Examples
     --------
     >>> from mmbvel import Estimator
@@ -469,25 +480,20 @@ class Estimator:
         P = self._power_fn(edges, self._power)
         if self.highpass == "box":
             P *= self._inv_gain
-        result = None
-        if self._track is not None:
-            if self._track_left > 0 and self.method == "spectral-fit":
-                result = self._tracked_fit(P)
-            if result is None:
-                self._track = None  # the full path, which may start tracking again
-        if result is not None:
-            pass
-        elif self.method in ("constrained", "combined") and self._previous is not None:
-            # the constraints say where both ridges must be: sample only there (and sparsely
-            # for the rings' medians), the full spectrum only if a ridge is lost
-            windows = self._constraint_windows(self._previous)
-            spec = _WindowedSpectrum(self, P, windows)
-            result = self._estimate_from_spectrum(spec, windows=windows)
-            med = spec.med
-        else:
-            result, med = self._full_spectrum_result(P)
-            if self.method == "spectral-fit" and result.valid:
-                result = self._model_fit(result, P, med)
+        # spectral-fit on a stream: most frames are fitted from the last frame's V (see _tracked_fit)
+        result = self._tracked_fit(P) if self._track is not None else None
+        if result is None:
+            self._track = None  # the full path, which may start tracking again
+            if self.method in ("constrained", "combined") and self._previous is not None:
+                # the constraints say where both ridges must be: sample only there (and sparsely
+                # for the rings' medians), the full spectrum only if a ridge is lost
+                windows = self._constraint_windows(self._previous)
+                spec = _WindowedSpectrum(self, P, windows)
+                result = self._estimate_from_spectrum(spec, windows=windows)
+            else:
+                result, med = self._full_spectrum_result(P)
+                if self.method == "spectral-fit" and result.valid:
+                    result = self._model_fit(result, P, med)
         if result.valid and self._last_pairs and self.method in ("ridge", "spectral-fit"):
             # a standstill or a crawl lives on the omega_x axis, where a JPEG's 8 x 8 block grid puts its
             # own line (half of the 3-12 km/h frames read as a crawl at quality 50 and below)
@@ -1028,19 +1034,22 @@ class Estimator:
     def _tracked_fit(self, P: np.ndarray) -> EstimateResult | None:
         """spectral-fit on a stream without the ridge stage: the fine fit from the last frame's V, or None.
 
-        The last frame was a plain fit (``self._track``: its (U, V, H), and the
-        last full frame's rings' medians, band, deviance a sample and quality). The fit starts there, on the same
-        rings' medians (the levels of every group are free, so a change of
-        gain or exposure between frames does not matter), with no H search,
-        and is taken only when it settles within ``_FIT_WARM_SETTLED`` sigma,
-        H stays within ``_FIT_WARM_H_TOL``, the V explains the samples nearly
-        as well as before (``_TRACK_MIN_DEVIANCE``) and stays clear of a
-        crawl, of a flat V and of the omega_y axis. Else None, and the frame
-        takes the full path, as every ``_TRACK_FULL_EVERY``-th frame does.
+        The last frame was a plain fit (``self._track``: its (U, V, H), and
+        the last full frame's rings' medians, band, deviance a sample and
+        quality). The fit starts there, on the same rings' medians (the
+        levels of every group are free, so a change of gain or exposure
+        between frames does not matter), with no H search, and is taken only
+        when it settles within ``_FIT_WARM_SETTLED`` sigma, H stays within
+        ``_FIT_WARM_H_TOL``, the V explains the samples nearly as well as the
+        last full frame's (``_TRACK_MIN_DEVIANCE``) and stays clear of a
+        crawl, of the omega_y axis and, flat, of a plain blur. Else None, and
+        the frame takes the full path, as every ``_TRACK_FULL_EVERY``-th
+        frame does.
         """
         U0, V0, H0, med, band, devn0, q0 = self._track
         prev = self._previous
-        if band != self._rho_band or prev is None or not prev.valid:
+        if self.method != "spectral-fit" or self._track_left <= 0 or band != self._rho_band \
+                or prev is None or not prev.valid:
             return None
         self._track_left -= 1
         self._P = P
