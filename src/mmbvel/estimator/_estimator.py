@@ -107,9 +107,10 @@ _CRAWL_SIGMA_V = 0.004
 _FIT_RIDGE_WIDTHS = 2.0  # stage 2 keeps samples within 2 / (segment length) of each ridge line...
 _FIT_MIN_HALF_WIDTH = 0.012  # ...but at least this (3 bins of a 256-wide frame)
 _FIT_ITERATIONS = 2  # then Fisher-scoring steps on every sample
-# The fine fit's strips lie about the V it starts from, and the fit leans toward their centre (by
-# about 7 % of their offset): a fit without a previous frame (whose start is the coarse stage's) is
-# refitted once on strips about its own V (ideal frames seen alone: 0.289 -> 0.266 %)
+# Fisher scoring converges linearly here (each step leaves 0.2-0.5 of the way to the optimum in u),
+# so two steps stop short of it, toward their start. A fit without a previous frame (whose start is
+# the coarse stage's, on every third sample) takes two more, on strips about the V found (ideal frames
+# seen alone: 0.289 -> 0.266 %; 8 steps in all 0.258 %). Streams start from the last frame's fit
 _FIT_RECENTRE = True
 _FIT_REUSE = 0.1  # the fine fit takes the last frame's samples again when its strips moved less than this (x width)
 # a fitted half-stroke below this (px of a 256-wide frame) is one blur direction split by speckle,
@@ -974,7 +975,7 @@ class Estimator:
                 pieces, (U, V, H) = self._fit_stroke(p[sl], kx[sl], ky[sl], group[sl], (U, V, H), coarse.deviance)
             fit, (p, kx, ky, group) = self._fine_fit(U, V, H, pieces, med, _FIT_ITERATIONS)
             if _FIT_RECENTRE and math.isfinite(fit.U) and math.isfinite(fit.V) and fit.H > 1.0:
-                # again on strips about the V found (the first lay about the coarse stage's)
+                # two more steps, on strips about the V found (the first lay about the coarse stage's)
                 again, samples = self._fine_fit(fit.U, fit.V, fit.H, pieces, med, _FIT_ITERATIONS)
                 if math.isfinite(again.U) and math.isfinite(again.V) and again.H > 1.0:
                     fit, (p, kx, ky, group) = again, samples
