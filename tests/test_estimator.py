@@ -534,6 +534,37 @@ def test_a_stream_skips_the_ridge_stage_while_its_fit_settles_and_runs_it_every_
         assert not r.valid and r.error
 
 
+def test_a_frame_seen_alone_is_fitted_close_to_its_optimum(textures, monkeypatch):
+    """Fisher scoring converges linearly here, so a fit without a previous frame takes two more steps: it
+    lands nearer the fit run to convergence (8 steps) than two steps do, within a fraction of sigma."""
+    import mmbvel.estimator._estimator as E
+    from mmbvel.sim import MotionState, SensorConfig, render_frame
+
+    rng = np.random.default_rng(31)
+    frames = []
+    for name in ("polyhaven_asphalt_02", "polyhaven_asphalt_floor", "skimage_gravel", "polyhaven_aerial_asphalt_01"):
+        for _ in range(2):
+            sensor = SensorConfig(vc=25.0, noise_sigma=2.0).with_half_stroke(float(rng.uniform(25, 55)))
+            u, v = float(rng.uniform(25, 90)), float(rng.uniform(-4, 4))
+            frames.append(render_frame(textures[name], sensor, MotionState(u=u, v=v, origin=tuple(rng.uniform(0, 900, 2))),
+                                       rng=rng))
+
+    def read(recentre, iterations):
+        monkeypatch.setattr(E, "_FIT_RECENTRE", recentre)
+        monkeypatch.setattr(E, "_FIT_ITERATIONS", iterations)
+        return [Estimator(25.0).estimate(f) for f in frames]
+
+    default = read(E._FIT_RECENTRE, E._FIT_ITERATIONS)
+    two = read(False, 2)
+    converged = read(False, 8)  # run to convergence on the first strips (the default's refit takes new ones)
+    assert all(r.valid for r in default + two + converged)
+    off_default = np.mean([abs(a.u - c.u) / c.sigma_u for a, c in zip(default, converged)])
+    off_two = np.mean([abs(a.u - c.u) / c.sigma_u for a, c in zip(two, converged)])
+    # (measured: 0.26 against 0.41 sigma; the refit's new strips keep it from landing on the same optimum)
+    assert off_default < 0.35
+    assert off_default < 0.8 * off_two
+
+
 def test_a_stream_from_a_cam_is_told_from_an_ideal_stroke(textures, monkeypatch):
     """turn_check flags a cam's rounded turns over a stream (one check a frame here), not an ideal stroke's;
     reset() keeps the checks (they describe the sensor), a new frame size starts afresh."""
