@@ -1008,9 +1008,7 @@ class Estimator:
         if abs(u - ref.u) > max(8.0 * ref.sigma_u, 0.1 * ref.u) + 0.02 * vc or \
                 abs(v - ref.v) > max(8.0 * ref.sigma_v, 0.2 * vc):
             return ref if r0 is not None else EstimateResult.invalid("the V model and the ridges disagree", self.method)
-        Jac = np.array([[vc / H, 0.0, -vc * abs(U) / H**2], [0.0, vc / H, -vc * V / H**2]])
-        cov = Jac @ fit.cov @ Jac.T * (_FIT_SIGMA_SCALE_CAM if self.stroke == "cam" else _FIT_SIGMA_SCALE) ** 2
-        su, sv = math.sqrt(max(cov[0, 0], 0.0)), math.sqrt(max(cov[1, 1], 0.0))
+        su, sv = self._fit_sigmas(fit, _FIT_SIGMA_SCALE_CAM if self.stroke == "cam" else _FIT_SIGMA_SCALE)
         if self.stroke == "cam" and self._stroke_var is not None:
             # the turn and phase picked from a few candidates: their spread is part of the error
             su = math.hypot(su, vc * math.sqrt(self._stroke_var[0]))
@@ -1083,9 +1081,7 @@ class Estimator:
                 p[sl], kx[sl], ky[sl], group[sl], _FIT_GROUPS, (U, V, H), pieces=pieces, clip=_FIT_CLIP,
                 rounds=1) < _PLAIN_MIN_EVIDENCE:
             return None
-        Jac = np.array([[vc / H, 0.0, -vc * abs(U) / H**2], [0.0, vc / H, -vc * V / H**2]])
-        cov = Jac @ fit.cov @ Jac.T * _FIT_SIGMA_SCALE**2
-        su, sv = math.sqrt(max(cov[0, 0], 0.0)), math.sqrt(max(cov[1, 1], 0.0))
+        su, sv = self._fit_sigmas(fit, _FIT_SIGMA_SCALE)
         if not (math.isfinite(su) and math.isfinite(sv)):
             return None
         self._h_prev = H
@@ -1097,6 +1093,13 @@ class Estimator:
         # no ridge points this frame; the quality is the last full frame's, less as the V explains less
         return replace(prev, u=float(u), v=float(v), sigma_u=float(su), sigma_v=float(min(sv, 2 * vc)),
                        quality=float(q0 * min(1.0, devn / devn0)), n_points=(0, 0), **_v_geometry(g1, g2))
+
+    def _fit_sigmas(self, fit: M.PsfFit, scale: float) -> tuple[float, float]:
+        """sigma_u, sigma_v of ``u = vc U / H``, ``v = vc V / H`` from the fit's covariance, times ``scale``."""
+        vc, U, V, H = self.vc, fit.U, fit.V, fit.H
+        Jac = np.array([[vc / H, 0.0, -vc * abs(U) / H**2], [0.0, vc / H, -vc * V / H**2]])
+        cov = Jac @ fit.cov @ Jac.T * scale**2
+        return math.sqrt(max(cov[0, 0], 0.0)), math.sqrt(max(cov[1, 1], 0.0))
 
     def _check_turn(self, p, kx, ky, group, uvh) -> None:
         """Every ``_TURN_CHECK_EVERY``-th fitted frame: the score test for rounded turns on its samples (see turn_check)."""
