@@ -75,6 +75,8 @@ def run(args) -> int:
 
     if (args.u is None) == (args.speed_log is None):
         raise UsageError("give the true speed either as --u or as --speed-log, one of them")
+    if args.u is not None and not args.u > 0.1 * args.vc:
+        raise UsageError(f"--u must exceed 0.1 vc ({0.1 * args.vc:g}): at a crawl the V tells the turn share nothing")
     speeds = None if args.speed_log is None else _speeds_at_frames(args.speed_log, len(args.frames), args.fps)
     frames, u_true, status = [], [], 0
     slow = 0
@@ -94,8 +96,6 @@ def run(args) -> int:
               "left out: at a crawl the V tells the turn share nothing", file=sys.stderr)
     if len(frames) < 10:
         raise UsageError(f"need at least 10 readable frames to calibrate a turn share, got {len(frames)}")
-    if args.u is not None and not args.u > 0.1 * args.vc:
-        raise UsageError(f"--u must exceed 0.1 vc ({0.1 * args.vc:g}): at a crawl the V tells the turn share nothing")
     shares = args.shares or DEFAULT_SHARES
     cal = calibrate_turn_share(frames, args.vc, u_true, shares=shares, locked=args.locked,
                                progress=lambda it: progress(it, desc="turn shares", total=len(shares)))
@@ -105,7 +105,7 @@ def run(args) -> int:
     if args.json:
         out = {"turn_share": cal.turn_share, "sigma": cal.sigma, "n_frames": cal.n_frames, "error": cal.error,
                "locked": args.locked, "stroke": stroke,
-                   "table": [{"share": s, "bias_pct": _pct(b), "bias_sigma_pct": _pct(e), "valid": n}
+               "table": [{"share": s, "bias_pct": _pct(b), "bias_sigma_pct": _pct(e), "valid": n}
                           for s, b, e, n in zip(cal.shares, cal.bias, cal.bias_sigma, cal.valid)]}
         print(json.dumps(out, allow_nan=False))
     else:

@@ -849,7 +849,7 @@ class Estimator:
         :meth:`_model_fit` adds to the fit's own.
         """
         if self.stroke != "cam":
-            pc = M.stroke_pieces(0.0, self.stroke, n_turn=_FIT_TURN_PIECES)
+            pc = self._locked_pieces()
             f = self._fit_stroke_model((p, kx, ky, group), pc, uvh, _FIT_STROKE_H_STEPS)
             return pc, ((f.U, f.V, f.H) if f.deviance > -math.inf and f.H > 0 else uvh)
         best, tried = self._cam_candidates(p, kx, ky, group, uvh, deviance, self.turn_share)
@@ -943,7 +943,7 @@ class Estimator:
             # a stream from one sensor: the half-stroke H (px) stays put from frame to frame, so
             # the fit starts from the last frame's H and the ridge stage's slopes (no H search)
             H = self._h_prev
-            pieces = None if self.stroke == "triangle" else M.stroke_pieces(0.0, self.stroke, n_turn=_FIT_TURN_PIECES)
+            pieces = self._locked_pieces()
             # (a first step under 1 sigma: the start was at the optimum, and one step suffices)
             fit, (p, kx, ky, group) = self._fine_fit(H * r.u / vc, H * r.v / vc, H, pieces, med, _FIT_WARM_ITERATIONS,
                                                      settle=_FIT_WARM_SETTLED)
@@ -984,25 +984,11 @@ class Estimator:
             # the model did not take hold: the ridges are not a V's
             return r0 or EstimateResult.invalid(
                 f"the V model explains too little of the spectrum (deviance {fit.deviance:.0f})", self.method)
-        if r0 is None and H < _FIT_MIN_H * self._shape[1] / 256.0 and abs(U) > _FIT_FLAT_V * H:
-            # a V this short and flat is one blur direction split by speckle (a plain motion blur, a
-            # sharp frame); a short stroke at low speed still makes a clear, steep V
-            return EstimateResult.invalid(f"the V came out flat with a half-stroke of {H:.1f} px: too short to be "
-                                          "the modulation (a plain motion blur or a sharp frame?)", self.method)
-        sl = slice(None, None, _PLAIN_STEP)
-        if r0 is None and abs(U) > _PLAIN_FLAT * H and M.plain_blur_evidence(
-                p[sl], kx[sl], ky[sl], group[sl], _FIT_GROUPS, (U, V, H), pieces=pieces, clip=_FIT_CLIP,
-                rounds=1) < _PLAIN_MIN_EVIDENCE:
-            # the stroke adds nothing a plain blur along the same path would not explain
-            return EstimateResult.invalid("the V explains the spectrum no better than a plain motion blur: "
-                                          "no modulation in the frame", self.method)
+        if r0 is None:
+            reason = self._not_a_modulation((p, kx, ky, group), (U, V, H), pieces)
+            if reason:
+                return EstimateResult.invalid(reason, self.method)
         u, v = vc * abs(U) / H, vc * V / H
-        if r0 is None and max(math.atan2(abs(U), abs(V + H)), math.atan2(abs(U), abs(V - H))) > _SEED_MAX_THETA:
-            # a ridge beyond the directions the seeds may take, next to the omega_y axis (whose bins the fit
-            # leaves out): one arm lies along the driving direction, a plain blur split by a speckle bump
-            return EstimateResult.invalid(
-                f"the V model put a ridge next to the omega_y axis (v = {v:.3g}, u = {u:.3g}): one arm along the "
-                "driving direction, a plain motion blur (no modulation?) or |v| too close to vc", self.method)
         # the fit must stay near the ridges it was seeded from
         ref = r0 or r
         if abs(u - ref.u) > max(8.0 * ref.sigma_u, 0.1 * ref.u) + 0.02 * vc or \
@@ -1029,15 +1015,12 @@ class Estimator:
             # the second chance, beside a masked line, must be a clear V
             return EstimateResult.invalid(f"a sharp line (a scratch on the lens?) was masked, and the V beside it "
                                           f"is too weak (deviance {devn:.2f} a sample)", self.method)
-        g1, g2 = -abs(U) / (V + H), -abs(U) / (V - H)
-        # slopes' sigmas for the constraint windows of the next frame
-        self._last_sigma_gamma = (su / max(u, 1e-9) * abs(g1), su / max(u, 1e-9) * abs(g2))
+        geometry = self._fitted_geometry(U, V, H, u, su)
         if _TRACK and r0 is None and not self._lines and self.stroke != "cam" and u >= _TRACK_MIN_U * vc:
             # a plain fit: the next frames may start from it (see _tracked_fit)
             self._track = (U, V, H, med, self._rho_band, devn, r.quality)
             self._track_left = _TRACK_FULL_EVERY - 1
-        return replace(r, u=float(u), v=float(v), sigma_u=float(su), sigma_v=float(min(sv, 2 * vc)),
-                       **_v_geometry(g1, g2))
+        return replace(r, u=float(u), v=float(v), sigma_u=float(su), sigma_v=float(min(sv, 2 * vc)), **geometry)
 
     def _tracked_fit(self, P: np.ndarray) -> EstimateResult | None:
         """spectral-fit on a stream without the ridge stage: the fine fit from the last frame's V, or None.
@@ -1062,7 +1045,7 @@ class Estimator:
         self._track_left -= 1
         self._P = P
         vc = self.vc
-        pieces = None if self.stroke == "triangle" else M.stroke_pieces(0.0, self.stroke, n_turn=_FIT_TURN_PIECES)
+        pieces = self._locked_pieces()
         fit, (p, kx, ky, group) = self._fine_fit(U0, V0, H0, pieces, med, _TRACK_ITERATIONS,
                                                  settle=_FIT_WARM_SETTLED)
         U, V, H = fit.U, fit.V, fit.H
@@ -1073,13 +1056,7 @@ class Estimator:
         if fit.deviance < _FIT_MIN_DEVIANCE or devn < _TRACK_MIN_DEVIANCE * devn0:
             return None
         u, v = vc * abs(U) / H, vc * V / H
-        if u < _TRACK_MIN_U * vc or \
-                max(math.atan2(abs(U), abs(V + H)), math.atan2(abs(U), abs(V - H))) > _SEED_MAX_THETA:
-            return None
-        sl = slice(None, None, _PLAIN_STEP)
-        if abs(U) > _PLAIN_FLAT * H and M.plain_blur_evidence(
-                p[sl], kx[sl], ky[sl], group[sl], _FIT_GROUPS, (U, V, H), pieces=pieces, clip=_FIT_CLIP,
-                rounds=1) < _PLAIN_MIN_EVIDENCE:
+        if u < _TRACK_MIN_U * vc or self._not_a_modulation((p, kx, ky, group), (U, V, H), pieces):
             return None
         su, sv = self._fit_sigmas(fit, _FIT_SIGMA_SCALE)
         if not (math.isfinite(su) and math.isfinite(sv)):
@@ -1087,12 +1064,42 @@ class Estimator:
         self._h_prev = H
         if self.stroke == "triangle":
             self._check_turn(p, kx, ky, group, (U, V, H))
-        g1, g2 = -abs(U) / (V + H), -abs(U) / (V - H)
-        self._last_sigma_gamma = (su / max(u, 1e-9) * abs(g1), su / max(u, 1e-9) * abs(g2))
+        geometry = self._fitted_geometry(U, V, H, u, su)
         self._track = (U, V, H, med, band, devn0, q0)
         # no ridge points this frame; the quality is the last full frame's, less as the V explains less
         return replace(prev, u=float(u), v=float(v), sigma_u=float(su), sigma_v=float(min(sv, 2 * vc)),
-                       quality=float(q0 * min(1.0, devn / devn0)), n_points=(0, 0), **_v_geometry(g1, g2))
+                       quality=float(q0 * min(1.0, devn / devn0)), n_points=(0, 0), **geometry)
+
+    def _locked_pieces(self):
+        """The model's stroke pieces for a triangle (None: the closed form) or a locked cam's turn share."""
+        return None if self.stroke == "triangle" else M.stroke_pieces(0.0, self.stroke, n_turn=_FIT_TURN_PIECES)
+
+    def _not_a_modulation(self, samples, uvh, pieces) -> str | None:
+        """Why a fitted V is no modulation's (a plain blur, a sharp frame), or None: the checks of a plain fit."""
+        U, V, H = uvh
+        if H < _FIT_MIN_H * self._shape[1] / 256.0 and abs(U) > _FIT_FLAT_V * H:
+            # a V this short and flat is one blur direction split by speckle (a plain motion blur, a
+            # sharp frame); a short stroke at low speed still makes a clear, steep V
+            return (f"the V came out flat with a half-stroke of {H:.1f} px: too short to be the modulation "
+                    "(a plain motion blur or a sharp frame?)")
+        sl = slice(None, None, _PLAIN_STEP)
+        if abs(U) > _PLAIN_FLAT * H and M.plain_blur_evidence(
+                *(a[sl] for a in samples), _FIT_GROUPS, uvh, pieces=pieces, clip=_FIT_CLIP, rounds=1) < _PLAIN_MIN_EVIDENCE:
+            # the stroke adds nothing a plain blur along the same path would not explain
+            return "the V explains the spectrum no better than a plain motion blur: no modulation in the frame"
+        if max(math.atan2(abs(U), abs(V + H)), math.atan2(abs(U), abs(V - H))) > _SEED_MAX_THETA:
+            # a ridge beyond the directions the seeds may take, next to the omega_y axis (whose bins the fit
+            # leaves out): one arm lies along the driving direction, a plain blur split by a speckle bump
+            u, v = self.vc * abs(U) / H, self.vc * V / H
+            return (f"the V model put a ridge next to the omega_y axis (v = {v:.3g}, u = {u:.3g}): one arm along "
+                    "the driving direction, a plain motion blur (no modulation?) or |v| too close to vc")
+        return None
+
+    def _fitted_geometry(self, U: float, V: float, H: float, u: float, su: float) -> dict:
+        """The fitted V's slopes and angles (:func:`_v_geometry`); keeps their sigmas for the next frame's windows."""
+        g1, g2 = -abs(U) / (V + H), -abs(U) / (V - H)
+        self._last_sigma_gamma = (su / max(u, 1e-9) * abs(g1), su / max(u, 1e-9) * abs(g2))
+        return _v_geometry(g1, g2)
 
     def _fit_sigmas(self, fit: M.PsfFit, scale: float) -> tuple[float, float]:
         """sigma_u, sigma_v of ``u = vc U / H``, ``v = vc V / H`` from the fit's covariance, times ``scale``."""
