@@ -141,6 +141,7 @@ _TRACK_FULL_EVERY = 8
 _TRACK_ITERATIONS = 3  # Fisher steps at most, the last under _FIT_WARM_SETTLED sigma
 _TRACK_MIN_DEVIANCE = 0.7  # the deviance a sample must stay above this share of the last full frame's
 _TRACK_MIN_U = 0.15  # ...and u above this (x vc): slower, the crawl's checks decide
+_TRACK_CAM = True  # stroke="cam" with a turn share tracks too, with the last full frame's phase
 # The Fisher information counts every sample as independent, which they are for the periodic
 # component's spectrum of a stationary texture; what the model leaves out (the texture's own
 # structure within a group, its anisotropy) adds to the error. Calibrated on the ideal scenario
@@ -308,6 +309,7 @@ class Estimator:
         self._lines: tuple = ()  # directions of sharp lines masked in this frame
         self._peaks = None  # this frame's angular profile, smoothed, and its maxima
         self._stroke_var = None  # stroke="cam": the variance of u/vc, v/vc over the stroke candidates
+        self._cam_pick = None  # stroke="cam": this frame's (phase, turn share), when a cam's candidate won
         self._last_sigma_gamma = (math.inf, math.inf)
         self._turn_z: list[float] = []  # the turn checks' statistics (see turn_check)
         self._turn_countdown = _TURN_CHECK_EVERY - 1
@@ -860,6 +862,7 @@ class Estimator:
             wts /= wts.sum()
             ru, rv = np.abs([t[1] for t in tried]), np.array([t[2] for t in tried])
             self._stroke_var = (float(wts @ (ru - wts @ ru) ** 2), float(wts @ (rv - wts @ rv) ** 2))
+        self._cam_pick = best[1]
         if best[1] is None:
             return None, uvh
         return M.stroke_pieces(*best[1], n_turn=_FIT_TURN_PIECES), best[2]
@@ -995,11 +998,14 @@ class Estimator:
                 abs(v - ref.v) > max(8.0 * ref.sigma_v, 0.2 * vc):
             return ref if r0 is not None else EstimateResult.invalid("the V model and the ridges disagree", self.method)
         su, sv = self._fit_sigmas(fit, _FIT_SIGMA_SCALE_CAM if self.stroke == "cam" else _FIT_SIGMA_SCALE)
+        stroke_var = (0.0, 0.0)
         if self.stroke == "cam" and self._stroke_var is not None:
             # the turn and phase picked from a few candidates: their spread is part of the error
-            su = math.hypot(su, vc * math.sqrt(self._stroke_var[0]))
-            sv = math.hypot(sv, vc * math.sqrt(self._stroke_var[1]))
+            stroke_var = self._stroke_var
+            su = math.hypot(su, vc * math.sqrt(stroke_var[0]))
+            sv = math.hypot(sv, vc * math.sqrt(stroke_var[1]))
             self._stroke_var = None
+        cam_pick, self._cam_pick = self._cam_pick, None
         if r0 is not None or self._last_pairs:
             # Crawling, the ridges overlap: v then shows only in how far apart they lean (which
             # vanishes with u) and in the segments' lengths, which the window's blur muddles.
@@ -1016,9 +1022,12 @@ class Estimator:
             return EstimateResult.invalid(f"a sharp line (a scratch on the lens?) was masked, and the V beside it "
                                           f"is too weak (deviance {devn:.2f} a sample)", self.method)
         geometry = self._fitted_geometry(U, V, H, u, su)
-        if _TRACK and r0 is None and not self._lines and self.stroke != "cam" and u >= _TRACK_MIN_U * vc:
-            # a plain fit: the next frames may start from it (see _tracked_fit)
-            self._track = (U, V, H, med, self._rho_band, devn, r.quality)
+        # a cam with a calibrated share keeps its pick; without one, the triangle competes on every full frame
+        # (tracking the last frame's cam pick read the ideal set at 0.39 % for 0.36 %)
+        trackable = self.stroke != "cam" or (_TRACK_CAM and cam_pick is not None and self.turn_share is not None)
+        if _TRACK and r0 is None and not self._lines and trackable and u >= _TRACK_MIN_U * vc:
+            # a plain fit: the next frames may start from it (see _tracked_fit); a cam's with its phase and turn
+            self._track = (U, V, H, med, self._rho_band, devn, r.quality, pieces, stroke_var)
             self._track_left = _TRACK_FULL_EVERY - 1
         return replace(r, u=float(u), v=float(v), sigma_u=float(su), sigma_v=float(min(sv, 2 * vc)), **geometry)
 
@@ -1036,8 +1045,17 @@ class Estimator:
         crawl, of the omega_y axis and, flat, of a plain blur. Else None, and
         the frame takes the full path, as every ``_TRACK_FULL_EVERY``-th
         frame does.
+
+        A cam with a known turn share (``stroke="cam"``, ``turn_share``)
+        tracks with the last full frame's phase and share, and skips the
+        candidates' search: about 7 ms a frame instead of 40-90. An unlocked
+        stroke's phase drifts from frame to frame, but u depends little on
+        it once U, V, H are fitted (the locked model, phase 0, with each
+        mechanism frame's true share: 0.94 %, against 0.88 % with the
+        phase searched), and every ``_TRACK_FULL_EVERY``-th frame searches
+        it again. The candidates' spread stays in sigma.
         """
-        U0, V0, H0, med, band, devn0, q0 = self._track
+        U0, V0, H0, med, band, devn0, q0, pieces, stroke_var = self._track
         prev = self._previous
         if self.method != "spectral-fit" or self._track_left <= 0 or band != self._rho_band \
                 or prev is None or not prev.valid:
@@ -1045,7 +1063,6 @@ class Estimator:
         self._track_left -= 1
         self._P = P
         vc = self.vc
-        pieces = self._locked_pieces()
         fit, (p, kx, ky, group) = self._fine_fit(U0, V0, H0, pieces, med, _TRACK_ITERATIONS,
                                                  settle=_FIT_WARM_SETTLED)
         U, V, H = fit.U, fit.V, fit.H
@@ -1058,14 +1075,17 @@ class Estimator:
         u, v = vc * abs(U) / H, vc * V / H
         if u < _TRACK_MIN_U * vc or self._not_a_modulation((p, kx, ky, group), (U, V, H), pieces):
             return None
-        su, sv = self._fit_sigmas(fit, _FIT_SIGMA_SCALE)
+        cam = self.stroke == "cam"
+        su, sv = self._fit_sigmas(fit, _FIT_SIGMA_SCALE_CAM if cam else _FIT_SIGMA_SCALE)
+        if cam:
+            su, sv = math.hypot(su, vc * math.sqrt(stroke_var[0])), math.hypot(sv, vc * math.sqrt(stroke_var[1]))
         if not (math.isfinite(su) and math.isfinite(sv)):
             return None
         self._h_prev = H
         if self.stroke == "triangle":
             self._check_turn(p, kx, ky, group, (U, V, H))
         geometry = self._fitted_geometry(U, V, H, u, su)
-        self._track = (U, V, H, med, band, devn0, q0)
+        self._track = (U, V, H, med, band, devn0, q0, pieces, stroke_var)
         # no ridge points this frame; the quality is the last full frame's, less as the V explains less
         return replace(prev, u=float(u), v=float(v), sigma_u=float(su), sigma_v=float(min(sv, 2 * vc)),
                        quality=float(q0 * min(1.0, devn / devn0)), n_points=(0, 0), **geometry)
