@@ -292,6 +292,32 @@ def test_frames_are_reproducible_and_seeded(asphalt):
         DriveSimulator(_constant(5.0, 0.0, 0.0), asphalt, SensorConfig(speed_unit="km/h"))
 
 
+def test_an_unlocked_stroke_drifts_in_phase_from_frame_to_frame(asphalt, tmp_path, capsys):
+    """phase_drift: frame k is rendered with the stroke's phase moved by k * drift (mod 1), the rest unchanged."""
+    from dataclasses import replace
+
+    sensor = _sensor(shape=SMALL, half_stroke=15.0, profile="cam", turn_fraction=0.12, phase=0.3)
+    drifting = DriveSimulator(_constant(5.0, 0.3, 0.0), asphalt, sensor, seed=4, phase_drift=0.45)
+    assert np.array_equal(drifting.render(0).frame, DriveSimulator(_constant(5.0, 0.3, 0.0), asphalt, sensor,
+                                                                   seed=4).render(0).frame)
+    at = replace(sensor, phase=(0.3 + 3 * 0.45) % 1.0)
+    locked = DriveSimulator(_constant(5.0, 0.3, 0.0), asphalt, at, seed=4)
+    assert np.array_equal(drifting.render(3).frame, locked.render(3).frame)
+    assert not np.array_equal(drifting.render(3).frame,
+                              DriveSimulator(_constant(5.0, 0.3, 0.0), asphalt, sensor, seed=4).render(3).frame)
+    assert drifting.settings()["phase_drift_per_frame"] == 0.45
+    with pytest.raises(ValueError, match="phase_drift must be a finite number"):
+        DriveSimulator(_constant(5.0, 0.0, 0.0), asphalt, sensor, phase_drift=float("nan"))
+    out = tmp_path / "drive"
+    assert main(["simulate-drive", "--scenario", "straight", "--duration", "0.1", "--out", str(out), "--profile", "cam",
+                 "--turn-fraction", "0.1", "--phase-drift", "0.2", *_FAST]) == 0
+    assert json.loads((out / "drive.json").read_text())["phase_drift_per_frame"] == 0.2
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exc:
+        main(["simulate-drive", "--scenario", "straight", "--out", str(tmp_path / "x"), "--phase-drift", "inf"])
+    assert exc.value.code == 2 and "--phase-drift must be finite" in capsys.readouterr().err
+
+
 # --------------------------------------------------------------------------- the command
 _FAST = ["--size", "64x48", "--half-stroke", "12"]
 

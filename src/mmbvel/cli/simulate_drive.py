@@ -76,6 +76,8 @@ def add_parser(sub):
     p.add_argument("--profile", default="triangle", choices=("triangle", "cam"), help="stroke profile (default triangle)")
     p.add_argument("--turn-fraction", metavar="F", type=finite_float("--turn-fraction"), default=0.0, help="share of the exposure the cam takes to turn (0-0.5)")
     p.add_argument("--phase", metavar="P", type=finite_float("--phase"), default=0.0, help="stroke phase against the exposure, periods")
+    p.add_argument("--phase-drift", metavar="P", type=finite_float("--phase-drift"), default=0.0,
+                   help="periods the stroke's phase moves by a frame: a stroke not locked to the frames (default 0)")
     p.add_argument("--texture", metavar="NAME", default="polyhaven_asphalt_02", help="bundled texture name, 'procedural', or an image file (default polyhaven_asphalt_02)")
     p.add_argument("--camera-offset", nargs=2, type=finite_float("--camera-offset"), default=(0.0, 0.0), metavar=("X", "Y"),
                    help="camera position from the CG in the body frame, m forward and left (default 0 0)")
@@ -133,7 +135,8 @@ def run(args) -> int:
         texture = load_texture(args.texture, seed=args.seed)
         sim = DriveSimulator(motion, texture, sensor, fps=args.fps, camera_offset=tuple(args.camera_offset),
                              seed=args.seed, yaw_threshold_px=args.yaw_threshold,
-                             baseline_exposure=args.baseline_exposure if args.baseline_frames else None)
+                             baseline_exposure=args.baseline_exposure if args.baseline_frames else None,
+                             phase_drift=args.phase_drift)
         gyro = sim.gyro(rate=args.gyro_rate, bias=args.gyro_bias, noise=args.gyro_noise)
         encoder = sim.encoder(noise=args.encoder_noise)
     except ValueError as exc:

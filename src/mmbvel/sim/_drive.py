@@ -784,6 +784,10 @@ class DriveSimulator:
         baseline.
     integration_step : float, optional
         Pose integration step, s; 1 / (10 fps) by default.
+    phase_drift : float
+        Periods the stroke's phase moves by from one frame to the next (a
+        stroke not locked to the frames: frame k's phase is
+        ``sensor.phase + k * phase_drift``); 0 keeps it locked.
 
     Notes
     -----
@@ -808,7 +812,7 @@ class DriveSimulator:
     def __init__(self, motion: DriveMotion, texture, sensor: SensorConfig, *, fps: float = 30.0,
                  duration: float | None = None, camera_offset=(0.0, 0.0), seed: int = 0,
                  yaw_threshold_px: float = 0.25, baseline_exposure: float | None = None,
-                 integration_step: float | None = None):
+                 integration_step: float | None = None, phase_drift: float = 0.0):
         if sensor.speed_unit != "m/s":
             raise ValueError(f"a drive's sensor works in m/s, got speed_unit {sensor.speed_unit!r}")
         if sensor.texture_px_per_m is not None and sensor.texture_px_per_m != sensor.scale:
@@ -817,6 +821,8 @@ class DriveSimulator:
             raise ValueError(f"fps must be positive, got {fps!r}")
         if yaw_threshold_px < 0:
             raise ValueError(f"yaw_threshold_px must be >= 0, got {yaw_threshold_px!r}")
+        if not math.isfinite(phase_drift):
+            raise ValueError(f"phase_drift must be a finite number of periods a frame, got {phase_drift!r}")
         if baseline_exposure is not None and not baseline_exposure > 0:
             raise ValueError(f"baseline exposure must be positive, got {baseline_exposure!r}")
         texture = np.asarray(texture, dtype=float)
@@ -833,6 +839,7 @@ class DriveSimulator:
         self.seed = int(seed)
         self.yaw_threshold_px = float(yaw_threshold_px)
         self.baseline_exposure = baseline_exposure
+        self.phase_drift = float(phase_drift)
         self.integration_step = integration_step or 1.0 / (10.0 * self.fps)
         # the unmodulated camera: a negligible stroke (the renderer has no stroke-off switch)
         self.baseline_sensor = None if baseline_exposure is None else replace(
@@ -931,7 +938,10 @@ class DriveSimulator:
         """Render frame k (and its baseline frame if asked for)."""
         if not 0 <= k < len(self):
             raise IndexError(f"frame {k} out of range 0..{len(self) - 1}")
-        frame, rendered = self._render(k, self.sensor, self._start_poses[0], np.random.default_rng([self.seed, 1, k]))
+        sensor = self.sensor
+        if self.phase_drift:
+            sensor = replace(sensor, phase=(sensor.phase + k * self.phase_drift) % 1.0)
+        frame, rendered = self._render(k, sensor, self._start_poses[0], np.random.default_rng([self.seed, 1, k]))
         baseline = None
         if self.baseline_sensor is not None:
             baseline, _ = self._render(k, self.baseline_sensor, self._start_poses[1],
@@ -961,6 +971,7 @@ class DriveSimulator:
             "profile": s.profile,
             "turn_fraction": s.turn_fraction,
             "phase": s.phase,
+            "phase_drift_per_frame": self.phase_drift,
             "noise_sigma": s.noise_sigma,
             "bit_depth": s.bit_depth,
             "max_step_px": s.max_step_px,
