@@ -138,7 +138,13 @@ _FIT_WARM_CHECK_STEP = 4  # compared on every 4th sample
 # _TRACK_FULL_EVERY-th frame (the ridge stage's checks: rivals, lines, crawls)
 _TRACK = True
 _TRACK_FULL_EVERY = 8
-_TRACK_ITERATIONS = 3  # Fisher steps at most, the last under _FIT_WARM_SETTLED sigma
+# Fisher steps at most, the last moving the V's shape (U / H, V / H: u and v) by under _TRACK_SETTLED of its
+# sigmas. (Session 8 stopped on a step under 1 sigma in U, V and H each, but U and H are strongly correlated:
+# such a step could still move u by several of its sigmas, and the fit lagged behind a changing speed: at
+# 0.57 g (8 photos x 60 frames) the mean signed error was -0.13 / +0.18 sigma accelerating / braking, now
+# -0.01 / +0.08, against +0.07 / +0.06 on the full path.)
+_TRACK_ITERATIONS = 4
+_TRACK_SETTLED = 0.5
 _TRACK_MIN_DEVIANCE = 0.7  # the deviance a sample must stay above this share of the last full frame's
 _TRACK_MIN_U = 0.15  # ...and u above this (x vc): slower, the crawl's checks decide
 _TRACK_CAM = True  # stroke="cam" with a turn share tracks too, with the last full frame's phase
@@ -1039,7 +1045,7 @@ class Estimator:
         quality). The fit starts there, on the same rings' medians (the
         levels of every group are free, so a change of gain or exposure
         between frames does not matter), with no H search, and is taken only
-        when it settles within ``_FIT_WARM_SETTLED`` sigma, H stays within
+        when it settles (a step under ``_TRACK_SETTLED`` sigma in u and v), H stays within
         ``_FIT_WARM_H_TOL``, the V explains the samples nearly as well as the
         last full frame's (``_TRACK_MIN_DEVIANCE``) and stays clear of a
         crawl, of the omega_y axis and, flat, of a plain blur. Else None, and
@@ -1064,10 +1070,10 @@ class Estimator:
         self._P = P
         vc = self.vc
         fit, (p, kx, ky, group) = self._fine_fit(U0, V0, H0, pieces, med, _TRACK_ITERATIONS,
-                                                 settle=_FIT_WARM_SETTLED)
+                                                 settle=_TRACK_SETTLED, settle_shape=True)
         U, V, H = fit.U, fit.V, fit.H
         if not (math.isfinite(U) and math.isfinite(V) and H > 1.0) or abs(H / H0 - 1.0) >= _FIT_WARM_H_TOL \
-                or fit.last_step_z >= _FIT_WARM_SETTLED:
+                or fit.last_shape_z >= _TRACK_SETTLED:
             return None
         devn = fit.deviance / max(fit.n, 1)
         if fit.deviance < _FIT_MIN_DEVIANCE or devn < _TRACK_MIN_DEVIANCE * devn0:
@@ -1138,7 +1144,8 @@ class Estimator:
         if math.isfinite(z):
             self._turn_z.append(z)
 
-    def _fine_fit(self, U: float, V: float, H: float, pieces, med: np.ndarray, iterations: int, settle=None):
+    def _fine_fit(self, U: float, V: float, H: float, pieces, med: np.ndarray, iterations: int, settle=None,
+                  settle_shape: bool = False):
         """Stage 2 of :meth:`_model_fit`: all samples within a few ridge widths of each ridge, from (U, V, H).
 
         Returns the fit and its samples ``(p, kx, ky, group)``.
@@ -1149,7 +1156,7 @@ class Estimator:
         t1, t2 = math.atan(-abs(U) / (V + H)), math.atan(-abs(U) / (V - H))
         samples = self._fit_samples([(t1, widths[0]), (t2, widths[1])], med, reuse=True)
         fit = M.fit_psf_power(*samples, _FIT_GROUPS, (U, V, H), pieces=pieces, blur=self._blur4,
-                              clip=_FIT_CLIP, iterations=iterations, settle=settle)
+                              clip=_FIT_CLIP, iterations=iterations, settle=settle, settle_shape=settle_shape)
         return fit, samples
 
     def _standstill_result(self, merged_halfwidth: float, contrast: float) -> EstimateResult:

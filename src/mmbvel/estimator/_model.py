@@ -341,6 +341,9 @@ class PsfFit:
     converged: bool
     #: the last Fisher-scoring step in (U, V, H) divided by those parameters' sigmas (how far from converged)
     last_step_z: float = math.inf
+    #: the same for the V's shape (U / H, V / H, which give u and v): U and H are strongly correlated, so a
+    #: step well under sigma in each may still move u by several of its sigmas
+    last_shape_z: float = math.inf
 
 
 def _solve_linear(G, p, w, starts, sizes):
@@ -426,6 +429,20 @@ def _scoring(dG, G, b, w, r, starts):
     S = A - Pb @ Bb.T - Pc @ Bc.T
     g = gt - Pb @ gb - Pc @ gc
     return 0.5 * (S + S.T), g
+
+
+def _shape_step(theta, step, cov) -> float:
+    """A step in (U, V, H) from ``theta`` measured in the V's shape (U / H, V / H): the larger of its two
+    components over their sigmas, linearised at ``theta`` (``cov``: the covariance of (U, V, H))."""
+    U, V, H = (float(x) for x in theta)
+    dU, dV, dH = (float(x) for x in step)
+    # d(U / H) = (dU - (U / H) dH) / H, and the same for V; their variances from cov
+    ru, rv = U / H, V / H
+    au, av = np.array([1.0, 0.0, -ru]), np.array([0.0, 1.0, -rv])
+    su2, sv2 = float(au @ cov @ au), float(av @ cov @ av)  # (times 1 / H^2, as the steps: it cancels)
+    zu = abs(dU - ru * dH) / math.sqrt(max(su2, 1e-300))
+    zv = abs(dV - rv * dH) / math.sqrt(max(sv2, 1e-300))
+    return max(zu, zv)
 
 
 class _Problem:
@@ -569,7 +586,7 @@ def best_half_stroke(p, kx, ky, group, n_groups: int, ratios, h_candidates, *, p
 
 def fit_psf_power(p, kx, ky, group, n_groups: int, theta0, *, pieces=None, iterations: int = 2,
                   blur=None, clip: float = 8.0, h_candidates=None,
-                  covariance: bool = True, settle: float | None = None) -> PsfFit:
+                  covariance: bool = True, settle: float | None = None, settle_shape: bool = False) -> PsfFit:
     """Maximum-likelihood (Whittle) fit of ``b_g |K|^2 + c_g`` to whitened periodogram samples.
 
     Parameters
@@ -603,6 +620,9 @@ def fit_psf_power(p, kx, ky, group, n_groups: int, theta0, *, pieces=None, itera
     settle : float, optional
         Stop before ``iterations`` once a step moves (U, V, H) by less than
         this many of their sigmas (a start already at the optimum).
+    settle_shape : bool
+        Measure that step in the V's shape (U / H, V / H) and its sigmas
+        instead: u and v, not the parameters.
 
     Returns
     -------
@@ -621,7 +641,7 @@ def fit_psf_power(p, kx, ky, group, n_groups: int, theta0, *, pieces=None, itera
     w = np.ones_like(p)
     converged = False
     S = Si = None
-    step_z = math.inf
+    step_z = shape_z = math.inf
     n_eval = max(iterations, 1)
     for it in range(n_eval):
         # the likelihood's value only for the deviance, at the last evaluation
@@ -648,8 +668,10 @@ def fit_psf_power(p, kx, ky, group, n_groups: int, theta0, *, pieces=None, itera
         theta[2] = max(theta[2], 1.0)
         # the step in units of the parameters' sigmas (Si is their covariance)
         step_z = max(abs(scale * float(step[j])) / math.sqrt(max(float(Si[j, j]), 1e-300)) for j in range(3))
+        if settle_shape:
+            shape_z = _shape_step(theta - scale * step, scale * step, Si)
         converged = scale == 1.0 and abs(step[2]) < 1e-2 * theta[2] and math.hypot(step[0], step[1]) < 1e-3 * theta[2]
-        if settle is not None and step_z < settle:
+        if settle is not None and (shape_z if settle_shape else step_z) < settle:
             break
     # the covariance from the Fisher information of all parameters (the levels profiled out),
     # taken at the last evaluation (the final step moves the parameters by a fraction of their sigma)
@@ -665,4 +687,4 @@ def fit_psf_power(p, kx, ky, group, n_groups: int, theta0, *, pieces=None, itera
     nll0 = float(np.dot(sizes, np.log(c0)) + np.sum(sp / c0))
     return PsfFit(U=float(theta[0]), V=float(theta[1]), H=float(theta[2]), cov=cov,
                   deviance=2.0 * (nll0 - nll), n=int(p.size), converged=bool(converged),
-                  last_step_z=step_z)
+                  last_step_z=step_z, last_shape_z=shape_z)
