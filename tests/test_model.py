@@ -137,6 +137,37 @@ def test_the_fit_does_not_depend_on_the_samples_order():
     assert a.deviance == pytest.approx(b.deviance, rel=1e-4) and a.n == b.n == p.size
 
 
+def test_a_fit_that_settles_on_the_v_s_shape_stops_near_its_optimum_in_u():
+    """U and H are strongly correlated: a step under 1 sigma in each may still move u = vc U / H by several of
+    its sigmas. settle_shape measures the step in (U / H, V / H): last_shape_z is the last step's larger
+    component over its sigma, and a fit that stops on it lands near the converged fit."""
+    theta = (30.0, 3.0, 25.0)
+    rng = np.random.default_rng(11)
+    p, kx, ky, group = _synthetic_spectrum(theta, rng)
+    kw = {"blur": M.window_blur((192, 256)), "clip": 8.0}
+    best = M.fit_psf_power(p, kx, ky, group, 6, theta, iterations=12, **kw)
+
+    def sigma(row):  # of U / H (row 0) or V / H (row 1)
+        J = np.array([1 / best.H, 0.0, -best.U / best.H**2] if row == 0 else [0.0, 1 / best.H, -best.V / best.H**2])
+        return math.sqrt(J @ best.cov @ J)
+
+    assert math.sqrt(best.cov[0, 0]) / best.H > 3 * sigma(0)  # U's own sigma is far wider than u's
+    start = (best.U * 0.99, best.V, best.H)  # u 1 % off
+    shape = []
+    for it in range(1, 5):
+        f = M.fit_psf_power(p, kx, ky, group, 6, start, iterations=it, settle_shape=True, **kw)
+        shape.append(np.array([(f.U / f.H - best.U / best.H) / sigma(0), (f.V / f.H - best.V / best.H) / sigma(1)]))
+        if it == 1:
+            # the first step moves u by several of its sigmas, but U, V and H by under 1 sigma each
+            assert f.last_step_z < 1.0 and f.last_shape_z > 3.0
+        else:
+            assert f.last_shape_z == pytest.approx(np.abs(shape[-1] - shape[-2]).max(), rel=0.1, abs=0.01)
+    fit = M.fit_psf_power(p, kx, ky, group, 6, start, iterations=4, settle=0.5, settle_shape=True, **kw)
+    assert fit.last_shape_z < 0.5
+    assert abs(fit.U / fit.H - best.U / best.H) < 0.1 * sigma(0)
+    assert M.fit_psf_power(p, kx, ky, group, 6, start, iterations=2).last_shape_z == math.inf  # not asked for
+
+
 def test_the_turn_score_is_standard_normal_for_an_ideal_v_and_large_for_rounded_turns():
     """Samples about the ideal V give the score test's z about N(0, 1); samples about a V whose turns are
     rounded over 15 % of the period (a cam) give z far above, while the V's own fit hardly shows it."""

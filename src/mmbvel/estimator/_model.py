@@ -341,8 +341,8 @@ class PsfFit:
     converged: bool
     #: the last Fisher-scoring step in (U, V, H) divided by those parameters' sigmas (how far from converged)
     last_step_z: float = math.inf
-    #: the same for the V's shape (U / H, V / H, which give u and v): U and H are strongly correlated, so a
-    #: step well under sigma in each may still move u by several of its sigmas
+    #: the same for the V's shape (U / H, V / H, which give u and v), with ``settle_shape`` (else inf): U and H
+    #: are strongly correlated, so a step well under sigma in each may still move u by several of its sigmas
     last_shape_z: float = math.inf
 
 
@@ -622,7 +622,8 @@ def fit_psf_power(p, kx, ky, group, n_groups: int, theta0, *, pieces=None, itera
         this many of their sigmas (a start already at the optimum).
     settle_shape : bool
         Measure that step in the V's shape (U / H, V / H) and its sigmas
-        instead: u and v, not the parameters.
+        instead: u and v, not the parameters (and report it as
+        ``last_shape_z``).
 
     Returns
     -------
