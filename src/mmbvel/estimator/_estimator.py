@@ -142,9 +142,10 @@ _TRACK_FULL_EVERY = 8
 # sigmas. (Session 8 stopped on a step under 1 sigma in U, V and H each, but U and H are strongly correlated:
 # such a step could still move u by several of its sigmas, and the fit lagged behind a changing speed: at
 # 0.57 g (8 photos x 60 frames) the mean signed error was -0.13 / +0.18 sigma accelerating / braking, now
-# -0.01 / +0.08, against +0.07 / +0.06 on the full path.)
-_TRACK_ITERATIONS = 4
-_TRACK_SETTLED = 0.5
+# -0.05 / +0.12, against +0.07 / +0.06 on the full path. 0.5 sigma and 4 steps make it -0.01 / +0.08, at
+# 9 % more time a frame, which the 2 ms target could not spare in slow spells.)
+_TRACK_ITERATIONS = 3
+_TRACK_SETTLED = 1.0
 _TRACK_MIN_DEVIANCE = 0.7  # the deviance a sample must stay above this share of the last full frame's
 _TRACK_MIN_U = 0.15  # ...and u above this (x vc): slower, the crawl's checks decide
 _TRACK_CAM = True  # stroke="cam" with a turn share tracks too, with the last full frame's phase

@@ -436,10 +436,12 @@ def _shape_step(theta, step, cov) -> float:
     components over their sigmas, linearised at ``theta`` (``cov``: the covariance of (U, V, H))."""
     U, V, H = (float(x) for x in theta)
     dU, dV, dH = (float(x) for x in step)
-    # d(U / H) = (dU - (U / H) dH) / H, and the same for V; their variances from cov
+    (c00, _, c02), (_, c11, c12), (_, _, c22) = cov.tolist()
+    # d(U / H) = (dU - (U / H) dH) / H, its variance (c00 - 2 ru c02 + ru^2 c22) / H^2, and the same for V
+    # (plain floats: numpy's small products cost 20 us a step here; the 1 / H cancels)
     ru, rv = U / H, V / H
-    au, av = np.array([1.0, 0.0, -ru]), np.array([0.0, 1.0, -rv])
-    su2, sv2 = float(au @ cov @ au), float(av @ cov @ av)  # (times 1 / H^2, as the steps: it cancels)
+    su2 = c00 - 2.0 * ru * c02 + ru * ru * c22
+    sv2 = c11 - 2.0 * rv * c12 + rv * rv * c22
     zu = abs(dU - ru * dH) / math.sqrt(max(su2, 1e-300))
     zv = abs(dV - rv * dH) / math.sqrt(max(sv2, 1e-300))
     return max(zu, zv)
