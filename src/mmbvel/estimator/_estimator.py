@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import NamedTuple
 
 import numpy as np
 
@@ -171,6 +172,22 @@ _MARGIN_PAPER = 6.0
 _MARGIN_RIDGE = 4.0
 _AXIS_DEG = 87.0  # both ridges closer than this to the omega_y axis: no V
 _MAX_U_OVER_VC = 10.0  # beyond, the V is too flat to measure (error grows as u^2/vc, eq. 20); a plain blur can fake it
+
+
+class _Track(NamedTuple):
+    """What a stream's next frames start from (see :meth:`Estimator._tracked_fit`): the last fit's V, and the
+    last full frame's rings' medians, band, deviance a sample and quality, its stroke pieces and, for a cam,
+    its candidates' spread."""
+
+    U: float
+    V: float
+    H: float
+    med: np.ndarray
+    band: float
+    devn: float
+    quality: float
+    pieces: object
+    stroke_var: tuple
 
 
 class Estimator:
@@ -1004,14 +1021,10 @@ class Estimator:
         if abs(u - ref.u) > max(8.0 * ref.sigma_u, 0.1 * ref.u) + 0.02 * vc or \
                 abs(v - ref.v) > max(8.0 * ref.sigma_v, 0.2 * vc):
             return ref if r0 is not None else EstimateResult.invalid("the V model and the ridges disagree", self.method)
-        su, sv = self._fit_sigmas(fit, _FIT_SIGMA_SCALE_CAM if self.stroke == "cam" else _FIT_SIGMA_SCALE)
         stroke_var = (0.0, 0.0)
         if self.stroke == "cam" and self._stroke_var is not None:
-            # the turn and phase picked from a few candidates: their spread is part of the error
-            stroke_var = self._stroke_var
-            su = math.hypot(su, vc * math.sqrt(stroke_var[0]))
-            sv = math.hypot(sv, vc * math.sqrt(stroke_var[1]))
-            self._stroke_var = None
+            stroke_var, self._stroke_var = self._stroke_var, None
+        su, sv = self._fit_sigmas(fit, stroke_var)
         cam_pick, self._cam_pick = self._cam_pick, None
         if r0 is not None or self._last_pairs:
             # Crawling, the ridges overlap: v then shows only in how far apart they lean (which
@@ -1034,7 +1047,7 @@ class Estimator:
         trackable = self.stroke != "cam" or (_TRACK_CAM and cam_pick is not None and self.turn_share is not None)
         if _TRACK and r0 is None and not self._lines and trackable and u >= _TRACK_MIN_U * vc:
             # a plain fit: the next frames may start from it (see _tracked_fit); a cam's with its phase and turn
-            self._track = (U, V, H, med, self._rho_band, devn, r.quality, pieces, stroke_var)
+            self._track = _Track(U, V, H, med, self._rho_band, devn, r.quality, pieces, stroke_var)
             self._track_left = _TRACK_FULL_EVERY - 1
         return replace(r, u=float(u), v=float(v), sigma_u=float(su), sigma_v=float(min(sv, 2 * vc)), **geometry)
 
@@ -1062,9 +1075,10 @@ class Estimator:
         phase searched), and every ``_TRACK_FULL_EVERY``-th frame searches
         it again. The candidates' spread stays in sigma.
         """
-        U0, V0, H0, med, band, devn0, q0, pieces, stroke_var = self._track
+        tr = self._track
+        U0, V0, H0, med, pieces = tr.U, tr.V, tr.H, tr.med, tr.pieces
         prev = self._previous
-        if self.method != "spectral-fit" or self._track_left <= 0 or band != self._rho_band \
+        if self.method != "spectral-fit" or self._track_left <= 0 or tr.band != self._rho_band \
                 or prev is None or not prev.valid:
             return None
         self._track_left -= 1
@@ -1077,25 +1091,22 @@ class Estimator:
                 or fit.last_shape_z >= _TRACK_SETTLED:
             return None
         devn = fit.deviance / max(fit.n, 1)
-        if fit.deviance < _FIT_MIN_DEVIANCE or devn < _TRACK_MIN_DEVIANCE * devn0:
+        if fit.deviance < _FIT_MIN_DEVIANCE or devn < _TRACK_MIN_DEVIANCE * tr.devn:
             return None
         u, v = vc * abs(U) / H, vc * V / H
         if u < _TRACK_MIN_U * vc or self._not_a_modulation((p, kx, ky, group), (U, V, H), pieces):
             return None
-        cam = self.stroke == "cam"
-        su, sv = self._fit_sigmas(fit, _FIT_SIGMA_SCALE_CAM if cam else _FIT_SIGMA_SCALE)
-        if cam:
-            su, sv = math.hypot(su, vc * math.sqrt(stroke_var[0])), math.hypot(sv, vc * math.sqrt(stroke_var[1]))
+        su, sv = self._fit_sigmas(fit, tr.stroke_var)
         if not (math.isfinite(su) and math.isfinite(sv)):
             return None
         self._h_prev = H
         if self.stroke == "triangle":
             self._check_turn(p, kx, ky, group, (U, V, H))
         geometry = self._fitted_geometry(U, V, H, u, su)
-        self._track = (U, V, H, med, band, devn0, q0, pieces, stroke_var)
+        self._track = tr._replace(U=U, V=V, H=H)
         # no ridge points this frame; the quality is the last full frame's, less as the V explains less
         return replace(prev, u=float(u), v=float(v), sigma_u=float(su), sigma_v=float(min(sv, 2 * vc)),
-                       quality=float(q0 * min(1.0, devn / devn0)), n_points=(0, 0), **geometry)
+                       quality=float(tr.quality * min(1.0, devn / tr.devn)), n_points=(0, 0), **geometry)
 
     def _locked_pieces(self):
         """The model's stroke pieces for a triangle (None: the closed form) or a locked cam's turn share."""
@@ -1128,12 +1139,18 @@ class Estimator:
         self._last_sigma_gamma = (su / max(u, 1e-9) * abs(g1), su / max(u, 1e-9) * abs(g2))
         return _v_geometry(g1, g2)
 
-    def _fit_sigmas(self, fit: M.PsfFit, scale: float) -> tuple[float, float]:
-        """sigma_u, sigma_v of ``u = vc U / H``, ``v = vc V / H`` from the fit's covariance, times ``scale``."""
+    def _fit_sigmas(self, fit: M.PsfFit, stroke_var=(0.0, 0.0)) -> tuple[float, float]:
+        """sigma_u, sigma_v of ``u = vc U / H``, ``v = vc V / H``: the fit's covariance times the stroke model's
+        sigma scale, and for ``stroke="cam"`` the spread of u / vc, v / vc over the candidates (``stroke_var``)."""
         vc, U, V, H = self.vc, fit.U, fit.V, fit.H
+        scale = _FIT_SIGMA_SCALE_CAM if self.stroke == "cam" else _FIT_SIGMA_SCALE
         Jac = np.array([[vc / H, 0.0, -vc * abs(U) / H**2], [0.0, vc / H, -vc * V / H**2]])
         cov = Jac @ fit.cov @ Jac.T * scale**2
-        return math.sqrt(max(cov[0, 0], 0.0)), math.sqrt(max(cov[1, 1], 0.0))
+        su, sv = math.sqrt(max(cov[0, 0], 0.0)), math.sqrt(max(cov[1, 1], 0.0))
+        if self.stroke == "cam":
+            # the turn and phase picked from a few candidates: their spread is part of the error
+            su, sv = math.hypot(su, vc * math.sqrt(stroke_var[0])), math.hypot(sv, vc * math.sqrt(stroke_var[1]))
+        return su, sv
 
     def _check_turn(self, p, kx, ky, group, uvh) -> None:
         """Every ``_TURN_CHECK_EVERY``-th fitted frame: the score test for rounded turns on its samples (see turn_check)."""

@@ -667,12 +667,12 @@ def fit_psf_power(p, kx, ky, group, n_groups: int, theta0, *, pieces=None, itera
         lim = 0.2 * math.hypot(theta[0], theta[1], theta[2])
         if math.hypot(step[0], step[1]) > lim:
             scale = min(scale, lim / math.hypot(step[0], step[1]))
+        if settle_shape:
+            shape_z = _shape_step(theta, scale * step, Si)  # (linearised at the step's start)
         theta = theta + scale * step
         theta[2] = max(theta[2], 1.0)
         # the step in units of the parameters' sigmas (Si is their covariance)
         step_z = max(abs(scale * float(step[j])) / math.sqrt(max(float(Si[j, j]), 1e-300)) for j in range(3))
-        if settle_shape:
-            shape_z = _shape_step(theta - scale * step, scale * step, Si)
         converged = scale == 1.0 and abs(step[2]) < 1e-2 * theta[2] and math.hypot(step[0], step[1]) < 1e-3 * theta[2]
         if settle is not None and (shape_z if settle_shape else step_z) < settle:
             break
