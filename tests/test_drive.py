@@ -269,6 +269,21 @@ def test_turn_renders_with_the_right_sign(asphalt, offset):
     assert right < 0.15 * frame.frame.std()
 
 
+def test_a_vehicle_turning_while_it_drives_is_rendered_as_a_steady_turn(asphalt):
+    """Travel and turn together match the brute force from the world poses.
+
+    The camera point moves at a constant velocity in the body axes, so the ground passes the image centre at
+    (u_cam, v_cam) throughout the exposure. Translating the view at a constant velocity while turning it is off
+    by w u T^2 / 8 px in the middle of the exposure (1.2 px here) and reads 3-4 times further from the reference.
+    """
+    smooth = cv2.GaussianBlur(asphalt, (0, 0), 1.5)
+    sensor = _sensor(noise_sigma=0.0, bit_depth=None, shape=SMALL, half_stroke=40.0)
+    sim = DriveSimulator(_constant(12.0, -0.8, -6.0), smooth, sensor, seed=3, yaw_threshold_px=0.0)
+    frame = sim.render(2)
+    assert frame.yaw_rendered
+    assert np.std(frame.frame - _reference_frame(sim, 2, n=3000)) < 0.1 * frame.frame.std()
+
+
 def test_translation_matches_brute_force(asphalt):
     """The image-aligned ground patch and the renderer's origin put every pixel where the convention says."""
     smooth = cv2.GaussianBlur(asphalt, (0, 0), 1.5)

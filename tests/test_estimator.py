@@ -903,3 +903,25 @@ def test_the_band_follows_the_compression_and_a_stream_checks_it_now_and_then(te
     est.reset()
     est.estimate(frame)
     assert est._rho_band == est.rho_max
+
+
+def test_a_frame_taken_in_a_steady_turn_is_read_at_the_velocity_of_its_centre():
+    """The ground turns at -3 rad/s during the exposure and passes the image centre at (40, 1.5) km/h throughout.
+
+    The default reads v there within the spread the turn's field across the frame adds (about 0.15 km/h here).
+    Translating the view at (u, v) while turning it, as the renderer did before, puts the centre's mean velocity
+    w u T / 2 = 0.69 km/h away along y, and the same frames then read v that far off.
+    """
+    from mmbvel import sim
+
+    tex = sim.load_texture("polyhaven_asphalt_02")
+    sensor = sim.SensorConfig(noise_sigma=2.0).with_half_stroke(40.0)
+    u, v, w = 40.0, 1.5, -3.0
+    assert abs(w) * u * sensor.exposure / 2 > 0.65
+    errors = []
+    for i, origin in enumerate([(300.5, 400.25), (820.0, 130.0), (90.0, 650.0)]):
+        frame = sim.render_frame(tex, sensor, sim.MotionState(u=u, v=v, yaw_rate=w, origin=origin), rng=i)
+        r = Estimator(vc=25.0).estimate(frame)
+        assert r.valid
+        errors.append(r.v - v)
+    assert abs(np.mean(errors)) < 0.25, errors

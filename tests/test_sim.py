@@ -364,6 +364,26 @@ def test_unknown_texture_raises():
         sim.load_texture("no_such_road_surface")
 
 
+def test_a_turn_is_steady_the_ground_passes_the_image_centre_at_u_v_throughout():
+    """With yaw the path is the travel of the point at the centre at t = 0 under the field (u, v) + w J q.
+
+    Its velocity is (u, v) turned by w t (plus the stroke's). Translating at (u, v) while turning instead leaves
+    the velocity at the centre turning with the ground: by w u T / 2 along y over the exposure (0.46 km/h here).
+    """
+    sensor = SensorConfig(bit_depth=None).with_half_stroke(40.0)
+    k, T = sensor.px_per_unit_time, sensor.exposure
+    u, v, w = 40.0, 1.5, -3.0
+    t, x, y = psf_path(sensor, MotionState(u=u, v=v, yaw_rate=w), n=20001)
+    _, _, y0 = psf_path(sensor, MotionState(), n=20001)  # the stroke alone
+    dt = t[1] - t[0]
+    vx, vy = np.gradient(x, dt), np.gradient(y - y0, dt)
+    c, s = np.cos(w * t), np.sin(w * t)
+    inner = slice(100, -100)
+    np.testing.assert_allclose(vx[inner], ((c * u - s * v) * k)[inner], rtol=0, atol=1e-6 * u * k)
+    np.testing.assert_allclose(vy[inner], ((s * u + c * v) * k)[inner], rtol=0, atol=1e-6 * u * k)
+    assert abs(w) * u * T / 2 > 0.4  # the old convention's error in v, km/h
+
+
 def test_yaw_by_subintervals_matches_the_per_step_reference():
     """The default yaw rendering (rotated ground per sub-interval) agrees with warping at every step."""
     tex = sim.load_texture("polyhaven_asphalt_02")

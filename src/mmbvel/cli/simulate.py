@@ -43,7 +43,7 @@ def add_parser(sub):
     p.add_argument("--profile", default="triangle", choices=("triangle", "cam"), help="stroke profile (default triangle)")
     p.add_argument("--turn-fraction", type=finite_float("--turn-fraction"), default=0.0, help="share of the exposure the cam takes to turn (0-0.5)")
     p.add_argument("--phase", type=finite_float("--phase"), default=0.0, help="stroke phase against the exposure, in periods")
-    p.add_argument("--yaw-rate", type=finite_float("--yaw-rate"), default=0.0, help="rotation of the pattern during the exposure, rad/s")
+    p.add_argument("--yaw-rate", type=finite_float("--yaw-rate"), default=0.0, help="a steady turn during the exposure, rad/s (+x toward +y): the ground still passes the image centre at (u, v)")
     p.add_argument("--roll-amplitude", type=finite_float("--roll-amplitude"), default=0.0, help="roll vibration amplitude, degrees")
     p.add_argument("--roll-frequency", type=finite_float("--roll-frequency"), default=0.0, help="roll vibration frequency, Hz")
     p.add_argument("--camera-height", type=positive_float("--camera-height"), default=0.3, help="lens height above ground, m (default 0.3)")

@@ -795,10 +795,10 @@ class DriveSimulator:
     yaw_rate=-w, origin=...))`` on an image-aligned ground patch taken at
     the camera pose at the start of the exposure, so the blur of the stroke,
     the travel and the turn is integrated in time by the renderer. The
-    renderer moves the sensor at a constant velocity along its turning axes;
-    started rotated back by w T / 2, that path stays within w |V| T^2 / 8 of
-    the exact one (0.03 px on the 20 m circle at 20 km/h, 0 at the end of the
-    exposure). The velocity is held at its value at t_k during the exposure.
+    renderer's turn is steady, as a vehicle's is: the ground moves past the
+    camera point at (u_cam, v_cam) in the image axes at every instant of the
+    exposure, and elsewhere in the frame by the turn's field on top. The
+    velocity is held at its value at t_k during the exposure.
 
     Examples
     --------
@@ -912,14 +912,8 @@ class DriveSimulator:
         cam = (float(xs[k]) + c * xc - s * yc, float(ys[k]) + s * xc + c * yc)
         # no rendered turn: the view at the middle of the exposure is the closest translation
         heading = heading_start if rendered else float(self._pose[2][k])
+        # the renderer's turn is steady: (u, v) is the ground's velocity at the camera point throughout
         u, v = float(self._u_cam[k]), float(self._v_cam[k])
-        if rendered:
-            # The renderer turns the sensor axes and moves the sensor at a constant (u, v) along them, which
-            # sweeps the velocity ahead by w T / 2 over the exposure; starting it rotated back by w T / 2
-            # centres the error (at most w |V| T^2 / 8, none at the end) and leaves the frame's mean motion
-            # at (u, v).
-            a = -w * sensor.exposure / 2
-            u, v = math.cos(a) * u - math.sin(a) * v, math.sin(a) * u + math.cos(a) * v
         H, W = sensor.shape
         k_px = sensor.px_per_unit_time
         reach = (abs(u) + abs(v) + sensor.vc) * sensor.exposure * k_px

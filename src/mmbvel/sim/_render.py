@@ -11,7 +11,9 @@ at most ``max_step_px`` pixels (0.1 px by default, the issue asks for <= 0.5)
 and splatted bilinearly onto a kernel, which is exactly the average of
 bilinearly interpolated shifted copies of the ground; the convolution is then
 one FFT. Yaw during the exposure makes the blur vary across the frame, so then
-each time step is warped and summed (slower, same step bound).
+each time step is warped and summed (slower, same step bound); the ground then
+moves in the image with the steady field (u, v) + w J (q - c) of a turning
+vehicle, so (u, v) is the velocity at the image centre throughout.
 """
 
 from __future__ import annotations
@@ -141,7 +143,11 @@ class MotionState:
         speed unit (u >= 0 by the model, though negative u renders too).
     yaw_rate : float
         Rotation rate of the pattern about the image centre, rad/s; positive
-        turns +x toward +y (clockwise on screen, y pointing down).
+        turns +x toward +y (clockwise on screen, y pointing down). The turn
+        is steady: the ground's velocity at the image centre is (u, v) at
+        every instant of the exposure, and at pixel offset q from the centre
+        it is ``(u - yaw_rate q_y, v + yaw_rate q_x)`` (a vehicle turning at
+        a constant rate, seen by a camera fixed to it).
     roll_amplitude_deg, roll_frequency_hz, roll_phase : float
         Roll vibration (paper Sec. IV): the view shifts along y by
         ``camera_height * tan(A sin(2 pi f t + phase))``.
@@ -253,9 +259,27 @@ def psf_path(sensor: SensorConfig, motion: MotionState, *, n: int | None = None)
 
 def _path_at(t, sensor, motion):
     k = sensor.px_per_unit_time
-    x = motion.u * t * k
-    y = (motion.v * t + modulation_displacement(t, sensor)) * k + _roll_displacement_px(t, sensor, motion)
-    return x, y
+    x, y = _travel(t, motion.u, motion.v, motion.yaw_rate)
+    return x * k, (y + modulation_displacement(t, sensor)) * k + _roll_displacement_px(t, sensor, motion)
+
+
+def _travel(t, u, v, w):
+    """The ground's travel D(t) in speed-unit seconds: the point at the image centre at t = 0, moved by the
+    steady motion whose velocity at the image centre is (u, v) at every instant while the ground turns at w.
+
+    The ground moves in the image with the velocity field ``(u, v) + w J (q - c)`` (J turns +x toward +y), so
+    ``D' = (u, v) + w J D``, D(0) = 0, and ``D(t) = int_0^t R(w s) ds (u, v)``. With w = 0 it is ``(u t, v t)``.
+    (Translating by ``(u t, v t)`` while turning would instead keep the velocity at the centre turning with the
+    ground: by w u T / 2 along y over the exposure.)
+    """
+    t = np.asarray(t, dtype=float)
+    if w == 0.0:
+        return u * t, v * t
+    wt = w * t
+    # sin(wt) / w and (1 - cos(wt)) / w, written to stay exact for small wt
+    s = np.sin(wt) / w
+    c = 2.0 * np.sin(0.5 * wt) ** 2 / w
+    return s * u - c * v, c * u + s * v
 
 
 def psf_kernel(x, y):
