@@ -341,3 +341,42 @@ def test_standstill():
     alpha, beta = ph.angles_from_slopes(*ph.slopes_from_velocity(0.0, 0.0, 25.0))
     assert alpha == pytest.approx(np.pi / 2)
     assert beta == pytest.approx(0.0)
+
+
+def test_a_steady_turn_reads_u_high_by_w_u_t_over_4_vc_and_the_correction_takes_it_out():
+    """Frames at +w and -w (same ground, origin and noise): the part of u's error that changes sign with the turn
+    is about w u T / (4 vc) (0.1-0.3 % here at 5 m/s^2), and velocity_in_a_turn leaves under half of it."""
+    from mmbvel import sim
+    from mmbvel.estimator import Estimator
+
+    rng = np.random.default_rng(1)
+    tex = sim.load_texture("polyhaven_asphalt_floor")
+    before, after, predicted = [], [], []
+    for i in range(8):
+        u, v, hs = float(rng.uniform(30, 90)), float(rng.uniform(-3, 3)), float(rng.uniform(30, 50))
+        sensor = sim.SensorConfig(noise_sigma=2.0).with_half_stroke(hs)
+        w = 5.0 / (u / 3.6)  # a lateral acceleration of 5 m/s^2
+        origin = tuple(rng.uniform(0, 800, 2))
+        reads = []
+        for sign in (1.0, -1.0):
+            frame = sim.render_frame(tex, sensor, sim.MotionState(u=u, v=v, yaw_rate=sign * w, origin=origin), rng=i)
+            r = Estimator(25.0).estimate(frame)
+            assert r.valid
+            reads.append((r.u, ph.velocity_in_a_turn(r.u, r.v, sign * w, sensor.exposure, 25.0)[0]))
+        (up, up_c), (down, down_c) = reads
+        before.append((up - down) / (2 * u))
+        after.append((up_c - down_c) / (2 * u))
+        predicted.append(w * u * sensor.exposure / (4 * 25.0))
+    assert np.mean(before) == pytest.approx(np.mean(predicted), rel=0.5)
+    assert abs(np.mean(after)) < 0.5 * np.mean(before)
+
+
+def test_velocity_in_a_turn_inverts_the_lean_of_both_slopes():
+    """Slopes read with the up-stroke at v - w u T / 4 and the return at v + w u T / 4 give back (u, v)."""
+    u, v, vc, w, T = 40.0, 1.5, 25.0, 0.9, 0.012
+    d = w * u * T / 4
+    m1, m2 = (vc + v - d) / u, (v + d - vc) / u
+    u_read, v_read = ph.velocity_from_slopes(m1, m2, vc)
+    assert u_read > u
+    assert ph.velocity_in_a_turn(u_read, v_read, w, T, vc) == pytest.approx((u, v), rel=1e-12)
+    assert ph.velocity_in_a_turn(u_read, v_read, 0.0, T, vc) == (u_read, v_read)

@@ -248,6 +248,34 @@ def test_tracker_without_filter_writes_raw_estimates():
     assert rows[2].y == pytest.approx(10.0 * 2 / FPS + 0.5 / FPS, rel=1e-6)
 
 
+def test_tracker_corrects_a_frame_for_the_turn_during_its_exposure():
+    """With the exposure, u and v are divided by 1 + w_img u T / (4 vc); the ground turns in the image at -w
+    through the default mount and at +w through a mirror; nothing changes without a turn, exposure or for a cam."""
+    T, w, u = 0.0115, 0.8, 12.0
+    k = T / (4 * VC)
+    rows = {}
+    for name, kw in (("plain", {}), ("mirror", {"mount": Mount(mirror=True)})):
+        tr = Tracker(_Scripted([_ok(u, 0.5), _ok(u, 0.5)]), velocity_filter=None, exposure=T, **kw)
+        rows[name] = (tr.process(0.0, np.zeros((4, 4)), w), tr.process(1 / FPS, np.zeros((4, 4)), 0.0))
+    turned, straight = rows["plain"]
+    assert turned.raw_u == pytest.approx(u / (1 - w * k * u), rel=1e-12)  # w_img = -w: u read low, made larger
+    assert turned.raw_v == pytest.approx(0.5 / (1 - w * k * u), rel=1e-12)
+    assert straight.raw_u == pytest.approx(u)
+    mirrored = rows["mirror"][0]
+    assert mirrored.raw_u == pytest.approx(u / (1 + w * k * u), rel=1e-12)
+    assert mirrored.raw_v == pytest.approx(-0.5 / (1 + w * k * u), rel=1e-12)  # the mirror flips v, too
+
+    no_exposure = Tracker(_Scripted([_ok(u)]), velocity_filter=None).process(0.0, np.zeros((4, 4)), w)
+    assert no_exposure.raw_u == pytest.approx(u)
+    cam = _Scripted([_ok(u)])
+    cam.stroke = "cam"
+    tr = Tracker(cam, velocity_filter=None, exposure=T)
+    assert tr.exposure is None and tr.process(0.0, np.zeros((4, 4)), w).raw_u == pytest.approx(u)
+    for bad in (0.0, -0.01, float("nan")):
+        with pytest.raises(ValueError, match="exposure must be a positive number of seconds"):
+            Tracker(_Scripted([]), exposure=bad)
+
+
 # ------------------------------------------------------------------ frame sources and the prefetcher
 def test_prefetcher_yields_in_order_and_stops_its_thread():
     base = threading.active_count()
@@ -417,6 +445,17 @@ def test_track_with_gyro_mount_and_no_filter(drive, tmp_path, capsys):
     tum = read_tum(out / "trajectory.tum")
     heading = 2 * np.arctan2(tum[:, 6], tum[:, 7])
     np.testing.assert_allclose(heading, 0.2 * tum[:, 0], atol=1e-6)
+
+
+def test_track_exposure_needs_a_gyro_and_a_positive_time(drive, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["track", str(drive), "--vc", str(VC), "--out", str(tmp_path / "a"), "--exposure", "0"])
+    assert exc.value.code == 2 and "--exposure must be a positive number" in capsys.readouterr().err
+    status = main(["track", str(drive), "--vc", str(VC), "--out", str(tmp_path / "b"), "--exposure", "0.0115"])
+    cap = capsys.readouterr()
+    assert status == 1  # the truncated frame
+    assert "--exposure has no effect without --gyro" in cap.err
+    assert len(read_velocity(tmp_path / "b" / "velocity.csv")) == N_FRAMES
 
 
 def test_track_refuses_to_overwrite(drive, tmp_path, capsys):

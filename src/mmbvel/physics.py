@@ -41,6 +41,7 @@ __all__ = [
     "error_propagation_ratios",
     "modulation_cost",
     "optimal_modulation_speed",
+    "velocity_in_a_turn",
 ]
 
 
@@ -297,6 +298,50 @@ def modulation_cost(vc, u, beta=0.0):
 def optimal_modulation_speed(u):
     """The optimal modulation speed, ``vc_opt = |u|`` (paper eq. 22)."""
     return _scalar(np.abs(np.asarray(u, dtype=float)))
+
+
+def velocity_in_a_turn(u, v, omega, exposure, vc):
+    """The velocity at the image centre from a frame taken in a steady turn (not in the paper).
+
+    While the ground turns in the image at ``omega`` (rad/s, +x toward +y), its
+    velocity at pixel offset q from the centre is ``(u - omega q_y, v + omega q_x)``.
+    A trail centred on the image centre moves along x through that field, so its
+    lateral speed grows by ``omega u`` over the exposure: the up-stroke (the first
+    half, eq. 6) reads ``v - omega u T / 4`` and the return stroke ``v + omega u T /
+    4``. Then ``m1 - m2 = (2 vc - omega u T / 2) / u`` and eqs. 7-8 read both u and v
+    too large by ``1 / (1 - k u)``, ``k = omega T / (4 vc)``; so
+
+        u = u_read / (1 + k u_read),    v = v_read / (1 + k u_read).
+
+    Measured on rendered frames (14 photos, u 10-100 km/h), the part of u's error
+    that changes sign with the turn is 1.16 +- 0.11 / 0.90 +- 0.11 / 0.50 +- 0.08 times
+    ``k u`` at lateral accelerations up to 2 / 5 / 10 m/s^2: the first-order picture
+    holds up to about half a g, and overstates the lean beyond.
+
+    Parameters
+    ----------
+    u, v : float or array_like
+        The frame's estimate (u >= 0), in the unit of vc.
+    omega : float or array_like
+        The ground's turn rate in the image, rad/s (+x toward +y).
+    exposure : float
+        Exposure time T, s.
+    vc : float
+        Modulation speed (> 0).
+
+    Returns
+    -------
+    u, v : float or ndarray
+
+    Examples
+    --------
+    >>> u, v = velocity_in_a_turn(40.0, 0.0, 0.5, 0.0115, 25.0)
+    >>> round(u, 3)
+    39.908
+    """
+    k = np.asarray(omega, dtype=float) * exposure / (4.0 * vc)
+    f = 1.0 + k * np.asarray(u, dtype=float)
+    return _scalar(np.asarray(u, dtype=float) / f), _scalar(np.asarray(v, dtype=float) / f)
 
 
 def _scalar(a):

@@ -78,6 +78,9 @@ def add_parser(sub):
     p.add_argument("--stationary-start", metavar="S", type=float, default=0.0,
                    help="the vehicle stands still for the first S seconds: the gyro's bias is taken as its mean "
                         "yaw rate then and removed, and the velocity is held at zero (zero-velocity updates)")
+    p.add_argument("--exposure", type=positive_float("--exposure"), default=None, metavar="S",
+                   help="the camera's exposure time in seconds: with --gyro, corrects each frame for the turn during "
+                        "its exposure (u and v read high by w u T / (4 vc), about 0.2 %% at half a g)")
     p.add_argument("--method", default=DEFAULT_METHOD, choices=METHODS, help=f"estimator (default: {DEFAULT_METHOD})")
     p.add_argument("--stroke", type=stroke_arg, default=stroke_arg("triangle"), help=STROKE_HELP)
     p.add_argument("--speed-unit", default="m/s", choices=("m/s", "km/h", "mph"), help="unit of --vc and of u, v (default m/s)")
@@ -176,7 +179,8 @@ def run(args) -> int:
         if not args.no_filter:
             vfilter = VelocityFilter(accel_sigma=args.accel_sigma, speed_unit=args.speed_unit,
                                      gate=args.gate or CHI2_2DOF_999, reset_after=args.reset_after)
-        tracker = Tracker(estimator, mount=mount, velocity_filter=vfilter, reset_after=args.reset_after)
+        tracker = Tracker(estimator, mount=mount, velocity_filter=vfilter, reset_after=args.reset_after,
+                          exposure=args.exposure)
     except ValueError as exc:
         source.close()
         raise UsageError(str(exc)) from None
@@ -196,6 +200,11 @@ def run(args) -> int:
         say.note("no --gyro: the heading stays 0 (a straight-line trajectory)")
         if any(args.camera_offset):
             say.note("--camera-offset has no effect without --gyro (no yaw rate for the lever arm)")
+        if args.exposure is not None:
+            say.note("--exposure has no effect without --gyro (no yaw rate for the turn during the exposure)")
+    elif args.exposure is not None and tracker.exposure is None:
+        say.note("--exposure is ignored with --stroke cam (an unlocked stroke's up-stroke is not the exposure's "
+                 "first half)")
     if gyro is not None and source.total:
         lo, hi = gyro.span
         end = (source.total - 1) / source.fps

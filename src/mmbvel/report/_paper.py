@@ -557,9 +557,9 @@ def experiment_table6(settings: PaperSettings, progress=None) -> dict:
     photo, after a standstill (the gyro's bias is taken there, as ``mmbvel
     track --stationary-start`` does), tracked frame by frame by
     :class:`mmbvel.tracking.Tracker` (the default estimator, its Kalman
-    filter) with the simulated MEMS gyro (:data:`mmbvel.sim.GYRO_BIAS`,
-    :data:`mmbvel.sim.GYRO_NOISE`), and compared with the truth by :mod:`mmbvel.evaluation`, like
-    ``mmbvel simulate-drive | track | evaluate``.
+    filter, the turn during each exposure corrected with the gyro's rate) with the simulated MEMS gyro
+    (:data:`mmbvel.sim.GYRO_BIAS`, :data:`mmbvel.sim.GYRO_NOISE`), and compared with the truth by
+    :mod:`mmbvel.evaluation`, like ``mmbvel simulate-drive | track --exposure | evaluate``.
     """
     from ..evaluation import align_start, encoder_baseline, position_errors, truth_at, velocity_errors
     from ..sim import DriveSimulator, SensorConfig, load_texture
@@ -577,7 +577,8 @@ def experiment_table6(settings: PaperSettings, progress=None) -> dict:
         bias = float(np.mean(gyro["yaw_rate"][gyro["t"] <= still]))
         gyro = {"t": gyro["t"], "yaw_rate": gyro["yaw_rate"] - bias}
         rate_at = GyroInterpolator(gyro["t"], gyro["yaw_rate"])
-        tracker = Tracker(Estimator(vc, speed_unit="m/s", frame_interval=1.0 / _FPS), mount=Mount(speed_unit="m/s"))
+        tracker = Tracker(Estimator(vc, speed_unit="m/s", frame_interval=1.0 / _FPS), mount=Mount(speed_unit="m/s"),
+                          exposure=sensor.exposure)
         n = len(sim)
         t = np.empty(n)
         x, y, h, u, v, ok = (np.empty(n) for _ in range(6))
@@ -983,11 +984,12 @@ def format_markdown(rep: PaperReport, figures: dict | None = None, *, notes=()) 
               "the bicycle model's side-slip; `urban`: the built-in city loop of 1.56 km, driven twice for a "
               "length like the paper's 2.95 km) over `polyhaven_asphalt_02`, vc = 25 km/h, after a standstill "
               "whose gyro mean is removed as the bias. Tracked frame by frame by `mmbvel.tracking.Tracker` "
-              "(default estimator, Kalman filter, zero-velocity updates at rest) with the simulated MEMS gyro "
+              "(default estimator, Kalman filter, zero-velocity updates at rest, the turn during each exposure "
+              "corrected with the gyro's rate as `track --exposure` does) with the simulated MEMS gyro "
               f"(bias {GYRO_BIAS} rad/s, noise {GYRO_NOISE} rad/s per sample at 100 Hz); "
               "the encoder baseline is the wheel speed (slip -1 to 4 %, "
               "noise 0.05 m/s) with the same gyro and no lateral velocity; errors by `mmbvel.evaluation` "
-              "(`align_start`, `position_errors`), like `mmbvel simulate-drive | track | evaluate`. The paper's "
+              "(`align_start`, `position_errors`), like `mmbvel simulate-drive | track --exposure | evaluate`. The paper's "
               "MVO and SVO rows are quoted; they are not run here.", ""]
         rows = []
         for name, d in r.items():

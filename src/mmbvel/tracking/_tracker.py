@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import physics
 from ._deadreckon import DeadReckoner, Mount
 from ._kalman import VelocityFilter
 
@@ -92,6 +93,14 @@ class Tracker:
         Seconds without a valid row after which the estimator forgets its
         previous estimate (its boundary constraints would centre on a stale
         speed); the filter's ``reset_after`` by default, else 1 s.
+    exposure : float, optional
+        The camera's exposure time T (s). With it, a frame taken while the
+        vehicle turns is corrected for the turn during the exposure
+        (:func:`mmbvel.physics.velocity_in_a_turn`: u and v read too large by
+        ``1 + w u T / (4 vc)`` with w the ground's turn in the image, about
+        0.2 % at half a g), using each frame's yaw rate. Only for a stroke
+        whose up-stroke is the exposure's first half (the triangle, or a cam
+        locked to the exposure); ignored for ``stroke="cam"``.
 
     Examples
     --------
@@ -107,8 +116,11 @@ class Tracker:
     (True, 10, 0.7)
     """
 
-    def __init__(self, estimator, *, mount: Mount | None = None, velocity_filter="auto", reset_after: float | None = None):
+    def __init__(self, estimator, *, mount: Mount | None = None, velocity_filter="auto", reset_after: float | None = None,
+                 exposure: float | None = None):
         unit = estimator.speed_unit
+        if exposure is not None and not (math.isfinite(exposure) and exposure > 0):
+            raise ValueError(f"exposure must be a positive number of seconds, got {exposure!r}")
         self.estimator = estimator
         self.mount = mount if mount is not None else Mount(speed_unit=unit)
         if self.mount.speed_unit != unit:
@@ -124,6 +136,10 @@ class Tracker:
             reset_after = velocity_filter.reset_after if velocity_filter is not None else 1.0
         self.reset_after = float(reset_after)
         self.dead_reckoner = DeadReckoner(speed_unit=unit)
+        # the ground turns in the image at -w (the yaw rate w, counter-clockwise) through a mount that keeps
+        # the body's handedness, +w through a mirror
+        self.exposure = None if getattr(estimator, "stroke", "triangle") == "cam" else exposure
+        self._turn_sign = 1.0 if self.mount.mirror else -1.0
         # a zero sigma from a degenerate fit would make the filter trust one frame forever
         self._sigma_floor = 1e-3 * estimator.vc
         self._sigma_unknown = 2.0 * estimator.vc  # the estimator's own "unknown" for sigma_v
@@ -174,7 +190,11 @@ class Tracker:
                 status, reason = "invalid", f"internal error: {type(exc).__name__}: {exc}"
             else:
                 if est.valid:
-                    raw_u, raw_v = self.mount.apply(est.u, est.v, yaw_rate)
+                    u_img, v_img = est.u, est.v
+                    if self.exposure is not None and yaw_rate != 0.0:
+                        u_img, v_img = physics.velocity_in_a_turn(u_img, v_img, self._turn_sign * yaw_rate,
+                                                                  self.exposure, self.estimator.vc)
+                    raw_u, raw_v = self.mount.apply(u_img, v_img, yaw_rate)
                     z = np.array([raw_u, raw_v])
                     R = self.mount.covariance(self._sigma(est.sigma_u), self._sigma(est.sigma_v))
                     status, reason = "measured", None
