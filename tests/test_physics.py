@@ -380,3 +380,44 @@ def test_velocity_in_a_turn_inverts_the_lean_of_both_slopes():
     assert u_read > u
     assert ph.velocity_in_a_turn(u_read, v_read, w, T, vc) == pytest.approx((u, v), rel=1e-12)
     assert ph.velocity_in_a_turn(u_read, v_read, 0.0, T, vc) == (u_read, v_read)
+
+
+def test_a_speed_change_during_the_exposure_leans_v_and_the_correction_takes_it_out():
+    """Frames with u growing and shrinking at 8 m/s^2 (same ground, origin and noise): the part of v's error that
+    changes sign is about vc a T / (4 u), and velocity_while_speeding_up leaves under half of it; u barely moves."""
+    from mmbvel import sim
+    from mmbvel.estimator import Estimator
+
+    rng = np.random.default_rng(2)
+    tex = sim.load_texture("polyhaven_asphalt_floor")
+    before, after, predicted, du = [], [], [], []
+    for i in range(8):
+        u, v, hs = float(rng.uniform(8, 30)), float(rng.uniform(-2, 2)), float(rng.uniform(30, 50))
+        sensor = sim.SensorConfig(noise_sigma=2.0).with_half_stroke(hs)
+        a = 8.0 * 3.6  # 8 m/s^2 in km/h per second
+        origin = tuple(rng.uniform(0, 800, 2))
+        reads = []
+        for sign in (1.0, -1.0):
+            motion = sim.MotionState(u=u, v=v, accel_u=sign * a, origin=origin)
+            r = Estimator(25.0).estimate(sim.render_frame(tex, sensor, motion, rng=i))
+            assert r.valid
+            reads.append((r.u, r.v, ph.velocity_while_speeding_up(r.u, r.v, sign * a, sensor.exposure, 25.0)[1]))
+        (u_up, v_up, v_up_c), (u_down, v_down, v_down_c) = reads
+        before.append((v_up - v_down) / 2)
+        after.append((v_up_c - v_down_c) / 2)
+        predicted.append(25.0 * a * sensor.exposure / (4 * u))
+        du.append((u_up - u_down) / (2 * u))
+    assert np.mean(before) == pytest.approx(np.mean(predicted), rel=0.5)
+    assert abs(np.mean(after)) < 0.5 * np.mean(before)
+    assert abs(np.mean(du)) < 0.001
+
+
+def test_velocity_while_speeding_up_inverts_the_two_halves_speeds():
+    """Slopes read with the up-stroke at u - a T / 4 and the return at u + a T / 4 give back (u, v) to first order."""
+    u, v, vc, a, T = 20.0, 1.2, 25.0, 30.0, 0.012
+    m1, m2 = (vc + v) / (u - a * T / 4), (v - vc) / (u + a * T / 4)
+    u_read, v_read = ph.velocity_from_slopes(m1, m2, vc)
+    assert v_read - v == pytest.approx(vc * a * T / (4 * u), rel=0.1)
+    u_c, v_c = ph.velocity_while_speeding_up(u_read, v_read, a, T, vc)
+    assert abs(v_c - v) < 0.01 * abs(v_read - v) and abs(u_c - u) < 0.001
+    assert ph.velocity_while_speeding_up(u_read, v_read, 0.0, T, vc) == (u_read, v_read)

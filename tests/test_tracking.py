@@ -276,6 +276,22 @@ def test_tracker_corrects_a_frame_for_the_turn_during_its_exposure():
             Tracker(_Scripted([]), exposure=bad)
 
 
+def test_tracker_corrects_v_for_the_speed_change_during_the_exposure():
+    """u ramps at 3 m/s^2: with the exposure, v loses vc a T / (4 u) once 0.3 s of frames give du/dt."""
+    T, a = 0.0115, 3.0
+    us = [5.0 + a * k / FPS for k in range(12)]
+    script = [_ok(u, 0.2) for u in us]
+    plain = Tracker(_Scripted(list(script)), velocity_filter=None)
+    tr = Tracker(_Scripted(list(script)), velocity_filter=None, exposure=T)
+    rows = [tr.process(k / FPS, np.zeros((4, 4)), 0.0) for k in range(12)]
+    rows_plain = [plain.process(k / FPS, np.zeros((4, 4)), 0.0) for k in range(12)]
+    assert rows[0].raw_v == pytest.approx(0.2)  # too few frames yet for du/dt
+    for r, u in zip(rows[6:], us[6:]):
+        assert r.raw_v == pytest.approx(0.2 - (VC - 0.04 / VC) * a * T / (4 * u), rel=1e-6)
+        assert r.raw_u == pytest.approx(u * (1 + a * T / (4 * u) * 0.2 / VC), rel=1e-9)
+    assert all(r.raw_v == pytest.approx(0.2) for r in rows_plain)
+
+
 # ------------------------------------------------------------------ frame sources and the prefetcher
 def test_prefetcher_yields_in_order_and_stops_its_thread():
     base = threading.active_count()

@@ -28,7 +28,8 @@ image by -w, so the renderer is given ``yaw_rate = -w``.
 
 Frame k is stamped t_k = k / fps, the middle of its exposure, which runs
 from t_k - T/2 to t_k + T/2; its velocity is the motion at t_k (the
-exposure average to second order). Before t = 0 and after the end the
+exposure average to second order), changing during the exposure at the
+motion's mean rate over it. Before t = 0 and after the end the
 motion is held at its first and last values.
 
 The ground is a seamless texture tiled over the plane, one texture pixel
@@ -797,8 +798,10 @@ class DriveSimulator:
     the travel and the turn is integrated in time by the renderer. The
     renderer's turn is steady, as a vehicle's is: the ground moves past the
     camera point at (u_cam, v_cam) in the image axes at every instant of the
-    exposure, and elsewhere in the frame by the turn's field on top. The
-    velocity is held at its value at t_k during the exposure.
+    exposure, and elsewhere in the frame by the turn's field on top. That
+    velocity is the motion's at t_k and changes during the exposure at its
+    mean rate over the exposure (a vehicle braking or speeding up), so the
+    stroke's two halves see the speeds of their own times.
 
     Examples
     --------
@@ -912,14 +915,20 @@ class DriveSimulator:
         cam = (float(xs[k]) + c * xc - s * yc, float(ys[k]) + s * xc + c * yc)
         # no rendered turn: the view at the middle of the exposure is the closest translation
         heading = heading_start if rendered else float(self._pose[2][k])
-        # the renderer's turn is steady: (u, v) is the ground's velocity at the camera point throughout
+        # the renderer's turn is steady: (u, v) is the ground's velocity at the camera point throughout, changing
+        # at the exposure's mean rate of change of the camera point's body-frame velocity
         u, v = float(self._u_cam[k]), float(self._v_cam[k])
+        T = sensor.exposure
+        ends = np.array([self.times[k] - T / 2, self.times[k] + T / 2])
+        ue, ve = camera_velocity(*self.motion.at(ends), self.camera_offset)
+        au, av = float(ue[1] - ue[0]) / T, float(ve[1] - ve[0]) / T
         H, W = sensor.shape
         k_px = sensor.px_per_unit_time
         reach = (abs(u) + abs(v) + sensor.vc) * sensor.exposure * k_px
         reach += abs(w) * sensor.exposure * math.hypot(H, W) / 2 if rendered else 0.0
         margin = int(math.ceil(reach)) + 8
-        motion = MotionState(u=u, v=v, yaw_rate=-w if rendered else 0.0, origin=(float(margin), float(margin)))
+        motion = MotionState(u=u, v=v, yaw_rate=-w if rendered else 0.0, origin=(float(margin), float(margin)),
+                             accel_u=au, accel_v=av)
         return _View(cam[0], cam[1], heading, motion, margin), rendered
 
     def _render(self, k, sensor, poses, rng):

@@ -140,7 +140,8 @@ class MotionState:
     ----------
     u, v : float
         Ground speed relative to the sensor along +x and +y, in the sensor's
-        speed unit (u >= 0 by the model, though negative u renders too).
+        speed unit (u >= 0 by the model, though negative u renders too); with
+        an acceleration, the speed at the middle of the exposure.
     yaw_rate : float
         Rotation rate of the pattern about the image centre, rad/s; positive
         turns +x toward +y (clockwise on screen, y pointing down). The turn
@@ -154,6 +155,10 @@ class MotionState:
     origin : (float, float)
         Ground position (x, y, in frame pixels) of the frame's top-left
         pixel at t = 0.
+    accel_u, accel_v : float
+        Rate of change of u and v during the exposure, speed unit per second
+        (a vehicle braking or speeding up): the ground then moves by
+        ``u t + accel_u t (t - T) / 2`` along x, and likewise along y.
     """
 
     u: float = 0.0
@@ -163,6 +168,8 @@ class MotionState:
     roll_frequency_hz: float = 0.0
     roll_phase: float = 0.0
     origin: tuple[float, float] = field(default=(0.0, 0.0))
+    accel_u: float = 0.0
+    accel_v: float = 0.0
 
 
 def exposure_for_half_stroke(half_stroke_px: float, sensor: SensorConfig) -> float:
@@ -260,6 +267,10 @@ def psf_path(sensor: SensorConfig, motion: MotionState, *, n: int | None = None)
 def _path_at(t, sensor, motion):
     k = sensor.px_per_unit_time
     x, y = _travel(t, motion.u, motion.v, motion.yaw_rate)
+    if motion.accel_u or motion.accel_v:
+        # the speed changes steadily, (u, v) at the middle of the exposure
+        bend = 0.5 * t * (t - sensor.exposure)
+        x, y = x + motion.accel_u * bend, y + motion.accel_v * bend
     return x * k, (y + modulation_displacement(t, sensor)) * k + _roll_displacement_px(t, sensor, motion)
 
 

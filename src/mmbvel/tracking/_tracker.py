@@ -17,6 +17,10 @@ from ._kalman import VelocityFilter
 
 __all__ = ["TrackRow", "Tracker"]
 
+_ACCEL_WINDOW = 0.3  # s of the frames' own u that give du/dt for the speed-change correction
+_ACCEL_MIN_FRAMES = 4
+_ACCEL_MIN_U = 0.05  # x vc: slower, v is measured too poorly for the correction to matter
+
 
 @dataclass(frozen=True)
 class TrackRow:
@@ -94,13 +98,16 @@ class Tracker:
         previous estimate (its boundary constraints would centre on a stale
         speed); the filter's ``reset_after`` by default, else 1 s.
     exposure : float, optional
-        The camera's exposure time T (s). With it, a frame taken while the
-        vehicle turns is corrected for the turn during the exposure
+        The camera's exposure time T (s). With it, each frame is corrected for
+        what changes during its exposure: the turn
         (:func:`mmbvel.physics.velocity_in_a_turn`: u and v read too large by
         ``1 + w u T / (4 vc)`` with w the ground's turn in the image, about
-        0.2 % at half a g), using each frame's yaw rate. Only for a stroke
-        whose up-stroke is the exposure's first half (the triangle, or a cam
-        locked to the exposure); ignored for ``stroke="cam"``.
+        0.2 % at half a g), using each frame's yaw rate, and a change of
+        speed (:func:`mmbvel.physics.velocity_while_speeding_up`: v leans by
+        ``vc a T / (4 u)``), with du/dt fitted to the last 0.3 s of the
+        frames' own u. Only for a stroke whose up-stroke is the exposure's
+        first half (the triangle, or a cam locked to the exposure); ignored
+        for ``stroke="cam"``.
 
     Examples
     --------
@@ -140,6 +147,7 @@ class Tracker:
         # the body's handedness, +w through a mirror
         self.exposure = None if getattr(estimator, "stroke", "triangle") == "cam" else exposure
         self._turn_sign = 1.0 if self.mount.mirror else -1.0
+        self._recent_u = []  # (t, u_img) of the last _ACCEL_WINDOW s of estimates, for du/dt
         # a zero sigma from a degenerate fit would make the filter trust one frame forever
         self._sigma_floor = 1e-3 * estimator.vc
         self._sigma_unknown = 2.0 * estimator.vc  # the estimator's own "unknown" for sigma_v
@@ -191,9 +199,8 @@ class Tracker:
             else:
                 if est.valid:
                     u_img, v_img = est.u, est.v
-                    if self.exposure is not None and yaw_rate != 0.0:
-                        u_img, v_img = physics.velocity_in_a_turn(u_img, v_img, self._turn_sign * yaw_rate,
-                                                                  self.exposure, self.estimator.vc)
+                    if self.exposure is not None:
+                        u_img, v_img = self._during_exposure(t, u_img, v_img, yaw_rate)
                     raw_u, raw_v = self.mount.apply(u_img, v_img, yaw_rate)
                     z = np.array([raw_u, raw_v])
                     R = self.mount.covariance(self._sigma(est.sigma_u), self._sigma(est.sigma_v))
@@ -236,6 +243,21 @@ class Tracker:
         x, y, heading = self.dead_reckoner.step(t, dr_u, dr_v, yaw_rate)
         return TrackRow(t=t, u=u, v=v, sigma_u=su, sigma_v=sv, valid=valid, reason=None if valid else reason,
                         x=x, y=y, heading=heading, yaw_rate=yaw_rate, raw_u=raw_u, raw_v=raw_v, status=status, nis=nis)
+
+    def _during_exposure(self, t, u_img, v_img, yaw_rate):
+        """The image velocity corrected for the turn and the change of speed during the exposure."""
+        vc, T = self.estimator.vc, self.exposure
+        recent = [(ti, ui) for ti, ui in self._recent_u if t - ti <= _ACCEL_WINDOW and ti < t]
+        recent.append((t, u_img))
+        self._recent_u = recent
+        if len(recent) >= _ACCEL_MIN_FRAMES and recent[-1][0] - recent[0][0] >= 0.5 * _ACCEL_WINDOW \
+                and u_img >= _ACCEL_MIN_U * vc:
+            ts, us = np.array(recent).T
+            accel = float(np.polyfit(ts - t, us, 1)[0])
+            u_img, v_img = physics.velocity_while_speeding_up(u_img, v_img, accel, T, vc)
+        if yaw_rate != 0.0:
+            u_img, v_img = physics.velocity_in_a_turn(u_img, v_img, self._turn_sign * yaw_rate, T, vc)
+        return u_img, v_img
 
     def _sigma(self, s) -> float:
         if s is None or not math.isfinite(s):
