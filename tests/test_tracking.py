@@ -290,6 +290,12 @@ def test_tracker_corrects_v_for_the_speed_change_during_the_exposure():
         assert r.raw_v == pytest.approx(0.2 - (VC - 0.04 / VC) * a * T / (4 * u), rel=1e-6)
         assert r.raw_u == pytest.approx(u * (1 + a * T / (4 * u) * 0.2 / VC), rel=1e-9)
     assert all(r.raw_v == pytest.approx(0.2) for r in rows_plain)
+    # a wrong frame in the window (the filter gates it) does not make an acceleration for the frames after it
+    script[8] = _ok(us[8] * 1.3, 0.2)
+    tr = Tracker(_Scripted(script), velocity_filter=None, exposure=T)
+    rows = [tr.process(k / FPS, np.zeros((4, 4)), 0.0) for k in range(12)]
+    for r, u in zip(rows[9:], us[9:]):
+        assert r.raw_v == pytest.approx(0.2 - VC * a * T / (4 * u), rel=0.02)
 
 
 # ------------------------------------------------------------------ frame sources and the prefetcher
@@ -463,15 +469,18 @@ def test_track_with_gyro_mount_and_no_filter(drive, tmp_path, capsys):
     np.testing.assert_allclose(heading, 0.2 * tum[:, 0], atol=1e-6)
 
 
-def test_track_exposure_needs_a_gyro_and_a_positive_time(drive, tmp_path, capsys):
+def test_track_exposure_is_a_positive_time_and_without_it_a_note_says_what_is_left_uncorrected(drive, tmp_path,
+                                                                                              capsys):
     with pytest.raises(SystemExit) as exc:
         main(["track", str(drive), "--vc", str(VC), "--out", str(tmp_path / "a"), "--exposure", "0"])
     assert exc.value.code == 2 and "--exposure must be a positive number" in capsys.readouterr().err
     status = main(["track", str(drive), "--vc", str(VC), "--out", str(tmp_path / "b"), "--exposure", "0.0115"])
     cap = capsys.readouterr()
     assert status == 1  # the truncated frame
-    assert "--exposure has no effect without --gyro" in cap.err
+    assert "--exposure without --gyro: the frames are corrected for the change of speed" in cap.err
     assert len(read_velocity(tmp_path / "b" / "velocity.csv")) == N_FRAMES
+    main(["track", str(drive), "--vc", str(VC), "--out", str(tmp_path / "c")])
+    assert "no --exposure: the frames are not corrected" in capsys.readouterr().err
 
 
 def test_track_refuses_to_overwrite(drive, tmp_path, capsys):

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import physics
+from ..units import mps_per_unit
 from ._deadreckon import DeadReckoner, Mount
 from ._kalman import VelocityFilter
 
@@ -20,6 +21,7 @@ __all__ = ["TrackRow", "Tracker"]
 _ACCEL_WINDOW = 0.3  # s of the frames' own u that give du/dt for the speed-change correction
 _ACCEL_MIN_FRAMES = 4
 _ACCEL_MIN_U = 0.05  # x vc: slower, v is measured too poorly for the correction to matter
+_ACCEL_MAX = 15.0  # m/s^2 (1.5 g): a steeper du/dt is a wrong frame, not the vehicle
 
 
 @dataclass(frozen=True)
@@ -253,7 +255,12 @@ class Tracker:
         if len(recent) >= _ACCEL_MIN_FRAMES and recent[-1][0] - recent[0][0] >= 0.5 * _ACCEL_WINDOW \
                 and u_img >= _ACCEL_MIN_U * vc:
             ts, us = np.array(recent).T
-            accel = float(np.polyfit(ts - t, us, 1)[0])
+            # Theil-Sen: the median of the pairwise slopes, so that a wrong frame (one the filter will gate)
+            # does not make an acceleration; and no more than a vehicle's
+            i, j = np.triu_indices(ts.size, 1)
+            accel = float(np.median((us[j] - us[i]) / (ts[j] - ts[i])))
+            a_max = _ACCEL_MAX / mps_per_unit(self.estimator.speed_unit)
+            accel = min(max(accel, -a_max), a_max)
             u_img, v_img = physics.velocity_while_speeding_up(u_img, v_img, accel, T, vc)
         if yaw_rate != 0.0:
             u_img, v_img = physics.velocity_in_a_turn(u_img, v_img, self._turn_sign * yaw_rate, T, vc)
