@@ -298,6 +298,19 @@ def test_tracker_corrects_v_for_the_speed_change_during_the_exposure():
         assert r.raw_v == pytest.approx(0.2 - VC * a * T / (4 * u), rel=0.02)
 
 
+def test_tracker_corrects_u_for_a_lateral_speed_change_as_for_a_turn():
+    """v ramps at 2 m/s^2 with u steady: u and v are divided by 1 + a_v T / (4 vc), as a turn's w u would."""
+    T, a_v, u = 0.0115, 2.0, 10.0
+    vs = [0.1 + a_v * k / FPS for k in range(12)]
+    tr = Tracker(_Scripted([_ok(u, v) for v in vs]), velocity_filter=None, exposure=T)
+    rows = [tr.process(k / FPS, np.zeros((4, 4)), 0.0) for k in range(12)]
+    G = a_v * T / (4 * VC)
+    assert rows[0].raw_u == pytest.approx(u)
+    for r, v in zip(rows[6:], vs[6:]):
+        assert r.raw_u == pytest.approx(u / (1 + G), rel=1e-9)
+        assert r.raw_v == pytest.approx(v / (1 + G), rel=1e-9)
+
+
 # ------------------------------------------------------------------ frame sources and the prefetcher
 def test_prefetcher_yields_in_order_and_stops_its_thread():
     base = threading.active_count()

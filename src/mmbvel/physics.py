@@ -301,22 +301,26 @@ def optimal_modulation_speed(u):
     return _scalar(np.abs(np.asarray(u, dtype=float)))
 
 
-def velocity_in_a_turn(u, v, omega, exposure, vc):
-    """The velocity at the image centre from a frame taken in a steady turn (not in the paper).
+def velocity_in_a_turn(u, v, omega, exposure, vc, lateral_accel=0.0):
+    """The velocity at the image centre from a frame taken in a turn, or while v changes (not in the paper).
 
     While the ground turns in the image at ``omega`` (rad/s, +x toward +y), its
     velocity at pixel offset q from the centre is ``(u - omega q_y, v + omega q_x)``.
     A trail centred on the image centre moves along x through that field, so its
-    lateral speed grows by ``omega u`` over the exposure: the up-stroke (the first
-    half, eq. 6) reads ``v - omega u T / 4`` and the return stroke ``v + omega u T /
-    4``. Then ``m1 - m2 = (2 vc - omega u T / 2) / u`` and eqs. 7-8 read both u and v
-    too large by ``1 / (1 - k u)``, ``k = omega T / (4 vc)``; so
+    lateral speed grows by ``omega u`` over the exposure, and by ``lateral_accel``
+    more when v itself changes: by ``g = omega u + lateral_accel`` in all. The
+    up-stroke (the first half, eq. 6) then reads ``v - g T / 4`` and the return
+    stroke ``v + g T / 4``, so ``m1 - m2 = (2 vc - g T / 2) / u`` and eqs. 7-8 read
+    both u and v too large by ``1 / (1 - G)``, ``G = g T / (4 vc)``; so
 
-        u = u_read / (1 + k u_read),    v = v_read / (1 + k u_read).
+        u = u_read / (1 + G),    v = v_read / (1 + G),
+
+    with G taken at u_read (exact for the turn alone, first order with
+    ``lateral_accel``).
 
     Measured on rendered frames (14 photos, u 10-100 km/h), the part of u's error
     that changes sign with the turn is 1.16 +- 0.11 / 0.90 +- 0.11 / 0.50 +- 0.08 times
-    ``k u`` at lateral accelerations up to 2 / 5 / 10 m/s^2: the first-order picture
+    ``G`` at lateral accelerations up to 2 / 5 / 10 m/s^2: the first-order picture
     holds up to about half a g, and overstates the lean beyond.
 
     Parameters
@@ -329,6 +333,8 @@ def velocity_in_a_turn(u, v, omega, exposure, vc):
         Exposure time T, s.
     vc : float
         Modulation speed (> 0).
+    lateral_accel : float or array_like
+        dv/dt during the exposure, unit of vc per second.
 
     Returns
     -------
@@ -340,9 +346,10 @@ def velocity_in_a_turn(u, v, omega, exposure, vc):
     >>> round(u, 3)
     39.908
     """
-    k = np.asarray(omega, dtype=float) * exposure / (4.0 * vc)
-    f = 1.0 + k * np.asarray(u, dtype=float)
-    return _scalar(np.asarray(u, dtype=float) / f), _scalar(np.asarray(v, dtype=float) / f)
+    u = np.asarray(u, dtype=float)
+    G = (np.asarray(omega, dtype=float) * u + np.asarray(lateral_accel, dtype=float)) * exposure / (4.0 * vc)
+    f = 1.0 + G
+    return _scalar(u / f), _scalar(np.asarray(v, dtype=float) / f)
 
 
 def velocity_while_speeding_up(u, v, accel, exposure, vc):

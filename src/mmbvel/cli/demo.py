@@ -10,6 +10,7 @@ a CSV into the output folder.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 import time
@@ -24,7 +25,9 @@ Simulate a short drive over a bundled road photograph with a modulated-
 motion-blur camera, estimate (u, v) from every frame with one Estimator, and
 compare with the truth. The drive accelerates from about 10 to 90 km/h with a
 lateral speed swinging within +-4 km/h; consecutive frames see consecutive
-patches of one ground. Speeds are in km/h (the unit of --vc).
+patches of one ground, and the speed changes during each exposure as well.
+The estimates are corrected for that change (mmbvel.tracking.ExposureCorrector,
+as `mmbvel track --exposure` does). Speeds are in km/h (the unit of --vc).
 
 Prints a table (frame, t, true and estimated u and v with their sigmas,
 valid) and a summary, and writes into --out: one mid-drive frame
@@ -69,11 +72,13 @@ def add_parser(sub) -> argparse.ArgumentParser:
     return p
 
 
-def speed_profile(n_frames: int, fps: float):
+def speed_profile(n_frames: int, fps: float, *, rates: bool = False):
     """Times (s) and the true (u, v) in km/h of the demo drive.
 
     u rises from 10 to 90 km/h along a half cosine (smooth start and end);
     v is a sinusoid of amplitude 4 km/h with 1.5 periods over the drive.
+    With ``rates``, also du/dt and dv/dt (km/h per second), which the frames'
+    exposures see.
     """
     import numpy as np
 
@@ -82,7 +87,12 @@ def speed_profile(n_frames: int, fps: float):
     x = k / (n_frames - 1) if n_frames > 1 else np.zeros(n_frames)
     u = _U_START + (_U_END - _U_START) * 0.5 * (1.0 - np.cos(np.pi * x))
     v = _V_AMPLITUDE * np.sin(2.0 * np.pi * _V_PERIODS * x)
-    return t, u, v
+    if not rates:
+        return t, u, v
+    dxdt = fps / (n_frames - 1) if n_frames > 1 else 0.0
+    du = (_U_END - _U_START) * 0.5 * np.pi * np.sin(np.pi * x) * dxdt
+    dv = _V_AMPLITUDE * 2.0 * np.pi * _V_PERIODS * np.cos(2.0 * np.pi * _V_PERIODS * x) * dxdt
+    return t, u, v, du, dv
 
 
 def _dynamics_limits(n_frames: int, fps: float):
@@ -198,6 +208,7 @@ def run(args) -> int:
     from .. import Estimator
     from ..io import write_frame
     from ..sim import MotionState, SensorConfig, render_frame
+    from ..tracking import ExposureCorrector
     from .main import UsageError
 
     _check_args(args)
@@ -209,11 +220,13 @@ def run(args) -> int:
         raise UsageError(f"cannot create output folder {str(out)!r}: {exc.strerror}") from None
 
     n, fps, vc = args.frames, args.fps, args.vc
-    t, u, v = speed_profile(n, fps)
+    t, u, v, du, dv = speed_profile(n, fps, rates=True)
     sensor = SensorConfig(vc=vc, noise_sigma=args.noise, speed_unit="km/h").with_half_stroke(_HALF_STROKE_PX)
     max_accel, max_lat = _dynamics_limits(n, fps)
     est = Estimator(vc, args.method, speed_unit="km/h", frame_interval=1.0 / fps,
                     max_accel=max_accel, max_lateral_accel=max_lat)
+    # the speed changes during each exposure (up to 1.8 g here); the stream's own estimates undo its lean
+    during = ExposureCorrector(vc, sensor.exposure, speed_unit="km/h")
     rng = np.random.default_rng(args.seed)
     th, tw = texture.shape
     ox, oy = float(rng.uniform(0, tw)), float(rng.uniform(0, th))
@@ -224,8 +237,14 @@ def run(args) -> int:
 
     t0 = time.perf_counter()
     for k in _progress(range(n), n):
-        frame = render_frame(texture, sensor, MotionState(u=float(u[k]), v=float(v[k]), origin=(ox, oy)), rng=rng)
-        results.append(est.estimate(frame))
+        motion = MotionState(u=float(u[k]), v=float(v[k]), origin=(ox, oy), accel_u=float(du[k]),
+                             accel_v=float(dv[k]))
+        frame = render_frame(texture, sensor, motion, rng=rng)
+        r = est.estimate(frame)
+        if r.valid:
+            uc, vc_ = during.correct(float(t[k]), r.u, r.v)
+            r = dataclasses.replace(r, u=uc, v=vc_)
+        results.append(r)
         if k == mid:
             mid_frame = frame
         # the ground moves by (u, v) relative to the sensor: the view's origin moves back

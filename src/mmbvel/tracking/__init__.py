@@ -10,11 +10,12 @@ III-B, eqs. 28-29).
 from ._deadreckon import DeadReckoner, Mount, integrate_heading
 from ._gyro import GyroGap, GyroInterpolator, find_gyro_gaps
 from ._kalman import CHI2_2DOF_999, FilterStep, VelocityFilter, kf_predict, kf_update
-from ._tracker import Tracker, TrackRow
+from ._tracker import ExposureCorrector, Tracker, TrackRow
 
 __all__ = [
     "CHI2_2DOF_999",
     "DeadReckoner",
+    "ExposureCorrector",
     "FilterStep",
     "GyroGap",
     "GyroInterpolator",

@@ -16,9 +16,9 @@ from ..units import mps_per_unit
 from ._deadreckon import DeadReckoner, Mount
 from ._kalman import VelocityFilter
 
-__all__ = ["TrackRow", "Tracker"]
+__all__ = ["ExposureCorrector", "TrackRow", "Tracker"]
 
-_ACCEL_WINDOW = 0.3  # s of the frames' own u that give du/dt for the speed-change correction
+_ACCEL_WINDOW = 0.3  # s of the frames' own (u, v) that give du/dt and dv/dt for the speed-change correction
 _ACCEL_MIN_FRAMES = 4
 _ACCEL_MIN_U = 0.05  # x vc: slower, v is measured too poorly for the correction to matter
 _ACCEL_MAX = 15.0  # m/s^2 (1.5 g): a steeper du/dt is a wrong frame, not the vehicle
@@ -78,6 +78,70 @@ class TrackRow:
     nis: float | None = None
 
 
+class ExposureCorrector:
+    """Corrects a stream's per-frame estimates for what changes during each exposure.
+
+    The image model holds the motion still for the exposure; a vehicle does
+    not. While u changes at a, v leans by ``vc a T / (4 u)``
+    (:func:`mmbvel.physics.velocity_while_speeding_up`); while the lateral
+    speed grows along the trails, by the turn's ``w u`` and by dv/dt, u and v
+    read too large by ``1 + (w u + dv/dt) T / (4 vc)``
+    (:func:`mmbvel.physics.velocity_in_a_turn`). du/dt and dv/dt are the
+    Theil-Sen slopes of the last 0.3 s of the stream's own estimates (a wrong
+    frame in the window does not make an acceleration; at most 1.5 g); w is
+    the yaw rate of the frame, from a gyro. For a stroke whose up-stroke is
+    the exposure's first half (the triangle, or a cam locked to the exposure).
+
+    Parameters
+    ----------
+    vc : float
+        Modulation speed, in ``speed_unit``.
+    exposure : float
+        Exposure time T, s.
+    speed_unit : str
+        Unit of vc and of the estimates.
+    mirror : bool
+        The mount flips the image's y axis (:class:`Mount`): the ground then
+        turns in the image at +w instead of -w.
+
+    Examples
+    --------
+    >>> c = ExposureCorrector(25.0, 0.0115, speed_unit="km/h")
+    >>> rows = [c.correct(k / 30, 20.0 + 36.0 * k / 30, 0.0) for k in range(10)]  # 10 m/s^2
+    >>> round(rows[-1][1], 3)  # v, km/h: the lean of the speed change taken out
+    -0.084
+    """
+
+    def __init__(self, vc: float, exposure: float, *, speed_unit: str = "km/h", mirror: bool = False):
+        if not (math.isfinite(exposure) and exposure > 0):
+            raise ValueError(f"exposure must be a positive number of seconds, got {exposure!r}")
+        self.vc = float(vc)
+        self.exposure = float(exposure)
+        self._a_max = _ACCEL_MAX / mps_per_unit(speed_unit)
+        # the ground turns in the image at -w (the yaw rate w, counter-clockwise) through a mount that keeps
+        # the body's handedness, +w through a mirror
+        self._turn_sign = 1.0 if mirror else -1.0
+        self._recent = []  # (t, u, v) of the last _ACCEL_WINDOW s of estimates
+
+    def correct(self, t: float, u: float, v: float, yaw_rate: float = 0.0) -> tuple[float, float]:
+        """The image velocity (u, v) of the frame at time t, corrected; yaw_rate in rad/s, counter-clockwise."""
+        vc, T = self.vc, self.exposure
+        recent = [r for r in self._recent if t - r[0] <= _ACCEL_WINDOW and r[0] < t]
+        recent.append((t, u, v))
+        self._recent = recent
+        du = dv = 0.0
+        if len(recent) >= _ACCEL_MIN_FRAMES and recent[-1][0] - recent[0][0] >= 0.5 * _ACCEL_WINDOW:
+            ts, us, vs = np.array(recent).T
+            i, j = np.triu_indices(ts.size, 1)
+            du, dv = (min(max(float(np.median((c[j] - c[i]) / (ts[j] - ts[i]))), -self._a_max), self._a_max)
+                      for c in (us, vs))
+        if u >= _ACCEL_MIN_U * vc and du != 0.0:
+            u, v = physics.velocity_while_speeding_up(u, v, du, T, vc)
+        if yaw_rate != 0.0 or dv != 0.0:
+            u, v = physics.velocity_in_a_turn(u, v, self._turn_sign * yaw_rate, T, vc, dv)
+        return float(u), float(v)
+
+
 class Tracker:
     """Velocity and dead-reckoned path from a stream of modulated-motion-blur frames.
 
@@ -105,9 +169,10 @@ class Tracker:
         (:func:`mmbvel.physics.velocity_in_a_turn`: u and v read too large by
         ``1 + w u T / (4 vc)`` with w the ground's turn in the image, about
         0.2 % at half a g), using each frame's yaw rate, and a change of
-        speed (:func:`mmbvel.physics.velocity_while_speeding_up`: v leans by
-        ``vc a T / (4 u)``), with du/dt fitted to the last 0.3 s of the
-        frames' own u. Only for a stroke whose up-stroke is the exposure's
+        speed (:func:`mmbvel.physics.velocity_while_speeding_up`: while u
+        changes at a, v leans by ``vc a T / (4 u)``; while v changes, u and v
+        lean as in a turn), with du/dt and dv/dt fitted to the last 0.3 s of
+        the frames' own (u, v). Only for a stroke whose up-stroke is the exposure's
         first half (the triangle, or a cam locked to the exposure); ignored
         for ``stroke="cam"``.
 
@@ -148,8 +213,8 @@ class Tracker:
         # the ground turns in the image at -w (the yaw rate w, counter-clockwise) through a mount that keeps
         # the body's handedness, +w through a mirror
         self.exposure = None if getattr(estimator, "stroke", "triangle") == "cam" else exposure
-        self._turn_sign = 1.0 if self.mount.mirror else -1.0
-        self._recent_u = []  # (t, u_img) of the last _ACCEL_WINDOW s of estimates, for du/dt
+        self._during = None if self.exposure is None else ExposureCorrector(
+            estimator.vc, self.exposure, speed_unit=unit, mirror=self.mount.mirror)
         # a zero sigma from a degenerate fit would make the filter trust one frame forever
         self._sigma_floor = 1e-3 * estimator.vc
         self._sigma_unknown = 2.0 * estimator.vc  # the estimator's own "unknown" for sigma_v
@@ -201,8 +266,8 @@ class Tracker:
             else:
                 if est.valid:
                     u_img, v_img = est.u, est.v
-                    if self.exposure is not None:
-                        u_img, v_img = self._during_exposure(t, u_img, v_img, yaw_rate)
+                    if self._during is not None:
+                        u_img, v_img = self._during.correct(t, u_img, v_img, yaw_rate)
                     raw_u, raw_v = self.mount.apply(u_img, v_img, yaw_rate)
                     z = np.array([raw_u, raw_v])
                     R = self.mount.covariance(self._sigma(est.sigma_u), self._sigma(est.sigma_v))
@@ -245,26 +310,6 @@ class Tracker:
         x, y, heading = self.dead_reckoner.step(t, dr_u, dr_v, yaw_rate)
         return TrackRow(t=t, u=u, v=v, sigma_u=su, sigma_v=sv, valid=valid, reason=None if valid else reason,
                         x=x, y=y, heading=heading, yaw_rate=yaw_rate, raw_u=raw_u, raw_v=raw_v, status=status, nis=nis)
-
-    def _during_exposure(self, t, u_img, v_img, yaw_rate):
-        """The image velocity corrected for the turn and the change of speed during the exposure."""
-        vc, T = self.estimator.vc, self.exposure
-        recent = [(ti, ui) for ti, ui in self._recent_u if t - ti <= _ACCEL_WINDOW and ti < t]
-        recent.append((t, u_img))
-        self._recent_u = recent
-        if len(recent) >= _ACCEL_MIN_FRAMES and recent[-1][0] - recent[0][0] >= 0.5 * _ACCEL_WINDOW \
-                and u_img >= _ACCEL_MIN_U * vc:
-            ts, us = np.array(recent).T
-            # Theil-Sen: the median of the pairwise slopes, so that a wrong frame (one the filter will gate)
-            # does not make an acceleration; and no more than a vehicle's
-            i, j = np.triu_indices(ts.size, 1)
-            accel = float(np.median((us[j] - us[i]) / (ts[j] - ts[i])))
-            a_max = _ACCEL_MAX / mps_per_unit(self.estimator.speed_unit)
-            accel = min(max(accel, -a_max), a_max)
-            u_img, v_img = physics.velocity_while_speeding_up(u_img, v_img, accel, T, vc)
-        if yaw_rate != 0.0:
-            u_img, v_img = physics.velocity_in_a_turn(u_img, v_img, self._turn_sign * yaw_rate, T, vc)
-        return u_img, v_img
 
     def _sigma(self, s) -> float:
         if s is None or not math.isfinite(s):
