@@ -199,3 +199,34 @@ def test_estimate_warns_of_rounded_turns_on_stderr(tmp_path, textures, capsys, m
     assert main(["estimate", *paths[:3], "--vc", "25", "--stroke", "cam:0.15"]) == 0
     _, err = _lines(capsys)
     assert "rounded turns" not in err
+
+
+def test_estimate_sequence_with_exposure_corrects_the_speed_change(tmp_path, capsys):
+    """u grows at 15 m/s^2 through the exposures: with --exposure, v loses most of its lean vc a T / (4 u)."""
+    from mmbvel.sim import MotionState, SensorConfig, load_texture, render_frame
+
+    tex = load_texture("polyhaven_asphalt_floor")
+    sensor = SensorConfig(noise_sigma=2.0).with_half_stroke(40.0)
+    fps, a = 30.0, 15.0 * 3.6  # km/h per second
+    paths, ox, us = [], 300.0, []
+    for k in range(12):
+        u = 12.0 + a * k / fps
+        frame = render_frame(tex, sensor, MotionState(u=u, v=0.0, accel_u=a, origin=(ox, 200.0)), rng=k)
+        ox -= u * sensor.scale / 3.6 / fps
+        paths.append(str(tmp_path / f"f{k:02d}.png"))
+        cv2.imwrite(paths[-1], frame)
+        us.append(u)
+    main(["estimate", *paths, "--vc", "25", "--sequence", "--exposure", str(sensor.exposure)])
+    rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert all(r["valid"] for r in rows)
+    late = rows[6:]
+    lean = np.mean([25.0 * a * sensor.exposure / (4 * u) for u in us[6:]])
+    read = np.mean([r["v_read"] for r in late])
+    corrected = np.mean([r["v"] for r in late])
+    assert read > 0.5 * lean  # the lean is there
+    assert abs(corrected) < 0.5 * abs(read)
+    with pytest.raises(SystemExit) as exc:
+        main(["estimate", paths[0], "--vc", "25", "--exposure", "0"])
+    assert exc.value.code == 2
+    assert main(["estimate", paths[0], "--vc", "25", "--exposure", "0.01"]) == 2
+    assert "--exposure needs --sequence" in capsys.readouterr().err

@@ -24,6 +24,11 @@ could not be read, 2 for bad arguments.
 
 Frames are independent unless --sequence is given, which lets the
 constrained methods use the previous frame's estimate (paper eqs. 26-34).
+With --sequence, --exposure S (the camera's exposure time) corrects each
+frame for the change of speed during its exposure, from the sequence's own
+estimates at --fps: while u changes at a, v leans by vc a T / (4 u); while v
+changes, u and v by dv/dt T / (4 vc). The keys u and v are then the
+corrected velocity, and "u_read" and "v_read" the frame's own.
 
 With the default stroke, every 30th frame gets a score test for rounded
 turns (a cam); when their mean over 10 or more says so, a warning on
@@ -47,6 +52,9 @@ def add_parser(sub):
     p.add_argument("--sequence", action="store_true", help="treat the frames as consecutive (constrained methods use the previous estimate)")
     p.add_argument("--fps", type=positive_float("--fps"), default=30.0, help="frame rate for --sequence constraints (default 30)")
     p.add_argument("--speed-unit", default="km/h", choices=("km/h", "m/s", "mph"), help="unit of --vc, used only by the constraints' acceleration limits (default km/h)")
+    p.add_argument("--exposure", type=positive_float("--exposure"), default=None, metavar="S",
+                   help="with --sequence: the camera's exposure time in seconds, to correct each frame for the change "
+                        "of speed during its exposure")
     p.set_defaults(run=run)
     return p
 
@@ -54,11 +62,22 @@ def add_parser(sub):
 def run(args) -> int:
     from ..estimator import Estimator
     from ..io import FrameReadError, read_frame
+    from ..tracking import ExposureCorrector
+    from .main import UsageError
 
     est = Estimator(args.vc, args.method, speed_unit=args.speed_unit, frame_interval=1.0 / args.fps, **args.stroke)
+    during = None
+    if args.exposure is not None:
+        if not args.sequence:
+            raise UsageError("--exposure needs --sequence: the correction comes from the sequence's own speed changes")
+        if est.stroke == "cam":
+            print("mmbvel estimate: note: --exposure is ignored with --stroke cam (an unlocked stroke's up-stroke is "
+                  "not the exposure's first half)", file=sys.stderr)
+        else:
+            during = ExposureCorrector(args.vc, args.exposure, speed_unit=args.speed_unit)
     status = 0
     out = sys.stdout
-    for path in args.frames:
+    for k, path in enumerate(args.frames):
         try:
             frame = read_frame(path)
         except FrameReadError as exc:
@@ -70,6 +89,9 @@ def run(args) -> int:
             try:
                 result = est.estimate(frame)
                 record = {"file": path, **_clean(result.to_dict())}
+                if during is not None and result.valid:
+                    u, v = during.correct(k / args.fps, result.u, result.v)
+                    record.update(u=round(u, 6), v=round(v, 6), u_read=record["u"], v_read=record["v"])
             except Exception as exc:  # an estimator bug must not stop the stream
                 record = {"file": path, "u": None, "v": None, "valid": False, "sigma_u": None, "sigma_v": None,
                           "error": f"internal error: {type(exc).__name__}: {exc}"}
