@@ -298,6 +298,23 @@ def test_a_vehicle_speeding_up_is_rendered_with_the_speed_changing_during_the_ex
     assert np.std(frame.frame - _reference_frame(sim, 3, n=3000)) < 0.06 * frame.frame.std()
 
 
+def test_a_turn_too_slow_to_render_still_bends_the_trails(asphalt):
+    """Below the yaw threshold the frame is a translation, but its trails bend as the turn bends them.
+
+    The trail through the camera point at mid-exposure moves along x into the turn's field, so its lateral
+    speed grows by (-w) u (the image turns at -w): the renderer is given that as a lateral acceleration. A
+    rendered turn gets the turn itself instead (its steady field bends the trails).
+    """
+    w, u = 0.12, 12.0
+    sensor = _sensor(noise_sigma=2.0, half_stroke=40.0)
+    slow = DriveSimulator(_constant(u, 0.0, w), asphalt, sensor, seed=5)
+    turned = DriveSimulator(_constant(u, 0.0, w), asphalt, sensor, seed=5, yaw_threshold_px=0.0)
+    a, b = slow.render(20), turned.render(20)
+    assert not a.yaw_rendered and b.yaw_rendered
+    assert a.motion.yaw_rate == 0.0 and a.motion.accel_v == pytest.approx(-w * u, rel=1e-6)
+    assert b.motion.yaw_rate == pytest.approx(-w) and b.motion.accel_v == pytest.approx(0.0, abs=1e-9)
+
+
 def test_translation_matches_brute_force(asphalt):
     """The image-aligned ground patch and the renderer's origin put every pixel where the convention says."""
     smooth = cv2.GaussianBlur(asphalt, (0, 0), 1.5)

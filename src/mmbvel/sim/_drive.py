@@ -730,6 +730,9 @@ class DriveFrame:
     yaw_rendered : bool
         Whether the rotation during the exposure was rendered (see
         :class:`DriveSimulator`).
+    motion : MotionState or None
+        The motion the renderer was given for the MMB frame (in the image
+        axes, origin within its ground patch).
     """
 
     index: int
@@ -737,6 +740,7 @@ class DriveFrame:
     frame: np.ndarray
     baseline: np.ndarray | None = None
     yaw_rendered: bool = False
+    motion: MotionState | None = None
 
 
 @dataclass(frozen=True)
@@ -913,7 +917,8 @@ class DriveSimulator:
         heading_start = float(psis[k])
         c, s = math.cos(heading_start), math.sin(heading_start)
         cam = (float(xs[k]) + c * xc - s * yc, float(ys[k]) + s * xc + c * yc)
-        # no rendered turn: the view at the middle of the exposure is the closest translation
+        # no rendered turn: the view at the middle of the exposure is the closest translation (its trails bent
+        # as the turn bends them, below)
         heading = heading_start if rendered else float(self._pose[2][k])
         # the renderer's turn is steady: (u, v) is the ground's velocity at the camera point throughout, changing
         # at the exposure's mean rate of change of the camera point's body-frame velocity
@@ -922,6 +927,11 @@ class DriveSimulator:
         ends = np.array([self.times[k] - T / 2, self.times[k] + T / 2])
         ue, ve = camera_velocity(*self.motion.at(ends), self.camera_offset)
         au, av = float(ue[1] - ue[0]) / T, float(ve[1] - ve[0]) / T
+        if not rendered:
+            # a turn too slow to render (its rotation moves the corners by under the threshold) still bends the
+            # trails: the one through the camera point at mid-exposure moves along x into the turn's field, its
+            # lateral speed growing by (-w) u, as a lateral acceleration would
+            av += -w * u
         H, W = sensor.shape
         k_px = sensor.px_per_unit_time
         reach = (abs(u) + abs(v) + sensor.vc) * sensor.exposure * k_px
@@ -935,7 +945,7 @@ class DriveSimulator:
         view, rendered = self._view(k, sensor, poses)
         patch = ground_patch(self.texture, (view.x, view.y), view.heading, scale=sensor.scale, shape=sensor.shape,
                              margin=view.margin, texture_origin=self.texture_origin)
-        return render_frame(patch, sensor, view.motion, rng=rng), rendered
+        return render_frame(patch, sensor, view.motion, rng=rng), rendered, view.motion
 
     def render(self, k: int) -> DriveFrame:
         """Render frame k (and its baseline frame if asked for)."""
@@ -944,12 +954,12 @@ class DriveSimulator:
         sensor = self.sensor
         if self.phase_drift:
             sensor = replace(sensor, phase=(sensor.phase + k * self.phase_drift) % 1.0)
-        frame, rendered = self._render(k, sensor, self._start_poses[0], np.random.default_rng([self.seed, 1, k]))
+        frame, rendered, motion = self._render(k, sensor, self._start_poses[0], np.random.default_rng([self.seed, 1, k]))
         baseline = None
         if self.baseline_sensor is not None:
-            baseline, _ = self._render(k, self.baseline_sensor, self._start_poses[1],
-                                       np.random.default_rng([self.seed, 4, k]))
-        return DriveFrame(k, float(self.times[k]), frame, baseline, rendered)
+            baseline, _, _ = self._render(k, self.baseline_sensor, self._start_poses[1],
+                                          np.random.default_rng([self.seed, 4, k]))
+        return DriveFrame(k, float(self.times[k]), frame, baseline, rendered, motion)
 
     def frames(self, start: int = 0, stop: int | None = None):
         """Yield :class:`DriveFrame` for frames ``start`` to ``stop - 1`` (all by default)."""
