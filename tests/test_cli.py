@@ -121,6 +121,26 @@ def test_simulate_sequence_writes_truth(tmp_path, capsys):
     assert all(abs(d["u"] - 50.0) < 2.0 for d in lines)
 
 
+def test_simulate_accelerating_sequence_and_its_corrected_estimate(tmp_path, capsys):
+    """--accel-u: u grows from frame to frame and during each exposure; truth.csv follows it, and the estimate
+    with --sequence --exposure reads u near it and v with less lean than the frames' own reading."""
+    out = tmp_path / "faster"
+    a = 54.0  # km/h per second (15 m/s^2)
+    assert main(["simulate", "--u", "12", "--vc", "25", "--accel-u", str(a), "--frames", "12", "--noise", "2",
+                 "--exposure", "0.0115", "--texture", "polyhaven_asphalt_floor", "-o", str(out)]) == 0
+    truth = (out / "truth.csv").read_text().splitlines()[1:]
+    u_true = [float(row.split(",")[2]) for row in truth]
+    assert u_true[0] == pytest.approx(12.0) and u_true[-1] == pytest.approx(12.0 + a * 11 / 30)
+    files = sorted(str(p) for p in out.glob("frame_*.png"))
+    capsys.readouterr()
+    assert main(["estimate", *files, "--vc", "25", "--sequence", "--exposure", "0.0115"]) == 0
+    lines, _ = _lines(capsys)
+    assert all(abs(d["u"] - ut) < 0.02 * ut for d, ut in zip(lines, u_true))
+    late = lines[6:]
+    assert np.mean([d["v_read"] for d in late]) > 0.05  # the lean vc a T / (4 u): 0.12-0.17 km/h here
+    assert abs(np.mean([d["v"] for d in late])) < 0.5 * np.mean([d["v_read"] for d in late])
+
+
 def test_simulate_bad_arguments(tmp_path, capsys):
     """A bad texture or size is a one-line usage error with exit 2."""
     assert main(["simulate", "--u", "10", "--texture", "no_such_texture", "-o", str(tmp_path / "x.png")]) == 2

@@ -23,6 +23,7 @@ Examples:
   mmbvel simulate --u 40 --v 2 --vc 25 -o frame.png
   mmbvel simulate --u 60 --vc 25 --profile cam --turn-fraction 0.1 --noise 2 -o f.png
   mmbvel simulate --u 30 --vc 25 --frames 10 --fps 30 -o frames/
+  mmbvel simulate --u 20 --vc 25 --accel-u 10 --frames 30 --exposure 0.0115 -o faster/   # speeding up at 10 km/h a second
 """
 
 
@@ -44,6 +45,10 @@ def add_parser(sub):
     p.add_argument("--turn-fraction", type=finite_float("--turn-fraction"), default=0.0, help="share of the exposure the cam takes to turn (0-0.5)")
     p.add_argument("--phase", type=finite_float("--phase"), default=0.0, help="stroke phase against the exposure, in periods")
     p.add_argument("--yaw-rate", type=finite_float("--yaw-rate"), default=0.0, help="a steady turn during the exposure, rad/s (+x toward +y): the ground still passes the image centre at (u, v)")
+    p.add_argument("--accel-u", type=finite_float("--accel-u"), default=0.0, metavar="A",
+                   help="du/dt, speed unit per second: u changes during each exposure and from frame to frame "
+                        "(--u is the first frame's speed at mid-exposure)")
+    p.add_argument("--accel-v", type=finite_float("--accel-v"), default=0.0, metavar="A", help="dv/dt, likewise")
     p.add_argument("--roll-amplitude", type=finite_float("--roll-amplitude"), default=0.0, help="roll vibration amplitude, degrees")
     p.add_argument("--roll-frequency", type=finite_float("--roll-frequency"), default=0.0, help="roll vibration frequency, Hz")
     p.add_argument("--camera-height", type=positive_float("--camera-height"), default=0.3, help="lens height above ground, m (default 0.3)")
@@ -90,21 +95,27 @@ def run(args) -> int:
     ox, oy = rng.uniform(0, texture.shape[1]), rng.uniform(0, texture.shape[0])
     out = Path(args.out)
     k = SPEED_UNITS[args.speed_unit] * args.scale / args.fps  # px of ground travel per frame per unit speed
+    au, av = args.accel_u, args.accel_v
     if args.frames == 1 and out.suffix:
         motion = MotionState(u=args.u, v=args.v, yaw_rate=args.yaw_rate, roll_amplitude_deg=args.roll_amplitude,
-                             roll_frequency_hz=args.roll_frequency, origin=(ox, oy))
+                             roll_frequency_hz=args.roll_frequency, origin=(ox, oy), accel_u=au, accel_v=av)
         write_frame(out, render_frame(texture, sensor, motion, rng=rng))
         print(f"wrote {out} (u={args.u:g}, v={args.v:g}, vc={args.vc:g} {args.speed_unit}, half-stroke {sensor.half_stroke_px:.1f} px, exposure {sensor.exposure * 1e3:.2f} ms)")
         return 0
     out.mkdir(parents=True, exist_ok=True)
     rows = []
     for i in range(args.frames):
-        motion = MotionState(u=args.u, v=args.v, yaw_rate=args.yaw_rate, roll_amplitude_deg=args.roll_amplitude,
+        t = i / args.fps
+        u, v = args.u + au * t, args.v + av * t
+        # the ground travels u t + au t^2 / 2 (in frames: i u + au i^2 / (2 fps)) from the first frame
+        dx = i * args.u + 0.5 * au * i * t
+        dy = i * args.v + 0.5 * av * i * t
+        motion = MotionState(u=u, v=v, yaw_rate=args.yaw_rate, roll_amplitude_deg=args.roll_amplitude,
                              roll_frequency_hz=args.roll_frequency, roll_phase=float(rng.uniform(0, 2 * np.pi)),
-                             origin=(ox - i * args.u * k, oy - i * args.v * k))
+                             origin=(ox - dx * k, oy - dy * k), accel_u=au, accel_v=av)
         name = f"frame_{i:05d}.png"
         write_frame(out / name, render_frame(texture, sensor, motion, rng=rng))
-        rows.append((name, i / args.fps, args.u, args.v))
+        rows.append((name, t, u, v))
     with open(out / "truth.csv", "w", newline="") as fh:
         wr = csv.writer(fh)
         wr.writerow(["file", "t", "u", "v"])
