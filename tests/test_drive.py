@@ -357,8 +357,10 @@ def test_an_unlocked_stroke_drifts_in_phase_from_frame_to_frame(asphalt, tmp_pat
     out = tmp_path / "drive"
     assert main(["simulate-drive", "--scenario", "straight", "--duration", "0.1", "--out", str(out), "--profile", "cam",
                  "--turn-fraction", "0.1", "--phase-drift", "0.2", *_FAST]) == 0
-    assert json.loads((out / "drive.json").read_text())["phase_drift_per_frame"] == 0.2
-    capsys.readouterr()
+    settings = json.loads((out / "drive.json").read_text())
+    assert settings["phase_drift_per_frame"] == 0.2
+    # the summary says how to track the drive, with the exposure its corrections need
+    assert f"--exposure {settings['exposure_s']:.6g}" in capsys.readouterr().out
     with pytest.raises(SystemExit) as exc:
         main(["simulate-drive", "--scenario", "straight", "--out", str(tmp_path / "x"), "--phase-drift", "inf"])
     assert exc.value.code == 2 and "--phase-drift must be finite" in capsys.readouterr().err

@@ -185,5 +185,7 @@ def run(args) -> int:
     print(f"wrote {len(sim)} frames to {out}/: {sim.duration:.1f} s, {sim.distance:.0f} m, speed "
           f"{speed.min():.2f}-{speed.max():.2f} m/s ({speed.min() * 3.6:.0f}-{speed.max() * 3.6:.0f} km/h), "
           f"{len(sim) / max(elapsed, 1e-9):.1f} frames/s")
+    print(f"track it with: mmbvel track {out}/frames --vc {sim.sensor.vc:.6g} --fps {sim.fps:g} --gyro {out}/gyro.csv "
+          f"--exposure {sim.sensor.exposure:.6g}" + (f" --stationary-start {args.standstill:g}" if args.standstill else ""))
     sys.stdout.flush()
     return 0
