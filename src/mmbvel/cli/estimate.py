@@ -70,7 +70,7 @@ def run(args) -> int:
     if args.exposure is not None:
         if not args.sequence:
             raise UsageError("--exposure needs --sequence: the correction comes from the sequence's own speed changes")
-        if est.stroke == "cam":
+        if not ExposureCorrector.applies_to(est.stroke):
             print("mmbvel estimate: note: --exposure is ignored with --stroke cam (an unlocked stroke's up-stroke is "
                   "not the exposure's first half)", file=sys.stderr)
         else:

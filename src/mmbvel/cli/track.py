@@ -130,7 +130,7 @@ def run(args) -> int:
 
     from ..estimator import Estimator
     from ..io import FrameSourceError, LogFormatError, Prefetcher, TumWriter, VelocityWriter, open_source, read_gyro
-    from ..tracking import CHI2_2DOF_999, GyroInterpolator, Mount, Tracker, VelocityFilter
+    from ..tracking import CHI2_2DOF_999, ExposureCorrector, GyroInterpolator, Mount, Tracker, VelocityFilter
     from .main import UsageError
 
     if not (args.stationary_start >= 0 and np.isfinite(args.stationary_start)):
@@ -207,7 +207,7 @@ def run(args) -> int:
     if args.exposure is not None and tracker.exposure is None:
         say.note("--exposure is ignored with --stroke cam (an unlocked stroke's up-stroke is not the exposure's "
                  "first half)")
-    elif args.exposure is None and tracker.exposure is None and getattr(estimator, "stroke", "") != "cam":
+    elif args.exposure is None and ExposureCorrector.applies_to(estimator.stroke):
         say.note("no --exposure: the frames are not corrected for what changes during the exposure (v leans by "
                  "vc a T / (4 u) while the speed changes, u by w u T / (4 vc) in a turn); give the camera's exposure "
                  "time to correct them")

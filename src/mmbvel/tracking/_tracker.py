@@ -123,6 +123,12 @@ class ExposureCorrector:
         self._turn_sign = 1.0 if mirror else -1.0
         self._recent = []  # (t, u, v) of the last _ACCEL_WINDOW s of estimates
 
+    @staticmethod
+    def applies_to(stroke) -> bool:
+        """Whether the correction holds for an Estimator's ``stroke``: not for ``"cam"``, an unlocked stroke,
+        whose up-stroke is not the exposure's first half."""
+        return stroke != "cam"
+
     def correct(self, t: float, u: float, v: float, yaw_rate: float = 0.0) -> tuple[float, float]:
         """The image velocity (u, v) of the frame at time t, corrected; yaw_rate in rad/s, counter-clockwise."""
         vc, T = self.vc, self.exposure
@@ -193,8 +199,6 @@ class Tracker:
     def __init__(self, estimator, *, mount: Mount | None = None, velocity_filter="auto", reset_after: float | None = None,
                  exposure: float | None = None):
         unit = estimator.speed_unit
-        if exposure is not None and not (math.isfinite(exposure) and exposure > 0):
-            raise ValueError(f"exposure must be a positive number of seconds, got {exposure!r}")
         self.estimator = estimator
         self.mount = mount if mount is not None else Mount(speed_unit=unit)
         if self.mount.speed_unit != unit:
@@ -210,11 +214,12 @@ class Tracker:
             reset_after = velocity_filter.reset_after if velocity_filter is not None else 1.0
         self.reset_after = float(reset_after)
         self.dead_reckoner = DeadReckoner(speed_unit=unit)
-        # the ground turns in the image at -w (the yaw rate w, counter-clockwise) through a mount that keeps
-        # the body's handedness, +w through a mirror
-        self.exposure = None if getattr(estimator, "stroke", "triangle") == "cam" else exposure
-        self._during = None if self.exposure is None else ExposureCorrector(
-            estimator.vc, self.exposure, speed_unit=unit, mirror=self.mount.mirror)
+        self._during = None
+        if exposure is not None:
+            during = ExposureCorrector(estimator.vc, exposure, speed_unit=unit, mirror=self.mount.mirror)
+            if ExposureCorrector.applies_to(getattr(estimator, "stroke", "triangle")):
+                self._during = during
+        self.exposure = None if self._during is None else self._during.exposure
         # a zero sigma from a degenerate fit would make the filter trust one frame forever
         self._sigma_floor = 1e-3 * estimator.vc
         self._sigma_unknown = 2.0 * estimator.vc  # the estimator's own "unknown" for sigma_v
