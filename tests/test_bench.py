@@ -148,3 +148,31 @@ def test_accuracy_benchmark_with_the_cam_stroke_model(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["bench", "accuracy", "--stroke", "oval"])
     assert exc.value.code == 2 and "--stroke must be" in capsys.readouterr().err
+
+
+def test_turn_benchmark_pairs_the_turns_and_regresses_u_on_the_bend():
+    """Each case renders at +w and -w; the summary pairs them and regresses u's error on w u T / (4 vc): frames that
+    lean by 0.9 of it fail the target, frames that do not lean pass; a real (tiny) run gives a finite slope."""
+    from mmbvel.bench.turn import format_turn, make_turn_cases, run_turn, summarize_turn
+
+    cases = make_turn_cases(3, seed=5)
+    assert len(cases) == 3 and all(5.0 <= c.u <= 60.0 and 0 < c.lateral_accel <= 15.0 for c in cases)
+    records = run_turn(cases, frames_per_case=1)
+    assert len(records) == 6 and sorted(r["sign"] for r in records) == [-1.0, -1.0, -1.0, 1.0, 1.0, 1.0]
+    summary = summarize_turn(records)
+    assert summary["pairs"] == sum(1 for c in cases if all(r["valid"] for r in records if r["seed"] == c.seed))
+    assert np.isfinite(summary["slope_G"][0]) and summary["eu_pct"] < 3.0
+    assert "target |slope| <= 0.2" in format_turn(summary)
+
+    rng = np.random.default_rng(3)
+    synthetic = []
+    for i in range(200):
+        G = rng.uniform(0.0005, 0.01)
+        for sign in (1.0, -1.0):
+            synthetic.append({"seed": i, "frame": 0, "valid": True, "u_true": 20.0, "v_true": 0.0, "G": sign * G,
+                              "lever": 0.0, "lateral_accel": 5.0 * sign, "v": 0.0, "sign": sign})
+    for lean, passed in ((0.9, False), (0.0, True)):
+        for r in synthetic:
+            r["u"] = 20.0 * (1.0 + lean * r["G"] + rng.normal(0.0, 0.001))
+        s = summarize_turn(synthetic)
+        assert s["slope_G"][0] == pytest.approx(lean, abs=0.05) and s["passed"] is passed and s["resolved"]

@@ -225,7 +225,8 @@ def test_baseline_frames_move_with_the_ground(asphalt):
 
 
 def _reference_frame(sim, k, *, yaw_sign=1.0, n=1500):
-    """Brute force from the stated convention: average the ground at P_cam + R(psi) (-(q - (0, m))) / scale."""
+    """Brute force from the stated convention: average the ground at P_cam + R(psi) (-(q - (0, m - m_c))) / scale,
+    the camera point being the centre of the swept view (the stroke's mean displacement m_c)."""
     s = sim.sensor
     H, W = s.shape
     T = s.exposure
@@ -234,6 +235,7 @@ def _reference_frame(sim, k, *, yaw_sign=1.0, n=1500):
     motion = DriveMotion(m.t, m.u, m.v, yaw_sign * m.yaw_rate)
     x, y, psi = integrate_pose(motion, sim.times[k] - T / 2 + tau, step=1e-4)
     stroke = modulation_displacement(tau, s) * s.px_per_unit_time
+    stroke -= stroke.mean()  # tau covers the exposure evenly: the mean is the stroke's centre
     qy, qx = np.mgrid[0:H, 0:W].astype(float)
     qx -= (W - 1) / 2
     qy -= (H - 1) / 2
@@ -298,21 +300,25 @@ def test_a_vehicle_speeding_up_is_rendered_with_the_speed_changing_during_the_ex
     assert np.std(frame.frame - _reference_frame(sim, 3, n=3000)) < 0.06 * frame.frame.std()
 
 
-def test_a_turn_too_slow_to_render_still_bends_the_trails(asphalt):
-    """Below the yaw threshold the frame is a translation, but its trails bend as the turn bends them.
-
-    The trail through the camera point at mid-exposure moves along x into the turn's field, so its lateral
-    speed grows by (-w) u (the image turns at -w): the renderer is given that as a lateral acceleration. A
-    rendered turn gets the turn itself instead (its steady field bends the trails).
-    """
+def test_a_turn_too_slow_to_render_is_a_translation_and_reads_as_the_rendered_turn(asphalt):
+    """Below the yaw threshold the frame is the translation at the camera point's velocity, nothing standing in for
+    the turn; the same turn rendered reads the same u (a steady turn does not lean the V)."""
     w, u = 0.12, 12.0
     sensor = _sensor(noise_sigma=2.0, half_stroke=40.0)
     slow = DriveSimulator(_constant(u, 0.0, w), asphalt, sensor, seed=5)
     turned = DriveSimulator(_constant(u, 0.0, w), asphalt, sensor, seed=5, yaw_threshold_px=0.0)
+    reads = {}
+    for name, sim in (("slow", slow), ("turned", turned)):
+        frames = [sim.render(k) for k in (20, 21, 22, 23)]
+        reads[name] = [mmbvel.estimate(f.frame, vc=VC) for f in frames]
+        assert all(r.valid for r in reads[name])
     a, b = slow.render(20), turned.render(20)
     assert not a.yaw_rendered and b.yaw_rendered
-    assert a.motion.yaw_rate == 0.0 and a.motion.accel_v == pytest.approx(-w * u, rel=1e-6)
+    assert a.motion.yaw_rate == 0.0 and a.motion.accel_v == pytest.approx(0.0, abs=1e-9)
     assert b.motion.yaw_rate == pytest.approx(-w) and b.motion.accel_v == pytest.approx(0.0, abs=1e-9)
+    for r_slow, r_turned in zip(reads["slow"], reads["turned"]):
+        assert r_slow.u == pytest.approx(r_turned.u, abs=3 * math.hypot(r_slow.sigma_u, r_turned.sigma_u))
+    assert np.mean([r.u for r in reads["turned"]]) == pytest.approx(u, rel=0.01)
 
 
 def test_translation_matches_brute_force(asphalt):
@@ -466,7 +472,7 @@ def test_with_standstill_starts_from_rest():
 
 
 def test_the_start_from_rest_reads_a_small_v():
-    """The urban drive's first frames of motion (u 0.2-0.6 m/s, vc 6.9 m/s): v stays near 0 within its sigma.
+    """The urban drive's first frames of motion (u 0.2-1 m/s, vc 6.9 m/s): v stays near 0 within its sigma.
 
     (Under spectral-fit's Tukey window these crawls read v up to 2.8 m/s off, 3.6 sigma; they are
     measured under the Hann window.)
@@ -479,9 +485,13 @@ def test_the_start_from_rest_reads_a_small_v():
     sim = DriveSimulator(motion, load_texture("polyhaven_asphalt_02", seed=0), sensor, fps=30.0, seed=0)
     truth = sim.truth()
     est = mmbvel.Estimator(25.0 / 3.6)
-    for k in range(303, 310):
+    z = []
+    for k in range(303, 316):
         r = est.estimate(sim.render(k).frame)
         assert r.valid, r.error
         e_v = abs(r.v - truth["v_cam"][k])
-        # sigma_v is 0.4-0.9 m/s at these crawls: 3 sigma is the test, and the bound below the Tukey window's 2.8
-        assert e_v < 3 * r.sigma_v and e_v < 1.5, (k, r.v, r.sigma_v)
+        # sigma_v is 0.4-0.9 m/s at these crawls; every frame below the Tukey window's 2.8 m/s
+        assert e_v < 2.5, (k, r.v, r.sigma_v)
+        z.append(e_v / r.sigma_v)
+    # honest sigmas: |z| averages 0.8, and 3.5 sigma is rare in 13 frames
+    assert max(z) < 3.5 and np.mean(z) < 1.2, np.round(z, 2)

@@ -343,43 +343,145 @@ def test_standstill():
     assert beta == pytest.approx(0.0)
 
 
-def test_a_steady_turn_reads_u_high_by_w_u_t_over_4_vc_and_the_correction_takes_it_out():
-    """Frames at +w and -w (same ground, origin and noise): the part of u's error that changes sign with the turn
-    is about w u T / (4 vc) (0.1-0.3 % here at 5 m/s^2), and velocity_in_a_turn leaves under half of it."""
+def _paired_turn_lean(render, n_pairs, rng, u_range=(4.0, 6.0), lateral_accel=12.0):
+    """Mean over frame pairs at +w and -w (same ground, origin and noise) of (u(+w) - u(-w)) / (2 u), with the
+    lean of the old convention (the view at m = 0 as the reference: w m_c / u) and w u T / (4 vc) for scale."""
+    from mmbvel.estimator import Estimator
+
+    leans, lever, bend = [], [], []
+    for i in range(n_pairs):
+        u = float(rng.uniform(*u_range))
+        w = lateral_accel / u
+        reads, (T, hs, scale) = [], (None, None, None)
+        for sign in (1.0, -1.0):
+            frame, (T, hs, scale) = render(u, sign * w, i)
+            r = Estimator(VC_TURN, speed_unit="m/s").estimate(frame)
+            assert r.valid
+            reads.append(r.u)
+        leans.append((reads[0] - reads[1]) / (2 * u))
+        lever.append(w * (hs / 2) / (scale * u))
+        bend.append(w * u * T / (4 * VC_TURN))
+    return np.mean(leans), np.std(leans) / np.sqrt(n_pairs), np.mean(lever), np.mean(bend)
+
+
+VC_TURN = 10.0
+
+
+def test_a_steady_turn_does_not_lean_u_on_frames_of_a_brute_force_render():
+    """Frames rendered apart from mmbvel.sim (a vehicle's pose integrated in the world, every pixel sampled at
+    every step; tests/brute_force.py) at +w and -w: u reads the velocity at the centre of the swept view. The bend
+    of one trail through the turn's field, w u T / (4 vc), does not show, nor does the lean that taking the view
+    at the stroke's start as the reference would give (w m_c / u, 4 x larger here)."""
+    from brute_force import brute_force_frame
+
+    from mmbvel import sim
+
+    tex = sim.load_texture("polyhaven_asphalt_02").astype(float)
+    sensor = sim.SensorConfig(vc=VC_TURN, speed_unit="m/s", scale=625.0).with_half_stroke(40.0)
+    rng = np.random.default_rng(26)
+
+    def render(u, w, i):
+        k = sensor.px_per_unit_time
+        r = np.random.default_rng([26, i])
+        origin = tuple(r.uniform(0, 1500, 2))
+        f = brute_force_frame(tex, u_px=u * k, v_px=0.02 * u * k, w=w, exposure=sensor.exposure, half_stroke_px=40.0,
+                              shape=(96, 128), origin=origin, n=400)
+        f = np.clip(np.rint(f + r.normal(0.0, 2.0, f.shape)), 0, 255).astype(np.uint8)
+        return f, (sensor.exposure, 40.0, 625.0)
+
+    lean, se, lever, bend = _paired_turn_lean(render, 6, rng)
+    assert lever > 3 * bend > 0.002
+    assert abs(lean) < max(3 * se, 0.3 * bend)
+    assert abs(lean) < 0.25 * lever
+
+
+def test_a_steady_turn_does_not_lean_u_on_the_simulators_frames():
+    """The simulator's turning frames read as the brute force's do: u at the centre of the swept view."""
+    from mmbvel import sim
+
+    tex = sim.load_texture("polyhaven_asphalt_04")
+    sensor = sim.SensorConfig(vc=VC_TURN, speed_unit="m/s", scale=625.0, noise_sigma=2.0).with_half_stroke(40.0)
+    rng = np.random.default_rng(27)
+
+    def render(u, w, i):
+        origin = tuple(np.random.default_rng([27, i]).uniform(0, 1500, 2))
+        motion = sim.MotionState(u=u, v=0.02 * u, yaw_rate=w, origin=origin)
+        return sim.render_frame(tex, sensor, motion, rng=i), (sensor.exposure, 40.0, 625.0)
+
+    lean, se, lever, bend = _paired_turn_lean(render, 8, rng)
+    assert abs(lean) < max(3 * se, 0.3 * bend)
+    assert abs(lean) < 0.25 * lever
+
+
+def test_a_change_of_u_or_v_during_the_exposure_leans_a_brute_force_render_as_the_corrections_model():
+    """Frames rendered apart from mmbvel.sim with u changing at +-a, then v at +-a, during the exposure (same ground
+    and noise): the part of v's error that changes sign with du/dt is about vc a T / (4 u), and of u's with dv/dt
+    about u a T / (4 vc); velocity_while_speeding_up and velocity_while_v_changes leave under half of each."""
+    from brute_force import brute_force_frame
+
     from mmbvel import sim
     from mmbvel.estimator import Estimator
 
-    rng = np.random.default_rng(1)
-    tex = sim.load_texture("polyhaven_asphalt_floor")
-    before, after, predicted = [], [], []
-    for i in range(8):
-        u, v, hs = float(rng.uniform(30, 90)), float(rng.uniform(-3, 3)), float(rng.uniform(30, 50))
-        sensor = sim.SensorConfig(noise_sigma=2.0).with_half_stroke(hs)
-        w = 5.0 / (u / 3.6)  # a lateral acceleration of 5 m/s^2
-        origin = tuple(rng.uniform(0, 800, 2))
-        reads = []
-        for sign in (1.0, -1.0):
-            frame = sim.render_frame(tex, sensor, sim.MotionState(u=u, v=v, yaw_rate=sign * w, origin=origin), rng=i)
-            r = Estimator(25.0).estimate(frame)
-            assert r.valid
-            reads.append((r.u, ph.velocity_in_a_turn(r.u, r.v, sign * w, sensor.exposure, 25.0)[0]))
-        (up, up_c), (down, down_c) = reads
-        before.append((up - down) / (2 * u))
-        after.append((up_c - down_c) / (2 * u))
-        predicted.append(w * u * sensor.exposure / (4 * 25.0))
-    assert np.mean(before) == pytest.approx(np.mean(predicted), rel=0.5)
-    assert abs(np.mean(after)) < 0.5 * np.mean(before)
+    tex = sim.load_texture("polyhaven_asphalt_02").astype(float)
+    sensor = sim.SensorConfig(vc=VC_TURN, speed_unit="m/s", scale=625.0).with_half_stroke(40.0)
+    k, T, a = sensor.px_per_unit_time, sensor.exposure, 40.0
+    leans = {"u": [], "v": []}
+    for i in range(6):
+        r = np.random.default_rng([28, i])
+        origin, noise = tuple(r.uniform(0, 1500, 2)), r.normal(0.0, 2.0, (96, 128))
+        u = float(r.uniform(6.0, 10.0))
+        for which in ("u", "v"):
+            reads = []
+            for sign in (1.0, -1.0):
+                acc = {f"accel_{which}_px": sign * a * k}
+                f = brute_force_frame(tex, u_px=u * k, v_px=0.02 * u * k, w=0.0, exposure=T, half_stroke_px=40.0,
+                                      shape=(96, 128), origin=origin, n=400, **acc)
+                est = Estimator(VC_TURN, speed_unit="m/s").estimate(np.clip(np.rint(f + noise), 0, 255).astype(np.uint8))
+                assert est.valid
+                if which == "u":
+                    corrected = ph.velocity_while_speeding_up(est.u, est.v, sign * a, T, VC_TURN)[1]
+                    reads.append((est.v, corrected, VC_TURN * a * T / (4 * u)))
+                else:
+                    corrected = ph.velocity_while_v_changes(est.u, est.v, sign * a, T, VC_TURN)[0] / u
+                    reads.append((est.u / u, corrected, a * T / (4 * VC_TURN)))
+            (up, up_c, predicted), (down, down_c, _) = reads
+            leans[which].append(((up - down) / 2, (up_c - down_c) / 2, predicted))
+    for which in ("u", "v"):
+        before, after, predicted = np.mean(leans[which], axis=0)
+        assert before == pytest.approx(predicted, rel=0.35), which
+        assert abs(after) < 0.5 * before, which
 
 
-def test_velocity_in_a_turn_inverts_the_lean_of_both_slopes():
-    """Slopes read with the up-stroke at v - w u T / 4 and the return at v + w u T / 4 give back (u, v)."""
-    u, v, vc, w, T = 40.0, 1.5, 25.0, 0.9, 0.012
-    d = w * u * T / 4
+def test_a_turn_rendered_in_one_piece_does_not_lean_u():
+    """A slow turn at the drive's step bound (0.25 px) is rendered as one rotated ground and one PSF: the PSF
+    follows the field at the image centre, so the frames do not lean. (A PSF that turned with the ground instead
+    read u 1.2 x w u T / (4 vc) low; the travel of the centre's point at t = 0, as far high.)"""
+    from mmbvel import sim
+
+    tex = sim.load_texture("polyhaven_asphalt_02")
+    sensor = sim.SensorConfig(vc=VC_TURN, speed_unit="m/s", scale=625.0, noise_sigma=2.0,
+                              max_step_px=0.25).with_half_stroke(26.0)
+
+    def render(u, w, i):
+        origin = tuple(np.random.default_rng([29, i]).uniform(0, 1500, 2))
+        motion = sim.MotionState(u=u, v=0.02 * u, yaw_rate=w, origin=origin)
+        return sim.render_frame(tex, sensor, motion, rng=i), (sensor.exposure, 26.0, 625.0)
+
+    lean, se, _, bend = _paired_turn_lean(render, 8, np.random.default_rng(29), u_range=(28.0, 32.0),
+                                          lateral_accel=10.0)
+    assert bend > 0.0015
+    assert abs(lean) < max(3 * se, 0.3 * bend)
+
+
+def test_velocity_while_v_changes_inverts_the_lean_of_both_slopes():
+    """Slopes read with the up-stroke at v - a T / 4 and the return at v + a T / 4 give back (u, v) exactly."""
+    u, v, vc, a, T = 40.0, 1.5, 25.0, 30.0, 0.012
+    d = a * T / 4
     m1, m2 = (vc + v - d) / u, (v + d - vc) / u
     u_read, v_read = ph.velocity_from_slopes(m1, m2, vc)
     assert u_read > u
-    assert ph.velocity_in_a_turn(u_read, v_read, w, T, vc) == pytest.approx((u, v), rel=1e-12)
-    assert ph.velocity_in_a_turn(u_read, v_read, 0.0, T, vc) == (u_read, v_read)
+    assert ph.velocity_while_v_changes(u_read, v_read, a, T, vc) == pytest.approx((u, v), rel=1e-12)
+    assert ph.velocity_while_v_changes(u_read, v_read, 0.0, T, vc) == (u_read, v_read)
 
 
 def test_a_speed_change_during_the_exposure_leans_v_and_the_correction_takes_it_out():

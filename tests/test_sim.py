@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -364,24 +366,31 @@ def test_unknown_texture_raises():
         sim.load_texture("no_such_road_surface")
 
 
-def test_a_turn_is_steady_the_ground_passes_the_image_centre_at_u_v_throughout():
-    """With yaw the path is the travel of the point at the centre at t = 0 under the field (u, v) + w J q.
-
-    Its velocity is (u, v) turned by w t (plus the stroke's). Translating at (u, v) while turning instead leaves
-    the velocity at the centre turning with the ground: by w u T / 2 along y over the exposure (0.46 km/h here).
-    """
+def test_a_turn_is_steady_the_ground_passes_the_centre_of_the_swept_view_at_u_v_throughout():
+    """With yaw the path is the travel D(t) of the view at m = 0 under the turn's field, D' = R(w t) (u - w m_c, v),
+    m_c the stroke's centre: the field is (u, v) at the centre of the swept view, so the image centre, swept across
+    it, sees u + w (m - m_c) and (u, v) on average over the exposure."""
     sensor = SensorConfig(bit_depth=None).with_half_stroke(40.0)
     k, T = sensor.px_per_unit_time, sensor.exposure
+    m_c = sim.stroke_centre(sensor)
+    assert m_c == pytest.approx(sensor.vc * T / 4, rel=1e-6)
     u, v, w = 40.0, 1.5, -3.0
     t, x, y = psf_path(sensor, MotionState(u=u, v=v, yaw_rate=w), n=20001)
     _, _, y0 = psf_path(sensor, MotionState(), n=20001)  # the stroke alone
     dt = t[1] - t[0]
     vx, vy = np.gradient(x, dt), np.gradient(y - y0, dt)
     c, s = np.cos(w * t), np.sin(w * t)
+    u0 = u - w * m_c
     inner = slice(100, -100)
-    np.testing.assert_allclose(vx[inner], ((c * u - s * v) * k)[inner], rtol=0, atol=1e-6 * u * k)
-    np.testing.assert_allclose(vy[inner], ((s * u + c * v) * k)[inner], rtol=0, atol=1e-6 * u * k)
-    assert abs(w) * u * T / 2 > 0.4  # the old convention's error in v, km/h
+    np.testing.assert_allclose(vx[inner], ((c * u0 - s * v) * k)[inner], rtol=0, atol=1e-6 * u * k)
+    np.testing.assert_allclose(vy[inner], ((s * u0 + c * v) * k)[inner], rtol=0, atol=1e-6 * u * k)
+    # the ground's velocity at the image centre, (u0, v) + w J (0, -m) in the turning view, averages (u, v)
+    m = y0 / k
+    assert np.mean(u0 + w * m) == pytest.approx(u, rel=1e-6)
+    # a stroke with a phase has its centre elsewhere against m = 0: its own middle all the same
+    shifted = replace(sensor, phase=0.3)
+    m = sim.modulation_displacement(t, shifted)
+    assert sim.stroke_centre(shifted) == pytest.approx((m.max() + m.min()) / 2, rel=1e-3)
 
 
 def test_yaw_by_subintervals_matches_the_per_step_reference():
@@ -396,3 +405,19 @@ def test_yaw_by_subintervals_matches_the_per_step_reference():
         diff = np.abs(fast - exact).mean()
         assert diff < 0.1
         assert diff < 0.5 * np.abs(still - exact).mean()  # the yaw is really rendered
+
+
+def test_yaw_by_subintervals_holds_for_a_trail_longer_than_the_frame():
+    """240 px of travel on a 128 px frame: each sub-interval's PSF follows the field at the image centre, so the
+    frame stays close to the per-step reference. A PSF following the travel of the point at the centre at t = 0
+    put it 3.7 x further away."""
+    import cv2
+
+    tex = cv2.GaussianBlur(sim.load_texture("polyhaven_asphalt_02").astype(np.float32), (0, 0), 1.5)
+    sensor = sim.SensorConfig(bit_depth=None, shape=(96, 128)).with_half_stroke(30)
+    for yaw in (4.0, -4.0):
+        motion = sim.MotionState(u=100.0, v=2.0, yaw_rate=yaw, origin=(300.5, 400.25))
+        exact = sim.render_frame(tex, sensor, motion, exact_yaw=True)
+        fast = sim.render_frame(tex, sensor, motion)
+        still = sim.render_frame(tex, sensor, sim.MotionState(u=100.0, v=2.0, origin=(300.5, 400.25)))
+        assert np.abs(fast - exact).mean() < 0.02 * np.abs(still - exact).mean()

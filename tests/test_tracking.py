@@ -248,25 +248,16 @@ def test_tracker_without_filter_writes_raw_estimates():
     assert rows[2].y == pytest.approx(10.0 * 2 / FPS + 0.5 / FPS, rel=1e-6)
 
 
-def test_tracker_corrects_a_frame_for_the_turn_during_its_exposure():
-    """With the exposure, u and v are divided by 1 + w_img u T / (4 vc); the ground turns in the image at -w
-    through the default mount and at +w through a mirror; nothing changes without a turn, exposure or for a cam."""
+def test_tracker_leaves_a_steady_turn_alone_and_corrects_nothing_without_an_exposure_or_for_a_cam():
+    """A frame's turn (its yaw rate) changes nothing in the image velocity: a steady turn does not lean the V,
+    through the default mount or a mirror; without an exposure, or for an unlocked cam, nothing is corrected."""
     T, w, u = 0.0115, 0.8, 12.0
-    k = T / (4 * VC)
-    rows = {}
-    for name, kw in (("plain", {}), ("mirror", {"mount": Mount(mirror=True)})):
-        tr = Tracker(_Scripted([_ok(u, 0.5), _ok(u, 0.5)]), velocity_filter=None, exposure=T, **kw)
-        rows[name] = (tr.process(0.0, np.zeros((4, 4)), w), tr.process(1 / FPS, np.zeros((4, 4)), 0.0))
-    turned, straight = rows["plain"]
-    assert turned.raw_u == pytest.approx(u / (1 - w * k * u), rel=1e-12)  # w_img = -w: u read low, made larger
-    assert turned.raw_v == pytest.approx(0.5 / (1 - w * k * u), rel=1e-12)
-    assert straight.raw_u == pytest.approx(u)
-    mirrored = rows["mirror"][0]
-    assert mirrored.raw_u == pytest.approx(u / (1 + w * k * u), rel=1e-12)
-    assert mirrored.raw_v == pytest.approx(-0.5 / (1 + w * k * u), rel=1e-12)  # the mirror flips v, too
-
-    no_exposure = Tracker(_Scripted([_ok(u)]), velocity_filter=None).process(0.0, np.zeros((4, 4)), w)
-    assert no_exposure.raw_u == pytest.approx(u)
+    for mount in (Mount(), Mount(mirror=True)):
+        tr = Tracker(_Scripted([_ok(u, 0.5), _ok(u, 0.5)]), velocity_filter=None, exposure=T, mount=mount)
+        turned, straight = tr.process(0.0, np.zeros((4, 4)), w), tr.process(1 / FPS, np.zeros((4, 4)), 0.0)
+        ref = Tracker(_Scripted([_ok(u, 0.5)]), velocity_filter=None, mount=mount).process(0.0, np.zeros((4, 4)), w)
+        assert (turned.raw_u, turned.raw_v) == pytest.approx((ref.raw_u, ref.raw_v), rel=1e-12)
+        assert straight.raw_u == pytest.approx(u)
     cam = _Scripted([_ok(u)])
     cam.stroke = "cam"
     tr = Tracker(cam, velocity_filter=None, exposure=T)
@@ -298,8 +289,8 @@ def test_tracker_corrects_v_for_the_speed_change_during_the_exposure():
         assert r.raw_v == pytest.approx(0.2 - VC * a * T / (4 * u), rel=0.02)
 
 
-def test_tracker_corrects_u_for_a_lateral_speed_change_as_for_a_turn():
-    """v ramps at 2 m/s^2 with u steady: u and v are divided by 1 + a_v T / (4 vc), as a turn's w u would."""
+def test_tracker_corrects_u_for_a_lateral_speed_change():
+    """v ramps at 2 m/s^2 with u steady: u and v read high by 1 / (1 - a_v T / (4 vc)), and lose it."""
     T, a_v, u = 0.0115, 2.0, 10.0
     vs = [0.1 + a_v * k / FPS for k in range(12)]
     tr = Tracker(_Scripted([_ok(u, v) for v in vs]), velocity_filter=None, exposure=T)
@@ -307,8 +298,8 @@ def test_tracker_corrects_u_for_a_lateral_speed_change_as_for_a_turn():
     G = a_v * T / (4 * VC)
     assert rows[0].raw_u == pytest.approx(u)
     for r, v in zip(rows[6:], vs[6:]):
-        assert r.raw_u == pytest.approx(u / (1 + G), rel=1e-9)
-        assert r.raw_v == pytest.approx(v / (1 + G), rel=1e-9)
+        assert r.raw_u == pytest.approx(u * (1 - G), rel=1e-9)
+        assert r.raw_v == pytest.approx(v * (1 - G), rel=1e-9)
 
 
 # ------------------------------------------------------------------ frame sources and the prefetcher
@@ -490,7 +481,7 @@ def test_track_exposure_is_a_positive_time_and_without_it_a_note_says_what_is_le
     status = main(["track", str(drive), "--vc", str(VC), "--out", str(tmp_path / "b"), "--exposure", "0.0115"])
     cap = capsys.readouterr()
     assert status == 1  # the truncated frame
-    assert "--exposure without --gyro: the frames are corrected for the change of speed" in cap.err
+    assert "--exposure" not in cap.err  # without --gyro too: the speed change needs no yaw rate
     assert len(read_velocity(tmp_path / "b" / "velocity.csv")) == N_FRAMES
     main(["track", str(drive), "--vc", str(VC), "--out", str(tmp_path / "c")])
     assert "no --exposure: the frames are not corrected" in capsys.readouterr().err

@@ -41,7 +41,7 @@ __all__ = [
     "error_propagation_ratios",
     "modulation_cost",
     "optimal_modulation_speed",
-    "velocity_in_a_turn",
+    "velocity_while_v_changes",
     "velocity_while_speeding_up",
 ]
 
@@ -301,40 +301,34 @@ def optimal_modulation_speed(u):
     return _scalar(np.abs(np.asarray(u, dtype=float)))
 
 
-def velocity_in_a_turn(u, v, omega, exposure, vc, lateral_accel=0.0):
-    """The velocity at the image centre from a frame taken in a turn, or while v changes (not in the paper).
+def velocity_while_v_changes(u, v, accel_v, exposure, vc):
+    """The velocity at the middle of the exposure from a frame taken while v changes (not in the paper).
 
-    While the ground turns in the image at ``omega`` (rad/s, +x toward +y), its
-    velocity at pixel offset q from the centre is ``(u - omega q_y, v + omega q_x)``.
-    A trail centred on the image centre moves along x through that field, so its
-    lateral speed grows by ``omega u`` over the exposure, and by ``lateral_accel``
-    more when v itself changes: by ``g = omega u + lateral_accel`` in all. The
-    up-stroke (the first half, eq. 6) then reads ``v - g T / 4`` and the return
-    stroke ``v + g T / 4``, so ``m1 - m2 = (2 vc - g T / 2) / u`` and eqs. 7-8 read
-    both u and v too large by ``1 / (1 - G)``, ``G = g T / (4 vc)``; so
+    When the lateral speed grows at ``accel_v`` during the exposure, the
+    up-stroke (the first half, eq. 6) sees ``v - accel_v T / 4`` and the return
+    stroke ``v + accel_v T / 4``, so ``m1 - m2 = (2 vc - accel_v T / 2) / u``
+    and eqs. 7-8 read u and v both too large by ``1 / (1 - G)``,
+    ``G = accel_v T / (4 vc)``; this inverts that exactly:
 
-        u = u_read / (1 + G),    v = v_read / (1 + G),
+        u = u_read (1 - G),    v = v_read (1 - G).
 
-    with G taken at u_read (exact for the turn alone, first order with
-    ``lateral_accel``).
-
-    Measured on rendered frames (14 photos, u 10-100 km/h), the part of u's error
-    that changes sign with the turn is 1.16 +- 0.11 / 0.90 +- 0.11 / 0.50 +- 0.08 times
-    ``G`` at lateral accelerations up to 2 / 5 / 10 m/s^2: the first-order picture
-    holds up to about half a g, and overstates the lean beyond.
+    A steady turn does not lean a frame this way. Each ground point's trail
+    does move through the turn's field, its lateral speed growing by ``w u``,
+    but the field itself is steady: at the centre of the swept view the
+    ground's velocity is (u, v) at every instant, and the power spectrum that
+    the estimators read is the field's, seen through the window, not one
+    trail's. A turn adds only the spread of the field across the view.
 
     Parameters
     ----------
     u, v : float or array_like
-        The frame's estimate (u >= 0), in the unit of vc.
-    omega : float or array_like
-        The ground's turn rate in the image, rad/s (+x toward +y).
+        The frame's estimate, in the unit of vc.
+    accel_v : float or array_like
+        dv/dt during the exposure, unit of vc per second.
     exposure : float
         Exposure time T, s.
     vc : float
         Modulation speed (> 0).
-    lateral_accel : float or array_like
-        dv/dt during the exposure, unit of vc per second.
 
     Returns
     -------
@@ -342,14 +336,12 @@ def velocity_in_a_turn(u, v, omega, exposure, vc, lateral_accel=0.0):
 
     Examples
     --------
-    >>> u, v = velocity_in_a_turn(40.0, 0.0, 0.5, 0.0115, 25.0)
-    >>> round(u, 3)
-    39.908
+    >>> u, v = velocity_while_v_changes(40.0, 1.0, 36.0, 0.0115, 25.0)  # 10 m/s^2 in km/h per s
+    >>> round(u, 3), round(v, 4)
+    (39.834, 0.9959)
     """
-    u = np.asarray(u, dtype=float)
-    G = (np.asarray(omega, dtype=float) * u + np.asarray(lateral_accel, dtype=float)) * exposure / (4.0 * vc)
-    f = 1.0 + G
-    return _scalar(u / f), _scalar(np.asarray(v, dtype=float) / f)
+    f = 1.0 - np.asarray(accel_v, dtype=float) * exposure / (4.0 * vc)
+    return _scalar(np.asarray(u, dtype=float) * f), _scalar(np.asarray(v, dtype=float) * f)
 
 
 def velocity_while_speeding_up(u, v, accel, exposure, vc):

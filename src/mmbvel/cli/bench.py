@@ -1,4 +1,4 @@
-"""``mmbvel bench``: benchmarks kept apart from the tests (accuracy now; speed to come)."""
+"""``mmbvel bench``: benchmarks kept apart from the tests (accuracy, speed, turn)."""
 
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ def add_parser(sub):
     from ..bench.accuracy import SCENARIOS
     from ..estimator import METHODS
 
-    p = sub.add_parser("bench", help="benchmarks (accuracy, speed)", description=_HELP,
+    p = sub.add_parser("bench", help="benchmarks (accuracy, speed, turn)", description=_HELP,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     bsub = p.add_subparsers(dest="bench", metavar="BENCH")
     a = bsub.add_parser("accuracy", help="velocity errors per method and speed band", description=_HELP,
@@ -57,6 +57,16 @@ def add_parser(sub):
     sp.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS, help="methods to time (default all)")
     sp.add_argument("--json", action="store_true", help="print the report as JSON instead of text")
     sp.set_defaults(run=run_speed)
+    tp = bsub.add_parser("turn", help="does a steady turn lean u? (the regression on w u T / (4 vc))",
+                         description=_TURN_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    tp.add_argument("--quick", action="store_true", help="a small sample (16 turns, 2 frames each)")
+    tp.add_argument("--cases", type=int, default=120, help="steady turns, each rendered at +w and -w (default 120)")
+    tp.add_argument("--frames", type=int, default=3, help="consecutive frames per turn (default 3)")
+    tp.add_argument("--accel-max", type=positive_float("--accel-max"), default=15.0,
+                    help="largest lateral acceleration w u, m/s^2 (default 15, 1.5 g)")
+    tp.add_argument("--seed", type=int, default=2017, help="random seed (default 2017)")
+    tp.add_argument("--json", metavar="FILE", help="also write the per-frame records and the summary as JSON")
+    tp.set_defaults(run=run_turn)
     p.set_defaults(run=lambda args: (p.print_help(), 2)[1])
     return p
 
@@ -70,6 +80,38 @@ from 128 x 96 to 1024 x 768, normalised by the FFT's n log n. Targets: combined
 <= 0.8 x phaseCorrelate, the default method <= 2 ms and <= 4 x phaseCorrelate.
 Timings are noisy on shared machines: compare ratios from one run.
 """
+
+
+_TURN_HELP = """\
+mmbvel bench turn: steady turns (u 5-60 m/s, lateral acceleration up to 1.5 g
+either way, vc 6.9-25 m/s, half-strokes 20-60 px, every bundled road photo),
+each rendered at +w and -w on the same ground with the same noise, tracked as
+`mmbvel track --exposure S --gyro G` tracks them (no filter). Prints the
+regression of the u error on w u T / (4 vc), the lean of one trail's bend
+through the turn's field; target: |slope| <= 0.2 (the turn does not lean u).
+"""
+
+
+def run_turn(args) -> int:
+    from ..bench.turn import format_turn, make_turn_cases, run_turn, summarize_turn
+    from .main import UsageError
+
+    n_cases, frames = args.cases, args.frames
+    if args.quick:
+        n_cases, frames = min(n_cases, 16), min(frames, 2)
+    if n_cases < 2 or frames < 1:
+        raise UsageError("--cases must be >= 2 and --frames >= 1")
+    cases = make_turn_cases(n_cases, accel_max=args.accel_max, seed=args.seed)
+    print(f"turn benchmark: {len(cases)} steady turns x 2 (+w, -w) x {frames} frames, lateral acceleration up to "
+          f"{args.accel_max:g} m/s^2, seed {args.seed}", flush=True)
+    records = run_turn(cases, frames_per_case=frames, progress=lambda it: progress(it, desc="turns", total=len(cases)))
+    summary = summarize_turn(records)
+    print(format_turn(summary))
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({"records": records, "summary": summary}, fh, indent=1, default=float)
+        print(f"wrote {args.json}", file=sys.stderr)
+    return 0
 
 
 def run_speed(args) -> int:

@@ -80,8 +80,8 @@ def add_parser(sub):
                         "yaw rate then and removed, and the velocity is held at zero (zero-velocity updates)")
     p.add_argument("--exposure", type=positive_float("--exposure"), default=None, metavar="S",
                    help="the camera's exposure time in seconds: corrects each frame for the change of speed during its "
-                        "exposure (v leans by vc a T / (4 u): 0.01 m/s at 10 m/s and 0.3 g, ten times that at 1 m/s) "
-                        "and, with --gyro, for the turn (u and v read high by w u T / (4 vc), 0.2 %% at half a g)")
+                        "exposure (v leans by vc a T / (4 u): 0.01 m/s at 10 m/s and 0.3 g, ten times that at 1 m/s; "
+                        "u and v by (dv/dt) T / (4 vc) while v changes); a steady turn needs no correction")
     p.add_argument("--method", default=DEFAULT_METHOD, choices=METHODS, help=f"estimator (default: {DEFAULT_METHOD})")
     p.add_argument("--stroke", type=stroke_arg, default=stroke_arg("triangle"), help=STROKE_HELP)
     p.add_argument("--speed-unit", default="m/s", choices=("m/s", "km/h", "mph"), help="unit of --vc and of u, v (default m/s)")
@@ -201,16 +201,12 @@ def run(args) -> int:
         say.note("no --gyro: the heading stays 0 (a straight-line trajectory)")
         if any(args.camera_offset):
             say.note("--camera-offset has no effect without --gyro (no yaw rate for the lever arm)")
-        if args.exposure is not None:
-            say.note("--exposure without --gyro: the frames are corrected for the change of speed during the exposure, "
-                     "not for the turn (no yaw rate)")
     if args.exposure is not None and tracker.exposure is None:
         say.note("--exposure is ignored with --stroke cam (an unlocked stroke's up-stroke is not the exposure's "
                  "first half)")
     elif args.exposure is None and ExposureCorrector.applies_to(estimator.stroke):
-        say.note("no --exposure: the frames are not corrected for what changes during the exposure (v leans by "
-                 "vc a T / (4 u) while the speed changes, u by w u T / (4 vc) in a turn); give the camera's exposure "
-                 "time to correct them")
+        say.note("no --exposure: the frames are not corrected for the change of speed during the exposure (v leans "
+                 "by vc a T / (4 u) while u changes); give the camera's exposure time to correct them")
     if gyro is not None and source.total:
         lo, hi = gyro.span
         end = (source.total - 1) / source.fps

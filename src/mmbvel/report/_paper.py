@@ -557,7 +557,7 @@ def experiment_table6(settings: PaperSettings, progress=None) -> dict:
     photo, after a standstill (the gyro's bias is taken there, as ``mmbvel
     track --stationary-start`` does), tracked frame by frame by
     :class:`mmbvel.tracking.Tracker` (the default estimator, its Kalman
-    filter, each frame corrected for the change of speed and the turn during its exposure) with the simulated MEMS gyro
+    filter, each frame corrected for the change of speed during its exposure) with the simulated MEMS gyro
     (:data:`mmbvel.sim.GYRO_BIAS`, :data:`mmbvel.sim.GYRO_NOISE`), and compared with the truth by
     :mod:`mmbvel.evaluation`, like ``mmbvel simulate-drive | track --exposure | evaluate``.
     """
@@ -985,7 +985,7 @@ def format_markdown(rep: PaperReport, figures: dict | None = None, *, notes=()) 
               "length like the paper's 2.95 km) over `polyhaven_asphalt_02`, vc = 25 km/h, after a standstill "
               "whose gyro mean is removed as the bias. Tracked frame by frame by `mmbvel.tracking.Tracker` "
               "(default estimator, Kalman filter, zero-velocity updates at rest, each frame corrected for the "
-              "change of speed and the turn during its exposure as `track --exposure` does) with the simulated MEMS gyro "
+              "change of speed during its exposure as `track --exposure` does) with the simulated MEMS gyro "
               f"(bias {GYRO_BIAS} rad/s, noise {GYRO_NOISE} rad/s per sample at 100 Hz); "
               "the encoder baseline is the wheel speed (slip -1 to 4 %, "
               "noise 0.05 m/s) with the same gyro and no lateral velocity; errors by `mmbvel.evaluation` "

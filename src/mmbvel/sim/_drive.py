@@ -20,7 +20,10 @@ points image +x to the vehicle's rear and image +y to its right, so the
 estimator's (u_img, v_img) -- the ground's speed relative to the sensor along
 image +x and +y -- are the camera point's forward and leftward velocity.
 Image pixel q (from the frame centre, in pixels) sees the world point
-``P_cam + R(psi) (-q) / scale``. This mount keeps the body's handedness
+``P_cam + R(psi) (-(q - (0, m - m_c))) / scale`` while the stroke is at m:
+the camera point is the centre of the swept view, the point the image centre
+sees at the stroke's mean displacement m_c (:func:`mmbvel.sim.stroke_centre`),
+and it is that point's velocity that a frame reads. This mount keeps the body's handedness
 (image +x -> +y turns like forward -> left), i.e. it is the mirror image of
 what a lens looking down would record; on a road texture that makes no
 difference. While the vehicle turns at w the ground turns relative to the
@@ -52,7 +55,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ._render import MotionState, SensorConfig, render_frame
+from ..units import SPEED_UNITS
+from ._render import MotionState, SensorConfig, render_frame, stroke_centre
 
 __all__ = [
     "GRAVITY",
@@ -801,8 +805,11 @@ class DriveSimulator:
     the camera pose at the start of the exposure, so the blur of the stroke,
     the travel and the turn is integrated in time by the renderer. The
     renderer's turn is steady, as a vehicle's is: the ground moves past the
-    camera point at (u_cam, v_cam) in the image axes at every instant of the
-    exposure, and elsewhere in the frame by the turn's field on top. That
+    camera point (the centre of the swept view) at (u_cam, v_cam) in the
+    image axes at every instant of the exposure, and elsewhere in the frame
+    by the turn's field on top. A turn too slow to render moves the corners
+    by under the threshold: its frame is the translation alone, without the
+    field's spread. That
     velocity is the motion's at t_k and changes during the exposure at its
     mean rate over the exposure (a vehicle braking or speeding up), so the
     stroke's two halves see the speeds of their own times.
@@ -913,12 +920,13 @@ class DriveSimulator:
         xs, ys, psis = poses
         w = float(self._w[k])
         rendered = self.rotation_px(k, sensor.exposure) > self.yaw_threshold_px and w != 0.0
-        xc, yc = self.camera_offset
+        # the camera point is the centre of the swept view; the renderer's view at t = 0 (the stroke at 0) lies the
+        # stroke's mean displacement from it, toward the vehicle's right (image +y)
+        xc, yc = self.camera_offset[0], self.camera_offset[1] - stroke_centre(sensor) * SPEED_UNITS[sensor.speed_unit]
         heading_start = float(psis[k])
         c, s = math.cos(heading_start), math.sin(heading_start)
         cam = (float(xs[k]) + c * xc - s * yc, float(ys[k]) + s * xc + c * yc)
-        # no rendered turn: the view at the middle of the exposure is the closest translation (its trails bent
-        # as the turn bends them, below)
+        # no rendered turn: the view at the middle of the exposure is the closest translation
         heading = heading_start if rendered else float(self._pose[2][k])
         # the renderer's turn is steady: (u, v) is the ground's velocity at the camera point throughout, changing
         # at the exposure's mean rate of change of the camera point's body-frame velocity
@@ -927,11 +935,6 @@ class DriveSimulator:
         ends = np.array([self.times[k] - T / 2, self.times[k] + T / 2])
         ue, ve = camera_velocity(*self.motion.at(ends), self.camera_offset)
         au, av = float(ue[1] - ue[0]) / T, float(ve[1] - ve[0]) / T
-        if not rendered:
-            # a turn too slow to render (its rotation moves the corners by under the threshold) still bends the
-            # trails: the one through the camera point at mid-exposure moves along x into the turn's field, its
-            # lateral speed growing by (-w) u, as a lateral acceleration would
-            av += -w * u
         H, W = sensor.shape
         k_px = sensor.px_per_unit_time
         reach = (abs(u) + abs(v) + sensor.vc) * sensor.exposure * k_px

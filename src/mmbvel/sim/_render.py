@@ -12,8 +12,9 @@ and splatted bilinearly onto a kernel, which is exactly the average of
 bilinearly interpolated shifted copies of the ground; the convolution is then
 one FFT. Yaw during the exposure makes the blur vary across the frame, so then
 each time step is warped and summed (slower, same step bound); the ground then
-moves in the image with the steady field (u, v) + w J (q - c) of a turning
-vehicle, so (u, v) is the velocity at the image centre throughout.
+moves in the image with the steady field of a camera fixed to a turning
+vehicle, whose value is (u, v) at the centre of the swept view (the ground
+point the image centre sees at the stroke's mean displacement).
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ __all__ = [
     "SensorConfig",
     "MotionState",
     "modulation_displacement",
+    "stroke_centre",
     "psf_path",
     "psf_kernel",
     "render_frame",
@@ -143,12 +145,17 @@ class MotionState:
         speed unit (u >= 0 by the model, though negative u renders too); with
         an acceleration, the speed at the middle of the exposure.
     yaw_rate : float
-        Rotation rate of the pattern about the image centre, rad/s; positive
-        turns +x toward +y (clockwise on screen, y pointing down). The turn
-        is steady: the ground's velocity at the image centre is (u, v) at
-        every instant of the exposure, and at pixel offset q from the centre
-        it is ``(u - yaw_rate q_y, v + yaw_rate q_x)`` (a vehicle turning at
-        a constant rate, seen by a camera fixed to it).
+        Rotation rate of the pattern in the image, rad/s; positive turns +x
+        toward +y (clockwise on screen, y pointing down). The turn is steady,
+        a vehicle turning at a constant rate seen by a camera fixed to it:
+        (u, v) is the ground's velocity at the centre of the swept view, the
+        vehicle-fixed point that the image centre sees when the stroke is at
+        its mean displacement (:func:`stroke_centre`), at every instant of
+        the exposure; at a point offset by q from it the velocity is
+        ``(u - yaw_rate q_y, v + yaw_rate q_x)``. So the image centre, swept
+        across that field by the stroke, sees u change by ``yaw_rate``
+        times the stroke's offset from its centre, and (u, v) on average
+        over the exposure.
     roll_amplitude_deg, roll_frequency_hz, roll_phase : float
         Roll vibration (paper Sec. IV): the view shifts along y by
         ``camera_height * tan(A sin(2 pi f t + phase))``.
@@ -195,6 +202,23 @@ def modulation_displacement(t, sensor: SensorConfig):
         return m - m0
     # Cam: integrate the smoothed velocity exactly on a fine periodic grid.
     return _cam_displacement(tau, sensor) - _cam_displacement(np.asarray(sensor.phase), sensor)
+
+
+def stroke_centre(sensor: SensorConfig) -> float:
+    """The stroke's mean displacement over the exposure, in speed-unit seconds (as :func:`modulation_displacement`).
+
+    The view swept by the stroke is centred there: for the triangle at phase 0 it is vc T / 4, half the
+    half-stroke. A frame shows the ground's velocity at the point the image centre sees at this
+    displacement, the centre of the swept view (:class:`MotionState`).
+
+    Examples
+    --------
+    >>> s = SensorConfig(vc=25.0, exposure=0.01)
+    >>> round(stroke_centre(s) / (s.vc * s.exposure), 6)
+    0.25
+    """
+    n = 4096
+    return float(np.mean(modulation_displacement((np.arange(n) + 0.5) * sensor.exposure / n, sensor)))
 
 
 def _triangle(tau):
@@ -266,7 +290,11 @@ def psf_path(sensor: SensorConfig, motion: MotionState, *, n: int | None = None)
 
 def _path_at(t, sensor, motion):
     k = sensor.px_per_unit_time
-    x, y = _travel(t, motion.u, motion.v, motion.yaw_rate)
+    w = motion.yaw_rate
+    # the field is (u, v) at the centre of the swept view, so the image centre, swept m(t) - m_c from it, sees
+    # (u + w (m - m_c), v); _travel's field is centred on the view at m = 0, whose velocity is then u - w m_c
+    u0 = motion.u - w * stroke_centre(sensor) if w else motion.u
+    x, y = _travel(t, u0, motion.v, w)
     if motion.accel_u or motion.accel_v:
         # the speed changes steadily, (u, v) at the middle of the exposure
         bend = 0.5 * t * (t - sensor.exposure)
@@ -375,8 +403,9 @@ def render_frame(texture, sensor: SensorConfig | None = None, motion: MotionStat
         With yaw: warp the ground at every path step (slow, the reference).
         By default the exposure is cut into a few sub-intervals over which
         the rotation moves the frame's corners by at most ``2 * max_step_px``;
-        each is a rotated ground blurred by its stretch of the path, so a
-        pixel is off its exact track by at most ``max_step_px``.
+        each is a rotated ground blurred by its stretch of the path (turned
+        with the ground within the sub-interval), so a pixel is off its exact
+        track by at most ``max_step_px``, by a rotation about the centre.
 
     Returns
     -------
@@ -455,9 +484,19 @@ def _render_with_yaw(texture, sensor, motion, zoom):
 def _render_with_yaw_split(texture, sensor, motion, zoom):
     """Yaw by sub-intervals: in each, the ground at the mid-interval rotation, blurred by that stretch of path.
 
-    Within a sub-interval, ``I(q) = mean_t G(R(-psi_k)(q - c - d(t)) + c)``
-    with psi fixed at its middle value: a rotated copy of the ground
-    convolved with the sub-interval's PSF (the fast path's splat and FFT).
+    The exact frame is ``I(q) = mean_t G(R(-psi(t))(q - c - d(t)) + c)``: the
+    ground moves in the image with the steady field ``V(q) = d' - w J d +
+    w J (q - c)``. Within sub-interval k the rotation is held at its middle
+    value psi_k and the ground is translated by a path e_k(t) that follows
+    the field at the image centre, ``e_k' = d' - w J d`` with ``e_k = d`` at
+    the middle: a rotated copy of the ground convolved with that PSF (the
+    fast path's splat and FFT). What is left out is the field's rotation
+    about the centre, ``w J (q - c)``, zero on average over the frame, which
+    moves a corner by half the interval's turn times its distance; and a
+    drift of the centre, ``w |V| tau^2 / 2`` at tau from the middle. Both stay
+    within ``max_step_px``. (Translating by d itself, the travel of the
+    point at the centre at t = 0, would move every trail with that point's
+    bend, w u t along y: a uniform lateral acceleration that leans the V.)
     """
     import cv2
     from scipy.signal import fftconvolve
@@ -466,8 +505,12 @@ def _render_with_yaw_split(texture, sensor, motion, zoom):
     T = sensor.exposure
     radius = math.hypot(H / 2, W / 2)
     t, px, py = psf_path(sensor, motion)
-    # the mid-interval rotation is off by at most half the interval's sweep at the corners
-    k_sub = max(1, int(math.ceil(abs(motion.yaw_rate) * T * radius / (2 * sensor.max_step_px))))
+    w = motion.yaw_rate
+    dt = T / t.size
+    # the held rotation: half the interval's turn times the corner's distance; the centre's drift w |V| tau^2 / 2
+    speed = float(np.hypot(np.diff(px), np.diff(py)).max()) / dt if t.size > 1 else 0.0
+    k_sub = max(1, int(math.ceil(abs(w) * T * radius / (2 * sensor.max_step_px))),
+                int(math.ceil(T / 2 * math.sqrt(abs(w) * speed / sensor.max_step_px))))
     edges = np.linspace(0.0, T, k_sub + 1)
     ox, oy = motion.origin
     cx, cy = (W - 1) / 2.0, (H - 1) / 2.0
@@ -476,9 +519,14 @@ def _render_with_yaw_split(texture, sensor, motion, zoom):
         sel = (t >= edges[k]) & (t < edges[k + 1]) if k < k_sub - 1 else (t >= edges[k])
         if not np.any(sel):
             continue
-        kernel, kx0, ky0 = psf_kernel(px[sel], py[sel])
+        t_mid = 0.5 * (edges[k] + edges[k + 1])
+        psi = w * t_mid
+        # e_k = d - w J int_{t_mid}^t d ds, J (x, y) = (-y, x)
+        sx, sy = np.cumsum(px[sel]) * dt, np.cumsum(py[sel]) * dt
+        sx -= np.interp(t_mid, t[sel], sx)
+        sy -= np.interp(t_mid, t[sel], sy)
+        kernel, kx0, ky0 = psf_kernel(px[sel] + w * sy, py[sel] - w * sx)
         kh, kw = kernel.shape
-        psi = motion.yaw_rate * 0.5 * (edges[k] + edges[k + 1])
         c, s = math.cos(psi), math.sin(psi)
         # the rotated ground H_k on the image grid from x0 = -(kx0 + kw - 1), y0 = -(ky0 + kh - 1)
         x0, y0 = -(kx0 + kw - 1), -(ky0 + kh - 1)

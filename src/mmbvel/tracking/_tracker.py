@@ -79,18 +79,19 @@ class TrackRow:
 
 
 class ExposureCorrector:
-    """Corrects a stream's per-frame estimates for what changes during each exposure.
+    """Corrects a stream's per-frame estimates for the change of speed during each exposure.
 
     The image model holds the motion still for the exposure; a vehicle does
     not. While u changes at a, v leans by ``vc a T / (4 u)``
-    (:func:`mmbvel.physics.velocity_while_speeding_up`); while the lateral
-    speed grows along the trails, by the turn's ``w u`` and by dv/dt, u and v
-    read too large by ``1 + (w u + dv/dt) T / (4 vc)``
-    (:func:`mmbvel.physics.velocity_in_a_turn`). du/dt and dv/dt are the
-    Theil-Sen slopes of the last 0.3 s of the stream's own estimates (a wrong
-    frame in the window does not make an acceleration; at most 1.5 g); w is
-    the yaw rate of the frame, from a gyro. For a stroke whose up-stroke is
-    the exposure's first half (the triangle, or a cam locked to the exposure).
+    (:func:`mmbvel.physics.velocity_while_speeding_up`); while v changes, u
+    and v read too large by ``1 / (1 - (dv/dt) T / (4 vc))``
+    (:func:`mmbvel.physics.velocity_while_v_changes`). du/dt and dv/dt are
+    the Theil-Sen slopes of the last 0.3 s of the stream's own estimates (a
+    wrong frame in the window does not make an acceleration; at most 1.5 g).
+    A steady turn needs no correction (the frame reads the velocity at the
+    centre of its swept view; see :func:`mmbvel.physics.velocity_while_v_changes`).
+    For a stroke whose up-stroke is the exposure's first half (the triangle,
+    or a cam locked to the exposure).
 
     Parameters
     ----------
@@ -100,9 +101,6 @@ class ExposureCorrector:
         Exposure time T, s.
     speed_unit : str
         Unit of vc and of the estimates.
-    mirror : bool
-        The mount flips the image's y axis (:class:`Mount`): the ground then
-        turns in the image at +w instead of -w.
 
     Examples
     --------
@@ -112,15 +110,12 @@ class ExposureCorrector:
     -0.084
     """
 
-    def __init__(self, vc: float, exposure: float, *, speed_unit: str = "km/h", mirror: bool = False):
+    def __init__(self, vc: float, exposure: float, *, speed_unit: str = "km/h"):
         if not (math.isfinite(exposure) and exposure > 0):
             raise ValueError(f"exposure must be a positive number of seconds, got {exposure!r}")
         self.vc = float(vc)
         self.exposure = float(exposure)
         self._a_max = _ACCEL_MAX / mps_per_unit(speed_unit)
-        # the ground turns in the image at -w (the yaw rate w, counter-clockwise) through a mount that keeps
-        # the body's handedness, +w through a mirror
-        self._turn_sign = 1.0 if mirror else -1.0
         self._recent = []  # (t, u, v) of the last _ACCEL_WINDOW s of estimates
 
     @staticmethod
@@ -129,8 +124,8 @@ class ExposureCorrector:
         whose up-stroke is not the exposure's first half."""
         return stroke != "cam"
 
-    def correct(self, t: float, u: float, v: float, yaw_rate: float = 0.0) -> tuple[float, float]:
-        """The image velocity (u, v) of the frame at time t, corrected; yaw_rate in rad/s, counter-clockwise."""
+    def correct(self, t: float, u: float, v: float) -> tuple[float, float]:
+        """The image velocity (u, v) of the frame at time t, corrected for the speed change during its exposure."""
         vc, T = self.vc, self.exposure
         recent = [r for r in self._recent if t - r[0] <= _ACCEL_WINDOW and r[0] < t]
         recent.append((t, u, v))
@@ -143,8 +138,8 @@ class ExposureCorrector:
                       for c in (us, vs))
         if u >= _ACCEL_MIN_U * vc and du != 0.0:
             u, v = physics.velocity_while_speeding_up(u, v, du, T, vc)
-        if yaw_rate != 0.0 or dv != 0.0:
-            u, v = physics.velocity_in_a_turn(u, v, self._turn_sign * yaw_rate, T, vc, dv)
+        if dv != 0.0:
+            u, v = physics.velocity_while_v_changes(u, v, dv, T, vc)
         return float(u), float(v)
 
 
@@ -171,16 +166,12 @@ class Tracker:
         speed); the filter's ``reset_after`` by default, else 1 s.
     exposure : float, optional
         The camera's exposure time T (s). With it, each frame is corrected for
-        what changes during its exposure: the turn
-        (:func:`mmbvel.physics.velocity_in_a_turn`: u and v read too large by
-        ``1 + w u T / (4 vc)`` with w the ground's turn in the image, about
-        0.2 % at half a g), using each frame's yaw rate, and a change of
-        speed (:func:`mmbvel.physics.velocity_while_speeding_up`: while u
-        changes at a, v leans by ``vc a T / (4 u)``; while v changes, u and v
-        lean as in a turn), with du/dt and dv/dt fitted to the last 0.3 s of
-        the frames' own (u, v). Only for a stroke whose up-stroke is the exposure's
-        first half (the triangle, or a cam locked to the exposure); ignored
-        for ``stroke="cam"``.
+        the change of speed during its exposure (:class:`ExposureCorrector`:
+        while u changes at a, v leans by ``vc a T / (4 u)``; while v changes,
+        u and v read high by ``(dv/dt) T / (4 vc)``), with du/dt and dv/dt
+        fitted to the last 0.3 s of the frames' own (u, v). Only for a stroke
+        whose up-stroke is the exposure's first half (the triangle, or a cam
+        locked to the exposure); ignored for ``stroke="cam"``.
 
     Examples
     --------
@@ -216,7 +207,7 @@ class Tracker:
         self.dead_reckoner = DeadReckoner(speed_unit=unit)
         self._during = None
         if exposure is not None:
-            during = ExposureCorrector(estimator.vc, exposure, speed_unit=unit, mirror=self.mount.mirror)
+            during = ExposureCorrector(estimator.vc, exposure, speed_unit=unit)
             if ExposureCorrector.applies_to(getattr(estimator, "stroke", "triangle")):
                 self._during = during
         self.exposure = None if self._during is None else self._during.exposure
@@ -272,7 +263,7 @@ class Tracker:
                 if est.valid:
                     u_img, v_img = est.u, est.v
                     if self._during is not None:
-                        u_img, v_img = self._during.correct(t, u_img, v_img, yaw_rate)
+                        u_img, v_img = self._during.correct(t, u_img, v_img)
                     raw_u, raw_v = self.mount.apply(u_img, v_img, yaw_rate)
                     z = np.array([raw_u, raw_v])
                     R = self.mount.covariance(self._sigma(est.sigma_u), self._sigma(est.sigma_v))
