@@ -248,6 +248,49 @@ def test_quick_report_has_every_section_with_numbers(quick_report):
     assert data["settings"]["seed"] == 5
 
 
+def test_report_json_keeps_its_layout(quick_report):
+    """Results keyed by environment, angle and drive hold that mapping directly; only circles have a radius error."""
+    import json
+
+    res = json.loads((quick_report / "report.json").read_text())["results"]
+    assert list(res["table3"]) == ["snowy", "rainy", "white ground paintings", "doubled centerline"]
+    assert list(res["table3"]["snowy"]) == ["weather", "clear"]
+    assert list(res["table5"]) == ["0", "5", "10", "15"]
+    assert list(res["table5"]["0"]["methods"]["spectral-fit"]) == ["img_v", "img_slip", "body_v", "body_slip", "u",
+                                                                   "valid"]
+    assert list(res["table6"]) == ["circle1", "circle5", "urban"]
+    for name, d in res["table6"].items():
+        assert "curves" not in d, name  # the series drawn in the figures stay out of the JSON
+        assert ("radius_error_m" in d) == name.startswith("circle"), name
+    assert list(res["optimal_vc"]["speeds"]["10.0"]) == ["fixed", "adaptive"]
+    assert "spectral-fit-0-20" in res["accuracy"]["mechanism"]["per_band"]
+
+
+def test_sections_registry_runs_and_formats_typed_results():
+    """The registry names the sections; a run holds frozen results, formatted and written only for those run."""
+    from dataclasses import FrozenInstanceError
+
+    from mmbvel import report
+
+    assert report.SECTIONS == tuple(report.REGISTRY)
+    assert all(section.name == name for name, section in report.REGISTRY.items())
+    settings = report.settings_for(quick=True, scale=0.1)
+    rep = report.run_paper(settings, sections=["fig8"])
+    r = rep.results["fig8"]
+    assert isinstance(r, report.Fig8Result) and [row.u for row in r.rows] == [10.0, 20.0, 50.0, 80.0, 100.0]
+    with pytest.raises(FrozenInstanceError):
+        r.sigma = 1.0
+    d = rep.to_dict()
+    assert list(d) == ["settings", "environment", "wall_time_s", "timings_s", "results"]
+    assert list(d["results"]["fig8"]) == ["u_grid", "curves", "v_b", "rows", "sigma", "samples", "vc_scan"]
+    assert list(d["results"]["fig8"]["rows"][0]) == ["u", "vc_opt_analytic", "vc_opt_mc", "vc_opt_eq22",
+                                                     "at_vc25_analytic", "at_vc25_mc", "sv_sb_spread"]
+    md = report.format_markdown(rep)
+    assert "## Fig. 8" in md and "## Table I " not in md and "## Where this implementation" in md
+    with pytest.raises(ValueError, match="unknown section"):
+        report.run_paper(settings, sections=["table9"])
+
+
 def test_adaptive_vc_follows_the_speed(quick_report):
     import json
 

@@ -51,8 +51,6 @@ def _jsonable(x):
 
 
 def run(args) -> int:
-    from dataclasses import asdict
-
     from ..report import SECTIONS, format_markdown, plot_figures, run_paper, settings_for
     from .main import UsageError
 
@@ -89,9 +87,7 @@ def run(args) -> int:
         rep.timings["figures"] = time.perf_counter() - t
     rep.wall_time_s = time.perf_counter() - t0
     (out / "report.md").write_text(format_markdown(rep, figures, notes=notes))
-    data = {"settings": asdict(rep.settings), "environment": rep.environment, "wall_time_s": rep.wall_time_s,
-            "timings_s": rep.timings, "results": rep.results}
-    (out / "report.json").write_text(json.dumps(_jsonable(data), indent=1, allow_nan=False) + "\n")
+    (out / "report.json").write_text(json.dumps(_jsonable(rep.to_dict()), indent=1, allow_nan=False) + "\n")
     n_fig = sum(len(v) for v in figures.values())
     print(f"wrote {out / 'report.md'}, report.json and {n_fig} figure(s) in {rep.wall_time_s:.0f} s")
     return 0
