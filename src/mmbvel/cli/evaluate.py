@@ -109,8 +109,6 @@ def _usage(msg):
 
 def _read_inputs(args):
     """Every input, read and checked; missing or malformed files raise UsageError."""
-    import numpy as np
-
     from ..io import LogFormatError, read_encoder, read_gyro, read_truth, read_tum, read_velocity
 
     drive, track = Path(args.drive_dir), Path(args.track_dir)
@@ -139,13 +137,15 @@ def _read_inputs(args):
     if args.stationary_start > 0:
         # the baselines get the same gyro bias estimate as `mmbvel track --stationary-start`
         from ..io import TimeSeries
+        from ..kinematics import stationary_gyro_bias
 
         g = data["gyro"]
-        still = (g["t"] >= 0.0) & (g["t"] <= args.stationary_start)
-        if np.count_nonzero(still) < 2:
-            raise _usage(f"--stationary-start {args.stationary_start:g} s: fewer than 2 gyro samples in that time")
+        try:
+            bias = stationary_gyro_bias(g["t"], g["yaw_rate"], args.stationary_start)
+        except ValueError:
+            raise _usage(f"--stationary-start {args.stationary_start:g} s: fewer than 2 gyro samples in that time") from None
         cols = dict(g.columns)
-        cols["yaw_rate"] = g["yaw_rate"] - float(np.mean(g["yaw_rate"][still]))
+        cols["yaw_rate"] = g["yaw_rate"] - bias
         data["gyro"] = TimeSeries(cols, g.path)
     cfg = {}
     cfg_path = drive / "drive.json"
@@ -321,7 +321,9 @@ def _phase_baseline(args, data, offset, notes, curves, res) -> dict:
         velocity_errors,
     )
     from ..io import FrameReadError, read_frame
+    from ..kinematics import camera_velocity
     from ._common import progress
+
     files = data["frame_files"]
     if args.no_phase_correlation:
         return {"status": "skipped (--no-phase-correlation)"}
@@ -357,7 +359,7 @@ def _phase_baseline(args, data, offset, notes, curves, res) -> dict:
     inside, tv = truth_at(data["truth"], pc.t, ("u", "v", "yaw_rate"))
     u_cam, v_cam = tv["u"], tv["v"]
     if offset is not None:
-        u_cam, v_cam = u_cam - tv["yaw_rate"] * offset[1], v_cam + tv["yaw_rate"] * offset[0]
+        u_cam, v_cam = camera_velocity(u_cam, v_cam, tv["yaw_rate"], offset)
     beyond = np.zeros(len(pc), dtype=bool)
     beyond[inside] = beyond_range(u_cam, v_cam, fps, scale, pc.shape)
     out = {

@@ -3,9 +3,12 @@
 No files and no plots here: :mod:`mmbvel.cli.evaluate` reads the logs and
 :mod:`mmbvel.plot_drive` draws the figures. Units are SI (m, s, rad, m/s);
 world X, Y with heading counter-clockwise from +X; body x forward, y left.
+The dead reckoning is :mod:`mmbvel.kinematics`'s (:func:`dead_reckon`,
+:func:`heading_from_gyro`, :class:`Trajectory` are re-exported from it).
 """
 
-from ._dead_reckoning import Trajectory, camera_to_cg, dead_reckon, encoder_baseline, heading_from_gyro
+from ..kinematics import Trajectory, dead_reckon, heading_from_gyro
+from ._dead_reckoning import camera_to_cg, encoder_baseline
 from ._errors import SPEED_BANDS_KMH, align_start, position_errors, truth_at, velocity_errors
 from ._phase_correlation import PhaseCorrelationVelocities, beyond_range, phase_correlation_velocities
 

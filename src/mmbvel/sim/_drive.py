@@ -15,7 +15,8 @@ v left, m/s) of the vehicle's centre of gravity (CG) and its yaw rate w
 t = 0.
 
 The camera sits at ``camera_offset`` = (x_c, y_c) in the body frame (the CG
-by default); its point moves with (u - w y_c, v + w x_c). The default mount
+by default); its point moves with (u - w y_c, v + w x_c)
+(:func:`mmbvel.kinematics.camera_velocity`). The default mount
 points image +x to the vehicle's rear and image +y to its right, so the
 estimator's (u_img, v_img) -- the ground's speed relative to the sensor along
 image +x and +y -- are the camera point's forward and leftward velocity.
@@ -55,6 +56,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..kinematics import camera_position, camera_velocity, cumulative_trapezoid, integrate_motion
 from ..units import SPEED_UNITS
 from ._render import MotionState, SensorConfig, render_frame, stroke_centre
 
@@ -358,7 +360,7 @@ def _curvature_profile(segments, ds):
 def _tangent_length(turn_segments, ds=0.01):
     """Distance from a symmetric turn's start to the intersection of its entry and exit tangents."""
     s, kappa = _curvature_profile(turn_segments, ds)
-    theta = np.concatenate([[0.0], np.cumsum((kappa[1:] + kappa[:-1]) / 2 * np.diff(s))])
+    theta = cumulative_trapezoid(kappa, s)  # the heading along the arc length
     x = np.trapezoid(np.cos(theta), s)
     y = np.trapezoid(np.sin(theta), s)
     th = theta[-1]
@@ -503,57 +505,13 @@ def integrate_pose(motion: DriveMotion, times, *, step: float = 1.0 / 300.0):
 
     Notes
     -----
-    A second-order (RK2, trapezoidal) scheme on a grid holding the uniform
-    steps, the query times and the motion's own samples: heading by the
-    trapezoid rule (exact for the piecewise-linear yaw rate), then the world
-    velocity R(psi) (u, v) by the trapezoid rule, which is Heun's method
-    with the corrected heading.
+    :func:`mmbvel.kinematics.integrate_motion` on the motion, its own
+    samples taken into the grid: a second-order (RK2, trapezoidal) scheme,
+    heading by the trapezoid rule (exact for the piecewise-linear yaw rate),
+    then the world velocity R(psi) (u, v) by the trapezoid rule, which is
+    Heun's method with the corrected heading.
     """
-    times = np.asarray(times, dtype=float)
-    if not step > 0:
-        raise ValueError(f"step must be positive, got {step!r}")
-    x = np.zeros_like(times)
-    y = np.zeros_like(times)
-    psi = np.zeros_like(times)
-    for sign in (1.0, -1.0):
-        sel = times * sign > 0
-        if not np.any(sel):
-            continue
-        end = float(np.abs(times[sel]).max())
-        n = int(math.ceil(end / step))
-        grid = np.union1d(np.linspace(0.0, end, n + 1), np.abs(times[sel]))
-        inner = motion.t[(motion.t * sign > 0) & (np.abs(motion.t) < end)]
-        grid = np.union1d(grid, np.abs(inner)) * sign
-        gx, gy, gpsi = _integrate_from_zero(motion, grid)
-        key = np.abs(grid)
-        q = np.abs(times[sel])
-        x[sel] = np.interp(q, key, gx)
-        y[sel] = np.interp(q, key, gy)
-        psi[sel] = np.interp(q, key, gpsi)
-    return x, y, psi
-
-
-def _integrate_from_zero(motion, grid):
-    u, v, w = motion.at(grid)
-    dt = np.diff(grid)
-    psi = np.concatenate([[0.0], np.cumsum(dt * (w[1:] + w[:-1]) / 2)])
-    vx = u * np.cos(psi) - v * np.sin(psi)
-    vy = u * np.sin(psi) + v * np.cos(psi)
-    x = np.concatenate([[0.0], np.cumsum(dt * (vx[1:] + vx[:-1]) / 2)])
-    y = np.concatenate([[0.0], np.cumsum(dt * (vy[1:] + vy[:-1]) / 2)])
-    return x, y, psi
-
-
-def camera_velocity(u, v, yaw_rate, camera_offset=(0.0, 0.0)):
-    """Body-frame velocity of the camera point at ``camera_offset`` (x_c forward, y_c left, m).
-
-    A rigid body: V_cam = V_cg + w x r, i.e. (u - w y_c, v + w x_c).
-    """
-    xc, yc = camera_offset
-    u = np.asarray(u, dtype=float)
-    v = np.asarray(v, dtype=float)
-    w = np.asarray(yaw_rate, dtype=float)
-    return u - w * yc, v + w * xc
+    return integrate_motion(motion.at, times, step=step, knots=motion.t)
 
 
 #: Default gyro bias, rad/s (0.11 deg/s: a MEMS part before calibration; a standstill removes it)
@@ -924,8 +882,7 @@ class DriveSimulator:
         # stroke's mean displacement from it, toward the vehicle's right (image +y)
         xc, yc = self.camera_offset[0], self.camera_offset[1] - stroke_centre(sensor) * SPEED_UNITS[sensor.speed_unit]
         heading_start = float(psis[k])
-        c, s = math.cos(heading_start), math.sin(heading_start)
-        cam = (float(xs[k]) + c * xc - s * yc, float(ys[k]) + s * xc + c * yc)
+        cam = camera_position(float(xs[k]), float(ys[k]), heading_start, (xc, yc))
         # no rendered turn: the view at the middle of the exposure is the closest translation
         heading = heading_start if rendered else float(self._pose[2][k])
         # the renderer's turn is steady: (u, v) is the ground's velocity at the camera point throughout, changing

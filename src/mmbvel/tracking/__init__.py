@@ -1,13 +1,31 @@
 """The tracking layer: a velocity filter, the camera mount, gyro heading and dead reckoning over a frame stream.
 
 Pure maths (numpy only, no files): :class:`Tracker` turns frames and yaw
-rates into :class:`TrackRow` s; ``mmbvel track`` does the reading and
-writing. The paper integrates the MMB velocity with a MEMS gyro in Sec.
+rates into :class:`TrackRow` s, ``mmbvel track`` does the reading and writing. The kinematics (heading, dead
+reckoning, lever arm, gyro bias) are :mod:`mmbvel.kinematics`'s, re-exported
+here. The paper integrates the MMB velocity with a MEMS gyro in Sec.
 V-E-4; the filter's process noise follows its vehicle-dynamics bounds (Sec.
 III-B, eqs. 28-29).
 """
 
-from ._deadreckon import DeadReckoner, Mount, integrate_heading
+from ..kinematics import (
+    Trajectory,
+    body_to_world,
+    camera_position,
+    camera_velocity,
+    cg_velocity,
+    cumulative_trapezoid,
+    dead_reckon,
+    heading_from_gyro,
+    integrate_heading,
+    integrate_motion,
+    integrate_path,
+    interpolate_gaps,
+    lever_arm_velocity,
+    stationary_gyro_bias,
+    trapezoid_step,
+)
+from ._deadreckon import DeadReckoner, Mount
 from ._gyro import GyroGap, GyroInterpolator, find_gyro_gaps
 from ._kalman import CHI2_2DOF_999, FilterStep, VelocityFilter, kf_predict, kf_update
 from ._tracker import ExposureCorrector, Tracker, TrackRow
@@ -22,9 +40,23 @@ __all__ = [
     "Mount",
     "TrackRow",
     "Tracker",
+    "Trajectory",
     "VelocityFilter",
+    "body_to_world",
+    "camera_position",
+    "camera_velocity",
+    "cg_velocity",
+    "cumulative_trapezoid",
+    "dead_reckon",
     "find_gyro_gaps",
+    "heading_from_gyro",
     "integrate_heading",
+    "integrate_motion",
+    "integrate_path",
+    "interpolate_gaps",
     "kf_predict",
     "kf_update",
+    "lever_arm_velocity",
+    "stationary_gyro_bias",
+    "trapezoid_step",
 ]

@@ -9,7 +9,9 @@ Frames (all seen from above, z up):
   psi = 0 at the start.
 
 The paper integrates the MMB velocity vector with the yaw rate of a MEMS gyro
-(Sec. V-E-4, Figs. 25-27); this module does the same with the trapezoid rule.
+(Sec. V-E-4, Figs. 25-27). The equations are :mod:`mmbvel.kinematics`'s; here
+they get the camera's mount and the speed unit (:class:`Mount`) and a state
+carried from frame to frame (:class:`DeadReckoner`).
 """
 
 from __future__ import annotations
@@ -19,10 +21,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..kinematics import body_to_world, cg_velocity, trapezoid_step
 from ..units import mps_per_unit
 
-__all__ = ["DeadReckoner", "Mount", "integrate_heading"]
-
+__all__ = ["DeadReckoner", "Mount"]
 
 
 @dataclass(frozen=True)
@@ -55,7 +57,7 @@ class Mount:
     degrees maps (1, 0) to (0, 1): image +x then points to the vehicle's
     right, and ground streaming along +x means the vehicle moves left.
     The CG velocity follows from ``v_cam = v_cg + w x r_c`` (w the yaw rate
-    about +z, r_c the offset):
+    about +z, r_c the offset; :func:`mmbvel.kinematics.cg_velocity`, eq. (8)):
 
         u_cg = u_cam + w y_c,    v_cg = v_cam - w x_c
 
@@ -115,9 +117,7 @@ class Mount:
             u_cam = a * u_img + b * v_img
             v_cam = c * u_img + d * v_img
         k = 1.0 / mps_per_unit(self.speed_unit)  # m/s of the lever arm into the speed unit
-        x_c, y_c = self.offset
-        u_cg = u_cam + yaw_rate * y_c * k
-        v_cg = v_cam - yaw_rate * x_c * k
+        u_cg, v_cg = cg_velocity(u_cam, v_cam, yaw_rate, self.offset, units_per_mps=k)
         if np.ndim(u_cg) == 0:
             return float(u_cg), float(v_cg)
         return u_cg, v_cg
@@ -126,54 +126,6 @@ class Mount:
         """Covariance of the body velocity, ``M diag(sigma_u^2, sigma_v^2) M^T`` (gyro noise neglected)."""
         M = self.matrix
         return M @ np.diag([sigma_u * sigma_u, sigma_v * sigma_v]) @ M.T
-
-
-def integrate_heading(t, yaw_rate, t_query, *, heading0: float = 0.0) -> np.ndarray:
-    """Heading at the query times: the gyro interpolated to them, integrated with the trapezoid rule.
-
-    Parameters
-    ----------
-    t, yaw_rate : array_like
-        The gyro log: increasing times (s) and yaw rates (rad/s,
-        counter-clockwise positive).
-    t_query : array_like
-        Increasing times (the frames') at which the heading is wanted.
-    heading0 : float
-        Heading at ``t_query[0]``, radians.
-
-    Returns
-    -------
-    ndarray
-        Heading in radians at each query time (not wrapped).
-
-    Notes
-    -----
-    The yaw rate is interpolated linearly to the query times (held at the
-    end values outside the log), then ``psi_k = psi_{k-1} + (r_{k-1} +
-    r_k) / 2 (t_k - t_{k-1})``: exactly what :class:`DeadReckoner` does
-    frame by frame. Gaps in the log are bridged by the interpolation; use
-    :class:`~mmbvel.tracking.GyroInterpolator` to find and flag them.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> t = np.linspace(0.0, 10.0, 1001)
-    >>> psi = integrate_heading(t, np.full_like(t, 0.1), [0.0, 5.0, 10.0])
-    >>> np.round(psi, 9).tolist()
-    [0.0, 0.5, 1.0]
-    """
-    t = np.asarray(t, dtype=float)
-    r = np.asarray(yaw_rate, dtype=float)
-    tq = np.asarray(t_query, dtype=float)
-    if t.ndim != 1 or t.shape != r.shape or t.size < 1:
-        raise ValueError("t and yaw_rate must be 1-D arrays of the same non-zero length")
-    if tq.ndim != 1 or tq.size == 0:
-        return np.zeros(tq.shape) + heading0
-    if np.any(np.diff(tq) < 0):
-        raise ValueError("t_query must not decrease")
-    rq = np.interp(tq, t, r)
-    steps = 0.5 * (rq[1:] + rq[:-1]) * np.diff(tq)
-    return heading0 + np.concatenate([[0.0], np.cumsum(steps)])
 
 
 class DeadReckoner:
@@ -196,13 +148,16 @@ class DeadReckoner:
 
     Notes
     -----
-    Both the heading and the position use the trapezoid rule between
-    consecutive steps: ``psi_k = psi_{k-1} + (r_{k-1} + r_k) dt / 2`` and
-    ``p_k = p_{k-1} + (w_{k-1} + w_k) dt / 2`` with the world velocity
-    ``w = (u cos psi - v sin psi, u sin psi + v cos psi)``. A step with an
-    unknown velocity (None) holds the last known body velocity; before the
-    first known one nothing moves (the motion is unknown and is not
-    invented), and the interval that ends at the first one adds nothing.
+    The stream form of :mod:`mmbvel.kinematics`: both the heading and the
+    position use the trapezoid rule between consecutive steps, eq. (2)
+    ``psi_k = psi_{k-1} + (r_{k-1} + r_k) dt / 2`` and eq. (5)
+    ``p_k = p_{k-1} + (w_{k-1} + w_k) dt / 2`` with the world velocity of
+    eq. (4) ``w = (u cos psi - v sin psi, u sin psi + v cos psi)``; the
+    headings are those of :func:`mmbvel.kinematics.integrate_heading` at the
+    step times. The stream's gap policy: a step with an unknown velocity
+    (None) holds the last known body velocity; before the first known one
+    nothing moves (the motion is unknown and is not invented), and the
+    interval that ends at the first one adds nothing.
 
     Examples
     --------
@@ -237,18 +192,16 @@ class DeadReckoner:
             dt = float(t) - self.t
             if dt < 0:
                 raise ValueError(f"time went backwards: {t} after {self.t}")
-            self.heading += 0.5 * (self._rate + yaw_rate) * dt
+            self.heading += trapezoid_step(self._rate, yaw_rate, dt)  # eq. (2)
         if u is not None and v is not None:
             self._body = (float(u) * self._mps, float(v) * self._mps)
         world = None
         if self._body is not None:
             # an unknown velocity holds the last known body velocity, which turns with the vehicle
-            c, s = math.cos(self.heading), math.sin(self.heading)
-            uu, vv = self._body
-            world = (uu * c - vv * s, uu * s + vv * c)
+            world = body_to_world(*self._body, self.heading)  # eq. (4)
         if self._world is not None and world is not None:
-            dx = 0.5 * (self._world[0] + world[0]) * dt
-            dy = 0.5 * (self._world[1] + world[1]) * dt
+            dx = trapezoid_step(self._world[0], world[0], dt)  # eq. (5)
+            dy = trapezoid_step(self._world[1], world[1], dt)
             self.x += dx
             self.y += dy
             self.distance += math.hypot(dx, dy)
