@@ -1,4 +1,4 @@
-"""Tests of simulated drives (mmbvel.sim._drive and ``mmbvel simulate-drive``): poses, conventions, sensors, files."""
+"""Tests of simulated drives (mmbvel.sim: motion, scenarios, sensors, DriveSimulator; ``mmbvel simulate-drive``): poses, conventions, sensors, files."""
 
 from __future__ import annotations
 

@@ -1,4 +1,10 @@
-"""The simulator: physically exact modulated-motion-blur frames from a ground texture."""
+"""The simulator: physically exact modulated-motion-blur frames from a ground texture.
+
+Single frames (``_render``), ground textures (``_texture``), weather
+(``_weather``), and drives: their motion (``_motion``, the built-in
+``_scenarios``), the gyro and encoder logs (``_sensors``) and the rendered
+stream (``_drive``); the pose integration is :mod:`mmbvel.kinematics`'s.
+"""
 
 from ._render import (
     SPEED_UNITS,
@@ -12,28 +18,11 @@ from ._render import (
     render_frame,
 )
 from ._texture import list_textures, load_texture, procedural_asphalt, texture_path
-from ._drive import (
-    BUNDLED_MOTIONS,
-    GRAVITY,
-    GYRO_BIAS,
-    GYRO_NOISE,
-    SCENARIOS,
-    SLIP_RANGE,
-    DriveFrame,
-    DriveMotion,
-    DriveSimulator,
-    VehicleModel,
-    bundled_motion_path,
-    camera_velocity,
-    encoder_samples,
-    encoder_slip,
-    ground_patch,
-    gyro_samples,
-    integrate_pose,
-    load_motion,
-    motion_from_columns,
-    scenario_motion,
-)
+from ..kinematics import camera_velocity
+from ._drive import DriveFrame, DriveSimulator, ground_patch, integrate_pose
+from ._motion import BUNDLED_MOTIONS, GRAVITY, DriveMotion, VehicleModel, bundled_motion_path, load_motion, motion_from_columns
+from ._scenarios import SCENARIOS, scenario_motion
+from ._sensors import GYRO_BIAS, GYRO_NOISE, SLIP_RANGE, encoder_samples, encoder_slip, gyro_samples
 from ._weather import (
     PAINTINGS,
     AirParticles,
