@@ -22,6 +22,7 @@ from mmbvel.tracking import (
     integrate_heading,
     kf_predict,
     kf_update,
+    track_frames,
 )
 
 VC = 6.944  # m/s (25 km/h)
@@ -300,6 +301,52 @@ def test_tracker_corrects_u_for_a_lateral_speed_change():
     for r, v in zip(rows[6:], vs[6:]):
         assert r.raw_u == pytest.approx(u * (1 - G), rel=1e-9)
         assert r.raw_v == pytest.approx(v * (1 - G), rel=1e-9)
+
+
+# ------------------------------------------------------------------ the tracking loop
+def _stream(n, unreadable=(8,)):
+    """n frames at k / FPS (blank arrays for the scripted estimator), None for the unreadable ones."""
+    return [(k / FPS, None, "truncated PNG file") if k in unreadable else (k / FPS, np.zeros((4, 4)), None)
+            for k in range(n)]
+
+
+def test_track_frames_is_the_tracker_frame_by_frame_with_the_gyro_and_a_stationary_start():
+    S = 0.15  # frames 0-4 stand still
+    frames = _stream(24)
+    script = [_ok(0.01)] * 5 + [_ok(10.0, 0.2)] * 10 + [EstimateResult.invalid("blank")] * 3 + [_ok(10.5)] * 5
+    t_g = np.round(np.arange(0.0, 1.0, 0.01), 10)
+    t_g = t_g[(t_g < 0.3) | (t_g > 0.45)]  # a gap in the log
+    r_g = 0.002 + 0.5 * np.clip(t_g - 0.2, 0.0, None)  # the bias alone while standing
+    gyro = GyroInterpolator(t_g, r_g - np.mean(r_g[t_g <= S]))
+    ref = Tracker(_Scripted(script))
+    expect = []
+    for t, frame, error in frames:
+        rate, _ = gyro(t)
+        expect.append(ref.process(t, frame, rate, error=error, stationary=t <= S))
+    out = list(track_frames(Tracker(_Scripted(script)), frames, gyro={"t": t_g, "yaw_rate": r_g}, stationary_start=S))
+    assert [f.row for f in out] == expect
+    assert [f.index for f in out] == list(range(24))
+    assert [f.readable for f in out] == [k != 8 for k in range(24)]
+    assert [k for k, f in enumerate(out) if f.gyro_gap is not None] == [9, 10, 11, 12, 13]  # in 0.29-0.46 s
+    # standing: the frames' own 0.01 m/s is recorded, the filter is held at zero
+    assert all(f.row.raw_u == 0.01 and abs(f.row.u) < 1e-9 for f in out[:5])
+    # the caller's own interpolator gives the same rows (the bias is then the caller's)
+    again = list(track_frames(Tracker(_Scripted(script)), frames, gyro=gyro, stationary_start=S))
+    assert [f.row for f in again] == expect
+
+
+def test_track_frames_gyro_forms_indices_and_errors():
+    script = [_ok(10.0)] * 3
+    rows = [f.row for f in track_frames(Tracker(_Scripted(script), velocity_filter=None), _stream(3, ()),
+                                        gyro=lambda t: 0.2)]
+    assert [r.yaw_rate for r in rows] == [0.2] * 3 and rows[-1].heading == pytest.approx(0.4 / FPS)
+    out = list(track_frames(Tracker(_Scripted(script)), [(100 + k, *f) for k, f in enumerate(_stream(3, ()))]))
+    assert [f.index for f in out] == [100, 101, 102] and all(f.row.yaw_rate == 0.0 and f.gyro_gap is None for f in out)
+    with pytest.raises(ValueError, match="fewer than 2 gyro samples"):  # raised by the call, before any frame
+        track_frames(Tracker(_Scripted([])), iter(()), gyro={"t": [0.0, 1.0], "yaw_rate": [0.0, 0.0]},
+                     stationary_start=0.5)
+    with pytest.raises(TypeError, match="gyro must be"):
+        track_frames(Tracker(_Scripted([])), [], gyro=0.1)
 
 
 # ------------------------------------------------------------------ frame sources and the prefetcher

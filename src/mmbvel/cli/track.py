@@ -126,11 +126,58 @@ class _Stop:
 
 
 def run(args) -> int:
+    from ..tracking import track_frames
+
+    vel_path, tum_path = _output_paths(args)
+    gyro, gyro_bias = _gyro(args)
+    source, tracker = _tracker(args)
+    vel, tum = _writers(args, source, vel_path, tum_path)
+    say = _Messages()
+    _notes(say, args, source, tracker, gyro, gyro_bias)
+    stats = _Stats()
+    status = 0
+    interrupted = False
+    frames = source if args.no_prefetch else _prefetcher(source)
+    bar = progress(frames, desc="track", total=source.total)
+    say.bar = bar
+    t_wall = time.perf_counter()
+    try:
+        with _Stop() as stop:
+            for step in track_frames(tracker, bar, gyro=gyro, stationary_start=args.stationary_start):
+                row, label = step.row, source.label(step.index)
+                if step.gyro_gap is not None:
+                    stats.gyro_frames += 1
+                    if step.gyro_gap not in stats.gyro_gaps:
+                        stats.gyro_gaps.add(step.gyro_gap)
+                        say.warn(f"{label} at t = {row.t:.3f} s is {step.gyro_gap.describe()}")
+                vel.write(row.t, row.u, row.v, row.sigma_u, row.sigma_v, row.valid)
+                tum.write(row.t, row.x, row.y, row.heading)
+                stats.add(row)
+                if not step.readable:
+                    status = 1
+                if not row.valid:
+                    say.frame_warning(f"{label} at t = {row.t:.3f} s: {row.reason}")
+                if stop.requested:
+                    interrupted = True
+                    break
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        elapsed = time.perf_counter() - t_wall
+        if hasattr(bar, "close"):
+            bar.close()
+        if not args.no_prefetch:
+            frames.close()
+        source.close()
+        vel.close()
+        tum.close()
+    return _finish(args, say, stats, tracker, gyro, elapsed, interrupted, status, (vel_path, tum_path))
+
+
+def _output_paths(args):
+    """velocity.csv and trajectory.tum in --out, after the checks of the arguments that need no file."""
     import numpy as np
 
-    from ..estimator import Estimator
-    from ..io import FrameSourceError, LogFormatError, Prefetcher, TumWriter, VelocityWriter, open_source, read_gyro
-    from ..tracking import CHI2_2DOF_999, ExposureCorrector, GyroInterpolator, Mount, Tracker, VelocityFilter
     from .main import UsageError
 
     if not (args.stationary_start >= 0 and np.isfinite(args.stationary_start)):
@@ -144,34 +191,50 @@ def run(args) -> int:
         if existing:
             verb = "exists" if len(existing) == 1 else "exist"
             raise UsageError(f"{' and '.join(existing)} already {verb}; pass --overwrite to replace")
+    return vel_path, tum_path
 
-    gyro = None
-    if args.gyro:
-        try:
-            log = read_gyro(args.gyro)
-            rate = log["yaw_rate"]
-            gyro_bias = 0.0
-            if args.stationary_start > 0:
-                still = (log["t"] >= 0.0) & (log["t"] <= args.stationary_start)
-                if np.count_nonzero(still) < 2:
-                    raise UsageError(f"--stationary-start {args.stationary_start:g} s: the gyro log has fewer than 2 "
-                                     "samples in that time (it must be on the frames' clock, frame k at k/fps)")
-                gyro_bias = float(np.mean(rate[still]))
-                rate = rate - gyro_bias
-            gyro = GyroInterpolator(log["t"], rate)
-        except LogFormatError as exc:
-            raise UsageError(f"bad gyro log: {exc}") from None
-        except ValueError as exc:
-            line = _bad_line(args.gyro, log)
-            if line:
-                raise UsageError(f"bad gyro log: {args.gyro}:{line}: not a finite number (nan or inf)") from None
-            raise UsageError(f"bad gyro log: {args.gyro}: {exc}") from None
+
+def _gyro(args):
+    """The --gyro log as a GyroInterpolator, its stationary bias removed, and that bias (None, 0.0 without one)."""
+    from ..io import LogFormatError, read_gyro
+    from ..kinematics import stationary_gyro_bias
+    from ..tracking import GyroInterpolator
+    from .main import UsageError
+
+    if not args.gyro:
+        return None, 0.0
+    try:
+        log = read_gyro(args.gyro)
+        rate = log["yaw_rate"]
+        gyro_bias = 0.0
+        if args.stationary_start > 0:
+            try:
+                gyro_bias = stationary_gyro_bias(log["t"], rate, args.stationary_start)
+            except ValueError:
+                raise UsageError(f"--stationary-start {args.stationary_start:g} s: the gyro log has fewer than 2 "
+                                 "samples in that time (it must be on the frames' clock, frame k at k/fps)") from None
+            rate = rate - gyro_bias
+        return GyroInterpolator(log["t"], rate), gyro_bias
+    except LogFormatError as exc:
+        raise UsageError(f"bad gyro log: {exc}") from None
+    except ValueError as exc:
+        line = _bad_line(args.gyro, log)
+        if line:
+            raise UsageError(f"bad gyro log: {args.gyro}:{line}: not a finite number (nan or inf)") from None
+        raise UsageError(f"bad gyro log: {args.gyro}: {exc}") from None
+
+
+def _tracker(args):
+    """The frame source and the Tracker for it, from the arguments."""
+    from ..estimator import Estimator
+    from ..io import FrameSourceError, open_source
+    from ..tracking import CHI2_2DOF_999, Mount, Tracker, VelocityFilter
+    from .main import UsageError
 
     try:
         source = open_source(args.input, args.fps)
     except FrameSourceError as exc:
         raise UsageError(str(exc)) from None
-
     try:
         estimator = Estimator(args.vc, args.method, speed_unit=args.speed_unit, frame_interval=1.0 / source.fps, **args.stroke)
         mount = Mount(rotation_deg=args.mount_rotation, mirror=args.mount_mirror,
@@ -185,15 +248,30 @@ def run(args) -> int:
     except ValueError as exc:
         source.close()
         raise UsageError(str(exc)) from None
+    return source, tracker
+
+
+def _writers(args, source, vel_path, tum_path):
+    from ..io import TumWriter, VelocityWriter
+    from .main import UsageError
 
     try:
-        vel = VelocityWriter(vel_path, overwrite=args.overwrite)
-        tum = TumWriter(tum_path, overwrite=args.overwrite)
+        return (VelocityWriter(vel_path, overwrite=args.overwrite), TumWriter(tum_path, overwrite=args.overwrite))
     except (FileExistsError, OSError) as exc:
         source.close()
         raise UsageError(str(exc)) from None
 
-    say = _Messages()
+
+def _prefetcher(source):
+    from ..io import Prefetcher
+
+    return Prefetcher(source, maxsize=8)
+
+
+def _notes(say, args, source, tracker, gyro, gyro_bias) -> None:
+    """The notes and warnings on the inputs, before the first frame."""
+    from ..tracking import ExposureCorrector
+
     if args.stationary_start > 0 and gyro is not None:
         say.note(f"stationary for the first {args.stationary_start:g} s: gyro bias {gyro_bias:+.6f} rad/s removed, "
                  "velocity held at zero then")
@@ -204,7 +282,7 @@ def run(args) -> int:
     if args.exposure is not None and tracker.exposure is None:
         say.note("--exposure is ignored with --stroke cam (an unlocked stroke's up-stroke is not the exposure's "
                  "first half)")
-    elif args.exposure is None and ExposureCorrector.applies_to(estimator.stroke):
+    elif args.exposure is None and ExposureCorrector.applies_to(tracker.estimator.stroke):
         say.note("no --exposure: the frames are not corrected for the change of speed during the exposure (v leans "
                  "by vc a T / (4 u) while u changes); give the camera's exposure time to correct them")
     if gyro is not None and source.total:
@@ -213,52 +291,20 @@ def run(args) -> int:
         if source.kind == "folder" and (hi < 0.0 or lo > end):
             say.warn(f"the gyro log (t = {lo:.3f} to {hi:.3f} s) does not overlap the frames (t = 0 to {end:.3f} s); "
                      "it must be on the frames' clock (frame k at k/fps)")
-    stats = _Stats()
-    status = 0
-    interrupted = False
-    frames = source if args.no_prefetch else Prefetcher(source, maxsize=8)
-    bar = progress(frames, desc="track", total=source.total)
-    say.bar = bar
-    t_wall = time.perf_counter()
-    try:
-        with _Stop() as stop:
-            for index, t, frame, error in bar:
-                rate, gap = (0.0, None) if gyro is None else gyro(t)
-                if gap is not None:
-                    stats.gyro_frames += 1
-                    if gap not in stats.gyro_gaps:
-                        stats.gyro_gaps.add(gap)
-                        say.warn(f"{source.label(index)} at t = {t:.3f} s is {gap.describe()}")
-                row = tracker.process(t, frame, rate, error=error, stationary=0 < args.stationary_start and t <= args.stationary_start)
-                vel.write(row.t, row.u, row.v, row.sigma_u, row.sigma_v, row.valid)
-                tum.write(row.t, row.x, row.y, row.heading)
-                stats.add(row)
-                if frame is None:
-                    status = 1
-                if not row.valid:
-                    say.frame_warning(f"{source.label(index)} at t = {t:.3f} s: {row.reason}")
-                if stop.requested:
-                    interrupted = True
-                    break
-    except KeyboardInterrupt:
-        interrupted = True
-    finally:
-        elapsed = time.perf_counter() - t_wall
-        if hasattr(bar, "close"):
-            bar.close()
-        if isinstance(frames, Prefetcher):
-            frames.close()
-        source.close()
-        vel.close()
-        tum.close()
+
+
+def _finish(args, say, stats, tracker, gyro, elapsed, interrupted, status, paths) -> int:
+    """The closing notes and the summary; the exit status."""
+    from .main import UsageError
+
     if say.suppressed:
         say.note(f"{say.suppressed} further frame warnings suppressed (see velocity.csv)")
-    check = estimator.turn_check
+    check = tracker.estimator.turn_check
     if check.rounded:
         say.warn(rounded_turn_warning(check, "track"))
     if interrupted:
         print("mmbvel track: interrupted; the rows written so far are kept", file=sys.stderr)
-    _summary(stats, tracker, args, gyro, elapsed, not args.no_prefetch, (vel_path, tum_path))
+    _summary(stats, tracker, args, gyro, elapsed, not args.no_prefetch, paths)
     if stats.frames == 0 and not interrupted:
         raise UsageError(f"no frames could be taken from {args.input!r}")
     return 130 if interrupted else status

@@ -1,7 +1,8 @@
 """The tracking layer: a velocity filter, the camera mount, gyro heading and dead reckoning over a frame stream.
 
 Pure maths (numpy only, no files): :class:`Tracker` turns frames and yaw
-rates into :class:`TrackRow` s, ``mmbvel track`` does the reading and writing. The kinematics (heading, dead
+rates into :class:`TrackRow` s, :func:`track_frames` runs it over a stream;
+``mmbvel track`` does the reading and writing. The kinematics (heading, dead
 reckoning, lever arm, gyro bias) are :mod:`mmbvel.kinematics`'s, re-exported
 here. The paper integrates the MMB velocity with a MEMS gyro in Sec.
 V-E-4; the filter's process noise follows its vehicle-dynamics bounds (Sec.
@@ -28,6 +29,7 @@ from ..kinematics import (
 from ._deadreckon import DeadReckoner, Mount
 from ._gyro import GyroGap, GyroInterpolator, find_gyro_gaps
 from ._kalman import CHI2_2DOF_999, FilterStep, VelocityFilter, kf_predict, kf_update
+from ._stream import TrackedFrame, track_frames
 from ._tracker import ExposureCorrector, Tracker, TrackRow
 
 __all__ = [
@@ -39,6 +41,7 @@ __all__ = [
     "GyroInterpolator",
     "Mount",
     "TrackRow",
+    "TrackedFrame",
     "Tracker",
     "Trajectory",
     "VelocityFilter",
@@ -58,5 +61,6 @@ __all__ = [
     "kf_update",
     "lever_arm_velocity",
     "stationary_gyro_bias",
+    "track_frames",
     "trapezoid_step",
 ]

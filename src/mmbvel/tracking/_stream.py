@@ -1,0 +1,127 @@
+"""The tracking loop: a stream of frames and a gyro through a :class:`Tracker`, row by row.
+
+What ``mmbvel track`` runs between reading its input and writing its files,
+and what any other caller (the report's drives) can run on frames it makes
+itself: the gyro's yaw rate at each frame (bridged across gaps, which are
+reported), the stationary start (the gyro's bias removed, zero-velocity
+updates), and :meth:`Tracker.process`. Pure of files.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator, Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..kinematics import stationary_gyro_bias
+from ._gyro import GyroGap, GyroInterpolator
+from ._tracker import Tracker, TrackRow
+
+__all__ = ["TrackedFrame", "track_frames"]
+
+
+@dataclass(frozen=True)
+class TrackedFrame:
+    """One frame of :func:`track_frames`.
+
+    Attributes
+    ----------
+    index : int
+        The frame's number in the stream (the source's, when it gives one).
+    row : TrackRow
+        What the tracker made of it.
+    readable : bool
+        False when the frame could not be read (it came as None).
+    gyro_gap : GyroGap or None
+        The gap of the gyro log its yaw rate was bridged across, if any.
+    """
+
+    index: int
+    row: TrackRow
+    readable: bool
+    gyro_gap: GyroGap | None = None
+
+
+def _rate_source(gyro, stationary_start: float):
+    """``t -> (rate, gap)`` from None, a log mapping or a callable."""
+    if gyro is None:
+        return lambda t: (0.0, None)
+    if isinstance(gyro, Mapping):
+        t, rate = np.asarray(gyro["t"], dtype=float), np.asarray(gyro["yaw_rate"], dtype=float)
+        if stationary_start > 0:
+            rate = rate - stationary_gyro_bias(t, rate, stationary_start)
+        return GyroInterpolator(t, rate)
+    if not callable(gyro):
+        raise TypeError(f"gyro must be None, a log {{'t', 'yaw_rate'}} or a callable of t, not {type(gyro).__name__}")
+
+    def rate_at(t):
+        out = gyro(t)
+        return out if isinstance(out, tuple) else (out, None)
+
+    return rate_at
+
+
+def track_frames(tracker: Tracker, frames: Iterable, *, gyro=None,
+                 stationary_start: float = 0.0) -> Iterator[TrackedFrame]:
+    """Track a stream of frames with a gyro, yielding each frame's row as it comes.
+
+    Parameters
+    ----------
+    tracker : Tracker
+        The tracker, fresh for the stream (its filter and dead reckoning
+        carry state from frame to frame).
+    frames : iterable
+        ``(t, frame, error)`` tuples in time order, or ``(index, t, frame,
+        error)`` as :func:`mmbvel.io.open_source` yields them: t in
+        seconds, frame a 2-D array or None when it could not be read, error
+        why (or None).
+    gyro : None, mapping or callable
+        The yaw rate (rad/s, counter-clockwise positive) on the frames'
+        clock. A log ``{"t": ..., "yaw_rate": ...}`` is interpolated
+        (:class:`GyroInterpolator`: linear across gaps, held outside the
+        log), its stationary bias removed when ``stationary_start`` > 0
+        (:func:`mmbvel.kinematics.stationary_gyro_bias`). A callable of t
+        returning ``(rate, gap)`` (a :class:`GyroInterpolator`) or a rate
+        is used as it is: the bias is then the caller's. None: no yaw rate
+        (heading 0, no lever-arm term).
+    stationary_start : float
+        The vehicle stands still for ``0 <= t <= stationary_start``: those
+        frames are zero-velocity updates (:meth:`Tracker.process` with
+        ``stationary=True``); 0 for none.
+
+    Yields
+    ------
+    TrackedFrame
+        One per frame, in order.
+
+    Raises
+    ------
+    ValueError
+        For a log with fewer than two samples in the stationary start, or
+        one :class:`GyroInterpolator` refuses (raised by the call, before
+        any frame is taken).
+
+    Examples
+    --------
+    >>> import mmbvel
+    >>> from mmbvel.sim import SensorConfig, MotionState, render_frame, load_texture
+    >>> tex = load_texture("polyhaven_asphalt_floor")
+    >>> sensor = SensorConfig(vc=6.944, speed_unit="m/s").with_half_stroke(40)
+    >>> frames = [(k / 30, render_frame(tex, sensor, MotionState(u=10.0, origin=(-k * 10.0 * 1000 / 30, 0.0))), None)
+    ...           for k in range(3)]
+    >>> gyro = {"t": [0.0, 1.0], "yaw_rate": [0.0, 0.0]}
+    >>> rows = [f.row for f in track_frames(Tracker(mmbvel.Estimator(6.944, speed_unit="m/s")), frames, gyro=gyro)]
+    >>> [r.valid for r in rows], round(rows[-1].x, 1)
+    ([True, True, True], 0.7)
+    """
+    return _track(tracker, frames, _rate_source(gyro, stationary_start), float(stationary_start))
+
+
+def _track(tracker, frames, rate_at, stationary_start):
+    for k, item in enumerate(frames):
+        index, (t, frame, error) = (item[0], item[1:]) if len(item) == 4 else (k, item)
+        rate, gap = rate_at(t)
+        row = tracker.process(t, frame, rate, error=error,
+                              stationary=0 < stationary_start and t <= stationary_start)
+        yield TrackedFrame(index, row, frame is not None, gap)
