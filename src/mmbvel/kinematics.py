@@ -252,15 +252,14 @@ def heading_from_gyro(t, t_gyro, yaw_rate_gyro, heading0: float = 0.0) -> np.nda
         raise ValueError("the gyro log has no finite yaw rate")
     tg, rg = tg[ok], rg[ok]
     H = cumulative_trapezoid(rg, tg)  # eq. (2) at the gyro samples
-    tau = t
-    Ht = np.empty_like(tau)
-    before = tau <= tg[0]
-    after = tau >= tg[-1]
+    Ht = np.empty_like(t)
+    before = t <= tg[0]
+    after = t >= tg[-1]
     inside = ~(before | after)
-    Ht[before] = rg[0] * (tau[before] - tg[0])
-    Ht[after] = H[-1] + rg[-1] * (tau[after] - tg[-1])
+    Ht[before] = rg[0] * (t[before] - tg[0])  # the rate held outside the log
+    Ht[after] = H[-1] + rg[-1] * (t[after] - tg[-1])
     if inside.any():
-        ti = tau[inside]
+        ti = t[inside]
         i = np.clip(np.searchsorted(tg, ti, side="right") - 1, 0, tg.size - 2)
         s = ti - tg[i]
         dt = tg[i + 1] - tg[i]
