@@ -165,90 +165,181 @@ def plot_frame_spectrum(
     fig = _new_figure((15.0, 4.9))
     vc = float(vc)
     gray = S.to_gray_float(frame)
-    h, w = gray.shape
+    valid = bool(getattr(result, "valid", False))
+    ax_f, ax_s, ax_p = fig.subplots(1, 3, width_ratios=[1.25, 1.0, 1.0])
+    _draw_frame(ax_f, gray)
+    _draw_spectrum(fig, ax_s, gray, result if valid else None, vc, true_uv, getattr(result, "error", None))
+    _draw_blur_path(ax_p, result if valid else None, vc, true_uv, half_stroke_px)
+    fig.suptitle(_spectrum_title(result if valid else None, vc, true_uv, unit))
+    return _save(fig, path)
+
+
+def _log_spectrum(gray: np.ndarray):
+    """The estimator's power spectrum of ``gray`` on the full plane, in log10, and its colour limits.
+
+    Parameters
+    ----------
+    gray : ndarray
+        The H x W grey frame.
+
+    Returns
+    -------
+    logp : ndarray
+        ``log10`` of the power (H x W, floored at 1e-12), laid out as
+        :func:`_full_plane` gives it.
+    lo, hi : float
+        The 2nd and 99.8th percentiles of ``logp``: the colour scale.
+    """
     P = S.power_spectrum(S.edge_filter(gray) * S.hann_window(gray.shape))
-    full = _full_plane(P, w)
+    full = _full_plane(P, gray.shape[1])
     logp = np.log10(np.maximum(full.astype(np.float64), 1e-12))
     lo, hi = np.percentile(logp, [2.0, 99.8])
+    return logp, lo, hi
 
-    ax_f, ax_s, ax_p = fig.subplots(1, 3, width_ratios=[1.25, 1.0, 1.0])
 
-    # --- the frame
+def _draw_frame(ax, gray: np.ndarray) -> None:
+    """Draw the grey frame on ``ax``, its grey levels stretched over their 0.5-99.5 % range.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+        The frame's panel.
+    gray : ndarray
+        The H x W grey frame (0-255).
+    """
+    h, w = gray.shape
     # stretch the grey levels: a road frame spans a few dozen of the 256
     g_lo, g_hi = (float(q) for q in np.percentile(gray, [0.5, 99.5]))
     if g_hi > g_lo:
-        ax_f.imshow(gray, cmap="gray", vmin=g_lo, vmax=g_hi, interpolation="nearest")
-        ax_f.set_title(f"frame ({h} x {w} px, grey {g_lo:.0f}-{g_hi:.0f} stretched)")
+        ax.imshow(gray, cmap="gray", vmin=g_lo, vmax=g_hi, interpolation="nearest")
+        ax.set_title(f"frame ({h} x {w} px, grey {g_lo:.0f}-{g_hi:.0f} stretched)")
     else:
-        ax_f.imshow(gray, cmap="gray", vmin=0, vmax=255, interpolation="nearest")
-        ax_f.set_title(f"frame ({h} x {w} px)")
-    ax_f.set_xlabel("x (px)")
-    ax_f.set_ylabel("y (px, down)")
+        ax.imshow(gray, cmap="gray", vmin=0, vmax=255, interpolation="nearest")
+        ax.set_title(f"frame ({h} x {w} px)")
+    ax.set_xlabel("x (px)")
+    ax.set_ylabel("y (px, down)")
 
-    # --- the spectrum: column c is omega_x = (c - W//2)/W, row r is omega_y = (r - H//2)/H
+
+def _draw_spectrum(fig, ax, gray: np.ndarray, result, vc: float, true_uv, error) -> None:
+    """Draw the log power spectrum of ``gray`` on ``ax`` with the fitted and true ridge lines.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure, for the colour bar.
+    ax : matplotlib.axes.Axes
+        The spectrum's panel.
+    gray : ndarray
+        The H x W grey frame.
+    result : EstimateResult or None
+        The valid estimate, whose ridge slopes gamma1 and gamma2 are drawn;
+        None when there is none, and ``error`` is written in their place.
+    vc : float
+        Modulation speed, in the unit of u and v.
+    true_uv : (float, float) or None
+        The true (u, v), whose ridge lines are drawn dashed.
+    error : str or None
+        Why there is no valid estimate.
+    """
+    h, w = gray.shape
+    logp, lo, hi = _log_spectrum(gray)
+    # column c is omega_x = (c - W//2)/W, row r is omega_y = (r - H//2)/H
     dwx, dwy = 1.0 / w, 1.0 / h
     x0, x1 = (-(w // 2) - 0.5) * dwx, (w - 1 - w // 2 + 0.5) * dwx
     y0, y1 = (-(h // 2) - 0.5) * dwy, (h - 1 - h // 2 + 0.5) * dwy
-    im = ax_s.imshow(
+    im = ax.imshow(
         logp, cmap="magma", vmin=lo, vmax=hi, extent=(x0, x1, y1, y0), origin="upper",
         interpolation="nearest", aspect="equal",
     )
-    fig.colorbar(im, ax=ax_s, shrink=0.8, label="log10 power")
-    ax_s.set_title("power spectrum (edge filtered, windowed)")
-    ax_s.set_xlabel("omega_x (cycles/px)")
-    ax_s.set_ylabel("omega_y (cycles/px, down)")
+    fig.colorbar(im, ax=ax, shrink=0.8, label="log10 power")
+    ax.set_title("power spectrum (edge filtered, windowed)")
+    ax.set_xlabel("omega_x (cycles/px)")
+    ax.set_ylabel("omega_y (cycles/px, down)")
 
-    valid = bool(getattr(result, "valid", False))
-    if valid:
+    if result is not None:
         for i, (g, name) in enumerate(((result.gamma1, "gamma1"), (result.gamma2, "gamma2"))):
             xs, ys = _ridge_segment(g)
-            ax_s.plot(xs, ys, color=_STROKE_COLOURS[i], lw=1.6, alpha=0.85, label=f"fit {name} = {_fmt(g, 3)}")
+            ax.plot(xs, ys, color=_STROKE_COLOURS[i], lw=1.6, alpha=0.85, label=f"fit {name} = {_fmt(g, 3)}")
     if true_uv is not None:
         g_true = physics.ridge_slopes_from_velocity(true_uv[0], true_uv[1], vc)
         for i, g in enumerate(g_true):
             xs, ys = _ridge_segment(g)
-            ax_s.plot(xs, ys, color="white", lw=1.1, ls=(0, (4, 4)), label="true" if i == 0 else None)
-    if not valid:
-        err = getattr(result, "error", None) or "no estimate"
-        ax_s.text(
-            0.5, 0.5, "\n".join(textwrap.wrap(f"not valid: {err}", 34)), transform=ax_s.transAxes,
+            ax.plot(xs, ys, color="white", lw=1.1, ls=(0, (4, 4)), label="true" if i == 0 else None)
+    if result is None:
+        ax.text(
+            0.5, 0.5, "\n".join(textwrap.wrap(f"not valid: {error or 'no estimate'}", 34)), transform=ax.transAxes,
             ha="center", va="center", fontsize=9, color="black",
             bbox=dict(boxstyle="round", facecolor="white", alpha=0.85),
         )
-    ax_s.set_xlim(x0, x1)
-    ax_s.set_ylim(y1, y0)
-    if ax_s.get_legend_handles_labels()[0]:
-        ax_s.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=3, fontsize=8, facecolor="0.75")
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y1, y0)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=3, fontsize=8, facecolor="0.75")
 
-    # --- the PSF: the blur path V in pixels
+
+def _draw_blur_path(ax, result, vc: float, true_uv, half_stroke_px: float) -> None:
+    """Draw the blur path V (the PSF) of the estimate and of the truth on ``ax``, in pixels.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+        The PSF's panel.
+    result : EstimateResult or None
+        The valid estimate, whose two strokes are drawn; None for none.
+    vc : float
+        Modulation speed, in the unit of u and v.
+    true_uv : (float, float) or None
+        The true (u, v), whose path is drawn dashed.
+    half_stroke_px : float
+        The stroke amplitude vc T / 2 in pixels: the drawn size of the V.
+    """
     drawn = False
-    if valid:
+    if result is not None:
         px, py = _psf_vertices(result.u, result.v, vc, half_stroke_px)
         for i in range(2):
             m = result.m1 if i == 0 else result.m2
-            ax_p.plot(px[i:i + 2], py[i:i + 2], color=_STROKE_COLOURS[i], lw=3.0, solid_capstyle="round",
-                      label=f"fit m{i + 1} = {_fmt(m, 3)}")
+            ax.plot(px[i:i + 2], py[i:i + 2], color=_STROKE_COLOURS[i], lw=3.0, solid_capstyle="round",
+                    label=f"fit m{i + 1} = {_fmt(m, 3)}")
         drawn = True
     if true_uv is not None:
         u_t, v_t = float(true_uv[0]), float(true_uv[1])
         px, py = _psf_vertices(u_t, v_t, vc, half_stroke_px)
         m_true = physics.slopes_from_velocity(u_t, v_t, vc)
-        ax_p.plot(px, py, color="black", lw=1.3, ls=(0, (4, 3)),
-                  label=f"true m1, m2 = {_fmt(m_true[0], 3)}, {_fmt(m_true[1], 3)}")
+        ax.plot(px, py, color="black", lw=1.3, ls=(0, (4, 3)),
+                label=f"true m1, m2 = {_fmt(m_true[0], 3)}, {_fmt(m_true[1], 3)}")
         drawn = True
-    ax_p.plot([0.0], [0.0], "o", color="black", ms=4)
-    if not valid:
-        ax_p.text(0.5, 0.92, "no estimate", transform=ax_p.transAxes, ha="center", va="top", fontsize=9)
-    ax_p.set_aspect("equal", adjustable="datalim")
-    ax_p.invert_yaxis()
-    ax_p.grid(True, lw=0.5, alpha=0.5)
-    ax_p.set_title(f"blur path (PSF), half-stroke {half_stroke_px:g} px")
-    ax_p.set_xlabel("x (px)")
-    ax_p.set_ylabel("y (px, down)")
+    ax.plot([0.0], [0.0], "o", color="black", ms=4)
+    if result is None:
+        ax.text(0.5, 0.92, "no estimate", transform=ax.transAxes, ha="center", va="top", fontsize=9)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.invert_yaxis()
+    ax.grid(True, lw=0.5, alpha=0.5)
+    ax.set_title(f"blur path (PSF), half-stroke {half_stroke_px:g} px")
+    ax.set_xlabel("x (px)")
+    ax.set_ylabel("y (px, down)")
     if drawn:
-        ax_p.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, fontsize=8)
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, fontsize=8)
 
-    if valid:
+
+def _spectrum_title(result, vc: float, true_uv, unit: str) -> str:
+    """The figure's title: the estimate with its sigmas (or that there is none), and the truth when known.
+
+    Parameters
+    ----------
+    result : EstimateResult or None
+        The valid estimate; None for none.
+    vc : float
+        Modulation speed.
+    true_uv : (float, float) or None
+        The true (u, v).
+    unit : str
+        The unit of vc, u and v.
+
+    Returns
+    -------
+    str
+    """
+    if result is not None:
         title = (
             f"u = {_fmt(result.u)} ± {_fmt(result.sigma_u)} {unit},  "
             f"v = {_fmt(result.v)} ± {_fmt(result.sigma_v)} {unit}  (vc = {vc:g} {unit}, {result.method})"
@@ -257,8 +348,7 @@ def plot_frame_spectrum(
         title = f"no valid estimate (vc = {vc:g} {unit})"
     if true_uv is not None:
         title += f"   true u = {float(true_uv[0]):.2f}, v = {float(true_uv[1]):.2f}"
-    fig.suptitle(title)
-    return _save(fig, path)
+    return title
 
 
 def _as_float_array(name, x, n=None):
