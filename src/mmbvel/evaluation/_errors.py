@@ -123,14 +123,8 @@ def velocity_errors(t_est, u_est, v_est, valid, truth, *, min_speed: float = 0.5
     >>> round(r["u"]["mean_abs"], 6), round(r["u"]["mean_percent"], 6)
     (0.1, 1.0)
     """
-    t = np.asarray(t_est, dtype=float)
+    t, u, v, ok = _estimate_stream(t_est, u_est, v_est, valid)
     n = t.size
-    u = np.asarray(u_est, dtype=float)
-    v = np.asarray(v_est, dtype=float)
-    ok = np.asarray(valid, dtype=float)
-    if u.shape != (n,) or v.shape != (n,) or ok.shape != (n,):
-        raise ValueError(f"t_est, u_est, v_est and valid must be 1-D of one length, got {t.shape}, {u.shape}, {v.shape}, {ok.shape}")
-    ok = (np.nan_to_num(ok) != 0) & np.isfinite(u) & np.isfinite(v)
     inside, tv = truth_at(truth, t, ("u", "v"))
     use = ok & inside
     ut = tv["u"][use[inside]]
@@ -141,17 +135,85 @@ def velocity_errors(t_est, u_est, v_est, valid, truth, *, min_speed: float = 0.5
     res = {"n": int(n), "n_valid": int(ok.sum()), "valid_fraction": float(ok.mean()) if n else math.nan,
            "n_compared": int(use.sum()), "min_speed": float(min_speed)}
     moving = np.abs(ut) >= min_speed
-    res["u"] = _abs_stats(eu)
-    pct = 100.0 * np.abs(eu[moving]) / np.abs(ut[moving])
-    res["u"]["mean_percent"] = float(pct.mean()) if pct.size else math.nan
-    mean_u = float(np.mean(np.abs(ut))) if ut.size else math.nan
-    res["u"]["percent_of_mean"] = 100.0 * res["u"]["mean_abs"] / mean_u if mean_u > 0 else math.nan
+    res["u"] = _forward_stats(eu, ut, moving)
     res["v"] = _abs_stats(ev)
-    beta_est = np.arctan2(v[use][moving], u[use][moving])
-    beta_true = np.arctan2(vt[moving], ut[moving])
-    e_beta = np.angle(np.exp(1j * (beta_est - beta_true)))  # wrapped to (-pi, pi]
-    res["slip_deg"] = _abs_stats(np.degrees(e_beta))
+    res["slip_deg"] = _slip_stats(u[use][moving], v[use][moving], ut[moving], vt[moving])
+    res["bands"] = _band_stats(eu, ut, moving, bands_kmh)
+    res["series"] = {"t": t[use], "u_true": ut, "v_true": vt, "e_u": eu, "e_v": ev}
+    return res
 
+
+def _estimate_stream(t_est, u_est, v_est, valid):
+    """The estimate stream as float arrays, and which frames count as valid (flag set, both speeds finite).
+
+    Raises
+    ------
+    ValueError
+        When the four are not 1-D of one length.
+    """
+    t = np.asarray(t_est, dtype=float)
+    n = t.size
+    u = np.asarray(u_est, dtype=float)
+    v = np.asarray(v_est, dtype=float)
+    ok = np.asarray(valid, dtype=float)
+    if u.shape != (n,) or v.shape != (n,) or ok.shape != (n,):
+        raise ValueError(f"t_est, u_est, v_est and valid must be 1-D of one length, got {t.shape}, {u.shape}, {v.shape}, {ok.shape}")
+    ok = (np.nan_to_num(ok) != 0) & np.isfinite(u) & np.isfinite(v)
+    return t, u, v, ok
+
+
+def _forward_stats(eu, ut, moving) -> dict:
+    """The statistics of the forward error ``eu``, with ``mean_percent`` and ``percent_of_mean``.
+
+    Parameters
+    ----------
+    eu, ut : ndarray
+        The error ``u_est - u_true`` and ``u_true`` of the compared frames (m/s).
+    moving : ndarray of bool
+        The frames fast enough for a percentage.
+
+    Returns
+    -------
+    dict
+        :func:`_abs_stats` of ``eu``, then ``mean_percent`` (mean of
+        ``100 |e_u| / |u_true|`` over the moving frames) and
+        ``percent_of_mean`` (``100 mean|e_u| / mean|u_true|``).
+    """
+    out = _abs_stats(eu)
+    pct = 100.0 * np.abs(eu[moving]) / np.abs(ut[moving])
+    out["mean_percent"] = float(pct.mean()) if pct.size else math.nan
+    mean_u = float(np.mean(np.abs(ut))) if ut.size else math.nan
+    out["percent_of_mean"] = 100.0 * out["mean_abs"] / mean_u if mean_u > 0 else math.nan
+    return out
+
+
+def _slip_stats(u, v, u_true, v_true) -> dict:
+    """:func:`_abs_stats` of the side-slip angle error ``atan2(v, u)``, in degrees (paper Table V)."""
+    beta_est = np.arctan2(v, u)
+    beta_true = np.arctan2(v_true, u_true)
+    e_beta = np.angle(np.exp(1j * (beta_est - beta_true)))  # wrapped to (-pi, pi]
+    return _abs_stats(np.degrees(e_beta))
+
+
+def _band_stats(eu, ut, moving, bands_kmh) -> list:
+    """The forward error's statistics in each speed band of ``|u_true|`` (paper Table IV).
+
+    Parameters
+    ----------
+    eu, ut : ndarray
+        The error ``u_est - u_true`` and ``u_true`` of the compared frames (m/s).
+    moving : ndarray of bool
+        The frames fast enough for a percentage.
+    bands_kmh : sequence of (float, float)
+        The closed bands, km/h; frames faster than the last form an open
+        band, listed only when it holds any.
+
+    Returns
+    -------
+    list of dict
+        ``lo_kmh``, ``hi_kmh``, ``n``, ``mean_abs``, ``std_abs``, ``bias``
+        and ``mean_percent`` of each band.
+    """
     edges = [(lo * _KMH, hi * _KMH, lo, hi) for lo, hi in bands_kmh]
     if edges:
         edges.append((edges[-1][1], math.inf, edges[-1][3], math.inf))
@@ -168,9 +230,7 @@ def velocity_errors(t_est, u_est, v_est, valid, truth, *, min_speed: float = 0.5
         bands.append({"lo_kmh": lo_kmh, "hi_kmh": hi_kmh, "n": st["n"], "mean_abs": st["mean_abs"],
                       "std_abs": st["std_abs"], "bias": st["bias"],
                       "mean_percent": float(p.mean()) if p.size else math.nan})
-    res["bands"] = bands
-    res["series"] = {"t": t[use], "u_true": ut, "v_true": vt, "e_u": eu, "e_v": ev}
-    return res
+    return bands
 
 
 def position_errors(t_traj, x, y, truth, *, min_distance: float = 10.0) -> dict:

@@ -12,6 +12,23 @@ moves toward the rear, along image +x; when it moves left, the ground moves
 right, along image +y. So the vehicle's forward and leftward velocity of the
 camera point are ``u = dx fps / scale`` and ``v = dy fps / scale`` with
 (dx, dy) the ground's shift in pixels per frame along image (+x, +y).
+
+Range and validity: the shift is measured modulo the frame size. A ground
+shift of more than half the field of view (W/2 along x, H/2 along y) between
+frames cannot be told from a shorter one the other way (it wraps), and once
+the frames share no ground at all the correlation peak is noise.
+
+Only the second case can be seen in the frames, and the response alone sees
+it poorly. On the bundled road photos (96 x 128 and 192 x 256 crops, Hann
+window) the response falls with the shift, from about 0.9 at a few px to
+0.1-0.3 at half the width, while pairs that share no ground give 0.03-0.3
+and now and then more: a 0.1 threshold passes many of them. The
+peak-to-sidelobe ratio separates the two far better (4-12 for no shared
+ground, above 20 for a real match at half the width, growing with the frame
+size), so a pair must pass both thresholds. A texture that repeats itself
+can still fool both. The wrapped case looks like a good match of the wrong
+shift and is not flagged; :func:`beyond_range` flags both cases from the
+true velocity when it is known.
 """
 
 from __future__ import annotations
@@ -116,23 +133,9 @@ def phase_correlation_velocities(
     ``b``: for ``b = np.roll(a, (dy, dx), axis=(0, 1))`` it returns
     ``(dx, dy)``. The sign is part of this function's tests.
 
-    The shift is measured modulo the frame size: a ground shift of more than
-    half the field of view (W/2 along x, H/2 along y) between frames cannot
-    be told from a shorter one the other way (it wraps), and once the frames
-    share no ground at all the correlation peak is noise.
-
-    Only the second case can be seen in the frames, and the response alone
-    sees it poorly. On the bundled road photos (96 x 128 and 192 x 256
-    crops, Hann window) the response falls with the shift, from about 0.9
-    at a few px to 0.1-0.3 at half the width, while pairs that share no
-    ground give 0.03-0.3 and now and then more: a 0.1 threshold passes many
-    of them. The peak-to-sidelobe ratio separates the two far better
-    (4-12 for no shared ground, above 20 for a real match at half the width,
-    growing with the frame size), so a pair must pass both thresholds. A
-    texture that repeats itself can still fool both. The wrapped case looks
-    like a good match of the wrong shift and is not flagged;
-    :func:`beyond_range` flags both cases from the true velocity when it
-    is known.
+    The shift is measured modulo the frame size, so a pair must share ground
+    and move less than half the field of view; why both thresholds are
+    needed is in the module's docstring (range and validity).
 
     Examples
     --------
@@ -144,15 +147,54 @@ def phase_correlation_velocities(
     >>> round(float(r.u[0]), 2), round(float(r.v[0]), 2)   # m/s forward, m/s left
     (1.5, -0.6)
     """
-    import cv2
-
-    fps = float(fps)
-    scale = float(scale)
-    if not (fps > 0 and np.isfinite(fps)):
-        raise ValueError(f"fps must be positive, got {fps!r}")
-    if not (scale > 0 and np.isfinite(scale)):
-        raise ValueError(f"scale must be positive, got {scale!r}")
+    fps = _positive("fps", fps)
+    scale = _positive("scale", scale)
     times = None if t is None else np.asarray(t, dtype=float)
+    shifts, responses, ratios, shape, n_frames = _correlate_pairs(frames, window)
+    if times is None:
+        times = np.arange(n_frames) / fps
+    elif times.shape != (n_frames,):
+        raise ValueError(f"t has {times.size} times for {n_frames} frames")
+    return _pair_velocities(times, shifts, responses, ratios, shape, scale, min_response, min_peak_ratio)
+
+
+def _positive(name: str, x) -> float:
+    """``x`` as a float, or a ValueError naming ``name`` unless it is positive and finite."""
+    x = float(x)
+    if not (x > 0 and np.isfinite(x)):
+        raise ValueError(f"{name} must be positive, got {x!r}")
+    return x
+
+
+def _correlate_pairs(frames, window: bool):
+    """Phase-correlate each frame with the one before it, reading the frames one at a time.
+
+    Parameters
+    ----------
+    frames : iterable of 2-D arrays
+        The frames, in order, all one shape.
+    window : bool
+        Apply a Hann window (``cv2.createHanningWindow``) before correlating.
+
+    Returns
+    -------
+    shifts : list of (float, float)
+        ``cv2.phaseCorrelate``'s (dx, dy) from frame k to frame k + 1.
+    responses : list of float
+        Its response of each pair.
+    ratios : list of float
+        The peak-to-sidelobe ratio of each pair.
+    shape : (int, int) or None
+        The frames' shape; None when there were none.
+    n_frames : int
+        How many frames were read.
+
+    Raises
+    ------
+    ValueError
+        For a frame that is not 2-D or not the shape of frame 0.
+    """
+    import cv2
 
     shifts, responses, ratios, shape, win, prev, prev_fft = [], [], [], None, None, None, None
     n_frames = 0
@@ -175,11 +217,35 @@ def phase_correlation_velocities(
             ratios.append(_peak_to_sidelobe(prev_fft, spec, shape))
         prev, prev_fft = a, spec
         n_frames += 1
+    return shifts, responses, ratios, shape, n_frames
 
-    if times is None:
-        times = np.arange(n_frames) / fps
-    elif times.shape != (n_frames,):
-        raise ValueError(f"t has {times.size} times for {n_frames} frames")
+
+def _pair_velocities(times, shifts, responses, ratios, shape, scale, min_response,
+                     min_peak_ratio) -> PhaseCorrelationVelocities:
+    """The velocities of the frame pairs from their shifts, with the validity thresholds applied.
+
+    Parameters
+    ----------
+    times : ndarray
+        The frame times (s), one per frame.
+    shifts, responses, ratios : list
+        From :func:`_correlate_pairs`, one per pair.
+    shape : (int, int) or None
+        The frames' shape.
+    scale : float
+        Camera scale (px/m).
+    min_response, min_peak_ratio : float
+        The thresholds of :func:`phase_correlation_velocities`.
+
+    Returns
+    -------
+    PhaseCorrelationVelocities
+
+    Raises
+    ------
+    ValueError
+        When the frame times do not increase.
+    """
     sh = np.asarray(shifts, dtype=float).reshape(-1, 2)
     resp = np.asarray(responses, dtype=float)
     dt = np.diff(times)
