@@ -193,6 +193,34 @@ def run_speed(
     single_thread()
     frames = make_frames()
     report = {"machine": machine_info(), "frame_shape": list(frames[0].shape), "repeats": repeats}
+    report["references"], report["methods"] = _latencies(frames, methods, repeats)
+    report["memory"] = _memory(frames, stream_frames, progress)
+    report["sizes"] = _size_costs(sizes, size_repeats)
+    return report
+
+
+def _latencies(frames, methods, repeats: int):
+    """Latency statistics of the two references and of each method, timed interleaved on ``frames``.
+
+    Parameters
+    ----------
+    frames : list of ndarray
+        The frames of :func:`make_frames`.
+    methods : sequence of str
+        The estimator methods to time; with the default method, it is also
+        timed on independent frames (reset before each).
+    repeats : int
+        Timed calls per function.
+
+    Returns
+    -------
+    references : dict
+        ``name -> stats`` of ``cv2.phaseCorrelate`` of a frame pair and a
+        bare ``rfft2`` of one frame.
+    methods : dict
+        ``name -> stats`` of each method, with its ratios to the references
+        (``x_phaseCorrelate``, ``x_rfft2``).
+    """
     fns = _reference_fns(frames)
     ests = {m: Estimator(25.0, m) for m in methods}
     for m, est in ests.items():
@@ -204,7 +232,6 @@ def run_speed(
         fns[cold] = (lambda e: (lambda i: (e.reset(), e.estimate(frames[i]))))(Estimator(25.0, DEFAULT_METHOD))
     times = time_interleaved(fns, frames, repeats=repeats)
     refs = {k: _stats(times[k]) for k in ("phaseCorrelate (frame pair)", "rfft2 (one frame)")}
-    report["references"] = refs
     pc = refs["phaseCorrelate (frame pair)"]["median_ms"]
     ff = refs["rfft2 (one frame)"]["median_ms"]
     res = {}
@@ -213,9 +240,28 @@ def run_speed(
         st["x_phaseCorrelate"] = st["median_ms"] / pc
         st["x_rfft2"] = st["median_ms"] / ff
         res[m] = st
-    report["methods"] = res
+    return refs, res
 
-    # memory: one frame's allocations, then RSS over a long stream
+
+def _memory(frames, stream_frames: int, progress) -> dict:
+    """The default method's memory: one frame's allocation peak, then the RSS over a long stream.
+
+    Parameters
+    ----------
+    frames : list of ndarray
+        The frames, cycled through.
+    stream_frames : int
+        Frames in the stream; the RSS is sampled ten times along it.
+    progress : callable or None
+        Wraps the stream's range in a progress bar.
+
+    Returns
+    -------
+    dict
+        ``method``, ``frames``, ``rss_start_mb``, ``rss_samples_mb``,
+        ``rss_growth_mb`` (last sample less the first) and
+        ``peak_alloc_per_frame_kb`` (tracemalloc).
+    """
     est = Estimator(25.0, DEFAULT_METHOD)
     est.estimate(frames[0])
     tracemalloc.start()
@@ -232,7 +278,7 @@ def run_speed(
         est.estimate(frames[i % len(frames)])
         if i % step == step - 1:
             samples.append(round(_rss_mb(), 2))
-    report["memory"] = {
+    return {
         "method": DEFAULT_METHOD,
         "frames": stream_frames,
         "rss_start_mb": round(rss0, 2),
@@ -241,10 +287,27 @@ def run_speed(
         "peak_alloc_per_frame_kb": round(peak / 1024, 1),
     }
 
-    # cost against frame size
-    rows = []
+
+def _size_costs(sizes, size_repeats: int) -> list:
+    """Time per frame of ``rfft2``, the default method and ``combined`` against frame size.
+
+    Parameters
+    ----------
+    sizes : sequence of (int, int)
+        Frame sizes (width, height).
+    size_repeats : int
+        Timed calls per function and size.
+
+    Returns
+    -------
+    list of dict
+        One row per size: ``size``, ``pixels``, ``<name>_ms`` (median) and
+        ``<name>_per_nlogn``: the time over n log n, relative to that at
+        256 x 192 (or at the first size when 256 x 192 is not among them).
+    """
     from scipy import fft as sfft
 
+    rows = []
     for w, h in sizes:
         fr = make_frames(2, (h, w))
         row = {"size": f"{w}x{h}", "pixels": w * h}
@@ -262,8 +325,7 @@ def run_speed(
         for k in list(r):
             if k.endswith("_ms"):
                 r[k.replace("_ms", "_per_nlogn")] = round(r[k] / scale / base[k], 3)
-    report["sizes"] = rows
-    return report
+    return rows
 
 
 def check_speed(rep: dict) -> list:
