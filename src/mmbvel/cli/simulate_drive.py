@@ -100,21 +100,51 @@ def add_parser(sub):
 
 
 def run(args) -> int:
-    from dataclasses import replace
+    """Render the drive the arguments describe into --out; returns the exit status (0; UsageError for 2)."""
+    out = Path(args.out)
+    _check_out(out, args.overwrite)
+    shape = _frame_shape(args.size)
+    sim, gyro, encoder = _simulator(args, _motion(args), shape)
+    frames_dir = out / "frames"
+    base_dir = out / "frames_unmodulated"
+    if args.overwrite:
+        # only this command's own files: stale frames of a longer earlier drive would mislead
+        for d in (frames_dir, base_dir):
+            if d.is_dir():
+                for f in d.glob("frame_*.png"):
+                    f.unlink()
+    out.mkdir(parents=True, exist_ok=True)
+    _write_logs(out, args, sim, gyro, encoder)
+    elapsed = _render(sim, frames_dir, base_dir if args.baseline_frames else None)
+    _print_summary(out, sim, elapsed, args.standstill)
+    return 0
 
-    from ..io import write_csv_series, write_frame
-    from ..sim import DriveSimulator, SensorConfig, load_motion, load_texture, scenario_motion
+
+def _check_out(out: Path, overwrite: bool) -> None:
+    """Refuse an --out that is a file, or a non-empty folder without --overwrite."""
     from .main import UsageError
 
-    out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {str(out)!r} is a file, not a folder")
-    if out.is_dir() and any(out.iterdir()) and not args.overwrite:
+    if out.is_dir() and any(out.iterdir()) and not overwrite:
         raise UsageError(f"--out {str(out)!r} is not empty; pass --overwrite to replace the drive in it")
-    try:
-        w, h = (int(s) for s in args.size.lower().split("x"))
-    except ValueError:
-        raise UsageError(f"--size must look like 256x192, got {args.size!r}") from None
+
+
+def _motion(args):
+    """The drive's motion: the scenario or log, cut to --duration, after a --standstill.
+
+    Returns
+    -------
+    DriveMotion
+
+    Raises
+    ------
+    UsageError
+        For a bad --motion log, --duration or --standstill.
+    """
+    from ..sim import load_motion, scenario_motion
+    from .main import UsageError
+
     try:
         motion = scenario_motion(args.scenario) if args.scenario else load_motion(args.motion)
     except ValueError as exc:  # LogFormatError too: it names the file and line
@@ -127,8 +157,52 @@ def run(args) -> int:
         if not (args.standstill > 0 and math.isfinite(args.standstill)):
             raise UsageError(f"--standstill must be a positive number of seconds, got {args.standstill!r}")
         motion = motion.with_standstill(args.standstill)
+    return motion
+
+
+def _frame_shape(size: str):
+    """--size ``"WxH"`` as the frame shape (H, W); a UsageError for anything else."""
+    from .main import UsageError
+
     try:
-        sensor = SensorConfig(vc=args.vc, speed_unit="m/s", scale=args.scale, shape=(h, w), profile=args.profile,
+        w, h = (int(s) for s in size.lower().split("x"))
+    except ValueError:
+        raise UsageError(f"--size must look like 256x192, got {size!r}") from None
+    return h, w
+
+
+def _simulator(args, motion, shape):
+    """The drive simulator of the arguments, with its gyro and encoder logs.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The command's arguments.
+    motion : DriveMotion
+        From :func:`_motion`.
+    shape : (int, int)
+        The frame shape (H, W).
+
+    Returns
+    -------
+    sim : DriveSimulator
+    gyro : dict
+        ``t``, ``yaw_rate``: the gyro log, with its bias and noise.
+    encoder : dict
+        ``t``, ``speed``, ``slip``: the wheel-encoder log.
+
+    Raises
+    ------
+    UsageError
+        For settings the sensor, the texture or the simulator refuse.
+    """
+    from dataclasses import replace
+
+    from ..sim import DriveSimulator, SensorConfig, load_texture
+    from .main import UsageError
+
+    try:
+        sensor = SensorConfig(vc=args.vc, speed_unit="m/s", scale=args.scale, shape=shape, profile=args.profile,
                               turn_fraction=args.turn_fraction, phase=args.phase, noise_sigma=args.noise,
                               bit_depth=args.bit_depth, max_step_px=args.max_step)
         sensor = replace(sensor, exposure=args.exposure) if args.exposure else sensor.with_half_stroke(args.half_stroke or 40.0)
@@ -141,16 +215,13 @@ def run(args) -> int:
         encoder = sim.encoder(noise=args.encoder_noise)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
+    return sim, gyro, encoder
 
-    frames_dir = out / "frames"
-    base_dir = out / "frames_unmodulated"
-    if args.overwrite:
-        # only this command's own files: stale frames of a longer earlier drive would mislead
-        for d in (frames_dir, base_dir):
-            if d.is_dir():
-                for f in d.glob("frame_*.png"):
-                    f.unlink()
-    out.mkdir(parents=True, exist_ok=True)
+
+def _write_logs(out: Path, args, sim, gyro, encoder) -> None:
+    """Write truth.csv, gyro.csv, encoder.csv and drive.json (every setting) into ``out``."""
+    from ..io import write_csv_series
+
     write_csv_series(out / "truth.csv", sim.truth())
     write_csv_series(out / "gyro.csv", gyro)
     write_csv_series(out / "encoder.csv", {"t": encoder["t"], "speed": encoder["speed"]})
@@ -169,23 +240,31 @@ def run(args) -> int:
     })
     (out / "drive.json").write_text(json.dumps(settings, indent=2) + "\n")
 
+
+def _render(sim, frames_dir: Path, base_dir: Path | None) -> float:
+    """Render every frame into ``frames_dir`` (and the unmodulated ones into ``base_dir``); returns the seconds taken."""
+    from ..io import write_frame
+
     start = time.perf_counter()
     frames_dir.mkdir(exist_ok=True)
-    if args.baseline_frames:
+    if base_dir is not None:
         base_dir.mkdir(exist_ok=True)
     for fr in progress(sim.frames(), desc="rendering", total=len(sim)):
         write_frame(frames_dir / f"frame_{fr.index:06d}.png", fr.frame)
         if fr.baseline is not None:
             write_frame(base_dir / f"frame_{fr.index:06d}.png", fr.baseline)
-    elapsed = time.perf_counter() - start
-    truth = sim.truth()
+    return time.perf_counter() - start
+
+
+def _print_summary(out: Path, sim, elapsed: float, standstill: float) -> None:
+    """Print what was written (length, distance, speed range, rendering rate) and the command to track it."""
     import numpy as np
 
+    truth = sim.truth()
     speed = np.hypot(truth["u"], truth["v"])
     print(f"wrote {len(sim)} frames to {out}/: {sim.duration:.1f} s, {sim.distance:.0f} m, speed "
           f"{speed.min():.2f}-{speed.max():.2f} m/s ({speed.min() * 3.6:.0f}-{speed.max() * 3.6:.0f} km/h), "
           f"{len(sim) / max(elapsed, 1e-9):.1f} frames/s")
     print(f"track it with: mmbvel track {out}/frames --vc {sim.sensor.vc:.6g} --fps {sim.fps:g} --gyro {out}/gyro.csv "
-          f"--exposure {sim.sensor.exposure:.6g}" + (f" --stationary-start {args.standstill:g}" if args.standstill else ""))
+          f"--exposure {sim.sensor.exposure:.6g}" + (f" --stationary-start {standstill:g}" if standstill else ""))
     sys.stdout.flush()
-    return 0
