@@ -203,25 +203,74 @@ def _have_matplotlib() -> bool:
 
 def run(args) -> int:
     """Run the demo drive; returns the exit status (0, or 2 for bad arguments via UsageError)."""
-    import numpy as np
-
-    from .. import Estimator
-    from ..io import write_frame
-    from ..sim import MotionState, SensorConfig, render_frame
-    from ..tracking import ExposureCorrector
-    from .main import UsageError
+    from ..sim import SensorConfig
 
     _check_args(args)
     texture = _load_texture(args.texture, args.seed)
-    out = Path(args.out)
+    out = _make_out(Path(args.out))
+    n, fps, vc = args.frames, args.fps, args.vc
+    t, u, v, du, dv = speed_profile(n, fps, rates=True)
+    sensor = SensorConfig(vc=vc, noise_sigma=args.noise, speed_unit="km/h").with_half_stroke(_HALF_STROKE_PX)
+    results, mid_frame, elapsed = _drive(args, texture, sensor, (t, u, v, du, dv))
+
+    print(f"mmbvel demo: {n} frames at {fps:g} fps, texture {args.texture}, vc {vc:g} km/h, "
+          f"half-stroke {_HALF_STROKE_PX:g} px, noise {args.noise:g}, method {args.method}, seed {args.seed}")
+    print("speeds in km/h, t in s")
+    for line in _table(t, u, v, results):
+        print(line)
+    print(_summary(u, v, results))
+    print(f"rendered and estimated {n} frames in {elapsed:.2f} s")
+
+    written = _write_outputs(out, (t, u, v), results, mid_frame, vc)
+    print("wrote:")
+    for p in written:
+        print(f"  {p}")
+    return 0
+
+
+def _make_out(out: Path) -> Path:
+    """Create the output folder (a UsageError when it cannot be) and return it."""
+    from .main import UsageError
+
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise UsageError(f"cannot create output folder {str(out)!r}: {exc.strerror}") from None
+    return out
 
+
+def _drive(args, texture, sensor, profile):
+    """Render each frame of the drive over ``texture`` and estimate it with one Estimator.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The demo's arguments (frames, fps, vc, method, seed).
+    texture : ndarray
+        The ground.
+    sensor : SensorConfig
+        The camera, in km/h.
+    profile : tuple of ndarray
+        ``(t, u, v, du, dv)`` of :func:`speed_profile` with ``rates=True``.
+
+    Returns
+    -------
+    results : list of EstimateResult
+        One per frame, the valid ones corrected for the speed change during
+        their exposure.
+    mid_frame : ndarray
+        The frame at the middle of the drive (index ``n // 2``).
+    elapsed : float
+        Seconds the rendering and estimation took.
+    """
+    import numpy as np
+
+    from .. import Estimator
+    from ..sim import MotionState, render_frame
+    from ..tracking import ExposureCorrector
+
+    t, u, v, du, dv = profile
     n, fps, vc = args.frames, args.fps, args.vc
-    t, u, v, du, dv = speed_profile(n, fps, rates=True)
-    sensor = SensorConfig(vc=vc, noise_sigma=args.noise, speed_unit="km/h").with_half_stroke(_HALF_STROKE_PX)
     max_accel, max_lat = _dynamics_limits(n, fps)
     est = Estimator(vc, args.method, speed_unit="km/h", frame_interval=1.0 / fps,
                     max_accel=max_accel, max_lateral_accel=max_lat)
@@ -250,16 +299,34 @@ def run(args) -> int:
         # the ground moves by (u, v) relative to the sensor: the view's origin moves back
         ox -= float(u[k]) * step
         oy -= float(v[k]) * step
-    elapsed = time.perf_counter() - t0
+    return results, mid_frame, time.perf_counter() - t0
 
-    print(f"mmbvel demo: {n} frames at {fps:g} fps, texture {args.texture}, vc {vc:g} km/h, "
-          f"half-stroke {_HALF_STROKE_PX:g} px, noise {args.noise:g}, method {args.method}, seed {args.seed}")
-    print("speeds in km/h, t in s")
-    for line in _table(t, u, v, results):
-        print(line)
-    print(_summary(u, v, results))
-    print(f"rendered and estimated {n} frames in {elapsed:.2f} s")
 
+def _write_outputs(out: Path, truth, results, mid_frame, vc: float) -> list:
+    """Write the mid-drive frame, velocity.csv and, with matplotlib, spectrum.png and speeds.png.
+
+    Parameters
+    ----------
+    out : pathlib.Path
+        The output folder.
+    truth : tuple of ndarray
+        ``(t, u, v)``: the frame times and the true speeds (km/h).
+    results : list of EstimateResult
+        One per frame.
+    mid_frame : ndarray
+        The frame at index ``len(results) // 2``.
+    vc : float
+        Modulation speed, km/h.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written, in order.
+    """
+    from ..io import write_frame
+
+    t, u, v = truth
+    mid = len(results) // 2
     written = []
     frame_path = out / f"frame_{mid:03d}.png"
     write_frame(frame_path, mid_frame)
@@ -281,8 +348,4 @@ def run(args) -> int:
         ))
     else:
         print("mmbvel demo: plots skipped, matplotlib is not installed (pip install 'mmbvel[plot]')", file=sys.stderr)
-
-    print("wrote:")
-    for p in written:
-        print(f"  {p}")
-    return 0
+    return written
