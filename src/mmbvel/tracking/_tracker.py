@@ -250,55 +250,15 @@ class Tracker:
             self.estimator.reset()
             self._estimator_stale = True
 
-        z = R = None
-        raw_u = raw_v = None
-        if frame is None:
-            status, reason = "unreadable", error or "no frame"
-        else:
-            try:
-                est = self.estimator.estimate(frame)
-            except Exception as exc:  # an estimator bug must not stop the stream
-                status, reason = "invalid", f"internal error: {type(exc).__name__}: {exc}"
-            else:
-                if est.valid:
-                    u_img, v_img = est.u, est.v
-                    if self._during is not None:
-                        u_img, v_img = self._during.correct(t, u_img, v_img)
-                    raw_u, raw_v = self.mount.apply(u_img, v_img, yaw_rate)
-                    z = np.array([raw_u, raw_v])
-                    R = self.mount.covariance(self._sigma(est.sigma_u), self._sigma(est.sigma_v))
-                    status, reason = "measured", None
-                else:
-                    status, reason = "invalid", est.error or "no estimate"
+        z, R, raw_u, raw_v, status, reason = self._measure(t, frame, yaw_rate, error)
         if stationary:
             z = np.zeros(2)
             R = np.eye(2) * self._sigma_floor**2
             status, reason = "stationary", None
-
-        nis = None
-        u = v = su = sv = None
         if self.filter is None:
-            if z is not None:
-                status = "raw"
-                u, v = raw_u, raw_v
-                su, sv = math.sqrt(R[0, 0]), math.sqrt(R[1, 1])
-                self._raw_held = (u, v)
-            dr_u, dr_v = self._raw_held if self._raw_held is not None else (None, None)
+            u, v, su, sv, dr_u, dr_v, status, nis = self._raw_step(z, R, raw_u, raw_v, status)
         else:
-            step = self.filter.step(t, z, R)
-            nis = step.nis
-            if z is not None:
-                status = step.status
-                if step.accepted:
-                    u, v = (float(c) for c in self.filter.x)
-                    su, sv = self.filter.sigmas
-                else:
-                    reason = (f"outlier rejected by the filter (NIS {step.nis:.1f} > gate {self.filter.gate:.1f}; "
-                              f"estimate u={raw_u:.4g}, v={raw_v:.4g})")
-            if self.filter.initialised:
-                dr_u, dr_v = (float(c) for c in self.filter.x)
-            else:
-                dr_u = dr_v = None
+            u, v, su, sv, dr_u, dr_v, status, reason, nis = self._filter_step(t, z, R, raw_u, raw_v, status, reason)
         valid = u is not None
         if valid:
             self._last_valid_t = t
@@ -306,6 +266,100 @@ class Tracker:
         x, y, heading = self.dead_reckoner.step(t, dr_u, dr_v, yaw_rate)
         return TrackRow(t=t, u=u, v=v, sigma_u=su, sigma_v=sv, valid=valid, reason=None if valid else reason,
                         x=x, y=y, heading=heading, yaw_rate=yaw_rate, raw_u=raw_u, raw_v=raw_v, status=status, nis=nis)
+
+    def _measure(self, t: float, frame, yaw_rate: float, error: str | None):
+        """Estimate the frame and turn it into a body-frame measurement.
+
+        Parameters
+        ----------
+        t : float
+            Frame time, s.
+        frame : array_like or None
+            The frame; None when it could not be read.
+        yaw_rate : float
+            Yaw rate at t, rad/s, for the mount's lever-arm term.
+        error : str or None
+            Why the frame is None.
+
+        Returns
+        -------
+        z : ndarray or None
+            The measured (u, v) of the CG, after the exposure correction and
+            the mount transform; None without a valid estimate.
+        R : ndarray or None
+            Its 2 x 2 covariance, the sigmas floored (:meth:`_sigma`).
+        raw_u, raw_v : float or None
+            ``z``'s components, for the row.
+        status : str
+            ``"unreadable"``, ``"invalid"`` or ``"measured"``.
+        reason : str or None
+            Why there is no measurement.
+        """
+        z = R = None
+        raw_u = raw_v = None
+        if frame is None:
+            return z, R, raw_u, raw_v, "unreadable", error or "no frame"
+        try:
+            est = self.estimator.estimate(frame)
+        except Exception as exc:  # an estimator bug must not stop the stream
+            return z, R, raw_u, raw_v, "invalid", f"internal error: {type(exc).__name__}: {exc}"
+        if not est.valid:
+            return z, R, raw_u, raw_v, "invalid", est.error or "no estimate"
+        u_img, v_img = est.u, est.v
+        if self._during is not None:
+            u_img, v_img = self._during.correct(t, u_img, v_img)
+        raw_u, raw_v = self.mount.apply(u_img, v_img, yaw_rate)
+        z = np.array([raw_u, raw_v])
+        R = self.mount.covariance(self._sigma(est.sigma_u), self._sigma(est.sigma_v))
+        return z, R, raw_u, raw_v, "measured", None
+
+    def _raw_step(self, z, R, raw_u, raw_v, status: str):
+        """Without a filter: the row's velocity is the measurement, and the last one is held for dead reckoning.
+
+        Returns
+        -------
+        tuple
+            ``(u, v, sigma_u, sigma_v, dr_u, dr_v, status, nis)``: the row's
+            velocity and sigmas (None without a measurement), the velocity to
+            dead-reckon on, the status (``"raw"`` with a measurement) and
+            ``nis`` (None: nothing is gated).
+        """
+        u = v = su = sv = None
+        if z is not None:
+            status = "raw"
+            u, v = raw_u, raw_v
+            su, sv = math.sqrt(R[0, 0]), math.sqrt(R[1, 1])
+            self._raw_held = (u, v)
+        dr_u, dr_v = self._raw_held if self._raw_held is not None else (None, None)
+        return u, v, su, sv, dr_u, dr_v, status, None
+
+    def _filter_step(self, t: float, z, R, raw_u, raw_v, status: str, reason: str | None):
+        """One step of the velocity filter: predict to t, and update with the measurement when there is one.
+
+        Returns
+        -------
+        tuple
+            ``(u, v, sigma_u, sigma_v, dr_u, dr_v, status, reason, nis)``:
+            the filtered velocity and sigmas when the measurement was
+            accepted (None otherwise), the filter's state to dead-reckon on
+            (None before it is initialised), the filter's status with a
+            measurement, the reason of a rejection, and the measurement's NIS.
+        """
+        u = v = su = sv = None
+        step = self.filter.step(t, z, R)
+        if z is not None:
+            status = step.status
+            if step.accepted:
+                u, v = (float(c) for c in self.filter.x)
+                su, sv = self.filter.sigmas
+            else:
+                reason = (f"outlier rejected by the filter (NIS {step.nis:.1f} > gate {self.filter.gate:.1f}; "
+                          f"estimate u={raw_u:.4g}, v={raw_v:.4g})")
+        if self.filter.initialised:
+            dr_u, dr_v = (float(c) for c in self.filter.x)
+        else:
+            dr_u = dr_v = None
+        return u, v, su, sv, dr_u, dr_v, status, reason, step.nis
 
     def _sigma(self, s) -> float:
         if s is None or not math.isfinite(s):
