@@ -539,11 +539,12 @@ def track_drive(sim, *, vc, exposure, standstill, progress=None, desc="") -> Dri
     """Track a simulated drive frame by frame, as ``mmbvel track --stationary-start --exposure`` does.
 
     The gyro's bias is its mean over the standstill of the first
-    ``standstill`` s, removed from every sample; each frame goes to
-    :meth:`mmbvel.tracking.Tracker.process` with the gyro's rate at its time
-    (the default estimator, its Kalman filter, zero-velocity updates while
-    stationary, each frame corrected for the change of speed during its
-    exposure).
+    ``standstill`` s (:func:`mmbvel.kinematics.stationary_gyro_bias`),
+    removed from every sample; the frames and the gyro's rate at their times
+    go through :func:`mmbvel.tracking.track_frames`, the loop of ``mmbvel
+    track`` (the default estimator, its Kalman filter, zero-velocity updates
+    while stationary, each frame corrected for the change of speed during
+    its exposure).
 
     Parameters
     ----------
@@ -554,7 +555,9 @@ def track_drive(sim, *, vc, exposure, standstill, progress=None, desc="") -> Dri
     exposure : float
         The camera's exposure, s.
     standstill : float
-        Length of the standstill at the start, s.
+        Length of the standstill at the start, s; 0 for none (no bias is
+        removed and no frame is a zero-velocity update, as ``mmbvel track``
+        without ``--stationary-start``).
     progress : callable, optional
         ``progress(iterable, desc=..., total=...)``, a progress bar.
     desc : str
@@ -565,21 +568,22 @@ def track_drive(sim, *, vc, exposure, standstill, progress=None, desc="") -> Dri
     DriveTrack
         The track's rows (SI units) and the gyro with its bias removed.
     """
-    from ..tracking import GyroInterpolator, Mount, Tracker
+    from ..kinematics import stationary_gyro_bias
+    from ..tracking import GyroInterpolator, Mount, Tracker, track_frames
 
     gyro = sim.gyro()
-    bias = float(np.mean(gyro["yaw_rate"][gyro["t"] <= standstill]))
+    bias = stationary_gyro_bias(gyro["t"], gyro["yaw_rate"], standstill) if standstill > 0 else 0.0
     gyro = {"t": gyro["t"], "yaw_rate": gyro["yaw_rate"] - bias}
-    rate_at = GyroInterpolator(gyro["t"], gyro["yaw_rate"])
     tracker = Tracker(Estimator(vc, speed_unit="m/s", frame_interval=1.0 / FPS), mount=Mount(speed_unit="m/s"),
                       exposure=exposure)
     n = len(sim)
     t = np.empty(n)
     x, y, h, u, v, ok = (np.empty(n) for _ in range(6))
-    for fr in _progress(progress, sim.frames(), desc, n):
-        w, _ = rate_at(fr.t)
-        row = tracker.process(fr.t, fr.frame, w, stationary=fr.t <= standstill)
-        k = fr.index
+    frames = _progress(progress, ((fr.index, fr.t, fr.frame, None) for fr in sim.frames()), desc, n)
+    # the log is unbiased already: passed as an interpolator, track_frames uses it as it is
+    for f in track_frames(tracker, frames, gyro=GyroInterpolator(gyro["t"], gyro["yaw_rate"]),
+                          stationary_start=standstill):
+        k, row = f.index, f.row
         t[k], x[k], y[k], h[k] = row.t, row.x, row.y, row.heading
         u[k] = row.u if row.valid else np.nan
         v[k] = row.v if row.valid else np.nan
