@@ -1,17 +1,48 @@
 """The estimator: velocity from the ridge lines of a frame's power spectrum (paper Sec. III)."""
 
 from ._calibrate import DEFAULT_SHARES, TurnShareCalibration, calibrate_turn_share
-from ._estimator import DEFAULT_METHOD, METHODS, Estimator, estimate
+from ._config import (
+    CamConfig,
+    EstimatorConfig,
+    FitConfig,
+    FrontEndConfig,
+    RidgeConfig,
+    StreamConfig,
+    TurnCheckConfig,
+    config_context,
+    default_config,
+)
+from ._estimator import Estimator, estimate
+from ._methods import DEFAULT_METHOD, METHOD_REGISTRY, METHODS, Method, MethodName
 from ._result import EstimateResult, TurnCheck
+from ._stroke import TRIANGLE, LockedCam, Stroke, Triangle, UnlockedCam, as_stroke
 
 __all__ = [
     "DEFAULT_METHOD",
     "DEFAULT_SHARES",
     "METHODS",
+    "METHOD_REGISTRY",
+    "CamConfig",
     "EstimateResult",
     "Estimator",
+    "EstimatorConfig",
+    "FitConfig",
+    "FrontEndConfig",
+    "LockedCam",
+    "Method",
+    "MethodName",
+    "RidgeConfig",
+    "StreamConfig",
+    "Stroke",
+    "TRIANGLE",
+    "Triangle",
     "TurnCheck",
+    "TurnCheckConfig",
     "TurnShareCalibration",
+    "UnlockedCam",
+    "as_stroke",
     "calibrate_turn_share",
+    "config_context",
+    "default_config",
     "estimate",
 ]

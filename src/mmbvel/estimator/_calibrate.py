@@ -18,7 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._estimator import Estimator, _turn_fraction
+from ._estimator import Estimator
+from ._stroke import turn_fraction
 
 __all__ = ["DEFAULT_SHARES", "TurnShareCalibration", "calibrate_turn_share"]
 
@@ -108,7 +109,7 @@ def calibrate_turn_share(frames, vc: float, u_true, *, shares=DEFAULT_SHARES, lo
     vc = float(vc)
     if not (np.all(u > 0.1 * vc)):
         raise ValueError(f"u_true must exceed 0.1 vc ({0.1 * vc:g}): at a crawl the V tells the turn share nothing")
-    shares = tuple(_turn_fraction(s, "each share", "a number") for s in shares)
+    shares = tuple(turn_fraction(s, "each share", "a number") for s in shares)
     if len(shares) < 2 or any(b <= a for a, b in itertools.pairwise(shares)):
         raise ValueError(f"shares must be at least two increasing turn shares, got {shares!r}")
     bias, se, nvalid = [], [], []

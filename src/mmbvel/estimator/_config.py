@@ -1,0 +1,472 @@
+"""The estimator's tunables, grouped by stage, as frozen dataclasses with documented defaults.
+
+An :class:`~mmbvel.Estimator` takes one :class:`EstimatorConfig`
+(``Estimator(vc, config=EstimatorConfig(fit=FitConfig(iterations=3)))``);
+without one it takes the default in force, which :func:`config_context`
+changes for the code run inside it (for code that builds its own
+Estimators, such as the command line). How each default was measured is in
+``docs/design/estimator-constants.md``.
+
+Examples
+--------
+>>> from dataclasses import replace
+>>> from mmbvel.estimator import EstimatorConfig, StreamConfig
+>>> cfg = EstimatorConfig(stream=StreamConfig(turn_check_every=1))
+>>> cfg.stream.turn_check_every, cfg.fit.groups
+(1, 8)
+>>> replace(cfg.fit, recentre=False).recentre
+False
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from contextlib import contextmanager
+from contextvars import ContextVar
+from dataclasses import dataclass, field
+
+__all__ = [
+    "FrontEndConfig",
+    "RidgeConfig",
+    "FitConfig",
+    "CamConfig",
+    "StreamConfig",
+    "TurnCheckConfig",
+    "EstimatorConfig",
+    "config_context",
+    "default_config",
+]
+
+
+def _positive_int(cls_name: str, **values) -> None:
+    for name, x in values.items():
+        if not (isinstance(x, int) and x >= 1):
+            raise ValueError(f"{cls_name}.{name} must be an integer >= 1, got {x!r}")
+
+
+@dataclass(frozen=True)
+class FrontEndConfig:
+    """Frame to power spectrum: the band a JPEG-compressed frame keeps.
+
+    Attributes
+    ----------
+    jpeg_bands : tuple of (float, float)
+        ``(blockiness at least, the band's outer radius in cycles/px)``,
+        strongest first: ``spectral-fit``'s band ends at the first radius
+        whose blockiness the frame reaches
+        (:func:`~mmbvel.estimator._spectrum.blockiness`), since a JPEG's
+        quantisation removes the fine texture and its 8 x 8 block grid
+        puts lines across the spectrum. Default ``((4.0, 0.3), (1.5,
+        0.35))``: 0.35 from about quality 90, 0.3 from about 60; ``()``
+        keeps the full band.
+    jpeg_check_every : int
+        On a stream, frames between two compression checks (a stream's
+        compression does not change). Default 30.
+    max_crawl_blockiness : float
+        A crawl or standstill read by ``ridge`` or ``spectral-fit`` is
+        refused on a frame this blocky: it lives on the omega_x axis, where
+        the block grid puts a line of its own. Default 6.0.
+    """
+
+    jpeg_bands: tuple[tuple[float, float], ...] = ((4.0, 0.3), (1.5, 0.35))
+    jpeg_check_every: int = 30
+    max_crawl_blockiness: float = 6.0
+
+    def __post_init__(self):
+        _positive_int("FrontEndConfig", jpeg_check_every=self.jpeg_check_every)
+
+
+@dataclass(frozen=True)
+class RidgeConfig:
+    """The ridge stage: ridge points, the two ridge lines and the checks on them.
+
+    Attributes
+    ----------
+    min_points : int
+        Ridge points a ridge line needs. Default 4.
+    min_balance : float
+        The weaker ridge's share of the stronger one's energy below which
+        the frame holds one blur direction (both strokes last half the
+        exposure, so both ridges carry about equal energy). Default 0.15.
+    margin_paper, margin_ridge : float
+        The noise margin of a ridge point (see
+        :func:`~mmbvel.estimator._spectrum.ridge_points`) for the paper's
+        methods, whose every point stands alone (default 6.0), and in the
+        seeded windows of ``ridge`` and ``spectral-fit``, which hold few
+        false alarms (default 4.0).
+    ring_correlation : float
+        Neighbouring rings per independent sample in the robust direction
+        fit's variance (the Hann window correlates them). Default 2.0.
+    seed_relative : float
+        A seed peak of the angular profile needs this share of the
+        strongest peak's height above the median. Default 0.2.
+    profile_seed_min : float
+        A ridge with too few points takes its direction from the angular
+        profile (``spectral-fit`` only) when its peak there is this many
+        times the profile's median. Default 1.45.
+    alt_relative : float
+        A V beside a stronger line at theta = 0 (zebra stripes) needs this
+        share of that line's height. Default 0.1.
+    zero_line_deg : float
+        A V beside a line at theta = 0 is sought beyond this angle
+        (degrees; the line's shoulders reach several degrees out). Default
+        8.0 (u above about 0.14 vc).
+    ambiguous : float
+        A rival direction this high (a share of a ridge's height above the
+        median) on the ridge's side of the profile makes the frame
+        ambiguous. Default 0.8.
+    seed_max_theta_deg : float
+        Seeds and ridges lie within this angle of the omega_x axis
+        (degrees): beyond, u exceeds 9.5 vc, and painted edges along x put
+        a line on the omega_y axis. Default 84.0.
+    axis_deg : float
+        Both ridges closer than this to the omega_y axis (degrees): no V.
+        Default 87.0.
+    max_u_over_vc : float
+        u beyond this many vc is out of the measurable range (the error
+        grows as u^2 / vc, eq. 20, and a plain blur can fake so flat a
+        V). Default 10.0.
+    line_bins : float
+        A sharp line (a scratched lens) is masked this many frequency bins
+        each side. Default 2.0.
+    max_lines : int
+        Sharp lines masked at most. Default 2.
+    line_outer_rho, line_min_outer : float
+        A direction is masked as a sharp line only when, beyond
+        ``line_outer_rho`` cycles/px (default 0.3), it is still
+        ``line_min_outer`` times the background (default 3.0): a painted
+        line on the road is blurred with the texture and has faded there.
+    """
+
+    min_points: int = 4
+    min_balance: float = 0.15
+    margin_paper: float = 6.0
+    margin_ridge: float = 4.0
+    ring_correlation: float = 2.0
+    seed_relative: float = 0.2
+    profile_seed_min: float = 1.45
+    alt_relative: float = 0.1
+    zero_line_deg: float = 8.0
+    ambiguous: float = 0.8
+    seed_max_theta_deg: float = 84.0
+    axis_deg: float = 87.0
+    max_u_over_vc: float = 10.0
+    line_bins: float = 2.0
+    max_lines: int = 2
+    line_outer_rho: float = 0.3
+    line_min_outer: float = 3.0
+
+    def __post_init__(self):
+        _positive_int("RidgeConfig", min_points=self.min_points)
+
+    @property
+    def zero_line(self) -> float:
+        """``zero_line_deg`` in radians."""
+        return math.radians(self.zero_line_deg)
+
+    @property
+    def seed_max_theta(self) -> float:
+        """``seed_max_theta_deg`` in radians."""
+        return math.radians(self.seed_max_theta_deg)
+
+
+@dataclass(frozen=True)
+class FitConfig:
+    """``spectral-fit``'s model fit: which samples, how many Fisher steps, the checks and the sigmas.
+
+    Attributes
+    ----------
+    half_width : float
+        The coarse stage takes the samples within this distance (cycles/px)
+        of either ridge line. Default 0.036.
+    groups : int
+        Radial groups, each with its own texture level and background.
+        Default 8.
+    h_candidates : tuple of float
+        Half-stroke amplitudes tried first, in px of a 256-pixel-wide frame
+        (scaled with the frame's width). Default (15, 25, 40, 65, 100).
+    clip : float
+        Samples above this many times the model are clipped there (spectral
+        lines: speckle exceeds 8 times its mean with probability e^-8).
+        Default 8.0.
+    min_deviance : float
+        The deviance a fit needs to be a V. Default 50.0.
+    plain_min_evidence : float
+        A flat V must beat a plain blur along its path (the stroke shrunk
+        10-fold) by this deviance (:func:`~mmbvel.estimator._model.plain_blur_evidence`).
+        Default 0.0.
+    plain_step : int
+        That comparison takes every ``plain_step``-th sample. Default 4.
+    plain_flat : float
+        ...and is made on V's flatter than ``|U| = plain_flat H``
+        (u > 3 vc, ridges beyond 72 degrees), where a plain blur along x
+        can fake one. Default 3.0.
+    coarse_step : int
+        The half-stroke search and the first Fisher steps take every
+        ``coarse_step``-th sample. Default 3.
+    coarse_iterations : int
+        Fisher steps of that coarse stage. Default 3.
+    min_seed : float
+        Below ``u = min_seed vc`` (a crawl, a standstill) the fit starts
+        from there. Default 0.04.
+    axis_bins : float
+        Samples within this many bins of either frequency axis stay out of
+        the fit (painted edges along the image axes put lines there; the
+        omega_x axis stays in when crawling). Default 1.5.
+    crawl_sigma_u, crawl_sigma_v : float
+        Floors on a crawl's sigmas: ``crawl_sigma_u vc`` and
+        ``crawl_sigma_v vc^2 / u`` (the ridges overlap and v shows only in
+        how they lean). Defaults 0.009 and 0.004.
+    ridge_widths : float
+        The fine stage keeps the samples within ``ridge_widths / (segment
+        length)`` of each ridge line... Default 2.0.
+    min_half_width : float
+        ...but at least this (cycles/px; 3 bins of a 256-wide frame).
+        Default 0.012.
+    iterations : int
+        Fisher-scoring steps of the fine stage. Default 2.
+    recentre : bool
+        A frame fitted from the coarse stage (no previous half-stroke)
+        takes ``iterations`` more steps on strips recentred about the V
+        found: Fisher scoring converges linearly here, so the first steps
+        stop short of the optimum. Default True.
+    reuse : float
+        The fine fit takes the last frame's samples again when its strips
+        moved by less than this share of their width (in direction, at the
+        band's outer radius, and in width); negative never. Default 0.1.
+    min_h : float
+        A fitted half-stroke below this (px of a 256-wide frame) on a V
+        flatter than ``|U| = flat_v H`` is one blur direction split by
+        speckle, not a modulation. Default 8.0.
+    flat_v : float
+        See ``min_h``. Default 2.0 (u > 2 vc).
+    line_min_deviance : float
+        The deviance a sample a V found beside a masked sharp line needs.
+        Default 0.3.
+    sigma_scale : float
+        The Fisher information's sigmas are scaled by this (what the model
+        leaves out of the texture, its structure within a group and its
+        anisotropy, adds to the error). Default 1.25.
+    """
+
+    half_width: float = 0.036
+    groups: int = 8
+    h_candidates: tuple[float, ...] = (15.0, 25.0, 40.0, 65.0, 100.0)
+    clip: float = 8.0
+    min_deviance: float = 50.0
+    plain_min_evidence: float = 0.0
+    plain_step: int = 4
+    plain_flat: float = 3.0
+    coarse_step: int = 3
+    coarse_iterations: int = 3
+    min_seed: float = 0.04
+    axis_bins: float = 1.5
+    crawl_sigma_u: float = 0.009
+    crawl_sigma_v: float = 0.004
+    ridge_widths: float = 2.0
+    min_half_width: float = 0.012
+    iterations: int = 2
+    recentre: bool = True
+    reuse: float = 0.1
+    min_h: float = 8.0
+    flat_v: float = 2.0
+    line_min_deviance: float = 0.3
+    sigma_scale: float = 1.25
+
+    def __post_init__(self):
+        _positive_int("FitConfig", groups=self.groups, plain_step=self.plain_step, coarse_step=self.coarse_step)
+
+
+@dataclass(frozen=True)
+class CamConfig:
+    """The cam's stroke models of ``spectral-fit``: the candidates tried and how finely the turn is cut.
+
+    Attributes
+    ----------
+    turn_candidates : tuple of float
+        Turn shares tried for an unlocked cam of unknown share, at the
+        phase found. Default (0.05, 0.1, 0.15, 0.2).
+    turn_first : float
+        The share the phase is searched with, before that. Default 0.125.
+    phase_candidates : tuple of float
+        Stroke phases tried for an unlocked cam: a phase phi and 0.5 - phi
+        give the same ``|K|^2``, so these canonical phases in [0.25, 0.75]
+        cover every eighth of the period. Default (0.25, 0.375, 0.5, 0.625,
+        0.75).
+    phase_refine : float
+        ...then this much each side of the best. Default 1/16.
+    h_steps : tuple of float
+        Every stroke model searches its own half-stroke at these multiples
+        of the triangle's (which takes a cam's rounded turns and split
+        segment for a shorter stroke). Default (1.0, 1.4, 2.0, 2.8).
+    iterations : int
+        Fisher steps from the best of them. Default 3.
+    turn_h_steps : tuple of float
+        The multiples of the phase's fit's H tried for each turn share.
+        Default (0.85, 1.0, 1.2).
+    search_pieces : int
+        Pieces a cam's top turn is cut into while candidates are compared.
+        Default 3.
+    model_pieces : int
+        ...and in the model fitted then (3 pieces bias u, 6 do not
+        measurably). Default 6.
+    sigma_scale : float
+        The sigma scale of an unlocked cam's fit, in place of
+        :attr:`FitConfig.sigma_scale` (the candidates' remaining misfit adds
+        to the error; their spread is added too). Default 1.9.
+    """
+
+    turn_candidates: tuple[float, ...] = (0.05, 0.1, 0.15, 0.2)
+    turn_first: float = 0.125
+    phase_candidates: tuple[float, ...] = (0.25, 0.375, 0.5, 0.625, 0.75)
+    phase_refine: float = 1.0 / 16
+    h_steps: tuple[float, ...] = (1.0, 1.4, 2.0, 2.8)
+    iterations: int = 3
+    turn_h_steps: tuple[float, ...] = (0.85, 1.0, 1.2)
+    search_pieces: int = 3
+    model_pieces: int = 6
+    sigma_scale: float = 1.9
+
+    def __post_init__(self):
+        _positive_int("CamConfig", search_pieces=self.search_pieces, model_pieces=self.model_pieces)
+
+
+@dataclass(frozen=True)
+class StreamConfig:
+    """``spectral-fit`` on a stream: the start from the last half-stroke, and frames fitted from the last V.
+
+    Attributes
+    ----------
+    warm_iterations : int
+        Fisher steps from the last frame's half-stroke H, with no H search.
+        Default 2.
+    warm_h_tol : float
+        That fit is kept when H moved by less than this share... Default 0.15.
+    warm_settled : float
+        ...at once when its last step was under this many sigmas... Default 1.0.
+    warm_max_step : float
+        ...else only when under this many sigmas (a wrong H creeps by 4-6
+        a step) and neither ``H / warm_h_check`` nor ``H warm_h_check``
+        explains the frame better (a new sensor or exposure). Default 3.0.
+    warm_h_check : float
+        See ``warm_max_step``. Default 1.5.
+    warm_check_step : int
+        That comparison takes every ``warm_check_step``-th sample. Default 4.
+    track_full_every : int
+        A frame may skip the ridge stage and be fitted from the last frame's
+        V when that frame was a plain fit; every ``track_full_every``-th
+        frame takes the full path with the ridge stage's checks. Default 8.
+    track_iterations : int
+        Fisher steps of such a frame at most... Default 3.
+    track_settled : float
+        ...the last one moving the V's shape (u and v) by under this many
+        of its sigmas, or the frame takes the full path. Default 1.0.
+    track_min_deviance : float
+        Such a frame's deviance a sample must stay above this share of the
+        last full frame's. Default 0.7.
+    track_min_u : float
+        ...and u above this many vc (slower, the crawl's checks decide).
+        Default 0.15.
+    """
+
+    warm_iterations: int = 2
+    warm_h_tol: float = 0.15
+    warm_settled: float = 1.0
+    warm_max_step: float = 3.0
+    warm_h_check: float = 1.5
+    warm_check_step: int = 4
+    track_full_every: int = 8
+    track_iterations: int = 3
+    track_settled: float = 1.0
+    track_min_deviance: float = 0.7
+    track_min_u: float = 0.15
+
+    def __post_init__(self):
+        _positive_int("StreamConfig", warm_check_step=self.warm_check_step, track_full_every=self.track_full_every)
+
+
+@dataclass(frozen=True)
+class TurnCheckConfig:
+    """The stream's score tests for rounded turns (:attr:`~mmbvel.Estimator.turn_check`).
+
+    Attributes
+    ----------
+    every : int
+        Fitted frames between two checks. Default 30.
+    min_checks : int
+        Checks before a verdict. Default 10.
+    ideal : float
+        The highest mean statistic an ideal stroke's stream gives. Default 0.9.
+    sd : float
+        One check's spread about its stream's mean. Default 1.4.
+    floor : float
+        A mean below this is never a verdict of rounded turns (a long
+        stream's standard error shrinks, and a road texture unlike the
+        bundled photos may sit a little above ``ideal``). Default 1.2.
+    """
+
+    every: int = 30
+    min_checks: int = 10
+    ideal: float = 0.9
+    sd: float = 1.4
+    floor: float = 1.2
+
+    def __post_init__(self):
+        _positive_int("TurnCheckConfig", every=self.every)
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Every tunable of the :class:`~mmbvel.Estimator`, one group a stage.
+
+    Attributes
+    ----------
+    front_end : FrontEndConfig
+    ridge : RidgeConfig
+    fit : FitConfig
+    cam : CamConfig
+    stream : StreamConfig
+    turn_check : TurnCheckConfig
+    """
+
+    front_end: FrontEndConfig = field(default_factory=FrontEndConfig)
+    ridge: RidgeConfig = field(default_factory=RidgeConfig)
+    fit: FitConfig = field(default_factory=FitConfig)
+    cam: CamConfig = field(default_factory=CamConfig)
+    stream: StreamConfig = field(default_factory=StreamConfig)
+    turn_check: TurnCheckConfig = field(default_factory=TurnCheckConfig)
+
+
+_DEFAULT: ContextVar[EstimatorConfig] = ContextVar("mmbvel_estimator_config", default=EstimatorConfig())
+
+
+def default_config() -> EstimatorConfig:
+    """The configuration an :class:`~mmbvel.Estimator` built without one takes (see :func:`config_context`)."""
+    return _DEFAULT.get()
+
+
+@contextmanager
+def config_context(config: EstimatorConfig) -> Iterator[EstimatorConfig]:
+    """Make ``config`` the default of the Estimators built inside the ``with`` block.
+
+    For code that builds its own Estimators (the command line, the
+    benchmarks); an Estimator keeps the configuration it was built with.
+
+    Examples
+    --------
+    >>> from mmbvel import Estimator
+    >>> from mmbvel.estimator import EstimatorConfig, TurnCheckConfig, config_context
+    >>> with config_context(EstimatorConfig(turn_check=TurnCheckConfig(every=1))):
+    ...     Estimator(25.0).config.turn_check.every
+    1
+    >>> Estimator(25.0).config.turn_check.every
+    30
+    """
+    if not isinstance(config, EstimatorConfig):
+        raise TypeError(f"config must be an EstimatorConfig, not {type(config).__name__}")
+    token = _DEFAULT.set(config)
+    try:
+        yield config
+    finally:
+        _DEFAULT.reset(token)

@@ -1,0 +1,448 @@
+"""``spectral-fit``'s model stage: the V-PSF's power spectrum fitted to the samples near both ridges.
+
+Stage 1 (coarse) takes every third spectrum sample within ``half_width``
+of either ridge line the ridge stage found, searches the half-stroke H among
+a few candidates and takes a few Fisher steps; a cam's stroke model then
+searches its own H (:mod:`mmbvel.estimator._cam`). Stage 2 (fine) refits
+every sample within a few ridge widths of each ridge, twice when the frame
+is seen alone. On a stream the last frame's H replaces stage 1 when the fit
+from it settles. The model and its Fisher scoring are in
+:mod:`mmbvel.estimator._model`; u and v come from the fitted displacements,
+``u = vc |U| / H`` and ``v = vc V / H``, and their sigmas from the Fisher
+information (:meth:`SpectralFit.sigmas`).
+
+:meth:`SpectralFit.fit` takes the ridge stage's :class:`~mmbvel.estimator._ridge.RidgeOutcome`
+and returns a :class:`FitOutcome`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import NamedTuple
+
+import numpy as np
+
+from . import _model as M
+from . import _spectrum as S
+from ._cam import StrokeChoice, cam_candidates, choose_stroke
+from ._config import EstimatorConfig
+from ._frontend import Band
+from ._result import EstimateResult
+from ._slopes import v_geometry
+from ._stroke import TRIANGLE, Stroke
+
+__all__ = ["Samples", "Track", "FitOutcome", "SampleSelector", "SpectralFit"]
+
+
+class Samples(NamedTuple):
+    """Spectrum samples for the fit: their power over their ring's median, frequencies (cycles/px) and radial groups."""
+
+    p: np.ndarray
+    kx: np.ndarray
+    ky: np.ndarray
+    group: np.ndarray
+
+    def every(self, step: int) -> "Samples":
+        """Every ``step``-th sample."""
+        sl = slice(None, None, step)
+        return Samples(self.p[sl], self.kx[sl], self.ky[sl], self.group[sl])
+
+
+class Track(NamedTuple):
+    """What a stream's next frames start from: the last fit's V and the last full frame's view of the spectrum.
+
+    ``U, V, H`` the last fit; ``med`` the last full frame's rings' medians,
+    ``band`` its band's outer radius, ``devn`` its deviance a sample,
+    ``quality`` its quality, ``crawl`` its ridge stage's crawl flag;
+    ``pieces`` its stroke pieces and ``stroke_var`` its cam candidates'
+    spread (see :meth:`SpectralFit.sigmas`).
+    """
+
+    U: float
+    V: float
+    H: float
+    med: np.ndarray
+    band: float
+    devn: float
+    quality: float
+    pieces: object
+    stroke_var: tuple
+    crawl: bool
+
+
+class FitOutcome(NamedTuple):
+    """What the model stage returns for a frame.
+
+    Attributes
+    ----------
+    result : EstimateResult
+    sigma_gamma : (float, float)
+        The ridge slopes' standard errors (of the fitted V's, or the ridge
+        stage's when the fit did not replace its result).
+    crawl : bool
+        The ridge stage's crawl flag (:class:`~mmbvel.estimator._ridge.Ridges`).
+    half_stroke : float or None
+        The fitted H, where the next frame may start from it (None: keep
+        the last one).
+    turn_samples : (Samples, (U, V, H)) or None
+        A fit the stream's check for rounded turns may test.
+    track : Track or None
+        What the next frames may start from, skipping the ridge stage.
+    """
+
+    result: EstimateResult
+    sigma_gamma: tuple[float, float]
+    crawl: bool
+    half_stroke: float | None = None
+    turn_samples: tuple | None = None
+    track: Track | None = None
+
+
+def _line_distance(kx, ky, theta: float):
+    """Distance (cycles/px) of frequencies from the line through the origin in direction ``theta``."""
+    return np.abs(ky * math.cos(theta) - kx * math.sin(theta))
+
+
+class SampleSelector:
+    """The spectrum samples near the ridge lines, for one frame size; the fine fit's kept for the next frames.
+
+    Parameters
+    ----------
+    shape : (int, int)
+        The frame's rows and columns.
+    config : EstimatorConfig
+    """
+
+    def __init__(self, shape, config: EstimatorConfig):
+        h, w = shape
+        self.shape = shape
+        self.config = config
+        self._mark = np.zeros(h * (w // 2 + 1), bool)
+        self._cache = None
+
+    @property
+    def cached_indices(self) -> np.ndarray | None:
+        """The flat spectrum indices of the last fine fit's samples (read-only), or None."""
+        return None if self._cache is None else self._cache[2][0]
+
+    def select(self, P: np.ndarray, band: Band, strips, med: np.ndarray, masked=(), *, reuse: bool = False) -> Samples:
+        """Whitened spectrum samples within ``w`` of any ridge line ``(theta, w)`` of ``strips``.
+
+        Returns the samples divided by their ring's median (``med``), their
+        frequencies and their radial groups; the samples within
+        ``line_bins`` of a masked sharp line (directions ``masked``) stay
+        out. With ``reuse`` (the fine fit) they come sorted by group, and the
+        last such call's samples are taken again when each of its lines lies
+        within ``reuse`` of a strip's width of these, in direction (at the
+        band's outer radius) and in width: only the values are read anew. On
+        a stream the lines move by a fraction of that from frame to frame.
+        Which samples are taken does not depend on the frame's values, so
+        nothing is biased; the strips sit at most 10 % of their width off.
+        """
+        fit = self.config.fit
+        crawl = min(abs(t) for t, _ in strips) <= math.radians(8.0)
+        key = (band.rho_max, masked, crawl)
+        c = self._cache
+        if reuse and c is not None and c[0] == key and self._near(c[1], strips, band.rho_max):
+            idx, kx, ky, ring, group = c[2]
+            p = P.ravel()[idx] / med[:, 0][ring]
+            return Samples(p, kx, ky, group)
+        h, w = self.shape
+        # Straight painted edges along the image axes (lane lines, zebra stripes) put spectral
+        # lines on the axes, which no texture model holds: the fit leaves the axes' bins out
+        # (the omega_x axis only when no ridge lies along it, as when crawling)
+        ax = fit.axis_bins / w
+        ay = -1.0 if crawl else fit.axis_bins / h
+        mark = self._mark
+        parts = []
+        for t, wd in strips:
+            i, kx, ky, ring = S.band_samples(band.samples, t, wd)
+            keep = (kx > ax) & (np.abs(ky) > ay)
+            if wd < fit.half_width:
+                # the tiers' direction windows are wider than the strip near their inner edge
+                keep &= _line_distance(kx, ky, t) <= wd
+            for tl in masked:  # a masked sharp line's samples stay out
+                keep &= _line_distance(kx, ky, tl) > self.config.ridge.line_bins / max(h, w)
+            # the union of the neighbourhoods (they meet near the origin)
+            keep &= ~mark[i]
+            i = i[keep]
+            mark[i] = True
+            parts.append((i, kx[keep], ky[keep], ring[keep]))
+        idx, kx, ky, ring = (np.concatenate(c) for c in zip(*parts))
+        mark[idx] = False
+        ring_med = med[:, 0]
+        ring = np.minimum(ring, ring_med.size - 1)  # ring >= 0: the band starts at rho_min
+        group = ring * fit.groups // ring_med.size
+        if reuse:
+            # kept for the next frames, sorted by group (as the fit needs them) once for all of them
+            order = np.argsort(group.astype(np.uint8), kind="stable")
+            idx, kx, ky, ring, group = (a[order] for a in (idx, kx, ky, ring, group))
+            for a in (idx, kx, ky, ring, group):
+                a.flags.writeable = False  # shared with the next frames' fits
+            self._cache = (key, tuple(strips), (idx, kx, ky, ring, group))
+        p = P.ravel()[idx] / ring_med[ring]
+        return Samples(p, kx, ky, group)
+
+    def _near(self, old, new, rho: float) -> bool:
+        """Whether every ridge line of ``new`` lies within ``reuse`` strip widths of ``old``'s, and its width too."""
+        if len(old) != len(new):
+            return False
+        reuse = self.config.fit.reuse
+        for (t0, w0), (t1, w1) in zip(old, new):
+            if abs(w1 - w0) > reuse * w1 or abs(t1 - t0) * rho > reuse * w1:
+                return False
+        return True
+
+
+class SpectralFit:
+    """The model stage for one stroke model.
+
+    Parameters
+    ----------
+    stroke : Stroke
+        The stroke the model assumes (:mod:`mmbvel.estimator._stroke`).
+    config : EstimatorConfig
+    """
+
+    def __init__(self, stroke: Stroke, config: EstimatorConfig):
+        self.stroke = stroke
+        self.config = config
+        self.shape = None
+        self.selector: SampleSelector | None = None
+        self._blur = None
+
+    def prepare(self, shape, kernel_widths) -> None:
+        """Start on frames of ``shape`` whose spectrum is blurred by a kernel of RMS ``kernel_widths`` bins."""
+        self.shape = shape
+        self.selector = SampleSelector(shape, self.config)
+        self._blur = M.window_cubature(shape, 4, widths=kernel_widths)
+
+    # ------------------------------------------------------------------ the full path
+    def fit(self, ridges, P: np.ndarray, band: Band, vc: float, h_prev: float | None) -> FitOutcome:
+        """Maximum-likelihood fit of the V-PSF's power spectrum near both ridges of ``ridges`` (a ridge stage's outcome).
+
+        ``h_prev`` is the last frame's half-stroke (px) on a stream. A fit
+        that fails, strays from its seed, or gives a flat V with a tiny
+        half-stroke makes the frame invalid (crawls keep the ridge stage's
+        standstill result).
+        """
+        cfg = self.config.fit
+        r, med, lines, crawl = ridges.result, ridges.med, ridges.lines, ridges.crawl
+        kept = FitOutcome(ridges.result, ridges.sigma_gamma, crawl)  # the ridge stage's result stands
+        if r.u < cfg.min_seed * vc:
+            # standstill or a crawl: the ridges overlap along omega_x; start from a small V
+            r0 = r
+            v0 = min(max(r.v, -0.5 * vc), 0.5 * vc)
+            u0 = cfg.min_seed * vc
+            r = replace(r, u=u0, v=v0, gamma1=-u0 / (vc + v0), gamma2=-u0 / (v0 - vc))
+        else:
+            r0 = None
+        found = None
+        if r0 is None and h_prev is not None and not self.stroke.unlocked:
+            found = self._warm_fit(r, P, band, med, lines, vc, h_prev)
+        if found is None:
+            found = self._search_fit(r, P, band, med, lines, vc)
+            if found is None:
+                return kept if r0 is not None else self._invalid(kept, "the V model did not converge")
+        fit, samples, choice = found
+        U, V, H = fit.U, fit.V, fit.H
+        if not (math.isfinite(U) and math.isfinite(V) and H > 1.0) or fit.deviance < cfg.min_deviance:
+            # the model did not take hold: the ridges are not a V's
+            return kept if r0 is not None else self._invalid(
+                kept, f"the V model explains too little of the spectrum (deviance {fit.deviance:.0f})")
+        if r0 is None:
+            reason = self.not_a_modulation(samples, (U, V, H), choice.pieces, vc)
+            if reason:
+                return self._invalid(kept, reason)
+        u, v = vc * abs(U) / H, vc * V / H
+        # the fit must stay near the ridges it was seeded from
+        ref = r0 or r
+        if abs(u - ref.u) > max(8.0 * ref.sigma_u, 0.1 * ref.u) + 0.02 * vc or \
+                abs(v - ref.v) > max(8.0 * ref.sigma_v, 0.2 * vc):
+            return kept if r0 is not None else self._invalid(kept, "the V model and the ridges disagree")
+        return self._fitted(r, r0 is not None, fit, samples, choice, ridges, band, vc)
+
+    def _fitted(self, r: EstimateResult, from_crawl: bool, fit: M.PsfFit, samples: Samples, choice: StrokeChoice,
+                ridges, band: Band, vc: float) -> FitOutcome:
+        """The outcome of a fit that holds: sigmas, the V's geometry, and what the stream keeps of it.
+
+        ``from_crawl``: the fit started from a small V in place of the ridge
+        stage's crawl or standstill (``r``).
+        """
+        cfg = self.config
+        U, V, H = fit.U, fit.V, fit.H
+        u, v = vc * abs(U) / H, vc * V / H
+        su, sv = self.sigmas(fit, vc, choice.variance)
+        half_stroke = turn = None
+        if from_crawl or ridges.crawl:
+            # Crawling, the ridges overlap: v then shows only in how far apart they lean (which
+            # vanishes with u) and in the segments' lengths, which the window's blur muddles.
+            su = max(su, cfg.fit.crawl_sigma_u * vc)
+            sv = max(sv, cfg.fit.crawl_sigma_v * vc * vc / max(u, 0.01 * vc))
+        else:
+            half_stroke = H  # the next frame's start (crawls leave it: their H is poorly measured)
+            if self.stroke == TRIANGLE and not ridges.lines:
+                turn = (samples, (U, V, H))
+        devn = fit.deviance / max(fit.n, 1)
+        if ridges.lines and devn < cfg.fit.line_min_deviance:
+            # the second chance, beside a masked line, must be a clear V
+            return FitOutcome(EstimateResult.invalid(
+                f"a sharp line (a scratch on the lens?) was masked, and the V beside it is too weak (deviance "
+                f"{devn:.2f} a sample)", r.method), ridges.sigma_gamma, ridges.crawl, half_stroke)
+        geometry, sigma_gamma = self.geometry(U, V, H, u, su)
+        # a cam with a calibrated share keeps its pick; without one, the triangle competes on every full frame
+        trackable = not self.stroke.unlocked or (choice.pick is not None and self.stroke.turn_share is not None)
+        track = None
+        if not from_crawl and not ridges.lines and trackable and u >= cfg.stream.track_min_u * vc:
+            # a plain fit: the next frames may start from it (see _stream.tracked_fit); a cam's with its phase and turn
+            track = Track(U, V, H, ridges.med, band.rho_max, devn, r.quality, choice.pieces, choice.variance,
+                          ridges.crawl)
+        result = replace(r, u=float(u), v=float(v), sigma_u=float(su), sigma_v=float(min(sv, 2 * vc)), **geometry)
+        return FitOutcome(result, sigma_gamma, ridges.crawl, half_stroke, turn, track)
+
+    def _warm_fit(self, r: EstimateResult, P, band: Band, med, lines, vc: float, h_prev: float):
+        """The fine fit from the last frame's half-stroke and the ridge stage's slopes, or None when it does not hold.
+
+        On a stream from one sensor H (px) stays put from frame to frame, so
+        no H search is needed. The fit is kept when H moved by less than
+        ``warm_h_tol`` and its last step was under ``warm_settled`` sigmas;
+        or under ``warm_max_step`` sigmas when neither a shorter nor a longer
+        H explains the samples better. Returns ``(fit, samples, choice)``.
+        """
+        cfg = self.config.stream
+        H = h_prev
+        pieces = self.stroke.pieces(self.config.cam.model_pieces)
+        # (a first step under 1 sigma: the start was at the optimum, and one step suffices)
+        fit, samples = self.fine_fit((H * r.u / vc, H * r.v / vc, H), pieces, P, band, med, lines,
+                                     cfg.warm_iterations, settle=cfg.warm_settled)
+        ok = math.isfinite(fit.U) and math.isfinite(fit.V) and abs(fit.H / H - 1.0) < cfg.warm_h_tol
+        if ok and fit.last_step_z >= cfg.warm_settled:
+            # still moving: check that no other H (a new sensor or exposure) explains the frame better
+            hs = (H / cfg.warm_h_check, H, H * cfg.warm_h_check)
+            ok = fit.last_step_z < cfg.warm_max_step and M.best_half_stroke(
+                *samples.every(cfg.warm_check_step), self.config.fit.groups, (fit.U / fit.H, fit.V / fit.H), hs,
+                pieces=pieces, clip=self.config.fit.clip) == 1
+        return (fit, samples, StrokeChoice(pieces, (fit.U, fit.V, fit.H))) if ok else None
+
+    def _search_fit(self, r: EstimateResult, P, band: Band, med, lines, vc: float):
+        """The coarse stage's H search, the stroke model's, and the fine fit: ``(fit, samples, choice)``, or None."""
+        cfg = self.config.fit
+        t1, t2 = math.atan(r.gamma1), math.atan(r.gamma2)
+        coarse = self.selector.select(P, band, [(t1, cfg.half_width), (t2, cfg.half_width)], med, lines)
+        sparse = coarse.every(cfg.coarse_step)
+        scale = self.shape[1] / 256.0  # the half-strokes tried first scale with the frame's width
+        h0 = 40.0 * scale
+        fit = M.fit_psf_power(*sparse, cfg.groups, (h0 * r.u / vc, h0 * r.v / vc, h0),
+                              h_candidates=[h * scale for h in cfg.h_candidates], blur=self._blur, clip=cfg.clip,
+                              iterations=cfg.coarse_iterations, covariance=False)
+        uvh = (fit.U, fit.V, fit.H)
+        if not (math.isfinite(fit.U) and math.isfinite(fit.V) and fit.H > 1.0):
+            return None
+        choice = StrokeChoice(None, uvh)
+        if self.stroke != TRIANGLE:
+            choice = self.fit_stroke(sparse, uvh, fit.deviance)
+        fit, samples = self.fine_fit(choice.uvh, choice.pieces, P, band, med, lines, cfg.iterations)
+        if cfg.recentre and math.isfinite(fit.U) and math.isfinite(fit.V) and fit.H > 1.0:
+            # more steps, on strips about the V found (the first lay about the coarse stage's)
+            again, resampled = self.fine_fit((fit.U, fit.V, fit.H), choice.pieces, P, band, med, lines,
+                                             cfg.iterations)
+            if math.isfinite(again.U) and math.isfinite(again.V) and again.H > 1.0:
+                fit, samples = again, resampled
+        return fit, samples, choice
+
+    # ------------------------------------------------------------------ the steps
+    def fine_fit(self, uvh, pieces, P, band: Band, med, lines, iterations: int, settle=None,
+                 settle_shape: bool = False):
+        """Stage 2: all samples within a few ridge widths of each ridge of the V ``uvh = (U, V, H)``, fitted from there.
+
+        Returns the fit and its :class:`Samples`.
+        """
+        cfg = self.config.fit
+        U, V, H = uvh
+        # ridge j lies across the segment (U, V +- H): its width goes as 1 / length
+        widths = [min(max(cfg.ridge_widths / math.hypot(U, V + sgn * H), cfg.min_half_width), cfg.half_width)
+                  for sgn in (1.0, -1.0)]
+        t1, t2 = math.atan(-abs(U) / (V + H)), math.atan(-abs(U) / (V - H))
+        samples = self.selector.select(P, band, [(t1, widths[0]), (t2, widths[1])], med, lines, reuse=True)
+        fit = M.fit_psf_power(*samples, cfg.groups, (U, V, H), pieces=pieces, blur=self._blur, clip=cfg.clip,
+                              iterations=iterations, settle=settle, settle_shape=settle_shape)
+        return fit, samples
+
+    def fit_stroke(self, samples: Samples, uvh, deviance: float) -> StrokeChoice:
+        """The stroke model's pieces and the (U, V, H) fitted with them, from the triangle's fit ``uvh``.
+
+        See :func:`~mmbvel.estimator._cam.choose_stroke`.
+        """
+        return choose_stroke(self.stroke, samples, uvh, deviance, self.fit_stroke_model, self.config.cam)
+
+    def cam_candidates(self, samples: Samples, uvh, deviance: float, turn):
+        """An unlocked cam's candidates (see :func:`~mmbvel.estimator._cam.cam_candidates`)."""
+        return cam_candidates(samples, uvh, deviance, turn, self.fit_stroke_model, self.config.cam)
+
+    def fit_stroke_model(self, samples: Samples, pieces, start, steps) -> M.PsfFit:
+        """One stroke model fitted to ``samples`` from ``start``: H searched at ``start``'s H times ``steps``, then
+        ``CamConfig.iterations`` Fisher steps."""
+        cfg = self.config
+        return M.fit_psf_power(*samples, cfg.fit.groups, start, pieces=pieces, blur=self._blur, clip=cfg.fit.clip,
+                               iterations=cfg.cam.iterations, covariance=False,
+                               h_candidates=[start[2] * k for k in steps])
+
+    def not_a_modulation(self, samples: Samples, uvh, pieces, vc: float) -> str | None:
+        """Why a fitted V is no modulation's (a plain blur, a sharp frame), or None: the checks of a plain fit."""
+        cfg = self.config.fit
+        U, V, H = uvh
+        if H < cfg.min_h * self.shape[1] / 256.0 and abs(U) > cfg.flat_v * H:
+            # a V this short and flat is one blur direction split by speckle (a plain motion blur, a
+            # sharp frame); a short stroke at low speed still makes a clear, steep V
+            return (f"the V came out flat with a half-stroke of {H:.1f} px: too short to be the modulation "
+                    "(a plain motion blur or a sharp frame?)")
+        if abs(U) > cfg.plain_flat * H and M.plain_blur_evidence(
+                *samples.every(cfg.plain_step), cfg.groups, uvh, pieces=pieces, clip=cfg.clip,
+                rounds=1) < cfg.plain_min_evidence:
+            # the stroke adds nothing a plain blur along the same path would not explain
+            return "the V explains the spectrum no better than a plain motion blur: no modulation in the frame"
+        if max(math.atan2(abs(U), abs(V + H)), math.atan2(abs(U), abs(V - H))) > self.config.ridge.seed_max_theta:
+            # a ridge beyond the directions the seeds may take, next to the omega_y axis (whose bins the fit
+            # leaves out): one arm lies along the driving direction, a plain blur split by a speckle bump
+            u, v = vc * abs(U) / H, vc * V / H
+            return (f"the V model put a ridge next to the omega_y axis (v = {v:.3g}, u = {u:.3g}): one arm along "
+                    "the driving direction, a plain motion blur (no modulation?) or |v| too close to vc")
+        return None
+
+    def sigmas(self, fit: M.PsfFit, vc: float, stroke_var=(0.0, 0.0)) -> tuple[float, float]:
+        """sigma_u, sigma_v of ``u = vc U / H``, ``v = vc V / H``.
+
+        The fit's covariance (the inverse Fisher information, every sample
+        independent) propagated through the Jacobian of (u, v) in (U, V, H)
+        and scaled by the stroke model's sigma scale (``FitConfig.sigma_scale``,
+        an unlocked cam's ``CamConfig.sigma_scale``); for an unlocked cam the
+        spread of u / vc, v / vc over its candidates (``stroke_var``) is added
+        in quadrature.
+        """
+        U, V, H = fit.U, fit.V, fit.H
+        scale = self.config.cam.sigma_scale if self.stroke.unlocked else self.config.fit.sigma_scale
+        Jac = np.array([[vc / H, 0.0, -vc * abs(U) / H**2], [0.0, vc / H, -vc * V / H**2]])
+        cov = Jac @ fit.cov @ Jac.T * scale**2
+        su, sv = math.sqrt(max(cov[0, 0], 0.0)), math.sqrt(max(cov[1, 1], 0.0))
+        if self.stroke.unlocked:
+            # the turn and phase picked from a few candidates: their spread is part of the error
+            su, sv = math.hypot(su, vc * math.sqrt(stroke_var[0])), math.hypot(sv, vc * math.sqrt(stroke_var[1]))
+        return su, sv
+
+    @staticmethod
+    def geometry(U: float, V: float, H: float, u: float, su: float):
+        """The fitted V's slopes and angles (:func:`~mmbvel.estimator._slopes.v_geometry`) and its ridge slopes'
+        standard errors (for the next frame's constraint windows)."""
+        g1, g2 = -abs(U) / (V + H), -abs(U) / (V - H)
+        sigma_gamma = (su / max(u, 1e-9) * abs(g1), su / max(u, 1e-9) * abs(g2))
+        return v_geometry(g1, g2), sigma_gamma
+
+    def turn_score(self, samples: Samples, uvh) -> float:
+        """The score test for rounded turns on a fit's samples (:func:`~mmbvel.estimator._model.turn_score`)."""
+        cfg = self.config.fit
+        return M.turn_score(*samples, cfg.groups, uvh, blur=self._blur, clip=cfg.clip)
+
+    @staticmethod
+    def _invalid(kept: FitOutcome, reason: str) -> FitOutcome:
+        return kept._replace(result=EstimateResult.invalid(reason, kept.result.method))
