@@ -197,12 +197,12 @@ def test_estimate_stroke_option(tmp_path, textures, capsys):
         assert "turn share" in err and "Traceback" not in err
 
 
-def test_estimate_warns_of_rounded_turns_on_stderr(tmp_path, textures, capsys, monkeypatch):
+def test_estimate_warns_of_rounded_turns_on_stderr(tmp_path, textures, capsys):
     """Independent cam frames (one check a frame here): stdout keeps one JSON object a frame, stderr warns."""
-    import mmbvel.estimator._estimator as E
+    from mmbvel.estimator import EstimatorConfig, TurnCheckConfig, config_context
     from mmbvel.sim import MotionState, SensorConfig, render_frame
 
-    monkeypatch.setattr(E, "_TURN_CHECK_EVERY", 1)
+    every_frame = EstimatorConfig(turn_check=TurnCheckConfig(every=1))
     rng = np.random.default_rng(5)
     sensor = SensorConfig(vc=25.0, noise_sigma=2.0, profile="cam", turn_fraction=0.15).with_half_stroke(35.0)
     paths = []
@@ -211,7 +211,8 @@ def test_estimate_warns_of_rounded_turns_on_stderr(tmp_path, textures, capsys, m
                              MotionState(u=float(rng.uniform(30, 90)), v=1.0, origin=tuple(rng.uniform(0, 900, 2))), rng=rng)
         paths.append(str(tmp_path / f"cam_{j:02d}.png"))
         cv2.imwrite(paths[-1], frame)
-    assert main(["estimate", *paths, "--vc", "25"]) == 0
+    with config_context(every_frame):
+        assert main(["estimate", *paths, "--vc", "25"]) == 0
     lines, err = _lines(capsys)
     assert [d["file"] for d in lines] == paths
     assert "rounded turns" in err and "calibrate-stroke" in err and "Traceback" not in err

@@ -188,14 +188,14 @@ def test_invalid_result_constructor():
 
 def test_inline_propagation_matches_physics():
     """The estimator's scalar u, v, sigma formulas equal physics.velocity_from_ridge_slopes and its Jacobian."""
-    from mmbvel.estimator._estimator import _velocity_and_sigma
+    from mmbvel.estimator._slopes import velocity_and_sigma
 
     rng = np.random.default_rng(13)
     for _ in range(20):
         u, v, vc = rng.uniform(1, 120), rng.uniform(-8, 8), rng.uniform(10, 40)
         g1, g2 = physics.ridge_slopes_from_velocity(u, v, vc)
         s1, s2 = rng.uniform(1e-4, 0.05, 2)
-        uu, vv, su, sv = _velocity_and_sigma(g1, g2, s1, s2, vc)
+        uu, vv, su, sv = velocity_and_sigma(g1, g2, s1, s2, vc)
         J = physics.jacobian_velocity_wrt_ridge_slopes(g1, g2, vc)
         C = J @ np.diag([s1**2, s2**2]) @ J.T
         assert (uu, vv) == (pytest.approx(u), pytest.approx(v))
@@ -205,21 +205,24 @@ def test_inline_propagation_matches_physics():
 def test_windowed_constraint_path_matches_full_spectrum(render):
     """Sampling only the constraint windows gives the same estimate as the full polar spectrum."""
     from mmbvel.estimator import _spectrum as S
+    from mmbvel.estimator._windowed import FullSpectrum
 
     frames = [render("polyhaven_asphalt_floor", 50.0 + 0.2 * k, 1.0, seed=20 + k) for k in range(3)]
     est = Estimator(25.0, "combined")
     est.estimate(frames[0])
     est.estimate(frames[1])
-    prev, prev_sg = est.previous, est._prev_sigma_gamma
+    prev, prev_sg = est.previous, est.stream.sigma_gamma
     fast = est.estimate(frames[2])
     # the same frame through the full polar spectrum, with the same state and windows
-    est._previous, est._prev_sigma_gamma = prev, prev_sg
     gray = S.to_gray_float(frames[2])
-    gray *= est._window
-    P = est._power_fn(gray, np.empty_like(est._power))
-    polar = S.polar_spectrum(P, est._grid)
+    est.front_end.apply_window(gray)
+    P = est.front_end.power_spectrum(gray)
+    band = est.front_end.band
+    polar = S.polar_spectrum(P, band.grid)
     white = S.whiten_rings(polar, med=S.ring_medians(polar))
-    slow = est._estimate_from_spectrum(white, windows=est._constraint_windows(prev))
+    stage = est.ridge_stage
+    slow = stage.ridges(FullSpectrum(white, band), band, est.vc, prev, prev_sg,
+                        windows=stage.constraint_windows(est.vc, prev, prev_sg)).result
     assert fast.valid and slow.valid
     assert fast.u == pytest.approx(slow.u, rel=1e-5) and fast.v == pytest.approx(slow.v, abs=1e-5)
 
@@ -281,23 +284,24 @@ def test_windowed_fast_path_matches_straightforward(render, method):
     u and v of the straightforward one (float frame, full polar spectrum, ridge_points and
     fit_ridge_line window by window) to float rounding."""
     from mmbvel.estimator import _spectrum as S
+    from mmbvel.estimator._windowed import FullSpectrum
 
     frames = [render("skimage_gravel", 40.0 + 0.25 * k, 1.5, seed=40 + k) for k in range(6)]
     est = Estimator(25.0, method)
     est.estimate(frames[0])
+    stage = est.ridge_stage
     for frame in frames[1:]:
-        prev, prev_sg = est.previous, est._prev_sigma_gamma
+        prev, prev_sg = est.previous, est.stream.sigma_gamma
         fast = est.estimate(frame)
         # the same frame the long way round, from the same state and windows
-        after, after_sg = est.previous, est._prev_sigma_gamma
-        est._previous, est._prev_sigma_gamma = prev, prev_sg
         gray = S.to_gray_float(frame.astype(np.float64))
-        gray *= est._window
-        P = est._power_fn(gray, np.empty_like(est._power))
-        polar = S.polar_spectrum(P, est._grid)
+        est.front_end.apply_window(gray)
+        P = est.front_end.power_spectrum(gray)
+        band = est.front_end.band
+        polar = S.polar_spectrum(P, band.grid)
         white = S.whiten_rings(polar, med=S.ring_medians(polar))
-        slow = est._estimate_from_spectrum(white, windows=est._constraint_windows(prev))
-        est._previous, est._prev_sigma_gamma = after, after_sg
+        slow = stage.ridges(FullSpectrum(white, band), band, est.vc, prev, prev_sg,
+                            windows=stage.constraint_windows(est.vc, prev, prev_sg)).result
         assert fast.valid and slow.valid
         assert fast.n_points == slow.n_points
         assert fast.u == pytest.approx(slow.u, rel=1e-6) and fast.v == pytest.approx(slow.v, rel=1e-6, abs=1e-9)
@@ -314,9 +318,9 @@ def test_ridge_points_windows_match_ridge_points(render):
     frame = render("polyhaven_asphalt_02", 55.0, -2.0, seed=3)
     est = Estimator(25.0, "combined")
     est.estimate(frame)
-    gray = S.to_gray_float(frame) * est._window
-    P = est._power_fn(gray, np.empty_like(est._power))
-    grid = est._grid
+    gray = S.to_gray_float(frame) * est.front_end.window
+    P = est.front_end.power_spectrum(gray)
+    grid = est.front_end.band.grid
     polar = S.polar_spectrum(P, grid)
     med = S.ring_medians(polar)
     white = S.whiten_rings(polar, med=med)
@@ -340,7 +344,7 @@ def test_ridge_points_windows_match_ridge_points(render):
 
 def test_a_rival_direction_as_strong_as_a_ridge_makes_the_frame_ambiguous():
     """The ambiguity score is the strongest rival's height over the ridge's, on the ridge's side only."""
-    from mmbvel.estimator._estimator import _ambiguity
+    from mmbvel.estimator._profile import ambiguity as _ambiguity
 
     theta = np.linspace(-np.pi / 2, np.pi / 2, 360, endpoint=False)
 
@@ -405,7 +409,7 @@ def test_a_known_turn_share_reads_an_unlocked_cam_closer(textures):
 def test_a_stroke_phase_and_its_mirror_give_one_spectrum():
     """|K|^2 of phase phi equals that of 0.5 - phi (the path turned by 180 deg), which halves the phases to try."""
     from mmbvel.estimator import _model as M
-    from mmbvel.estimator._estimator import _canonical_phase
+    from mmbvel.estimator._cam import canonical_phase as _canonical_phase
 
     rng = np.random.default_rng(2)
     kx, ky = rng.uniform(0, 0.5, 500), rng.uniform(-0.5, 0.5, 500)
@@ -443,19 +447,19 @@ def test_a_stream_starts_from_the_last_half_stroke_and_notices_a_new_sensor(text
         assert abs(r.u - u) < max(3 * r.sigma_u, 0.01 * u)
         assert abs(r.u - fresh.u) < 0.5 * r.sigma_u
         # (the fitted H of long, narrow ridges runs 10-20 % off the true stroke; u hardly depends on it)
-        assert stream._h_prev == pytest.approx(single._h_prev, rel=0.1)
+        assert stream.stream.half_stroke == pytest.approx(single.stream.half_stroke, rel=0.1)
     # a new vc at a fixed exposure scales the stroke's amplitude
-    h = stream._h_prev
+    h = stream.stream.half_stroke
     stream.set_modulation_speed(50.0)
-    assert stream._h_prev == pytest.approx(2 * h)
+    assert stream.stream.half_stroke == pytest.approx(2 * h)
     stream.reset()
-    assert stream._h_prev is None
+    assert stream.stream.half_stroke is None
 
 
 def test_a_stream_reads_the_fine_fits_samples_again_while_its_ridges_stay_put(textures):
     """On a stream the fine fit takes the last frame's samples again while its strips move by under 10 % of
     their width, and picks new ones when the V moves; the answers agree with fitting fresh samples."""
-    import mmbvel.estimator._estimator as E
+    from mmbvel.estimator import EstimatorConfig, FitConfig
     from mmbvel.sim import MotionState, SensorConfig, render_frame
 
     tex = textures["polyhaven_asphalt_02"]
@@ -470,31 +474,25 @@ def test_a_stream_reads_the_fine_fits_samples_again_while_its_ridges_stay_put(te
         r = stream.estimate(frame)
         assert r.valid, r.error
         results.append(r)
-        kept.append(stream._sample_cache[2][0])  # the flat indices of the fine fit's samples
+        kept.append(stream.fit_stage.selector.cached_indices)  # the flat indices of the fine fit's samples
     assert not kept[0].flags.writeable  # shared between frames: nothing may write into them
     reused = [kept[j] is kept[j - 1] for j in range(1, len(kept))]
     assert sum(reused[:3]) >= 2  # the same speed: (mostly) the same samples
     assert not reused[3]  # 50 -> 70 km/h: the ridges moved, new samples
     # the same stream with fresh samples every frame gives the same answers, well within sigma
-    fresh = Estimator(25.0)
-    old = E._FIT_REUSE
-    E._FIT_REUSE = -1.0
-    try:
-        for frame, u, b in zip(frames, speeds, results):
-            a = fresh.estimate(frame)
-            assert a.valid, a.error
-            assert abs(a.u - b.u) < 0.5 * a.sigma_u and abs(a.v - b.v) < 0.5 * a.sigma_v
-            assert abs(b.u - u) < 3 * b.sigma_u
-    finally:
-        E._FIT_REUSE = old
-    assert fresh._sample_cache[2][0] is not kept[-1]
+    fresh = Estimator(25.0, config=EstimatorConfig(fit=FitConfig(reuse=-1.0)))
+    for frame, u, b in zip(frames, speeds, results):
+        a = fresh.estimate(frame)
+        assert a.valid, a.error
+        assert abs(a.u - b.u) < 0.5 * a.sigma_u and abs(a.v - b.v) < 0.5 * a.sigma_v
+        assert abs(b.u - u) < 3 * b.sigma_u
+    assert fresh.fit_stage.selector.cached_indices is not kept[-1]
 
 
 def test_a_stream_skips_the_ridge_stage_while_its_fit_settles_and_runs_it_every_8th_frame(textures):
     """On a smooth stream spectral-fit fits most frames from the last frame's V without the ridge stage
-    (n_points (0, 0)), never more than _TRACK_FULL_EVERY - 1 in a row, and reads what a fresh Estimator
-    reads, well within sigma; reset() and a stopped modulation send frames down the full path."""
-    import mmbvel.estimator._estimator as E
+    (n_points (0, 0)), never more than StreamConfig.track_full_every - 1 in a row, and reads what a fresh
+    Estimator reads, well within sigma; reset() and a stopped modulation send frames down the full path."""
     from mmbvel.sim import MotionState, SensorConfig, render_frame
 
     tex = textures["polyhaven_asphalt_floor"]
@@ -523,7 +521,7 @@ def test_a_stream_skips_the_ridge_stage_while_its_fit_settles_and_runs_it_every_
     assert not tracked[0]  # a stream's first frame has nothing to start from
     assert sum(tracked) >= 10
     assert np.mean(diffs) < 0.4
-    assert longest <= E._TRACK_FULL_EVERY - 1
+    assert longest <= stream.config.stream.track_full_every - 1
     # reset() forgets the last frame: the next one takes the full path
     stream.reset()
     assert stream.estimate(frames[0]).n_points != (0, 0)
@@ -570,10 +568,10 @@ def test_a_calibrated_cams_stream_skips_the_phase_search_on_most_frames(textures
     assert not any(unknown.estimate(f).n_points == (0, 0) for f in frames[:4])
 
 
-def test_a_frame_seen_alone_is_fitted_close_to_its_optimum(textures, monkeypatch):
+def test_a_frame_seen_alone_is_fitted_close_to_its_optimum(textures):
     """Fisher scoring converges linearly here, so a fit without a previous frame takes two more steps: it
     lands nearer the fit run to convergence (8 steps) than two steps do, within a fraction of sigma."""
-    import mmbvel.estimator._estimator as E
+    from mmbvel.estimator import EstimatorConfig, FitConfig
     from mmbvel.sim import MotionState, SensorConfig, render_frame
 
     rng = np.random.default_rng(31)
@@ -586,11 +584,10 @@ def test_a_frame_seen_alone_is_fitted_close_to_its_optimum(textures, monkeypatch
                                        rng=rng))
 
     def read(recentre, iterations):
-        monkeypatch.setattr(E, "_FIT_RECENTRE", recentre)
-        monkeypatch.setattr(E, "_FIT_ITERATIONS", iterations)
-        return [Estimator(25.0).estimate(f) for f in frames]
+        config = EstimatorConfig(fit=FitConfig(recentre=recentre, iterations=iterations))
+        return [Estimator(25.0, config=config).estimate(f) for f in frames]
 
-    default = read(E._FIT_RECENTRE, E._FIT_ITERATIONS)
+    default = read(FitConfig().recentre, FitConfig().iterations)
     two = read(False, 2)
     converged = read(False, 8)  # run to convergence on the first strips (the default's refit takes new ones)
     assert all(r.valid for r in default + two + converged)
@@ -601,19 +598,19 @@ def test_a_frame_seen_alone_is_fitted_close_to_its_optimum(textures, monkeypatch
     assert off_default < 0.8 * off_two
 
 
-def test_a_stream_from_a_cam_is_told_from_an_ideal_stroke(textures, monkeypatch):
+def test_a_stream_from_a_cam_is_told_from_an_ideal_stroke(textures):
     """turn_check flags a cam's rounded turns over a stream (one check a frame here), not an ideal stroke's;
     reset() keeps the checks (they describe the sensor), a new frame size starts afresh."""
-    import mmbvel.estimator._estimator as E
+    from mmbvel.estimator import EstimatorConfig, TurnCheckConfig
     from mmbvel.sim import MotionState, SensorConfig, render_frame
 
-    monkeypatch.setattr(E, "_TURN_CHECK_EVERY", 1)
+    every_frame = EstimatorConfig(turn_check=TurnCheckConfig(every=1))
     tex = textures["polyhaven_asphalt_floor"]
 
     def stream(profile, turn, seed):
         rng = np.random.default_rng(seed)
         sensor = SensorConfig(vc=25.0, noise_sigma=2.0, profile=profile, turn_fraction=turn).with_half_stroke(35.0)
-        est = Estimator(25.0)
+        est = Estimator(25.0, config=every_frame)
         for j in range(14):
             frame = render_frame(tex, sensor, MotionState(u=float(rng.uniform(30, 90)), v=float(rng.uniform(-4, 4)),
                                                           origin=tuple(rng.uniform(0, 900, 2))), rng=rng)
@@ -632,7 +629,7 @@ def test_a_stream_from_a_cam_is_told_from_an_ideal_stroke(textures, monkeypatch)
     cam.estimate(render_frame(tex, small, MotionState(u=50.0, v=1.0), rng=np.random.default_rng(0)))
     assert cam.turn_check.checks == 1  # the earlier ones are gone; this frame is its own first check
     # the cam's own model does not check: it models the turn
-    assert Estimator(25.0, stroke="cam").turn_check.checks == 0
+    assert Estimator(25.0, stroke="cam", config=every_frame).turn_check.checks == 0
 
 
 def _scratch(frame, angle_deg, contrast=-40.0, seed=0):
@@ -656,7 +653,9 @@ def test_a_scratched_lens_is_masked_and_the_v_beside_it_measured(render, angle):
     est = Estimator(25.0)
     r = est.estimate(frame)
     assert r.valid, r.error
-    assert len(est._lines) >= 1
+    # the ridge stage's own outcome on the frame: the V beside a masked line
+    spectrum = Estimator(25.0).front_end.spectrum(frame)
+    assert len(est.ridge_stage.run(spectrum.P, spectrum.band, 25.0, None).lines) >= 1
     assert abs(r.u - u) < max(3 * r.sigma_u, 0.015 * u)
     assert abs(r.v - 2.0) < 0.8
 
@@ -689,14 +688,14 @@ def test_cam_sigma_includes_the_stroke_choice(textures):
                          MotionState(u=50.0, v=1.0, origin=tuple(rng.uniform(0, 900, 2))), rng=rng)
     est = Estimator(25.0, stroke="cam")
     spreads = []
-    orig = est._fit_stroke
+    orig = est.fit_stage.fit_stroke
 
     def spy(*a, **k):
         out = orig(*a, **k)
-        spreads.append(est._stroke_var)
+        spreads.append(out.variance)
         return out
 
-    est._fit_stroke = spy
+    est.fit_stage.fit_stroke = spy
     r = est.estimate(frame)
     assert r.valid, r.error
     var_u, var_v = spreads[0]
@@ -704,7 +703,11 @@ def test_cam_sigma_includes_the_stroke_choice(textures):
     # sigma is at least the spread of the candidates (added in quadrature to the fit's own)
     assert r.sigma_u >= 25.0 * math.sqrt(var_u) * (1 - 1e-9)
     assert r.sigma_v >= 25.0 * math.sqrt(var_v) * (1 - 1e-9)
-    assert est._stroke_var is None  # used once, for this frame
+    # the spread is the frame's own: the next frame's sigma holds the spread of its own candidates
+    r2 = est.estimate(render_frame(textures["polyhaven_asphalt_02"], sensor,
+                                   MotionState(u=52.0, v=1.0, origin=tuple(rng.uniform(0, 900, 2))), rng=rng))
+    assert len(spreads) == 2 and spreads[1] != spreads[0]
+    assert not r2.valid or r2.sigma_u >= 25.0 * math.sqrt(spreads[1][0]) * (1 - 1e-9)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 4])
@@ -723,17 +726,18 @@ def test_a_cam_model_searches_its_own_half_stroke(textures, seed):
                          MotionState(u=60.0, v=1.5, origin=tuple(rng.uniform(0, 900, 2))), rng=rng)
     est = Estimator(25.0, stroke="cam", turn_share=0.2)
     starts = []
-    orig = est._fit_stroke
+    orig = est.fit_stage.fit_stroke
 
     def spy(*a, **k):
-        starts.append(a[4])  # the triangle's (U, V, H)
+        starts.append(a[1])  # the triangle's (U, V, H)
         return orig(*a, **k)
 
-    est._fit_stroke = spy
+    est.fit_stage.fit_stroke = spy
     r = est.estimate(frame)
     assert r.valid, r.error
     assert starts[0][2] < 26.0  # the premise: the triangle's H is short
-    assert abs(est._h_prev / 40.0 - 1.0) < 0.25, est._h_prev  # the cam's own fit's H
+    h = est.stream.half_stroke
+    assert abs(h / 40.0 - 1.0) < 0.25, h  # the cam's own fit's H
     assert abs(r.u - 60.0) < 2.0 * r.sigma_u and abs(r.u - 60.0) < 0.6, r
 
 
@@ -747,19 +751,19 @@ def test_a_known_turn_share_always_takes_a_cam_candidate(textures):
                          MotionState(u=45.0, v=-1.0, origin=tuple(rng.uniform(0, 900, 2))), rng=rng)
     est = Estimator(25.0, stroke="cam", turn_share=0.15)
     args = []
-    orig = est._fit_stroke
+    orig = est.fit_stage.fit_stroke
 
     def spy(*a, **k):
         args.append(a)
         return orig(*a, **k)
 
-    est._fit_stroke = spy
+    est.fit_stage.fit_stroke = spy
     assert est.estimate(frame).valid
-    p, kx, ky, group, uvh, _ = args[0]
+    samples, uvh, _ = args[0]
     # a triangle that explained the frame beyond any candidate...
-    best, tried = est._cam_candidates(p, kx, ky, group, uvh, math.inf, 0.15)
+    best, tried = est.fit_stage.cam_candidates(samples, uvh, math.inf, 0.15)
     assert best[1] is not None and best[1][1] == 0.15 and len(tried) >= 5  # ...loses to the known cam
-    best, tried = est._cam_candidates(p, kx, ky, group, uvh, math.inf, None)
+    best, tried = est.fit_stage.cam_candidates(samples, uvh, math.inf, None)
     assert best[1] is None and tried[0][0] == math.inf  # the share unknown: the triangle stands
 
 
@@ -845,9 +849,9 @@ def _jpeg(frame, quality):
     return cv2.imdecode(cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, quality])[1], cv2.IMREAD_GRAYSCALE)
 
 
-def test_a_compressed_frame_is_fitted_on_a_band_that_ends_lower(monkeypatch):
+def test_a_compressed_frame_is_fitted_on_a_band_that_ends_lower():
     """Quality 60 on one frame of every photo: the band for its blockiness keeps more frames right than the full band."""
-    from mmbvel.estimator import _estimator as E
+    from mmbvel.estimator import EstimatorConfig, FrontEndConfig
     from mmbvel.sim import (
         MotionState,
         SensorConfig,
@@ -864,21 +868,20 @@ def test_a_compressed_frame_is_fitted_on_a_band_that_ends_lower(monkeypatch):
         f = render_frame(load_texture(name), sensor, MotionState(u=u, v=v, origin=tuple(rng.uniform(0, 900, 2))), rng=rng)
         cases.append((u, _jpeg(f, 60)))
 
-    def n_right():
+    def n_right(config=None):
         n = 0
         for u, g in cases:
-            r = Estimator(25.0).estimate(g)
+            r = Estimator(25.0, config=config).estimate(g)
             n += r.valid and abs(r.u - u) <= 3 * r.sigma_u
         return n
 
     adapted = n_right()
-    monkeypatch.setattr(E, "_JPEG_BANDS", ())
-    full = n_right()
+    full = n_right(EstimatorConfig(front_end=FrontEndConfig(jpeg_bands=())))
     assert adapted >= 9 and adapted >= full + 3, (adapted, full)  # measured: 10 against 6
 
 
 def test_the_band_follows_the_compression_and_a_stream_checks_it_now_and_then(textures):
-    from mmbvel.estimator import _estimator as E
+    from mmbvel.estimator import FrontEndConfig
     from mmbvel.sim import MotionState, SensorConfig, render_frame
 
     rng = np.random.default_rng(3)
@@ -886,23 +889,23 @@ def test_the_band_follows_the_compression_and_a_stream_checks_it_now_and_then(te
     frame = render_frame(textures["polyhaven_asphalt_02"], sensor, MotionState(u=50.0, v=1.0, origin=(300.0, 200.0)), rng=rng)
     est = Estimator(25.0)
     assert est.estimate(frame).valid
-    assert est._rho_band == est.rho_max  # uncompressed: the full band
+    assert est.front_end.band.rho_max == est.rho_max  # uncompressed: the full band
     assert Estimator(25.0).estimate(_jpeg(frame, 85)).valid
     for quality, rho in ((85, 0.35), (50, 0.3)):
         e = Estimator(25.0)
         e.estimate(_jpeg(frame, quality))
-        assert e._rho_band == rho, (quality, e._rho_band)
-    # on a stream the compression is checked every _JPEG_CHECK_EVERY frames, and after a reset
+        assert e.front_end.band.rho_max == rho, (quality, e.front_end.band.rho_max)
+    # on a stream the compression is checked every FrontEndConfig.jpeg_check_every frames, and after a reset
     est.estimate(_jpeg(frame, 50))
-    assert est._rho_band == est.rho_max
-    for _ in range(E._JPEG_CHECK_EVERY - 2):
+    assert est.front_end.band.rho_max == est.rho_max
+    for _ in range(FrontEndConfig().jpeg_check_every - 2):
         est.estimate(_jpeg(frame, 50))
-    assert est._rho_band == est.rho_max
+    assert est.front_end.band.rho_max == est.rho_max
     est.estimate(_jpeg(frame, 50))
-    assert est._rho_band == 0.3
+    assert est.front_end.band.rho_max == 0.3
     est.reset()
     est.estimate(frame)
-    assert est._rho_band == est.rho_max
+    assert est.front_end.band.rho_max == est.rho_max
 
 
 def test_a_frame_taken_in_a_steady_turn_is_read_at_the_velocity_of_its_centre():

@@ -340,7 +340,7 @@ def test_spectral_fit_takes_the_frame_as_it_is():
     est = Estimator(25.0)
     est.estimate(frame)
     x = frame.astype(np.float32)
-    est._apply_window(x)
+    est.front_end.apply_window(x)
     np.testing.assert_array_equal(x, frame.astype(np.float32))
     g = S.make_periodic_power(x.shape, "opencv")
     P0 = g(x - np.float32(x.mean()), np.empty((192, 129), np.float32))
@@ -349,7 +349,7 @@ def test_spectral_fit_takes_the_frame_as_it_is():
     np.testing.assert_allclose(P1, P0, rtol=1e-3, atol=1e-6 * float(np.median(P0)))
     paper = Estimator(25.0, "combined")
     paper.estimate(frame)
-    assert float(paper._window[0, 0]) == 0.0  # the paper's methods keep the Hann window
+    assert float(paper.front_end.window[0, 0]) == 0.0  # the paper's methods keep the Hann window
 
 
 def test_plain_blur_evidence_tells_a_v_from_a_plain_blur():

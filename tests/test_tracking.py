@@ -424,13 +424,14 @@ def test_track_end_to_end(drive, tmp_path, capsys):
     np.testing.assert_allclose(tum[:, 7], 1.0)
 
 
-def test_track_warns_of_a_cams_rounded_turns(drive, tmp_path, capsys, monkeypatch):
+def test_track_warns_of_a_cams_rounded_turns(drive, tmp_path, capsys):
     """A stream from a cam (turns rounded over 15 % of the period) gets the warning and the summary's verdict;
     the ideal stroke's drive gets neither warning nor verdict of rounding (one check a frame here)."""
-    import mmbvel.estimator._estimator as E
+    from mmbvel.estimator import EstimatorConfig, TurnCheckConfig, config_context
 
-    monkeypatch.setattr(E, "_TURN_CHECK_EVERY", 1)
-    status = main(["track", str(drive), "--vc", str(VC), "--out", str(tmp_path / "ideal")])
+    every_frame = EstimatorConfig(turn_check=TurnCheckConfig(every=1))
+    with config_context(every_frame):
+        status = main(["track", str(drive), "--vc", str(VC), "--out", str(tmp_path / "ideal")])
     cap = capsys.readouterr()
     assert status == 1
     assert "stroke check" in cap.out and "no sign of rounded turns" in cap.out and "rounded turns (a cam)" not in cap.err
@@ -444,7 +445,8 @@ def test_track_warns_of_a_cams_rounded_turns(drive, tmp_path, capsys, monkeypatc
     for i in range(14):
         frame = render_frame(tex, sensor, MotionState(u=U_TRUE, v=V_TRUE, origin=(300.0 - i * U_TRUE * px, 500.0)), rng=rng)
         cv2.imwrite(str(folder / f"frame_{i:03d}.png"), frame)
-    status = main(["track", str(folder), "--vc", str(VC), "--out", str(tmp_path / "out")])
+    with config_context(every_frame):
+        status = main(["track", str(folder), "--vc", str(VC), "--out", str(tmp_path / "out")])
     cap = capsys.readouterr()
     assert status == 0
     assert "rounded turns (a cam" in cap.err and "mmbvel calibrate-stroke" in cap.err and "--stroke cam:SHARE" in cap.err

@@ -43,7 +43,7 @@ class Samples(NamedTuple):
     ky: np.ndarray
     group: np.ndarray
 
-    def every(self, step: int) -> "Samples":
+    def every(self, step: int) -> Samples:
         """Every ``step``-th sample."""
         sl = slice(None, None, step)
         return Samples(self.p[sl], self.kx[sl], self.ky[sl], self.group[sl])

@@ -110,6 +110,9 @@ METHOD_REGISTRY = MappingProxyType({m.name: m for m in _ALL})
 DEFAULT_METHOD: MethodName = "spectral-fit"
 
 
+_RIDGE_DEFAULTS = RidgeConfig()
+
+
 def get_method(name: str) -> Method:
     """The :class:`Method` called ``name``, or a ValueError listing the methods."""
     try:
@@ -127,7 +130,7 @@ def paper_weights(theta: np.ndarray, power: np.ndarray, beta_prev: float) -> np.
     return np.maximum(w_s * w_p, 1e-9)
 
 
-def robust_direction_fit(wx, wy, power, theta, cfg: RidgeConfig = RidgeConfig()):
+def robust_direction_fit(wx, wy, power, theta, cfg: RidgeConfig = _RIDGE_DEFAULTS):
     """Weighted mean direction of ridge points with iterative 3-sigma rejection.
 
     Each point's direction error shrinks with radius (the ridge's angular

@@ -36,7 +36,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["stroke_pieces", "psf_power", "v_power", "window_blur", "window_cubature", "best_half_stroke", "plain_blur_evidence", "turn_score", "PsfFit", "fit_psf_power", "HANN_BLUR_BINS"]
+__all__ = [
+    "stroke_pieces",
+    "psf_power",
+    "v_power",
+    "window_blur",
+    "window_cubature",
+    "best_half_stroke",
+    "plain_blur_evidence",
+    "turn_score",
+    "PsfFit",
+    "fit_psf_power",
+    "HANN_BLUR_BINS",
+]
 
 #: RMS width, in frequency bins, of the Hann window's spectral power kernel (1 / sqrt(3))
 HANN_BLUR_BINS = 1.0 / math.sqrt(3.0)
@@ -494,6 +506,12 @@ class _Problem:
         nll = float(np.sum(np.log(M)) + np.sum(pc / M)) if with_nll else math.nan
         return nll, G, dG, b, M, pc
 
+    def with_best_h(self, theta, h_candidates):
+        """``theta``'s V (its U / H and V / H) at the half-stroke of ``h_candidates`` that fits best."""
+        ru, rv = theta[0] / theta[2], theta[1] / theta[2]
+        h = h_candidates[self.best_h((ru, rv), h_candidates)]
+        return np.array([ru * h, rv * h, h])
+
     def best_h(self, ratios, h_candidates) -> int:
         """Index of the half-stroke whose V (``U = ru H``, ``V = rv H``) fits best, levels unweighted."""
         ones = np.ones_like(self.p)
@@ -586,6 +604,79 @@ def best_half_stroke(p, kx, ky, group, n_groups: int, ratios, h_candidates, *, p
     return _Problem(p, kx, ky, group, n_groups, blur, pieces, clip).best_h(ratios, h_candidates)
 
 
+def _scoring_steps(pr: _Problem, theta, iterations: int, settle, settle_shape: bool):
+    """Up to ``iterations`` Fisher-scoring steps of :func:`fit_psf_power` from ``theta``.
+
+    Returns ``(theta, nll, pc, S, Si, step_z, shape_z, converged)``: the
+    parameters reached, the negative log-likelihood and the clipped samples
+    at the last evaluation, its information ``S`` and inverse ``Si`` (None
+    when no step was taken or ``S`` was singular), and the last step's size
+    and convergence (see :class:`PsfFit`).
+    """
+    M = None
+    w = np.ones_like(pr.p)
+    converged = False
+    S = Si = None
+    step_z = shape_z = math.inf
+    n_eval = max(iterations, 1)
+    for it in range(n_eval):
+        # the likelihood's value only for the deviance, at the last evaluation
+        nll, G, dG, b, M, pc = pr.evaluate(theta, w, M, True, with_nll=settle is not None or it == n_eval - 1)
+        w = 1.0 / (M * M)
+        r = (pc - M) * w
+        # Gauss-Newton on (U, V, H) and every group's level and background together (the
+        # levels trade off against the width H: alternating between them converges slowly)
+        S, g = _scoring(dG, G, b, w, r, pr.starts)
+        if iterations == 0:
+            break
+        Si = _inv3(S)
+        if Si is None:
+            break
+        theta, step_z, z, converged = _fisher_step(theta, Si, g, settle_shape)
+        if settle_shape:
+            shape_z = z
+        if settle is not None and (shape_z if settle_shape else step_z) < settle:
+            break
+    return theta, nll, pc, S, Si, step_z, shape_z, converged
+
+
+def _fisher_step(theta, Si, g, shape: bool):
+    """One Fisher-scoring step ``Si g`` from ``theta``, cut to the trust region (:func:`_trust_scale`).
+
+    Returns the new (U, V, H) (H at least 1 px), the step over the
+    parameters' sigmas (``Si`` is their covariance), the step measured in the
+    V's shape (:func:`_shape_step`, linearised at the step's start; with
+    ``shape``, else inf), and whether it was a whole step small enough to
+    call converged.
+    """
+    step = Si @ g
+    scale = _trust_scale(theta, step)
+    shape_z = _shape_step(theta, scale * step, Si) if shape else math.inf
+    theta = theta + scale * step
+    theta[2] = max(theta[2], 1.0)
+    step_z = max(abs(scale * float(step[j])) / math.sqrt(max(float(Si[j, j]), 1e-300)) for j in range(3))
+    converged = scale == 1.0 and abs(step[2]) < 1e-2 * theta[2] and math.hypot(step[0], step[1]) < 1e-3 * theta[2]
+    return theta, step_z, shape_z, converged
+
+
+def _trust_scale(theta, step) -> float:
+    """The share of a Fisher step taken: a trust region keeps H within a factor 1.4, the V's direction within 20 %."""
+    scale = 1.0
+    if abs(step[2]) > 0.4 * theta[2]:
+        scale = 0.4 * theta[2] / abs(step[2])
+    lim = 0.2 * math.hypot(theta[0], theta[1], theta[2])
+    if math.hypot(step[0], step[1]) > lim:
+        scale = min(scale, lim / math.hypot(step[0], step[1]))
+    return scale
+
+
+def _no_ridge_nll(pc, starts, sizes) -> float:
+    """Whittle's negative log-likelihood of the no-ridge model (one level per group) of the clipped samples ``pc``."""
+    sp = np.add.reduceat(pc, starts, dtype=float)
+    c0 = np.maximum(sp / sizes, 1e-3)
+    return float(np.dot(sizes, np.log(c0)) + np.sum(sp / c0))
+
+
 def fit_psf_power(p, kx, ky, group, n_groups: int, theta0, *, pieces=None, iterations: int = 2,
                   blur=None, clip: float = 8.0, h_candidates=None,
                   covariance: bool = True, settle: float | None = None, settle_shape: bool = False) -> PsfFit:
@@ -633,61 +724,17 @@ def fit_psf_power(p, kx, ky, group, n_groups: int, theta0, *, pieces=None, itera
     """
     theta = np.array(theta0, dtype=float)
     pr = _Problem(p, kx, ky, group, n_groups, blur, pieces, clip)
-    p, starts, sizes = pr.p, pr.starts, pr.sizes
-    evaluate = pr.evaluate
-
     if h_candidates is not None:
-        ru, rv = theta[0] / theta[2], theta[1] / theta[2]
-        h = h_candidates[pr.best_h((ru, rv), h_candidates)]
-        theta = np.array([ru * h, rv * h, h])
-    M = None
-    w = np.ones_like(p)
-    converged = False
-    S = Si = None
-    step_z = shape_z = math.inf
-    n_eval = max(iterations, 1)
-    for it in range(n_eval):
-        # the likelihood's value only for the deviance, at the last evaluation
-        nll, G, dG, b, M, pc = evaluate(theta, w, M, True, with_nll=settle is not None or it == n_eval - 1)
-        w = 1.0 / (M * M)
-        r = (pc - M) * w
-        # Gauss-Newton on (U, V, H) and every group's level and background together (the
-        # levels trade off against the width H: alternating between them converges slowly)
-        S, g = _scoring(dG, G, b, w, r, starts)
-        if iterations == 0:
-            break
-        Si = _inv3(S)
-        if Si is None:
-            break
-        step = Si @ g
-        # a trust region: H within a factor 1.4, the direction of the V within 20 %
-        scale = 1.0
-        if abs(step[2]) > 0.4 * theta[2]:
-            scale = 0.4 * theta[2] / abs(step[2])
-        lim = 0.2 * math.hypot(theta[0], theta[1], theta[2])
-        if math.hypot(step[0], step[1]) > lim:
-            scale = min(scale, lim / math.hypot(step[0], step[1]))
-        if settle_shape:
-            shape_z = _shape_step(theta, scale * step, Si)  # (linearised at the step's start)
-        theta = theta + scale * step
-        theta[2] = max(theta[2], 1.0)
-        # the step in units of the parameters' sigmas (Si is their covariance)
-        step_z = max(abs(scale * float(step[j])) / math.sqrt(max(float(Si[j, j]), 1e-300)) for j in range(3))
-        converged = scale == 1.0 and abs(step[2]) < 1e-2 * theta[2] and math.hypot(step[0], step[1]) < 1e-3 * theta[2]
-        if settle is not None and (shape_z if settle_shape else step_z) < settle:
-            break
+        theta = pr.with_best_h(theta, h_candidates)
+    theta, nll, pc, S, Si, step_z, shape_z, converged = _scoring_steps(pr, theta, iterations, settle, settle_shape)
     # the covariance from the Fisher information of all parameters (the levels profiled out),
     # taken at the last evaluation (the final step moves the parameters by a fraction of their sigma)
     cov = np.full((3, 3), np.inf)
     if covariance and S is not None:
-        if iterations == 0:
-            Si = _inv3(S)  # (the loop stopped before inverting)
+        Si = _inv3(S) if iterations == 0 else Si  # (with no steps the loop stopped before inverting)
         if Si is not None:
             cov = Si
-    # the no-ridge model: one level per group
-    sp = np.add.reduceat(pc, starts, dtype=float)
-    c0 = np.maximum(sp / sizes, 1e-3)
-    nll0 = float(np.dot(sizes, np.log(c0)) + np.sum(sp / c0))
     return PsfFit(U=float(theta[0]), V=float(theta[1]), H=float(theta[2]), cov=cov,
-                  deviance=2.0 * (nll0 - nll), n=int(p.size), converged=bool(converged),
+                  deviance=2.0 * (_no_ridge_nll(pc, pr.starts, pr.sizes) - nll), n=int(pr.p.size),
+                  converged=bool(converged),
                   last_step_z=step_z, last_shape_z=shape_z)

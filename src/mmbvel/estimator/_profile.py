@@ -20,6 +20,9 @@ from ._config import RidgeConfig
 __all__ = ["Peaks", "profile_peaks", "profile_contrast", "seed_directions", "ambiguity", "profile_ridge", "median"]
 
 
+_RIDGE_DEFAULTS = RidgeConfig()
+
+
 def median(x: np.ndarray) -> float:
     """Median of a small 1-D array (np.partition; np.median's overhead dominates here)."""
     n = x.size
@@ -69,7 +72,7 @@ def profile_peaks(profile, theta: np.ndarray) -> Peaks:
     return Peaks(sm=sm, base=base, maxima=np.nonzero(is_max)[0], dth=dth)
 
 
-def seed_directions(profile, theta: np.ndarray, *, exclude_zero: float = 0.0, cfg: RidgeConfig = RidgeConfig()):
+def seed_directions(profile, theta: np.ndarray, *, exclude_zero: float = 0.0, cfg: RidgeConfig = _RIDGE_DEFAULTS):
     """The two ridge directions (and search half-widths) from the angular profile.
 
     The up-stroke ridge lies at theta < 0, the return stroke's at theta > 0.
@@ -123,7 +126,7 @@ def seed_directions(profile, theta: np.ndarray, *, exclude_zero: float = 0.0, cf
     return out
 
 
-def ambiguity(profile, theta: np.ndarray, ridges, *, cfg: RidgeConfig = RidgeConfig()) -> float:
+def ambiguity(profile, theta: np.ndarray, ridges, *, cfg: RidgeConfig = _RIDGE_DEFAULTS) -> float:
     """Height of the strongest rival direction on a ridge's side of the profile, over that ridge's (worst ridge).
 
     Rivals are local maxima of the smoothed profile more than 3 degrees from

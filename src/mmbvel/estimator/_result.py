@@ -57,7 +57,7 @@ class EstimateResult:
     n_points: tuple[int, int] = (0, 0)
 
     @classmethod
-    def invalid(cls, reason: str, method: str = "") -> "EstimateResult":
+    def invalid(cls, reason: str, method: str = "") -> EstimateResult:
         """A result that carries no numbers, only the reason."""
         return cls(u=None, v=None, sigma_u=None, sigma_v=None, valid=False, error=reason, method=method)
 

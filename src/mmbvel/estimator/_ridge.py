@@ -24,7 +24,14 @@ from . import _spectrum as S
 from ._config import RidgeConfig
 from ._frontend import Band
 from ._methods import Method
-from ._profile import ambiguity, median, profile_contrast, profile_peaks, profile_ridge, seed_directions
+from ._profile import (
+    ambiguity,
+    median,
+    profile_contrast,
+    profile_peaks,
+    profile_ridge,
+    seed_directions,
+)
 from ._result import EstimateResult
 from ._slopes import clip01, v_geometry, velocity_and_sigma
 from ._windowed import FullSpectrum, WindowedSpectrum, constraint_windows
@@ -112,12 +119,12 @@ class RidgeStage:
             # the constraints say where both ridges must be: sample only there (and sparsely
             # for the rings' medians), the full spectrum only if a ridge is lost
             windows = self.constraint_windows(vc, prev, prev_sigma_gamma)
-            ridges = self.from_spectrum(WindowedSpectrum(P, band, windows), frame, windows=windows)
+            ridges = self._from_spectrum(WindowedSpectrum(P, band, windows), frame, windows=windows)
             return RidgeOutcome(*ridges, lines=(), med=None)
         polar = S.polar_spectrum(P, band.grid)
         med = S.ring_medians(polar)
         white = S.whiten_rings(polar, out=polar, med=med)
-        ridges = self.from_spectrum(FullSpectrum(white, band), frame)
+        ridges = self._from_spectrum(FullSpectrum(white, band), frame)
         lines = ()
         if not ridges.result.valid and self.method.model_fit:
             ridges, lines = self._without_fixed_lines(white, band, frame, ridges)
@@ -127,13 +134,19 @@ class RidgeStage:
         """The admissible ridge directions after ``prev`` (see :func:`~mmbvel.estimator._windowed.constraint_windows`)."""
         return constraint_windows(prev, prev_sigma_gamma, vc, self.limits)
 
-    def from_spectrum(self, spec, frame: _Frame, windows=None) -> Ridges:
-        """The ridges of a whitened spectrum (:class:`FullSpectrum` or :class:`WindowedSpectrum`).
+    def ridges(self, spec, band: Band, vc: float, prev: EstimateResult | None = None, prev_sigma_gamma=_NO_SIGMA,
+               *, windows=None) -> Ridges:
+        """The ridges of a whitened spectrum (a :class:`~mmbvel.estimator._windowed.FullSpectrum` or
+        :class:`~mmbvel.estimator._windowed.WindowedSpectrum` on ``band``'s grid).
 
         ``windows`` (pairs of directions, radians) are searched when given;
-        else the method's own: the constraint windows, the half-planes, or
-        windows about the angular profile's seeds.
+        else the method's own: the constraint windows after ``prev``, the
+        half-planes, or windows about the angular profile's seeds.
         """
+        return self._from_spectrum(spec, _Frame(band.grid, vc, prev, prev_sigma_gamma), windows)
+
+    def _from_spectrum(self, spec, frame: _Frame, windows=None) -> Ridges:
+        """:meth:`ridges` with what it knows of the frame in one tuple."""
         seeded = self.method.seeded
         contrast = math.inf  # the paper's methods need no angular profile: their points stand alone
         peaks = None
@@ -223,7 +236,7 @@ class RidgeStage:
                 break
             masked[near] = 1.0  # the whitened background level
             lines.append(t)
-            r = self.from_spectrum(FullSpectrum(masked, band), frame)
+            r = self._from_spectrum(FullSpectrum(masked, band), frame)
             if r.result.valid:
                 return r, tuple(lines)
         return failed, ()

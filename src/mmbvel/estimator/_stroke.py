@@ -24,7 +24,7 @@ UnlockedCam(turn_share=0.1)
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar, Literal, Union
+from typing import ClassVar, Literal
 
 from . import _model as M
 
@@ -56,6 +56,7 @@ class Triangle:
 
     @property
     def turn_share(self) -> None:
+        """None: the triangle has no turns to share the period."""
         return None
 
     def pieces(self, n_turn: int):
@@ -116,7 +117,7 @@ class UnlockedCam:
         return "cam"
 
 
-Stroke = Union[Triangle, LockedCam, UnlockedCam]
+Stroke = Triangle | LockedCam | UnlockedCam
 TRIANGLE = Triangle()
 
 
