@@ -928,3 +928,58 @@ def test_a_frame_taken_in_a_steady_turn_is_read_at_the_velocity_of_its_centre():
         assert r.valid
         errors.append(r.v - v)
     assert abs(np.mean(errors)) < 0.25, errors
+
+
+def test_the_methods_are_registered_objects_behind_their_names():
+    """METHODS stays a tuple of names (argparse choices, loops); METHOD_REGISTRY holds what each method does."""
+    from mmbvel.estimator import METHOD_REGISTRY
+
+    assert isinstance(METHODS, tuple) and all(isinstance(m, str) for m in METHODS)
+    assert tuple(METHOD_REGISTRY) == METHODS
+    assert METHOD_REGISTRY["combined"].constrained and METHOD_REGISTRY["combined"].weighted
+    assert METHOD_REGISTRY["spectral-fit"].model_fit and METHOD_REGISTRY["spectral-fit"].seeded
+    assert not any(METHOD_REGISTRY[m].seeded for m in ("regression", "constrained", "weighted", "combined"))
+    assert Estimator(25.0, "ridge").fit_stage is None and Estimator(25.0).fit_stage is not None
+
+
+def test_a_stroke_value_and_its_older_spelling_give_the_same_estimate(render):
+    """LockedCam(s) is stroke=s, UnlockedCam(s) is stroke='cam', turn_share=s: the same result, the same attributes."""
+    from mmbvel.estimator import TRIANGLE, LockedCam, UnlockedCam, as_stroke
+
+    frame = render("polyhaven_asphalt_02", 45.0, 1.0, half_stroke=35.0, seed=2, profile="cam", turn_fraction=0.12)
+    for old, value in ((dict(stroke=0.12), LockedCam(0.12)), (dict(stroke="cam", turn_share=0.12), UnlockedCam(0.12)),
+                       (dict(), TRIANGLE)):
+        a, b = Estimator(25.0, **old), Estimator(25.0, stroke=value)
+        assert a.stroke_model == b.stroke_model == value
+        assert (a.stroke, a.turn_share) == (b.stroke, b.turn_share)
+        assert a.estimate(frame) == b.estimate(frame)
+    assert Estimator(25.0, stroke=LockedCam(0.12)).stroke == 0.12 and Estimator(25.0, stroke=0.12).turn_share is None
+    assert Estimator(25.0, stroke=UnlockedCam()).stroke == "cam"
+    assert as_stroke("cam") == UnlockedCam(None)
+    with pytest.raises(ValueError, match=r"turn_share \(a cam's turn fraction\)"):
+        LockedCam(0.5)
+    with pytest.raises(ValueError, match="carries its own share"):
+        Estimator(25.0, stroke=UnlockedCam(0.1), turn_share=0.1)
+
+
+def test_the_configuration_is_typed_frozen_and_reaches_every_estimator(render):
+    """Estimator(config=...) and estimate(config=...) take it; config_context sets the default of Estimators built in it."""
+    import dataclasses
+
+    from mmbvel.estimator import EstimatorConfig, FitConfig, TurnCheckConfig, config_context, default_config
+
+    cfg = EstimatorConfig(fit=FitConfig(iterations=3))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.fit.iterations = 4
+    assert Estimator(25.0).config == EstimatorConfig() == default_config()
+    assert Estimator(25.0, config=cfg).config is cfg
+    with config_context(cfg):
+        assert Estimator(25.0).config is cfg and default_config() is cfg
+    assert Estimator(25.0).config == EstimatorConfig()
+    frame = render("skimage_gravel", 40.0, 1.0, seed=3)
+    assert estimate(frame, 25.0, config=cfg) == Estimator(25.0, config=cfg).estimate(frame)
+    assert estimate(frame, 25.0, config=EstimatorConfig()) == estimate(frame, 25.0)
+    with pytest.raises(TypeError, match="EstimatorConfig"):
+        Estimator(25.0, config={"fit": {}})
+    with pytest.raises(ValueError, match="every must be an integer >= 1"):
+        TurnCheckConfig(every=0)

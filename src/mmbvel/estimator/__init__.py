@@ -15,7 +15,7 @@ from ._config import (
 from ._estimator import Estimator, estimate
 from ._methods import DEFAULT_METHOD, METHOD_REGISTRY, METHODS, Method, MethodName
 from ._result import EstimateResult, TurnCheck
-from ._stroke import TRIANGLE, LockedCam, Stroke, Triangle, UnlockedCam, as_stroke
+from ._stroke import TRIANGLE, LockedCam, Stroke, StrokeName, Triangle, UnlockedCam, as_stroke
 
 __all__ = [
     "DEFAULT_METHOD",
@@ -34,6 +34,7 @@ __all__ = [
     "RidgeConfig",
     "StreamConfig",
     "Stroke",
+    "StrokeName",
     "TRIANGLE",
     "Triangle",
     "TurnCheck",

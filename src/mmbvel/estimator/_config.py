@@ -10,11 +10,11 @@ Estimators, such as the command line). How each default was measured is in
 Examples
 --------
 >>> from dataclasses import replace
->>> from mmbvel.estimator import EstimatorConfig, StreamConfig
->>> cfg = EstimatorConfig(stream=StreamConfig(turn_check_every=1))
->>> cfg.stream.turn_check_every, cfg.fit.groups
+>>> from mmbvel.estimator import EstimatorConfig, TurnCheckConfig
+>>> cfg = EstimatorConfig(turn_check=TurnCheckConfig(every=1))
+>>> cfg.turn_check.every, cfg.fit.groups
 (1, 8)
->>> replace(cfg.fit, recentre=False).recentre
+>>> replace(cfg, fit=replace(cfg.fit, recentre=False)).fit.recentre
 False
 """
 

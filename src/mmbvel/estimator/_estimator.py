@@ -16,6 +16,7 @@ The methods are in :mod:`mmbvel.estimator._methods`, the tunables in
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 from ..units import mps_per_unit
 from ._config import EstimatorConfig, default_config
@@ -26,7 +27,7 @@ from ._methods import DEFAULT_METHOD, METHODS, MethodName, get_method
 from ._result import EstimateResult, TurnCheck
 from ._ridge import RidgeStage
 from ._stream import StreamState, TurnChecks, tracked_fit
-from ._stroke import Stroke, as_stroke
+from ._stroke import Stroke, StrokeName, as_stroke
 
 __all__ = ["METHODS", "DEFAULT_METHOD", "Estimator", "estimate"]
 
@@ -157,8 +158,8 @@ class Estimator:
         rho_min: float = 0.03,
         rho_max: float = 0.45,
         fft_backend: str = DEFAULT_BACKEND,
-        highpass: str = "window",
-        stroke: Stroke | str | float = "triangle",
+        highpass: Literal["window", "box"] = "window",
+        stroke: Stroke | StrokeName | float = "triangle",
         turn_share: float | None = None,
         config: EstimatorConfig | None = None,
     ):
@@ -290,7 +291,7 @@ class Estimator:
         result = outcome.result
         if result.valid and outcome.crawl and self._spec.seeded:
             # a standstill or a crawl lives on the omega_x axis, where a JPEG's 8 x 8 block grid puts its
-            # own line (half of the 3-12 km/h frames read as a crawl at quality 50 and below)
+            # own line: at heavy compression slow frames read as a crawl
             reason = blocky_crawl(frame, self.config.front_end.max_crawl_blockiness)
             if reason:
                 result = EstimateResult.invalid(reason, self.method)

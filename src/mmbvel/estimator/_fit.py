@@ -4,9 +4,9 @@ Stage 1 (coarse) takes every third spectrum sample within ``half_width``
 of either ridge line the ridge stage found, searches the half-stroke H among
 a few candidates and takes a few Fisher steps; a cam's stroke model then
 searches its own H (:mod:`mmbvel.estimator._cam`). Stage 2 (fine) refits
-every sample within a few ridge widths of each ridge, twice when the frame
-is seen alone. On a stream the last frame's H replaces stage 1 when the fit
-from it settles. The model and its Fisher scoring are in
+every sample within a few ridge widths of each ridge, and again on strips
+recentred about the V it found. On a stream the last frame's H replaces
+stage 1 (and the second fine fit) when the fit from it settles. The model and its Fisher scoring are in
 :mod:`mmbvel.estimator._model`; u and v come from the fitted displacements,
 ``u = vc |U| / H`` and ``v = vc V / H``, and their sigmas from the Fisher
 information (:meth:`SpectralFit.sigmas`).

@@ -22,8 +22,12 @@
     ``ridge``, then a maximum-likelihood fit of the V-shaped PSF's power
     spectrum to every spectrum sample near both ridges
     (:mod:`mmbvel.estimator._fit`); its spectrum is the frame's periodic
-    component's, with no window. The default, and the most precise here
-    (``mmbvel bench accuracy``).
+    component's, with no window. The default: the most precise here
+    (``mmbvel bench accuracy``), and the slowest: on a stream, where most
+    frames are fitted from the last frame's V, about 1.5 times ``ridge``'s
+    time (1.2-1.8 ms a 256 x 192 frame here); on a frame seen alone, with
+    the ridge stage and the half-stroke search, 4-7 ms (``mmbvel bench
+    speed``, docs/speed.md).
 
 :data:`METHODS` holds the names (for argument parsers and loops),
 :data:`METHOD_REGISTRY` the :class:`Method` objects by name.

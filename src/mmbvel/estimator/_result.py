@@ -16,8 +16,13 @@ class EstimateResult:
         Longitudinal (>= 0) and lateral speed of the ground relative to the
         sensor, in the unit of vc. None when ``valid`` is False.
     sigma_u, sigma_v : float or None
-        One-sigma uncertainty of u and v, propagated from the spread of the
-        ridge points about the fitted lines (paper eqs. 13-20).
+        One-sigma uncertainty of u and v. ``spectral-fit`` (the default):
+        the inverse Fisher information of its model fit, propagated to u
+        and v and scaled by ``FitConfig.sigma_scale`` (an unlocked cam's
+        ``CamConfig.sigma_scale``, the spread of its stroke candidates
+        added), with floors for a crawl. The other methods: propagated from
+        the spread of the ridge points about the fitted lines (paper eqs.
+        13-20). sigma_v is at most 2 vc (unknown).
     m1, m2 : float or None
         Blur slopes dy/dx of the up- and return stroke (paper eq. 6).
     alpha, beta : float or None
@@ -86,9 +91,9 @@ class TurnCheck:
     once. A cam rounds its turns, and the ideal model then reads u about
     1-3 % fast with sigmas that do not cover it (docs/accuracy.md,
     mechanism). One frame cannot tell (the fit takes the rounding up into
-    a shorter half-stroke), but a stream can: every ``_TURN_CHECK_EVERY``-th
-    frame's fit gets a score test for rounded turns, and their mean says
-    more the more there are.
+    a shorter half-stroke), but a stream can: every
+    ``TurnCheckConfig.every``-th frame's fit (30 by default) gets a score
+    test for rounded turns, and their mean says more the more there are.
 
     Attributes
     ----------

@@ -28,7 +28,10 @@ from typing import ClassVar, Literal
 
 from . import _model as M
 
-__all__ = ["Triangle", "LockedCam", "UnlockedCam", "Stroke", "TRIANGLE", "as_stroke"]
+__all__ = ["Triangle", "LockedCam", "UnlockedCam", "Stroke", "StrokeName", "TRIANGLE", "as_stroke"]
+
+#: the older string spellings of a stroke
+StrokeName = Literal["triangle", "cam"]
 
 
 def turn_fraction(x, name: str, kinds: str) -> float:
