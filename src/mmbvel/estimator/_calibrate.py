@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._estimator import Estimator
-from ._stroke import turn_fraction
+from ._stroke import TRIANGLE, LockedCam, UnlockedCam, turn_fraction
 
 __all__ = ["DEFAULT_SHARES", "TurnShareCalibration", "calibrate_turn_share"]
 
@@ -68,11 +68,11 @@ def calibrate_turn_share(frames, vc: float, u_true, *, shares=DEFAULT_SHARES, lo
                          progress=None) -> TurnShareCalibration:
     """A cam's turn share from frames of known longitudinal speed.
 
-    Every frame is estimated with ``Estimator(vc, stroke="cam",
-    turn_share=s)`` for each share ``s`` (about 60 ms a frame and share), or
-    with ``locked``, for a cam locked to the exposure, ``Estimator(vc,
-    stroke=s)`` (the triangle for 0; about 15 ms), and the share is where
-    the mean relative error of u crosses zero.
+    Every frame is estimated with ``Estimator(vc, stroke=UnlockedCam(s))``
+    for each share ``s`` (about 60 ms a frame and share), or with
+    ``locked``, for a cam locked to the exposure, ``Estimator(vc,
+    stroke=LockedCam(s))`` (the triangle for 0; about 15 ms), and the share
+    is where the mean relative error of u crosses zero.
 
     Parameters
     ----------
@@ -115,10 +115,7 @@ def calibrate_turn_share(frames, vc: float, u_true, *, shares=DEFAULT_SHARES, lo
     bias, se, nvalid = [], [], []
     it = progress(shares) if progress else shares
     for s in it:
-        if locked:
-            est = Estimator(vc, stroke=s if s > 0 else "triangle")
-        else:
-            est = Estimator(vc, stroke="cam", turn_share=s)
+        est = Estimator(vc, stroke=(LockedCam(s) if s > 0 else TRIANGLE) if locked else UnlockedCam(s))
         rel = []
         for f, ut in zip(frames, u):
             est.reset()

@@ -38,7 +38,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Literal
+from typing import Literal, get_args
 
 import numpy as np
 
@@ -109,6 +109,7 @@ _ALL = (
 )
 #: the methods' names, in the paper's order, then this project's
 METHODS: tuple[MethodName, ...] = tuple(m.name for m in _ALL)
+assert METHODS == get_args(MethodName)
 #: the :class:`Method` of each name
 METHOD_REGISTRY = MappingProxyType({m.name: m for m in _ALL})
 DEFAULT_METHOD: MethodName = "spectral-fit"
