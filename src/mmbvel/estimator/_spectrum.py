@@ -1,7 +1,8 @@
 """Pure stages of the spectral estimator (paper Sec. III): from frame to ridge lines.
 
-Each function takes arrays and returns arrays; the :class:`~mmbvel.Estimator`
-owns the precomputed grids and calls them in order:
+Each function takes arrays and returns arrays; the stages of the
+:class:`~mmbvel.Estimator` (its front end and ridge stage) own the
+precomputed grids and call them in order:
 
     check_frame -> edge_filter -> apply window -> power_spectrum
     -> polar_spectrum -> whiten_rings -> angular_profile / ridge_points
