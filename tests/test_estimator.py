@@ -706,8 +706,9 @@ def test_cam_sigma_includes_the_stroke_choice(textures):
     # the spread is the frame's own: the next frame's sigma holds the spread of its own candidates
     r2 = est.estimate(render_frame(textures["polyhaven_asphalt_02"], sensor,
                                    MotionState(u=52.0, v=1.0, origin=tuple(rng.uniform(0, 900, 2))), rng=rng))
+    assert r2.valid, r2.error
     assert len(spreads) == 2 and spreads[1] != spreads[0]
-    assert not r2.valid or r2.sigma_u >= 25.0 * math.sqrt(spreads[1][0]) * (1 - 1e-9)
+    assert r2.sigma_u >= 25.0 * math.sqrt(spreads[1][0]) * (1 - 1e-9)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 4])
