@@ -69,9 +69,9 @@ def calibrate_turn_share(frames, vc: float, u_true, *, shares=DEFAULT_SHARES, lo
     """A cam's turn share from frames of known longitudinal speed.
 
     Every frame is estimated with ``Estimator(vc, stroke=UnlockedCam(s))``
-    for each share ``s`` (about 60 ms a frame and share), or with
-    ``locked``, for a cam locked to the exposure, ``Estimator(vc,
-    stroke=LockedCam(s))`` (the triangle for 0; about 15 ms), and the share
+    for each share ``s`` (about 35 ms a 256 x 192 frame and share here), or
+    with ``locked``, for a cam locked to the exposure, ``Estimator(vc,
+    stroke=LockedCam(s))`` (the triangle for 0; about 13 ms), and the share
     is where the mean relative error of u crosses zero.
 
     Parameters

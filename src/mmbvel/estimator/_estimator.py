@@ -85,9 +85,12 @@ class Estimator:
         the stroke's phase against the exposure is fitted per frame, every
         eighth of the period and then a sixteenth each side of the best,
         and the turn share too, among 0.05 ... 0.2, unless ``turn_share``
-        gives it). The cam's model is exact but slower: on a frame seen
-        alone about 3 times the triangle's time for a locked cam, and about
-        60 ms (known share) to 75 ms (``"cam"``) for an unlocked one.
+        gives it). The cam's model is exact but slower: on a 256 x 192
+        frame seen alone, where the triangle takes about 4.5 ms here, a
+        locked cam takes about 3 times as long (13 ms), an unlocked one
+        about 7 times with ``turn_share`` (35 ms) and 10 times without
+        (50 ms); on a stream an unlocked cam with a known share fits most
+        frames from the last one's phase, in a fraction of that.
     turn_share : float, optional
         With ``stroke="cam"``: the cam's turn share of the exposure, when
         known (measured once: it is the cam's, the same in every frame; see
