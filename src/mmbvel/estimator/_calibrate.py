@@ -18,7 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._estimator import Estimator, _turn_fraction
+from ._estimator import Estimator
+from ._stroke import TRIANGLE, LockedCam, UnlockedCam, turn_fraction
 
 __all__ = ["DEFAULT_SHARES", "TurnShareCalibration", "calibrate_turn_share"]
 
@@ -67,11 +68,11 @@ def calibrate_turn_share(frames, vc: float, u_true, *, shares=DEFAULT_SHARES, lo
                          progress=None) -> TurnShareCalibration:
     """A cam's turn share from frames of known longitudinal speed.
 
-    Every frame is estimated with ``Estimator(vc, stroke="cam",
-    turn_share=s)`` for each share ``s`` (about 60 ms a frame and share), or
+    Every frame is estimated with ``Estimator(vc, stroke=UnlockedCam(s))``
+    for each share ``s`` (about 35 ms a 256 x 192 frame and share here), or
     with ``locked``, for a cam locked to the exposure, ``Estimator(vc,
-    stroke=s)`` (the triangle for 0; about 15 ms), and the share is where
-    the mean relative error of u crosses zero.
+    stroke=LockedCam(s))`` (the triangle for 0; about 13 ms), and the share
+    is where the mean relative error of u crosses zero.
 
     Parameters
     ----------
@@ -108,16 +109,13 @@ def calibrate_turn_share(frames, vc: float, u_true, *, shares=DEFAULT_SHARES, lo
     vc = float(vc)
     if not (np.all(u > 0.1 * vc)):
         raise ValueError(f"u_true must exceed 0.1 vc ({0.1 * vc:g}): at a crawl the V tells the turn share nothing")
-    shares = tuple(_turn_fraction(s, "each share", "a number") for s in shares)
+    shares = tuple(turn_fraction(s, "each share", "a number") for s in shares)
     if len(shares) < 2 or any(b <= a for a, b in itertools.pairwise(shares)):
         raise ValueError(f"shares must be at least two increasing turn shares, got {shares!r}")
     bias, se, nvalid = [], [], []
     it = progress(shares) if progress else shares
     for s in it:
-        if locked:
-            est = Estimator(vc, stroke=s if s > 0 else "triangle")
-        else:
-            est = Estimator(vc, stroke="cam", turn_share=s)
+        est = Estimator(vc, stroke=(LockedCam(s) if s > 0 else TRIANGLE) if locked else UnlockedCam(s))
         rel = []
         for f, ut in zip(frames, u):
             est.reset()
