@@ -5,7 +5,7 @@ velocity errors per method and per speed band) plus validity, slip-angle
 error, and whether the reported sigmas are honest (coverage), for several
 scenarios:
 
-``ideal``      ideal triangle stroke, noise sigma 2 (the foundation issue's set)
+``ideal``      ideal triangle stroke, noise sigma 2
 ``mechanism``  cam turn rounded over 5-20 % of the exposure, random stroke phase, noise 2-6
 ``markings``   painted lines, a doubled centre line, zebra stripes, cracks, a manhole cover
 ``crawl``      standstill and crawling, u from 0 to 3 km/h
@@ -259,10 +259,10 @@ def summarize(records):
 
 
 def check_targets(per_method, method=DEFAULT_METHOD):
-    """The accuracy targets of the issues for ``method``: list of (scenario, text, passed).
+    """The accuracy targets for ``method``: list of (scenario, text, passed).
 
-    The foundation issue's (paper-level) targets on ``ideal``, and the
-    precision issue's on every scenario.
+    The paper-level targets on ``ideal``, and the precision targets on
+    every scenario.
     """
     out = []
 

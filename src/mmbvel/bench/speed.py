@@ -329,7 +329,7 @@ def _size_costs(sizes, size_repeats: int) -> list:
 
 
 def check_speed(rep: dict) -> list:
-    """The speed issue's targets against a report of :func:`run_speed`: ``[(text, passed), ...]``."""
+    """The speed targets against a report of :func:`run_speed`: ``[(text, passed), ...]``."""
     out = []
     ms = rep["methods"]
     if "combined" in ms:
@@ -379,7 +379,7 @@ def format_speed(rep: dict) -> str:
     for r in rep["sizes"]:
         cells = [f"{r[k]:>10.3f} ({r[k.replace('_ms', '_per_nlogn')]:>5.2f})".rjust(22) for k in keys]
         lines.append(f"{r['size']:>10} " + " ".join(cells))
-    lines += ["", "Targets (the speed issue):"]
+    lines += ["", "Targets:"]
     lines += [f"  [{'PASS' if ok else 'FAIL'}] {text}" for text, ok in check_speed(rep)]
     if f"{DEFAULT_METHOD} (independent frames)" in rep["methods"]:
         lines.append(f"  (independent frames have no previous half-stroke to start from: "

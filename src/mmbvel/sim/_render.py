@@ -7,7 +7,7 @@ displaced by p(t) = (x_t, y_t) (paper eqs. 1-4; the project's image model):
 
 For a pure translation the average is a convolution of the ground with the
 point spread function, the path p(t) itself. The path is sampled at steps of
-at most ``max_step_px`` pixels (0.1 px by default, the issue asks for <= 0.5)
+at most ``max_step_px`` pixels (0.1 px by default, at most 0.5)
 and splatted bilinearly onto a kernel, which is exactly the average of
 bilinearly interpolated shifted copies of the ground; the convolution is then
 one FFT. Yaw during the exposure makes the blur vary across the frame, so then
