@@ -117,3 +117,14 @@ def test_stationary_gyro_bias():
     assert K.stationary_gyro_bias(t, r, 1.0) == pytest.approx(0.002)
     with pytest.raises(ValueError, match="fewer than 2 gyro samples"):
         K.stationary_gyro_bias(t, r, 0.005)
+
+
+def test_unbiased_yaw_rate_removes_the_stationary_bias_and_nothing_without_a_stationary_start():
+    t = np.arange(0.0, 3.0, 0.01)
+    r = np.where(t <= 1.0, 0.002, 0.5)
+    rate, bias = K.unbiased_yaw_rate(t, r, 1.0)
+    assert bias == pytest.approx(0.002) and np.array_equal(rate, r - bias)
+    rate, bias = K.unbiased_yaw_rate(t, r, 0.0)
+    assert bias == 0.0 and np.array_equal(rate, r)
+    with pytest.raises(ValueError, match="fewer than 2 gyro samples"):
+        K.unbiased_yaw_rate(t, r, 0.005)

@@ -352,7 +352,7 @@ def _paired_turn_lean(render, n_pairs, rng, u_range=(4.0, 6.0), lateral_accel=12
     for i in range(n_pairs):
         u = float(rng.uniform(*u_range))
         w = lateral_accel / u
-        reads, (T, hs, scale) = [], (None, None, None)
+        reads = []
         for sign in (1.0, -1.0):
             frame, (T, hs, scale) = render(u, sign * w, i)
             r = Estimator(VC_TURN, speed_unit="m/s").estimate(frame)

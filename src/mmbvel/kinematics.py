@@ -92,6 +92,7 @@ __all__ = [
     "interpolate_gaps",
     "lever_arm_velocity",
     "stationary_gyro_bias",
+    "unbiased_yaw_rate",
     "trapezoid_step",
 ]
 
@@ -631,3 +632,38 @@ def stationary_gyro_bias(t, yaw_rate, duration: float, *, min_samples: int = 2) 
     if np.count_nonzero(still) < min_samples:
         raise ValueError(f"fewer than {min_samples} gyro samples in the first {duration:g} s")
     return float(np.mean(r[still]))
+
+
+def unbiased_yaw_rate(t, yaw_rate, duration: float) -> tuple[np.ndarray, float]:
+    """The gyro log with its stationary-start bias removed, eq. (10), and that bias.
+
+    Parameters
+    ----------
+    t, yaw_rate : array_like
+        The gyro log (s, rad/s), on the frames' clock.
+    duration : float
+        Seconds the vehicle stands still from t = 0; 0 or less: no bias is removed.
+
+    Returns
+    -------
+    yaw_rate : ndarray
+        ``yaw_rate - bias``.
+    bias : float
+        :func:`stationary_gyro_bias`, or 0.0 without a stationary start.
+
+    Raises
+    ------
+    ValueError
+        With fewer than 2 samples in the stationary time.
+
+    Examples
+    --------
+    >>> rate, bias = unbiased_yaw_rate([0.0, 0.5, 1.0, 1.5], [0.01, 0.03, 0.02, 0.5], 1.0)
+    >>> round(bias, 6), [round(float(r), 6) for r in rate]
+    (0.02, [-0.01, 0.01, 0.0, 0.48])
+    """
+    rate = np.asarray(yaw_rate, dtype=float)
+    if not duration > 0:
+        return rate, 0.0
+    bias = stationary_gyro_bias(t, rate, duration)
+    return rate - bias, bias

@@ -116,6 +116,7 @@ def run_turn(cases, *, frames_per_case: int = 3, fps: float = 30.0, noise_sigma:
         sensor = SensorConfig(vc=case.vc, speed_unit="m/s", scale=case.scale,
                               noise_sigma=noise_sigma).with_half_stroke(case.half_stroke)
         T = sensor.exposure
+        m_c = stroke_centre(sensor)
         origin = np.random.default_rng([case.seed, 0]).uniform(0, 2000, size=2)
         step = np.array([case.u, case.v]) * sensor.scale / fps
         for sign in (1.0, -1.0):
@@ -132,7 +133,7 @@ def run_turn(cases, *, frames_per_case: int = 3, fps: float = 30.0, noise_sigma:
                                 "vc": case.vc, "scale": case.scale, "half_stroke": case.half_stroke, "exposure": T,
                                 "yaw_rate": w, "lateral_accel": sign * case.lateral_accel, "sign": sign, "frame": k,
                                 "valid": row.raw_u is not None, "u": row.raw_u, "v": row.raw_v,
-                                "G": w * case.u * T / (4 * case.vc), "lever": w * stroke_centre(sensor) / case.u})
+                                "G": w * case.u * T / (4 * case.vc), "lever": w * m_c / case.u})
     return records
 
 

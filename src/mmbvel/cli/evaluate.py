@@ -137,15 +137,15 @@ def _read_inputs(args):
     if args.stationary_start > 0:
         # the baselines get the same gyro bias estimate as `mmbvel track --stationary-start`
         from ..io import TimeSeries
-        from ..kinematics import stationary_gyro_bias
+        from ..kinematics import unbiased_yaw_rate
 
         g = data["gyro"]
         try:
-            bias = stationary_gyro_bias(g["t"], g["yaw_rate"], args.stationary_start)
+            rate, _ = unbiased_yaw_rate(g["t"], g["yaw_rate"], args.stationary_start)
         except ValueError:
             raise _usage(f"--stationary-start {args.stationary_start:g} s: fewer than 2 gyro samples in that time") from None
         cols = dict(g.columns)
-        cols["yaw_rate"] = g["yaw_rate"] - bias
+        cols["yaw_rate"] = rate
         data["gyro"] = TimeSeries(cols, g.path)
     cfg = {}
     cfg_path = drive / "drive.json"

@@ -197,7 +197,7 @@ def _output_paths(args):
 def _gyro(args):
     """The --gyro log as a GyroInterpolator, its stationary bias removed, and that bias (None, 0.0 without one)."""
     from ..io import LogFormatError, read_gyro
-    from ..kinematics import stationary_gyro_bias
+    from ..kinematics import unbiased_yaw_rate
     from ..tracking import GyroInterpolator
     from .main import UsageError
 
@@ -205,15 +205,11 @@ def _gyro(args):
         return None, 0.0
     try:
         log = read_gyro(args.gyro)
-        rate = log["yaw_rate"]
-        gyro_bias = 0.0
-        if args.stationary_start > 0:
-            try:
-                gyro_bias = stationary_gyro_bias(log["t"], rate, args.stationary_start)
-            except ValueError:
-                raise UsageError(f"--stationary-start {args.stationary_start:g} s: the gyro log has fewer than 2 "
-                                 "samples in that time (it must be on the frames' clock, frame k at k/fps)") from None
-            rate = rate - gyro_bias
+        try:
+            rate, gyro_bias = unbiased_yaw_rate(log["t"], log["yaw_rate"], args.stationary_start)
+        except ValueError:
+            raise UsageError(f"--stationary-start {args.stationary_start:g} s: the gyro log has fewer than 2 "
+                             "samples in that time (it must be on the frames' clock, frame k at k/fps)") from None
         return GyroInterpolator(log["t"], rate), gyro_bias
     except LogFormatError as exc:
         raise UsageError(f"bad gyro log: {exc}") from None

@@ -568,12 +568,12 @@ def track_drive(sim, *, vc, exposure, standstill, progress=None, desc="") -> Dri
     DriveTrack
         The track's rows (SI units) and the gyro with its bias removed.
     """
-    from ..kinematics import stationary_gyro_bias
+    from ..kinematics import unbiased_yaw_rate
     from ..tracking import GyroInterpolator, Mount, Tracker, track_frames
 
     gyro = sim.gyro()
-    bias = stationary_gyro_bias(gyro["t"], gyro["yaw_rate"], standstill) if standstill > 0 else 0.0
-    gyro = {"t": gyro["t"], "yaw_rate": gyro["yaw_rate"] - bias}
+    rate, bias = unbiased_yaw_rate(gyro["t"], gyro["yaw_rate"], standstill)
+    gyro = {"t": gyro["t"], "yaw_rate": rate}
     tracker = Tracker(Estimator(vc, speed_unit="m/s", frame_interval=1.0 / FPS), mount=Mount(speed_unit="m/s"),
                       exposure=exposure)
     n = len(sim)

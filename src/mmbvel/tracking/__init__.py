@@ -24,6 +24,7 @@ from ..kinematics import (
     interpolate_gaps,
     lever_arm_velocity,
     stationary_gyro_bias,
+    unbiased_yaw_rate,
     trapezoid_step,
 )
 from ._deadreckon import DeadReckoner, Mount
@@ -62,5 +63,6 @@ __all__ = [
     "lever_arm_velocity",
     "stationary_gyro_bias",
     "track_frames",
+    "unbiased_yaw_rate",
     "trapezoid_step",
 ]

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..kinematics import stationary_gyro_bias
+from ..kinematics import unbiased_yaw_rate
 from ._gyro import GyroGap, GyroInterpolator
 from ._tracker import Tracker, TrackRow
 
@@ -48,9 +48,8 @@ def _rate_source(gyro, stationary_start: float):
     if gyro is None:
         return lambda t: (0.0, None)
     if isinstance(gyro, Mapping):
-        t, rate = np.asarray(gyro["t"], dtype=float), np.asarray(gyro["yaw_rate"], dtype=float)
-        if stationary_start > 0:
-            rate = rate - stationary_gyro_bias(t, rate, stationary_start)
+        t = np.asarray(gyro["t"], dtype=float)
+        rate, _ = unbiased_yaw_rate(t, gyro["yaw_rate"], stationary_start)
         return GyroInterpolator(t, rate)
     if not callable(gyro):
         raise TypeError(f"gyro must be None, a log {{'t', 'yaw_rate'}} or a callable of t, not {type(gyro).__name__}")
