@@ -6,7 +6,8 @@ import json
 import math
 import sys
 
-from ._common import STROKE_HELP, positive_float, rounded_turn_warning, stroke_arg
+from ._common import rounded_turn_warning
+from ._sensor import add_sensor_options, apply_sensor
 
 _HELP = """\
 Estimate u and v from each FRAME (PNG, JPEG, TIFF; colour is converted to
@@ -30,6 +31,9 @@ estimates at --fps: while u changes at a, v leans by vc a T / (4 u); while v
 changes, u and v by dv/dt T / (4 vc). The keys u and v are then the
 corrected velocity, and "u_read" and "v_read" the frame's own.
 
+--config SENSOR.toml (see `mmbvel sensor`) gives vc, its unit, the stroke
+and the exposure, with their calibration; a flag given overrides it.
+
 With the default stroke, every 30th frame gets a score test for rounded
 turns (a cam); when their mean over 10 or more says so, a warning on
 stderr says how to model the cam (stdout keeps one JSON object a frame).
@@ -46,15 +50,10 @@ def add_parser(sub):
         formatter_class=__import__("argparse").RawDescriptionHelpFormatter,
     )
     p.add_argument("frames", nargs="+", metavar="FRAME", help="image files")
-    p.add_argument("--vc", required=True, type=positive_float("--vc"), help="modulation (stroke) speed, > 0; sets the unit of u and v")
+    add_sensor_options(p, flags=("vc", "speed_unit", "stroke", "exposure", "fps"), speed_unit_default="km/h",
+                       fps_help="frame rate for --sequence constraints (default: the sensor file's, else 30)")
     p.add_argument("--method", default=DEFAULT_METHOD, choices=METHODS, help=f"estimator (default: {DEFAULT_METHOD})")
-    p.add_argument("--stroke", type=stroke_arg, default=stroke_arg("triangle"), help=STROKE_HELP)
     p.add_argument("--sequence", action="store_true", help="treat the frames as consecutive (constrained methods use the previous estimate)")
-    p.add_argument("--fps", type=positive_float("--fps"), default=30.0, help="frame rate for --sequence constraints (default 30)")
-    p.add_argument("--speed-unit", default="km/h", choices=("km/h", "m/s", "mph"), help="unit of --vc, used only by the constraints' acceleration limits (default km/h)")
-    p.add_argument("--exposure", type=positive_float("--exposure"), default=None, metavar="S",
-                   help="with --sequence: the camera's exposure time in seconds, to correct each frame for the change "
-                        "of speed during its exposure")
     p.set_defaults(run=run)
     return p
 
@@ -65,6 +64,10 @@ def run(args) -> int:
     from ..tracking import ExposureCorrector
     from .main import UsageError
 
+    exposure_flag = args.exposure
+    apply_sensor(args, speed_unit_default="km/h")
+    if exposure_flag is None and not args.sequence:
+        args.exposure = None  # a sensor file's exposure serves sequences; single frames have no speed change to see
     est = Estimator(args.vc, args.method, speed_unit=args.speed_unit, frame_interval=1.0 / args.fps, **args.stroke)
     during = None
     if args.exposure is not None:

@@ -76,8 +76,10 @@ def add_parser(sub):
     p.add_argument("drive_dir", metavar="DRIVE_DIR", help="truth.csv, gyro.csv, encoder.csv [, drive.json, frames_unmodulated/]")
     p.add_argument("track_dir", metavar="TRACK_DIR", help="velocity.csv and trajectory.tum from `mmbvel track`")
     p.add_argument("--out", metavar="DIR", help="where evaluation.json and the plots go (default: TRACK_DIR)")
-    p.add_argument("--speed-unit", default="m/s", choices=("m/s", "km/h", "mph"),
-                   help="unit of velocity.csv, i.e. of the tracker's vc (default m/s)")
+    p.add_argument("--speed-unit", default=None, choices=("m/s", "km/h", "mph"),
+                   help="unit of velocity.csv, i.e. of the tracker's vc (default: the sensor file's, else m/s)")
+    p.add_argument("--config", metavar="SENSOR.toml",
+                   help="the sensor file the drive was tracked with: its speed unit is velocity.csv's")
     p.add_argument("--no-plots", action="store_true", help="write evaluation.json only")
     p.add_argument("--no-align", action="store_true", help="compare trajectory.tum as written, without moving its start onto the truth")
     p.add_argument("--velocity-at", default="cg", choices=("cg", "camera"),
@@ -511,6 +513,9 @@ def _plots(out, data, curves):
 
 
 def run(args) -> int:
+    from ._sensor import merged_sensor
+
+    args.speed_unit = merged_sensor(args).speed_unit
     data = _read_inputs(args)
     out = Path(args.out) if args.out else Path(args.track_dir)
     if out.exists() and not out.is_dir():

@@ -33,16 +33,21 @@ def add_parser(sub):
     p.add_argument("-o", "--out", required=True, help="output PNG/TIFF file, or a folder with --frames")
     p.add_argument("--u", type=finite_float("--u"), required=True, help="longitudinal ground speed (>= 0)")
     p.add_argument("--v", type=finite_float("--v"), default=0.0, help="lateral ground speed, + moves the pattern down the image (default 0)")
-    p.add_argument("--vc", type=positive_float("--vc"), default=25.0, help="modulation speed (default 25)")
-    p.add_argument("--speed-unit", default="km/h", choices=("km/h", "m/s", "mph"), help="unit of u, v, vc (default km/h)")
+    p.add_argument("--config", metavar="SENSOR.toml", help="a sensor file: its (calibrated) vc and unit, stroke, "
+                   "exposure and frame rate (the flags given override it)")
+    p.add_argument("--vc", type=positive_float("--vc"), default=None, help="modulation speed (default: the sensor file's, else 25)")
+    p.add_argument("--speed-unit", default=None, choices=("km/h", "m/s", "mph"),
+                   help="unit of u, v, vc (default: the sensor file's, else km/h)")
     p.add_argument("--texture", default="polyhaven_asphalt_02", help="bundled texture name, 'procedural', or an image file (default polyhaven_asphalt_02)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--half-stroke", type=positive_float("--half-stroke"), help="stroke amplitude vc*T/2 in pixels (default 40)")
     g.add_argument("--exposure", type=positive_float("--exposure"), help="exposure time in seconds")
     p.add_argument("--scale", type=positive_float("--scale"), default=1000.0, help="pixels per metre of ground (default 1000)")
     p.add_argument("--size", default="256x192", help="frame size WxH (default 256x192)")
-    p.add_argument("--profile", default="triangle", choices=("triangle", "cam"), help="stroke profile (default triangle)")
-    p.add_argument("--turn-fraction", type=finite_float("--turn-fraction"), default=0.0, help="share of the exposure the cam takes to turn (0-0.5)")
+    p.add_argument("--profile", default=None, choices=("triangle", "cam"),
+                   help="stroke profile (default: a sensor file's cam, else triangle)")
+    p.add_argument("--turn-fraction", type=finite_float("--turn-fraction"), default=None,
+                   help="share of the exposure the cam takes to turn (0-0.5; default: the sensor file's, else 0)")
     p.add_argument("--phase", type=finite_float("--phase"), default=0.0, help="stroke phase against the exposure, in periods")
     p.add_argument("--yaw-rate", type=finite_float("--yaw-rate"), default=0.0, help="a steady turn during the exposure, rad/s (+x toward +y): the ground still passes the image centre at (u, v)")
     p.add_argument("--accel-u", type=finite_float("--accel-u"), default=0.0, metavar="A",
@@ -56,7 +61,8 @@ def add_parser(sub):
     p.add_argument("--bit-depth", type=int, default=8, choices=(8, 16), help="output bit depth (default 8)")
     p.add_argument("--seed", type=int, default=0, help="random seed (noise, start position)")
     p.add_argument("--frames", type=int, default=1, help="number of consecutive frames (writes a folder and truth.csv)")
-    p.add_argument("--fps", type=positive_float("--fps"), default=30.0, help="frame rate for --frames (default 30)")
+    p.add_argument("--fps", type=positive_float("--fps"), default=None,
+                   help="frame rate for --frames (default: the sensor file's, else 30)")
     p.set_defaults(run=run)
     return p
 
@@ -68,6 +74,7 @@ def run(args) -> int:
     from ..sim import SPEED_UNITS, MotionState, SensorConfig, load_texture, render_frame
     from .main import UsageError
 
+    _apply_config(args)
     try:
         w, h = (int(s) for s in args.size.lower().split("x"))
     except ValueError:
@@ -122,3 +129,20 @@ def run(args) -> int:
         wr.writerows(rows)
     print(f"wrote {args.frames} frames and truth.csv to {out}/ (half-stroke {sensor.half_stroke_px:.1f} px)")
     return 0
+
+
+def _apply_config(args) -> None:
+    """The sensor file's settings where no flag gave them: vc, its unit, the exposure, the frame rate, the cam."""
+    from ._sensor import merged_sensor
+
+    s = merged_sensor(args, speed_unit_default="km/h")
+    args.vc = s.effective_vc if s.effective_vc is not None else 25.0
+    args.speed_unit = s.speed_unit
+    if args.exposure is None and args.half_stroke is None:
+        args.exposure = s.exposure
+    args.fps = s.fps if s.fps is not None else 30.0
+    share = s.effective_turn_share
+    if args.profile is None:
+        args.profile = "cam" if s.stroke != "triangle" and share else "triangle"
+    if args.turn_fraction is None:
+        args.turn_fraction = share if args.profile == "cam" and share is not None else 0.0

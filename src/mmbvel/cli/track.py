@@ -10,14 +10,8 @@ import threading
 import time
 from pathlib import Path
 
-from ._common import (
-    STROKE_HELP,
-    finite_float,
-    positive_float,
-    progress,
-    rounded_turn_warning,
-    stroke_arg,
-)
+from ._common import positive_float, progress, rounded_turn_warning
+from ._sensor import add_sensor_options, apply_sensor
 
 _HELP = """\
 Estimate the velocity of every frame of INPUT with one estimator, smooth it
@@ -27,12 +21,19 @@ name; frame k at t = k/fps), a video file (its own timestamps), or a camera
 index (0, 1, ...). Writes, flushed row by row so an interrupted run keeps
 what it did:
 
-  DIR/velocity.csv    t,u,v,sigma_u,sigma_v,valid: the CG's forward (u) and
-                      leftward (v) velocity in the unit of --vc; empty
-                      numbers and valid=false for a frame that could not be
-                      read, held no usable blur, or that the filter's gate
-                      rejected as an outlier (a warning names each one)
+  DIR/velocity.csv    t,u,v,sigma_u,sigma_v,valid,slip_deg,distance_m,quality:
+                      the CG's forward (u) and leftward (v) velocity in the
+                      unit of --vc, the side-slip angle atan2(v, u) in
+                      degrees, the distance so far (m) and the frame's
+                      estimate's quality (0-1); empty numbers and
+                      valid=false for a frame that could not be read, held
+                      no usable blur, or that the filter's gate rejected as
+                      an outlier (a warning names each one)
   DIR/trajectory.tum  t x y z qx qy qz qw (metres, z = 0, yaw quaternion)
+
+Sensor: --config SENSOR.toml (see `mmbvel sensor`) gives vc and its unit,
+the stroke, the exposure, the frame rate and the mount, with the
+calibration `mmbvel calibrate` measured; a flag given here overrides it.
 
 Mount: by default image +x points to the vehicle's rear and image +y to its
 right, so the estimator's (u, v) is already (forward, left).
@@ -70,26 +71,14 @@ def add_parser(sub):
     p = sub.add_parser("track", help="velocity stream and dead-reckoned trajectory from frames, a video or a camera",
                        description=_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("input", metavar="INPUT", help="folder of frames, video file, or camera index")
-    p.add_argument("--vc", required=True, type=positive_float("--vc"), help="modulation (stroke) speed, > 0; sets the unit of u and v")
     p.add_argument("-o", "--out", required=True, metavar="DIR", help="output folder for velocity.csv and trajectory.tum")
-    p.add_argument("--fps", type=positive_float("--fps"), default=None,
-                   help="frame rate: a folder's frames are k/fps apart (default 30); a video's own rate by default")
+    add_sensor_options(p, fps_help="frame rate: a folder's frames are k/fps apart (default: the sensor file's, else 30); "
+                                   "a video's own rate by default")
     p.add_argument("--gyro", metavar="GYRO.csv", help="yaw-rate log t,yaw_rate (s, rad/s CCW) for the heading")
     p.add_argument("--stationary-start", metavar="S", type=float, default=0.0,
                    help="the vehicle stands still for the first S seconds: the gyro's bias is taken as its mean "
                         "yaw rate then and removed, and the velocity is held at zero (zero-velocity updates)")
-    p.add_argument("--exposure", type=positive_float("--exposure"), default=None, metavar="S",
-                   help="the camera's exposure time in seconds: corrects each frame for the change of speed during its "
-                        "exposure (v leans by vc a T / (4 u): 0.01 m/s at 10 m/s and 0.3 g, ten times that at 1 m/s; "
-                        "u and v by (dv/dt) T / (4 vc) while v changes); a steady turn needs no correction")
     p.add_argument("--method", default=DEFAULT_METHOD, choices=METHODS, help=f"estimator (default: {DEFAULT_METHOD})")
-    p.add_argument("--stroke", type=stroke_arg, default=stroke_arg("triangle"), help=STROKE_HELP)
-    p.add_argument("--speed-unit", default="m/s", choices=("m/s", "km/h", "mph"), help="unit of --vc and of u, v (default m/s)")
-    p.add_argument("--mount-rotation", type=finite_float("--mount-rotation"), default=0.0, metavar="DEG",
-                   help="image axes rotated from the default mount, degrees CCW seen from above (default 0)")
-    p.add_argument("--mount-mirror", action="store_true", help="the image y axis is flipped")
-    p.add_argument("--camera-offset", nargs=2, type=finite_float("--camera-offset"), default=(0.0, 0.0), metavar=("X", "Y"),
-                   help="camera position from the CG, metres forward and left (default 0 0)")
     p.add_argument("--no-filter", action="store_true", help="write the raw per-frame estimates (no Kalman filter)")
     p.add_argument("--accel-sigma", type=positive_float("--accel-sigma"), default=0.5, metavar="G",
                    help="filter process noise: acceleration sigma in g (default 0.5)")
@@ -128,6 +117,7 @@ class _Stop:
 def run(args) -> int:
     from ..tracking import track_frames
 
+    apply_sensor(args, fps_default=None)
     vel_path, tum_path = _output_paths(args)
     gyro, gyro_bias = _gyro(args)
     source, tracker = _tracker(args)
@@ -150,7 +140,8 @@ def run(args) -> int:
                     if step.gyro_gap not in stats.gyro_gaps:
                         stats.gyro_gaps.add(step.gyro_gap)
                         say.warn(f"{label} at t = {row.t:.3f} s is {step.gyro_gap.describe()}")
-                vel.write(row.t, row.u, row.v, row.sigma_u, row.sigma_v, row.valid)
+                vel.write(row.t, row.u, row.v, row.sigma_u, row.sigma_v, row.valid, distance=row.distance,
+                          quality=row.quality)
                 tum.write(row.t, row.x, row.y, row.heading)
                 stats.add(row)
                 if not step.readable:
@@ -267,6 +258,12 @@ def _prefetcher(source):
 def _notes(say, args, source, tracker, gyro, gyro_bias) -> None:
     """The notes and warnings on the inputs, before the first frame."""
     from ..tracking import ExposureCorrector
+    from ._common import stroke_name
+
+    if args.config:
+        say.note(f"sensor file {args.config}: vc = {args.vc:.6g} {args.speed_unit}, stroke {stroke_name(args.stroke)}, "
+                 f"mount rotation {args.mount_rotation:+.3f} deg" + (", mirrored" if args.mount_mirror else "")
+                 + (f", exposure {args.exposure:g} s" if args.exposure else ""))
 
     if args.stationary_start > 0 and gyro is not None:
         say.note(f"stationary for the first {args.stationary_start:g} s: gyro bias {gyro_bias:+.6f} rad/s removed, "

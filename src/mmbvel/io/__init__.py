@@ -15,6 +15,21 @@ from ._logs import (
     write_csv_series,
     yaw_quaternion,
 )
+from ._sensor_file import (
+    STROKE_KINDS,
+    Calibrated,
+    Calibration,
+    Outputs,
+    SensorFile,
+    SensorFileError,
+    format_sensor_file,
+    parse_sensor_toml,
+    read_sensor_file,
+    sensor_template,
+    with_calibration,
+    write_sensor_file,
+    write_text_atomic,
+)
 from ._sources import IMAGE_EXTENSIONS, FrameSource, FrameSourceError, Prefetcher, open_source
 
 __all__ = [
@@ -38,4 +53,17 @@ __all__ = [
     "FrameSourceError",
     "Prefetcher",
     "open_source",
+    "STROKE_KINDS",
+    "Calibrated",
+    "Calibration",
+    "Outputs",
+    "SensorFile",
+    "SensorFileError",
+    "format_sensor_file",
+    "parse_sensor_toml",
+    "read_sensor_file",
+    "sensor_template",
+    "with_calibration",
+    "write_sensor_file",
+    "write_text_atomic",
 ]

@@ -9,8 +9,12 @@ Formats (all CSV with a header line, SI units unless said otherwise):
                   counter-clockwise from the world x axis).
 ``gyro.csv``      ``t,yaw_rate``: s, rad/s counter-clockwise positive.
 ``encoder.csv``   ``t,speed``: s, wheel speed (m/s), no lateral component.
-``velocity.csv``  ``t,u,v,sigma_u,sigma_v,valid``: the tracker's output in
-                  the unit of vc; empty u/v cells on invalid rows.
+``velocity.csv``  ``t,u,v,sigma_u,sigma_v,valid,slip_deg,distance_m,quality``:
+                  the tracker's output in the unit of vc, the side-slip
+                  angle atan2(v, u) in degrees, the distance dead-reckoned
+                  so far (m) and the frame's estimate's quality (0-1);
+                  empty u/v/sigma/slip cells on invalid rows, an empty
+                  quality where the frame had no estimate.
 ``trajectory.tum``  ``t x y z qx qy qz qw`` (TUM RGB-D format, space
                   separated, no header), z = 0, a yaw-only quaternion.
 """
@@ -43,6 +47,8 @@ TRUTH_COLUMNS = ("t", "u", "v", "yaw_rate", "x", "y", "heading")
 GYRO_COLUMNS = ("t", "yaw_rate")
 ENCODER_COLUMNS = ("t", "speed")
 VELOCITY_COLUMNS = ("t", "u", "v", "sigma_u", "sigma_v", "valid")
+#: the columns velocity.csv holds after VELOCITY_COLUMNS (older files may lack them)
+VELOCITY_EXTRA_COLUMNS = ("slip_deg", "distance_m", "quality")
 
 
 class LogFormatError(ValueError):
@@ -153,8 +159,9 @@ def read_encoder(path) -> TimeSeries:
 
 
 def read_velocity(path) -> TimeSeries:
-    """A tracker velocity log, ``t,u,v,sigma_u,sigma_v,valid`` (empty cells on invalid rows)."""
-    return read_csv_series(path, VELOCITY_COLUMNS, allow_empty_cells=("u", "v", "sigma_u", "sigma_v"))
+    """A tracker velocity log, ``t,u,v,sigma_u,sigma_v,valid`` and the columns after them (empty cells are NaN)."""
+    return read_csv_series(path, VELOCITY_COLUMNS,
+                           allow_empty_cells=("u", "v", "sigma_u", "sigma_v") + VELOCITY_EXTRA_COLUMNS)
 
 
 def read_tum(path) -> np.ndarray:
@@ -213,16 +220,20 @@ class _LineWriter:
 
 
 class VelocityWriter(_LineWriter):
-    """``velocity.csv`` rows: t,u,v,sigma_u,sigma_v,valid (u, v empty when not valid)."""
+    """``velocity.csv`` rows: t,u,v,sigma_u,sigma_v,valid,slip_deg,distance_m,quality (see the module notes)."""
 
     def __init__(self, path, *, overwrite: bool = False):
-        super().__init__(path, ",".join(VELOCITY_COLUMNS), overwrite=overwrite)
+        super().__init__(path, ",".join(VELOCITY_COLUMNS + VELOCITY_EXTRA_COLUMNS), overwrite=overwrite)
 
-    def write(self, t, u, v, sigma_u, sigma_v, valid: bool) -> None:
+    def write(self, t, u, v, sigma_u, sigma_v, valid: bool, *, distance: float = math.nan,
+              quality: float | None = None) -> None:
+        """One row; the slip angle is atan2(v, u) of a valid row."""
         cells = [_cell(t, "%.6f")]
         for x in (u, v, sigma_u, sigma_v):
             cells.append("" if (x is None or not valid) else _cell(x, "%.6g"))
         cells.append("true" if valid else "false")
+        slip = math.degrees(math.atan2(v, u)) if valid and u is not None and v is not None else math.nan
+        cells += [_cell(slip, "%.6g"), _cell(distance, "%.6f"), _cell(math.nan if quality is None else quality, "%.4g")]
         self._write(",".join(cells))
 
 

@@ -59,6 +59,10 @@ class TrackRow:
         ``"raw"`` (valid, no filter).
     nis : float or None
         Normalised innovation squared of the measurement, when gated.
+    quality : float or None
+        The frame's estimate's quality, 0-1 (None: no estimate).
+    distance : float
+        Distance dead-reckoned from the start to this frame, m.
     """
 
     t: float
@@ -76,6 +80,8 @@ class TrackRow:
     raw_v: float | None = None
     status: str = ""
     nis: float | None = None
+    quality: float | None = None
+    distance: float = 0.0
 
 
 class ExposureCorrector:
@@ -217,6 +223,7 @@ class Tracker:
         self._last_valid_t = None
         self._estimator_stale = False
         self._raw_held = None
+        self._quality = None
 
     def process(self, t: float, frame=None, yaw_rate: float = 0.0, *, error: str | None = None,
                 stationary: bool = False) -> TrackRow:
@@ -265,7 +272,8 @@ class Tracker:
             self._estimator_stale = False
         x, y, heading = self.dead_reckoner.step(t, dr_u, dr_v, yaw_rate)
         return TrackRow(t=t, u=u, v=v, sigma_u=su, sigma_v=sv, valid=valid, reason=None if valid else reason,
-                        x=x, y=y, heading=heading, yaw_rate=yaw_rate, raw_u=raw_u, raw_v=raw_v, status=status, nis=nis)
+                        x=x, y=y, heading=heading, yaw_rate=yaw_rate, raw_u=raw_u, raw_v=raw_v, status=status, nis=nis,
+                        quality=self._quality, distance=self.dead_reckoner.distance)
 
     def _measure(self, t: float, frame, yaw_rate: float, error: str | None):
         """Estimate the frame and turn it into a body-frame measurement.
@@ -297,6 +305,7 @@ class Tracker:
         """
         z = R = None
         raw_u = raw_v = None
+        self._quality = None
         if frame is None:
             return z, R, raw_u, raw_v, "unreadable", error or "no frame"
         try:
@@ -305,6 +314,7 @@ class Tracker:
             return z, R, raw_u, raw_v, "invalid", f"internal error: {type(exc).__name__}: {exc}"
         if not est.valid:
             return z, R, raw_u, raw_v, "invalid", est.error or "no estimate"
+        self._quality = float(est.quality)
         u_img, v_img = est.u, est.v
         if self._during is not None:
             u_img, v_img = self._during.correct(t, u_img, v_img)
