@@ -33,8 +33,10 @@ is rendered (|w| T r > --yaw-threshold, e.g. all of a circle) takes about
 Frames and signs: world X, Y (m), heading counter-clockwise from +X; body x
 forward, y left. Image +x points to the vehicle's rear, image +y to its
 right, so the estimator's (u, v) are the camera point's forward and leftward
-speed. Frame k is stamped t = k/fps, the middle of its exposure. All speeds
-are in m/s (vc too: 25 km/h = 6.944 m/s).
+speed. --mount-rotation DEG turns the camera on its bracket, counter-clockwise
+seen from above (track it with the same --mount-rotation). Frame k is
+stamped t = k/fps, the middle of its exposure. All speeds are in m/s (vc
+too: 25 km/h = 6.944 m/s).
 
 Written to --out DIR:
   frames/frame_000000.png ...   the MMB frames
@@ -81,6 +83,9 @@ def add_parser(sub):
     p.add_argument("--texture", metavar="NAME", default="polyhaven_asphalt_02", help="bundled texture name, 'procedural', or an image file (default polyhaven_asphalt_02)")
     p.add_argument("--camera-offset", nargs=2, type=finite_float("--camera-offset"), default=(0.0, 0.0), metavar=("X", "Y"),
                    help="camera position from the CG in the body frame, m forward and left (default 0 0)")
+    p.add_argument("--mount-rotation", metavar="DEG", type=finite_float("--mount-rotation"), default=0.0,
+                   help="the camera turned on its bracket, degrees counter-clockwise seen from above, as "
+                        "mmbvel track --mount-rotation takes it (default 0: image +x = vehicle rear)")
     p.add_argument("--seed", metavar="N", type=int, default=0, help="seed of the texture start point and all noise (default 0)")
     p.add_argument("--gyro-rate", metavar="HZ", type=positive_float("--gyro-rate"), default=100.0, help="gyro sample rate, Hz (default 100)")
     p.add_argument("--gyro-bias", metavar="RAD/S", type=finite_float("--gyro-bias"), default=0.002, help="gyro bias, rad/s (default 0.002; removed by a --standstill)")
@@ -210,7 +215,7 @@ def _simulator(args, motion, shape):
         sim = DriveSimulator(motion, texture, sensor, fps=args.fps, camera_offset=tuple(args.camera_offset),
                              seed=args.seed, yaw_threshold_px=args.yaw_threshold,
                              baseline_exposure=args.baseline_exposure if args.baseline_frames else None,
-                             phase_drift=args.phase_drift)
+                             phase_drift=args.phase_drift, mount_rotation_deg=args.mount_rotation)
         gyro = sim.gyro(rate=args.gyro_rate, bias=args.gyro_bias, noise=args.gyro_noise)
         encoder = sim.encoder(noise=args.encoder_noise)
     except ValueError as exc:
@@ -266,5 +271,6 @@ def _print_summary(out: Path, sim, elapsed: float, standstill: float) -> None:
           f"{speed.min():.2f}-{speed.max():.2f} m/s ({speed.min() * 3.6:.0f}-{speed.max() * 3.6:.0f} km/h), "
           f"{len(sim) / max(elapsed, 1e-9):.1f} frames/s")
     print(f"track it with: mmbvel track {out}/frames --vc {sim.sensor.vc:.6g} --fps {sim.fps:g} --gyro {out}/gyro.csv "
-          f"--exposure {sim.sensor.exposure:.6g}" + (f" --stationary-start {standstill:g}" if standstill else ""))
+          f"--exposure {sim.sensor.exposure:.6g}" + (f" --stationary-start {standstill:g}" if standstill else "")
+          + (f" --mount-rotation {sim.mount_rotation_deg:g}" if sim.mount_rotation_deg else ""))
     sys.stdout.flush()

@@ -32,6 +32,15 @@ what a lens looking down would record; on a road texture that makes no
 difference. While the vehicle turns at w the ground turns relative to the
 image by -w, so the renderer is given ``yaw_rate = -w``.
 
+A camera turned on its bracket by ``mount_rotation_deg`` = a
+(counter-clockwise seen from above, as :class:`mmbvel.tracking.Mount` takes
+it) has its image axes turned by a from the default: image direction d
+points along body direction -R(a) d, so pixel q sees
+``P_cam + R(psi + a) (-(q - (0, m - m_c))) / scale`` and the frames show
+``(u_img, v_img) = R(-a) (u_cam, v_cam)``; the tracker's
+``Mount(rotation_deg=a)`` turns them back. The turn's rate is the same in
+any axes, so the renderer's yaw rate stays -w.
+
 Frame k is stamped t_k = k / fps, the middle of its exposure, which runs
 from t_k - T/2 to t_k + T/2; its velocity is the motion at t_k (the
 exposure average to second order), changing during the exposure at the
@@ -222,6 +231,13 @@ class DriveSimulator:
         Periods the stroke's phase moves by from one frame to the next (a
         stroke not locked to the frames: frame k's phase is
         ``sensor.phase + k * phase_drift``); 0 keeps it locked.
+    mount_rotation_deg : float
+        The camera turned on its bracket, degrees, counter-clockwise seen
+        from above, as :class:`mmbvel.tracking.Mount` takes it: the frames
+        show the camera point's velocity in the turned image axes,
+        ``R(-a) (u_cam, v_cam)``. 0 (the default mount) has image +x to
+        the vehicle's rear and image +y to its right. The truth stays in
+        the body frame.
 
     Notes
     -----
@@ -230,9 +246,9 @@ class DriveSimulator:
     the camera pose at the start of the exposure, so the blur of the stroke,
     the travel and the turn is integrated in time by the renderer. The
     renderer's turn is steady, as a vehicle's is: the ground moves past the
-    camera point (the centre of the swept view) at (u_cam, v_cam) in the
-    image axes at every instant of the exposure, and elsewhere in the frame
-    by the turn's field on top. A turn too slow to render moves the corners
+    camera point (the centre of the swept view) at (u_cam, v_cam), in the
+    image axes (turned by the mount), at every instant of the exposure, and
+    elsewhere in the frame by the turn's field on top. A turn too slow to render moves the corners
     by under the threshold: its frame is the translation alone, without the
     field's spread. That
     velocity is the motion's at t_k and changes during the exposure at its
@@ -251,7 +267,8 @@ class DriveSimulator:
     def __init__(self, motion: DriveMotion, texture, sensor: SensorConfig, *, fps: float = 30.0,
                  duration: float | None = None, camera_offset=(0.0, 0.0), seed: int = 0,
                  yaw_threshold_px: float = 0.25, baseline_exposure: float | None = None,
-                 integration_step: float | None = None, phase_drift: float = 0.0):
+                 integration_step: float | None = None, phase_drift: float = 0.0,
+                 mount_rotation_deg: float = 0.0):
         if sensor.speed_unit != "m/s":
             raise ValueError(f"a drive's sensor works in m/s, got speed_unit {sensor.speed_unit!r}")
         if sensor.texture_px_per_m is not None and sensor.texture_px_per_m != sensor.scale:
@@ -262,6 +279,8 @@ class DriveSimulator:
             raise ValueError(f"yaw_threshold_px must be >= 0, got {yaw_threshold_px!r}")
         if not math.isfinite(phase_drift):
             raise ValueError(f"phase_drift must be a finite number of periods a frame, got {phase_drift!r}")
+        if not math.isfinite(mount_rotation_deg):
+            raise ValueError(f"mount_rotation_deg must be a finite angle in degrees, got {mount_rotation_deg!r}")
         if baseline_exposure is not None and not baseline_exposure > 0:
             raise ValueError(f"baseline exposure must be positive, got {baseline_exposure!r}")
         texture = np.asarray(texture, dtype=float)
@@ -279,6 +298,9 @@ class DriveSimulator:
         self.yaw_threshold_px = float(yaw_threshold_px)
         self.baseline_exposure = baseline_exposure
         self.phase_drift = float(phase_drift)
+        self.mount_rotation_deg = float(mount_rotation_deg)
+        a = math.radians(self.mount_rotation_deg)
+        self._mount_cs = (math.cos(a), math.sin(a))  # cos, sin of the mount rotation: exactly (1, 0) at 0
         self.integration_step = integration_step or 1.0 / (10.0 * self.fps)
         # the unmodulated camera: a negligible stroke (the renderer has no stroke-off switch)
         self.baseline_sensor = None if baseline_exposure is None else replace(
@@ -341,24 +363,32 @@ class DriveSimulator:
         T = self.sensor.exposure if exposure is None else exposure
         return abs(float(self._w[k])) * T * math.hypot(H, W) / 2
 
+    def _to_image(self, u, v):
+        """A body-frame (forward, left) vector in the mount's image axes, ``R(-a) (u, v)``."""
+        c, s = self._mount_cs
+        return c * u + s * v, c * v - s * u
+
     def _view(self, k, sensor, poses):
         xs, ys, psis = poses
         w = float(self._w[k])
         rendered = self.rotation_px(k, sensor.exposure) > self.yaw_threshold_px and w != 0.0
         # the camera point is the centre of the swept view; the renderer's view at t = 0 (the stroke at 0) lies the
-        # stroke's mean displacement from it, toward the vehicle's right (image +y)
-        xc, yc = self.camera_offset[0], self.camera_offset[1] - stroke_centre(sensor) * SPEED_UNITS[sensor.speed_unit]
+        # stroke's mean displacement from it along image +y, which is body -R(a) (0, 1) (the vehicle's right at a = 0)
+        c, s = self._mount_cs
+        sc = stroke_centre(sensor) * SPEED_UNITS[sensor.speed_unit]
+        xc, yc = self.camera_offset[0] + s * sc, self.camera_offset[1] - c * sc
         heading_start = float(psis[k])
         cam = camera_position(float(xs[k]), float(ys[k]), heading_start, (xc, yc))
-        # no rendered turn: the view at the middle of the exposure is the closest translation
-        heading = heading_start if rendered else float(self._pose[2][k])
+        # no rendered turn: the view at the middle of the exposure is the closest translation; the image axes are
+        # the body's turned by the mount
+        heading = (heading_start if rendered else float(self._pose[2][k])) + math.radians(self.mount_rotation_deg)
         # the renderer's turn is steady: (u, v) is the ground's velocity at the camera point throughout, changing
-        # at the exposure's mean rate of change of the camera point's body-frame velocity
-        u, v = float(self._u_cam[k]), float(self._v_cam[k])
+        # at the exposure's mean rate of change of the camera point's body-frame velocity; both in the image axes
+        u, v = self._to_image(float(self._u_cam[k]), float(self._v_cam[k]))
         T = sensor.exposure
         ends = np.array([self.times[k] - T / 2, self.times[k] + T / 2])
         ue, ve = camera_velocity(*self.motion.at(ends), self.camera_offset)
-        au, av = float(ue[1] - ue[0]) / T, float(ve[1] - ve[0]) / T
+        au, av = self._to_image(float(ue[1] - ue[0]) / T, float(ve[1] - ve[0]) / T)
         H, W = sensor.shape
         k_px = sensor.px_per_unit_time
         reach = (abs(u) + abs(v) + sensor.vc) * sensor.exposure * k_px
@@ -394,6 +424,15 @@ class DriveSimulator:
         for k in range(start, stop):
             yield self.render(k)
 
+    def _mount_description(self) -> str:
+        """The mount in words, for ``drive.json``."""
+        if self.mount_rotation_deg == 0.0:
+            return "image +x = vehicle rear, image +y = vehicle right; (u_img, v_img) = camera point (forward, left) velocity"
+        a = self.mount_rotation_deg
+        return (f"camera turned {a:g} deg counter-clockwise (seen from above) from image +x = vehicle rear, image +y = "
+                f"vehicle right; camera point (forward, left) velocity = R({a:g} deg) (u_img, v_img): track with "
+                f"--mount-rotation {a:g}")
+
     def settings(self) -> dict:
         """Every setting of the drive, JSON-ready (for ``drive.json``)."""
         s = self.sensor
@@ -416,7 +455,8 @@ class DriveSimulator:
             "bit_depth": s.bit_depth,
             "max_step_px": s.max_step_px,
             "camera_offset_m": list(self.camera_offset),
-            "mount": "image +x = vehicle rear, image +y = vehicle right; (u_img, v_img) = camera point (forward, left) velocity",
+            "mount_rotation_deg": self.mount_rotation_deg,
+            "mount": self._mount_description(),
             "texture_origin_px": list(self.texture_origin),
             "texture_mapping": "texture column = c0 + X*scale, row = r0 - Y*scale (tiled)",
             "yaw_threshold_px": self.yaw_threshold_px,
