@@ -44,6 +44,7 @@ Written to --out DIR:
   gyro.csv       t,yaw_rate   at --gyro-rate, with bias and white noise
   encoder.csv    t,speed      at the frame rate: u (1 + slip) + noise, no lateral part
   frames_unmodulated/ ...       with --baseline-frames: a camera without stroke
+  sensor.toml    the sensor rendered, as a sensor file (mmbvel track --config)
   drive.json     every setting
 
 Examples:
@@ -66,8 +67,12 @@ def add_parser(sub):
                    help="stand still for S seconds first, then start from rest at 0.2 g (for the gyro bias; "
                         "mmbvel track --stationary-start S)")
     p.add_argument("--duration", metavar="S", type=positive_float("--duration"), help="keep only the first seconds of the motion")
-    p.add_argument("--fps", metavar="HZ", type=positive_float("--fps"), default=30.0, help="frame rate (default 30)")
-    p.add_argument("--vc", metavar="M/S", type=positive_float("--vc"), default=25.0 / 3.6, help="modulation speed, m/s (default 6.944 = 25 km/h)")
+    p.add_argument("--config", metavar="SENSOR.toml",
+                   help="render the sensor of this file: its (calibrated) vc, stroke, exposure, frame rate, mount "
+                        "rotation and camera offset; a flag given here overrides it")
+    p.add_argument("--fps", metavar="HZ", type=positive_float("--fps"), default=None, help="frame rate (default 30)")
+    p.add_argument("--vc", metavar="M/S", type=positive_float("--vc"), default=None,
+                   help="modulation speed, m/s (default 6.944 = 25 km/h)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--half-stroke", type=positive_float("--half-stroke"), metavar="PX", help="stroke amplitude vc*T/2 in pixels (default 40)")
     g.add_argument("--exposure", type=positive_float("--exposure"), metavar="S", help="exposure time, s (instead of --half-stroke)")
@@ -75,15 +80,16 @@ def add_parser(sub):
     p.add_argument("--size", metavar="WxH", default="256x192", help="frame size WxH (default 256x192)")
     p.add_argument("--noise", metavar="SIGMA", type=finite_float("--noise"), default=2.0, help="sensor noise sigma, 8-bit grey levels (default 2)")
     p.add_argument("--bit-depth", type=int, default=8, choices=(8, 16), help="frame bit depth (default 8)")
-    p.add_argument("--profile", default="triangle", choices=("triangle", "cam"), help="stroke profile (default triangle)")
-    p.add_argument("--turn-fraction", metavar="F", type=finite_float("--turn-fraction"), default=0.0, help="share of the exposure the cam takes to turn (0-0.5)")
+    p.add_argument("--profile", default=None, choices=("triangle", "cam"), help="stroke profile (default triangle)")
+    p.add_argument("--turn-fraction", metavar="F", type=finite_float("--turn-fraction"), default=None,
+                   help="share of the exposure the cam takes to turn (0-0.5; default 0)")
     p.add_argument("--phase", metavar="P", type=finite_float("--phase"), default=0.0, help="stroke phase against the exposure, periods")
     p.add_argument("--phase-drift", metavar="P", type=finite_float("--phase-drift"), default=0.0,
                    help="periods the stroke's phase moves by a frame: a stroke not locked to the frames (default 0)")
     p.add_argument("--texture", metavar="NAME", default="polyhaven_asphalt_02", help="bundled texture name, 'procedural', or an image file (default polyhaven_asphalt_02)")
-    p.add_argument("--camera-offset", nargs=2, type=finite_float("--camera-offset"), default=(0.0, 0.0), metavar=("X", "Y"),
+    p.add_argument("--camera-offset", nargs=2, type=finite_float("--camera-offset"), default=None, metavar=("X", "Y"),
                    help="camera position from the CG in the body frame, m forward and left (default 0 0)")
-    p.add_argument("--mount-rotation", metavar="DEG", type=finite_float("--mount-rotation"), default=0.0,
+    p.add_argument("--mount-rotation", metavar="DEG", type=finite_float("--mount-rotation"), default=None,
                    help="the camera turned on its bracket, degrees counter-clockwise seen from above, as "
                         "mmbvel track --mount-rotation takes it (default 0: image +x = vehicle rear)")
     p.add_argument("--seed", metavar="N", type=int, default=0, help="seed of the texture start point and all noise (default 0)")
@@ -108,6 +114,7 @@ def run(args) -> int:
     """Render the drive the arguments describe into --out; returns the exit status (0; UsageError for 2)."""
     out = Path(args.out)
     _check_out(out, args.overwrite)
+    base = _apply_config(args)
     shape = _frame_shape(args.size)
     sim, gyro, encoder = _simulator(args, _motion(args), shape)
     frames_dir = out / "frames"
@@ -120,6 +127,7 @@ def run(args) -> int:
                     f.unlink()
     out.mkdir(parents=True, exist_ok=True)
     _write_logs(out, args, sim, gyro, encoder)
+    _write_sensor(out / "sensor.toml", sim, base)
     elapsed = _render(sim, frames_dir, base_dir if args.baseline_frames else None)
     _print_summary(out, sim, elapsed, args.standstill)
     return 0
@@ -270,7 +278,64 @@ def _print_summary(out: Path, sim, elapsed: float, standstill: float) -> None:
     print(f"wrote {len(sim)} frames to {out}/: {sim.duration:.1f} s, {sim.distance:.0f} m, speed "
           f"{speed.min():.2f}-{speed.max():.2f} m/s ({speed.min() * 3.6:.0f}-{speed.max() * 3.6:.0f} km/h), "
           f"{len(sim) / max(elapsed, 1e-9):.1f} frames/s")
-    print(f"track it with: mmbvel track {out}/frames --vc {sim.sensor.vc:.6g} --fps {sim.fps:g} --gyro {out}/gyro.csv "
-          f"--exposure {sim.sensor.exposure:.6g}" + (f" --stationary-start {standstill:g}" if standstill else "")
-          + (f" --mount-rotation {sim.mount_rotation_deg:g}" if sim.mount_rotation_deg else ""))
+    print(f"track it with: mmbvel track {out}/frames --config {out}/sensor.toml --gyro {out}/gyro.csv"
+          + (f" --stationary-start {standstill:g}" if standstill else "") + f" -o {out}/track")
     sys.stdout.flush()
+
+
+def _apply_config(args):
+    """Fill the sensor flags not given from --config's file (vc in m/s); the file read, or None without one."""
+    from ..io import SensorFileError, read_sensor_file
+    from ..units import SPEED_UNITS
+    from .main import UsageError
+
+    base = None
+    if args.config:
+        try:
+            base = read_sensor_file(args.config)
+        except SensorFileError as exc:
+            raise UsageError(f"bad sensor file: {exc}") from None
+    if args.vc is None:
+        args.vc = base.effective_vc * SPEED_UNITS[base.speed_unit] if base and base.vc is not None else 25.0 / 3.6
+    if args.fps is None:
+        args.fps = base.fps if base and base.fps is not None else 30.0
+    if args.exposure is None and args.half_stroke is None and base is not None:
+        args.exposure = base.exposure
+    share = base.effective_turn_share if base else None
+    if args.profile is None:
+        args.profile = "cam" if base and base.stroke != "triangle" and share else "triangle"
+    if args.turn_fraction is None:
+        args.turn_fraction = share if args.profile == "cam" and share is not None else 0.0
+    if args.mount_rotation is None:
+        args.mount_rotation = base.effective_rotation_deg if base else 0.0
+    if args.camera_offset is None:
+        args.camera_offset = base.camera_offset if base else (0.0, 0.0)
+    return base
+
+
+def rendered_sensor(sim, base=None):
+    """The sensor file of the sensor a :class:`~mmbvel.sim.DriveSimulator` renders (its outputs from ``base``).
+
+    A cam whose phase moves from frame to frame is ``"cam"``; one at phase 0
+    in every frame ``"locked-cam"``; any other fixed phase is ``"cam"`` too
+    (the locked model starts every frame at the bottom of the stroke).
+    """
+    from ..io import Outputs, SensorFile
+
+    sensor = sim.sensor
+    share = float(sensor.turn_fraction) if sensor.profile == "cam" else None
+    if share is None:
+        stroke = "triangle"
+    else:
+        stroke = "locked-cam" if sim.phase_drift == 0 and sensor.phase % 1.0 == 0 else "cam"
+    return SensorFile(vc=float(sensor.vc), speed_unit="m/s", stroke=stroke, turn_share=share,
+                      exposure=float(sensor.exposure), fps=float(sim.fps), rotation_deg=float(sim.mount_rotation_deg),
+                      camera_offset=tuple(float(x) for x in sim.camera_offset),
+                      outputs=base.outputs if base is not None else Outputs())
+
+
+def _write_sensor(path, sim, base) -> None:
+    from ..io import write_sensor_file
+
+    write_sensor_file(path, rendered_sensor(sim, base), overwrite=True,
+                      header="The sensor `mmbvel simulate-drive` rendered: its true vc, stroke, exposure and mount.")
