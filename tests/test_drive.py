@@ -8,6 +8,8 @@ import math
 import cv2
 import numpy as np
 import pytest
+
+from mmbvel.io import read_sensor_file
 from scipy import ndimage
 
 import mmbvel
@@ -365,8 +367,11 @@ def test_an_unlocked_stroke_drifts_in_phase_from_frame_to_frame(asphalt, tmp_pat
                  "--turn-fraction", "0.1", "--phase-drift", "0.2", *_FAST]) == 0
     settings = json.loads((out / "drive.json").read_text())
     assert settings["phase_drift_per_frame"] == 0.2
-    # the summary says how to track the drive, with the exposure its corrections need
-    assert f"--exposure {settings['exposure_s']:.6g}" in capsys.readouterr().out
+    # the summary says how to track the drive: with the sensor file it wrote, which holds the exposure and the cam
+    assert f"--config {out}/sensor.toml" in capsys.readouterr().out
+    sensor_file = read_sensor_file(out / "sensor.toml")
+    assert sensor_file.exposure == pytest.approx(settings["exposure_s"], rel=1e-12)
+    assert (sensor_file.stroke, sensor_file.turn_share) == ("cam", 0.1)
     with pytest.raises(SystemExit) as exc:
         main(["simulate-drive", "--scenario", "straight", "--out", str(tmp_path / "x"), "--phase-drift", "inf"])
     assert exc.value.code == 2 and "--phase-drift must be finite" in capsys.readouterr().err

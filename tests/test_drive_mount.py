@@ -16,7 +16,7 @@ from scipy import ndimage
 
 from mmbvel.cli.main import main
 from mmbvel.estimator import Estimator
-from mmbvel.io import read_truth, read_velocity
+from mmbvel.io import read_sensor_file, read_truth, read_velocity
 from mmbvel.sim import (
     DriveMotion,
     DriveSimulator,
@@ -203,30 +203,33 @@ def test_a_bad_rotation_is_refused(asphalt, tmp_path, capsys):
 
 
 def test_the_command_records_the_mount_and_tracks_back_with_it(tmp_path, capsys):
-    """simulate-drive --mount-rotation 2: drive.json records it, the summary's track line carries it, and
-    ``mmbvel track --mount-rotation 2`` on the frames reads the body velocity."""
+    """simulate-drive --mount-rotation 2: drive.json and sensor.toml record it, the summary's track line reads the
+    sensor file, and ``mmbvel track`` with it (or --mount-rotation 2) on the frames reads the body velocity."""
     out = tmp_path / "drive"
     assert main(["simulate-drive", "--scenario", "straight", "--duration", "0.3", "--out", str(out),
                  "--mount-rotation", "2"]) == 0
     summary = capsys.readouterr().out
     track_line = next(line for line in summary.splitlines() if line.startswith("track it with:"))
-    assert track_line.endswith(" --mount-rotation 2")
+    assert f"--config {out}/sensor.toml" in track_line
+    assert read_sensor_file(out / "sensor.toml").rotation_deg == 2.0
     settings = json.loads((out / "drive.json").read_text())
     assert settings["mount_rotation_deg"] == 2.0
     assert "turned 2 deg counter-clockwise" in settings["mount"] and "--mount-rotation 2" in settings["mount"]
     truth = read_truth(out / "truth.csv")
     reads = {}
-    for rot in ("2", "0"):
+    for rot, flags in (("2", ["--mount-rotation", "2"]), ("0", ["--mount-rotation", "0"]),
+                       ("file", ["--config", str(out / "sensor.toml")])):
         assert main(["track", str(out / "frames"), "--vc", str(VC), "--fps", "30", "--out", str(tmp_path / rot),
-                     "--mount-rotation", rot]) == 0
+                     *flags]) == 0
         velocity = read_velocity(tmp_path / rot / "velocity.csv")
         assert len(velocity) == len(truth) == 9
         reads[rot] = np.asarray(velocity["v"], dtype=float) - truth["v"]
     capsys.readouterr()
     assert np.max(np.abs(reads["2"])) < 0.05
+    assert np.max(np.abs(reads["file"])) < 0.05
     assert np.mean(reads["0"]) == pytest.approx(-np.mean(truth["u"]) * math.sin(math.radians(2.0)), abs=0.03)
     # without the flag the track line has no mount
     assert main(["simulate-drive", "--scenario", "straight", "--duration", "0.1", "--out", str(tmp_path / "plain"),
                  "--size", "64x48", "--half-stroke", "12"]) == 0
-    assert "--mount-rotation" not in capsys.readouterr().out
+    assert read_sensor_file(tmp_path / "plain" / "sensor.toml").rotation_deg == 0.0
     assert json.loads((tmp_path / "plain" / "drive.json").read_text())["mount_rotation_deg"] == 0.0
