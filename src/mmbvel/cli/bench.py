@@ -1,4 +1,4 @@
-"""``mmbvel bench``: benchmarks kept apart from the tests (accuracy, speed, turn)."""
+"""``mmbvel bench``: benchmarks kept apart from the tests (accuracy, speed, turn, calibration)."""
 
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ def add_parser(sub):
     from ..bench.accuracy import SCENARIOS
     from ..estimator import METHODS
 
-    p = sub.add_parser("bench", help="benchmarks (accuracy, speed, turn)", description=_HELP,
+    p = sub.add_parser("bench", help="benchmarks (accuracy, speed, turn, calibration)", description=_HELP,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     bsub = p.add_subparsers(dest="bench", metavar="BENCH")
     a = bsub.add_parser("accuracy", help="velocity errors per method and speed band", description=_HELP,
@@ -67,6 +67,15 @@ def add_parser(sub):
     tp.add_argument("--seed", type=int, default=2017, help="random seed (default 2017)")
     tp.add_argument("--json", metavar="FILE", help="also write the per-frame records and the summary as JSON")
     tp.set_defaults(run=run_turn)
+    cp = bsub.add_parser("calibration", help="sensors as built: calibrated on one drive, tracked on another",
+                         description=_CALIBRATION_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    cp.add_argument("--quick", action="store_true", help="two cases (one locked, one unlocked)")
+    cp.add_argument("--duration", type=positive_float("--duration"), default=20.0, metavar="S",
+                    help="length of each drive, s (default 20)")
+    cp.add_argument("--workdir", metavar="DIR", help="keep the drives, sensor files and tracks here (default: a "
+                                                     "temporary folder, removed)")
+    cp.add_argument("--json", metavar="FILE", help="also write every figure as JSON")
+    cp.set_defaults(run=run_calibration)
     p.set_defaults(run=lambda args: (p.print_help(), 2)[1])
     return p
 
@@ -90,6 +99,40 @@ each rendered at +w and -w on the same ground with the same noise, tracked as
 regression of the u error on w u T / (4 vc), the lean of one trail's bend
 through the turn's field; target: |slope| <= 0.2 (the turn does not lean u).
 """
+
+
+_CALIBRATION_HELP = """\
+mmbvel bench calibration: sensors as built (a stroke 2-6 % off its nominal vc,
+a camera turned 0.5-3 deg on its bracket, a cam share of 0.05-0.2, locked to
+the exposure or not). Each is rendered on a 20 s calibration drive with a
+reference (the camera point's velocity at 100 Hz, 0.02 m/s noise, its clock
+0.08 s off), calibrated with `mmbvel calibrate` from the nominal sensor file,
+then a second drive of the same sensor is tracked with the nominal, the
+calibrated and the true sensor file. Targets: vc within 0.1 %, the rotation
+within 0.05 deg, the share within 0.01, the calibration under 2 minutes;
+tracked with the calibration, mean |u err| <= 0.3 %, mean |v err| <= 0.03 m/s,
+the path's worst error <= 0.2 % of the distance. About 3 minutes a case.
+"""
+
+
+def run_calibration(args) -> int:
+    import tempfile
+
+    from ._bench_calibration import CASES, format_calibration, run_case
+
+    cases = CASES[:2] if args.quick else CASES
+    print(f"calibration benchmark: {len(cases)} sensors, {args.duration:g} s drives", flush=True)
+    results = []
+    with tempfile.TemporaryDirectory(prefix="mmbvel-bench-cal-") as tmp:
+        work = args.workdir or tmp
+        for case in progress(cases, desc="sensors", total=len(cases)):
+            results.append(run_case(case, work, duration=args.duration))
+    print(format_calibration(results))
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(results, fh, indent=1, default=float)
+        print(f"wrote {args.json}", file=sys.stderr)
+    return 0
 
 
 def run_turn(args) -> int:

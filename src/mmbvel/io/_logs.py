@@ -39,6 +39,7 @@ __all__ = [
     "VelocityWriter",
     "TumWriter",
     "read_velocity",
+    "read_reference",
     "read_tum",
     "yaw_quaternion",
 ]
@@ -162,6 +163,31 @@ def read_velocity(path) -> TimeSeries:
     """A tracker velocity log, ``t,u,v,sigma_u,sigma_v,valid`` and the columns after them (empty cells are NaN)."""
     return read_csv_series(path, VELOCITY_COLUMNS,
                            allow_empty_cells=("u", "v", "sigma_u", "sigma_v") + VELOCITY_EXTRA_COLUMNS)
+
+
+def read_reference(path) -> TimeSeries:
+    """A reference velocity log for a calibration, ``t,vx`` or ``t,vx,vy`` (s; m/s forward and leftward at the sensor).
+
+    Raises
+    ------
+    LogFormatError
+        For a file that cannot be read, a header without t and vx, fewer
+        than two rows, a cell that is not a finite number, or times that do
+        not increase (the file and line).
+    """
+    log = read_csv_series(path, ())
+    if "t" not in log.names or "vx" not in log.names:
+        raise LogFormatError(f"{path}: a reference needs the header t,vx or t,vx,vy (s, m/s); the header is "
+                             f"{','.join(log.names) or '(empty)'}")
+    if len(log) < 2:
+        raise LogFormatError(f"{path}: fewer than two rows")
+    for name in ("t", "vx", "vy"):
+        if name in log.names:
+            bad = ~np.isfinite(log[name])
+            if bad.any():
+                raise LogFormatError(f"{path}: row {int(np.nonzero(bad)[0][0]) + 1} of column {name} is not a finite "
+                                     "number")
+    return log
 
 
 def read_tum(path) -> np.ndarray:
