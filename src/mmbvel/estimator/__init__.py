@@ -15,7 +15,21 @@ from ._config import (
 from ._estimator import Estimator, estimate
 from ._methods import DEFAULT_METHOD, METHOD_REGISTRY, METHODS, Method, MethodName
 from ._result import EstimateResult, TurnCheck
-from ._stroke import TRIANGLE, LockedCam, Stroke, StrokeName, Triangle, UnlockedCam, as_stroke
+from ._share_profile import (
+    LOCKED_SHARES,
+    UNLOCKED_SHARES,
+    TurnShareProfile,
+    turn_share_from_frames,
+)
+from ._stroke import (
+    TRIANGLE,
+    LockedCam,
+    Stroke,
+    StrokeName,
+    Triangle,
+    UnlockedCam,
+    as_stroke,
+)
 
 __all__ = [
     "DEFAULT_METHOD",
@@ -28,6 +42,7 @@ __all__ = [
     "EstimatorConfig",
     "FitConfig",
     "FrontEndConfig",
+    "LOCKED_SHARES",
     "LockedCam",
     "Method",
     "MethodName",
@@ -40,10 +55,13 @@ __all__ = [
     "TurnCheck",
     "TurnCheckConfig",
     "TurnShareCalibration",
+    "TurnShareProfile",
+    "UNLOCKED_SHARES",
     "UnlockedCam",
     "as_stroke",
     "calibrate_turn_share",
     "config_context",
     "default_config",
     "estimate",
+    "turn_share_from_frames",
 ]

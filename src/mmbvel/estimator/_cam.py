@@ -19,7 +19,7 @@ import numpy as np
 from . import _model as M
 from ._config import CamConfig
 
-__all__ = ["StrokeChoice", "choose_stroke", "cam_candidates", "canonical_phase"]
+__all__ = ["StrokeChoice", "StrokeProfile", "choose_stroke", "cam_candidates", "canonical_phase", "stroke_profile"]
 
 
 class StrokeChoice(NamedTuple):
@@ -44,6 +44,29 @@ class StrokeChoice(NamedTuple):
     uvh: tuple
     variance: tuple = (0.0, 0.0)
     pick: tuple | None = None
+
+
+class StrokeProfile(NamedTuple):
+    """The fits of one frame's samples with each of a few stroke models (:func:`stroke_profile`).
+
+    Attributes
+    ----------
+    deviance : ndarray
+        Each stroke model's deviance (-inf where its fit did not hold).
+    u_ratio, v_ratio : ndarray
+        Its fitted ``|U| / H`` and ``V / H`` (u / vc and v / vc; nan where
+        the fit did not hold).
+    phase : ndarray
+        The stroke phase fitted with it (0 for a locked cam).
+    n : int
+        The samples fitted (the same for every model).
+    """
+
+    deviance: np.ndarray
+    u_ratio: np.ndarray
+    v_ratio: np.ndarray
+    phase: np.ndarray
+    n: int
 
 
 def canonical_phase(phase: float) -> float:
@@ -133,3 +156,98 @@ def cam_candidates(samples, uvh, deviance: float, turn, fit_model: Callable, cfg
         for w in cfg.turn_candidates:
             consider(phase, w, start, cfg.turn_h_steps)
     return best, tried
+
+
+def stroke_profile(samples, uvh, deviance: float, shares, unlocked: bool, fit_model: Callable, cfg: CamConfig, *,
+                   iterations: int = 3, phase_step: float = 1.0 / 32) -> StrokeProfile | None:
+    """One frame's cam models of turn share ``shares`` (increasing) fitted to the same ``samples``.
+
+    ``uvh`` and ``deviance`` are the triangle's coarse fit; ``fit_model(samples,
+    pieces, start, steps, iterations)`` fits one stroke model
+    (:meth:`~mmbvel.estimator._fit.SpectralFit.fit_stroke_model`). Returns
+    None when an unlocked cam's phase search finds no candidate.
+
+    Notes
+    -----
+    The deviances of different shares are compared with each other (summed
+    over frames, :func:`~mmbvel.estimator.turn_share_from_frames`), so what
+    changes from share to share must be the share alone: every model is fitted
+    to the same samples, its turns cut as finely as the fitted model's
+    (``cfg.model_pieces``), and each share starts from its neighbour's
+    converged fit, walking outward from the share nearest ``cfg.turn_first``
+    (only that first share searches H, from the triangle's). A fit started
+    afresh at every share stops at a different distance from its optimum each
+    time, and that noise, not the share, shapes a profile of the deviance.
+    An unlocked cam's phase is profiled out at each share: the phase search of
+    :func:`cam_candidates` at the first share, then at every share three
+    phases ``phase_step`` apart about its neighbour's, the parabola's vertex
+    fitted too when it lies between them; the best is the share's.
+    """
+    shares = [float(s) for s in shares]
+    k0 = int(np.argmin(np.abs(np.asarray(shares) - cfg.turn_first)))
+    phase0, start0 = 0.0, None
+    if unlocked:
+        best, _ = cam_candidates(samples, uvh, deviance, max(shares[k0], 1e-6), _searching(fit_model), cfg)
+        if best[1] is None:
+            return None
+        phase0, start0 = best[1][0], best[2]
+    n = len(shares)
+    dev, ru, rv, ph = np.full(n, -math.inf), np.full(n, math.nan), np.full(n, math.nan), np.zeros(n)
+    state: list = [None] * n
+    order = [(k0, None)] + [(k, k - 1) for k in range(k0 + 1, n)] + [(k, k + 1) for k in range(k0 - 1, -1, -1)]
+    for k, prev in order:
+        if unlocked:
+            phase, start = (phase0, start0) if prev is None else state[prev]
+            f, phase = _best_phase(samples, shares[k], phase, start, fit_model, cfg, iterations, phase_step)
+            if prev is None and _holds(f):  # (the phase search's fits stop short, and with coarser turns)
+                f, phase = _best_phase(samples, shares[k], phase, (f.U, f.V, f.H), fit_model, cfg, iterations,
+                                       phase_step)
+        elif prev is None:
+            pieces = M.stroke_pieces(0.0, shares[k], n_turn=cfg.model_pieces)
+            f = fit_model(samples, pieces, uvh, cfg.h_steps, iterations)
+            if _holds(f):  # the H search's fit stops short: the first share must be as converged as the rest
+                f = fit_model(samples, pieces, (f.U, f.V, f.H), (1.0,), iterations)
+            phase = 0.0
+        else:
+            phase, f = 0.0, fit_model(samples, M.stroke_pieces(0.0, shares[k], n_turn=cfg.model_pieces),
+                                      state[prev][1], (1.0,), iterations)
+        if _holds(f):
+            dev[k], ru[k], rv[k], ph[k] = f.deviance, abs(f.U) / f.H, f.V / f.H, phase
+            state[k] = (phase, (f.U, f.V, f.H))
+        else:  # the next share starts where this one did
+            state[k] = state[prev] if prev is not None else (phase0, start0 or uvh)
+    return StrokeProfile(dev, ru, rv, ph, int(samples.p.size))
+
+
+def _searching(fit_model: Callable) -> Callable:
+    """``fit_model`` with the phase search's own number of Fisher steps (``CamConfig.iterations``)."""
+    return lambda samples, pieces, start, steps: fit_model(samples, pieces, start, steps, None)
+
+
+def _holds(f) -> bool:
+    return math.isfinite(f.deviance) and math.isfinite(f.U) and math.isfinite(f.V) and f.H > 1.0
+
+
+def _best_phase(samples, share: float, phase: float, start, fit_model: Callable, cfg: CamConfig, iterations: int,
+                step: float):
+    """The fit of an unlocked cam of turn ``share`` at its best phase near ``phase``: ``(fit, phase)``.
+
+    Three phases ``step`` apart about ``phase``, each from ``start``; where
+    the parabola through their deviances peaks between them (not beyond a
+    step and a half), that phase is fitted too, from the best of the three.
+    """
+    fits = [fit_model(samples, M.stroke_pieces(p, share, n_turn=cfg.model_pieces), start, (1.0,), iterations)
+            for p in (phase - step, phase, phase + step)]
+    d = np.array([f.deviance if _holds(f) else -math.inf for f in fits])
+    j = int(np.argmax(d))
+    best, best_phase = fits[j], phase + (j - 1) * step
+    curv = d[0] - 2.0 * d[1] + d[2]
+    if np.isfinite(d).all() and curv < 0:
+        x = min(max(0.5 * (d[0] - d[2]) / curv, -1.5), 1.5)
+        if abs(x - (j - 1)) > 0.05:
+            p = phase + x * step
+            f = fit_model(samples, M.stroke_pieces(p, share, n_turn=cfg.model_pieces), (best.U, best.V, best.H),
+                          (1.0,), iterations)
+            if _holds(f) and f.deviance > best.deviance:
+                best, best_phase = f, p
+    return best, best_phase

@@ -302,6 +302,34 @@ class Estimator:
             self.stream.remember(result, outcome.sigma_gamma)
         return result
 
+    def share_profile(self, frame, shares, *, locked: bool, sample_step: int = 2):
+        """The frame fitted with a cam of each turn share of ``shares`` (increasing), on one sample set.
+
+        For :func:`~mmbvel.estimator.turn_share_from_frames`: the frame is seen
+        alone (the ridge stage unconstrained; the stream's state is neither
+        used nor changed, but a new frame size restarts it as in :meth:`estimate`) and fitted as :meth:`SpectralFit.stroke_profile
+        <mmbvel.estimator._fit.SpectralFit.stroke_profile>` says, with the
+        stroke locked to the exposure (phase 0) or, not ``locked``, its phase
+        fitted at every share.
+
+        Returns
+        -------
+        StrokeProfile or None
+            Each share's deviance and fitted u / vc, v / vc
+            (:class:`~mmbvel.estimator._cam.StrokeProfile`); None when the
+            frame holds no V to fit (invalid, a crawl).
+        """
+        if self.fit_stage is None:
+            raise ValueError(f"a turn share profile needs the spectral-fit method, not {self.method!r}")
+        spectrum = self.front_end.spectrum(frame)
+        if spectrum.invalid is not None:
+            return None
+        if spectrum.new_shape:
+            self._new_shape()
+        ridges = self.ridge_stage.run(spectrum.P, spectrum.band, self.vc, None, None)
+        return self.fit_stage.stroke_profile(ridges, spectrum.P, spectrum.band, self.vc, shares, unlocked=not locked,
+                                             sample_step=sample_step)
+
     def _full_path(self, spectrum: Spectrum):
         """The ridge stage, then (spectral-fit) the model fit: a ridge stage's or a fit's outcome."""
         st = self.stream

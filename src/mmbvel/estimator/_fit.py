@@ -25,7 +25,13 @@ import numpy as np
 
 from . import _model as M
 from . import _spectrum as S
-from ._cam import StrokeChoice, cam_candidates, choose_stroke
+from ._cam import (
+    StrokeChoice,
+    StrokeProfile,
+    cam_candidates,
+    choose_stroke,
+    stroke_profile,
+)
 from ._config import EstimatorConfig
 from ._frontend import Band
 from ._result import EstimateResult
@@ -380,13 +386,44 @@ class SpectralFit:
         """An unlocked cam's candidates (see :func:`~mmbvel.estimator._cam.cam_candidates`)."""
         return cam_candidates(samples, uvh, deviance, turn, self.fit_stroke_model, self.config.cam)
 
-    def fit_stroke_model(self, samples: Samples, pieces, start, steps) -> M.PsfFit:
+    def fit_stroke_model(self, samples: Samples, pieces, start, steps, iterations: int | None = None) -> M.PsfFit:
         """One stroke model fitted to ``samples`` from ``start``: H searched at ``start``'s H times ``steps``, then
-        ``CamConfig.iterations`` Fisher steps."""
+        ``iterations`` Fisher steps (``CamConfig.iterations`` by default)."""
         cfg = self.config
         return M.fit_psf_power(*samples, cfg.fit.groups, start, pieces=pieces, blur=self._blur, clip=cfg.fit.clip,
-                               iterations=cfg.cam.iterations, covariance=False,
-                               h_candidates=[start[2] * k for k in steps])
+                               iterations=cfg.cam.iterations if iterations is None else iterations,
+                               covariance=False, h_candidates=[start[2] * k for k in steps])
+
+    def stroke_profile(self, ridges, P: np.ndarray, band: Band, vc: float, shares, *, unlocked: bool,
+                       sample_step: int = 2) -> StrokeProfile | None:
+        """One frame fitted with a cam of each turn share of ``shares``, all on one sample set: a
+        :class:`~mmbvel.estimator._cam.StrokeProfile`, or None (a crawl, or no V to fit).
+
+        The samples are every ``sample_step``-th of the coarse stage's (those
+        within ``FitConfig.half_width`` of either ridge line of ``ridges``, a
+        ridge stage's outcome); the coarse stage's triangle fit on every
+        ``FitConfig.coarse_step``-th of them gives the start. ``unlocked``:
+        the stroke's phase is fitted at every share, else it is 0 (a locked
+        cam). See :func:`~mmbvel.estimator._cam.stroke_profile`.
+        """
+        cfg = self.config.fit
+        r = ridges.result
+        if not r.valid or r.u < 0.1 * vc:
+            return None  # a crawl: the ridges overlap, and the V's shape tells the turns nothing
+        t1, t2 = math.atan(r.gamma1), math.atan(r.gamma2)
+        coarse = self.selector.select(P, band, [(t1, cfg.half_width), (t2, cfg.half_width)], ridges.med,
+                                      ridges.lines)
+        # the coarse stage's triangle, as _search_fit starts it
+        scale = self.shape[1] / 256.0
+        h0 = 40.0 * scale
+        fit = M.fit_psf_power(*coarse.every(cfg.coarse_step), cfg.groups, (h0 * r.u / vc, h0 * r.v / vc, h0),
+                              h_candidates=[h * scale for h in cfg.h_candidates], blur=self._blur, clip=cfg.clip,
+                              iterations=cfg.coarse_iterations, covariance=False)
+        if not (math.isfinite(fit.U) and math.isfinite(fit.V) and fit.H > 1.0) or fit.deviance < cfg.min_deviance:
+            return None
+        samples = coarse.every(sample_step)
+        return stroke_profile(samples, (fit.U, fit.V, fit.H), fit.deviance, shares, unlocked, self.fit_stroke_model,
+                              self.config.cam)
 
     def not_a_modulation(self, samples: Samples, uvh, pieces, vc: float) -> str | None:
         """Why a fitted V is no modulation's (a plain blur, a sharp frame), or None: the checks of a plain fit."""
