@@ -85,7 +85,7 @@ def _solve(m, r, w):
     A = np.array([[np.sum(wx * u * u + wy * v * v), np.sum(-wx * u * v + wy * v * u)],
                   [np.sum(-wx * u * v + wy * u * v), np.sum(wx * v * v + wy * u * u)]])
     y = np.array([np.sum(wx * u * r[:, 0] + wy * v * r[:, 1]), np.sum(-wx * v * r[:, 0] + wy * u * r[:, 1])])
-    a, b = np.linalg.solve(A, y)
+    a, b = np.linalg.lstsq(A, y, rcond=None)[0]
     return complex(a, b), A
 
 
@@ -98,12 +98,14 @@ def _fit_at(t, m, ref_t, ref, tau, keep):
     """z, its normal matrix, the residuals and the per-component sigmas at offset ``tau`` on the frames ``keep``."""
     r = np.column_stack([_interp(ref_t, ref[:, 0], t + tau), _interp(ref_t, ref[:, 1], t + tau)])
     inside = keep & np.all(np.isfinite(r), axis=1)
-    if inside.sum() < 3:
+    if inside.sum() < 10:
         return None
     w = (np.ones(inside.sum()), np.ones(inside.sum()))
     use = inside.copy()
     for _ in range(3):
-        z, A = _solve(m[use], r[use], (w[0][: use.sum()], w[1][: use.sum()]))
+        if use.sum() < 10:
+            return None
+        z, A = _solve(m[use], r[use], w)
         pred = np.column_stack([z.real * m[:, 0] - z.imag * m[:, 1], z.real * m[:, 1] + z.imag * m[:, 0]])
         e = r - pred
         sx, sy = _robust_sigma(e[use, 0]), _robust_sigma(e[use, 1])
@@ -183,7 +185,7 @@ def fit_scale_rotation(t, u, v, ref_t, ref_vx, ref_vy=None, *, offset: float | N
     else:
         taus = np.arange(-offset_range, offset_range + 1e-9, 0.01)
     fits = [(_fit_at(t, m, ref_t, ref, tau, keep), tau) for tau in taus]
-    fits = [(f, tau) for f, tau in fits if f is not None and f[3].sum() >= 10]
+    fits = [(f, tau) for f, tau in fits if f is not None]
     if not fits:
         raise ValueError("fewer than 10 frames with an estimate inside the reference's time span")
     costs = np.array([f[5] for f, _ in fits])
@@ -195,7 +197,7 @@ def fit_scale_rotation(t, u, v, ref_t, ref_vx, ref_vy=None, *, offset: float | N
         curv = c0 - 2 * c1 + c2
         if curv > 0:
             tau = tau + 0.5 * h * (c0 - c2) / curv
-    z, A, (sx, sy), use, inside, _ = _fit_at(t, m, ref_t, ref, tau, keep)
+    z, A, (sx, sy), use, inside, _ = _fit_at(t, m, ref_t, ref, tau, keep) or fits[i][0]
     if found:
         # tau's standard error from the reference's slope at the frames used
         drx = np.gradient(vx, ref_t)
@@ -207,8 +209,11 @@ def fit_scale_rotation(t, u, v, ref_t, ref_vx, ref_vy=None, *, offset: float | N
         if not math.isfinite(sigma_tau) or sigma_tau > 0.05 or at_edge:
             # the drive's speed hardly changes: no offset to be found; the fit at tau = 0
             found, tau = False, 0.0
-            z, A, (sx, sy), use, inside, _ = _fit_at(t, m, ref_t, ref, 0.0, keep)
-    cov = np.linalg.inv(A)
+            at_zero = _fit_at(t, m, ref_t, ref, 0.0, keep)
+            if at_zero is None:
+                raise ValueError("fewer than 10 frames with an estimate inside the reference's time span")
+            z, A, (sx, sy), use, inside, _ = at_zero
+    cov = np.linalg.pinv(A)
     s = abs(z)
     delta = math.atan2(z.imag, z.real)
     # |z| and arg z from (a, b): their gradients

@@ -9,6 +9,7 @@ import math
 import sys
 
 from ._common import positive_float, progress
+from ._sensor import add_sensor_options, apply_sensor
 
 _HELP = """\
 Measure a cam's turn share (the part of each stroke period its rounded turns
@@ -32,6 +33,10 @@ Give at least 10 frames, more for precision: about 30 pin the share to
 0.01-0.02, 100 to under 0.01. The frames may differ in lateral speed and
 in the stroke's phase; --u must exceed 0.1 vc.
 
+`mmbvel calibrate` measures the share with vc's scale and the mount's
+rotation from a drive with a reference velocity, and writes them into the
+sensor file; this command is the share alone, at a known speed.
+
 Exit status: 0 with a share, 1 when none was found (the table says why) or
 a frame could not be read, 2 for bad arguments.
 """
@@ -42,7 +47,6 @@ def add_parser(sub):
                        description=_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     for name, kw in (
         ("frames", {"nargs": "+", "metavar": "FRAME", "help": "image files from the sensor"}),
-        ("--vc", {"required": True, "type": positive_float("--vc"), "help": "modulation (stroke) speed, > 0; sets the unit of --u"}),
         ("--u", {"type": positive_float("--u"), "help": "the true longitudinal speed, in the unit of --vc"}),
         ("--speed-log", {"metavar": "CSV", "help": "a reference speed per frame instead: a log with columns t and u "
                                                    "(or speed), frame k at t = k / --fps"}),
@@ -54,6 +58,7 @@ def add_parser(sub):
         ("--json", {"action": "store_true", "help": "print the result as one JSON object"}),
     ):
         p.add_argument(name, **kw)
+    add_sensor_options(p, flags=("vc", "speed_unit"), vc_help="modulation (stroke) speed, > 0; sets the unit of --u")
     p.set_defaults(run=run)
     return p
 
@@ -73,6 +78,7 @@ def run(args) -> int:
     from ..io import FrameReadError, read_frame
     from .main import UsageError
 
+    apply_sensor(args)
     if (args.u is None) == (args.speed_log is None):
         raise UsageError("give the true speed either as --u or as --speed-log, one of them")
     if args.u is not None and not args.u > 0.1 * args.vc:
