@@ -83,10 +83,12 @@ def test_bad_vc_exits_2(frames, capsys, vc):
 
 def test_missing_vc_and_bad_method_exit_2(frames, capsys):
     """Leaving out --vc or naming an unknown method is a usage error."""
-    for argv in (["estimate", str(frames["good"])], ["estimate", str(frames["good"]), "--vc", "25", "--method", "x"]):
-        with pytest.raises(SystemExit) as exc:
-            main(argv)
-        assert exc.value.code == 2
+    # without --vc (and no sensor file) the run stops with 2 and says how to give it
+    assert main(["estimate", str(frames["good"])]) == 2
+    assert "give the modulation speed: --vc VC" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        main(["estimate", str(frames["good"]), "--vc", "25", "--method", "x"])
+    assert exc.value.code == 2
     assert "Traceback" not in capsys.readouterr().err
 
 

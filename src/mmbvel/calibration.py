@@ -123,6 +123,40 @@ def _fit_at(t, m, ref_t, ref, tau, keep):
     return z, A, (sx, sy), use, inside, cost
 
 
+def _offset_fit(t, m, ref_t, ref, keep, offset, offset_range):
+    """The fit at the given offset, or at the one that leaves the least residual: ``(fit, tau, found, sigma_tau)``."""
+    none = "fewer than 10 frames with an estimate inside the reference's time span"
+    taus = np.array([float(offset)]) if offset is not None else np.arange(-offset_range, offset_range + 1e-9, 0.01)
+    fits = [(f, tau) for f, tau in ((_fit_at(t, m, ref_t, ref, tau, keep), tau) for tau in taus) if f is not None]
+    if not fits:
+        raise ValueError(none)
+    costs = np.array([f[5] for f, _ in fits])
+    i = int(np.argmin(costs))
+    tau, found = fits[i][1], offset is None
+    if found and 0 < i < len(fits) - 1:
+        # a parabola through the grid's best and its neighbours
+        c0, c1, c2 = costs[i - 1:i + 2]
+        curv = c0 - 2 * c1 + c2
+        if curv > 0:
+            tau = tau + 0.5 * (fits[i + 1][1] - fits[i][1]) * (c0 - c2) / curv
+    fit = _fit_at(t, m, ref_t, ref, tau, keep) or fits[i][0]
+    if not found:
+        return fit, tau, False, math.nan
+    # tau's standard error from the reference's slope at the frames used
+    _, _, (sx, sy), use, _, _ = fit
+    jx = _interp(ref_t, np.gradient(ref[:, 0], ref_t), t[use] + tau)
+    jy = _interp(ref_t, np.gradient(ref[:, 1], ref_t), t[use] + tau)
+    info = np.nansum(jx**2 / sx**2 + jy**2 / sy**2)
+    sigma_tau = 1.0 / math.sqrt(info) if info > 0 else math.inf
+    if not math.isfinite(sigma_tau) or sigma_tau > 0.05 or abs(tau) > offset_range - 0.015:
+        # the drive's speed hardly changes (or the best lies at the search's edge): no offset found, the fit at 0
+        at_zero = _fit_at(t, m, ref_t, ref, 0.0, keep)
+        if at_zero is None:
+            raise ValueError(none)
+        return at_zero, 0.0, False, math.nan
+    return fit, tau, True, sigma_tau
+
+
 def fit_scale_rotation(t, u, v, ref_t, ref_vx, ref_vy=None, *, offset: float | None = None,
                        offset_range: float = OFFSET_RANGE) -> ScaleRotationFit:
     """The vc scale, the mount's rotation and the clock offset that map the read velocity onto a reference.
@@ -180,39 +214,8 @@ def fit_scale_rotation(t, u, v, ref_t, ref_vx, ref_vy=None, *, offset: float | N
     vy = np.zeros_like(vx) if ref_vy is None else np.asarray(ref_vy, dtype=float)
     ref = np.column_stack([vx, vy])
     keep = np.all(np.isfinite(m), axis=1) & np.isfinite(t)
-    if offset is not None:
-        taus = np.array([float(offset)])
-    else:
-        taus = np.arange(-offset_range, offset_range + 1e-9, 0.01)
-    fits = [(_fit_at(t, m, ref_t, ref, tau, keep), tau) for tau in taus]
-    fits = [(f, tau) for f, tau in fits if f is not None]
-    if not fits:
-        raise ValueError("fewer than 10 frames with an estimate inside the reference's time span")
-    costs = np.array([f[5] for f, _ in fits])
-    i = int(np.argmin(costs))
-    tau, found, sigma_tau = fits[i][1], offset is None, math.nan
-    if found and 0 < i < len(fits) - 1:
-        c0, c1, c2 = costs[i - 1:i + 2]
-        h = fits[i + 1][1] - fits[i][1]
-        curv = c0 - 2 * c1 + c2
-        if curv > 0:
-            tau = tau + 0.5 * h * (c0 - c2) / curv
-    z, A, (sx, sy), use, inside, _ = _fit_at(t, m, ref_t, ref, tau, keep) or fits[i][0]
-    if found:
-        # tau's standard error from the reference's slope at the frames used
-        drx = np.gradient(vx, ref_t)
-        dry = np.gradient(vy, ref_t)
-        jx, jy = _interp(ref_t, drx, t[use] + tau), _interp(ref_t, dry, t[use] + tau)
-        info = np.nansum(jx**2 / sx**2 + jy**2 / sy**2)
-        sigma_tau = 1.0 / math.sqrt(info) if info > 0 else math.inf
-        at_edge = abs(tau) > offset_range - 0.015
-        if not math.isfinite(sigma_tau) or sigma_tau > 0.05 or at_edge:
-            # the drive's speed hardly changes: no offset to be found; the fit at tau = 0
-            found, tau = False, 0.0
-            at_zero = _fit_at(t, m, ref_t, ref, 0.0, keep)
-            if at_zero is None:
-                raise ValueError("fewer than 10 frames with an estimate inside the reference's time span")
-            z, A, (sx, sy), use, inside, _ = at_zero
+    fit, tau, found, sigma_tau = _offset_fit(t, m, ref_t, ref, keep, offset, offset_range)
+    z, A, (sx, sy), use, inside, _ = fit
     cov = np.linalg.pinv(A)
     s = abs(z)
     delta = math.atan2(z.imag, z.real)
