@@ -79,7 +79,7 @@ def test_json_and_no_overwrite(drive, capsys):
     assert main(args + ["--overwrite", "--reference-offset", str(OFFSET)]) == 0
     res = json.loads(capsys.readouterr().out)
     assert res["written"] and not res["offset_found"] and res["clock_offset_s"] == OFFSET
-    assert res["before"]["u_abs_pct"] > 2.0 > 0.6 > res["after"]["u_abs_pct"]
+    assert res["before"]["u_abs_pct"] > 2.0 and res["after"]["u_abs_pct"] < 0.6
     assert read_sensor_file(out).stroke == "locked-cam"
 
 

@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 import pytest
 from scipy import ndimage
+from test_drive import SMALL, VC, _constant, _sensor
 
 from mmbvel.cli.main import main
 from mmbvel.estimator import Estimator
@@ -20,7 +21,6 @@ from mmbvel.io import read_sensor_file, read_truth, read_velocity
 from mmbvel.sim import (
     DriveMotion,
     DriveSimulator,
-    SensorConfig,
     integrate_pose,
     load_texture,
     modulation_displacement,
@@ -28,21 +28,7 @@ from mmbvel.sim import (
 )
 from mmbvel.tracking import Mount, Tracker, track_frames
 
-VC = 25.0 / 3.6  # m/s
-SMALL = (64, 96)
 TURN = 2.0  # deg, a camera a little off square on its bracket
-
-
-def _constant(u, v, w, duration=10.0):
-    t = np.array([0.0, duration])
-    one = np.ones(2)
-    return DriveMotion(t, u * one, v * one, w * one, "constant")
-
-
-def _sensor(**kw):
-    half = kw.pop("half_stroke", 40.0)
-    kw.setdefault("noise_sigma", 2.0)
-    return SensorConfig(vc=VC, speed_unit="m/s", max_step_px=0.25, **kw).with_half_stroke(half)
 
 
 @pytest.fixture(scope="module")

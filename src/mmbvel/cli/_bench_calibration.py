@@ -103,7 +103,6 @@ def _quiet(argv) -> tuple[int, str]:
 def _render(case: CalibrationCase, kind: str, folder: Path, duration: float, size: str) -> dict:
     """Render one drive of the case's sensor into ``folder`` (frames/, truth, gyro, sensor.toml); its truth."""
     from ..io import read_truth, write_csv_series
-    from ..sim import motion_from_columns  # noqa: F401  (drive_motion's)
 
     motion = drive_motion(kind, duration, case.seed + (0 if kind == "calibration" else 100))
     t = motion.t
@@ -168,7 +167,7 @@ def run_case(case: CalibrationCase, workdir, *, duration: float = 20.0, size: st
     _nominal_sensor(case, nominal)
     ref = _reference(root, root / "cal", case.seed)
     start = time.perf_counter()
-    status, out = _quiet(["calibrate", root / "cal" / "frames", "--reference", ref, "--config", nominal,
+    _, out = _quiet(["calibrate", root / "cal" / "frames", "--reference", ref, "--config", nominal,
                           "--out", root / "calibrated.toml", "--overwrite", "--json"])
     seconds = time.perf_counter() - start
     cal = json.loads(out)
