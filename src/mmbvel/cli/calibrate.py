@@ -295,6 +295,9 @@ def _fit(args, stream, ref, share, say, turning) -> dict:
         if turning is not None and turning > 0.05:
             notes.append(f"the gyro shows turns (up to {turning:.2f} rad/s): their side-slip biases a rotation taken "
                          "without vy; drive straight, or give vy")
+    elif (turning is not None and turning < 0.05) or (ref["vy"] is not None and np.subtract(*np.percentile(ref["vy"], [95, 5])) < 0.1):
+        notes.append("a straight drive: the rotation comes from v's bias alone (the lateral velocity hardly "
+                     "changes); that holds while the reference's vy is right, and a drive with turns checks it")
     if not fit.offset_found and args.reference_offset is None:
         notes.append("the clock offset could not be found (the speed changes too little); taken as 0: give "
                      "--reference-offset, or drive with speed changes")
