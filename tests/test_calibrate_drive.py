@@ -134,3 +134,24 @@ def test_too_wide_a_calibration_is_refused():
     wide = _wide({"fit": fit, "sigma_scale": 0.01}, SimpleNamespace(sigma=0.05))
     assert len(wide) == 3 and "vc's scale +- 1.00 %" in wide[0] and "give vy" in wide[1]
     assert _wide({"fit": SimpleNamespace(sigma_rotation_deg=0.01), "sigma_scale": 1e-4}, None) == []
+
+
+def test_a_run_at_one_known_speed(tmp_path, capsys):
+    """--speed S: a straight run at a steady 10 m/s gives the scale and the rotation, and no clock offset."""
+    t = np.array([0.0, 4.0])
+    write_csv_series(tmp_path / "motion.csv", {"t": t, "u": [10.0, 10.0], "v": [0.0, 0.0], "yaw_rate": [0.0, 0.0]})
+    assert main(["simulate-drive", "--motion", str(tmp_path / "motion.csv"), "-o", str(tmp_path / "d"), "--vc",
+                 f"{VC * TRUE_SCALE:.9g}", "--mount-rotation", str(TRUE_ROTATION), "--size", "128x96",
+                 "--half-stroke", "20", "--seed", "8"]) == 0
+    capsys.readouterr()
+    out = tmp_path / "s.toml"
+    assert main(["calibrate", str(tmp_path / "d" / "frames"), "--speed", "10", "--vc", str(VC), "--out", str(out),
+                 "--share-frames", "30", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["vc_scale"] == pytest.approx(TRUE_SCALE, rel=0.004)
+    assert res["rotation_deg"] == pytest.approx(TRUE_ROTATION, abs=0.1)
+    assert not res["offset_found"] and res["turn_share"] is None and res["stroke"] == "triangle"
+    assert any("could not be found" in n for n in res["notes"])
+    s = read_sensor_file(out)
+    assert s.calibration.clock_offset_s is None and s.calibration.turn_share is None
+    assert s.effective_vc == pytest.approx(VC * TRUE_SCALE, rel=0.004)
