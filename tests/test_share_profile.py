@@ -86,3 +86,15 @@ def test_share_profile_leaves_the_stream_alone(locked_frames):
     assert est.previous == first
     with pytest.raises(ValueError, match="spectral-fit"):
         Estimator(VC, "proposed").share_profile(locked_frames[0], (0.0, 0.1, 0.2), locked=True)
+
+
+def test_the_profiles_radial_groups(locked_frames):
+    frames = locked_frames[:12]
+    shares = (0.05, 0.1, 0.15)
+    default = turn_share_from_frames(frames, VC, locked=True, shares=shares)
+    eight = turn_share_from_frames(frames, VC, locked=True, shares=shares, groups=8)
+    four = turn_share_from_frames(frames, VC, locked=True, shares=shares, groups=4)
+    assert default.turn_share == eight.turn_share and default.deviance == eight.deviance  # the estimate's 8
+    assert four.error is None and four.turn_share != eight.turn_share
+    with pytest.raises(ValueError, match="groups"):
+        turn_share_from_frames(frames, VC, locked=True, shares=shares, groups=0)

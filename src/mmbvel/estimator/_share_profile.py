@@ -8,15 +8,29 @@ the right share explains the frames best. Every frame is fitted with a cam
 of each share of a grid, all on one sample set per frame
 (:meth:`Estimator.share_profile <mmbvel.estimator.Estimator.share_profile>`),
 and the deviances summed over the frames peak at the share.
+
+On 150 simulated 256 x 192 frames (u 4-25 m/s, noise 2-6 grey levels) the
+share reads low, by 0.004-0.008 locked and 0.006-0.015 unlocked on an
+asphalt texture and up to 0.023 on gravel, where sigma is 0.003-0.005: a
+misfit of the model. It is not for fitting an unlocked cam's phase per
+frame: with every frame's true phase held it comes out as low, and the
+phase integrated out (a tempered log-sum-exp of the deviance over a phase
+grid, or a Laplace-corrected profile) moves it by under 0.004. It depends on how freely the texture's
+level follows the radius: with ``groups=4`` 256 x 192 frames read it closer
+(mean error -0.003 over 32 trials, not -0.009; 28 within 0.01, not 18), but
+a locked cam of share 0.1 on 59 frames of 128 x 96 reads 0.142 +- 0.010
+with 4 groups, 0.099 +- 0.007 with 8, and 0.107, 0.125, 0.129 with 6, 16,
+2: no one number suits every frame size, so the groups stay the estimate's.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ._config import default_config
 from ._estimator import Estimator
 from ._stroke import turn_fraction
 
@@ -67,7 +81,8 @@ class TurnShareProfile:
     error: str | None = field(default=None)
 
 
-def turn_share_from_frames(frames, vc: float, *, locked: bool, shares=None, progress=None) -> TurnShareProfile:
+def turn_share_from_frames(frames, vc: float, *, locked: bool, shares=None, progress=None,
+                           groups: int | None = None) -> TurnShareProfile:
     """A cam's turn share from its frames alone, where the summed likelihood over the frames peaks.
 
     Parameters
@@ -88,6 +103,9 @@ def turn_share_from_frames(frames, vc: float, *, locked: bool, shares=None, prog
         of 0.05 (:data:`UNLOCKED_SHARES`) not.
     progress : callable, optional
         Wraps an iterable to show progress (e.g. ``tqdm.tqdm``).
+    groups : int, optional
+        The fits' radial groups, each with its own texture level and
+        background (``FitConfig.groups``); by default an estimate's (8).
 
     Returns
     -------
@@ -109,19 +127,19 @@ def turn_share_from_frames(frames, vc: float, *, locked: bool, shares=None, prog
     whatever the bins' correlation). ``u_slope`` is each frame's change of
     ln(u / vc) across the two shares about the peak, averaged.
 
-    On 150 simulated frames of 256 x 192 (u 4-25 m/s, noise 2-6 grey
-    levels) it takes about 11 s locked and 26-30 s unlocked here (twice as
-    long on a gravel texture). Its trials agree to 0.002-0.003, as sigma
-    says, but it reads the share low, by 0.004-0.008 locked and 0.006-0.015
-    unlocked on an asphalt texture and up to 0.023 on gravel: a misfit of the
-    model the sigma does not hold.
+    On 150 simulated 256 x 192 frames it takes about 11 s locked, 30 s
+    unlocked here; its trials agree to 0.001-0.004, as sigma says, but it
+    reads the share low by 0.004-0.023 (see the module's docstring).
     """
     frames = list(frames)
     if len(frames) < MIN_FRAMES:
         raise ValueError(f"need at least {MIN_FRAMES} frames to learn a turn share from them, got {len(frames)}")
     shares = _check_shares(LOCKED_SHARES if shares is None and locked else UNLOCKED_SHARES if shares is None
                            else shares)
-    est = Estimator(vc)
+    cfg = default_config()
+    if groups is not None:  # (FitConfig checks it) only the groups change: the fits are otherwise an estimate's
+        cfg = replace(cfg, fit=replace(cfg.fit, groups=groups))
+    est = Estimator(vc, config=cfg)
     dev, ru = [], []
     for f in progress(frames) if progress else frames:
         prof = est.share_profile(f, shares, locked=locked)
