@@ -41,7 +41,7 @@ What to drive: 20 s or more at 5-30 m/s, with speed changes (for the clock
 offset) and a lateral reference (vy) if you have one. Without vy the
 rotation is taken from v's bias assuming no side-slip at the sensor: drive
 straight. A calibration whose sigmas are too wide to help (vc's over
-0.2 %, the rotation's over 0.2 deg, the share's over 0.02) is not written
+0.5 %, the rotation's over 0.25 deg, the share's over 0.03) is not written
 unless --force.
 
 Exit status: 0 written, 1 not written (the sigmas too wide; see why), 2 bad
@@ -50,7 +50,7 @@ runs backwards or does not cover the frames; too few valid frames).
 """
 
 #: sigmas beyond which a calibration does not help (see the help)
-LIMITS = {"vc_scale": 0.002, "rotation_deg": 0.2, "turn_share": 0.02}
+LIMITS = {"vc_scale": 0.005, "rotation_deg": 0.25, "turn_share": 0.03}
 
 
 def add_parser(sub):

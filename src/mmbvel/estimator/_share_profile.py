@@ -34,7 +34,7 @@ from ._config import default_config
 from ._estimator import Estimator
 from ._stroke import turn_fraction
 
-__all__ = ["LOCKED_SHARES", "UNLOCKED_SHARES", "TurnShareProfile", "turn_share_from_frames"]
+__all__ = ["LOCKED_SHARES", "MODEL_SIGMA", "UNLOCKED_SHARES", "TurnShareProfile", "turn_share_from_frames"]
 
 #: the shares tried for a locked cam by default (its fits are cheap: a finer grid)
 LOCKED_SHARES = tuple(round(0.025 * k, 3) for k in range(13))
@@ -42,6 +42,10 @@ LOCKED_SHARES = tuple(round(0.025 * k, 3) for k in range(13))
 UNLOCKED_SHARES = (0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3)
 #: frames needed at least
 MIN_FRAMES = 10
+#: the share's model error, added in quadrature to the likelihood's sigma: over 32 simulated trials (150 frames of
+#: 256 x 192 each, two textures, shares 0.05-0.2, locked and unlocked) the share came out 0.011 off (RMS, mostly low),
+#: where the likelihood's own sigma said 0.003-0.005
+MODEL_SIGMA = 0.01
 
 
 @dataclass(frozen=True)
@@ -56,7 +60,8 @@ class TurnShareProfile:
         when it peaks at the grid's first share 0 (a triangle, or a share
         too small to tell). None when there is none (``error`` says why).
     sigma : float or None
-        Its standard error (see :func:`turn_share_from_frames`).
+        Its standard error: the likelihood's (``sigma_likelihood``) and the
+        model's misfit (:data:`MODEL_SIGMA`) in quadrature.
     shares : tuple of float
         The shares tried.
     deviance : tuple of float
@@ -70,6 +75,10 @@ class TurnShareProfile:
         about the share found (negative: a larger share reads u slower).
     error : str or None
         Why there is no share.
+    sigma_likelihood : float or None
+        The likelihood's own standard error (see
+        :func:`turn_share_from_frames`): the scatter from trial to trial,
+        not the model's misfit.
     """
 
     turn_share: float | None
@@ -79,6 +88,7 @@ class TurnShareProfile:
     n_frames: int
     u_slope: float | None
     error: str | None = field(default=None)
+    sigma_likelihood: float | None = None
 
 
 def turn_share_from_frames(frames, vc: float, *, locked: bool, shares=None, progress=None,
@@ -93,19 +103,15 @@ def turn_share_from_frames(frames, vc: float, *, locked: bool, shares=None, prog
     vc : float
         Modulation speed (any unit: the share does not depend on it).
     locked : bool
-        The stroke is locked to the exposure (every frame starts at the
-        bottom of the stroke, :class:`~mmbvel.estimator.LockedCam`); else its
-        phase is fitted in every frame and at every share
-        (:class:`~mmbvel.estimator.UnlockedCam`).
+        The stroke is locked to the exposure (:class:`~mmbvel.estimator.LockedCam`);
+        else its phase is fitted at every share (:class:`~mmbvel.estimator.UnlockedCam`).
     shares : sequence of float, optional
-        Turn shares to try, increasing, evenly spaced, in [0, 0.45); by
-        default 0 ... 0.3 in steps of 0.025 (:data:`LOCKED_SHARES`) locked,
-        of 0.05 (:data:`UNLOCKED_SHARES`) not.
+        Turn shares to try, increasing, evenly spaced, in [0, 0.45); by default
+        :data:`LOCKED_SHARES` (steps of 0.025) or :data:`UNLOCKED_SHARES` (0.05).
     progress : callable, optional
-        Wraps an iterable to show progress (e.g. ``tqdm.tqdm``).
+        Wraps an iterable to show progress (``tqdm.tqdm``).
     groups : int, optional
-        The fits' radial groups, each with its own texture level and
-        background (``FitConfig.groups``); by default an estimate's (8).
+        The fits' radial groups (``FitConfig.groups``); an estimate's (8) by default.
 
     Returns
     -------
@@ -124,12 +130,14 @@ def turn_share_from_frames(frames, vc: float, *, locked: bool, shares=None, prog
     bins (the frames' own misfit shows in it), and the sandwich estimate
     ``sqrt(sum_i g_i^2) / |l''|`` from each frame's slope g_i of its
     log-likelihood at the share (the frames are independent; it holds
-    whatever the bins' correlation). ``u_slope`` is each frame's change of
+    whatever the bins' correlation): ``sigma_likelihood``. ``sigma`` adds
+    the model's misfit, :data:`MODEL_SIGMA`, in quadrature. ``u_slope`` is each frame's change of
     ln(u / vc) across the two shares about the peak, averaged.
 
     On 150 simulated 256 x 192 frames it takes about 11 s locked, 30 s
-    unlocked here; its trials agree to 0.001-0.004, as sigma says, but it
-    reads the share low by 0.004-0.023 (see the module's docstring).
+    unlocked here; its trials agree to 0.001-0.004, as ``sigma_likelihood``
+    says, but it reads the share low by 0.004-0.023 (see the module's
+    docstring), which ``sigma`` covers.
     """
     frames = list(frames)
     if len(frames) < MIN_FRAMES:
@@ -161,7 +169,8 @@ def turn_share_from_frames(frames, vc: float, *, locked: bool, shares=None, prog
     share, sigma, j = _peak(np.asarray(shares), dev, total, k, scale=est.config.cam.sigma_scale)
     # d ln u / d share across the neighbours of the share found
     slope = np.log(ru[:, j + 1] / ru[:, j - 1]) / (shares[j + 1] - shares[j - 1])
-    return TurnShareProfile(share, sigma, u_slope=float(np.mean(slope)), **out)
+    return TurnShareProfile(share, math.hypot(sigma, MODEL_SIGMA), u_slope=float(np.mean(slope)),
+                            sigma_likelihood=sigma, **out)
 
 
 def _check_shares(shares) -> tuple:
