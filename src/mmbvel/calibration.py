@@ -123,6 +123,28 @@ def _fit_at(t, m, ref_t, ref, tau, keep):
     return z, A, (sx, sy), use, inside, cost
 
 
+def _correlation_inflation(t, m, ref_t, ref, tau, z, use):
+    """How much the residuals' correlation from frame to frame widens the sigmas, forward and left.
+
+    Consecutive frames share their errors in part (the same stretch of road,
+    a slowly changing stroke phase), so the residuals hold fewer independent
+    samples than frames: an AR(1) series of lag-one correlation rho widens a
+    mean's standard error by sqrt((1 + rho) / (1 - rho)).
+    """
+    order = np.argsort(t[use])
+    r = np.column_stack([_interp(ref_t, ref[:, 0], t[use] + tau), _interp(ref_t, ref[:, 1], t[use] + tau)])[order]
+    mm = m[use][order]
+    e = r - np.column_stack([z.real * mm[:, 0] - z.imag * mm[:, 1], z.real * mm[:, 1] + z.imag * mm[:, 0]])
+    out = []
+    for k in range(2):
+        x = e[:, k] - e[:, k].mean()
+        den = float(x @ x)
+        rho = float(x[1:] @ x[:-1]) / den if den > 0 and x.size > 2 else 0.0
+        rho = min(max(rho, 0.0), 0.98)
+        out.append(math.sqrt((1 + rho) / (1 - rho)))
+    return out[0], out[1]
+
+
 def _offset_fit(t, m, ref_t, ref, keep, offset, offset_range):
     """The fit at the given offset, or at the one that leaves the least residual: ``(fit, tau, found, sigma_tau)``."""
     none = "fewer than 10 frames with an estimate inside the reference's time span"
@@ -192,7 +214,8 @@ def fit_scale_rotation(t, u, v, ref_t, ref_vx, ref_vy=None, *, offset: float | N
     z = s exp(i delta) is the weighted least-squares solution of
     r_k = z m_k (module notes), the forward and leftward residuals each
     weighted by their robust variance, frames beyond 4 robust sigmas left
-    out. The standard errors are the inverse normal matrix's. tau
+    out. The standard errors are the inverse normal matrix's, widened for
+    the residuals' correlation from frame to frame (an AR(1) model). tau
     minimises the weighted residual on a grid (10 ms) refined by a
     parabola; its standard error is sigma / sqrt(sum |dr/dt|^2).
 
@@ -222,10 +245,11 @@ def fit_scale_rotation(t, u, v, ref_t, ref_vx, ref_vy=None, *, offset: float | N
     # |z| and arg z from (a, b): their gradients
     ga = np.array([z.real, z.imag]) / s
     gd = np.array([-z.imag, z.real]) / s**2
+    fx, fy = _correlation_inflation(t, m, ref_t, ref, tau, z, use)
     return ScaleRotationFit(
-        scale=float(s), sigma_scale=float(math.sqrt(ga @ cov @ ga)),
-        rotation_deg=math.degrees(delta), sigma_rotation_deg=math.degrees(math.sqrt(gd @ cov @ gd)),
-        offset=float(tau), sigma_offset=float(sigma_tau) if found else math.nan, offset_found=found,
+        scale=float(s), sigma_scale=float(fx * math.sqrt(ga @ cov @ ga)),
+        rotation_deg=math.degrees(delta), sigma_rotation_deg=math.degrees(fy * math.sqrt(gd @ cov @ gd)),
+        offset=float(tau), sigma_offset=float(max(fx, fy) * sigma_tau) if found else math.nan, offset_found=found,
         residual_sigma=(float(sx), float(sy)), n_frames=int(use.sum()), n_outliers=int(inside.sum() - use.sum()))
 
 

@@ -95,16 +95,14 @@ def run(args) -> int:
         raise UsageError(f"--share-frames must be at least 10, got {args.share_frames}")
     turning = _gyro_turning(args)
     say = _say(args)
-    before = _stream_pass(args, args.stroke, keep=args.share_frames, desc="reading")
+    # a sample of the drive with the sensor file's settings: the frames for the turn share and the "before" errors
+    every = max(1, _frame_count(args) // args.share_frames)
+    before = _stream_pass(args, args.stroke, every=every, keep=True, desc="sampling")
     ref = _reference(args, before)
     fast = [f for f, u in zip(before["frames"], before["frame_u"]) if u > 0.15 * args.vc]
-    share, stroke_kind = _turn_share(args, fast, say)
-    after = before
-    stroke = args.stroke
-    if share is not None:
-        stroke = _stroke_options(stroke_kind, share.turn_share)
-        if stroke != args.stroke:
-            after = _stream_pass(args, stroke, keep=0, desc="with the turn share")
+    share, stroke_kind = _turn_share(args, fast[:args.share_frames], say)
+    stroke = args.stroke if share is None else _stroke_options(stroke_kind, share.turn_share)
+    after = before if every == 1 and stroke == args.stroke else _stream_pass(args, stroke, desc="every frame")
     result = _fit(args, after, ref, share, say, turning)
     result["before"] = _errors(before, ref, result["fit"], calibrated=False)
     result["after"] = _errors(after, ref, result["fit"], calibrated=True)
@@ -139,11 +137,11 @@ def _gyro_turning(args):
     return float(np.max(np.abs(rate - np.median(rate)))) if rate.size else 0.0
 
 
-def _stream_pass(args, stroke, *, keep: int, desc: str) -> dict:
-    """Every frame through an unfiltered Tracker with the nominal mount: the read velocity at the sensor (m/s).
+def _stream_pass(args, stroke, *, every: int = 1, keep: bool = False, desc: str) -> dict:
+    """The frames through an unfiltered Tracker with the nominal mount: the read velocity at the sensor (m/s).
 
-    Keeps up to ``keep`` frames, evenly spread over the valid ones, for the
-    turn share.
+    ``every``: only every so many frames (a sample of the drive); ``keep``:
+    keep the frames that gave a velocity (for the turn share) and their u.
     """
     import numpy as np
 
@@ -158,49 +156,53 @@ def _stream_pass(args, stroke, *, keep: int, desc: str) -> dict:
     except FrameSourceError as exc:
         raise UsageError(str(exc)) from None
     try:
-        est = Estimator(args.vc, args.method, speed_unit=args.speed_unit, frame_interval=1.0 / source.fps, **stroke)
+        est = Estimator(args.vc, args.method, speed_unit=args.speed_unit, frame_interval=every / source.fps, **stroke)
         mount = Mount(rotation_deg=args.mount_rotation, mirror=args.mount_mirror, speed_unit=args.speed_unit)
         tracker = Tracker(est, mount=mount, velocity_filter=None, exposure=args.exposure)
     except ValueError as exc:
         source.close()
         raise UsageError(str(exc)) from None
     k = SPEED_UNITS[args.speed_unit]
-    t, u, v, frames, unreadable = [], [], [], [], 0
+    t, u, v, frames, frame_u = [], [], [], [], []
+    seen = unreadable = 0
     total = source.total
-    every = max(1, (total or 0) // keep) if keep else 0
+    last = {}
+
+    def sampled():
+        for item in source:
+            if item[0] % every == 0:
+                last["frame"] = item[2]  # the frame track_frames takes next
+                yield item
+
     try:
-        for step in track_frames(tracker, progress(source, desc=desc, total=total)):
-            row = step.row
+        for step in track_frames(tracker, progress(sampled(), desc=desc, total=total and -(-total // every))):
+            seen += 1
             unreadable += not step.readable
+            row = step.row
             if row.status != "raw":
                 continue
             t.append(row.t)
             u.append(row.u * k)
             v.append(row.v * k)
-            if keep and len(t) % every == 0 and len(frames) < keep:
-                frames.append((step.index, row.u))
+            if keep:
+                frames.append(last["frame"])
+                frame_u.append(row.u)
     finally:
         source.close()
-    out = {"t": np.asarray(t), "u": np.asarray(u), "v": np.asarray(v), "n_frames": step.index + 1 if t else 0,
-           "unreadable": unreadable, "check": est.turn_check, "frames": [], "frame_u": []}
-    if keep and frames:
-        out["frames"], out["frame_u"] = _frames_at(args, [i for i, _ in frames]), [fu for _, fu in frames]
-    return out
+    return {"t": np.asarray(t), "u": np.asarray(u), "v": np.asarray(v), "n_frames": seen, "unreadable": unreadable,
+            "check": est.turn_check, "frames": frames, "frame_u": frame_u}
 
 
-def _frames_at(args, indices) -> list:
-    """The frames of the input at ``indices`` (a second read of the source)."""
-    from ..io import open_source
+def _frame_count(args) -> int:
+    """Frames in the input (0 when its source does not say)."""
+    from ..io import FrameSourceError, open_source
+    from .main import UsageError
 
-    want = set(indices)
-    got = {}
-    with open_source(args.input, args.fps) as source:
-        for index, _t, frame, _err in source:
-            if index in want and frame is not None:
-                got[index] = frame
-            if len(got) == len(want) or index > max(want):
-                break
-    return [got[i] for i in indices if i in got]
+    try:
+        with open_source(args.input, args.fps) as source:
+            return int(source.total or 0)
+    except FrameSourceError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def _reference(args, stream) -> dict:
