@@ -8,13 +8,11 @@ import math
 import cv2
 import numpy as np
 import pytest
-
-from mmbvel.io import read_sensor_file
 from scipy import ndimage
 
 import mmbvel
 from mmbvel.cli.main import main
-from mmbvel.io import read_encoder, read_gyro, read_truth
+from mmbvel.io import read_encoder, read_gyro, read_sensor_file, read_truth
 from mmbvel.sim import (
     GRAVITY,
     SCENARIOS,
@@ -226,9 +224,10 @@ def test_baseline_frames_move_with_the_ground(asphalt):
     assert (dx, dy) == (round(u / fps * 1000), round(v / fps * 1000))  # (50, 10) px
 
 
-def _reference_frame(sim, k, *, yaw_sign=1.0, n=1500):
-    """Brute force from the stated convention: average the ground at P_cam + R(psi) (-(q - (0, m - m_c))) / scale,
-    the camera point being the centre of the swept view (the stroke's mean displacement m_c)."""
+def _reference_frame(sim, k, mount_deg=0.0, *, yaw_sign=1.0, n=1500):
+    """Brute force from the stated convention: average the ground at P_cam + R(psi + a) (-(q - (0, m - m_c))) / scale
+    over the exposure, the camera point being the centre of the swept view (the stroke's mean displacement m_c) and a
+    the camera's turn on its bracket."""
     s = sim.sensor
     H, W = s.shape
     T = s.exposure
@@ -245,12 +244,14 @@ def _reference_frame(sim, k, *, yaw_sign=1.0, n=1500):
     xc, yc = sim.camera_offset
     tex = sim.texture.astype(float)
     acc = np.zeros((H, W))
+    a = math.radians(mount_deg)
     for xi, yi, p, mi in zip(x, y, psi, stroke):
         c, sn = math.cos(p), math.sin(p)
         px, py = xi + c * xc - sn * yc, yi + sn * xc + c * yc
+        cv, sv = math.cos(p + a), math.sin(p + a)
         ax, ay = qx, qy - mi
-        X = px - (c * ax - sn * ay) / sc
-        Y = py - (sn * ax + c * ay) / sc
+        X = px - (cv * ax - sv * ay) / sc
+        Y = py - (sv * ax + cv * ay) / sc
         acc += ndimage.map_coordinates(tex, [r0 - Y * sc, c0 + X * sc], order=1, mode="grid-wrap")
     return acc / n
 

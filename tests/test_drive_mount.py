@@ -12,8 +12,7 @@ import math
 import cv2
 import numpy as np
 import pytest
-from scipy import ndimage
-from test_drive import SMALL, VC, _constant, _sensor
+from test_drive import SMALL, VC, _constant, _reference_frame, _sensor
 
 from mmbvel.cli.main import main
 from mmbvel.estimator import Estimator
@@ -21,9 +20,7 @@ from mmbvel.io import read_sensor_file, read_truth, read_velocity
 from mmbvel.sim import (
     DriveMotion,
     DriveSimulator,
-    integrate_pose,
     load_texture,
-    modulation_displacement,
     scenario_motion,
 )
 from mmbvel.tracking import Mount, Tracker, track_frames
@@ -68,35 +65,6 @@ def test_zero_rotation_renders_the_default_mount_bit_for_bit(asphalt, case):
 
 
 # --------------------------------------------------------------------------- the geometry, pixel by pixel
-def _reference_frame(sim, k, mount_deg, *, n=1500):
-    """Brute force from the stated convention: average the ground at P_cam + R(psi + a) (-(q - (0, m - m_c))) / scale
-    over the exposure (the camera point the centre of the swept view, a the camera's turn on its bracket)."""
-    s = sim.sensor
-    H, W = s.shape
-    T = s.exposure
-    tau = (np.arange(n) + 0.5) / n * T
-    x, y, psi = integrate_pose(sim.motion, sim.times[k] - T / 2 + tau, step=1e-4)
-    stroke = modulation_displacement(tau, s) * s.px_per_unit_time
-    stroke -= stroke.mean()  # tau covers the exposure evenly: the mean is the stroke's centre
-    qy, qx = np.mgrid[0:H, 0:W].astype(float)
-    qx -= (W - 1) / 2
-    qy -= (H - 1) / 2
-    (c0, r0), sc = sim.texture_origin, s.scale
-    xc, yc = sim.camera_offset
-    tex = sim.texture.astype(float)
-    acc = np.zeros((H, W))
-    a = math.radians(mount_deg)
-    for xi, yi, p, mi in zip(x, y, psi, stroke):
-        c, sn = math.cos(p), math.sin(p)
-        px, py = xi + c * xc - sn * yc, yi + sn * xc + c * yc
-        cv, sv = math.cos(p + a), math.sin(p + a)
-        ax, ay = qx, qy - mi
-        X = px - (cv * ax - sv * ay) / sc
-        Y = py - (sv * ax + cv * ay) / sc
-        acc += ndimage.map_coordinates(tex, [r0 - Y * sc, c0 + X * sc], order=1, mode="grid-wrap")
-    return acc / n
-
-
 @pytest.mark.parametrize("case", ["travel and turn, offset camera", "translation at the mid heading"])
 def test_a_turned_camera_matches_the_brute_force_view(asphalt, case):
     """With the camera turned by 30 deg the frame is the ground seen through the turned image axes.
