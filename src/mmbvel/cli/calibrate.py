@@ -51,6 +51,11 @@ runs backwards or does not cover the frames; too few valid frames).
 
 #: sigmas beyond which a calibration does not help (see the help)
 LIMITS = {"vc_scale": 0.005, "rotation_deg": 0.25, "turn_share": 0.03}
+#: the fit's model errors, added to its sigmas in quadrature: on `mmbvel bench calibration`'s four sensors the
+#: rotation came out 0.009-0.036 deg off, all the same way, and the clock offset 0.5-3 ms, where the least-squares
+#: sigmas said 0.004-0.010 deg and 0.4-1.2 ms (the estimator's small biases, which the fit does not see)
+ROTATION_MODEL_SIGMA = 0.02
+OFFSET_MODEL_SIGMA = 0.002
 
 
 def add_parser(sub):
@@ -276,6 +281,8 @@ def _turn_share(args, frames, say):
 
 def _fit(args, stream, ref, share, say, turning) -> dict:
     """The scale and rotation fit, with the share's sigma carried into the scale's; the drive's diagnostics."""
+    from dataclasses import replace
+
     import numpy as np
 
     from ..calibration import fit_scale_rotation
@@ -286,6 +293,8 @@ def _fit(args, stream, ref, share, say, turning) -> dict:
                                  offset=args.reference_offset)
     except ValueError as exc:
         raise UsageError(f"cannot calibrate: {exc}") from None
+    fit = replace(fit, sigma_rotation_deg=math.hypot(fit.sigma_rotation_deg, ROTATION_MODEL_SIGMA),
+                  sigma_offset=math.hypot(fit.sigma_offset, OFFSET_MODEL_SIGMA))
     sigma_scale = fit.sigma_scale
     if share is not None and share.u_slope is not None and math.isfinite(share.u_slope):
         # u moves by u_slope per unit of share: the share's error moves the scale the other way
