@@ -21,9 +21,10 @@ its bracket), and a cam's turn share, each with its standard error; then
 write them into the sensor file --out, the input file's other settings
 kept. Track with it: mmbvel track INPUT --config SENSOR.toml.
 
-INPUT and the sensor options are track's (a folder of frames, a video; --vc,
---fps, --config, ...). REF.csv has the header t,vx or t,vx,vy: seconds on
-the frames' clock, the forward and leftward velocity at the sensor in m/s
+INPUT and the sensor options are track's (a folder of frames, a video, a
+ROS 2 bag; --vc, --fps, --config, ...). REF.csv has the header t,vx or
+t,vx,vy: seconds on the frames' clock (a bag's: from its first image's
+stamp), the forward and leftward velocity at the sensor in m/s
 (a GNSS/INS, a rolling road), at any rate; --speed S instead for a run at
 one known forward speed S (m/s) without side-slip. A constant clock offset
 between the frames and the reference is found (within +-0.5 s, when the
@@ -80,6 +81,7 @@ def add_parser(sub):
                                    "else 30); a video's own rate by default")
     p.add_argument("--gyro", metavar="GYRO.csv", help="yaw-rate log t,yaw_rate (s, rad/s CCW): says how much the "
                                                       "drive turned (the reference is at the sensor: no lever arm)")
+    p.add_argument("--image-topic", metavar="TOPIC", help="a ROS 2 bag INPUT's image topic (default: its only one)")
     p.add_argument("--method", default=DEFAULT_METHOD, choices=METHODS, help=f"estimator (default: {DEFAULT_METHOD})")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
     p.set_defaults(run=run)
@@ -157,7 +159,7 @@ def _stream_pass(args, stroke, *, every: int = 1, keep: bool = False, desc: str)
     from .main import UsageError
 
     try:
-        source = open_source(args.input, args.fps)
+        source = open_source(args.input, args.fps, image_topic=args.image_topic)
     except FrameSourceError as exc:
         raise UsageError(str(exc)) from None
     try:
@@ -204,7 +206,7 @@ def _frame_count(args) -> int:
     from .main import UsageError
 
     try:
-        with open_source(args.input, args.fps) as source:
+        with open_source(args.input, args.fps, image_topic=args.image_topic) as source:
             return int(source.total or 0)
     except FrameSourceError as exc:
         raise UsageError(str(exc)) from None

@@ -17,9 +17,11 @@ _HELP = """\
 Estimate the velocity of every frame of INPUT with one estimator, smooth it
 with a Kalman filter, and dead-reckon the path with the heading from a gyro
 (paper Sec. V-E-4). INPUT is a folder of frames (PNG, JPEG, TIFF, sorted by
-name; frame k at t = k/fps), a video file (its own timestamps), or a camera
-index (0, 1, ...). Writes, flushed row by row so an interrupted run keeps
-what it did:
+name; frame k at t = k/fps), a video file (its own timestamps), a camera
+index (0, 1, ...), or a ROS 2 bag (a directory with metadata.yaml, or a
+.mcap / .db3 file: the frames of --image-topic, timed by their stamps from
+the first one's; --imu-topic for the yaw rate). Writes, flushed row by row
+so an interrupted run keeps what it did:
 
   DIR/velocity.csv    t,u,v,sigma_u,sigma_v,valid,slip_deg,distance_m,quality:
                       the CG's forward (u) and leftward (v) velocity in the
@@ -74,7 +76,12 @@ def add_parser(sub):
     p.add_argument("-o", "--out", required=True, metavar="DIR", help="output folder for velocity.csv and trajectory.tum")
     add_sensor_options(p, fps_help="frame rate: a folder's frames are k/fps apart (default: the sensor file's, else 30); "
                                    "a video's own rate by default")
-    p.add_argument("--gyro", metavar="GYRO.csv", help="yaw-rate log t,yaw_rate (s, rad/s CCW) for the heading")
+    gyro = p.add_mutually_exclusive_group()
+    gyro.add_argument("--gyro", metavar="GYRO.csv", help="yaw-rate log t,yaw_rate (s, rad/s CCW) for the heading")
+    gyro.add_argument("--imu-topic", metavar="TOPIC",
+                      help="a ROS 2 bag INPUT's sensor_msgs/msg/Imu topic: its angular_velocity.z is the yaw rate")
+    p.add_argument("--image-topic", metavar="TOPIC",
+                   help="a ROS 2 bag INPUT's image topic (sensor_msgs/msg/Image or CompressedImage; default: its only one)")
     p.add_argument("--stationary-start", metavar="S", type=float, default=0.0,
                    help="the vehicle stands still for the first S seconds: the gyro's bias is taken as its mean "
                         "yaw rate then and removed, and the velocity is held at zero (zero-velocity updates)")
@@ -121,6 +128,8 @@ def run(args) -> int:
     vel_path, tum_path = _output_paths(args)
     gyro, gyro_bias = _gyro(args)
     source, tracker = _tracker(args)
+    if args.imu_topic:
+        gyro, gyro_bias = _imu_gyro(args, source)
     vel, tum = _writers(args, source, vel_path, tum_path)
     say = _Messages()
     _notes(say, args, source, tracker, gyro, gyro_bias)
@@ -211,15 +220,36 @@ def _gyro(args):
         raise UsageError(f"bad gyro log: {args.gyro}: {exc}") from None
 
 
-def _tracker(args):
-    """The frame source and the Tracker for it, from the arguments."""
-    from ..estimator import Estimator
-    from ..io import FrameSourceError, open_source
-    from ..tracking import CHI2_2DOF_999, Mount, Tracker, VelocityFilter
+def _imu_gyro(args, source):
+    """The yaw rate of the bag's --imu-topic on the frames' clock, as a GyroInterpolator, its stationary bias removed."""
+    from ..io import FrameSourceError, read_imu_yaw_rate
+    from ..kinematics import unbiased_yaw_rate
+    from ..tracking import GyroInterpolator
     from .main import UsageError
 
     try:
-        source = open_source(args.input, args.fps)
+        log = read_imu_yaw_rate(args.input, args.imu_topic, source.t0)
+        rate, bias = unbiased_yaw_rate(log["t"], log["yaw_rate"], args.stationary_start)
+        return GyroInterpolator(log["t"], rate), bias
+    except FrameSourceError as exc:
+        source.close()
+        raise UsageError(str(exc)) from None
+    except ValueError as exc:
+        source.close()
+        raise UsageError(f"--imu-topic {args.imu_topic}: {exc}") from None
+
+
+def _tracker(args):
+    """The frame source and the Tracker for it, from the arguments."""
+    from ..estimator import Estimator
+    from ..io import FrameSourceError, is_rosbag, open_source
+    from ..tracking import CHI2_2DOF_999, Mount, Tracker, VelocityFilter
+    from .main import UsageError
+
+    if args.imu_topic and not is_rosbag(args.input):
+        raise UsageError(f"--imu-topic is for a ROS 2 bag INPUT; {args.input!r} is not one (use --gyro GYRO.csv)")
+    try:
+        source = open_source(args.input, args.fps, image_topic=args.image_topic)
     except FrameSourceError as exc:
         raise UsageError(str(exc)) from None
     try:
@@ -260,6 +290,11 @@ def _notes(say, args, source, tracker, gyro, gyro_bias) -> None:
     from ..tracking import ExposureCorrector
     from ._common import stroke_name
 
+    for w in getattr(source, "warnings", ()):
+        say.warn(w)
+    if source.kind == "rosbag":
+        say.note(f"ROS 2 bag {source.name}: {source.total} images on {source.topic} ({source.msgtype}), t from the "
+                 f"first one's stamp {source.t0:.9f} s, {source.fps:.4g} frames/s")
     if args.config:
         say.note(f"sensor file {args.config}: vc = {args.vc:.6g} {args.speed_unit}, stroke {stroke_name(args.stroke)}, "
                  f"mount rotation {args.mount_rotation:+.3f} deg" + (", mirrored" if args.mount_mirror else "")
@@ -269,7 +304,7 @@ def _notes(say, args, source, tracker, gyro, gyro_bias) -> None:
         say.note(f"stationary for the first {args.stationary_start:g} s: gyro bias {gyro_bias:+.6f} rad/s removed, "
                  "velocity held at zero then")
     if gyro is None:
-        say.note("no --gyro: the heading stays 0 (a straight-line trajectory)")
+        say.note("no --gyro (or --imu-topic): the heading stays 0 (a straight-line trajectory)")
         if any(args.camera_offset):
             say.note("--camera-offset has no effect without --gyro (no yaw rate for the lever arm)")
     if args.exposure is not None and tracker.exposure is None:

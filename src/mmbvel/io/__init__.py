@@ -31,6 +31,7 @@ from ._sensor_file import (
     write_sensor_file,
     write_text_atomic,
 )
+from ._rosbag import BAG_SUFFIXES, RosbagSource, decode_image, is_rosbag, read_imu_yaw_rate
 from ._sources import IMAGE_EXTENSIONS, FrameSource, FrameSourceError, Prefetcher, open_source
 
 __all__ = [
@@ -55,6 +56,11 @@ __all__ = [
     "FrameSourceError",
     "Prefetcher",
     "open_source",
+    "BAG_SUFFIXES",
+    "RosbagSource",
+    "decode_image",
+    "is_rosbag",
+    "read_imu_yaw_rate",
     "STROKE_KINDS",
     "Calibrated",
     "Calibration",

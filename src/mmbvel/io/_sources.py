@@ -180,8 +180,8 @@ class _CaptureSource(FrameSource):
             self.close()
 
 
-def open_source(input, fps: float | None = None) -> FrameSource:
-    """Open a folder of frames, a video file or a camera as a frame stream.
+def open_source(input, fps: float | None = None, *, image_topic: str | None = None) -> FrameSource:
+    """Open a folder of frames, a video file, a ROS 2 bag or a camera as a frame stream.
 
     Parameters
     ----------
@@ -194,7 +194,11 @@ def open_source(input, fps: float | None = None) -> FrameSource:
         Frame rate. A folder's frame k is at t = k / fps (30 by default); a
         video uses its own timestamps (CAP_PROP_POS_MSEC), falling back to
         counting frames at fps (the video's own rate by default); a camera
-        is timed by the wall clock.
+        is timed by the wall clock. A ROS 2 bag (a directory with
+        metadata.yaml, or a .mcap / .db3 file) is timed by its images'
+        stamps (:class:`~mmbvel.io.RosbagSource`).
+    image_topic : str, optional
+        A bag's image topic (by default its only one).
 
     Returns
     -------
@@ -214,6 +218,13 @@ def open_source(input, fps: float | None = None) -> FrameSource:
     if isinstance(input, int) and not isinstance(input, bool):
         return _open_camera(input, fps)
     p = Path(input)
+    from ._rosbag import RosbagSource, is_rosbag
+
+    if is_rosbag(p):
+        return RosbagSource(p, image_topic, fps)
+    if image_topic is not None:
+        raise FrameSourceError(f"--image-topic is for a ROS 2 bag; {str(p)!r} is not one (a directory with "
+                               "metadata.yaml, or a .mcap / .db3 file)")
     if p.is_dir():
         return _FolderSource(p, fps or _DEFAULT_FPS)
     if p.exists():

@@ -1,0 +1,231 @@
+"""ROS 2 bags as inputs: the frames of an image topic and the yaw rate of an IMU topic, read with ``rosbags``.
+
+A bag is a directory with ``metadata.yaml`` or a bare ``.mcap`` / ``.db3``
+file; ``rosbags`` (pure Python, the ``[ros]`` extra) reads both, with its own
+type store: no ROS installation is needed. Images are
+``sensor_msgs/msg/Image`` (mono8, mono16, rgb8, bgr8, rgba8, bgra8) or
+``sensor_msgs/msg/CompressedImage`` (png, jpeg); a frame's time is its
+``header.stamp``, a zero stamp falling back to the bag's receive time.
+Times are seconds from the first image's stamp (:attr:`RosbagSource.t0`
+holds that stamp), so that they start at 0 as a folder's frames do; an IMU
+topic's samples are put on the same clock.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ._sources import FrameSource, FrameSourceError
+
+__all__ = ["BAG_SUFFIXES", "IMAGE_TYPES", "RosbagSource", "decode_image", "is_rosbag", "read_imu_yaw_rate"]
+
+#: bare bag files by their suffix
+BAG_SUFFIXES = (".mcap", ".db3")
+IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
+IMU_TYPE = "sensor_msgs/msg/Imu"
+_ENCODINGS = ("mono8", "mono16", "8uc1", "16uc1", "rgb8", "bgr8", "rgba8", "bgra8")
+
+
+def is_rosbag(path) -> bool:
+    """Whether ``path`` is a ROS 2 bag: a directory with metadata.yaml, or a .mcap / .db3 file."""
+    p = Path(path)
+    return (p.is_dir() and (p / "metadata.yaml").is_file()) or (p.is_file() and p.suffix.lower() in BAG_SUFFIXES)
+
+
+def _reader(path):
+    try:
+        from rosbags.highlevel import AnyReader
+        from rosbags.typesys import Stores, get_typestore
+    except ImportError:
+        raise FrameSourceError("reading a ROS 2 bag needs rosbags: pip install 'mmbvel[ros]'") from None
+    try:
+        reader = AnyReader([Path(path)], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
+        reader.open()
+    except Exception as exc:  # rosbags raises its own errors for a bag it cannot open
+        raise FrameSourceError(f"cannot open {str(path)!r} as a ROS 2 bag: {exc}") from None
+    return reader
+
+
+def _pick_topic(reader, topic: str | None, types, what: str, flag: str):
+    """The connection of ``topic``, or of the bag's only topic of ``types``; a FrameSourceError naming them else."""
+    listing = ", ".join(f"{c.topic} ({c.msgtype})" for c in reader.connections) or "none"
+    if topic is not None:
+        conns = [c for c in reader.connections if c.topic == topic]
+        if not conns:
+            raise FrameSourceError(f"the bag has no topic {topic!r}; its topics: {listing}")
+        if conns[0].msgtype not in types:
+            raise FrameSourceError(f"{flag} {topic!r} is a {conns[0].msgtype}, not {' or '.join(types)}")
+        return conns
+    conns = [c for c in reader.connections if c.msgtype in types]
+    topics = sorted({c.topic for c in conns})
+    if not topics:
+        raise FrameSourceError(f"the bag has no {what} topic ({' or '.join(types)}); its topics: {listing}")
+    if len(topics) > 1:
+        raise FrameSourceError(f"the bag has {len(topics)} {what} topics ({', '.join(topics)}): name one with {flag}")
+    return conns
+
+
+def _stamp(header) -> float:
+    return float(header.stamp.sec) + 1e-9 * float(header.stamp.nanosec)
+
+
+def decode_image(msg, msgtype: str) -> np.ndarray:
+    """A grey frame from a ``sensor_msgs`` Image or CompressedImage message (uint8, or uint16 for mono16).
+
+    Raises
+    ------
+    ValueError
+        For an encoding or format it does not read, or data of the wrong size.
+    """
+    import cv2
+
+    if msgtype.endswith("CompressedImage"):
+        fmt = str(msg.format).lower()
+        if not any(k in fmt for k in ("png", "jpeg", "jpg")):
+            raise ValueError(f"compressed format {msg.format!r} is not png or jpeg")
+        img = cv2.imdecode(np.frombuffer(bytes(msg.data), np.uint8), cv2.IMREAD_UNCHANGED)
+        if img is None:
+            raise ValueError(f"the {msg.format} data does not decode")
+        if img.ndim == 3:
+            img = cv2.cvtColor(img, cv2.COLOR_BGRA2GRAY if img.shape[2] == 4 else cv2.COLOR_BGR2GRAY)
+        return img
+    enc = str(msg.encoding).lower()
+    if enc not in _ENCODINGS:
+        raise ValueError(f"image encoding {msg.encoding!r} is not one of {', '.join(_ENCODINGS)}")
+    h, w, step = int(msg.height), int(msg.width), int(msg.step)
+    data = np.frombuffer(bytes(msg.data), np.uint8)
+    if data.size < h * step or h <= 0 or w <= 0:
+        raise ValueError(f"{data.size} bytes of data for a {w} x {h} image with {step} bytes a row")
+    rows = data[: h * step].reshape(h, step)
+    if enc in ("mono16", "16uc1"):
+        img = rows[:, : 2 * w].copy().view(">u2" if msg.is_bigendian else "<u2").astype(np.uint16)
+        return img.reshape(h, w)
+    channels = {"mono8": 1, "8uc1": 1, "rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4}[enc]
+    img = rows[:, : channels * w].reshape(h, w, channels) if channels > 1 else rows[:, :w].copy()
+    if channels == 1:
+        return img
+    code = {"rgb8": cv2.COLOR_RGB2GRAY, "bgr8": cv2.COLOR_BGR2GRAY, "rgba8": cv2.COLOR_RGBA2GRAY,
+            "bgra8": cv2.COLOR_BGRA2GRAY}[enc]
+    return cv2.cvtColor(np.ascontiguousarray(img), code)
+
+
+class RosbagSource(FrameSource):
+    """The frames of one image topic of a ROS 2 bag, timed by their stamps (see the module notes).
+
+    Parameters
+    ----------
+    path : str or path
+        The bag (a directory, or a .mcap / .db3 file).
+    image_topic : str, optional
+        The topic; by default the bag's only image topic.
+    fps : float, optional
+        The frame rate the estimator assumes between frames; by default the
+        median interval of the stamps.
+
+    Attributes
+    ----------
+    topic, msgtype : str
+    t0 : float
+        The first image's stamp (s, the ROS clock): frame times are from it.
+    warnings : list of str
+        What the reading noticed (zero stamps taken from the receive time).
+    """
+
+    kind = "rosbag"
+
+    def __init__(self, path, image_topic: str | None = None, fps: float | None = None):
+        self._reader = _reader(path)
+        try:
+            conns = _pick_topic(self._reader, image_topic, IMAGE_TYPES, "image", "--image-topic")
+            self._conns = conns
+            self.topic, self.msgtype = conns[0].topic, conns[0].msgtype
+            total = sum(c.msgcount for c in conns)
+            self.warnings = []
+            self._stamps = self._read_stamps()
+        except BaseException:
+            self._reader.close()
+            raise
+        if not self._stamps:
+            self._reader.close()
+            raise FrameSourceError(f"the bag's topic {self.topic!r} holds no messages")
+        self.t0 = self._stamps[0]
+        if fps is None:
+            d = np.diff(self._stamps)
+            d = d[d > 0]
+            fps = 1.0 / float(np.median(d)) if d.size else 30.0
+        super().__init__(str(path), fps, total)
+
+    def _read_stamps(self) -> list:
+        """Every frame's time: the header stamp, or the receive time for a zero stamp (warned once)."""
+        stamps, zero = [], 0
+        for conn, t_recv, raw in self._reader.messages(connections=self._conns):
+            try:
+                msg = self._reader.deserialize(raw, conn.msgtype)
+                t = _stamp(msg.header)
+            except Exception:  # a corrupt message: its receive time; the frame itself fails later
+                t = 0.0
+            if t == 0.0:
+                zero += 1
+                t = 1e-9 * t_recv
+            stamps.append(t)
+        if zero:
+            self.warnings.append(f"{zero} of {len(stamps)} images on {self.topic} have a zero header stamp: timed by "
+                                 "the bag's receive time instead")
+        return stamps
+
+    def label(self, index: int) -> str:
+        return f"image {index} of {self.topic}"
+
+    def close(self) -> None:
+        self._reader.close()
+
+    def __iter__(self):
+        for k, (conn, _t, raw) in enumerate(self._reader.messages(connections=self._conns)):
+            t = self._stamps[k] - self.t0
+            try:
+                frame = decode_image(self._reader.deserialize(raw, conn.msgtype), conn.msgtype)
+            except Exception as exc:  # a corrupt or unreadable message: no frame, the stream goes on
+                yield k, t, None, f"cannot read the message: {exc}"
+                continue
+            yield k, t, frame, None
+
+
+def read_imu_yaw_rate(path, imu_topic: str | None, t0: float) -> dict:
+    """The yaw rate (``angular_velocity.z``, rad/s) of a bag's ``sensor_msgs/msg/Imu`` topic, on the frames' clock.
+
+    Returns
+    -------
+    dict
+        ``t`` (s from ``t0``, the first image's stamp), ``yaw_rate``.
+
+    Raises
+    ------
+    FrameSourceError
+        For a bag without that topic (or with several IMU topics and none
+        named), or with fewer than two readable samples.
+    """
+    reader = _reader(path)
+    try:
+        conns = _pick_topic(reader, imu_topic, (IMU_TYPE,), "IMU", "--imu-topic")
+        t, w = [], []
+        for conn, t_recv, raw in reader.messages(connections=conns):
+            try:
+                msg = reader.deserialize(raw, conn.msgtype)
+            except Exception:
+                continue
+            stamp = _stamp(msg.header) or 1e-9 * t_recv
+            z = float(msg.angular_velocity.z)
+            if math.isfinite(z):
+                t.append(stamp - t0)
+                w.append(z)
+    finally:
+        reader.close()
+    if len(t) < 2:
+        raise FrameSourceError(f"the IMU topic {conns[0].topic!r} has fewer than two readable samples")
+    order = np.argsort(t, kind="stable")
+    t, w = np.asarray(t)[order], np.asarray(w)[order]
+    keep = np.concatenate(([True], np.diff(t) > 0))
+    return {"t": t[keep], "yaw_rate": w[keep]}

@@ -1,0 +1,174 @@
+"""ROS 2 bags in: the frames of an image topic and the yaw rate of an IMU topic, in bags written with rosbags."""
+
+import numpy as np
+import pytest
+
+rosbags = pytest.importorskip("rosbags")
+
+from rosbags.rosbag2 import StoragePlugin, Writer  # noqa: E402
+from rosbags.typesys import Stores, get_typestore  # noqa: E402
+
+from mmbvel.cli.main import main  # noqa: E402
+from mmbvel.io import decode_image, read_frame, read_gyro, read_velocity  # noqa: E402
+
+TS = get_typestore(Stores.ROS2_HUMBLE)
+T0 = 1_700_000_000.25  # the ROS clock at the first frame, s
+
+
+def _header(t, frame_id="mmbvel"):
+    sec = int(t)
+    return TS.types["std_msgs/msg/Header"](stamp=TS.types["builtin_interfaces/msg/Time"](
+        sec=sec, nanosec=int(round((t - sec) * 1e9))), frame_id=frame_id)
+
+
+def _image(frame, t, encoding="mono8"):
+    Image = TS.types["sensor_msgs/msg/Image"]
+    data = frame
+    if encoding in ("rgb8", "bgr8"):
+        data = np.repeat(frame[:, :, None], 3, axis=2)
+    elif encoding == "mono16":
+        data = (frame.astype(np.uint16) * 257).astype("<u2").view(np.uint8)
+    h, w = frame.shape
+    step = data.reshape(h, -1).shape[1]
+    return Image(header=_header(t), height=h, width=w, encoding=encoding, is_bigendian=0, step=step,
+                 data=np.ascontiguousarray(data).reshape(-1).view(np.uint8))
+
+
+def _compressed(frame, t):
+    import cv2
+
+    ok, buf = cv2.imencode(".png", frame)
+    return TS.types["sensor_msgs/msg/CompressedImage"](header=_header(t), format="png", data=buf.reshape(-1))
+
+
+def _imu(t, wz):
+    Q, V = TS.types["geometry_msgs/msg/Quaternion"], TS.types["geometry_msgs/msg/Vector3"]
+    return TS.types["sensor_msgs/msg/Imu"](
+        header=_header(t), orientation=Q(x=0.0, y=0.0, z=0.0, w=1.0), orientation_covariance=np.zeros(9),
+        angular_velocity=V(x=0.0, y=0.0, z=wz), angular_velocity_covariance=np.zeros(9),
+        linear_acceleration=V(x=0.0, y=0.0, z=9.81), linear_acceleration_covariance=np.zeros(9))
+
+
+def _write_bag(path, topics, storage=StoragePlugin.MCAP):
+    """topics: {name: (msgtype, [(t, msg or raw bytes), ...])}."""
+    with Writer(path, version=9, storage_plugin=storage) as w:
+        for name, (msgtype, items) in topics.items():
+            conn = w.add_connection(name, msgtype, typestore=TS)
+            for t, msg in items:
+                raw = msg if isinstance(msg, bytes) else TS.serialize_cdr(msg, msgtype)
+                w.write(conn, int(round(t * 1e9)), raw)
+
+
+@pytest.fixture(scope="module")
+def drive(tmp_path_factory):
+    root = tmp_path_factory.mktemp("bagdrive")
+    assert main(["simulate-drive", "--scenario", "circle1", "--duration", "0.5", "--size", "128x96",
+                 "--half-stroke", "20", "--out", str(root / "d")]) == 0
+    frames = [read_frame(p) for p in sorted((root / "d" / "frames").glob("*.png"))]
+    gyro = read_gyro(root / "d" / "gyro.csv")
+    return root, frames, gyro
+
+
+def _track(tmp_path, name, *args):
+    out = tmp_path / name
+    status = main(["track", *map(str, args), "--vc", f"{25 / 3.6:.9g}", "-o", str(out)])
+    return status, (read_velocity(out / "velocity.csv") if (out / "velocity.csv").exists() else None)
+
+
+def test_a_bag_tracks_as_its_frames_and_gyro_do(drive, tmp_path, capsys):
+    root, frames, gyro = drive
+    images = [(T0 + k / 30, _image(f, T0 + k / 30)) for k, f in enumerate(frames)]
+    imu = [(T0 + t, _imu(T0 + t, float(w))) for t, w in zip(gyro["t"], gyro["yaw_rate"])]
+    bag = tmp_path / "bag"
+    _write_bag(bag, {"/cam/image_raw": ("sensor_msgs/msg/Image", images), "/imu": ("sensor_msgs/msg/Imu", imu)})
+    status, from_bag = _track(tmp_path, "bag_out", bag, "--imu-topic", "/imu")
+    assert status == 0
+    err = capsys.readouterr().err
+    assert "ROS 2 bag" in err and "/cam/image_raw" in err
+    status, from_folder = _track(tmp_path, "folder_out", root / "d" / "frames", "--gyro", root / "d" / "gyro.csv",
+                                 "--fps", "30")
+    assert status == 0
+    np.testing.assert_allclose(from_bag["t"], from_folder["t"], atol=2e-6)
+    ok = from_folder["valid"] > 0
+    assert ok.sum() >= 10 and np.array_equal(from_bag["valid"], from_folder["valid"])
+    np.testing.assert_allclose(from_bag["u"][ok], from_folder["u"][ok], rtol=1e-9)
+    np.testing.assert_allclose(from_bag["v"][ok], from_folder["v"][ok], rtol=1e-9, atol=1e-12)
+    # the yaw rate came from the IMU: the dead-reckoned distances agree
+    np.testing.assert_allclose(from_bag["distance_m"], from_folder["distance_m"], rtol=1e-5, atol=2e-6)
+
+
+@pytest.mark.parametrize("encoding", ["mono8", "mono16", "rgb8", "bgr8", "png"])
+def test_every_image_encoding_decodes_to_the_frame(drive, encoding):
+    frame = drive[1][0]
+    if encoding == "png":
+        msg, msgtype = _compressed(frame, T0), "sensor_msgs/msg/CompressedImage"
+    else:
+        msg, msgtype = _image(frame, T0, encoding), "sensor_msgs/msg/Image"
+    raw = TS.serialize_cdr(msg, msgtype)
+    got = decode_image(TS.deserialize_cdr(raw, msgtype), msgtype)
+    want = frame.astype(np.uint16) * 257 if encoding == "mono16" else frame
+    assert got.dtype == want.dtype and np.array_equal(got, want)
+
+
+def test_a_sqlite_bag_file_of_compressed_images(drive, tmp_path, capsys):
+    frames = drive[1][:12]
+    bag = tmp_path / "sq"
+    _write_bag(bag, {"/cam/compressed": ("sensor_msgs/msg/CompressedImage",
+                                         [(T0 + k / 30, _compressed(f, T0 + k / 30)) for k, f in enumerate(frames)])},
+               storage=StoragePlugin.SQLITE3)
+    db3 = next(bag.glob("*.db3"))
+    status, vel = _track(tmp_path, "out", db3)
+    assert status == 0 and len(vel) == 12 and vel["valid"].sum() >= 10
+    assert "ROS 2 bag" in capsys.readouterr().err
+
+
+def test_zero_stamps_fall_back_to_the_receive_time(drive, tmp_path, capsys):
+    frames = drive[1][:12]
+    items = []
+    for k, f in enumerate(frames):
+        msg = _image(f, 0.0)
+        items.append((T0 + k / 30, msg))
+    bag = tmp_path / "zero"
+    _write_bag(bag, {"/cam": ("sensor_msgs/msg/Image", items)})
+    status, vel = _track(tmp_path, "out", bag)
+    assert status == 0
+    assert "12 of 12 images on /cam have a zero header stamp" in capsys.readouterr().err
+    np.testing.assert_allclose(vel["t"], np.arange(12) / 30, atol=2e-6)
+
+
+def test_a_corrupt_message_is_a_frame_without_an_estimate(drive, tmp_path, capsys):
+    frames = drive[1][:12]
+    items = [(T0 + k / 30, _image(f, T0 + k / 30)) for k, f in enumerate(frames)]
+    items[5] = (items[5][0], bytes(TS.serialize_cdr(items[5][1], "sensor_msgs/msg/Image"))[:200])
+    bag = tmp_path / "corrupt"
+    _write_bag(bag, {"/cam": ("sensor_msgs/msg/Image", items)})
+    status, vel = _track(tmp_path, "out", bag)
+    assert status == 1
+    assert "cannot read the message" in capsys.readouterr().err
+    assert len(vel) == 12 and not vel["valid"][5] and vel["valid"].sum() >= 10
+
+
+def test_bad_bags_and_topics_are_clear_errors(drive, tmp_path, capsys):
+    frames = drive[1][:3]
+    images = [(T0 + k / 30, _image(f, T0 + k / 30)) for k, f in enumerate(frames)]
+    bag = tmp_path / "two"
+    _write_bag(bag, {"/a": ("sensor_msgs/msg/Image", images), "/b": ("sensor_msgs/msg/Image", images),
+                     "/imu": ("sensor_msgs/msg/Imu", [(T0, _imu(T0, 0.0))])})
+    cases = [
+        ((bag,), "2 image topics (/a, /b): name one with --image-topic"),
+        ((bag, "--image-topic", "/c"), "the bag has no topic '/c'"),
+        ((bag, "--image-topic", "/imu"), "--image-topic '/imu' is a sensor_msgs/msg/Imu"),
+        ((bag, "--image-topic", "/a", "--imu-topic", "/a"), "--imu-topic '/a' is a sensor_msgs/msg/Image"),
+        ((bag, "--image-topic", "/a", "--imu-topic", "/imu"), "fewer than two readable samples"),
+        ((drive[0] / "d" / "frames", "--imu-topic", "/imu"), "--imu-topic is for a ROS 2 bag INPUT"),
+        ((drive[0] / "d" / "frames", "--image-topic", "/a"), "--image-topic is for a ROS 2 bag"),
+    ]
+    for k, (args, message) in enumerate(cases):
+        status, _ = _track(tmp_path, f"o{k}", *args)
+        err = capsys.readouterr().err
+        assert status == 2 and message in err and "Traceback" not in err, (args, err)
+    broken = tmp_path / "broken.mcap"
+    broken.write_bytes(b"not a bag")
+    status, _ = _track(tmp_path, "ob", broken)
+    err = capsys.readouterr().err
+    assert status == 2 and "cannot open" in err and "as a ROS 2 bag" in err
