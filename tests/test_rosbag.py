@@ -172,3 +172,18 @@ def test_bad_bags_and_topics_are_clear_errors(drive, tmp_path, capsys):
     status, _ = _track(tmp_path, "ob", broken)
     err = capsys.readouterr().err
     assert status == 2 and "cannot open" in err and "as a ROS 2 bag" in err
+
+
+def test_estimate_reads_a_bag_frame_by_frame(drive, tmp_path, capsys):
+    import json
+
+    frames = drive[1][:5]
+    bag = tmp_path / "est"
+    _write_bag(bag, {"/cam": ("sensor_msgs/msg/Image", [(T0 + k / 30, _image(f, T0 + k / 30))
+                                                         for k, f in enumerate(frames)])})
+    assert main(["estimate", str(bag), "--vc", "25", "--sequence"]) == 0
+    records = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert [r["file"] for r in records] == [f"{bag}#{k}" for k in range(5)]
+    np.testing.assert_allclose([r["t"] for r in records], np.arange(5) / 30, atol=2e-6)
+    assert all(r["valid"] for r in records)
+    assert records[0]["u"] == pytest.approx(20.0, rel=0.02)  # the circle's 20 km/h, in the unit of --vc

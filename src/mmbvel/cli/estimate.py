@@ -23,6 +23,10 @@ usable modulated blur (no texture, no modulation, saturated, unreadable),
 processed all the same. Exit status: 0 when every frame was read, 1 when any
 could not be read, 2 for bad arguments.
 
+A FRAME may be a ROS 2 bag (a directory with metadata.yaml, or a .mcap /
+.db3 file): each image of its --image-topic is a frame, "file" then reads
+BAG#K and "t" is its stamp in seconds from the first image's.
+
 Frames are independent unless --sequence is given, which lets the
 constrained methods use the previous frame's estimate (paper eqs. 26-34).
 With --sequence, --exposure S (the camera's exposure time) corrects each
@@ -54,13 +58,13 @@ def add_parser(sub):
                        fps_help="frame rate for --sequence constraints (default: the sensor file's, else 30)")
     p.add_argument("--method", default=DEFAULT_METHOD, choices=METHODS, help=f"estimator (default: {DEFAULT_METHOD})")
     p.add_argument("--sequence", action="store_true", help="treat the frames as consecutive (constrained methods use the previous estimate)")
+    p.add_argument("--image-topic", metavar="TOPIC", help="a ROS 2 bag FRAME's image topic (default: its only one)")
     p.set_defaults(run=run)
     return p
 
 
 def run(args) -> int:
     from ..estimator import Estimator
-    from ..io import FrameReadError, read_frame
     from ..tracking import ExposureCorrector
     from .main import UsageError
 
@@ -80,12 +84,10 @@ def run(args) -> int:
             during = ExposureCorrector(args.vc, args.exposure, speed_unit=args.speed_unit)
     status = 0
     out = sys.stdout
-    for k, path in enumerate(args.frames):
-        try:
-            frame = read_frame(path)
-        except FrameReadError as exc:
+    for k, (path, t, frame, error) in enumerate(_frames(args)):
+        if frame is None:
             status = 1
-            record = {"file": path, "u": None, "v": None, "valid": False, "sigma_u": None, "sigma_v": None, "error": str(exc)}
+            record = {"file": path, "u": None, "v": None, "valid": False, "sigma_u": None, "sigma_v": None, "error": error}
         else:
             if not args.sequence:
                 est.reset()
@@ -93,17 +95,42 @@ def run(args) -> int:
                 result = est.estimate(frame)
                 record = {"file": path, **_clean(result.to_dict())}
                 if during is not None and result.valid:
-                    u, v = during.correct(k / args.fps, result.u, result.v)
+                    u, v = during.correct(k / args.fps if t is None else t, result.u, result.v)
                     record.update(u=round(u, 6), v=round(v, 6), u_read=record["u"], v_read=record["v"])
             except Exception as exc:  # an estimator bug must not stop the stream
                 record = {"file": path, "u": None, "v": None, "valid": False, "sigma_u": None, "sigma_v": None,
                           "error": f"internal error: {type(exc).__name__}: {exc}"}
+        if t is not None:
+            record["t"] = round(t, 9)
         out.write(json.dumps(record, allow_nan=False) + "\n")
         out.flush()
     check = est.turn_check
     if check.rounded:
         print(f"mmbvel estimate: warning: {rounded_turn_warning(check, 'estimate')}", file=sys.stderr)
     return status
+
+
+def _frames(args):
+    """``(label, t, frame or None, error)`` for every FRAME: an image file (t None), or each image of a ROS 2 bag."""
+    from ..io import FrameReadError, FrameSourceError, RosbagSource, is_rosbag, read_frame
+    from .main import UsageError
+
+    for path in args.frames:
+        if is_rosbag(path):
+            try:
+                source = RosbagSource(path, args.image_topic)
+            except FrameSourceError as exc:
+                raise UsageError(str(exc)) from None
+            with source:
+                for w in source.warnings:
+                    print(f"mmbvel estimate: warning: {w}", file=sys.stderr)
+                for index, t, frame, error in source:
+                    yield f"{path}#{index}", t, frame, error
+            continue
+        try:
+            yield path, None, read_frame(path), None
+        except FrameReadError as exc:
+            yield path, None, None, str(exc)
 
 
 def _clean(d: dict) -> dict:
