@@ -187,3 +187,48 @@ def test_estimate_reads_a_bag_frame_by_frame(drive, tmp_path, capsys):
     np.testing.assert_allclose([r["t"] for r in records], np.arange(5) / 30, atol=2e-6)
     assert all(r["valid"] for r in records)
     assert records[0]["u"] == pytest.approx(20.0, rel=0.02)  # the circle's 20 km/h, in the unit of --vc
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_rosbag_out_holds_the_velocity_csv_rows(drive, tmp_path, capsys, storage):
+    from rosbags.highlevel import AnyReader
+
+    root, frames, gyro = drive
+    images = [(T0 + k / 30, _image(f, T0 + k / 30)) for k, f in enumerate(frames)]
+    images[4] = (images[4][0], _image(np.zeros_like(frames[4]), images[4][0]))  # a blank frame: no estimate
+    bag = tmp_path / "in"
+    _write_bag(bag, {"/cam": ("sensor_msgs/msg/Image", images)})
+    out_bag = tmp_path / "out_bag"
+    status, vel = _track(tmp_path, "out", bag, "--rosbag-out", out_bag, "--rosbag-storage", storage,
+                         "--speed-unit", "km/h")
+    assert status == 0
+    ok = vel["valid"] > 0
+    assert not ok[4] and ok.sum() >= 12
+    with AnyReader([out_bag], default_typestore=TS) as r:
+        by_topic = {}
+        for conn, t_ns, raw in r.messages():
+            by_topic.setdefault(conn.topic, []).append((t_ns, r.deserialize(raw, conn.msgtype)))
+    twists = by_topic["/mmbvel/twist"]
+    assert len(twists) == ok.sum() and len(by_topic["/diagnostics"]) == len(vel) == len(by_topic["/mmbvel/odom"])
+    assert len(by_topic["/tf_static"]) == 1
+    stamps = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for _, m in twists])
+    np.testing.assert_allclose(stamps, T0 + vel["t"][ok], atol=2e-6)
+    kmh = 1 / 3.6
+    for (_, m), u, v, su, sv in zip(twists, vel["u"][ok], vel["v"][ok], vel["sigma_u"][ok], vel["sigma_v"][ok]):
+        assert m.header.frame_id == "base_link"
+        assert m.twist.twist.linear.x == pytest.approx(u * kmh, rel=1e-6, abs=1e-9)
+        assert m.twist.twist.linear.y == pytest.approx(v * kmh, rel=1e-6, abs=1e-6)
+        cov = np.asarray(m.twist.covariance).reshape(6, 6)
+        assert cov[0, 0] == pytest.approx((su * kmh) ** 2, rel=1e-5) and cov[1, 1] == pytest.approx((sv * kmh) ** 2,
+                                                                                                   rel=1e-5)
+        assert np.all(np.diag(cov) > 0) and np.all(np.isfinite(cov))
+    diag = by_topic["/diagnostics"][4][1].status[0]
+    assert diag.message != "valid" and diag.values[0].value == "false"
+    odom = by_topic["/mmbvel/odom"][-1][1]
+    assert odom.header.frame_id == "odom" and odom.child_frame_id == "base_link"
+    pcov = np.asarray(odom.pose.covariance).reshape(6, 6)
+    assert pcov[0, 0] > by_topic["/mmbvel/odom"][1][1].pose.covariance[0] > 0
+    # an existing bag is not replaced without --overwrite, and nothing else is written then
+    status, _ = _track(tmp_path, "out2", bag, "--rosbag-out", out_bag)
+    assert status == 2 and "--overwrite" in capsys.readouterr().err
+    assert not (tmp_path / "out2" / "velocity.csv").exists()

@@ -86,6 +86,10 @@ def add_parser(sub):
                    help="the vehicle stands still for the first S seconds: the gyro's bias is taken as its mean "
                         "yaw rate then and removed, and the velocity is held at zero (zero-velocity updates)")
     p.add_argument("--method", default=DEFAULT_METHOD, choices=METHODS, help=f"estimator (default: {DEFAULT_METHOD})")
+    p.add_argument("--rosbag-out", metavar="PATH", help="also write a ROS 2 bag: the twist (with covariance), the "
+                   "odometry, the mount's static transform and diagnostics, stamped with the frames' times")
+    p.add_argument("--rosbag-storage", default="mcap", choices=("mcap", "sqlite3"),
+                   help="the bag's storage (default mcap)")
     p.add_argument("--no-filter", action="store_true", help="write the raw per-frame estimates (no Kalman filter)")
     p.add_argument("--accel-sigma", type=positive_float("--accel-sigma"), default=0.5, metavar="G",
                    help="filter process noise: acceleration sigma in g (default 0.5)")
@@ -131,6 +135,9 @@ def run(args) -> int:
     if args.imu_topic:
         gyro, gyro_bias = _imu_gyro(args, source)
     vel, tum = _writers(args, source, vel_path, tum_path)
+    bag = _bag_writer(args, source, vel, tum)
+    t_offset = getattr(source, "t0", 0.0)
+    mps = {"km/h": 1.0 / 3.6, "m/s": 1.0, "mph": 0.44704}[args.speed_unit]
     say = _Messages()
     _notes(say, args, source, tracker, gyro, gyro_bias)
     stats = _Stats()
@@ -152,6 +159,8 @@ def run(args) -> int:
                 vel.write(row.t, row.u, row.v, row.sigma_u, row.sigma_v, row.valid, distance=row.distance,
                           quality=row.quality)
                 tum.write(row.t, row.x, row.y, row.heading)
+                if bag is not None:
+                    bag.write(t_offset + row.t, row, mps=mps)
                 stats.add(row)
                 if not step.readable:
                     status = 1
@@ -171,6 +180,8 @@ def run(args) -> int:
         source.close()
         vel.close()
         tum.close()
+        if bag is not None:
+            bag.close()
     return _finish(args, say, stats, tracker, gyro, elapsed, interrupted, status, (vel_path, tum_path))
 
 
@@ -188,6 +199,8 @@ def _output_paths(args):
         raise UsageError(f"--out {str(out)!r} is a file, not a folder")
     if not args.overwrite:
         existing = [str(p) for p in (vel_path, tum_path) if p.exists()]
+        if args.rosbag_out and Path(args.rosbag_out).exists():
+            existing.append(str(args.rosbag_out))
         if existing:
             verb = "exists" if len(existing) == 1 else "exist"
             raise UsageError(f"{' and '.join(existing)} already {verb}; pass --overwrite to replace")
@@ -277,6 +290,24 @@ def _writers(args, source, vel_path, tum_path):
     except (FileExistsError, OSError) as exc:
         source.close()
         raise UsageError(str(exc)) from None
+
+
+def _bag_writer(args, source, vel, tum):
+    """The --rosbag-out writer (None without it), its frames and mount from the sensor settings."""
+    from ..io import RosbagWriter
+    from .main import UsageError
+
+    if not args.rosbag_out:
+        return None
+    outputs = args.sensor.outputs
+    try:
+        return RosbagWriter(args.rosbag_out, storage=args.rosbag_storage, frame_id=outputs.frame_id,
+                            odom_frame_id=outputs.odom_frame_id,
+                            mount=(*args.camera_offset, args.mount_rotation), overwrite=args.overwrite)
+    except (ImportError, FileExistsError, OSError, ValueError) as exc:
+        for closing in (source, vel, tum):
+            closing.close()
+        raise UsageError(f"--rosbag-out: {exc}") from None
 
 
 def _prefetcher(source):

@@ -32,6 +32,7 @@ from ._sensor_file import (
     write_text_atomic,
 )
 from ._rosbag import BAG_SUFFIXES, RosbagSource, decode_image, is_rosbag, read_imu_yaw_rate
+from ._rosbag_out import ROSBAG_STORAGES, RosbagWriter
 from ._sources import IMAGE_EXTENSIONS, FrameSource, FrameSourceError, Prefetcher, open_source
 
 __all__ = [
@@ -61,6 +62,8 @@ __all__ = [
     "decode_image",
     "is_rosbag",
     "read_imu_yaw_rate",
+    "ROSBAG_STORAGES",
+    "RosbagWriter",
     "STROKE_KINDS",
     "Calibrated",
     "Calibration",

@@ -1,0 +1,202 @@
+"""ROS 2 bags out: the tracked velocity, the dead-reckoned odometry, the mount's static transform and diagnostics.
+
+Written with ``rosbags`` (the ``[ros]`` extra), MCAP storage by default, every
+message stamped with its frame's time (a bag input's image stamp; a folder's
+or a video's own clock otherwise). Topics:
+
+``/mmbvel/twist``        ``geometry_msgs/msg/TwistWithCovarianceStamped``,
+                         REP 103 axes (x forward, y left) in ``frame_id``; the
+                         6 x 6 row-major covariance holds sigma_u^2 and
+                         sigma_v^2, the unmeasured axes :data:`UNMEASURED`.
+                         A frame without a valid velocity publishes no twist.
+``/mmbvel/odom``         ``nav_msgs/msg/Odometry``, ``odom_frame_id`` to
+                         ``frame_id``: the dead-reckoned pose (its covariance
+                         grown from the velocity's variances frame by frame)
+                         and the twist.
+``/tf_static``           ``tf2_msgs/msg/TFMessage``, once: ``frame_id`` to the
+                         sensor's frame, from the mount (offset and rotation).
+``/diagnostics``         ``diagnostic_msgs/msg/DiagnosticArray``, every frame:
+                         validity, quality and why a frame is not valid.
+
+Velocities are in m/s whatever the run's speed unit.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["ROSBAG_STORAGES", "TOPICS", "UNMEASURED", "RosbagWriter"]
+
+#: the variance of an axis the sensor does not measure ((m/s)^2, (rad/s)^2): large, finite
+UNMEASURED = 1e6
+ROSBAG_STORAGES = ("mcap", "sqlite3")
+TOPICS = {"twist": ("/mmbvel/twist", "geometry_msgs/msg/TwistWithCovarianceStamped"),
+          "odom": ("/mmbvel/odom", "nav_msgs/msg/Odometry"),
+          "tf": ("/tf_static", "tf2_msgs/msg/TFMessage"),
+          "diagnostics": ("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray")}
+
+
+class RosbagWriter:
+    """Write a track's rows as a ROS 2 bag (see the module notes).
+
+    Parameters
+    ----------
+    path : str or path
+        The bag directory to create.
+    storage : str
+        ``"mcap"`` (default) or ``"sqlite3"``.
+    frame_id, odom_frame_id, sensor_frame_id : str
+        The vehicle's frame, the odometry's and the sensor's.
+    mount : (float, float, float)
+        The sensor in ``frame_id``: x, y (m) and yaw (deg), for ``/tf_static``.
+    gyro_sigma : float
+        The yaw rate's noise, rad/s: the heading's variance grows by
+        (gyro_sigma dt)^2 a step.
+    overwrite : bool
+        Replace an existing bag.
+
+    Raises
+    ------
+    FileExistsError
+        When ``path`` exists and ``overwrite`` is False.
+    ImportError
+        Without rosbags (the message names the extra).
+    """
+
+    def __init__(self, path, *, storage: str = "mcap", frame_id: str = "base_link", odom_frame_id: str = "odom",
+                 sensor_frame_id: str = "mmbvel_sensor", mount=(0.0, 0.0, 0.0), gyro_sigma: float = 0.002,
+                 overwrite: bool = False):
+        try:
+            from rosbags.rosbag2 import StoragePlugin, Writer
+            from rosbags.typesys import Stores, get_typestore
+        except ImportError:
+            raise ImportError("writing a ROS 2 bag needs rosbags: pip install 'mmbvel[ros]'") from None
+        if storage not in ROSBAG_STORAGES:
+            raise ValueError(f"storage must be one of {', '.join(ROSBAG_STORAGES)}, got {storage!r}")
+        path = Path(path)
+        if path.exists():
+            if not overwrite:
+                raise FileExistsError(f"{path} exists; pass --overwrite to replace it")
+            import shutil
+
+            shutil.rmtree(path) if path.is_dir() else path.unlink()
+        self.path = path
+        self.ts = get_typestore(Stores.ROS2_HUMBLE)
+        plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+        self._writer = Writer(path, version=9, storage_plugin=plugin)
+        self._writer.open()
+        self._conns = {k: self._writer.add_connection(topic, msgtype, typestore=self.ts)
+                       for k, (topic, msgtype) in TOPICS.items()}
+        self.frame_id, self.odom_frame_id, self.sensor_frame_id = frame_id, odom_frame_id, sensor_frame_id
+        self._mount = mount
+        self._tf_written = False
+        self._pose_var = np.full(3, 1e-9)  # x, y (m^2), heading (rad^2): known at the start, never exactly
+        self._gyro_var = float(gyro_sigma) ** 2
+        self._last_t = None
+        self.counts = dict.fromkeys(TOPICS, 0)
+
+    # ------------------------------------------------------------------ messages
+    def _t(self, name):
+        return self.ts.types[name]
+
+    def _header(self, t: float, frame_id: str):
+        sec = math.floor(t)
+        ns = min(int(round((t - sec) * 1e9)), 999_999_999)
+        return self._t("std_msgs/msg/Header")(stamp=self._t("builtin_interfaces/msg/Time")(sec=int(sec), nanosec=ns),
+                                              frame_id=frame_id)
+
+    def _put(self, key: str, t: float, msg) -> None:
+        _, msgtype = TOPICS[key]
+        self._writer.write(self._conns[key], max(0, int(round(t * 1e9))), self.ts.serialize_cdr(msg, msgtype))
+        self.counts[key] += 1
+
+    def _twist(self, u, v, su, sv):
+        V3 = self._t("geometry_msgs/msg/Vector3")
+        cov = np.full(36, 0.0)
+        cov[[0, 7]] = (su**2, sv**2)
+        cov[[14, 21, 28, 35]] = UNMEASURED
+        twist = self._t("geometry_msgs/msg/Twist")(linear=V3(x=u, y=v, z=0.0), angular=V3(x=0.0, y=0.0, z=0.0))
+        return self._t("geometry_msgs/msg/TwistWithCovariance")(twist=twist, covariance=cov)
+
+    def _static_tf(self, t: float):
+        x, y, yaw = self._mount
+        half = math.radians(yaw) / 2
+        tf = self._t("geometry_msgs/msg/TransformStamped")(
+            header=self._header(t, self.frame_id), child_frame_id=self.sensor_frame_id,
+            transform=self._t("geometry_msgs/msg/Transform")(
+                translation=self._t("geometry_msgs/msg/Vector3")(x=float(x), y=float(y), z=0.0),
+                rotation=self._t("geometry_msgs/msg/Quaternion")(x=0.0, y=0.0, z=math.sin(half), w=math.cos(half))))
+        return self._t("tf2_msgs/msg/TFMessage")(transforms=[tf])
+
+    def _diagnostic(self, t: float, row, reason: str | None):
+        D = self._t("diagnostic_msgs/msg/DiagnosticStatus")
+        KV = self._t("diagnostic_msgs/msg/KeyValue")
+        level = D.OK if row.valid else D.WARN
+        values = [KV(key="valid", value="true" if row.valid else "false"),
+                  KV(key="status", value=str(row.status)),
+                  KV(key="quality", value="" if row.quality is None else f"{row.quality:.4f}")]
+        status = D(level=bytes([level]) if isinstance(D.OK, bytes) else level, name="mmbvel: velocity",
+                   message="valid" if row.valid else (reason or "no estimate"), hardware_id=self.sensor_frame_id,
+                   values=values)
+        return self._t("diagnostic_msgs/msg/DiagnosticArray")(header=self._header(t, self.frame_id), status=[status])
+
+    # ------------------------------------------------------------------ rows
+    def write(self, t: float, row, *, mps: float = 1.0) -> None:
+        """One frame's messages: its twist and odometry when ``row`` is valid, the diagnostics always.
+
+        Parameters
+        ----------
+        t : float
+            The frame's stamp, s.
+        row : TrackRow
+            The tracker's row (u, v, sigmas in the run's speed unit).
+        mps : float
+            Metres per second of the run's speed unit.
+        """
+        if not self._tf_written:
+            self._put("tf", t, self._static_tf(t))
+            self._tf_written = True
+        dt = 0.0 if self._last_t is None else max(0.0, t - self._last_t)
+        self._last_t = t
+        self._pose_var[2] += self._gyro_var * dt**2
+        if row.valid:
+            u, v = row.u * mps, row.v * mps
+            su, sv = max(row.sigma_u * mps, 1e-6), max(row.sigma_v * mps, 1e-6)
+            twist = self._twist(u, v, su, sv)
+            self._put("twist", t, self._t("geometry_msgs/msg/TwistWithCovarianceStamped")(
+                header=self._header(t, self.frame_id), twist=twist))
+            # the pose's variance grows by the velocity's over the step, in the world frame
+            c, s = math.cos(row.heading), math.sin(row.heading)
+            self._pose_var[0] += (c * c * su**2 + s * s * sv**2) * dt**2
+            self._pose_var[1] += (s * s * su**2 + c * c * sv**2) * dt**2
+        else:
+            twist = self._twist(0.0, 0.0, math.sqrt(UNMEASURED), math.sqrt(UNMEASURED))
+        self._put("odom", t, self._odometry(t, row, twist))
+        self._put("diagnostics", t, self._diagnostic(t, row, row.reason))
+
+    def _odometry(self, t: float, row, twist):
+        half = row.heading / 2
+        pcov = np.zeros(36)
+        pcov[[0, 7, 35]] = self._pose_var
+        pcov[[14, 21, 28]] = UNMEASURED
+        pose = self._t("geometry_msgs/msg/Pose")(
+            position=self._t("geometry_msgs/msg/Point")(x=float(row.x), y=float(row.y), z=0.0),
+            orientation=self._t("geometry_msgs/msg/Quaternion")(x=0.0, y=0.0, z=math.sin(half), w=math.cos(half)))
+        return self._t("nav_msgs/msg/Odometry")(
+            header=self._header(t, self.odom_frame_id), child_frame_id=self.frame_id,
+            pose=self._t("geometry_msgs/msg/PoseWithCovariance")(pose=pose, covariance=pcov), twist=twist)
+
+    def close(self) -> None:
+        """Close the bag (its metadata written); safe to call twice."""
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
