@@ -90,6 +90,8 @@ def add_parser(sub):
                    "odometry, the mount's static transform and diagnostics, stamped with the frames' times")
     p.add_argument("--rosbag-storage", default="mcap", choices=("mcap", "sqlite3"),
                    help="the bag's storage (default mcap)")
+    p.add_argument("--can-log", metavar="FILE", help="also write a CAN log (.asc, .blf, .log, .csv, .trc by its "
+                   "suffix): the messages of `mmbvel dbc`'s DBC, one set a frame")
     p.add_argument("--no-filter", action="store_true", help="write the raw per-frame estimates (no Kalman filter)")
     p.add_argument("--accel-sigma", type=positive_float("--accel-sigma"), default=0.5, metavar="G",
                    help="filter process noise: acceleration sigma in g (default 0.5)")
@@ -136,6 +138,7 @@ def run(args) -> int:
         gyro, gyro_bias = _imu_gyro(args, source)
     vel, tum = _writers(args, source, vel_path, tum_path)
     bag = _bag_writer(args, source, vel, tum)
+    can_log = _can_writer(args, source, vel, tum, bag)
     t_offset = getattr(source, "t0", 0.0)
     mps = {"km/h": 1.0 / 3.6, "m/s": 1.0, "mph": 0.44704}[args.speed_unit]
     say = _Messages()
@@ -161,6 +164,8 @@ def run(args) -> int:
                 tum.write(row.t, row.x, row.y, row.heading)
                 if bag is not None:
                     bag.write(t_offset + row.t, row, mps=mps)
+                if can_log is not None:
+                    can_log.write(t_offset + row.t, row, mps=mps)
                 stats.add(row)
                 if not step.readable:
                     status = 1
@@ -180,8 +185,9 @@ def run(args) -> int:
         source.close()
         vel.close()
         tum.close()
-        if bag is not None:
-            bag.close()
+        for extra in (bag, can_log):
+            if extra is not None:
+                extra.close()
     return _finish(args, say, stats, tracker, gyro, elapsed, interrupted, status, (vel_path, tum_path))
 
 
@@ -193,14 +199,15 @@ def _output_paths(args):
 
     if not (args.stationary_start >= 0 and np.isfinite(args.stationary_start)):
         raise UsageError(f"--stationary-start must be >= 0 seconds, got {args.stationary_start!r}")
+    if args.can_log and Path(args.can_log).suffix.lower() not in (".asc", ".blf", ".log", ".csv", ".trc"):
+        raise UsageError(f"--can-log {args.can_log}: a CAN log is .asc, .blf, .log, .csv or .trc, by its suffix")
     out = Path(args.out)
     vel_path, tum_path = out / "velocity.csv", out / "trajectory.tum"
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {str(out)!r} is a file, not a folder")
     if not args.overwrite:
         existing = [str(p) for p in (vel_path, tum_path) if p.exists()]
-        if args.rosbag_out and Path(args.rosbag_out).exists():
-            existing.append(str(args.rosbag_out))
+        existing += [str(p) for p in (args.rosbag_out, args.can_log) if p and Path(p).exists()]
         if existing:
             verb = "exists" if len(existing) == 1 else "exist"
             raise UsageError(f"{' and '.join(existing)} already {verb}; pass --overwrite to replace")
@@ -308,6 +315,24 @@ def _bag_writer(args, source, vel, tum):
         for closing in (source, vel, tum):
             closing.close()
         raise UsageError(f"--rosbag-out: {exc}") from None
+
+
+def _can_writer(args, source, *opened):
+    """The --can-log writer (None without it), on the sensor file's CAN ids."""
+    from ..io import CanEncoder, CanLogWriter
+    from .main import UsageError
+
+    if not args.can_log:
+        return None
+    o = args.sensor.outputs
+    try:
+        encoder = CanEncoder(velocity_id=o.can_velocity_id, status_id=o.can_status_id, extended=o.can_extended_id)
+        return CanLogWriter(args.can_log, encoder, overwrite=args.overwrite)
+    except (ImportError, FileExistsError, OSError, ValueError) as exc:
+        for closing in (source, *opened):
+            if closing is not None:
+                closing.close()
+        raise UsageError(f"--can-log: {exc}") from None
 
 
 def _prefetcher(source):

@@ -38,8 +38,8 @@ Format::
     [outputs]
     frame_id = "base_link"
     odom_frame_id = "odom"
-    can_velocity_id = 0x610
-    can_status_id = 0x611
+    can_velocity_id = 0x6C0
+    can_status_id = 0x6C1
     can_extended_id = false
 """
 
@@ -136,15 +136,16 @@ class Outputs:
     odom_frame_id : str
         The ROS frame of the dead-reckoned pose, ``"odom"``.
     can_velocity_id, can_status_id : int
-        CAN arbitration ids of the velocity and the status messages.
+        CAN arbitration ids of the velocity and the status messages (the
+        time message takes the id after the status's).
     can_extended_id : bool
         29-bit (extended) CAN ids instead of 11-bit ones.
     """
 
     frame_id: str = "base_link"
     odom_frame_id: str = "odom"
-    can_velocity_id: int = 0x610
-    can_status_id: int = 0x611
+    can_velocity_id: int = 0x6C0
+    can_status_id: int = 0x6C1
     can_extended_id: bool = False
 
 
@@ -272,8 +273,11 @@ def _check_settings(s: SensorFile, where: str) -> None:
         if not 0 <= getattr(o, key) < limit:
             bits = 29 if o.can_extended_id else 11
             fail(f"outputs.{key}", f"must be {'an' if bits == 11 else 'a'} {bits}-bit CAN id, 0 to {limit - 1:#x}, got {getattr(o, key):#x}")
-    if o.can_velocity_id == o.can_status_id:
-        fail("outputs.can_status_id", f"must differ from outputs.can_velocity_id ({o.can_velocity_id:#x})")
+    if o.can_velocity_id in (o.can_status_id, o.can_status_id + 1):
+        fail("outputs.can_status_id", f"it and the id after it (the time message's) must differ from "
+                                      f"outputs.can_velocity_id ({o.can_velocity_id:#x})")
+    if o.can_status_id + 1 >= limit:
+        fail("outputs.can_status_id", f"the id after it (the time message's) must be a CAN id too, below {limit:#x}")
 
 
 # --------------------------------------------------------------------------- reading
@@ -533,7 +537,7 @@ def format_sensor_file(s: SensorFile, *, header: str = "") -> str:
             f"frame_id = {_str(o.frame_id)}   # ROS frame of the velocity (the vehicle's, the mount applied)",
             f"odom_frame_id = {_str(o.odom_frame_id)}   # ROS frame of the dead-reckoned pose",
             f"can_velocity_id = {o.can_velocity_id:#x}   # CAN id of the velocity message",
-            f"can_status_id = {o.can_status_id:#x}   # CAN id of the status message",
+            f"can_status_id = {o.can_status_id:#x}   # CAN id of the status message (the time message's is the next)",
             f"can_extended_id = {'true' if o.can_extended_id else 'false'}   # 29-bit CAN ids"]
     return "\n".join(out) + "\n"
 
