@@ -80,3 +80,39 @@ def test_a_bad_can_log_is_refused_before_anything_is_written(drive, tmp_path, ca
                  "--can-log", str(tmp_path / "x.can")]) == 2
     assert "a CAN log is .asc, .blf" in capsys.readouterr().err
     assert not (tmp_path / "t" / "velocity.csv").exists()
+
+
+def test_live_messages_on_a_virtual_bus(drive, tmp_path, capsys):
+    import threading
+
+    received = []
+    bus = can.Bus(channel="mmbvel-test", interface="virtual", receive_own_messages=False)
+    done = threading.Event()
+
+    def listen():
+        while not done.is_set():
+            msg = bus.recv(timeout=0.05)
+            if msg is not None:
+                received.append(msg)
+
+    th = threading.Thread(target=listen)
+    th.start()
+    try:
+        assert main(["track", str(drive / "d" / "frames"), "--vc", "6.944", "-o", str(tmp_path / "t"),
+                     "--can", "mmbvel-test", "--can-interface", "virtual"]) == 0
+    finally:
+        import time
+
+        time.sleep(0.3)
+        done.set()
+        th.join()
+        bus.shutdown()
+    capsys.readouterr()
+    n = len(read_velocity(tmp_path / "t" / "velocity.csv"))
+    assert len(received) == 3 * n
+    assert {m.arbitration_id for m in received} == {0x6C0, 0x6C1, 0x6C2}
+    # a bus that cannot be opened is an error before tracking starts
+    assert main(["track", str(drive / "d" / "frames"), "--vc", "6.944", "-o", str(tmp_path / "t2"),
+                 "--can", "can9", "--can-interface", "nosuchinterface"]) == 2
+    assert "cannot open the CAN bus 'can9'" in capsys.readouterr().err
+    assert not (tmp_path / "t2" / "velocity.csv").exists()

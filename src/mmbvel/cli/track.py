@@ -92,6 +92,10 @@ def add_parser(sub):
                    help="the bag's storage (default mcap)")
     p.add_argument("--can-log", metavar="FILE", help="also write a CAN log (.asc, .blf, .log, .csv, .trc by its "
                    "suffix): the messages of `mmbvel dbc`'s DBC, one set a frame")
+    p.add_argument("--can", metavar="CHANNEL", help="also send the messages live on this CAN channel (e.g. can0)")
+    p.add_argument("--can-interface", default="socketcan", metavar="NAME",
+                   help="python-can's interface for --can: socketcan (default), virtual, pcan, kvaser, ...")
+    p.add_argument("--can-bitrate", type=int, metavar="N", help="the bus's bit rate for --can (default: the bus's)")
     p.add_argument("--no-filter", action="store_true", help="write the raw per-frame estimates (no Kalman filter)")
     p.add_argument("--accel-sigma", type=positive_float("--accel-sigma"), default=0.5, metavar="G",
                    help="filter process noise: acceleration sigma in g (default 0.5)")
@@ -136,9 +140,15 @@ def run(args) -> int:
     source, tracker = _tracker(args)
     if args.imu_topic:
         gyro, gyro_bias = _imu_gyro(args, source)
-    vel, tum = _writers(args, source, vel_path, tum_path)
+    can_bus = _can_bus(args, source)  # before any file: a bus that cannot be opened leaves nothing behind
+    try:
+        vel, tum = _writers(args, source, vel_path, tum_path)
+    except BaseException:
+        if can_bus is not None:
+            can_bus.close()
+        raise
     bag = _bag_writer(args, source, vel, tum)
-    can_log = _can_writer(args, source, vel, tum, bag)
+    can_log = _can_writer(args, source, vel, tum, bag, can_bus)
     t_offset = getattr(source, "t0", 0.0)
     mps = {"km/h": 1.0 / 3.6, "m/s": 1.0, "mph": 0.44704}[args.speed_unit]
     say = _Messages()
@@ -164,8 +174,9 @@ def run(args) -> int:
                 tum.write(row.t, row.x, row.y, row.heading)
                 if bag is not None:
                     bag.write(t_offset + row.t, row, mps=mps)
-                if can_log is not None:
-                    can_log.write(t_offset + row.t, row, mps=mps)
+                for can_out in (can_log, can_bus):
+                    if can_out is not None:
+                        can_out.write(t_offset + row.t, row, mps=mps)
                 stats.add(row)
                 if not step.readable:
                     status = 1
@@ -185,7 +196,7 @@ def run(args) -> int:
         source.close()
         vel.close()
         tum.close()
-        for extra in (bag, can_log):
+        for extra in (bag, can_log, can_bus):
             if extra is not None:
                 extra.close()
     return _finish(args, say, stats, tracker, gyro, elapsed, interrupted, status, (vel_path, tum_path))
@@ -333,6 +344,24 @@ def _can_writer(args, source, *opened):
             if closing is not None:
                 closing.close()
         raise UsageError(f"--can-log: {exc}") from None
+
+
+def _can_bus(args, source, *opened):
+    """The --can bus (None without it), opened before the first frame: a bus that cannot be opened stops here."""
+    from ..io import CanBusWriter, CanEncoder
+    from .main import UsageError
+
+    if not args.can:
+        return None
+    o = args.sensor.outputs
+    try:
+        encoder = CanEncoder(velocity_id=o.can_velocity_id, status_id=o.can_status_id, extended=o.can_extended_id)
+        return CanBusWriter(args.can, encoder, interface=args.can_interface, bitrate=args.can_bitrate)
+    except (ImportError, OSError) as exc:
+        for closing in (source, *opened):
+            if closing is not None:
+                closing.close()
+        raise UsageError(f"--can: {exc}") from None
 
 
 def _prefetcher(source):

@@ -32,7 +32,7 @@ from ._sensor_file import (
     write_text_atomic,
 )
 from ._rosbag import BAG_SUFFIXES, RosbagSource, decode_image, is_rosbag, read_imu_yaw_rate
-from ._can import CAN_STATUS, CanEncoder, CanLogWriter, dbc_text
+from ._can import CAN_STATUS, CanBusWriter, CanEncoder, CanLogWriter, dbc_text
 from ._rosbag_out import ROSBAG_STORAGES, RosbagWriter
 from ._sources import IMAGE_EXTENSIONS, FrameSource, FrameSourceError, Prefetcher, open_source
 
@@ -66,6 +66,7 @@ __all__ = [
     "ROSBAG_STORAGES",
     "RosbagWriter",
     "CAN_STATUS",
+    "CanBusWriter",
     "CanEncoder",
     "CanLogWriter",
     "dbc_text",

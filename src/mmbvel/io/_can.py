@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["CAN_STATUS", "CanEncoder", "CanLogWriter", "dbc_text"]
+__all__ = ["CAN_STATUS", "CanBusWriter", "CanEncoder", "CanLogWriter", "dbc_text"]
 
 #: the Status signal's values
 CAN_STATUS = {"valid": 0, "no_estimate": 1, "rejected": 2, "unreadable": 3, "reset": 4, "stationary": 5}
@@ -178,4 +178,37 @@ class CanLogWriter:
     def close(self) -> None:
         if self._logger is not None:
             self._logger.stop()
+            self._logger = None
+
+
+class CanBusWriter(CanLogWriter):
+    """The encoded rows sent live on a CAN bus (python-can's ``can.Bus``: socketcan, virtual, pcan, ...).
+
+    Raises
+    ------
+    OSError
+        When the bus cannot be opened (the message names the channel and
+        interface).
+    """
+
+    def __init__(self, channel: str, encoder: CanEncoder, *, interface: str = "socketcan",
+                 bitrate: int | None = None):
+        try:
+            import can
+        except ImportError:
+            raise ImportError("CAN output needs cantools and python-can: pip install 'mmbvel[can]'") from None
+        kw = {"bitrate": bitrate} if bitrate else {}
+        try:
+            self._bus = can.Bus(channel=channel, interface=interface, **kw)
+        except Exception as exc:  # python-can raises per-interface errors
+            raise OSError(f"cannot open the CAN bus {channel!r} on interface {interface!r}: {exc}") from None
+        self._can = can
+        self.encoder = encoder
+        self.path = None
+        self._logger = self._bus.send
+
+    def close(self) -> None:
+        if self._bus is not None:
+            self._bus.shutdown()
+            self._bus = None
             self._logger = None
