@@ -232,3 +232,14 @@ def test_rosbag_out_holds_the_velocity_csv_rows(drive, tmp_path, capsys, storage
     status, _ = _track(tmp_path, "out2", bag, "--rosbag-out", out_bag)
     assert status == 2 and "--overwrite" in capsys.readouterr().err
     assert not (tmp_path / "out2" / "velocity.csv").exists()
+
+
+def test_simulate_drive_writes_a_bag_that_tracks(tmp_path, capsys):
+    out = tmp_path / "d"
+    assert main(["simulate-drive", "--scenario", "straight", "--duration", "0.3", "--size", "128x96",
+                 "--half-stroke", "20", "--out", str(out), "--rosbag", str(out / "bag")]) == 0
+    assert "9 images on /mmbvel/image_raw" in capsys.readouterr().out
+    status, vel = _track(tmp_path, "t", out / "bag", "--imu-topic", "/imu")
+    assert status == 0 and len(vel) == 9 and vel["valid"].all()
+    np.testing.assert_allclose(vel["t"], np.arange(9) / 30, atol=2e-6)
+    assert np.mean(vel["u"]) == pytest.approx(5.556 * 3.6 / 3.6, rel=0.02)

@@ -63,6 +63,8 @@ def add_parser(sub):
     src.add_argument("--motion", metavar="CSV", help="a motion log (CSV), or 'highway' for the bundled one")
     p.add_argument("-o", "--out", required=True, metavar="DIR", help="output folder (must be empty or new)")
     p.add_argument("--overwrite", action="store_true", help="write into a non-empty --out, replacing its drive files")
+    p.add_argument("--rosbag", metavar="PATH", help="also write the frames and the gyro as a ROS 2 bag (MCAP): "
+                   "/mmbvel/image_raw (mono8 Image) and /imu, stamped from 1.7e9 s (mmbvel track PATH --imu-topic /imu)")
     p.add_argument("--standstill", metavar="S", type=float, default=0.0,
                    help="stand still for S seconds first, then start from rest at 0.2 g (for the gyro bias; "
                         "mmbvel track --stationary-start S)")
@@ -129,6 +131,8 @@ def run(args) -> int:
     _write_logs(out, args, sim, gyro, encoder)
     _write_sensor(out / "sensor.toml", sim, base)
     elapsed = _render(sim, frames_dir, base_dir if args.baseline_frames else None)
+    if args.rosbag:
+        _write_bag(args.rosbag, frames_dir, sim, gyro, args.overwrite)
     _print_summary(out, sim, elapsed, args.standstill)
     return 0
 
@@ -339,3 +343,27 @@ def _write_sensor(path, sim, base) -> None:
 
     write_sensor_file(path, rendered_sensor(sim, base), overwrite=True,
                       header="The sensor `mmbvel simulate-drive` rendered: its true vc, stroke, exposure and mount.")
+
+
+#: the ROS clock of a simulated drive's t = 0 (a plausible epoch time, so that stamps look like a recording's)
+BAG_T0 = 1_700_000_000.0
+
+
+def _write_bag(path, frames_dir: Path, sim, gyro, overwrite: bool) -> None:
+    """The rendered frames (read back from frames_dir) and the gyro as a ROS 2 bag at ``path``."""
+    import shutil
+
+    from ..io import read_frame, write_frames_bag
+    from .main import UsageError
+
+    p = Path(path)
+    if p.exists():
+        if not overwrite:
+            raise UsageError(f"--rosbag {p} exists; pass --overwrite to replace it")
+        shutil.rmtree(p) if p.is_dir() else p.unlink()
+    try:
+        frames = ((float(t), read_frame(frames_dir / f"frame_{k:06d}.png")) for k, t in enumerate(sim.times))
+        n = write_frames_bag(p, frames, gyro, t0=BAG_T0)
+    except ImportError:
+        raise UsageError("--rosbag needs rosbags: pip install 'mmbvel[ros]'") from None
+    print(f"wrote {p}: {n} images on /mmbvel/image_raw and {len(gyro['t'])} on /imu")

@@ -176,7 +176,7 @@ def run(args) -> int:
                     bag.write(t_offset + row.t, row, mps=mps)
                 for can_out in (can_log, can_bus):
                     if can_out is not None:
-                        can_out.write(t_offset + row.t, row, mps=mps)
+                        can_out.write(row.t, row, mps=mps)  # the frames' clock: the DBC's 48-bit microseconds
                 stats.add(row)
                 if not step.readable:
                     status = 1

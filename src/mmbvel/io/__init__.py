@@ -33,7 +33,7 @@ from ._sensor_file import (
 )
 from ._rosbag import BAG_SUFFIXES, RosbagSource, decode_image, is_rosbag, read_imu_yaw_rate
 from ._can import CAN_STATUS, CanBusWriter, CanEncoder, CanLogWriter, dbc_text
-from ._rosbag_out import ROSBAG_STORAGES, RosbagWriter
+from ._rosbag_out import ROSBAG_STORAGES, RosbagWriter, write_frames_bag
 from ._sources import IMAGE_EXTENSIONS, FrameSource, FrameSourceError, Prefetcher, open_source
 
 __all__ = [
@@ -65,6 +65,7 @@ __all__ = [
     "read_imu_yaw_rate",
     "ROSBAG_STORAGES",
     "RosbagWriter",
+    "write_frames_bag",
     "CAN_STATUS",
     "CanBusWriter",
     "CanEncoder",

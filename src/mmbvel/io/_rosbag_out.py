@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["ROSBAG_STORAGES", "TOPICS", "UNMEASURED", "RosbagWriter"]
+__all__ = ["ROSBAG_STORAGES", "TOPICS", "UNMEASURED", "RosbagWriter", "write_frames_bag"]
 
 #: the variance of an axis the sensor does not measure ((m/s)^2, (rad/s)^2): large, finite
 UNMEASURED = 1e6
@@ -200,3 +200,62 @@ class RosbagWriter:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def write_frames_bag(path, frames, gyro=None, *, t0: float = 0.0, image_topic: str = "/mmbvel/image_raw",
+                     imu_topic: str = "/imu", frame_id: str = "mmbvel_sensor", storage: str = "mcap") -> int:
+    """A ROS 2 bag of camera frames (``sensor_msgs/msg/Image``, mono8 or mono16) and a gyro (``sensor_msgs/msg/Imu``).
+
+    Parameters
+    ----------
+    path : str or path
+        The bag directory to create (must not exist).
+    frames : iterable of (float, ndarray)
+        ``(t, frame)``: seconds and a grey uint8 or uint16 frame.
+    gyro : mapping, optional
+        ``{"t", "yaw_rate"}`` (s, rad/s), written as the IMU's angular_velocity.z.
+    t0 : float
+        Added to every time for the stamps (the ROS clock of t = 0).
+
+    Returns
+    -------
+    int
+        Images written.
+    """
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    T = ts.types
+
+    def header(t):
+        sec = math.floor(t)
+        return T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](
+            sec=int(sec), nanosec=min(int(round((t - sec) * 1e9)), 999_999_999)), frame_id=frame_id)
+
+    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+    n = 0
+    with Writer(Path(path), version=9, storage_plugin=plugin) as w:
+        img = w.add_connection(image_topic, "sensor_msgs/msg/Image", typestore=ts)
+        for t, frame in frames:
+            f = np.ascontiguousarray(frame)
+            wide = f.dtype == np.uint16
+            data = f.astype("<u2").view(np.uint8) if wide else f.astype(np.uint8)
+            msg = T["sensor_msgs/msg/Image"](header=header(t0 + t), height=f.shape[0], width=f.shape[1],
+                                             encoding="mono16" if wide else "mono8", is_bigendian=0,
+                                             step=f.shape[1] * (2 if wide else 1), data=data.reshape(-1))
+            w.write(img, int(round((t0 + t) * 1e9)), ts.serialize_cdr(msg, "sensor_msgs/msg/Image"))
+            n += 1
+        if gyro is not None:
+            imu = w.add_connection(imu_topic, "sensor_msgs/msg/Imu", typestore=ts)
+            V, Q = T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"]
+            unknown = np.zeros(9)
+            unknown[0] = -1.0  # REP 145: no orientation estimate
+            for t, wz in zip(gyro["t"], gyro["yaw_rate"]):
+                msg = T["sensor_msgs/msg/Imu"](
+                    header=header(t0 + float(t)), orientation=Q(x=0.0, y=0.0, z=0.0, w=1.0),
+                    orientation_covariance=unknown, angular_velocity=V(x=0.0, y=0.0, z=float(wz)),
+                    angular_velocity_covariance=np.zeros(9), linear_acceleration=V(x=0.0, y=0.0, z=0.0),
+                    linear_acceleration_covariance=unknown)
+                w.write(imu, int(round((t0 + float(t)) * 1e9)), ts.serialize_cdr(msg, "sensor_msgs/msg/Imu"))
+    return n
