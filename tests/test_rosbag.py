@@ -167,6 +167,13 @@ def test_bad_bags_and_topics_are_clear_errors(drive, tmp_path, capsys):
         status, _ = _track(tmp_path, f"o{k}", *args)
         err = capsys.readouterr().err
         assert status == 2 and message in err and "Traceback" not in err, (args, err)
+    yuv = tmp_path / "yuv"
+    odd = _image(frames[0], T0)
+    odd.encoding = "yuv422"
+    _write_bag(yuv, {"/cam": ("sensor_msgs/msg/Image", [(T0, odd)])})
+    status, _ = _track(tmp_path, "oy", yuv)
+    err = capsys.readouterr().err
+    assert status == 2 and "/cam (sensor_msgs/msg/Image): encoding 'yuv422' is not supported" in err
     broken = tmp_path / "broken.mcap"
     broken.write_bytes(b"not a bag")
     status, _ = _track(tmp_path, "ob", broken)
@@ -243,3 +250,15 @@ def test_simulate_drive_writes_a_bag_that_tracks(tmp_path, capsys):
     assert status == 0 and len(vel) == 9 and vel["valid"].all()
     np.testing.assert_allclose(vel["t"], np.arange(9) / 30, atol=2e-6)
     assert np.mean(vel["u"]) == pytest.approx(5.556 * 3.6 / 3.6, rel=0.02)
+
+
+def test_without_rosbags_the_error_names_the_extra(drive, tmp_path, monkeypatch, capsys):
+    import sys
+
+    bag = tmp_path / "b"
+    _write_bag(bag, {"/cam": ("sensor_msgs/msg/Image", [(T0, _image(drive[1][0], T0))])})
+    for name in [m for m in sys.modules if m == "rosbags" or m.startswith("rosbags.")]:
+        monkeypatch.delitem(sys.modules, name)
+    monkeypatch.setitem(sys.modules, "rosbags", None)  # import rosbags now fails
+    status, _ = _track(tmp_path, "t", bag)
+    assert status == 2 and "pip install 'mmbvel[ros]'" in capsys.readouterr().err

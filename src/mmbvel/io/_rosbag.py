@@ -166,7 +166,9 @@ class RosbagSource(FrameSource):
                 msg = self._reader.deserialize(raw, conn.msgtype)
                 t = _stamp(msg.header)
             except Exception:  # a corrupt message: its receive time; the frame itself fails later
-                t = 0.0
+                t, msg = 0.0, None
+            if not stamps and msg is not None:
+                self._check_format(msg, conn.msgtype)
             if t == 0.0:
                 zero += 1
                 t = 1e-9 * t_recv
@@ -175,6 +177,15 @@ class RosbagSource(FrameSource):
             self.warnings.append(f"{zero} of {len(stamps)} images on {self.topic} have a zero header stamp: timed by "
                                  "the bag's receive time instead")
         return stamps
+
+    def _check_format(self, msg, msgtype: str) -> None:
+        """An encoding or compressed format this reader does not take stops here, naming the topic."""
+        fmt = str(msg.format).lower() if msgtype.endswith("CompressedImage") else str(msg.encoding).lower()
+        ok = any(k in fmt for k in ("png", "jpeg", "jpg")) if msgtype.endswith("CompressedImage") else fmt in _ENCODINGS
+        if not ok:
+            kinds = "png or jpeg" if msgtype.endswith("CompressedImage") else ", ".join(_ENCODINGS)
+            raise FrameSourceError(f"{self.topic} ({msgtype}): {'format' if 'Compressed' in msgtype else 'encoding'} "
+                                   f"{fmt!r} is not supported ({kinds})")
 
     def label(self, index: int) -> str:
         return f"image {index} of {self.topic}"
