@@ -88,7 +88,7 @@ def test_a_bag_tracks_as_its_frames_and_gyro_do(drive, tmp_path, capsys):
     status, from_folder = _track(tmp_path, "folder_out", root / "d" / "frames", "--gyro", root / "d" / "gyro.csv",
                                  "--fps", "30")
     assert status == 0
-    np.testing.assert_allclose(from_bag["t"], from_folder["t"], atol=2e-6)
+    np.testing.assert_allclose(from_bag["t"], T0 + from_folder["t"], atol=2e-6)  # the images' stamps
     ok = from_folder["valid"] > 0
     assert ok.sum() >= 10 and np.array_equal(from_bag["valid"], from_folder["valid"])
     np.testing.assert_allclose(from_bag["u"][ok], from_folder["u"][ok], rtol=1e-9)
@@ -133,7 +133,7 @@ def test_zero_stamps_fall_back_to_the_receive_time(drive, tmp_path, capsys):
     status, vel = _track(tmp_path, "out", bag)
     assert status == 0
     assert "12 of 12 images on /cam have a zero header stamp" in capsys.readouterr().err
-    np.testing.assert_allclose(vel["t"], np.arange(12) / 30, atol=2e-6)
+    np.testing.assert_allclose(vel["t"], T0 + np.arange(12) / 30, atol=2e-6)
 
 
 def test_a_corrupt_message_is_a_frame_without_an_estimate(drive, tmp_path, capsys):
@@ -191,7 +191,7 @@ def test_estimate_reads_a_bag_frame_by_frame(drive, tmp_path, capsys):
     assert main(["estimate", str(bag), "--vc", "25", "--sequence"]) == 0
     records = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     assert [r["file"] for r in records] == [f"{bag}#{k}" for k in range(5)]
-    np.testing.assert_allclose([r["t"] for r in records], np.arange(5) / 30, atol=2e-6)
+    np.testing.assert_allclose([r["t"] for r in records], T0 + np.arange(5) / 30, atol=2e-6)
     assert all(r["valid"] for r in records)
     assert records[0]["u"] == pytest.approx(20.0, rel=0.02)  # the circle's 20 km/h, in the unit of --vc
 
@@ -219,7 +219,7 @@ def test_rosbag_out_holds_the_velocity_csv_rows(drive, tmp_path, capsys, storage
     assert len(twists) == ok.sum() and len(by_topic["/diagnostics"]) == len(vel) == len(by_topic["/mmbvel/odom"])
     assert len(by_topic["/tf_static"]) == 1
     stamps = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for _, m in twists])
-    np.testing.assert_allclose(stamps, T0 + vel["t"][ok], atol=2e-6)
+    np.testing.assert_allclose(stamps, vel["t"][ok], atol=2e-6)
     kmh = 1 / 3.6
     for (_, m), u, v, su, sv in zip(twists, vel["u"][ok], vel["v"][ok], vel["sigma_u"][ok], vel["sigma_v"][ok]):
         assert m.header.frame_id == "base_link"
@@ -248,7 +248,7 @@ def test_simulate_drive_writes_a_bag_that_tracks(tmp_path, capsys):
     assert "9 images on /mmbvel/image_raw" in capsys.readouterr().out
     status, vel = _track(tmp_path, "t", out / "bag", "--imu-topic", "/imu")
     assert status == 0 and len(vel) == 9 and vel["valid"].all()
-    np.testing.assert_allclose(vel["t"], np.arange(9) / 30, atol=2e-6)
+    np.testing.assert_allclose(vel["t"], 1_700_000_000.0 + np.arange(9) / 30, atol=2e-6)
     assert np.mean(vel["u"]) == pytest.approx(5.556 * 3.6 / 3.6, rel=0.02)
 
 

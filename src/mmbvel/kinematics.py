@@ -599,17 +599,19 @@ def camera_position(x, y, heading, offset):
 
 
 # --------------------------------------------------------------------------- the gyro's bias
-def stationary_gyro_bias(t, yaw_rate, duration: float, *, min_samples: int = 2) -> float:
-    """The gyro's bias from a stationary start, eq. (10): its mean yaw rate for 0 <= t <= ``duration``.
+def stationary_gyro_bias(t, yaw_rate, duration: float, *, min_samples: int = 2, start: float = 0.0) -> float:
+    """The gyro's bias from a stationary start, eq. (10): its mean yaw rate for start <= t <= start + ``duration``.
 
     Parameters
     ----------
     t, yaw_rate : array_like
         The gyro log (s, rad/s), on the frames' clock.
     duration : float
-        Seconds the vehicle stands still from t = 0.
+        Seconds the vehicle stands still from t = ``start``.
     min_samples : int
         Fewest samples in that time for a bias.
+    start : float
+        The first frame's time (0 for a folder; a bag's first image stamp).
 
     Returns
     -------
@@ -628,13 +630,13 @@ def stationary_gyro_bias(t, yaw_rate, duration: float, *, min_samples: int = 2) 
     """
     t = np.asarray(t, dtype=float)
     r = np.asarray(yaw_rate, dtype=float)
-    still = (t >= 0.0) & (t <= duration)
+    still = (t >= start) & (t <= start + duration)
     if np.count_nonzero(still) < min_samples:
         raise ValueError(f"fewer than {min_samples} gyro samples in the first {duration:g} s")
     return float(np.mean(r[still]))
 
 
-def unbiased_yaw_rate(t, yaw_rate, duration: float) -> tuple[np.ndarray, float]:
+def unbiased_yaw_rate(t, yaw_rate, duration: float, *, start: float = 0.0) -> tuple[np.ndarray, float]:
     """The gyro log with its stationary-start bias removed, eq. (10), and that bias.
 
     Parameters
@@ -642,7 +644,9 @@ def unbiased_yaw_rate(t, yaw_rate, duration: float) -> tuple[np.ndarray, float]:
     t, yaw_rate : array_like
         The gyro log (s, rad/s), on the frames' clock.
     duration : float
-        Seconds the vehicle stands still from t = 0; 0 or less: no bias is removed.
+        Seconds the vehicle stands still from t = ``start``; 0 or less: no bias is removed.
+    start : float
+        The first frame's time (0 for a folder; a bag's first image stamp).
 
     Returns
     -------
@@ -665,5 +669,5 @@ def unbiased_yaw_rate(t, yaw_rate, duration: float) -> tuple[np.ndarray, float]:
     rate = np.asarray(yaw_rate, dtype=float)
     if not duration > 0:
         return rate, 0.0
-    bias = stationary_gyro_bias(t, rate, duration)
+    bias = stationary_gyro_bias(t, rate, duration, start=start)
     return rate - bias, bias

@@ -23,8 +23,7 @@ kept. Track with it: mmbvel track INPUT --config SENSOR.toml.
 
 INPUT and the sensor options are track's (a folder of frames, a video, a
 ROS 2 bag; --vc, --fps, --config, ...). REF.csv has the header t,vx or
-t,vx,vy: seconds on the frames' clock (a bag's: from its first image's
-stamp), the forward and leftward velocity at the sensor in m/s
+t,vx,vy: seconds on the frames' clock (a bag's: its images' stamps), the forward and leftward velocity at the sensor in m/s
 (a GNSS/INS, a rolling road), at any rate; --speed S instead for a run at
 one known forward speed S (m/s) without side-slip. A constant clock offset
 between the frames and the reference is found (within +-0.5 s, when the

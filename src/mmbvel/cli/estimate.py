@@ -25,7 +25,7 @@ could not be read, 2 for bad arguments.
 
 A FRAME may be a ROS 2 bag (a directory with metadata.yaml, or a .mcap /
 .db3 file): each image of its --image-topic is a frame, "file" then reads
-BAG#K and "t" is its stamp in seconds from the first image's.
+BAG#K and "t" is its header stamp in seconds.
 
 Frames are independent unless --sequence is given, which lets the
 constrained methods use the previous frame's estimate (paper eqs. 26-34).

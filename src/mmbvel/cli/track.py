@@ -19,8 +19,8 @@ with a Kalman filter, and dead-reckon the path with the heading from a gyro
 (paper Sec. V-E-4). INPUT is a folder of frames (PNG, JPEG, TIFF, sorted by
 name; frame k at t = k/fps), a video file (its own timestamps), a camera
 index (0, 1, ...), or a ROS 2 bag (a directory with metadata.yaml, or a
-.mcap / .db3 file: the frames of --image-topic, timed by their stamps from
-the first one's; --imu-topic for the yaw rate). Writes, flushed row by row
+.mcap / .db3 file: the frames of --image-topic, timed by their header
+stamps; --imu-topic for the yaw rate). Writes, flushed row by row
 so an interrupted run keeps what it did:
 
   DIR/velocity.csv    t,u,v,sigma_u,sigma_v,valid,slip_deg,distance_m,quality:
@@ -136,10 +136,12 @@ def run(args) -> int:
 
     apply_sensor(args, fps_default=None)
     vel_path, tum_path = _output_paths(args)
-    gyro, gyro_bias = _gyro(args)
     source, tracker = _tracker(args)
-    if args.imu_topic:
-        gyro, gyro_bias = _imu_gyro(args, source)
+    try:
+        gyro, gyro_bias = _imu_gyro(args, source) if args.imu_topic else _gyro(args, start=getattr(source, "t0", 0.0))
+    except BaseException:
+        source.close()
+        raise
     can_bus = _can_bus(args, source)  # before any file: a bus that cannot be opened leaves nothing behind
     try:
         vel, tum = _writers(args, source, vel_path, tum_path)
@@ -149,7 +151,7 @@ def run(args) -> int:
         raise
     bag = _bag_writer(args, source, vel, tum)
     can_log = _can_writer(args, source, vel, tum, bag, can_bus)
-    t_offset = getattr(source, "t0", 0.0)
+    t_first = getattr(source, "t0", 0.0)  # the CAN timestamp counts from it (the DBC's 48-bit microseconds)
     mps = {"km/h": 1.0 / 3.6, "m/s": 1.0, "mph": 0.44704}[args.speed_unit]
     say = _Messages()
     _notes(say, args, source, tracker, gyro, gyro_bias)
@@ -173,10 +175,10 @@ def run(args) -> int:
                           quality=row.quality)
                 tum.write(row.t, row.x, row.y, row.heading)
                 if bag is not None:
-                    bag.write(t_offset + row.t, row, mps=mps)
+                    bag.write(row.t, row, mps=mps)
                 for can_out in (can_log, can_bus):
                     if can_out is not None:
-                        can_out.write(row.t, row, mps=mps)  # the frames' clock: the DBC's 48-bit microseconds
+                        can_out.write(row.t - t_first, row, mps=mps)
                 stats.add(row)
                 if not step.readable:
                     status = 1
@@ -225,7 +227,7 @@ def _output_paths(args):
     return vel_path, tum_path
 
 
-def _gyro(args):
+def _gyro(args, *, start: float = 0.0):
     """The --gyro log as a GyroInterpolator, its stationary bias removed, and that bias (None, 0.0 without one)."""
     from ..io import LogFormatError, read_gyro
     from ..kinematics import unbiased_yaw_rate
@@ -237,7 +239,7 @@ def _gyro(args):
     try:
         log = read_gyro(args.gyro)
         try:
-            rate, gyro_bias = unbiased_yaw_rate(log["t"], log["yaw_rate"], args.stationary_start)
+            rate, gyro_bias = unbiased_yaw_rate(log["t"], log["yaw_rate"], args.stationary_start, start=start)
         except ValueError:
             raise UsageError(f"--stationary-start {args.stationary_start:g} s: the gyro log has fewer than 2 "
                              "samples in that time (it must be on the frames' clock, frame k at k/fps)") from None
@@ -259,8 +261,8 @@ def _imu_gyro(args, source):
     from .main import UsageError
 
     try:
-        log = read_imu_yaw_rate(args.input, args.imu_topic, source.t0)
-        rate, bias = unbiased_yaw_rate(log["t"], log["yaw_rate"], args.stationary_start)
+        log = read_imu_yaw_rate(args.input, args.imu_topic)
+        rate, bias = unbiased_yaw_rate(log["t"], log["yaw_rate"], args.stationary_start, start=source.t0)
         return GyroInterpolator(log["t"], rate), bias
     except FrameSourceError as exc:
         source.close()
@@ -378,8 +380,8 @@ def _notes(say, args, source, tracker, gyro, gyro_bias) -> None:
     for w in getattr(source, "warnings", ()):
         say.warn(w)
     if source.kind == "rosbag":
-        say.note(f"ROS 2 bag {source.name}: {source.total} images on {source.topic} ({source.msgtype}), t from the "
-                 f"first one's stamp {source.t0:.9f} s, {source.fps:.4g} frames/s")
+        say.note(f"ROS 2 bag {source.name}: {source.total} images on {source.topic} ({source.msgtype}) from stamp "
+                 f"{source.t0:.6f} s, {source.fps:.4g} frames/s")
     if args.config:
         say.note(f"sensor file {args.config}: vc = {args.vc:.6g} {args.speed_unit}, stroke {stroke_name(args.stroke)}, "
                  f"mount rotation {args.mount_rotation:+.3f} deg" + (", mirrored" if args.mount_mirror else "")

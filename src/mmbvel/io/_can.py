@@ -11,7 +11,7 @@ devices use by default:
                      each, Standstill, a rolling Counter (0-15).
 ``MMBVEL_Status``    Speed |V| (m/s), SigmaX, SigmaY (m/s), Status (an
                      enumeration of the frame's state), Counter, Distance (m).
-``MMBVEL_Time``      Timestamp (us on the frames' clock), Counter.
+``MMBVEL_Time``      Timestamp (us since the first frame), Counter.
 
 A frame without a valid velocity is sent with its validity bits cleared
 (and its values 0), never dropped. ``cantools`` and ``python-can`` are the
@@ -85,7 +85,7 @@ CM_ SG_ {v} SlipAngle "side-slip angle atan2(VelY, VelX)";
 CM_ SG_ {v} Quality "the frame's estimate's quality, 0-1 scaled to 0-255";
 CM_ SG_ {s} SigmaX "one-sigma uncertainty of VelX (saturates at 0.51)";
 CM_ SG_ {s} Distance "distance dead-reckoned since the start";
-CM_ SG_ {t} Timestamp "the frame's time in microseconds on the frames' clock";
+CM_ SG_ {t} Timestamp "the frame's time in microseconds since the first frame";
 VAL_ {s} Status {enum} ;
 '''
 

@@ -5,10 +5,8 @@ file; ``rosbags`` (pure Python, the ``[ros]`` extra) reads both, with its own
 type store: no ROS installation is needed. Images are
 ``sensor_msgs/msg/Image`` (mono8, mono16, rgb8, bgr8, rgba8, bgra8) or
 ``sensor_msgs/msg/CompressedImage`` (png, jpeg); a frame's time is its
-``header.stamp``, a zero stamp falling back to the bag's receive time.
-Times are seconds from the first image's stamp (:attr:`RosbagSource.t0`
-holds that stamp), so that they start at 0 as a folder's frames do; an IMU
-topic's samples are put on the same clock.
+``header.stamp``, a zero stamp falling back to the bag's receive time; an
+IMU topic's samples keep their stamps too, on the same clock.
 """
 
 from __future__ import annotations
@@ -129,7 +127,7 @@ class RosbagSource(FrameSource):
     ----------
     topic, msgtype : str
     t0 : float
-        The first image's stamp (s, the ROS clock): frame times are from it.
+        The first image's stamp (s, the ROS clock).
     warnings : list of str
         What the reading noticed (zero stamps taken from the receive time).
     """
@@ -191,11 +189,14 @@ class RosbagSource(FrameSource):
         return f"image {index} of {self.topic}"
 
     def close(self) -> None:
-        self._reader.close()
+        """Close the bag; safe to call twice."""
+        if self._reader is not None:
+            self._reader.close()
+            self._reader = None
 
     def __iter__(self):
         for k, (conn, _t, raw) in enumerate(self._reader.messages(connections=self._conns)):
-            t = self._stamps[k] - self.t0
+            t = self._stamps[k]
             try:
                 frame = decode_image(self._reader.deserialize(raw, conn.msgtype), conn.msgtype)
             except Exception as exc:  # a corrupt or unreadable message: no frame, the stream goes on
@@ -204,13 +205,13 @@ class RosbagSource(FrameSource):
             yield k, t, frame, None
 
 
-def read_imu_yaw_rate(path, imu_topic: str | None, t0: float) -> dict:
-    """The yaw rate (``angular_velocity.z``, rad/s) of a bag's ``sensor_msgs/msg/Imu`` topic, on the frames' clock.
+def read_imu_yaw_rate(path, imu_topic: str | None) -> dict:
+    """The yaw rate (``angular_velocity.z``, rad/s) of a bag's ``sensor_msgs/msg/Imu`` topic, by its stamps.
 
     Returns
     -------
     dict
-        ``t`` (s from ``t0``, the first image's stamp), ``yaw_rate``.
+        ``t`` (s, the stamps), ``yaw_rate``.
 
     Raises
     ------
@@ -230,7 +231,7 @@ def read_imu_yaw_rate(path, imu_topic: str | None, t0: float) -> dict:
             stamp = _stamp(msg.header) or 1e-9 * t_recv
             z = float(msg.angular_velocity.z)
             if math.isfinite(z):
-                t.append(stamp - t0)
+                t.append(stamp)
                 w.append(z)
     finally:
         reader.close()

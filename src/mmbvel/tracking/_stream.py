@@ -85,7 +85,8 @@ def track_frames(tracker: Tracker, frames: Iterable, *, gyro=None,
         is used as it is: the bias is then the caller's. None: no yaw rate
         (heading 0, no lever-arm term).
     stationary_start : float
-        The vehicle stands still for ``0 <= t <= stationary_start``: those
+        The vehicle stands still for the first ``stationary_start`` seconds
+        from the first frame's time (0 on a folder's clock): those
         frames are zero-velocity updates (:meth:`Tracker.process` with
         ``stationary=True``); 0 for none.
 
@@ -118,9 +119,12 @@ def track_frames(tracker: Tracker, frames: Iterable, *, gyro=None,
 
 
 def _track(tracker, frames, rate_at, stationary_start):
+    t_first = None
     for k, item in enumerate(frames):
         index, (t, frame, error) = (item[0], item[1:]) if len(item) == 4 else (k, item)
+        if t_first is None:
+            t_first = float(t)  # 0 on a folder's clock; a bag's first image stamp
         rate, gap = rate_at(t)
         row = tracker.process(t, frame, rate, error=error,
-                              stationary=0 < stationary_start and t <= stationary_start)
+                              stationary=0 < stationary_start and t - t_first <= stationary_start)
         yield TrackedFrame(index, row, frame is not None, gap)
