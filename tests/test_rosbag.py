@@ -228,7 +228,8 @@ def test_rosbag_out_holds_the_velocity_csv_rows(drive, tmp_path, capsys, storage
         cov = np.asarray(m.twist.covariance).reshape(6, 6)
         assert cov[0, 0] == pytest.approx((su * kmh) ** 2, rel=1e-5) and cov[1, 1] == pytest.approx((sv * kmh) ** 2,
                                                                                                    rel=1e-5)
-        assert np.all(np.diag(cov) > 0) and np.all(np.isfinite(cov))
+        assert np.all(np.diag(cov) > 0) and np.all(np.isfinite(cov)) and np.allclose(cov, cov.T)
+        assert cov[0, 1] ** 2 < cov[0, 0] * cov[1, 1]
     diag = by_topic["/diagnostics"][4][1].status[0]
     assert diag.message != "valid" and diag.values[0].value == "false"
     odom = by_topic["/mmbvel/odom"][-1][1]

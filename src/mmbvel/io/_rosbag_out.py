@@ -6,8 +6,9 @@ or a video's own clock otherwise). Topics:
 
 ``/mmbvel/twist``        ``geometry_msgs/msg/TwistWithCovarianceStamped``,
                          REP 103 axes (x forward, y left) in ``frame_id``; the
-                         6 x 6 row-major covariance holds sigma_u^2 and
-                         sigma_v^2, the unmeasured axes :data:`UNMEASURED`.
+                         6 x 6 row-major covariance holds sigma_u^2,
+                         sigma_v^2 and their covariance, the unmeasured axes
+                         :data:`UNMEASURED`.
                          A frame without a valid velocity publishes no twist.
 ``/mmbvel/odom``         ``nav_msgs/msg/Odometry``, ``odom_frame_id`` to
                          ``frame_id``: the dead-reckoned pose (its covariance
@@ -113,10 +114,11 @@ class RosbagWriter:
         self._writer.write(self._conns[key], max(0, int(round(t * 1e9))), self.ts.serialize_cdr(msg, msgtype))
         self.counts[key] += 1
 
-    def _twist(self, u, v, su, sv):
+    def _twist(self, u, v, su, sv, cuv=0.0):
         V3 = self._t("geometry_msgs/msg/Vector3")
         cov = np.full(36, 0.0)
         cov[[0, 7]] = (su**2, sv**2)
+        cov[[1, 6]] = cuv
         cov[[14, 21, 28, 35]] = UNMEASURED
         twist = self._t("geometry_msgs/msg/Twist")(linear=V3(x=u, y=v, z=0.0), angular=V3(x=0.0, y=0.0, z=0.0))
         return self._t("geometry_msgs/msg/TwistWithCovariance")(twist=twist, covariance=cov)
@@ -165,7 +167,9 @@ class RosbagWriter:
         if row.valid:
             u, v = row.u * mps, row.v * mps
             su, sv = max(row.sigma_u * mps, 1e-6), max(row.sigma_v * mps, 1e-6)
-            twist = self._twist(u, v, su, sv)
+            # the covariance of u and v, kept inside what the sigmas allow
+            cuv = float(np.clip((row.cov_uv or 0.0) * mps * mps, -0.999 * su * sv, 0.999 * su * sv))
+            twist = self._twist(u, v, su, sv, cuv)
             self._put("twist", t, self._t("geometry_msgs/msg/TwistWithCovarianceStamped")(
                 header=self._header(t, self.frame_id), twist=twist))
             # the pose's variance grows by the velocity's over the step, in the world frame

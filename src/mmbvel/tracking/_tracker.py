@@ -61,6 +61,10 @@ class TrackRow:
         Normalised innovation squared of the measurement, when gated.
     quality : float or None
         The frame's estimate's quality, 0-1 (None: no estimate).
+    cov_uv : float or None
+        The covariance of u and v (the filter's, or the mount's rotation of
+        the estimator's sigmas), in the unit of vc squared; None when not
+        valid.
     distance : float
         Distance dead-reckoned from the start to this frame, m.
     """
@@ -82,6 +86,7 @@ class TrackRow:
     nis: float | None = None
     quality: float | None = None
     distance: float = 0.0
+    cov_uv: float | None = None
 
 
 class ExposureCorrector:
@@ -264,8 +269,10 @@ class Tracker:
             status, reason = "stationary", None
         if self.filter is None:
             u, v, su, sv, dr_u, dr_v, status, nis = self._raw_step(z, R, raw_u, raw_v, status)
+            cov_uv = float(R[0, 1]) if u is not None else None
         else:
             u, v, su, sv, dr_u, dr_v, status, reason, nis = self._filter_step(t, z, R, raw_u, raw_v, status, reason)
+            cov_uv = float(self.filter.P[0, 1]) if u is not None else None
         valid = u is not None
         if valid:
             self._last_valid_t = t
@@ -273,7 +280,7 @@ class Tracker:
         x, y, heading = self.dead_reckoner.step(t, dr_u, dr_v, yaw_rate)
         return TrackRow(t=t, u=u, v=v, sigma_u=su, sigma_v=sv, valid=valid, reason=None if valid else reason,
                         x=x, y=y, heading=heading, yaw_rate=yaw_rate, raw_u=raw_u, raw_v=raw_v, status=status, nis=nis,
-                        quality=self._quality, distance=self.dead_reckoner.distance)
+                        quality=self._quality, distance=self.dead_reckoner.distance, cov_uv=cov_uv)
 
     def _measure(self, t: float, frame, yaw_rate: float, error: str | None):
         """Estimate the frame and turn it into a body-frame measurement.
