@@ -142,7 +142,7 @@ def run(args) -> int:
     except BaseException:
         source.close()
         raise
-    can_bus = _can_bus(args, source)  # before any file: a bus that cannot be opened leaves nothing behind
+    can_bus = _can_output(args, "--can", (source,))  # before any file: a bus that cannot be opened leaves nothing
     try:
         vel, tum = _writers(args, source, vel_path, tum_path)
     except BaseException:
@@ -150,7 +150,7 @@ def run(args) -> int:
             can_bus.close()
         raise
     bag = _bag_writer(args, source, vel, tum)
-    can_log = _can_writer(args, source, vel, tum, bag, can_bus)
+    can_log = _can_output(args, "--can-log", (source, vel, tum, bag, can_bus))
     t_first = getattr(source, "t0", 0.0)  # the CAN timestamp counts from it (the DBC's 48-bit microseconds)
     mps = {"km/h": 1.0 / 3.6, "m/s": 1.0, "mph": 0.44704}[args.speed_unit]
     say = _Messages()
@@ -330,40 +330,28 @@ def _bag_writer(args, source, vel, tum):
         raise UsageError(f"--rosbag-out: {exc}") from None
 
 
-def _can_writer(args, source, *opened):
-    """The --can-log writer (None without it), on the sensor file's CAN ids."""
-    from ..io import CanEncoder, CanLogWriter
+def _can_output(args, flag: str, opened):
+    """The --can-log writer or the --can bus (None without the flag), on the sensor file's CAN ids.
+
+    On failure every output already ``opened`` is closed and the message names the flag.
+    """
+    from ..io import CanBusWriter, CanEncoder, CanLogWriter
     from .main import UsageError
 
-    if not args.can_log:
+    target = args.can_log if flag == "--can-log" else args.can
+    if not target:
         return None
     o = args.sensor.outputs
     try:
         encoder = CanEncoder(velocity_id=o.can_velocity_id, status_id=o.can_status_id, extended=o.can_extended_id)
-        return CanLogWriter(args.can_log, encoder, overwrite=args.overwrite)
+        if flag == "--can-log":
+            return CanLogWriter(target, encoder, overwrite=args.overwrite)
+        return CanBusWriter(target, encoder, interface=args.can_interface, bitrate=args.can_bitrate)
     except (ImportError, FileExistsError, OSError, ValueError) as exc:
-        for closing in (source, *opened):
+        for closing in opened:
             if closing is not None:
                 closing.close()
-        raise UsageError(f"--can-log: {exc}") from None
-
-
-def _can_bus(args, source, *opened):
-    """The --can bus (None without it), opened before the first frame: a bus that cannot be opened stops here."""
-    from ..io import CanBusWriter, CanEncoder
-    from .main import UsageError
-
-    if not args.can:
-        return None
-    o = args.sensor.outputs
-    try:
-        encoder = CanEncoder(velocity_id=o.can_velocity_id, status_id=o.can_status_id, extended=o.can_extended_id)
-        return CanBusWriter(args.can, encoder, interface=args.can_interface, bitrate=args.can_bitrate)
-    except (ImportError, OSError) as exc:
-        for closing in (source, *opened):
-            if closing is not None:
-                closing.close()
-        raise UsageError(f"--can: {exc}") from None
+        raise UsageError(f"{flag}: {exc}") from None
 
 
 def _prefetcher(source):
