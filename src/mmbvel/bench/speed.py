@@ -196,7 +196,60 @@ def run_speed(
     report["references"], report["methods"] = _latencies(frames, methods, repeats)
     report["memory"] = _memory(frames, stream_frames, progress)
     report["sizes"] = _size_costs(sizes, size_repeats)
+    report["outputs"] = _output_costs(frames)
     return report
+
+
+def _output_costs(frames, *, n: int = 150, blocks: int = 3) -> dict | None:
+    """``mmbvel track``'s loop on a folder of PNG frames, bare and with a ROS 2 bag and a CAN log written beside it.
+
+    The loop is track's: the folder decoded ahead in a thread, the Tracker
+    (filter on), velocity.csv and trajectory.tum, in interleaved blocks; the
+    writers' opening and closing (a fixed cost a run) are left out.
+    None when rosbags or the CAN libraries are not installed.
+    """
+    import tempfile
+    from pathlib import Path
+
+    from ..io import Prefetcher, TumWriter, VelocityWriter, open_source, write_frame
+    from ..tracking import Tracker, track_frames
+
+    try:
+        from ..io import CanEncoder, CanLogWriter, RosbagWriter
+        CanEncoder()
+        import rosbags  # noqa: F401
+    except ImportError:
+        return None
+    rates = {"bare": [], "with --rosbag-out and --can-log": []}
+    with tempfile.TemporaryDirectory(prefix="mmbvel-speed-") as tmp:
+        folder = Path(tmp) / "frames"
+        folder.mkdir()
+        for k in range(n):
+            write_frame(folder / f"frame_{k:06d}.png", frames[k % len(frames)])
+        for b in range(2 * blocks):
+            outputs = b % 2 == 1
+            out = Path(tmp) / f"out{b}"
+            writers = [VelocityWriter(out / "velocity.csv"), TumWriter(out / "trajectory.tum")]
+            extra = [RosbagWriter(out / "bag"), CanLogWriter(out / "can.blf", CanEncoder())] if outputs else []
+            tracker = Tracker(Estimator(25.0, DEFAULT_METHOD))
+            source = open_source(folder)
+            t0 = time.perf_counter()  # the loop alone: opening and closing a bag cost once a run (about 0.1 s)
+            with Prefetcher(source, maxsize=8) as items:
+                for step in track_frames(tracker, items):
+                    row = step.row
+                    writers[0].write(row.t, row.u, row.v, row.sigma_u, row.sigma_v, row.valid, distance=row.distance,
+                                     quality=row.quality)
+                    writers[1].write(row.t, row.x, row.y, row.heading)
+                    for w in extra:
+                        w.write(row.t, row, mps=1 / 3.6)
+            elapsed = time.perf_counter() - t0
+            for w in writers + extra:
+                w.close()
+            rates["with --rosbag-out and --can-log" if outputs else "bare"].append(n / elapsed)
+    med = {k: float(np.median(v)) for k, v in rates.items()}
+    med["ratio"] = med["with --rosbag-out and --can-log"] / med["bare"]
+    med["frames"] = n
+    return med
 
 
 def _latencies(frames, methods, repeats: int):
@@ -346,6 +399,10 @@ def check_speed(rep: dict) -> list:
     worst = max(r[k] for r in rep["sizes"] for k in r if k.endswith("_per_nlogn") and not k.startswith("rfft2")
                 and r["pixels"] >= 256 * 192)
     out.append((f"cost per n log n from 256x192 up at most {worst:.2f} x that at 256x192 <= 1.2", worst <= 1.2))
+    outs = rep.get("outputs")
+    if outs:
+        out.append((f"tracking with --rosbag-out and --can-log at {100 * outs['ratio']:.0f} % of its bare frame rate "
+                    ">= 90 %", outs["ratio"] >= 0.9))
     return out
 
 
@@ -379,6 +436,11 @@ def format_speed(rep: dict) -> str:
     for r in rep["sizes"]:
         cells = [f"{r[k]:>10.3f} ({r[k.replace('_ms', '_per_nlogn')]:>5.2f})".rjust(22) for k in keys]
         lines.append(f"{r['size']:>10} " + " ".join(cells))
+    outs = rep.get("outputs")
+    if outs:
+        lines += ["", f"track's loop on {outs['frames']} PNG frames: {outs['bare']:.0f} frames/s bare, "
+                      f"{outs['with --rosbag-out and --can-log']:.0f} with a ROS 2 bag and a CAN log written "
+                      f"({100 * outs['ratio']:.0f} %)"]
     lines += ["", "Targets:"]
     lines += [f"  [{'PASS' if ok else 'FAIL'}] {text}" for text, ok in check_speed(rep)]
     if f"{DEFAULT_METHOD} (independent frames)" in rep["methods"]:

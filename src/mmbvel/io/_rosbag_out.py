@@ -98,6 +98,18 @@ class RosbagWriter:
         self._gyro_var = float(gyro_sigma) ** 2
         self._last_t = None
         self.counts = dict.fromkeys(TOPICS, 0)
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Serialize one of each message once: rosbags compiles its serializers on first use, not in the stream."""
+        from types import SimpleNamespace
+
+        row = SimpleNamespace(valid=True, status="raw", quality=1.0, x=0.0, y=0.0, heading=0.0, reason=None)
+        twist = self._twist(0.0, 0.0, 1.0, 1.0)
+        stamped = self._t("geometry_msgs/msg/TwistWithCovarianceStamped")(header=self._header(0.0, ""), twist=twist)
+        for key, msg in (("twist", stamped), ("odom", self._odometry(0.0, row, twist)), ("tf", self._static_tf(0.0)),
+                         ("diagnostics", self._diagnostic(0.0, row, None))):
+            self.ts.serialize_cdr(msg, TOPICS[key][1])
 
     # ------------------------------------------------------------------ messages
     def _t(self, name):
@@ -263,3 +275,4 @@ def write_frames_bag(path, frames, gyro=None, *, t0: float = 0.0, image_topic: s
                     linear_acceleration_covariance=unknown)
                 w.write(imu, int(round((t0 + float(t)) * 1e9)), ts.serialize_cdr(msg, "sensor_msgs/msg/Imu"))
     return n
+
