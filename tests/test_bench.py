@@ -61,7 +61,13 @@ def test_speed_report_checks_the_targets_and_times_independent_frames():
                     size_repeats=3)
     assert "spectral-fit (independent frames)" in rep["methods"]
     checks = check_speed(rep)
-    assert [t.split(" ")[0] for t, _ in checks] == ["combined", "spectral-fit", "spectral-fit", "memory", "cost"]
+    assert [t.split(" ")[0] for t, _ in checks] == ["combined", "spectral-fit", "spectral-fit", "memory", "cost",
+                                                    "tracking"]
+    # track's loop with a ROS 2 bag and a CAN log beside it, against the bare loop, in the same run
+    outs = rep["outputs"]
+    assert outs["frames"] == 150 and outs["bare"] > 0 and 0 < outs["ratio"] == pytest.approx(
+        outs["with --rosbag-out and --can-log"] / outs["bare"])
+    assert "with a ROS 2 bag and a CAN log written" in format_speed(rep)
     # each verdict is the comparison its text states
     s = rep["methods"]["spectral-fit"]
     assert checks[1][1] == (s["median_ms"] <= 2.0) and checks[2][1] == (s["x_phaseCorrelate"] <= 4.0)
