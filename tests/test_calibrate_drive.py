@@ -155,3 +155,20 @@ def test_a_run_at_one_known_speed(tmp_path, capsys):
     s = read_sensor_file(out)
     assert s.calibration.clock_offset_s is None and s.calibration.turn_share is None
     assert s.effective_vc == pytest.approx(VC * TRUE_SCALE, rel=0.004)
+
+
+def test_a_bag_calibrates_on_its_stamps(drive, tmp_path, capsys):
+    """The same drive as a ROS 2 bag stamped from 1000 s, with the reference on that clock, calibrates alike."""
+    pytest.importorskip("rosbags")
+    from mmbvel.io import read_csv_series, read_frame, write_frames_bag
+
+    frames = sorted((drive / "d" / "frames").glob("*.png"))
+    write_frames_bag(tmp_path / "bag", ((k / 30.0, read_frame(p)) for k, p in enumerate(frames)), t0=1000.0)
+    ref = read_csv_series(drive / "ref.csv", ("t", "vx", "vy"))
+    write_csv_series(tmp_path / "ref.csv", {"t": ref["t"] + 1000.0, "vx": ref["vx"], "vy": ref["vy"]})
+    assert main(["calibrate", str(tmp_path / "bag"), "--reference", str(tmp_path / "ref.csv"), "--config",
+                 str(drive / "nominal.toml"), "--out", str(tmp_path / "s.toml"), "--share-frames", "30",
+                 "--stroke", "0.1", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["vc_scale"] == pytest.approx(TRUE_SCALE, rel=0.004)
+    assert res["clock_offset_s"] == pytest.approx(OFFSET, abs=0.02)
