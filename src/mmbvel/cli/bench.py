@@ -179,7 +179,13 @@ def run_speed(args) -> int:
 
 
 def run_accuracy(args) -> int:
-    from ..bench.accuracy import SCENARIOS, format_report, make_cases, run_accuracy, summarize
+    from ..bench.accuracy import (
+        SCENARIOS,
+        format_report,
+        make_cases,
+        run_accuracy,
+        summarize,
+    )
     from ..sim import list_textures
     from .main import UsageError
 

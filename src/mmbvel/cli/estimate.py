@@ -112,7 +112,13 @@ def run(args) -> int:
 
 def _frames(args):
     """``(label, t, frame or None, error)`` for every FRAME: an image file (t None), or each image of a ROS 2 bag."""
-    from ..io import FrameReadError, FrameSourceError, RosbagSource, is_rosbag, read_frame
+    from ..io import (
+        FrameReadError,
+        FrameSourceError,
+        RosbagSource,
+        is_rosbag,
+        read_frame,
+    )
     from .main import UsageError
 
     for path in args.frames:

@@ -1,5 +1,6 @@
 """File formats: reading frames, writing results, drive logs."""
 
+from ._can import CAN_STATUS, CanBusWriter, CanEncoder, CanLogWriter, dbc_text
 from ._images import FrameReadError, read_frame, write_frame
 from ._logs import (
     LogFormatError,
@@ -16,6 +17,14 @@ from ._logs import (
     write_csv_series,
     yaw_quaternion,
 )
+from ._rosbag import (
+    BAG_SUFFIXES,
+    RosbagSource,
+    decode_image,
+    is_rosbag,
+    read_imu_yaw_rate,
+)
+from ._rosbag_out import ROSBAG_STORAGES, RosbagWriter, write_frames_bag
 from ._sensor_file import (
     STROKE_KINDS,
     Calibrated,
@@ -31,10 +40,13 @@ from ._sensor_file import (
     write_sensor_file,
     write_text_atomic,
 )
-from ._rosbag import BAG_SUFFIXES, RosbagSource, decode_image, is_rosbag, read_imu_yaw_rate
-from ._can import CAN_STATUS, CanBusWriter, CanEncoder, CanLogWriter, dbc_text
-from ._rosbag_out import ROSBAG_STORAGES, RosbagWriter, write_frames_bag
-from ._sources import IMAGE_EXTENSIONS, FrameSource, FrameSourceError, Prefetcher, open_source
+from ._sources import (
+    IMAGE_EXTENSIONS,
+    FrameSource,
+    FrameSourceError,
+    Prefetcher,
+    open_source,
+)
 
 __all__ = [
     "FrameReadError",
