@@ -8,6 +8,7 @@ import json
 import math
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from ._common import finite_float, positive_float, progress
@@ -102,13 +103,17 @@ def run(args) -> int:
     turning = _gyro_turning(args)
     say = _say(args)
     # a sample of the drive with the sensor file's settings: the frames for the turn share and the "before" errors
-    every = max(1, _frame_count(args) // args.share_frames)
-    before = _stream_pass(args, args.stroke, every=every, keep=True, desc="sampling")
+    before = _stream_pass(args, args.stroke, sample=args.share_frames, desc="sampling")
     ref = _reference(args, before)
     fast = [f for f, u in zip(before["frames"], before["frame_u"]) if u > 0.15 * args.vc]
     share, stroke_kind = _turn_share(args, fast[:args.share_frames], say)
-    stroke = args.stroke if share is None else _stroke_options(stroke_kind, share.turn_share)
-    after = before if every == 1 and stroke == args.stroke else _stream_pass(args, stroke, desc="every frame")
+    stroke = args.stroke
+    if share is not None:
+        # the sensor file's spelling of the stroke found, its other settings as they were
+        found = replace(args.sensor, stroke=stroke_kind, turn_share=share.turn_share,
+                        calibration=replace(args.sensor.calibration, turn_share=None))
+        stroke = found.stroke_options()
+    after = before if before["every"] == 1 and stroke == args.stroke else _stream_pass(args, stroke, desc="every frame")
     result = _fit(args, after, ref, share, say, turning)
     result["before"] = _errors(before, ref, result["fit"], calibrated=False)
     result["after"] = _errors(after, ref, result["fit"], calibrated=True)
@@ -143,11 +148,13 @@ def _gyro_turning(args):
     return float(np.max(np.abs(rate - np.median(rate)))) if rate.size else 0.0
 
 
-def _stream_pass(args, stroke, *, every: int = 1, keep: bool = False, desc: str) -> dict:
+def _stream_pass(args, stroke, *, sample: int | None = None, desc: str) -> dict:
     """The frames through an unfiltered Tracker with the nominal mount: the read velocity at the sensor (m/s).
 
-    ``every``: only every so many frames (a sample of the drive); ``keep``:
-    keep the frames that gave a velocity (for the turn share) and their u.
+    ``sample``: take about that many frames, every n-th of the input (n in
+    the result's ``every``; every frame when the source does not say how
+    many it has), and keep those that gave a velocity (for the turn share)
+    with their u.
     """
     import numpy as np
 
@@ -161,6 +168,8 @@ def _stream_pass(args, stroke, *, every: int = 1, keep: bool = False, desc: str)
         source = open_source(args.input, args.fps, image_topic=args.image_topic)
     except FrameSourceError as exc:
         raise UsageError(str(exc)) from None
+    keep = sample is not None
+    every = max(1, (source.total or 0) // sample) if keep else 1
     try:
         est = Estimator(args.vc, args.method, speed_unit=args.speed_unit, frame_interval=every / source.fps, **stroke)
         mount = Mount(rotation_deg=args.mount_rotation, mirror=args.mount_mirror, speed_unit=args.speed_unit)
@@ -196,19 +205,7 @@ def _stream_pass(args, stroke, *, every: int = 1, keep: bool = False, desc: str)
     finally:
         source.close()
     return {"t": np.asarray(t), "u": np.asarray(u), "v": np.asarray(v), "n_frames": seen, "unreadable": unreadable,
-            "check": est.turn_check, "frames": frames, "frame_u": frame_u}
-
-
-def _frame_count(args) -> int:
-    """Frames in the input (0 when its source does not say)."""
-    from ..io import FrameSourceError, open_source
-    from .main import UsageError
-
-    try:
-        with open_source(args.input, args.fps, image_topic=args.image_topic) as source:
-            return int(source.total or 0)
-    except FrameSourceError as exc:
-        raise UsageError(str(exc)) from None
+            "check": est.turn_check, "frames": frames, "frame_u": frame_u, "every": every}
 
 
 def _reference(args, stream) -> dict:
@@ -245,12 +242,6 @@ def _reference(args, stream) -> dict:
             "has_vy": has_vy, "assumed_vy": not has_vy}
 
 
-def _stroke_options(kind: str, share: float) -> dict:
-    if kind == "cam":
-        return {"stroke": "cam", "turn_share": float(share)}
-    return {"stroke": float(share), "turn_share": None}
-
-
 def _turn_share(args, frames, say):
     """The turn share measured on the kept frames (None for a sensor modelled as a triangle whose turns do not show).
 
@@ -282,8 +273,6 @@ def _turn_share(args, frames, say):
 
 def _fit(args, stream, ref, share, say, turning) -> dict:
     """The scale and rotation fit, with the share's sigma carried into the scale's; the drive's diagnostics."""
-    from dataclasses import replace
-
     import numpy as np
 
     from ..calibration import fit_scale_rotation
@@ -347,8 +336,6 @@ def _wide(result, share) -> list[str]:
 
 def _write(args, out: Path, result, share, kind, say) -> bool:
     """Write the calibrated sensor file (atomically); False when the sigmas are too wide and not --force."""
-    from dataclasses import replace
-
     from ..io import Calibrated, write_sensor_file
 
     wide = _wide(result, share)

@@ -10,6 +10,7 @@ import threading
 import time
 from pathlib import Path
 
+from ..units import SPEED_UNITS
 from ._common import positive_float, progress, rounded_turn_warning
 from ._sensor import add_sensor_options, apply_sensor
 
@@ -149,10 +150,10 @@ def run(args) -> int:
         if can_bus is not None:
             can_bus.close()
         raise
-    bag = _bag_writer(args, source, vel, tum)
+    bag = _bag_writer(args, (source, vel, tum, can_bus))
     can_log = _can_output(args, "--can-log", (source, vel, tum, bag, can_bus))
     t_first = getattr(source, "t0", 0.0)  # the CAN timestamp counts from it (the DBC's 48-bit microseconds)
-    mps = {"km/h": 1.0 / 3.6, "m/s": 1.0, "mph": 0.44704}[args.speed_unit]
+    mps = SPEED_UNITS[args.speed_unit]
     say = _Messages()
     _notes(say, args, source, tracker, gyro, gyro_bias)
     stats = _Stats()
@@ -312,8 +313,11 @@ def _writers(args, source, vel_path, tum_path):
         raise UsageError(str(exc)) from None
 
 
-def _bag_writer(args, source, vel, tum):
-    """The --rosbag-out writer (None without it), its frames and mount from the sensor settings."""
+def _bag_writer(args, opened):
+    """The --rosbag-out writer (None without it), its frames and mount from the sensor settings.
+
+    On failure every output already ``opened`` is closed.
+    """
     from ..io import RosbagWriter
     from .main import UsageError
 
@@ -325,8 +329,9 @@ def _bag_writer(args, source, vel, tum):
                             odom_frame_id=outputs.odom_frame_id,
                             mount=(*args.camera_offset, args.mount_rotation), overwrite=args.overwrite)
     except (ImportError, FileExistsError, OSError, ValueError) as exc:
-        for closing in (source, vel, tum):
-            closing.close()
+        for closing in opened:
+            if closing is not None:
+                closing.close()
         raise UsageError(f"--rosbag-out: {exc}") from None
 
 
@@ -489,7 +494,7 @@ class _Stats:
 
 def _summary(stats: _Stats, tracker, args, gyro, elapsed: float, prefetch: bool, paths) -> None:
     unit = args.speed_unit
-    mps = {"km/h": 1.0 / 3.6, "m/s": 1.0, "mph": 0.44704}[unit]
+    mps = SPEED_UNITS[unit]
     n = stats.frames
     duration = (stats.t_last - stats.t_first) if n > 1 else 0.0
     distance = tracker.dead_reckoner.distance
