@@ -70,6 +70,20 @@ def _stamp(header) -> float:
     return float(header.stamp.sec) + 1e-9 * float(header.stamp.nanosec)
 
 
+def _cdr_stamp(raw) -> float:
+    """The header stamp of a CDR-serialised message that starts with a ``std_msgs/msg/Header`` (0.0 if too short).
+
+    After the 4-byte encapsulation (its second byte 1 for little-endian) come
+    the stamp's int32 seconds and uint32 nanoseconds.
+    """
+    import struct
+
+    if len(raw) < 12:
+        return 0.0
+    sec, nsec = struct.unpack_from("<iI" if raw[1] == 1 else ">iI", raw, 4)
+    return float(sec) + 1e-9 * float(nsec)
+
+
 def decode_image(msg, msgtype: str) -> np.ndarray:
     """A grey frame from a ``sensor_msgs`` Image or CompressedImage message (uint8, or uint16 for mono16).
 
@@ -157,16 +171,22 @@ class RosbagSource(FrameSource):
         super().__init__(str(path), fps, total)
 
     def _read_stamps(self) -> list:
-        """Every frame's time: the header stamp, or the receive time for a zero stamp (warned once)."""
+        """Every frame's time: the header stamp, or the receive time for a zero stamp (warned once).
+
+        The stamp is read from the message's first bytes (:func:`_cdr_stamp`),
+        so that opening a bag does not decode every image once more; the
+        first message is decoded whole, to check its encoding.
+        """
         stamps, zero = [], 0
         for conn, t_recv, raw in self._reader.messages(connections=self._conns):
-            try:
-                msg = self._reader.deserialize(raw, conn.msgtype)
-                t = _stamp(msg.header)
-            except Exception:  # a corrupt message: its receive time; the frame itself fails later
-                t, msg = 0.0, None
-            if not stamps and msg is not None:
-                self._check_format(msg, conn.msgtype)
+            if not stamps:
+                try:
+                    first = self._reader.deserialize(raw, conn.msgtype)
+                except Exception:  # a corrupt first message: its frame fails later, as any corrupt one does
+                    first = None
+                if first is not None:
+                    self._check_format(first, conn.msgtype)
+            t = _cdr_stamp(raw)
             if t == 0.0:
                 zero += 1
                 t = 1e-9 * t_recv
