@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -94,8 +95,25 @@ def _robust_sigma(x) -> float:
     return float(1.4826 * np.median(np.abs(x - np.median(x)))) if x.size else math.nan
 
 
-def _fit_at(t, m, ref_t, ref, tau, keep):
-    """z, its normal matrix, the residuals and the per-component sigmas at offset ``tau`` on the frames ``keep``."""
+class _Fit(NamedTuple):
+    """One weighted least-squares fit at one clock offset."""
+
+    z: complex  #: s exp(i delta)
+    A: np.ndarray  #: the normal matrix of (Re z, Im z)
+    sigmas: tuple  #: robust sigmas of the forward and leftward residuals
+    use: np.ndarray  #: the frames in the fit
+    inside: np.ndarray  #: the frames inside the reference's span
+    cost: float  #: mean squared residual of the frames used
+    residuals: np.ndarray  #: (n, 2) reference minus fitted, every frame
+
+
+def _predict(z: complex, m):
+    """z m for the rows (u, v) of m, as rows (forward, left)."""
+    return np.column_stack([z.real * m[:, 0] - z.imag * m[:, 1], z.real * m[:, 1] + z.imag * m[:, 0]])
+
+
+def _fit_at(t, m, ref_t, ref, tau, keep) -> _Fit | None:
+    """The fit at offset ``tau`` on the frames ``keep`` (None with fewer than 10 inside the reference)."""
     r = np.column_stack([_interp(ref_t, ref[:, 0], t + tau), _interp(ref_t, ref[:, 1], t + tau)])
     inside = keep & np.all(np.isfinite(r), axis=1)
     if inside.sum() < 10:
@@ -106,8 +124,7 @@ def _fit_at(t, m, ref_t, ref, tau, keep):
         if use.sum() < 10:
             return None
         z, A = _solve(m[use], r[use], w)
-        pred = np.column_stack([z.real * m[:, 0] - z.imag * m[:, 1], z.real * m[:, 1] + z.imag * m[:, 0]])
-        e = r - pred
+        e = r - _predict(z, m)
         sx, sy = _robust_sigma(e[use, 0]), _robust_sigma(e[use, 1])
         sx, sy = max(sx, 1e-6), max(sy, 1e-6)
         new = inside & (np.abs(e[:, 0]) <= _GATE * sx) & (np.abs(e[:, 1]) <= _GATE * sy)
@@ -116,14 +133,13 @@ def _fit_at(t, m, ref_t, ref, tau, keep):
             break
         use = new
     z, A = _solve(m[use], r[use], w)
-    pred = np.column_stack([z.real * m[:, 0] - z.imag * m[:, 1], z.real * m[:, 1] + z.imag * m[:, 0]])
-    e = r - pred
+    e = r - _predict(z, m)
     # the offsets compare by the mean squared residual (the weights adapt to each offset's own residuals)
     cost = float(np.mean(e[use, 0] ** 2 + e[use, 1] ** 2))
-    return z, A, (sx, sy), use, inside, cost
+    return _Fit(z, A, (sx, sy), use, inside, cost, e)
 
 
-def _correlation_inflation(t, m, ref_t, ref, tau, z, use):
+def _correlation_inflation(t, fit: _Fit):
     """How much the residuals' correlation from frame to frame widens the sigmas, forward and left.
 
     Consecutive frames share their errors in part (the same stretch of road,
@@ -131,10 +147,7 @@ def _correlation_inflation(t, m, ref_t, ref, tau, z, use):
     samples than frames: an AR(1) series of lag-one correlation rho widens a
     mean's standard error by sqrt((1 + rho) / (1 - rho)).
     """
-    order = np.argsort(t[use])
-    r = np.column_stack([_interp(ref_t, ref[:, 0], t[use] + tau), _interp(ref_t, ref[:, 1], t[use] + tau)])[order]
-    mm = m[use][order]
-    e = r - np.column_stack([z.real * mm[:, 0] - z.imag * mm[:, 1], z.real * mm[:, 1] + z.imag * mm[:, 0]])
+    e = fit.residuals[fit.use][np.argsort(t[fit.use])]
     out = []
     for k in range(2):
         x = e[:, k] - e[:, k].mean()
@@ -152,7 +165,7 @@ def _offset_fit(t, m, ref_t, ref, keep, offset, offset_range):
     fits = [(f, tau) for f, tau in ((_fit_at(t, m, ref_t, ref, tau, keep), tau) for tau in taus) if f is not None]
     if not fits:
         raise ValueError(none)
-    costs = np.array([f[5] for f, _ in fits])
+    costs = np.array([f.cost for f, _ in fits])
     i = int(np.argmin(costs))
     tau, found = fits[i][1], offset is None
     if found and 0 < i < len(fits) - 1:
@@ -165,7 +178,7 @@ def _offset_fit(t, m, ref_t, ref, keep, offset, offset_range):
     if not found:
         return fit, tau, False, math.nan
     # tau's standard error from the reference's slope at the frames used
-    _, _, (sx, sy), use, _, _ = fit
+    (sx, sy), use = fit.sigmas, fit.use
     jx = _interp(ref_t, np.gradient(ref[:, 0], ref_t), t[use] + tau)
     jy = _interp(ref_t, np.gradient(ref[:, 1], ref_t), t[use] + tau)
     info = np.nansum(jx**2 / sx**2 + jy**2 / sy**2)
@@ -238,14 +251,14 @@ def fit_scale_rotation(t, u, v, ref_t, ref_vx, ref_vy=None, *, offset: float | N
     ref = np.column_stack([vx, vy])
     keep = np.all(np.isfinite(m), axis=1) & np.isfinite(t)
     fit, tau, found, sigma_tau = _offset_fit(t, m, ref_t, ref, keep, offset, offset_range)
-    z, A, (sx, sy), use, inside, _ = fit
-    cov = np.linalg.pinv(A)
+    z, (sx, sy), use, inside = fit.z, fit.sigmas, fit.use, fit.inside
+    cov = np.linalg.pinv(fit.A)
     s = abs(z)
     delta = math.atan2(z.imag, z.real)
     # |z| and arg z from (a, b): their gradients
     ga = np.array([z.real, z.imag]) / s
     gd = np.array([-z.imag, z.real]) / s**2
-    fx, fy = _correlation_inflation(t, m, ref_t, ref, tau, z, use)
+    fx, fy = _correlation_inflation(t, fit)
     return ScaleRotationFit(
         scale=float(s), sigma_scale=float(fx * math.sqrt(ga @ cov @ ga)),
         rotation_deg=math.degrees(delta), sigma_rotation_deg=math.degrees(fy * math.sqrt(gd @ cov @ gd)),
