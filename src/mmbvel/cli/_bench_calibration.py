@@ -162,7 +162,7 @@ def run_case(case: CalibrationCase, workdir, *, duration: float = 20.0, size: st
     root = Path(workdir) / case.name
     root.mkdir(parents=True, exist_ok=True)
     _render(case, "calibration", root / "cal", duration, size)
-    _render(case, "evaluation", root / "eval", duration, size)
+    truth = _render(case, "evaluation", root / "eval", duration, size)
     nominal = root / "nominal.toml"
     _nominal_sensor(case, nominal)
     ref = _reference(root, root / "cal", case.seed)
@@ -175,19 +175,11 @@ def run_case(case: CalibrationCase, workdir, *, duration: float = 20.0, size: st
            "vc_err_pct": 100 * (cal["vc_scale"] - (1 + case.vc_error)) / (1 + case.vc_error),
            "rotation_err_deg": cal["rotation_deg"] - case.rotation_deg,
            "share_err": (cal["turn_share"] - case.turn_share) if cal["turn_share"] is not None else math.nan}
-    truth = {k: v for k, v in _truth(root / "eval").items()}
     res["nominal"] = _track_errors(root / "eval", nominal, root / "track_nominal", truth)
     if cal["written"]:
         res["calibrated"] = _track_errors(root / "eval", root / "calibrated.toml", root / "track_calibrated", truth)
     res["perfect"] = _track_errors(root / "eval", root / "eval" / "sensor.toml", root / "track_perfect", truth)
     return res
-
-
-def _truth(drive: Path) -> dict:
-    from ..io import read_truth
-
-    truth = read_truth(drive / "truth.csv")
-    return {k: np.asarray(truth[k]) for k in truth.names}
 
 
 def format_calibration(results) -> str:

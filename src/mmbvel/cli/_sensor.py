@@ -151,6 +151,31 @@ def apply_sensor(args, *, need_vc: bool = True, speed_unit_default: str = "m/s",
     return s
 
 
+def apply_sensor_to_render(args, *, vc_default: float, speed_unit_default: str = "m/s"):
+    """For the simulator: the sensor file's settings where no flag gave them; returns the merged file.
+
+    Sets ``args.vc`` (the calibrated vc, else ``vc_default``), ``args.speed_unit``,
+    ``args.exposure`` (the file's, unless ``--half-stroke`` is given),
+    ``args.fps`` (else 30), ``args.profile`` and ``args.turn_fraction`` (a
+    cam's with its share, else the triangle), and where the command has them
+    ``args.mount_rotation`` and ``args.camera_offset``.
+    """
+    s = merged_sensor(args, speed_unit_default=speed_unit_default)
+    args.vc = s.effective_vc if s.effective_vc is not None else vc_default
+    args.speed_unit = s.speed_unit
+    args.exposure = s.exposure if args.half_stroke is None else None
+    args.fps = s.fps if s.fps is not None else 30.0
+    share = s.effective_turn_share
+    if args.profile is None:
+        args.profile = "cam" if s.stroke != "triangle" and share else "triangle"
+    if args.turn_fraction is None:
+        args.turn_fraction = share if args.profile == "cam" and share is not None else 0.0
+    if hasattr(args, "mount_rotation"):
+        args.mount_rotation = s.effective_rotation_deg
+        args.camera_offset = s.camera_offset
+    return s
+
+
 def describe_sensor(s, *, file=None) -> str:
     """What a sensor file means, line by line, units included (``mmbvel sensor show``)."""
     from ..units import SPEED_UNITS

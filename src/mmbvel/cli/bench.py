@@ -116,6 +116,7 @@ the path's worst error <= 0.2 % of the distance. About 3 minutes a case.
 
 
 def run_calibration(args) -> int:
+    import contextlib
     import tempfile
 
     from ._bench_calibration import CASES, format_calibration, run_case
@@ -123,15 +124,14 @@ def run_calibration(args) -> int:
     cases = CASES[:2] if args.quick else CASES
     print(f"calibration benchmark: {len(cases)} sensors, {args.duration:g} s drives", flush=True)
     results = []
-    with tempfile.TemporaryDirectory(prefix="mmbvel-bench-cal-") as tmp:
-        work = args.workdir or tmp
+    folder = (contextlib.nullcontext(args.workdir) if args.workdir
+              else tempfile.TemporaryDirectory(prefix="mmbvel-bench-cal-"))
+    with folder as work:
         for case in progress(cases, desc="sensors", total=len(cases)):
             results.append(run_case(case, work, duration=args.duration))
     print(format_calibration(results))
     if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(results, fh, indent=1, default=float)
-        print(f"wrote {args.json}", file=sys.stderr)
+        _write_json(args.json, results)
     return 0
 
 
@@ -151,9 +151,7 @@ def run_turn(args) -> int:
     summary = summarize_turn(records)
     print(format_turn(summary))
     if args.json:
-        with open(args.json, "w") as fh:
-            json.dump({"records": records, "summary": summary}, fh, indent=1, default=float)
-        print(f"wrote {args.json}", file=sys.stderr)
+        _write_json(args.json, {"records": records, "summary": summary})
     return 0
 
 
@@ -217,10 +215,14 @@ def run_accuracy(args) -> int:
     print(format_report(records, stroke=model))
     if args.json:
         per_method, per_band = summarize(records)
-        with open(args.json, "w") as fh:
-            json.dump({"records": records,
-                       "per_method": [{"key": list(k), **v} for k, v in per_method.items()],
-                       "per_band": [{"key": list(k), **v} for k, v in per_band.items()]},
-                      fh, indent=1, default=float)
-        print(f"wrote {args.json}", file=sys.stderr)
+        _write_json(args.json, {"records": records,
+                                "per_method": [{"key": list(k), **v} for k, v in per_method.items()],
+                                "per_band": [{"key": list(k), **v} for k, v in per_band.items()]})
     return 0
+
+
+def _write_json(path, obj) -> None:
+    """A benchmark's records as JSON (numpy numbers as floats), and a note on stderr."""
+    with open(path, "w") as fh:
+        json.dump(obj, fh, indent=1, default=float)
+    print(f"wrote {path}", file=sys.stderr)

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from ._common import finite_float, positive_float
+from ._sensor import apply_sensor_to_render
 
 _HELP = """\
 Render one frame (or --frames N consecutive frames) of a ground texture seen
@@ -74,7 +75,7 @@ def run(args) -> int:
     from ..sim import SPEED_UNITS, MotionState, SensorConfig, load_texture, render_frame
     from .main import UsageError
 
-    _apply_config(args)
+    apply_sensor_to_render(args, vc_default=25.0, speed_unit_default="km/h")
     try:
         w, h = (int(s) for s in args.size.lower().split("x"))
     except ValueError:
@@ -129,20 +130,3 @@ def run(args) -> int:
         wr.writerows(rows)
     print(f"wrote {args.frames} frames and truth.csv to {out}/ (half-stroke {sensor.half_stroke_px:.1f} px)")
     return 0
-
-
-def _apply_config(args) -> None:
-    """The sensor file's settings where no flag gave them: vc, its unit, the exposure, the frame rate, the cam."""
-    from ._sensor import merged_sensor
-
-    s = merged_sensor(args, speed_unit_default="km/h")
-    args.vc = s.effective_vc if s.effective_vc is not None else 25.0
-    args.speed_unit = s.speed_unit
-    if args.exposure is None and args.half_stroke is None:
-        args.exposure = s.exposure
-    args.fps = s.fps if s.fps is not None else 30.0
-    share = s.effective_turn_share
-    if args.profile is None:
-        args.profile = "cam" if s.stroke != "triangle" and share else "triangle"
-    if args.turn_fraction is None:
-        args.turn_fraction = share if args.profile == "cam" and share is not None else 0.0

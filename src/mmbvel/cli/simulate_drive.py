@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 from ._common import finite_float, positive_float, progress
+from ._sensor import apply_sensor_to_render
 
 _HELP = """\
 Drive a vehicle over a large ground tiled from a real road photo and record
@@ -116,7 +117,8 @@ def run(args) -> int:
     """Render the drive the arguments describe into --out; returns the exit status (0; UsageError for 2)."""
     out = Path(args.out)
     _check_out(out, args.overwrite)
-    base = _apply_config(args)
+    args.speed_unit = "m/s"  # a drive is rendered in m/s: the file's vc is taken in it
+    base = apply_sensor_to_render(args, vc_default=25.0 / 3.6)
     shape = _frame_shape(args.size)
     sim, gyro, encoder = _simulator(args, _motion(args), shape)
     frames_dir = out / "frames"
@@ -285,36 +287,6 @@ def _print_summary(out: Path, sim, elapsed: float, standstill: float) -> None:
     print(f"track it with: mmbvel track {out}/frames --config {out}/sensor.toml --gyro {out}/gyro.csv"
           + (f" --stationary-start {standstill:g}" if standstill else "") + f" -o {out}/track")
     sys.stdout.flush()
-
-
-def _apply_config(args):
-    """Fill the sensor flags not given from --config's file (vc in m/s); the file read, or None without one."""
-    from ..io import SensorFileError, read_sensor_file
-    from ..units import SPEED_UNITS
-    from .main import UsageError
-
-    base = None
-    if args.config:
-        try:
-            base = read_sensor_file(args.config)
-        except SensorFileError as exc:
-            raise UsageError(f"bad sensor file: {exc}") from None
-    if args.vc is None:
-        args.vc = base.effective_vc * SPEED_UNITS[base.speed_unit] if base and base.vc is not None else 25.0 / 3.6
-    if args.fps is None:
-        args.fps = base.fps if base and base.fps is not None else 30.0
-    if args.exposure is None and args.half_stroke is None and base is not None:
-        args.exposure = base.exposure
-    share = base.effective_turn_share if base else None
-    if args.profile is None:
-        args.profile = "cam" if base and base.stroke != "triangle" and share else "triangle"
-    if args.turn_fraction is None:
-        args.turn_fraction = share if args.profile == "cam" and share is not None else 0.0
-    if args.mount_rotation is None:
-        args.mount_rotation = base.effective_rotation_deg if base else 0.0
-    if args.camera_offset is None:
-        args.camera_offset = base.camera_offset if base else (0.0, 0.0)
-    return base
 
 
 def rendered_sensor(sim, base=None):

@@ -78,7 +78,20 @@ _CALIBRATED = ("vc_scale", "rotation_deg", "turn_share", "clock_offset_s")
 
 
 class SensorFileError(ValueError):
-    """A sensor file that cannot be read or holds a wrong setting; the message names the file, the line and the key."""
+    """A sensor file that cannot be read or holds a wrong setting; the message names the file, the line and the key.
+
+    Attributes
+    ----------
+    key : str or None
+        The setting at fault (``"sensor.vc"``, ``"calibration.turn_share.value"``), when there is one.
+    detail : str
+        The message without the file and line.
+    """
+
+    def __init__(self, message: str, *, key: str | None = None, detail: str | None = None):
+        super().__init__(message)
+        self.key = key
+        self.detail = detail if detail is not None else message
 
 
 @dataclass(frozen=True)
@@ -193,7 +206,7 @@ class SensorFile:
     path: str | None = None
 
     def __post_init__(self):
-        _check_settings(self, "")
+        _check_settings(self)
 
     @property
     def effective_vc(self) -> float | None:
@@ -233,10 +246,10 @@ def _path_prefix(path) -> str:
     return f"{path}: " if path else ""
 
 
-def _check_settings(s: SensorFile, where: str) -> None:
+def _check_settings(s: SensorFile) -> None:
     """Ranges and the settings that exclude each other; a SensorFileError naming the key."""
     def fail(key: str, msg: str):
-        raise SensorFileError(f"{where or _path_prefix(s.path)}{key}: {msg}")
+        raise SensorFileError(f"{_path_prefix(s.path)}{key}: {msg}", key=key, detail=f"{key}: {msg}")
 
     if s.vc is not None and not (math.isfinite(s.vc) and s.vc > 0):
         fail("sensor.vc", f"must be a positive number, got {s.vc!r}")
@@ -438,14 +451,12 @@ def parse_sensor_toml(data: dict, *, text: str = "", path: str = "") -> SensorFi
     try:
         return SensorFile(**settings, path=path or None)
     except SensorFileError as exc:
-        # the message names the key: find its line
-        msg = str(exc)
-        key = msg[len(_path_prefix(path)):].split(":", 1)[0]
-        table, _, name = key.partition(".")
+        # the error names its key: find the key's line
+        table, _, name = (exc.key or "").partition(".")
         sub, _, leaf = name.partition(".")
-        line = _line_of(text, f"{table}.{sub}" if leaf else table, leaf or name)
+        line = _line_of(text, f"{table}.{sub}" if leaf else table, leaf or name) if exc.key else None
         if line and path:
-            raise SensorFileError(f"{path}:{line}: {msg[len(_path_prefix(path)):]}") from None
+            raise SensorFileError(f"{path}:{line}: {exc.detail}", key=exc.key, detail=exc.detail) from None
         raise
 
 
