@@ -176,7 +176,7 @@ def apply_sensor_to_render(args, *, vc_default: float, speed_unit_default: str =
     return s
 
 
-def describe_sensor(s, *, file=None) -> str:
+def describe_sensor(s) -> str:
     """What a sensor file means, line by line, units included (``mmbvel sensor show``)."""
     from ..units import SPEED_UNITS
 

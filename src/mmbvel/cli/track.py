@@ -209,12 +209,13 @@ def _output_paths(args):
     """velocity.csv and trajectory.tum in --out, after the checks of the arguments that need no file."""
     import numpy as np
 
+    from ..io import CAN_LOG_SUFFIXES
     from .main import UsageError
 
     if not (args.stationary_start >= 0 and np.isfinite(args.stationary_start)):
         raise UsageError(f"--stationary-start must be >= 0 seconds, got {args.stationary_start!r}")
-    if args.can_log and Path(args.can_log).suffix.lower() not in (".asc", ".blf", ".log", ".csv", ".trc"):
-        raise UsageError(f"--can-log {args.can_log}: a CAN log is .asc, .blf, .log, .csv or .trc, by its suffix")
+    if args.can_log and Path(args.can_log).suffix.lower() not in CAN_LOG_SUFFIXES:
+        raise UsageError(f"--can-log {args.can_log}: a CAN log is {', '.join(CAN_LOG_SUFFIXES)}, by its suffix")
     out = Path(args.out)
     vel_path, tum_path = out / "velocity.csv", out / "trajectory.tum"
     if out.exists() and not out.is_dir():

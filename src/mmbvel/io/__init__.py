@@ -1,6 +1,6 @@
 """File formats: reading frames, writing results, drive logs."""
 
-from ._can import CAN_STATUS, CanBusWriter, CanEncoder, CanLogWriter, dbc_text
+from ._can import CAN_LOG_SUFFIXES, CAN_STATUS, CanBusWriter, CanEncoder, CanLogWriter, dbc_text
 from ._images import FrameReadError, read_frame, write_frame
 from ._logs import (
     LogFormatError,
@@ -78,6 +78,7 @@ __all__ = [
     "ROSBAG_STORAGES",
     "RosbagWriter",
     "write_frames_bag",
+    "CAN_LOG_SUFFIXES",
     "CAN_STATUS",
     "CanBusWriter",
     "CanEncoder",

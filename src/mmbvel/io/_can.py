@@ -22,7 +22,10 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["CAN_STATUS", "CanBusWriter", "CanEncoder", "CanLogWriter", "dbc_text"]
+__all__ = ["CAN_LOG_SUFFIXES", "CAN_STATUS", "CanBusWriter", "CanEncoder", "CanLogWriter", "dbc_text"]
+
+#: the CAN log files python-can's loggers write, by their suffix
+CAN_LOG_SUFFIXES = (".asc", ".blf", ".log", ".csv", ".trc")
 
 #: the Status signal's values
 CAN_STATUS = {"valid": 0, "no_estimate": 1, "rejected": 2, "unreadable": 3, "reset": 4, "stationary": 5}
@@ -162,8 +165,8 @@ class CanLogWriter:
         path = Path(path)
         if path.exists() and not overwrite:
             raise FileExistsError(f"{path} exists; pass --overwrite to replace it")
-        if path.suffix.lower() not in (".asc", ".blf", ".log", ".csv", ".trc"):
-            raise ValueError(f"{path}: a CAN log is .asc, .blf, .log, .csv or .trc, by its suffix")
+        if path.suffix.lower() not in CAN_LOG_SUFFIXES:
+            raise ValueError(f"{path}: a CAN log is {', '.join(CAN_LOG_SUFFIXES)}, by its suffix")
         self._can = can
         self._logger = can.Logger(str(path))
         self.encoder = encoder

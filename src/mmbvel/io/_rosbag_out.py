@@ -97,7 +97,6 @@ class RosbagWriter:
         self._pose_var = np.full(3, 1e-9)  # x, y (m^2), heading (rad^2): known at the start, never exactly
         self._gyro_var = float(gyro_sigma) ** 2
         self._last_t = None
-        self.counts = dict.fromkeys(TOPICS, 0)
         self._warm_up()
 
     def _warm_up(self) -> None:
@@ -124,7 +123,6 @@ class RosbagWriter:
     def _put(self, key: str, t: float, msg) -> None:
         _, msgtype = TOPICS[key]
         self._writer.write(self._conns[key], max(0, int(round(t * 1e9))), self.ts.serialize_cdr(msg, msgtype))
-        self.counts[key] += 1
 
     def _twist(self, u, v, su, sv, cuv=0.0):
         V3 = self._t("geometry_msgs/msg/Vector3")
