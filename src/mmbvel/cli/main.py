@@ -54,6 +54,12 @@ def main(argv=None) -> int:
     except UsageError as exc:
         print(f"mmbvel {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # the reader of stdout went away (`| head`): stop quietly, and keep Python from failing again at exit
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
 
 
 class UsageError(Exception):
