@@ -136,7 +136,8 @@ class CanEncoder:
                               "Counter": c, "Distance": min(row.distance, 167772.15)},
             "MMBVEL_Time": {"Timestamp": max(0, int(round(t * 1e6))), "Counter": c},
         }
-        return [(self._msgs[name].frame_id, self._msgs[name].encode(vals), self.extended)
+        # every value is clipped to its signal's range above, so cantools' own range check (its dearest part) is off
+        return [(self._msgs[name].frame_id, self._msgs[name].encode(vals, strict=False), self.extended)
                 for name, vals in values.items()]
 
 
