@@ -65,8 +65,8 @@ def test_speed_report_checks_the_targets_and_times_independent_frames():
                                                     "tracking"]
     # track's loop with a ROS 2 bag and a CAN log beside it, against the bare loop, in the same run
     outs = rep["outputs"]
-    assert outs["frames"] == 150 and outs["bare"] > 0 and 0 < outs["ratio"] == pytest.approx(
-        outs["with --rosbag-out and --can-log"] / outs["bare"])
+    assert outs["frames"] == 150 and outs["bare"] > 0 and len(outs["pair_ratios"]) == 7
+    assert 0 < outs["ratio"] == pytest.approx(np.median(outs["pair_ratios"]))
     assert "with a ROS 2 bag and a CAN log written" in format_speed(rep)
     # each verdict is the comparison its text states
     s = rep["methods"]["spectral-fit"]

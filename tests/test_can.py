@@ -116,3 +116,27 @@ def test_live_messages_on_a_virtual_bus(drive, tmp_path, capsys):
                  "--can", "can9", "--can-interface", "nosuchinterface"]) == 2
     assert "cannot open the CAN bus 'can9'" in capsys.readouterr().err
     assert not (tmp_path / "t2" / "velocity.csv").exists()
+
+
+def test_the_encoders_packing_is_cantools_own():
+    from types import SimpleNamespace
+
+    from mmbvel.io import CanEncoder
+
+    enc = CanEncoder(velocity_id=0x123, status_id=0x124)
+    rng = np.random.default_rng(11)
+    for k in range(300):
+        valid = k % 7 != 3
+        row = SimpleNamespace(valid=valid, u=float(rng.uniform(-400, 400)), v=float(rng.uniform(-40, 40)),
+                              sigma_u=float(rng.uniform(0, 1)), sigma_v=float(rng.uniform(0, 1)),
+                              quality=None if k % 11 == 0 else float(rng.uniform(-0.1, 1.1)),
+                              status=("updated", "invalid", "stationary", "rejected")[k % 4],
+                              distance=float(rng.uniform(0, 2e5)))
+        t = float(rng.uniform(0, 1e4))
+        for name, vals in enc.signal_values(t, row, mps=0.5).items():
+            msg = enc.db.get_message_by_name(name)
+            assert enc._packers[name].pack(vals) == msg.encode(vals, strict=True)  # in range, packed alike
+    vel = enc.db.get_message_by_name("MMBVEL_Velocity")
+    vals = {"VelX": -1.235, "VelY": 0.0305, "SlipAngle": 12.345, "Quality": 200, "ValidX": 1, "ValidY": 0,
+            "ValidSlip": 1, "Standstill": 0, "Counter": 9}
+    assert enc._packers["MMBVEL_Velocity"].pack(vals) == vel.encode(vals, strict=False)

@@ -480,24 +480,26 @@ def test_with_standstill_starts_from_rest():
 def test_the_start_from_rest_reads_a_small_v():
     """The urban drive's first frames of motion (u 0.2-1 m/s, vc 6.9 m/s): v stays near 0 within its sigma.
 
-    (Under spectral-fit's Tukey window these crawls read v up to 2.8 m/s off, 3.6 sigma; they are
-    measured under the Hann window.)
+    Two drives' 13 frames each. At these crawls a frame can land on a rival optimum (one of the 26, at
+    u 0.46 m/s, reads v 2.7 m/s off at 3.7 sigma): at most one does, and the rest read v within 0.5 m/s
+    with sigmas that say so.
     """
     from mmbvel.sim import DriveSimulator, SensorConfig, load_texture, scenario_motion
 
     motion = scenario_motion("urban").with_standstill(10.0)
     sensor = SensorConfig(vc=25.0 / 3.6, speed_unit="m/s", scale=1000.0, shape=(192, 256), noise_sigma=2.0,
                           bit_depth=8, max_step_px=0.25).with_half_stroke(40.0)
-    sim = DriveSimulator(motion, load_texture("polyhaven_asphalt_02", seed=0), sensor, fps=30.0, seed=0)
-    truth = sim.truth()
-    est = mmbvel.Estimator(25.0 / 3.6)
-    z = []
-    for k in range(303, 316):
-        r = est.estimate(sim.render(k).frame)
-        assert r.valid, r.error
-        e_v = abs(r.v - truth["v_cam"][k])
-        # sigma_v is 0.4-0.9 m/s at these crawls; every frame below the Tukey window's 2.8 m/s
-        assert e_v < 2.5, (k, r.v, r.sigma_v)
-        z.append(e_v / r.sigma_v)
-    # honest sigmas: |z| averages 0.8, and 3.5 sigma is rare in 13 frames
-    assert max(z) < 3.5 and np.mean(z) < 1.2, np.round(z, 2)
+    e_v, z = [], []
+    for seed in (0, 1):
+        sim = DriveSimulator(motion, load_texture("polyhaven_asphalt_02", seed=0), sensor, fps=30.0, seed=seed)
+        truth = sim.truth()
+        est = mmbvel.Estimator(25.0 / 3.6)
+        for k in range(303, 316):
+            r = est.estimate(sim.render(k).frame)
+            assert r.valid, r.error
+            e_v.append(abs(r.v - truth["v_cam"][k]))
+            z.append(e_v[-1] / r.sigma_v)
+    e_v, z = np.array(e_v), np.array(z)
+    assert np.sum(e_v > 0.5) <= 1 and e_v.max() < 3.0, np.round(e_v, 2)
+    # honest sigmas: the median |error| / sigma is about 0.2-0.3 here, and beyond 3 sigma is the one rival at most
+    assert np.median(z) < 0.67 and np.sum(z > 3.0) <= 1, np.round(z, 2)

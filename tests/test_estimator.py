@@ -368,7 +368,9 @@ def test_cam_model_fits_an_unlocked_stroke(textures):
 
     sensor = SensorConfig(vc=25.0, noise_sigma=2.0, profile="cam", turn_fraction=0.12, phase=0.3).with_half_stroke(40.0)
     errs = {"triangle": [], "cam": []}
-    for k in range(3):
+    # eight frames: one unlocked frame reads up to 1 km/h either way (the phase's rival optima), so a mean of
+    # three moves by 0.5 km/h with a grey level's rounding in the render
+    for k in range(8):
         rng = np.random.default_rng(200 + k)
         frame = render_frame(textures["polyhaven_asphalt_floor"], sensor,
                              MotionState(u=60.0, v=-2.0, origin=tuple(rng.uniform(0, 900, 2))), rng=rng)
@@ -386,7 +388,8 @@ def test_a_known_turn_share_reads_an_unlocked_cam_closer(textures):
 
     rng = np.random.default_rng(41)
     errs = {None: [], "known": []}
-    for k in range(8):
+    # 24 frames: knowing the share gains about 15 % of the error on average, which eight frames leave to chance
+    for k in range(24):
         turn, phase = rng.uniform(0.05, 0.2), rng.uniform(0, 1)
         sensor = SensorConfig(vc=25.0, noise_sigma=3.0, profile="cam", turn_fraction=turn, phase=phase).with_half_stroke(35.0)
         u = rng.uniform(30, 90)

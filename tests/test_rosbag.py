@@ -263,3 +263,35 @@ def test_without_rosbags_the_error_names_the_extra(drive, tmp_path, monkeypatch,
     monkeypatch.setitem(sys.modules, "rosbags", None)  # import rosbags now fails
     status, _ = _track(tmp_path, "t", bag)
     assert status == 2 and "pip install 'mmbvel[ros]'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("frame_id", ["base_link", "b", "a_longer_vehicle_frame"])
+def test_the_writers_fast_serializer_is_rosbags_own(tmp_path, frame_id):
+    from mmbvel.io import RosbagWriter
+
+    w = RosbagWriter(tmp_path / "bag", frame_id=frame_id, odom_frame_id="odom" + frame_id[:3])
+    rng = np.random.default_rng(5)
+    for key, n in (("twist", 42), ("odom", 85)):
+        fast = w._fast[key]
+        assert fast._exact  # the packed bytes matched rosbags' at construction
+        for t in (0.0, 1_700_000_000.123456789, 3.999999999):
+            values = list(rng.normal(size=n))
+            msg = fast._build(t, values)
+            assert fast.encode(t, values) == bytes(TS.serialize_cdr(msg, fast._msgtype))
+    w.close()
+
+
+def test_the_diagnostics_bytes_are_rosbags_own(tmp_path):
+    from types import SimpleNamespace
+
+    from mmbvel.io import RosbagWriter
+
+    w = RosbagWriter(tmp_path / "bag", sensor_frame_id="cam")
+    rows = [SimpleNamespace(valid=True, status="filtered", quality=0.8125, reason=None),
+            SimpleNamespace(valid=False, status="no_estimate", quality=None, reason="ambiguous ridges: 97%"),
+            SimpleNamespace(valid=False, status="rejected", quality=0.31, reason="an outlier (é)"),
+            SimpleNamespace(valid=True, status="filtered", quality=1.0, reason=None)]
+    for t, row in zip((0.0, 12.5, 1_700_000_000.987654321, 4.0), rows):
+        expect = TS.serialize_cdr(w._diagnostic(t, row, row.reason), "diagnostic_msgs/msg/DiagnosticArray")
+        assert w._diagnostic_cdr(t, row) == bytes(expect)
+    w.close()

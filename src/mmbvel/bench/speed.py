@@ -200,12 +200,13 @@ def run_speed(
     return report
 
 
-def _output_costs(frames, *, n: int = 150, blocks: int = 3) -> dict | None:
+def _output_costs(frames, *, n: int = 150, blocks: int = 7) -> dict | None:
     """``mmbvel track``'s loop on a folder of PNG frames, bare and with a ROS 2 bag and a CAN log written beside it.
 
     The loop is track's: the folder decoded ahead in a thread, the Tracker
-    (filter on), velocity.csv and trajectory.tum, in interleaved blocks; the
-    writers' opening and closing (a fixed cost a run) are left out.
+    (filter on), velocity.csv and trajectory.tum, in interleaved pairs of
+    blocks, the ratio the median of the pairs'; the writers' opening and
+    closing (a fixed cost a run) are left out.
     None when rosbags or the CAN libraries are not installed.
     """
     import tempfile
@@ -247,7 +248,10 @@ def _output_costs(frames, *, n: int = 150, blocks: int = 3) -> dict | None:
                 w.close()
             rates["with --rosbag-out and --can-log" if outputs else "bare"].append(n / elapsed)
     med = {k: float(np.median(v)) for k, v in rates.items()}
-    med["ratio"] = med["with --rosbag-out and --can-log"] / med["bare"]
+    # the ratio of each block with outputs to the bare block before it, the median of those: a machine's
+    # slow spells (it is shared) fall on both halves of a pair
+    med["pair_ratios"] = [float(r) for r in np.divide(rates["with --rosbag-out and --can-log"], rates["bare"])]
+    med["ratio"] = float(np.median(med["pair_ratios"]))
     med["frames"] = n
     return med
 
@@ -440,7 +444,7 @@ def format_speed(rep: dict) -> str:
     if outs:
         lines += ["", f"track's loop on {outs['frames']} PNG frames: {outs['bare']:.0f} frames/s bare, "
                       f"{outs['with --rosbag-out and --can-log']:.0f} with a ROS 2 bag and a CAN log written "
-                      f"({100 * outs['ratio']:.0f} %)"]
+                      f"(medians; {100 * outs['ratio']:.0f} % the median of interleaved pairs' ratios)"]
     lines += ["", "Targets:"]
     lines += [f"  [{'PASS' if ok else 'FAIL'}] {text}" for text, ok in check_speed(rep)]
     if f"{DEFAULT_METHOD} (independent frames)" in rep["methods"]:

@@ -113,10 +113,16 @@ class CanEncoder:
                                                          extended=extended))
         self.extended = extended
         self._msgs = {m.name: m for m in self.db.messages}
+        self._packers = {m.name: _IntelPacker(m) for m in self.db.messages}
         self.counter = 0
 
     def encode(self, t: float, row, *, mps: float = 1.0):
         """The three messages of one row (u, v, sigmas in the run's unit; ``mps`` metres per second of it)."""
+        return [(self._msgs[name].frame_id, self._packers[name].pack(vals), self.extended)
+                for name, vals in self.signal_values(t, row, mps=mps).items()]
+
+    def signal_values(self, t: float, row, *, mps: float = 1.0) -> dict:
+        """The signals' values of one row, message by message (each within its signal's range); advances the counter."""
         ok = bool(row.valid)
         u = row.u * mps if ok else 0.0
         v = row.v * mps if ok else 0.0
@@ -136,9 +142,37 @@ class CanEncoder:
                               "Counter": c, "Distance": min(row.distance, 167772.15)},
             "MMBVEL_Time": {"Timestamp": max(0, int(round(t * 1e6))), "Counter": c},
         }
-        # every value is clipped to its signal's range above, so cantools' own range check (its dearest part) is off
-        return [(self._msgs[name].frame_id, self._msgs[name].encode(vals, strict=False), self.extended)
-                for name, vals in values.items()]
+        return values
+
+
+class _IntelPacker:
+    """A message's signals packed as cantools packs them, for a message of little-endian integer signals.
+
+    Each value is scaled (raw = round((value - offset) / scale)), kept to its
+    bits (two's complement when signed) and shifted to its start bit. A
+    message with other kinds of signals is left to cantools (``Message.encode``).
+    Every value is clipped to its signal's range by the caller, so no range
+    check is made.
+    """
+
+    def __init__(self, message):
+        self._message = message
+        self._length = message.length
+        simple = all(sig.byte_order == "little_endian" and not sig.is_float for sig in message.signals)
+        self._signals = [(sig.name, float(sig.scale), float(sig.offset), sig.start, (1 << sig.length) - 1)
+                         for sig in message.signals] if simple else None
+
+    def pack(self, values: dict) -> bytes:
+        """The message's data bytes of ``values`` (every signal's value by name)."""
+        if self._signals is None:
+            return self._message.encode(values, strict=False)
+        word = 0
+        for name, scale, offset, start, mask in self._signals:
+            raw = values[name]
+            if scale != 1.0 or offset != 0.0:
+                raw = (raw - offset) / scale
+            word |= (int(round(raw)) & mask) << start
+        return word.to_bytes(self._length, "little")
 
 
 def _clip(x: float, limit: float) -> float:

@@ -25,7 +25,9 @@ Velocities are in m/s whatever the run's speed unit.
 from __future__ import annotations
 
 import math
+import struct
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -94,44 +96,55 @@ class RosbagWriter:
         self.frame_id, self.odom_frame_id, self.sensor_frame_id = frame_id, odom_frame_id, sensor_frame_id
         self._mount = mount
         self._tf_written = False
-        self._pose_var = np.full(3, 1e-9)  # x, y (m^2), heading (rad^2): known at the start, never exactly
+        self._pose_var = [1e-9] * 3  # x, y (m^2), heading (rad^2): known at the start, never exactly
         self._gyro_var = float(gyro_sigma) ** 2
         self._last_t = None
         self._warm_up()
 
     def _warm_up(self) -> None:
-        """Serialize one of each message once: rosbags compiles its serializers on first use, not in the stream."""
-        from types import SimpleNamespace
-
-        row = SimpleNamespace(valid=True, status="raw", quality=1.0, x=0.0, y=0.0, heading=0.0, reason=None)
-        twist = self._twist(0.0, 0.0, 1.0, 1.0)
-        stamped = self._t("geometry_msgs/msg/TwistWithCovarianceStamped")(header=self._header(0.0, ""), twist=twist)
-        for key, msg in (("twist", stamped), ("odom", self._odometry(0.0, row, twist)), ("tf", self._static_tf(0.0)),
-                         ("diagnostics", self._diagnostic(0.0, row, None))):
+        """Serialize one of each message once (rosbags compiles its serializers on first use, not in the stream),
+        and keep the twist's and the odometry's CDR prefixes for :class:`_FixedCdr`."""
+        row = SimpleNamespace(valid=True, status="raw", quality=1.0, reason=None)
+        self._diag_prefix = {}
+        self._fast = {"twist": _FixedCdr(self.ts, TOPICS["twist"][1], 42, self._stamped_twist),
+                      "odom": _FixedCdr(self.ts, TOPICS["odom"][1], 85, self._odometry)}
+        for msg, key in ((self._static_tf(0.0), "tf"), (self._diagnostic(0.0, row, None), "diagnostics")):
             self.ts.serialize_cdr(msg, TOPICS[key][1])
+
+    def _stamped_twist(self, t: float, values):
+        """The stamped twist of ``values``: the twist's 6 components, then its 36 covariances."""
+        V3 = self._t("geometry_msgs/msg/Vector3")
+        twist = self._t("geometry_msgs/msg/Twist")(linear=V3(x=values[0], y=values[1], z=values[2]),
+                                                   angular=V3(x=values[3], y=values[4], z=values[5]))
+        return self._t("geometry_msgs/msg/TwistWithCovarianceStamped")(
+            header=self._header(t, self.frame_id),
+            twist=self._t("geometry_msgs/msg/TwistWithCovariance")(twist=twist, covariance=np.asarray(values[6:42])))
+
+    def _odometry(self, t: float, values):
+        """The odometry of ``values``: position 3, orientation 4, pose covariance 36, twist 6, its covariance 36."""
+        P, Q = self._t("geometry_msgs/msg/Point"), self._t("geometry_msgs/msg/Quaternion")
+        pose = self._t("geometry_msgs/msg/Pose")(position=P(x=values[0], y=values[1], z=values[2]),
+                                                 orientation=Q(x=values[3], y=values[4], z=values[5], w=values[6]))
+        twist = self._stamped_twist(t, values[43:85]).twist
+        return self._t("nav_msgs/msg/Odometry")(
+            header=self._header(t, self.odom_frame_id), child_frame_id=self.frame_id,
+            pose=self._t("geometry_msgs/msg/PoseWithCovariance")(pose=pose, covariance=np.asarray(values[7:43])),
+            twist=twist)
 
     # ------------------------------------------------------------------ messages
     def _t(self, name):
         return self.ts.types[name]
 
     def _header(self, t: float, frame_id: str):
-        sec = math.floor(t)
-        ns = min(int(round((t - sec) * 1e9)), 999_999_999)
-        return self._t("std_msgs/msg/Header")(stamp=self._t("builtin_interfaces/msg/Time")(sec=int(sec), nanosec=ns),
+        sec, ns = _sec_ns(t)
+        return self._t("std_msgs/msg/Header")(stamp=self._t("builtin_interfaces/msg/Time")(sec=sec, nanosec=ns),
                                               frame_id=frame_id)
 
     def _put(self, key: str, t: float, msg) -> None:
-        _, msgtype = TOPICS[key]
-        self._writer.write(self._conns[key], max(0, int(round(t * 1e9))), self.ts.serialize_cdr(msg, msgtype))
+        self._put_cdr(key, t, self.ts.serialize_cdr(msg, TOPICS[key][1]))
 
-    def _twist(self, u, v, su, sv, cuv=0.0):
-        V3 = self._t("geometry_msgs/msg/Vector3")
-        cov = np.full(36, 0.0)
-        cov[[0, 7]] = (su**2, sv**2)
-        cov[[1, 6]] = cuv
-        cov[[14, 21, 28, 35]] = UNMEASURED
-        twist = self._t("geometry_msgs/msg/Twist")(linear=V3(x=u, y=v, z=0.0), angular=V3(x=0.0, y=0.0, z=0.0))
-        return self._t("geometry_msgs/msg/TwistWithCovariance")(twist=twist, covariance=cov)
+    def _put_cdr(self, key: str, t: float, data) -> None:
+        self._writer.write(self._conns[key], max(0, int(round(t * 1e9))), data)
 
     def _static_tf(self, t: float):
         x, y, yaw = self._mount
@@ -155,6 +168,26 @@ class RosbagWriter:
                    values=values)
         return self._t("diagnostic_msgs/msg/DiagnosticArray")(header=self._header(t, self.frame_id), status=[status])
 
+    def _diagnostic_cdr(self, t: float, row) -> bytes:
+        """:meth:`_diagnostic` serialized: rosbags' bytes up to the quality, the last field, kept per kind of row.
+
+        The quality's string is the message's last field, so the bytes before
+        it (its alignment included) depend only on the validity, the status and
+        the reason; they are serialized once for each and the stamp and the
+        quality set in them.
+        """
+        key = (bool(row.valid), str(row.status), row.reason)
+        prefix = self._diag_prefix.get(key)
+        if prefix is None:
+            if len(self._diag_prefix) >= 64:  # reasons carry numbers: keep the cache small
+                self._diag_prefix.clear()
+            probe = SimpleNamespace(valid=row.valid, status=row.status, quality=None)
+            data = bytes(self.ts.serialize_cdr(self._diagnostic(0.0, probe, row.reason), TOPICS["diagnostics"][1]))
+            prefix = self._diag_prefix[key] = bytearray(data[:-5])  # the empty string: its length 1 and a NUL
+        quality = b"" if row.quality is None else f"{row.quality:.4f}".encode()
+        prefix[4:12] = _STAMP.pack(*_sec_ns(t))
+        return bytes(prefix) + struct.pack("<I", len(quality) + 1) + quality + b"\0"
+
     # ------------------------------------------------------------------ rows
     def write(self, t: float, row, *, mps: float = 1.0) -> None:
         """One frame's messages: its twist and odometry when ``row`` is valid, the diagnostics always.
@@ -174,34 +207,30 @@ class RosbagWriter:
         dt = 0.0 if self._last_t is None else max(0.0, t - self._last_t)
         self._last_t = t
         self._pose_var[2] += self._gyro_var * dt**2
+        twist = [0.0] * 42  # linear xyz, angular xyz, the 6 x 6 covariance (plain floats: cheaper than arrays here)
         if row.valid:
             u, v = row.u * mps, row.v * mps
             su, sv = max(row.sigma_u * mps, 1e-6), max(row.sigma_v * mps, 1e-6)
+            twist[0], twist[1] = u, v
+            twist[6], twist[13] = su**2, sv**2
             # the covariance of u and v, kept inside what the sigmas allow
-            cuv = float(np.clip((row.cov_uv or 0.0) * mps * mps, -0.999 * su * sv, 0.999 * su * sv))
-            twist = self._twist(u, v, su, sv, cuv)
-            self._put("twist", t, self._t("geometry_msgs/msg/TwistWithCovarianceStamped")(
-                header=self._header(t, self.frame_id), twist=twist))
+            lim = 0.999 * su * sv
+            twist[7] = twist[12] = min(max((row.cov_uv or 0.0) * mps * mps, -lim), lim)
+            twist[20] = twist[27] = twist[34] = twist[41] = UNMEASURED
+            self._put_cdr("twist", t, self._fast["twist"].encode(t, twist))
             # the pose's variance grows by the velocity's over the step, in the world frame
             c, s = math.cos(row.heading), math.sin(row.heading)
             self._pose_var[0] += (c * c * su**2 + s * s * sv**2) * dt**2
             self._pose_var[1] += (s * s * su**2 + c * c * sv**2) * dt**2
         else:
-            twist = self._twist(0.0, 0.0, math.sqrt(UNMEASURED), math.sqrt(UNMEASURED))
-        self._put("odom", t, self._odometry(t, row, twist))
-        self._put("diagnostics", t, self._diagnostic(t, row, row.reason))
-
-    def _odometry(self, t: float, row, twist):
+            for k in (6, 13, 20, 27, 34, 41):
+                twist[k] = UNMEASURED
         half = row.heading / 2
-        pcov = np.zeros(36)
-        pcov[[0, 7, 35]] = self._pose_var
-        pcov[[14, 21, 28]] = UNMEASURED
-        pose = self._t("geometry_msgs/msg/Pose")(
-            position=self._t("geometry_msgs/msg/Point")(x=float(row.x), y=float(row.y), z=0.0),
-            orientation=self._t("geometry_msgs/msg/Quaternion")(x=0.0, y=0.0, z=math.sin(half), w=math.cos(half)))
-        return self._t("nav_msgs/msg/Odometry")(
-            header=self._header(t, self.odom_frame_id), child_frame_id=self.frame_id,
-            pose=self._t("geometry_msgs/msg/PoseWithCovariance")(pose=pose, covariance=pcov), twist=twist)
+        pose = [float(row.x), float(row.y), 0.0, 0.0, 0.0, math.sin(half), math.cos(half)] + [0.0] * 36
+        pose[7], pose[14], pose[42] = self._pose_var  # x, y, heading; the covariance starts at 7
+        pose[21] = pose[28] = pose[35] = UNMEASURED
+        self._put_cdr("odom", t, self._fast["odom"].encode(t, pose + twist))
+        self._put_cdr("diagnostics", t, self._diagnostic_cdr(t, row))
 
     def close(self) -> None:
         """Close the bag (its metadata written); safe to call twice."""
@@ -214,6 +243,52 @@ class RosbagWriter:
 
     def __exit__(self, *exc):
         self.close()
+
+
+class _FixedCdr:
+    """CDR of a message whose layout is fixed: a header (stamp, fixed strings), then ``n`` float64s.
+
+    The bytes before the float64s are rosbags' own serialization of the
+    message; :meth:`encode` sets the stamp in them and appends the values,
+    which is what rosbags would write (checked at construction, with
+    rosbags' serializer kept in use if it ever is not).
+
+    Parameters
+    ----------
+    ts : rosbags typestore
+    msgtype : str
+    n : int
+        The message's float64 values, all after its strings.
+    build : callable
+        ``build(t, values) -> message``.
+    """
+
+    def __init__(self, ts, msgtype: str, n: int, build):
+        self._ts, self._msgtype, self._n, self._build = ts, msgtype, n, build
+        probe = [k / 7.0 for k in range(1, n + 1)]
+        data = bytes(ts.serialize_cdr(build(12.25, probe), msgtype))
+        self._prefix = bytearray(data[:len(data) - 8 * n])
+        self._values = struct.Struct(f"<{n}d")
+        self._exact = self._pack(12.25, probe) == data
+
+    def encode(self, t: float, values) -> bytes:
+        """The message of stamp ``t`` and ``values`` (length ``n``), serialized."""
+        if self._exact:
+            return self._pack(t, values)
+        return self._ts.serialize_cdr(self._build(t, values), self._msgtype)
+
+    def _pack(self, t: float, values) -> bytes:
+        self._prefix[4:12] = _STAMP.pack(*_sec_ns(t))
+        return bytes(self._prefix) + self._values.pack(*values)
+
+
+_STAMP = struct.Struct("<iI")  # a header's stamp, right after the CDR's 4-byte encapsulation
+
+
+def _sec_ns(t: float) -> tuple[int, int]:
+    """A stamp of ``t`` seconds: whole seconds and nanoseconds."""
+    sec = math.floor(t)
+    return int(sec), min(int(round((t - sec) * 1e9)), 999_999_999)
 
 
 def write_frames_bag(path, frames, gyro=None, *, t0: float = 0.0, image_topic: str = "/mmbvel/image_raw",
