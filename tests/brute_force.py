@@ -46,8 +46,23 @@ def _pose(t, u, v, w, a_u=0.0, a_v=0.0, t_mid=0.0, steps_per_sample=8):
     return np.array(out_p), np.array(out_psi)
 
 
+def trapezoid_cam_px(t, T, half_stroke_px, turn_share):
+    """A cam whose stroke speed changes linearly through each turn (a trapezoid of speed, not the simulator's
+    half-cosine), turning over ``turn_share`` of the period T, locked to the exposure: px from 0 at t = 0.
+
+    Between the turns it runs at the triangle's speed, 2 h / T (as the simulator's cam runs at vc).
+    """
+    f = np.mod(t / T, 1.0)
+    w = turn_share
+    grid = np.linspace(0.0, 1.0, 20001)
+    # the speed: +1 between the turns of the way up, -1 on the way back, linear through each turn
+    speed = np.interp(grid, [0.0, w / 2, 0.5 - w / 2, 0.5 + w / 2, 1.0 - w / 2, 1.0], [0.0, 1.0, 1.0, -1.0, -1.0, 0.0])
+    disp = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(grid))])
+    return 2.0 * half_stroke_px * np.interp(f, grid, disp)
+
+
 def brute_force_frame(texture, *, u_px, v_px, w, exposure, half_stroke_px, shape, origin, n=1500, accel_u_px=0.0,
-                      accel_v_px=0.0):
+                      accel_v_px=0.0, stroke=None):
     """The mean over n time steps of the ground seen through a swept camera on a turning vehicle.
 
     Parameters
@@ -68,13 +83,16 @@ def brute_force_frame(texture, *, u_px, v_px, w, exposure, half_stroke_px, shape
         Time steps.
     accel_u_px, accel_v_px : float
         Rates of change of u and v during the exposure, px/s^2; (u, v) is then the velocity at mid-exposure.
+    stroke : callable, optional
+        ``stroke(t, T, half_stroke_px)``, the stroke's displacement in px (default: the triangle); the view is
+        centred on its mean over the exposure.
     """
     H, W = shape
     T = exposure
     t = (np.arange(n) + 0.5) * T / n
     P, psi = _pose(t, u_px, v_px, w, accel_u_px, accel_v_px, T / 2)
-    m = _stroke_px(t, T, half_stroke_px)
-    m_centre = half_stroke_px / 2.0  # the triangle's mean over one period
+    m = (stroke or _stroke_px)(t, T, half_stroke_px)
+    m_centre = half_stroke_px / 2.0 if stroke is None else float(np.mean(m))  # the triangle's mean: h / 2
     qy, qx = np.mgrid[0:H, 0:W].astype(float)
     qx -= (W - 1) / 2
     qy -= (H - 1) / 2

@@ -74,6 +74,16 @@ def rounded_turn_warning(check, verb: str) -> str:
             "--stroke cam:SHARE (for a cam locked to the exposure: calibrate-stroke --locked, --stroke SHARE)")
 
 
+def learnt_share_line(learnt) -> str:
+    """The summary's line on the turn share a stream learnt (``Estimator.learnt_share``)."""
+    if learnt.turn_share is None:
+        return f"stroke learnt from the frames: too few scored frames yet ({learnt.frames})"
+    use = ("in use: the frames are fitted as a cam locked to the exposure with it" if learnt.in_use else
+           "not in use: the triangle stands (the share is not clear of 0, or its sigma is still too wide)")
+    return (f"stroke learnt from the frames: turn share {learnt.turn_share:.3f} +- {learnt.sigma:.3f} over "
+            f"{learnt.frames} scored frames ({use})")
+
+
 def jsonable(x, *, skip=()):
     """Plain JSON types from numpy values and containers (NaN and inf become null); dict keys in ``skip`` dropped."""
     import numpy as np

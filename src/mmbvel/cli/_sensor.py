@@ -24,8 +24,13 @@ CONFIG_HELP = ("the sensor file (TOML; `mmbvel sensor init` writes a template): 
 
 
 def add_sensor_options(p, *, flags=SENSOR_FLAGS, speed_unit_default: str = "m/s", fps_help: str | None = None,
-                       vc_help: str = "modulation (stroke) speed, > 0; sets the unit of u and v") -> None:
-    """Add ``--config`` and the sensor flags named in ``flags`` to the parser ``p``, all defaulting to None."""
+                       vc_help: str = "modulation (stroke) speed, > 0; sets the unit of u and v",
+                       learn: bool = False) -> None:
+    """Add ``--config`` and the sensor flags named in ``flags`` to the parser ``p``, all defaulting to None.
+
+    ``learn``: also ``--no-learn-stroke`` (a stream's learning of its cam's
+    turn share, on by default; see :func:`apply_sensor`).
+    """
     p.add_argument("--config", metavar="SENSOR.toml", help=CONFIG_HELP)
     if "vc" in flags:
         p.add_argument("--vc", type=positive_float("--vc"), default=None,
@@ -35,6 +40,10 @@ def add_sensor_options(p, *, flags=SENSOR_FLAGS, speed_unit_default: str = "m/s"
                        help=f"unit of --vc and of u, v (default: the sensor file's, else {speed_unit_default})")
     if "stroke" in flags:
         p.add_argument("--stroke", type=stroke_arg, default=None, help=STROKE_HELP)
+    if learn:
+        p.add_argument("--no-learn-stroke", action="store_true",
+                       help="do not learn a locked cam's turn share from the frames (learnt by default, starting from "
+                            "the triangle, unless --stroke or the sensor file's stroke names a cam)")
     if "exposure" in flags:
         p.add_argument("--exposure", type=positive_float("--exposure"), default=None, metavar="S",
                        help="the camera's exposure time in seconds: corrects each frame for the change of speed during "
@@ -118,7 +127,9 @@ def apply_sensor(args, *, need_vc: bool = True, speed_unit_default: str = "m/s",
     """Merge ``--config`` and the flags (:func:`merged_sensor`) and write the values to run with into ``args``.
 
     Sets ``args.vc`` (the calibrated vc), ``args.speed_unit``, ``args.stroke``
-    (:func:`stroke_arg`'s keywords), ``args.exposure``, ``args.fps`` (the
+    (:func:`stroke_arg`'s keywords), ``args.learn_stroke`` (where the command
+    has ``--no-learn-stroke``: neither it nor ``--stroke`` given, and the
+    file's stroke the triangle), ``args.exposure``, ``args.fps`` (the
     file's, else ``fps_default``), and, where the command has them,
     ``args.mount_rotation`` (with the calibration's), ``args.mount_mirror``
     and ``args.camera_offset``; ``args.sensor`` keeps the merged file.
@@ -131,6 +142,7 @@ def apply_sensor(args, *, need_vc: bool = True, speed_unit_default: str = "m/s",
     """
     from .main import UsageError
 
+    stroke_flag = getattr(args, "stroke", None)
     s = merged_sensor(args, speed_unit_default=speed_unit_default)
     if need_vc and s.effective_vc is None:
         where = f"the sensor file {args.config} has no sensor.vc" if getattr(args, "config", None) else "no --config"
@@ -140,6 +152,9 @@ def apply_sensor(args, *, need_vc: bool = True, speed_unit_default: str = "m/s",
     args.speed_unit = s.speed_unit
     if hasattr(args, "stroke"):
         args.stroke = s.stroke_options()
+    if hasattr(args, "no_learn_stroke"):
+        # learnt from the stream unless a stroke is given: a flag, or a file's cam (its "triangle" is the default's)
+        args.learn_stroke = not args.no_learn_stroke and stroke_flag is None and s.stroke == "triangle"
     if hasattr(args, "exposure"):
         args.exposure = s.exposure
     if hasattr(args, "fps"):
@@ -160,6 +175,7 @@ def apply_sensor_to_render(args, *, vc_default: float, speed_unit_default: str =
     cam's with its share, else the triangle), and where the command has them
     ``args.mount_rotation`` and ``args.camera_offset``.
     """
+    stroke_flag = getattr(args, "stroke", None)
     s = merged_sensor(args, speed_unit_default=speed_unit_default)
     args.vc = s.effective_vc if s.effective_vc is not None else vc_default
     args.speed_unit = s.speed_unit

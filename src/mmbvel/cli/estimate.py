@@ -6,7 +6,7 @@ import json
 import math
 import sys
 
-from ._common import rounded_turn_warning
+from ._common import learnt_share_line, rounded_turn_warning
 from ._sensor import add_sensor_options, apply_sensor
 
 _HELP = """\
@@ -55,7 +55,8 @@ def add_parser(sub):
     )
     p.add_argument("frames", nargs="+", metavar="FRAME", help="image files")
     add_sensor_options(p, flags=("vc", "speed_unit", "stroke", "exposure", "fps"), speed_unit_default="km/h",
-                       fps_help="frame rate for --sequence constraints (default: the sensor file's, else 30)")
+                       fps_help="frame rate for --sequence constraints (default: the sensor file's, else 30)",
+                       learn=True)
     p.add_argument("--method", default=DEFAULT_METHOD, choices=METHODS, help=f"estimator (default: {DEFAULT_METHOD})")
     p.add_argument("--sequence", action="store_true", help="treat the frames as consecutive (constrained methods use the previous estimate)")
     p.add_argument("--image-topic", metavar="TOPIC", help="a ROS 2 bag FRAME's image topic (default: its only one)")
@@ -64,7 +65,7 @@ def add_parser(sub):
 
 
 def run(args) -> int:
-    from ..estimator import Estimator
+    from ..estimator import DEFAULT_METHOD, Estimator
     from ..tracking import ExposureCorrector
     from .main import UsageError
 
@@ -72,7 +73,8 @@ def run(args) -> int:
     apply_sensor(args, speed_unit_default="km/h")
     if exposure_flag is None and not args.sequence:
         args.exposure = None  # a sensor file's exposure serves sequences; single frames have no speed change to see
-    est = Estimator(args.vc, args.method, speed_unit=args.speed_unit, frame_interval=1.0 / args.fps, **args.stroke)
+    est = Estimator(args.vc, args.method, speed_unit=args.speed_unit, frame_interval=1.0 / args.fps,
+                    learn_stroke=args.sequence and args.learn_stroke and args.method == DEFAULT_METHOD, **args.stroke)
     during = None
     if args.exposure is not None:
         if not args.sequence:
@@ -105,8 +107,11 @@ def run(args) -> int:
         out.write(json.dumps(record, allow_nan=False) + "\n")
         out.flush()
     check = est.turn_check
-    if check.rounded:
+    learnt = est.learnt_share
+    if check.rounded and not (learnt is not None and learnt.in_use):
         print(f"mmbvel estimate: warning: {rounded_turn_warning(check, 'estimate')}", file=sys.stderr)
+    if learnt is not None and learnt.frames:
+        print(f"mmbvel estimate: note: {learnt_share_line(learnt)}", file=sys.stderr)
     return status
 
 

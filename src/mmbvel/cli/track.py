@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 from ..units import SPEED_UNITS
-from ._common import positive_float, progress, rounded_turn_warning
+from ._common import learnt_share_line, positive_float, progress, rounded_turn_warning
 from ._sensor import add_sensor_options, apply_sensor
 
 _HELP = """\
@@ -76,7 +76,7 @@ def add_parser(sub):
     p.add_argument("input", metavar="INPUT", help="folder of frames, video file, or camera index")
     p.add_argument("-o", "--out", required=True, metavar="DIR", help="output folder for velocity.csv and trajectory.tum")
     add_sensor_options(p, fps_help="frame rate: a folder's frames are k/fps apart (default: the sensor file's, else 30); "
-                                   "a video's own rate by default")
+                                   "a video's own rate by default", learn=True)
     gyro = p.add_mutually_exclusive_group()
     gyro.add_argument("--gyro", metavar="GYRO.csv", help="yaw-rate log t,yaw_rate (s, rad/s CCW) for the heading")
     gyro.add_argument("--imu-topic", metavar="TOPIC",
@@ -106,6 +106,10 @@ def add_parser(sub):
                    help="restart the filter after this many seconds without an accepted frame (default 1)")
     p.add_argument("--no-prefetch", action="store_true", help="decode frames in the main thread (for comparison)")
     p.add_argument("--overwrite", action="store_true", help="replace existing velocity.csv / trajectory.tum in DIR")
+    p.add_argument("--save-stroke", metavar="SENSOR.toml",
+                   help="write the sensor file (--config's, with the flags) with the turn share learnt from the frames "
+                        "as its calibration and a locked cam as its stroke (when one was learnt); --overwrite "
+                        "replaces an existing file")
     p.set_defaults(run=run)
     return p
 
@@ -222,7 +226,7 @@ def _output_paths(args):
         raise UsageError(f"--out {str(out)!r} is a file, not a folder")
     if not args.overwrite:
         existing = [str(p) for p in (vel_path, tum_path) if p.exists()]
-        existing += [str(p) for p in (args.rosbag_out, args.can_log) if p and Path(p).exists()]
+        existing += [str(p) for p in (args.rosbag_out, args.can_log, args.save_stroke) if p and Path(p).exists()]
         if existing:
             verb = "exists" if len(existing) == 1 else "exist"
             raise UsageError(f"{' and '.join(existing)} already {verb}; pass --overwrite to replace")
@@ -276,7 +280,7 @@ def _imu_gyro(args, source):
 
 def _tracker(args):
     """The frame source and the Tracker for it, from the arguments."""
-    from ..estimator import Estimator
+    from ..estimator import DEFAULT_METHOD, Estimator
     from ..io import FrameSourceError, is_rosbag, open_source
     from ..tracking import CHI2_2DOF_999, Mount, Tracker, VelocityFilter
     from .main import UsageError
@@ -288,7 +292,8 @@ def _tracker(args):
     except FrameSourceError as exc:
         raise UsageError(str(exc)) from None
     try:
-        estimator = Estimator(args.vc, args.method, speed_unit=args.speed_unit, frame_interval=1.0 / source.fps, **args.stroke)
+        estimator = Estimator(args.vc, args.method, speed_unit=args.speed_unit, frame_interval=1.0 / source.fps,
+                              learn_stroke=args.learn_stroke and args.method == DEFAULT_METHOD, **args.stroke)
         mount = Mount(rotation_deg=args.mount_rotation, mirror=args.mount_mirror,
                       offset=tuple(args.camera_offset), speed_unit=args.speed_unit)
         vfilter = None
@@ -409,14 +414,42 @@ def _finish(args, say, stats, tracker, gyro, elapsed, interrupted, status, paths
     if say.suppressed:
         say.note(f"{say.suppressed} further frame warnings suppressed (see velocity.csv)")
     check = tracker.estimator.turn_check
-    if check.rounded:
+    learnt = tracker.estimator.learnt_share
+    if check.rounded and not (learnt is not None and learnt.in_use):
         say.warn(rounded_turn_warning(check, "track"))
+    if args.save_stroke:
+        status = max(status, _save_stroke(args, learnt, say))
     if interrupted:
         print("mmbvel track: interrupted; the rows written so far are kept", file=sys.stderr)
     _summary(stats, tracker, args, gyro, elapsed, not args.no_prefetch, paths)
     if stats.frames == 0 and not interrupted:
         raise UsageError(f"no frames could be taken from {args.input!r}")
     return 130 if interrupted else status
+
+
+def _save_stroke(args, learnt, say) -> int:
+    """--save-stroke: the sensor file with the learnt turn share as its calibration; the exit status it adds."""
+    import datetime
+    from dataclasses import replace
+
+    from ..io import Calibrated, write_sensor_file
+
+    if learnt is None or not learnt.in_use:
+        why = ("no turn share is learnt with --stroke, --no-learn-stroke or a cam in the sensor file"
+               if learnt is None else learnt_share_line(learnt))
+        say.warn(f"--save-stroke: {args.save_stroke} not written: {why}")
+        return 1
+    date = datetime.date.today().isoformat()
+    cal = replace(args.sensor.calibration, turn_share=Calibrated(learnt.turn_share, learnt.sigma, str(args.input), date))
+    s = replace(args.sensor, stroke="locked-cam", turn_share=None, path=None, calibration=cal)
+    try:
+        write_sensor_file(args.save_stroke, s, overwrite=args.overwrite,
+                          header=f"The turn share learnt by `mmbvel track` from {args.input}, {date}.")
+    except (FileExistsError, OSError) as exc:
+        say.warn(f"--save-stroke: {exc}")
+        return 1
+    say.note(f"wrote {args.save_stroke}: a locked cam of turn share {learnt.turn_share:.3f} +- {learnt.sigma:.3f}")
+    return 0
 
 
 def _bad_line(path, log) -> int | None:
@@ -519,10 +552,13 @@ def _summary(stats: _Stats, tracker, args, gyro, elapsed: float, prefetch: bool,
     x, y, heading = tracker.dead_reckoner.x, tracker.dead_reckoner.y, tracker.dead_reckoner.heading
     lines.append(f"  final pose x = {x:.3f} m, y = {y:.3f} m, heading = {math.degrees(heading):.2f} deg")
     check = tracker.estimator.turn_check
-    if check.checks:
+    learnt = tracker.estimator.learnt_share
+    if check.checks and not (learnt is not None and learnt.in_use):  # the learnt share speaks for the stroke then
         verdict = ("rounded turns (a cam): see the warning" if check.rounded else
                    "no sign of rounded turns" if check.checks >= 10 else "too few checks for a verdict")
         lines.append(f"  stroke check: mean turn score {check.mean_z:.2f} over {check.checks} checks ({verdict})")
+    if learnt is not None:
+        lines.append("  " + learnt_share_line(learnt))
     fps = n / elapsed if elapsed > 0 else math.inf
     lines.append(f"  processing {fps:.1f} frames/s ({'decoding ahead in a thread' if prefetch else 'no prefetch'})")
     lines.append(f"  wrote {paths[0]} and {paths[1]}")

@@ -8,11 +8,13 @@ from ._config import (
     FrontEndConfig,
     RidgeConfig,
     StreamConfig,
+    LearnConfig,
     TurnCheckConfig,
     config_context,
     default_config,
 )
 from ._estimator import Estimator, estimate
+from ._learn import LearntShare
 from ._methods import DEFAULT_METHOD, METHOD_REGISTRY, METHODS, Method, MethodName
 from ._result import EstimateResult, TurnCheck
 from ._share_profile import (
@@ -43,6 +45,8 @@ __all__ = [
     "FitConfig",
     "FrontEndConfig",
     "LOCKED_SHARES",
+    "LearnConfig",
+    "LearntShare",
     "LockedCam",
     "Method",
     "MethodName",

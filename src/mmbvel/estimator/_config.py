@@ -33,6 +33,7 @@ __all__ = [
     "CamConfig",
     "StreamConfig",
     "TurnCheckConfig",
+    "LearnConfig",
     "EstimatorConfig",
     "config_context",
     "default_config",
@@ -417,6 +418,56 @@ class TurnCheckConfig:
 
 
 @dataclass(frozen=True)
+class LearnConfig:
+    """A stream's learning of its locked cam's turn share (:mod:`mmbvel.estimator._learn`).
+
+    Attributes
+    ----------
+    every : int
+        Fitted frames between two scored ones while learning. Default 3.
+    settled_every : int
+        ... once the share has settled (its sigma below a third of
+        ``use_sigma``, not moved by the last ``min_frames`` scores): the
+        learning then only watches. Default 30.
+    sample_step : int
+        Every ``sample_step``-th sample of the fit is scored. Default 2.
+        With 3 and 2 a score costs about 1 ms on a 256 x 192 frame's fit,
+        about a tenth of a locked cam's stream time while learning.
+    min_frames : int
+        Scored frames before a step is taken. Default 20.
+    use_sigma : float
+        The share's standard error (the likelihood's, before
+        ``model_sigma``) below which the estimator takes it, when it stands
+        more than two sigmas from the share in use. Default 0.02: a share
+        error of 0.02 moves u by about 0.26 %, where an unmodelled share of
+        0.1 moves it by about 0.85 %.
+    step : float
+        The secant's length in share for the model's derivative. Default
+        0.05.
+    max_share : float
+        The largest share learnt. Default 0.4.
+    model_sigma : float
+        The model's misfit of the share, added to the reported sigma in
+        quadrature. Default 0.005.
+    """
+
+    every: int = 3
+    settled_every: int = 30
+    sample_step: int = 2
+    min_frames: int = 20
+    use_sigma: float = 0.02
+    step: float = 0.05
+    max_share: float = 0.4
+    model_sigma: float = 0.005
+
+    def __post_init__(self):
+        _positive_int("LearnConfig", every=self.every, settled_every=self.settled_every,
+                      sample_step=self.sample_step, min_frames=self.min_frames)
+        if not (0 < self.use_sigma and 0 < self.step < 0.2 and 0 < self.max_share < 0.45 and self.model_sigma >= 0):
+            raise ValueError("LearnConfig: need use_sigma > 0, 0 < step < 0.2, 0 < max_share < 0.45, model_sigma >= 0")
+
+
+@dataclass(frozen=True)
 class EstimatorConfig:
     """Every tunable of the :class:`~mmbvel.Estimator`, one group a stage.
 
@@ -428,6 +479,7 @@ class EstimatorConfig:
     cam : CamConfig
     stream : StreamConfig
     turn_check : TurnCheckConfig
+    learn : LearnConfig
     """
 
     front_end: FrontEndConfig = field(default_factory=FrontEndConfig)
@@ -436,6 +488,7 @@ class EstimatorConfig:
     cam: CamConfig = field(default_factory=CamConfig)
     stream: StreamConfig = field(default_factory=StreamConfig)
     turn_check: TurnCheckConfig = field(default_factory=TurnCheckConfig)
+    learn: LearnConfig = field(default_factory=LearnConfig)
 
 
 _DEFAULT: ContextVar[EstimatorConfig] = ContextVar("mmbvel_estimator_config", default=EstimatorConfig())

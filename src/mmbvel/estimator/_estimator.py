@@ -23,11 +23,12 @@ from ._config import EstimatorConfig, default_config
 from ._fft import DEFAULT_BACKEND, make_rfft2
 from ._fit import FitOutcome, SpectralFit
 from ._frontend import FrontEnd, Spectrum, blocky_crawl
+from ._learn import LearntShare, ShareLearner
 from ._methods import DEFAULT_METHOD, METHODS, MethodName, get_method
 from ._result import EstimateResult, TurnCheck
 from ._ridge import RidgeStage
 from ._stream import StreamState, TurnChecks, tracked_fit
-from ._stroke import Stroke, StrokeName, as_stroke
+from ._stroke import TRIANGLE, LockedCam, Stroke, StrokeName, as_stroke
 
 __all__ = ["METHODS", "DEFAULT_METHOD", "Estimator", "estimate"]
 
@@ -112,6 +113,12 @@ class Estimator:
         The tunables of every stage (:mod:`mmbvel.estimator._config`); the
         default in force (:func:`~mmbvel.estimator.config_context`) when
         not given.
+    learn_stroke : bool
+        Learn a locked cam's turn share from the stream itself
+        (:mod:`mmbvel.estimator._learn`), starting from ``stroke`` (the
+        triangle or a locked cam), and fit with it once its sigma is small
+        enough (:attr:`learnt_share`). For a stream of frames from one
+        sensor; spectral-fit only. Default False.
 
     Attributes
     ----------
@@ -165,6 +172,7 @@ class Estimator:
         stroke: Stroke | StrokeName | float = "triangle",
         turn_share: float | None = None,
         config: EstimatorConfig | None = None,
+        learn_stroke: bool = False,
     ):
         vc = _check_vc(vc)
         spec = get_method(method)
@@ -200,6 +208,11 @@ class Estimator:
         self.stream = StreamState()
         self._spec = spec
         self._turn_checks = TurnChecks(config.turn_check)
+        if learn_stroke and (self.fit_stage is None or stroke_model.unlocked):
+            raise ValueError("learn_stroke needs the spectral-fit method and a locked stroke (the triangle or a "
+                             f"locked cam), not method {method!r} with stroke {stroke_model!r}")
+        self._first_stroke = stroke_model
+        self._learner = ShareLearner(config.learn, config.cam.sigma_scale) if learn_stroke else None
 
     # ---------------------------------------------------------------- state
     @property
@@ -259,6 +272,18 @@ class Estimator:
         about one frame's fit.
         """
         return self._turn_checks.verdict()
+
+    @property
+    def learnt_share(self) -> LearntShare | None:
+        """What the stream has learnt of its cam's turn share (``learn_stroke``), else None.
+
+        Every ``LearnConfig.every``-th fitted frame (not crawls) is scored;
+        once the share's sigma is below ``LearnConfig.use_sigma`` the frames
+        are fitted with it (:attr:`stroke_model` becomes that
+        :class:`~mmbvel.estimator.LockedCam`). :meth:`reset` keeps it; a new
+        frame size starts it afresh.
+        """
+        return None if self._learner is None else self._learner.learnt
 
     @property
     def previous(self) -> EstimateResult | None:
@@ -350,14 +375,30 @@ class Estimator:
         return outcome
 
     def _check_turns(self, outcome: FitOutcome) -> None:
-        """Every ``TurnCheckConfig.every``-th fit that may be tested: the score test for rounded turns on its samples."""
-        if outcome.turn_samples is not None and self._turn_checks.due():
+        """The score tests of a fit that may be tested: rounded turns (the triangle's), and the share being learnt."""
+        if outcome.turn_samples is None:
+            return
+        if self.stroke_model == TRIANGLE and self._turn_checks.due():
             self._turn_checks.add(self.fit_stage.turn_score(*outcome.turn_samples))
+        learner = self._learner
+        if learner is not None and learner.due():
+            share = learner.add(*self.fit_stage.share_score(*outcome.turn_samples, learner.at))
+            if share is not None:
+                self._use_stroke(LockedCam(share) if share > 0.0 else TRIANGLE)
+
+    def _use_stroke(self, stroke) -> None:
+        """Fit the next frames with ``stroke`` (a learnt share): the stream's track holds the old stroke's pieces."""
+        self.stroke_model = stroke
+        self.fit_stage.stroke = stroke
+        self.stream.track = None
 
     def _new_shape(self) -> None:
         """Frames of a new size (a new sensor, perhaps): the stream's fits and checks start afresh."""
         self.stream.new_sensor()
         self._turn_checks.restart()
+        if self._learner is not None:
+            self._learner = ShareLearner(self.config.learn, self.config.cam.sigma_scale)
+            self._use_stroke(self._first_stroke)
         if self.fit_stage is not None:
             self.fit_stage.prepare(self.front_end.shape, self.front_end.kernel_widths)
 

@@ -36,6 +36,7 @@ from ._config import EstimatorConfig
 from ._frontend import Band
 from ._result import EstimateResult
 from ._slopes import v_geometry
+from ._learn import share_score
 from ._stroke import TRIANGLE, Stroke
 
 __all__ = ["Samples", "Track", "FitOutcome", "SampleSelector", "SpectralFit"]
@@ -288,7 +289,7 @@ class SpectralFit:
             sv = max(sv, cfg.fit.crawl_sigma_v * vc * vc / max(u, 0.01 * vc))
         else:
             half_stroke = H  # the next frame's start (crawls leave it: their H is poorly measured)
-            if self.stroke == TRIANGLE and not ridges.lines:
+            if not self.stroke.unlocked and not ridges.lines:
                 turn = (samples, (U, V, H))
         devn = fit.deviance / max(fit.n, 1)
         if ridges.lines and devn < cfg.fit.line_min_deviance:
@@ -474,6 +475,12 @@ class SpectralFit:
         g1, g2 = -abs(U) / (V + H), -abs(U) / (V - H)
         sigma_gamma = (su / max(u, 1e-9) * abs(g1), su / max(u, 1e-9) * abs(g2))
         return v_geometry(g1, g2), sigma_gamma
+
+    def share_score(self, samples: Samples, uvh, share: float) -> tuple[float, float]:
+        """A locked cam's turn share's score and information on a fit's samples (:func:`~mmbvel.estimator._learn.share_score`)."""
+        cfg = self.config
+        return share_score(*samples.every(cfg.learn.sample_step), cfg.fit.groups, uvh, share, blur=self._blur,
+                           clip=cfg.fit.clip, step=cfg.learn.step, n_turn=cfg.cam.model_pieces, rounds=1)
 
     def turn_score(self, samples: Samples, uvh) -> float:
         """The score test for rounded turns on a fit's samples (:func:`~mmbvel.estimator._model.turn_score`)."""

@@ -21,7 +21,6 @@ from ._config import EstimatorConfig, TurnCheckConfig
 from ._fit import FitOutcome, SpectralFit, Track
 from ._frontend import Spectrum
 from ._result import EstimateResult, TurnCheck
-from ._stroke import TRIANGLE
 
 __all__ = ["StreamState", "TurnChecks", "tracked_fit"]
 
@@ -165,5 +164,5 @@ def tracked_fit(fit: SpectralFit, stream: StreamState, spectrum: Spectrum, vc: f
     # no ridge points this frame; the quality is the last full frame's, less as the V explains less
     result = replace(prev, u=float(u), v=float(v), sigma_u=float(su), sigma_v=float(min(sv, 2 * vc)),
                      quality=float(tr.quality * min(1.0, devn / tr.devn)), n_points=(0, 0), **geometry)
-    turn = (samples, (U, V, H)) if fit.stroke == TRIANGLE else None
+    turn = (samples, (U, V, H)) if not fit.stroke.unlocked else None
     return FitOutcome(result, sigma_gamma, tr.crawl, H, turn, tr._replace(U=U, V=V, H=H))

@@ -1,0 +1,205 @@
+"""A locked cam's turn share learnt from the stream itself: no reference speed, no calibration drive.
+
+The turn share (the part of each stroke period the cam's rounded turns last)
+is the sensor's, the same in every frame, and one frame tells it poorly; a
+stream has thousands. Every ``LearnConfig.every``-th fitted frame adds the
+efficient score of the share, and its information, on the samples of its
+own fit (:func:`share_score`): the model's change with the share is the
+secant of ``|K|^2`` across ``LearnConfig.step`` of share about the share the
+frame was fitted with, and (U, V, H) and every group's level and background
+are profiled out (the Schur complement of the fit's Fisher information, as
+the stream's check for rounded turns does at share 0). The frames' sum is a
+Fisher-scoring step from the share the frames were fitted with.
+
+Once the step's standard error is below ``LearnConfig.use_sigma``, the
+estimator takes the share (:class:`~mmbvel.estimator.LockedCam`) and the
+learning goes on from there, from fresh sums; the share it reports is the
+last step's (:class:`LearntShare`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from . import _model as M
+from ._config import LearnConfig
+
+__all__ = ["LearntShare", "ShareLearner", "share_score"]
+
+
+def share_score(p, kx, ky, group, n_groups: int, theta, share: float, *, blur=None, clip: float = 8.0,
+                step: float = 0.05, n_turn: int = 3, rounds: int = 2) -> tuple[float, float]:
+    """The efficient score and information of a locked cam's turn share at ``share``, on one fit's samples.
+
+    Parameters
+    ----------
+    p, kx, ky, group, n_groups
+        The fit's samples (power, frequencies, radial group) and its groups.
+    theta : (float, float, float)
+        The fit's (U, V, H), fitted with the stroke of ``share``.
+    share : float
+        The turn share the frame was fitted with (0: the triangle).
+    blur : array_like, optional
+        The window's cubature offsets, as the fit's.
+    clip : float
+        The fit's clip of the power at ``clip`` times the model.
+    step : float
+        The secant's length in share: the model's derivative in the share
+        is ``(|K_hi|^2 - |K_lo|^2) / step`` with ``lo = max(share - step / 2, 0)``,
+        ``hi = lo + step``.
+    n_turn : int
+        Pieces a turn is cut into (``CamConfig.model_pieces``).
+    rounds : int
+        Rounds of reweighted least squares for the levels at ``theta``.
+
+    Returns
+    -------
+    g, info : float
+        The share's score (the log-likelihood's slope, the nuisance
+        parameters profiled out) and its information, per unit of share: the
+        frame alone puts the share at ``share + g / info``. NaN when the
+        information is not positive.
+    """
+    pieces = None if share <= 1e-9 else M.stroke_pieces(0.0, share, n_turn=n_turn)
+    pr = M._Problem(p, kx, ky, group, n_groups, blur, pieces, clip)
+    th = np.array(theta, dtype=float)
+    w = np.ones_like(pr.p)
+    Mm = None
+    for _ in range(max(rounds, 1)):
+        _, G, dG, b, Mm, pc = pr.evaluate(th, w, Mm, True, with_nll=False)
+        w = 1.0 / (Mm * Mm)
+    lo = max(share - step / 2.0, 0.0)
+    n = None if pr.offsets is None else pr.n
+    G_lo, G_hi = (M._blurred_power(pr.kx, pr.ky, n, th, M.stroke_pieces(0.0, s, n_turn=n_turn) if s > 1e-9 else None,
+                                   False, pr.offsets) for s in (lo, lo + step))
+    dG4 = np.vstack([dG, ((G_hi - G_lo) / np.float32(step))[None]])
+    r = (pc - Mm) * w
+    S, g = M._scoring(dG4, G, b, w, r, pr.starts)
+    S3i = M._inv3(S[:3, :3])
+    if S3i is None:
+        return math.nan, math.nan
+    c = S[:3, 3]
+    info = float(S[3, 3] - c @ S3i @ c)
+    if not info > 0:
+        return math.nan, math.nan
+    return float(g[3] - c @ S3i @ g[:3]), info
+
+
+class LearntShare(NamedTuple):
+    """What a stream has learnt of its cam's turn share (:attr:`Estimator.learnt_share <mmbvel.Estimator.learnt_share>`).
+
+    Attributes
+    ----------
+    turn_share : float or None
+        The share (None before ``LearnConfig.min_frames`` frames were scored).
+    sigma : float or None
+        Its standard error.
+    frames : int
+        Frames scored in all.
+    in_use : bool
+        Whether the estimator fits with it (a :class:`~mmbvel.estimator.LockedCam`
+        of that share) rather than the triangle.
+    """
+
+    turn_share: float | None
+    sigma: float | None
+    frames: int
+    in_use: bool
+
+
+class ShareLearner:
+    """The sums of the learning: see the module notes.
+
+    Parameters
+    ----------
+    config : LearnConfig
+    sigma_scale : float
+        The information's temper for neighbouring bins' correlation
+        (``CamConfig.sigma_scale``): the sigma is this times the
+        curvature's, or the frames' own scatter's when that is larger.
+    """
+
+    def __init__(self, config: LearnConfig, sigma_scale: float = 1.0):
+        self.config = config
+        self.sigma_scale = float(sigma_scale)
+        self.frames = 0
+        self.in_use = False
+        self.at = 0.0  # the share the frames of the current sums were fitted with
+        self._share = None
+        self._sigma = None
+        self._countdown = 0
+        self._restart()
+
+    def _restart(self) -> None:
+        # sums of g, info, g^2, g info, info^2 over the frames scored at the current share
+        self._sums = np.zeros(5)
+        self._n = 0
+
+    def due(self) -> bool:
+        """Whether this fitted frame is scored (counts it)."""
+        if self._countdown > 0:
+            self._countdown -= 1
+            return False
+        cfg = self.config
+        settled = self._sigma is not None and self._n >= cfg.min_frames and \
+            self._sigma < math.hypot(cfg.use_sigma / 3.0, cfg.model_sigma)
+        self._countdown = (cfg.settled_every if settled else cfg.every) - 1
+        return True
+
+    def add(self, g: float, info: float) -> float | None:
+        """One frame's score and information at :attr:`at`; the share to fit with from now on, when it changes.
+
+        Returns
+        -------
+        float or None
+            A new share for the estimator to take, else None: see
+            :meth:`_step`.
+        """
+        if not (math.isfinite(g) and math.isfinite(info) and info > 0):
+            return None
+        self.frames += 1
+        self._sums += (g, info, g * g, g * info, info * info)
+        self._n += 1
+        if self._n < self.config.min_frames:
+            return None
+        return self._step()
+
+    def _step(self) -> float | None:
+        """The share the sums point to; moves there when it stands clear of the current one.
+
+        The step is ``d = sum g / sum info``; its sigma the larger of the
+        curvature's (tempered by ``sigma_scale``) and the frames' own scatter
+        about the step, ``sqrt(sum (g_i - info_i d)^2) / sum info``. From the
+        triangle (share 0) the model's change grows as the share squared
+        (the turns' rounding is even in it), so the secant over [0, step]
+        measures ``(share / step)^2`` of it: share = sqrt(step d). The
+        estimator moves to the share when its sigma is below
+        ``use_sigma`` and the share is more than two sigmas from the
+        current one; the sums then start afresh about it.
+        """
+        cfg = self.config
+        sg, si, sgg, sgi, sii = self._sums
+        d = sg / si
+        scatter = math.sqrt(max(sgg - 2.0 * d * sgi + d * d * sii, 0.0)) / si
+        sigma_d = max(self.sigma_scale / math.sqrt(si), scatter)
+        if self.at > 0.0:
+            share, sigma = self.at + d, sigma_d
+        else:
+            share = math.sqrt(cfg.step * max(d, 0.0))
+            sigma = 0.5 * sigma_d * math.sqrt(cfg.step / max(d, sigma_d))
+        share = float(min(max(share, 0.0), cfg.max_share))
+        self._share, self._sigma = share, math.hypot(sigma, cfg.model_sigma)
+        if sigma >= cfg.use_sigma or abs(share - self.at) <= 2.0 * sigma:
+            return None
+        self.at = share
+        self.in_use = bool(share > 0.0)
+        self._restart()
+        return share
+
+    @property
+    def learnt(self) -> LearntShare:
+        """The share learnt so far."""
+        return LearntShare(self._share, self._sigma, self.frames, self.in_use)

@@ -1,0 +1,166 @@
+"""A stream learns its locked cam's turn share from its own frames, and fits with it once it is clear."""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+import mmbvel
+from mmbvel.estimator import LearnConfig, LockedCam, default_config
+from mmbvel.estimator._learn import ShareLearner
+
+from brute_force import brute_force_frame, trapezoid_cam_px
+
+VC = 10.0  # m/s
+
+
+def _drive(texture, share, n, *, seed, noise=3.0):
+    """``n`` frames of a straight drive at 8-14 m/s (v about 0.3 m/s) from a cam locked to the exposure."""
+    from mmbvel.sim import MotionState, SensorConfig, render_frame
+
+    rng = np.random.default_rng(seed)
+    sensor = SensorConfig(vc=VC, speed_unit="m/s", scale=1000.0, shape=(192, 256), noise_sigma=noise,
+                          profile="cam" if share else "triangle", turn_fraction=share).with_half_stroke(40.0)
+    frames, us, x = [], [], 0.0
+    for k in range(n):
+        u = 11.0 + 3.0 * math.sin(k / 40.0)
+        x += u * 1000.0 / 30.0
+        frames.append(render_frame(texture, sensor, MotionState(u=u, v=0.3, origin=(-x, 50.0 * k)), rng=rng))
+        us.append(u)
+    return frames, np.array(us)
+
+
+def _errors(frames, us, **options):
+    est = mmbvel.Estimator(VC, speed_unit="m/s", **options)
+    e = []
+    for f, u in zip(frames, us):
+        r = est.estimate(f)
+        assert r.valid, r.error
+        e.append((r.u - u) / u)
+    return est, np.array(e)
+
+
+@pytest.fixture(scope="module")
+def cam_drive(textures):
+    return _drive(textures["polyhaven_asphalt_02"], 0.12, 240, seed=3)
+
+
+def test_a_stream_learns_its_locked_cams_share(cam_drive):
+    frames, us = cam_drive
+    est, learnt = _errors(frames, us, learn_stroke=True)
+    _, triangle = _errors(frames, us)
+    _, known = _errors(frames, us, stroke=LockedCam(0.12))
+    share = est.learnt_share
+    # measured: 0.118-0.125 after 8 s, sigma about 0.008
+    assert share.in_use and abs(share.turn_share - 0.12) < 0.012, share
+    assert 0.004 < share.sigma < 0.02 and share.frames >= 60
+    assert isinstance(est.stroke_model, LockedCam) and est.stroke_model.turn_share == pytest.approx(share.turn_share,
+                                                                                                  abs=3 * share.sigma)
+    last = slice(len(us) // 2, None)
+    # the triangle reads this cam about 1 % fast; learnt, u reads as the known share does
+    assert np.mean(triangle[last]) > 0.006
+    assert np.mean(np.abs(learnt[last])) < 0.5 * np.mean(np.abs(triangle[last]))
+    assert np.mean(np.abs(learnt[last])) < np.mean(np.abs(known[last])) + 0.0007
+    # reset keeps what the stream learnt (it is the sensor's); the one-shot function learns nothing
+    est.reset()
+    assert est.learnt_share == share
+
+
+def test_an_ideal_stroke_reads_as_well_as_without_learning(textures):
+    frames, us = _drive(textures["polyhaven_asphalt_floor"], 0.0, 150, seed=4)
+    est, learnt = _errors(frames, us, learn_stroke=True)
+    _, plain = _errors(frames, us)
+    last = slice(len(us) // 2, None)
+    # a share near 0 changes the model as its square: whatever little is learnt, u stays as it was
+    assert est.learnt_share.turn_share < 0.05, est.learnt_share
+    assert np.mean(np.abs(learnt[last])) < np.mean(np.abs(plain[last])) + 0.0005
+
+
+def test_a_cam_unlike_the_model_is_learnt_from_brute_force_frames(textures):
+    """Frames of a cam whose speed turns linearly (not the half-cosine the model and the simulator assume)."""
+    tex = textures["polyhaven_asphalt_02"]
+    T, h, n = 0.008, 20.0, 36
+    u_px = 0.9 * 2 * h / T  # u = 0.9 vc: the stroke runs at 2 h / T px/s
+    cfg = default_config()
+    cfg = replace(cfg, learn=replace(cfg.learn, every=1, min_frames=8))
+    rng = np.random.default_rng(12)
+    stroke = lambda t, T_, hh: trapezoid_cam_px(t, T_, hh, 0.15)  # noqa: E731
+    frames = [brute_force_frame(tex, u_px=u_px, v_px=0.02 * u_px, w=0.0, exposure=T, half_stroke_px=h, shape=(96, 128),
+                                origin=tuple(rng.uniform(0, 900, 2)), n=300, stroke=stroke) + rng.normal(0, 2.0, (96, 128))
+              for _ in range(n)]
+    u_true = 0.9 * VC
+    results = {}
+    for key, opts in (("triangle", {}), ("learn", {"learn_stroke": True, "config": cfg})):
+        est = mmbvel.Estimator(VC, speed_unit="m/s", **opts)
+        rs = [est.estimate(f) for f in frames]
+        assert all(r.valid for r in rs), [r.error for r in rs if not r.valid][:3]
+        results[key] = (est, np.array([r.u / u_true - 1.0 for r in rs]))
+    est, learnt = results["learn"]
+    triangle = results["triangle"][1]
+    last = slice(n // 2, None)
+    # the half-cosine turns that match these linear ones last longer: about 0.22 of the period for 0.15
+    assert est.learnt_share.in_use and 0.1 < est.learnt_share.turn_share < 0.3, est.learnt_share
+    assert np.mean(triangle[last]) > 0.005, triangle  # the turns read u fast under the triangle
+    assert np.mean(np.abs(learnt[last])) < 0.6 * np.mean(np.abs(triangle[last])), (learnt, triangle)
+
+
+def test_the_learner_steps_to_the_share_its_scores_point_to():
+    rng = np.random.default_rng(0)
+    cfg = LearnConfig(every=1, min_frames=10)
+    learner = ShareLearner(cfg)
+    # frames fitted at share 0.1 of a cam of 0.13: each score is info (0.13 - share fitted with), plus noise
+    learner.at = 0.1
+    moved = None
+    for _ in range(40):
+        info = float(rng.uniform(2e4, 4e4))
+        moved = learner.add(info * (0.13 - learner.at) + float(rng.normal(0, math.sqrt(info))), info) or moved
+    assert moved == pytest.approx(0.13, abs=0.003) and learner.at == moved and learner.in_use
+    # from the triangle the model moves as the square of the share: a step d reads sqrt(step d)
+    learner = ShareLearner(cfg)
+    for _ in range(10):
+        learner.add(3e4 * 0.08, 3e4)
+    assert learner.at == pytest.approx(math.sqrt(0.05 * 0.08), rel=1e-6)
+    # non-finite scores are skipped, never counted
+    assert learner.add(math.nan, 1.0) is None and learner.add(1.0, -1.0) is None
+
+
+def test_learning_needs_a_locked_stroke_and_the_spectral_fit():
+    with pytest.raises(ValueError, match="learn_stroke needs the spectral-fit method and a locked stroke"):
+        mmbvel.Estimator(VC, stroke="cam", learn_stroke=True)
+    with pytest.raises(ValueError, match="learn_stroke needs"):
+        mmbvel.Estimator(VC, "combined", learn_stroke=True)
+    with pytest.raises(ValueError, match="LearnConfig"):
+        LearnConfig(step=0.5)
+    assert mmbvel.Estimator(VC).learnt_share is None
+
+
+def test_track_learns_the_share_says_so_and_saves_it(tmp_path, capsys):
+    from mmbvel.cli.main import main
+    from mmbvel.io import read_sensor_file
+
+    drive = tmp_path / "d"
+    assert main(["simulate-drive", "--scenario", "straight", "--duration", "5", "--profile", "cam", "--turn-fraction",
+                 "0.12", "--noise", "3", "-o", str(drive)]) == 0
+    capsys.readouterr()
+    vc = str(read_sensor_file(drive / "sensor.toml").vc)
+    base = ["track", str(drive / "frames"), "--vc", vc, "--speed-unit", "m/s"]
+    saved = tmp_path / "learnt.toml"
+    assert main(base + ["-o", str(tmp_path / "t1"), "--save-stroke", str(saved)]) == 0
+    out, err = capsys.readouterr()
+    assert "stroke learnt from the frames: turn share" in out and "(in use" in out
+    assert "rounded turns (a cam; mean turn score" not in err  # the learnt share answers the stroke check
+    s = read_sensor_file(saved)
+    assert s.stroke == "locked-cam" and abs(s.effective_turn_share - 0.12) < 0.02 and s.calibration.turn_share.sigma > 0
+    assert s.vc == pytest.approx(float(vc))
+    # the saved file is the set-up of the next run: its share is given, so nothing is learnt
+    assert main(["track", str(drive / "frames"), "--config", str(saved), "-o", str(tmp_path / "t2")]) == 0
+    assert "stroke learnt" not in capsys.readouterr().out
+    # an explicit stroke turns the learning off, and then there is nothing to save: said, exit 1, no file
+    status = main(base + ["--stroke", "triangle", "-o", str(tmp_path / "t3"), "--save-stroke", str(tmp_path / "n.toml")])
+    out, err = capsys.readouterr()
+    assert status == 1 and "--save-stroke" in err and "not written" in err and not (tmp_path / "n.toml").exists()
+    assert "stroke learnt" not in out
+    # an existing file is refused before tracking, without --overwrite
+    assert main(base + ["-o", str(tmp_path / "t4"), "--save-stroke", str(saved)]) == 2
+    assert "--overwrite" in capsys.readouterr().err and not (tmp_path / "t4" / "velocity.csv").exists()
