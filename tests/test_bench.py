@@ -182,3 +182,17 @@ def test_turn_benchmark_pairs_the_turns_and_regresses_u_on_the_bend():
             r["u"] = 20.0 * (1.0 + lean * r["G"] + rng.normal(0.0, 0.001))
         s = summarize_turn(synthetic)
         assert s["slope_G"][0] == pytest.approx(lean, abs=0.05) and s["passed"] is passed and s["resolved"]
+
+
+def test_the_accuracy_report_counts_the_frames_valid_but_wrong():
+    """A frame is wrong past 5 % of u, or 1 km/h below 20 km/h; the share is of all frames, and the table shows it."""
+    from mmbvel.bench.accuracy import is_wrong
+
+    assert is_wrong(10.0 + 1.01, 10.0) and not is_wrong(10.0 + 0.99, 10.0)
+    assert is_wrong(60.0 * 1.051, 60.0) and not is_wrong(60.0 * 1.049, 60.0)
+    row = dict(scenario="ideal", method="ridge", u_true=50.0, v_true=0.0, sigma_u=1.0, sigma_v=1.0, v=0.0)
+    records = [dict(row, valid=True, u=50.5), dict(row, valid=True, u=56.0),
+               dict(row, valid=False, u=None, v=None, sigma_u=None, sigma_v=None), dict(row, valid=True, u=49.0)]
+    per_method, _ = summarize(records)
+    assert per_method[("ideal", "ridge")]["wrong"] == pytest.approx(0.25)
+    assert "wrong%" in format_report(records)

@@ -1,9 +1,9 @@
 """Accuracy benchmark: render known velocities from real road photos, estimate, tabulate errors.
 
 Reports what the paper's Tables II and IV report (mean and spread of the
-velocity errors per method and per speed band) plus validity, slip-angle
-error, and whether the reported sigmas are honest (coverage), for several
-scenarios:
+velocity errors per method and per speed band) plus validity, the share of
+frames valid but wrong (:func:`is_wrong`), slip-angle error, and whether the
+reported sigmas are honest (coverage), for several scenarios:
 
 ``ideal``      ideal triangle stroke, noise sigma 2
 ``mechanism``  cam turn rounded over 5-20 % of the exposure, random stroke phase, noise 2-6
@@ -30,6 +30,7 @@ __all__ = [
     "BANDS",
     "make_cases",
     "run_accuracy",
+    "is_wrong",
     "summarize",
     "check_targets",
     "format_report",
@@ -189,11 +190,17 @@ def run_accuracy(cases, *, vc: float = 25.0, methods=METHODS, frames_per_case: i
     return records
 
 
+def is_wrong(u: float, u_true: float) -> bool:
+    """Whether an estimate of u is wrong: off by more than 5 % of u, or by more than 1 km/h below 20 km/h."""
+    return abs(u - u_true) > (1.0 if u_true < 20.0 else 0.05 * u_true)
+
+
 def _stats(rows):
     n = len(rows)
     ok = [r for r in rows if r["valid"]]
     nan = math.nan
-    out = dict(n=n, valid=len(ok) / n if n else nan)
+    out = dict(n=n, valid=len(ok) / n if n else nan,
+               wrong=sum(is_wrong(r["u"], r["u_true"]) for r in ok) / n if n else nan)
     keys = ("eu_mean", "eu_std", "eu_pct", "ev_mean", "ev_std", "eu_max", "slip_deg", "cover_u", "cover_v", "sigma_u_pct")
     out.update({k: nan for k in keys})
     if not ok:
@@ -304,7 +311,7 @@ def format_report(records, *, unit: str = "km/h", stroke="triangle") -> str:
     """Plain-text tables per scenario: per method (like paper Table II) and per speed band (like Table IV)."""
     per_method, per_band = summarize(records)
     lines = []
-    head = (f"{'method':<12} {'frames':>6} {'valid%':>7} {'|e_u| mean':>10} {'std':>6} {'|e_u| %':>8} "
+    head = (f"{'method':<12} {'frames':>6} {'valid%':>7} {'wrong%':>6} {'|e_u| mean':>10} {'std':>6} {'|e_u| %':>8} "
             f"{'|e_v| mean':>10} {'std':>6} {'slip deg':>8} {'cov_u%':>6} {'cov_v%':>6} {'med s_u%':>8}")
     for sc in SCENARIOS:
         keys = [k for k in per_method if k[0] == sc and len(k) == 2]
@@ -318,20 +325,22 @@ def format_report(records, *, unit: str = "km/h", stroke="triangle") -> str:
         for k in keys:
             s = per_method[k]
             lines.append(
-                f"{k[1]:<12} {s['n']:>6d} {100 * s['valid']:>7.1f} {s['eu_mean']:>10.3f} {s['eu_std']:>6.3f} "
-                f"{s['eu_pct']:>8.2f} {s['ev_mean']:>10.3f} {s['ev_std']:>6.3f} {s['slip_deg']:>8.3f} "
+                f"{k[1]:<12} {s['n']:>6d} {100 * s['valid']:>7.1f} {100 * s['wrong']:>6.2f} {s['eu_mean']:>10.3f} "
+                f"{s['eu_std']:>6.3f} {s['eu_pct']:>8.2f} {s['ev_mean']:>10.3f} {s['ev_std']:>6.3f} {s['slip_deg']:>8.3f} "
                 f"{100 * s['cover_u']:>6.1f} {100 * s['cover_v']:>6.1f} {s['sigma_u_pct']:>8.2f}"
             )
         bands = [k for k in per_band if k[0] == sc]
         if bands:
             lines.append("")
             lines.append(f"Per speed band (like paper Table IV), errors in {unit}")
-            lines.append(f"{'method':<12} {'band':>8} {'frames':>6} {'valid%':>7} {'|e_u| mean':>10} {'std':>6} {'|e_u| %':>8} {'|e_v| mean':>10}")
+            lines.append(f"{'method':<12} {'band':>8} {'frames':>6} {'valid%':>7} {'wrong%':>6} {'|e_u| mean':>10} {'std':>6} "
+                         f"{'|e_u| %':>8} {'|e_v| mean':>10}")
             for k in bands:
                 s = per_band[k]
                 band = f"{k[2]:.0f}-{k[3]:.0f}"
                 lines.append(
-                    f"{k[1]:<12} {band:>8} {s['n']:>6d} {100 * s['valid']:>7.1f} {s['eu_mean']:>10.3f} {s['eu_std']:>6.3f} "
+                    f"{k[1]:<12} {band:>8} {s['n']:>6d} {100 * s['valid']:>7.1f} {100 * s['wrong']:>6.2f} "
+                    f"{s['eu_mean']:>10.3f} {s['eu_std']:>6.3f} "
                     f"{s['eu_pct']:>8.2f} {s['ev_mean']:>10.3f}"
                 )
         lines.append("")
