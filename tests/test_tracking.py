@@ -94,6 +94,20 @@ def test_gate_rejects_an_outlier_and_keeps_the_state():
     assert f.step(31 / FPS, [10.02, 0.21], R).status == "updated"
 
 
+def test_filter_gate_widens_over_a_stretch_without_measurements():
+    """The covariance grows over a gap in one step, (0.5 g dt)^2: a speed change the gap allows is accepted."""
+    f = VelocityFilter(speed_unit="m/s", reset_after=1.0)
+    R = np.diag([0.05**2, 0.03**2])
+    for k in range(30):
+        f.step(k / FPS, [10.0, 0.0], R)
+    for k in range(30, 50):
+        assert f.step(k / FPS, None).status == "predicted"
+    # 0.67 s later, 2.6 m/s slower (0.4 g): 0.8 sigma of the gap's 3.3 m/s
+    step = f.step(50 / FPS, [7.4, 0.0], R)
+    assert step.status == "updated" and step.nis < 1.0
+    assert f.x[0] == pytest.approx(7.4, abs=0.01)
+
+
 def test_filter_resets_after_a_long_run_without_updates():
     """More than reset_after seconds without an accepted measurement: the next one restarts the filter (no gate)."""
     f = VelocityFilter(speed_unit="m/s", reset_after=1.0)
@@ -102,12 +116,13 @@ def test_filter_resets_after_a_long_run_without_updates():
         f.step(k / FPS, [10.0, 0.0], R)
     for k in range(30, 55):
         assert f.step(k / FPS, None).status == "predicted"
-    assert f.step(55 / FPS, [20.0, 1.0], R).status == "rejected"  # 0.87 s after the last update: gated
+    # 0.87 s after the last update: gated (30 m/s is 20 m/s away, 4.7 sigmas of 0.5 g over 0.87 s)
+    assert f.step(55 / FPS, [30.0, 1.0], R).status == "rejected"
     for k in range(56, 61):
         assert f.step(k / FPS, None).status == "predicted"
-    step = f.step(61 / FPS, [20.0, 1.0], R)  # 1.07 s: reset
+    step = f.step(61 / FPS, [30.0, 1.0], R)  # 1.07 s: reset
     assert step.status == "reset"
-    np.testing.assert_allclose(f.x, [20.0, 1.0])
+    np.testing.assert_allclose(f.x, [30.0, 1.0])
     np.testing.assert_allclose(f.P, R)
 
 
@@ -218,6 +233,11 @@ class _Scripted:
         self.resets += 1
 
 
+def _tracker(estimator, **kwargs):
+    """A Tracker for a scripted estimator: its placeholder frames are all alike, so no frame checks."""
+    return Tracker(estimator, fault_checks=False, **kwargs)
+
+
 def _ok(u, v=0.0, s=0.05):
     return EstimateResult(u=u, v=v, sigma_u=s, sigma_v=s, valid=True)
 
@@ -225,7 +245,7 @@ def _ok(u, v=0.0, s=0.05):
 def test_tracker_rows_gate_reset_and_prediction():
     script = [_ok(10.0)] * 10 + [_ok(30.0)] + [EstimateResult.invalid("blank frame")] * 40 + [_ok(12.0)]
     est = _Scripted(script)
-    tr = Tracker(est)
+    tr = _tracker(est)
     rows = [tr.process(k / FPS, np.zeros((4, 4))) for k in range(len(script))]
     assert [r.status for r in rows[:2]] == ["initialised", "updated"]
     out = rows[10]
@@ -241,7 +261,7 @@ def test_tracker_rows_gate_reset_and_prediction():
 
 def test_tracker_without_filter_writes_raw_estimates():
     est = _Scripted([_ok(10.0, 0.1), EstimateResult.invalid("no blur"), _ok(11.0, -0.1)])
-    tr = Tracker(est, velocity_filter=None, mount=Mount(rotation_deg=90.0))
+    tr = _tracker(est, velocity_filter=None, mount=Mount(rotation_deg=90.0))
     rows = [tr.process(k / FPS, np.zeros((4, 4))) for k in range(3)]
     assert (rows[0].u, rows[0].v) == pytest.approx((-0.1, 10.0))
     assert rows[0].status == "raw" and not rows[1].valid
@@ -254,18 +274,18 @@ def test_tracker_leaves_a_steady_turn_alone_and_corrects_nothing_without_an_expo
     through the default mount or a mirror; without an exposure, or for an unlocked cam, nothing is corrected."""
     T, w, u = 0.0115, 0.8, 12.0
     for mount in (Mount(), Mount(mirror=True)):
-        tr = Tracker(_Scripted([_ok(u, 0.5), _ok(u, 0.5)]), velocity_filter=None, exposure=T, mount=mount)
+        tr = _tracker(_Scripted([_ok(u, 0.5), _ok(u, 0.5)]), velocity_filter=None, exposure=T, mount=mount)
         turned, straight = tr.process(0.0, np.zeros((4, 4)), w), tr.process(1 / FPS, np.zeros((4, 4)), 0.0)
-        ref = Tracker(_Scripted([_ok(u, 0.5)]), velocity_filter=None, mount=mount).process(0.0, np.zeros((4, 4)), w)
+        ref = _tracker(_Scripted([_ok(u, 0.5)]), velocity_filter=None, mount=mount).process(0.0, np.zeros((4, 4)), w)
         assert (turned.raw_u, turned.raw_v) == pytest.approx((ref.raw_u, ref.raw_v), rel=1e-12)
         assert straight.raw_u == pytest.approx(u)
     cam = _Scripted([_ok(u)])
     cam.stroke = "cam"
-    tr = Tracker(cam, velocity_filter=None, exposure=T)
+    tr = _tracker(cam, velocity_filter=None, exposure=T)
     assert tr.exposure is None and tr.process(0.0, np.zeros((4, 4)), w).raw_u == pytest.approx(u)
     for bad in (0.0, -0.01, float("nan")):
         with pytest.raises(ValueError, match="exposure must be a positive number of seconds"):
-            Tracker(_Scripted([]), exposure=bad)
+            _tracker(_Scripted([]), exposure=bad)
 
 
 def test_tracker_corrects_v_for_the_speed_change_during_the_exposure():
@@ -273,8 +293,8 @@ def test_tracker_corrects_v_for_the_speed_change_during_the_exposure():
     T, a = 0.0115, 3.0
     us = [5.0 + a * k / FPS for k in range(12)]
     script = [_ok(u, 0.2) for u in us]
-    plain = Tracker(_Scripted(list(script)), velocity_filter=None)
-    tr = Tracker(_Scripted(list(script)), velocity_filter=None, exposure=T)
+    plain = _tracker(_Scripted(list(script)), velocity_filter=None)
+    tr = _tracker(_Scripted(list(script)), velocity_filter=None, exposure=T)
     rows = [tr.process(k / FPS, np.zeros((4, 4)), 0.0) for k in range(12)]
     rows_plain = [plain.process(k / FPS, np.zeros((4, 4)), 0.0) for k in range(12)]
     assert rows[0].raw_v == pytest.approx(0.2)  # too few frames yet for du/dt
@@ -284,7 +304,7 @@ def test_tracker_corrects_v_for_the_speed_change_during_the_exposure():
     assert all(r.raw_v == pytest.approx(0.2) for r in rows_plain)
     # a wrong frame in the window (the filter gates it) does not make an acceleration for the frames after it
     script[8] = _ok(us[8] * 1.3, 0.2)
-    tr = Tracker(_Scripted(script), velocity_filter=None, exposure=T)
+    tr = _tracker(_Scripted(script), velocity_filter=None, exposure=T)
     rows = [tr.process(k / FPS, np.zeros((4, 4)), 0.0) for k in range(12)]
     for r, u in zip(rows[9:], us[9:]):
         assert r.raw_v == pytest.approx(0.2 - VC * a * T / (4 * u), rel=0.02)
@@ -294,7 +314,7 @@ def test_tracker_corrects_u_for_a_lateral_speed_change():
     """v ramps at 2 m/s^2 with u steady: u and v read high by 1 / (1 - a_v T / (4 vc)), and lose it."""
     T, a_v, u = 0.0115, 2.0, 10.0
     vs = [0.1 + a_v * k / FPS for k in range(12)]
-    tr = Tracker(_Scripted([_ok(u, v) for v in vs]), velocity_filter=None, exposure=T)
+    tr = _tracker(_Scripted([_ok(u, v) for v in vs]), velocity_filter=None, exposure=T)
     rows = [tr.process(k / FPS, np.zeros((4, 4)), 0.0) for k in range(12)]
     G = a_v * T / (4 * VC)
     assert rows[0].raw_u == pytest.approx(u)
@@ -318,12 +338,12 @@ def test_track_frames_is_the_tracker_frame_by_frame_with_the_gyro_and_a_stationa
     t_g = t_g[(t_g < 0.3) | (t_g > 0.45)]  # a gap in the log
     r_g = 0.002 + 0.5 * np.clip(t_g - 0.2, 0.0, None)  # the bias alone while standing
     gyro = GyroInterpolator(t_g, r_g - np.mean(r_g[t_g <= S]))
-    ref = Tracker(_Scripted(script))
+    ref = _tracker(_Scripted(script))
     expect = []
     for t, frame, error in frames:
         rate, _ = gyro(t)
         expect.append(ref.process(t, frame, rate, error=error, stationary=t <= S))
-    out = list(track_frames(Tracker(_Scripted(script)), frames, gyro={"t": t_g, "yaw_rate": r_g}, stationary_start=S))
+    out = list(track_frames(_tracker(_Scripted(script)), frames, gyro={"t": t_g, "yaw_rate": r_g}, stationary_start=S))
     assert [f.row for f in out] == expect
     assert [f.index for f in out] == list(range(24))
     assert [f.readable for f in out] == [k != 8 for k in range(24)]
@@ -331,22 +351,22 @@ def test_track_frames_is_the_tracker_frame_by_frame_with_the_gyro_and_a_stationa
     # standing: the frames' own 0.01 m/s is recorded, the filter is held at zero
     assert all(f.row.raw_u == 0.01 and abs(f.row.u) < 1e-9 for f in out[:5])
     # the caller's own interpolator gives the same rows (the bias is then the caller's)
-    again = list(track_frames(Tracker(_Scripted(script)), frames, gyro=gyro, stationary_start=S))
+    again = list(track_frames(_tracker(_Scripted(script)), frames, gyro=gyro, stationary_start=S))
     assert [f.row for f in again] == expect
 
 
 def test_track_frames_gyro_forms_indices_and_errors():
     script = [_ok(10.0)] * 3
-    rows = [f.row for f in track_frames(Tracker(_Scripted(script), velocity_filter=None), _stream(3, ()),
+    rows = [f.row for f in track_frames(_tracker(_Scripted(script), velocity_filter=None), _stream(3, ()),
                                         gyro=lambda t: 0.2)]
     assert [r.yaw_rate for r in rows] == [0.2] * 3 and rows[-1].heading == pytest.approx(0.4 / FPS)
-    out = list(track_frames(Tracker(_Scripted(script)), [(100 + k, *f) for k, f in enumerate(_stream(3, ()))]))
+    out = list(track_frames(_tracker(_Scripted(script)), [(100 + k, *f) for k, f in enumerate(_stream(3, ()))]))
     assert [f.index for f in out] == [100, 101, 102] and all(f.row.yaw_rate == 0.0 and f.gyro_gap is None for f in out)
     with pytest.raises(ValueError, match="fewer than 2 gyro samples"):  # raised by the call, before any frame
-        track_frames(Tracker(_Scripted([])), iter(()), gyro={"t": [0.0, 1.0], "yaw_rate": [0.0, 0.0]},
+        track_frames(_tracker(_Scripted([])), iter(()), gyro={"t": [0.0, 1.0], "yaw_rate": [0.0, 0.0]},
                      stationary_start=0.5)
     with pytest.raises(TypeError, match="gyro must be"):
-        track_frames(Tracker(_Scripted([])), [], gyro=0.1)
+        track_frames(_tracker(_Scripted([])), [], gyro=0.1)
 
 
 # ------------------------------------------------------------------ frame sources and the prefetcher

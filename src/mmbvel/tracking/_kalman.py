@@ -238,6 +238,11 @@ class VelocityFilter:
     def step(self, t: float, z=None, R=None) -> FilterStep:
         """Predict to time t, then fuse the measurement z (covariance R) if it passes the gate.
 
+        The state is kept at the time of its last accepted measurement; a
+        step predicts from there in one go, so a stretch of frames without
+        an accepted measurement (unreadable, repeated, rejected) widens the
+        gate by the speed change the whole stretch allows.
+
         Parameters
         ----------
         t : float
@@ -252,10 +257,10 @@ class VelocityFilter:
         FilterStep
         """
         if z is None:
-            if self.x is None:
-                return FilterStep("empty")
-            self.predict(t)
-            return FilterStep("predicted")
+            # the state stays at the last update's time: over a stretch without measurements the covariance
+            # grows in one step at the next one, (accel_sigma g dt)^2 for the whole stretch, as far as the
+            # vehicle can have changed its speed, not by the sum of the frames' steps
+            return FilterStep("empty" if self.x is None else "predicted")
         if R is None:
             raise ValueError("a measurement needs its covariance R")
         z = np.asarray(z, dtype=float)
@@ -265,12 +270,15 @@ class VelocityFilter:
             self.x, self.P, self.R = z.copy(), R.copy(), R
             self.t = self.t_update = t
             return FilterStep(status)
-        self.predict(t)
-        x, P, _, nis = kf_update(self.x, self.P, z, R)
+        dt = max(t - self.t, 0.0)
+        Q = self.process_noise(dt)
+        x, P = kf_predict(self.x, self.P, Q)
+        x, P, _, nis = kf_update(x, P, z, R)
         if self.gate is not None and nis > self.gate:
-            return FilterStep("rejected", nis)
+            return FilterStep("rejected", nis)  # the state stays at its time; the next step predicts from there
+        self.Q = Q
         self.x, self.P, self.R = x, P, R
-        self.t_update = t
+        self.t = self.t_update = t
         return FilterStep("updated", nis)
 
     @property

@@ -14,6 +14,7 @@ import numpy as np
 from .. import physics
 from ..units import mps_per_unit
 from ._deadreckon import DeadReckoner, Mount
+from ._faults import OcclusionCheck, RepeatedFrameCheck, noise_sigma
 from ._kalman import VelocityFilter
 
 __all__ = ["ExposureCorrector", "TrackRow", "Tracker"]
@@ -54,7 +55,8 @@ class TrackRow:
         The frame's own estimate after the mount transform, when it had
         one (also on rows the gate rejected).
     status : str
-        ``"unreadable"``, ``"invalid"`` (no estimate), ``"rejected"`` (gated),
+        ``"unreadable"``, ``"repeated"`` (the same frame as the one before:
+        a stuck camera), ``"invalid"`` (no estimate), ``"rejected"`` (gated),
         ``"initialised"``, ``"updated"``, ``"reset"`` (filter states) or
         ``"raw"`` (valid, no filter).
     nis : float or None
@@ -183,6 +185,14 @@ class Tracker:
         fitted to the last 0.3 s of the frames' own (u, v). Only for a stroke
         whose up-stroke is the exposure's first half (the triangle, or a cam
         locked to the exposure); ignored for ``stroke="cam"``.
+    fault_checks : bool
+        Check each frame before estimating it (default True): a frame
+        identical to the one before, or within the sensor's noise
+        (:class:`~mmbvel.tracking.RepeatedFrameCheck`: a camera stuck on its
+        last buffer), is not valid with the reason ``"repeated frame"`` and
+        never reaches the filter; a frame with a sharp outline across both
+        axes (:class:`~mmbvel.tracking.OcclusionCheck`: a lens partly
+        covered) is not valid.
 
     Examples
     --------
@@ -199,7 +209,7 @@ class Tracker:
     """
 
     def __init__(self, estimator, *, mount: Mount | None = None, velocity_filter="auto", reset_after: float | None = None,
-                 exposure: float | None = None):
+                 exposure: float | None = None, fault_checks: bool = True):
         unit = estimator.speed_unit
         self.estimator = estimator
         self.mount = mount if mount is not None else Mount(speed_unit=unit)
@@ -229,6 +239,8 @@ class Tracker:
         self._estimator_stale = False
         self._raw_held = None
         self._quality = None
+        self._repeated = RepeatedFrameCheck() if fault_checks else None
+        self._occluded = OcclusionCheck() if fault_checks else None
 
     def process(self, t: float, frame=None, yaw_rate: float = 0.0, *, error: str | None = None,
                 stationary: bool = False) -> TrackRow:
@@ -306,7 +318,7 @@ class Tracker:
         raw_u, raw_v : float or None
             ``z``'s components, for the row.
         status : str
-            ``"unreadable"``, ``"invalid"`` or ``"measured"``.
+            ``"unreadable"``, ``"repeated"``, ``"invalid"`` or ``"measured"``.
         reason : str or None
             Why there is no measurement.
         """
@@ -315,6 +327,13 @@ class Tracker:
         self._quality = None
         if frame is None:
             return z, R, raw_u, raw_v, "unreadable", error or "no frame"
+        if self._repeated is not None and np.ndim(frame) == 2:
+            sigma = noise_sigma(frame)
+            if self._repeated(frame, sigma=sigma):
+                return z, R, raw_u, raw_v, "repeated", "repeated frame"
+            occluded = self._occluded(frame, sigma=sigma)
+            if occluded:
+                return z, R, raw_u, raw_v, "invalid", occluded
         try:
             est = self.estimator.estimate(frame)
         except Exception as exc:  # an estimator bug must not stop the stream

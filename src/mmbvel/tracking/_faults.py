@@ -1,0 +1,405 @@
+"""The faults a real camera and gyro have, found in the stream rather than read as motion.
+
+Each check takes values and returns values (no files, no printing):
+
+- :func:`noise_sigma` and :func:`frame_change`: a frame's sensor noise and
+  how far it differs from the one before, the two numbers
+  :class:`RepeatedFrameCheck` compares to find a camera stuck on its last
+  buffer. Two exposures differ at least by their noise (the mean absolute
+  difference of two independent noisy frames is ``2 sigma / sqrt(pi)``,
+  1.13 sigma), and a moving textured road by more; a re-delivered buffer
+  differs by nothing, or by a re-encoding's rounding.
+- :func:`sharp_edge_counts` and :class:`OcclusionCheck`: a lens partly
+  covered by something sharp and high-contrast. The ground's edges are
+  blurred by the stroke (at least along one arm of the V); an object on the
+  lens is not, and its outline swamps the blur's spectrum. An outline that is
+  sharp across both image axes is that object.
+- :class:`TimestampCheck`: dropped frames (a gap over 1.5 frame periods) and
+  repeated timestamps.
+- :func:`clean_gyro`: a gyro log's samples that are not finite, beyond a
+  vehicle's yaw rate, or spikes off the median of their neighbours; they are
+  dropped so that the interpolation bridges them as a flagged gap.
+- :func:`bridged_yaw_rate_sigma`: how uncertain a yaw rate bridged across a
+  gap is, for the heading's variance.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "GYRO_RATE_LIMIT",
+    "GyroCleaning",
+    "OcclusionCheck",
+    "RepeatedFrameCheck",
+    "TimestampCheck",
+    "TimingFault",
+    "bridged_yaw_rate_sigma",
+    "clean_gyro",
+    "frame_change",
+    "noise_sigma",
+    "sharp_edge_counts",
+]
+
+#: rad/s: no road vehicle turns faster (a car spinning out reaches about 2); a reading beyond is a fault
+GYRO_RATE_LIMIT = 5.0
+#: rad/s^2: the yaw acceleration that sets how fast a bridged yaw rate's uncertainty grows
+YAW_ACCEL_SIGMA = 1.0
+
+# Immerkaer's noise operator: the difference of two Laplacians, blind to planes and edges of first order
+_NOISE_KERNEL = np.array([[1.0, -2.0, 1.0], [-2.0, 4.0, -2.0], [1.0, -2.0, 1.0]], dtype=np.float32)
+
+
+def _grey(frame) -> np.ndarray:
+    f = np.asarray(frame)
+    if f.ndim != 2:
+        raise ValueError(f"a frame is a 2-D grey array, got shape {f.shape}")
+    return f.astype(np.float32, copy=False)
+
+
+def _lsb(frame) -> float:
+    """One grey level: 1 for an integer frame, 1/255 of the range of a float one."""
+    f = np.asarray(frame)
+    if np.issubdtype(f.dtype, np.integer):
+        return 1.0
+    span = float(np.nanmax(f) - np.nanmin(f)) if f.size else 0.0
+    return span / 255.0 if span > 0 else 1.0
+
+
+def noise_sigma(frame) -> float:
+    """The sensor noise's standard deviation in one frame (Immerkaer's estimator).
+
+    Parameters
+    ----------
+    frame : array_like, 2-D
+        A grey frame.
+
+    Returns
+    -------
+    float
+        ``sqrt(pi / 2) / (6 (W - 2) (H - 2)) * sum |frame * N|`` with N the
+        3 x 3 difference of Laplacians, in the frame's grey levels. Texture
+        with fine detail adds to it, so it bounds the noise from above.
+
+    References
+    ----------
+    J. Immerkaer, "Fast noise variance estimation", Computer Vision and
+    Image Understanding 64(2), 1996.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> f = 100 + np.random.default_rng(0).normal(0, 2.0, (192, 256))
+    >>> round(noise_sigma(f), 1)
+    2.0
+    """
+    import cv2
+
+    f = _grey(frame)
+    h, w = f.shape
+    if h < 3 or w < 3:
+        return 0.0
+    c = cv2.filter2D(f, cv2.CV_32F, _NOISE_KERNEL, borderType=cv2.BORDER_REFLECT)[1:-1, 1:-1]
+    return float(math.sqrt(math.pi / 2) * np.abs(c, dtype=np.float64).sum() / (6.0 * (w - 2) * (h - 2)))
+
+
+def frame_change(frame, previous) -> float:
+    """Mean absolute difference of two frames, grey levels (inf for frames of different shapes)."""
+    a, b = _grey(frame), _grey(previous)
+    if a.shape != b.shape:
+        return math.inf
+    return float(np.abs(a - b, dtype=np.float32).mean(dtype=np.float64))
+
+
+class RepeatedFrameCheck:
+    """Finds frames identical to the one before, or identical within the sensor's noise.
+
+    A frame is repeated when its mean absolute difference from the last
+    frame is 0, or below ``ratio`` times its own noise sigma
+    (:func:`noise_sigma`). Two separate exposures differ by at least 1.13
+    sigma (their noise alone), a moving road's by 1.5-2 sigma more; a stuck
+    camera's re-delivered buffer by nothing, or by a re-encoding's rounding.
+    Comparing with the frame's own noise keeps the test blind to the
+    frame's brightness: a darkened or brightened frame scales both.
+
+    Parameters
+    ----------
+    ratio : float
+        Threshold on ``change / sigma``; 0.25 leaves a factor of 4.5 below
+        the smallest change of two real exposures.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(1)
+    >>> check = RepeatedFrameCheck()
+    >>> a, b = (100 + rng.normal(0, 2.0, (64, 64)) for _ in range(2))
+    >>> check(a), check(b), check(b.copy()), check(b + 0.1)
+    (False, False, True, True)
+    """
+
+    def __init__(self, *, ratio: float = 0.25):
+        if not ratio > 0:
+            raise ValueError(f"ratio must be positive, got {ratio!r}")
+        self.ratio = float(ratio)
+        self._previous = None
+
+    def __call__(self, frame, *, sigma: float | None = None) -> bool:
+        """True when ``frame`` repeats the last frame given (which it then stays); ``sigma`` its noise if known."""
+        f = np.asarray(frame)
+        previous, self._previous = self._previous, f
+        if previous is None:
+            return False
+        change = frame_change(f, previous)
+        if change == 0.0:
+            return True
+        if not math.isfinite(change):
+            return False
+        return change < self.ratio * (noise_sigma(f) if sigma is None else sigma)
+
+    def reset(self) -> None:
+        """Forget the last frame (after an unreadable one, the next is compared with nothing)."""
+        self._previous = None
+
+
+def sharp_edge_counts(frame, threshold: float) -> tuple[int, int]:
+    """Pixels whose central difference along x, and along y, exceeds ``threshold`` grey levels a pixel.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> f = np.zeros((32, 32)); f[8:24, 8:24] = 100.0
+    >>> sharp_edge_counts(f, 20.0)
+    (64, 64)
+    """
+    f = _grey(frame)
+    dx = np.abs(f[:, 2:] - f[:, :-2]) * 0.5
+    dy = np.abs(f[2:, :] - f[:-2, :]) * 0.5
+    return int(np.count_nonzero(dx > threshold)), int(np.count_nonzero(dy > threshold))
+
+
+class OcclusionCheck:
+    """Finds a frame with a sharp, high-contrast outline across both image axes: a lens partly covered.
+
+    Parameters
+    ----------
+    sigmas : float
+        An edge is sharp when its central difference exceeds this many
+        noise sigmas a pixel (the frame's own, :func:`noise_sigma`, at least
+        half a grey level). The stroke-blurred ground of the bundled roads
+        stays under 6 sigmas; at a crawl, the ground's edges parallel to the
+        stroke reach 12 along one axis only.
+    share : float
+        Sharp pixels along each axis, as a share of the frame's pixels,
+        that make the frame occluded.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> f = 100 + np.random.default_rng(2).normal(0, 2.0, (192, 256))
+    >>> check = OcclusionCheck()
+    >>> check(f) is None
+    True
+    >>> f[40:100, 40:100] = 10.0
+    >>> check(f)
+    'a sharp outline across the frame (a lens partly covered?)'
+    """
+
+    def __init__(self, *, sigmas: float = 8.0, share: float = 1e-3):
+        if not sigmas > 0 or not 0 < share < 1:
+            raise ValueError(f"sigmas must be positive and share in (0, 1), got {sigmas!r}, {share!r}")
+        self.sigmas = float(sigmas)
+        self.share = float(share)
+
+    def __call__(self, frame, *, sigma: float | None = None) -> str | None:
+        """The reason the frame cannot be read, or None; ``sigma`` its noise if known."""
+        f = np.asarray(frame)
+        threshold = self.sigmas * max(noise_sigma(f) if sigma is None else sigma, 0.5 * _lsb(f))
+        nx, ny = sharp_edge_counts(f, threshold)
+        if min(nx, ny) >= self.share * f.size:
+            return "a sharp outline across the frame (a lens partly covered?)"
+        return None
+
+
+@dataclass(frozen=True)
+class TimingFault:
+    """A frame's time stamp that does not follow the frame rate.
+
+    Attributes
+    ----------
+    kind : str
+        ``"dropped"`` (frames missing before this one) or ``"repeated"``
+        (the same or an earlier time stamp as the frame before).
+    dt : float
+        The time since the frame before, s.
+    missing : int
+        Frames missing before this one (0 for a repeated stamp).
+    """
+
+    kind: str
+    dt: float
+    missing: int = 0
+
+    def describe(self) -> str:
+        """A short phrase for warnings and the row's reason."""
+        if self.kind == "repeated":
+            return f"repeated timestamp ({self.dt * 1e3:+.1f} ms after the frame before)"
+        frames = "frame" if self.missing == 1 else "frames"
+        return f"{self.missing} dropped {frames} before it ({self.dt:.3f} s after the frame before)"
+
+
+class TimestampCheck:
+    """Flags dropped frames (a gap over ``max_periods`` frame periods) and repeated time stamps.
+
+    Parameters
+    ----------
+    period : float
+        The frame period, s.
+    max_periods : float
+        A gap longer than this many periods has dropped frames.
+
+    Examples
+    --------
+    >>> check = TimestampCheck(0.1)
+    >>> [check(t) for t in (0.0, 0.1, 0.2)]
+    [None, None, None]
+    >>> check(0.5).describe()
+    '2 dropped frames before it (0.300 s after the frame before)'
+    >>> check(0.5).kind
+    'repeated'
+    """
+
+    def __init__(self, period: float, *, max_periods: float = 1.5):
+        if not (period > 0 and math.isfinite(period)):
+            raise ValueError(f"period must be a positive number of seconds, got {period!r}")
+        if not max_periods > 1:
+            raise ValueError(f"max_periods must exceed 1, got {max_periods!r}")
+        self.period = float(period)
+        self.max_periods = float(max_periods)
+        self._last = None
+
+    def __call__(self, t: float) -> TimingFault | None:
+        """The fault of the frame at time t, or None."""
+        t = float(t)
+        last, self._last = self._last, t if self._last is None else max(t, self._last)
+        if last is None:
+            return None
+        dt = t - last
+        if dt <= 1e-6 * self.period:
+            return TimingFault("repeated", dt)
+        if dt > self.max_periods * self.period:
+            return TimingFault("dropped", dt, max(1, int(round(dt / self.period)) - 1))
+        return None
+
+
+@dataclass(frozen=True)
+class GyroCleaning:
+    """A gyro log with its faulty samples taken out.
+
+    Attributes
+    ----------
+    t, yaw_rate : ndarray
+        The samples kept.
+    dropped : list of (float, float, str)
+        Each run of dropped samples: the times of the first and last
+        (NaN when the time itself was not finite) and why
+        (``"not finite"``, ``"beyond 5 rad/s"`` or ``"a spike"``).
+    count : int
+        Samples dropped.
+    """
+
+    t: np.ndarray
+    yaw_rate: np.ndarray
+    dropped: list
+    count: int = 0
+
+
+def clean_gyro(t, yaw_rate, *, limit: float = GYRO_RATE_LIMIT, window: int = 5, spike_sigmas: float = 8.0,
+               floor: float = 0.05) -> GyroCleaning:
+    """Drop a gyro log's samples that are not finite, beyond a vehicle's yaw rate, or spikes.
+
+    Parameters
+    ----------
+    t, yaw_rate : array_like
+        The log (s, rad/s).
+    limit : float
+        The largest believable |yaw rate|, rad/s.
+    window : int
+        Samples of the running median (odd).
+    spike_sigmas : float
+        A sample is a spike when it differs from the running median of its
+        neighbours by more than this many robust sigmas of those residuals
+        (1.4826 times their median absolute value over the log), plus
+        ``floor``.
+    floor : float
+        rad/s added to the spike threshold, so that a quiet gyro's tiny
+        residuals do not make its noise a spike.
+
+    Returns
+    -------
+    GyroCleaning
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.arange(10) * 0.01
+    >>> r = np.full(10, 0.1); r[3] = np.nan; r[6] = 3.0
+    >>> c = clean_gyro(t, r)
+    >>> c.t.size, [(round(a, 2), why) for a, _, why in c.dropped]
+    (8, [(0.03, 'not finite'), (0.06, 'a spike')])
+    """
+    from scipy.ndimage import median_filter
+
+    t = np.asarray(t, dtype=float)
+    r = np.asarray(yaw_rate, dtype=float)
+    if t.shape != r.shape or t.ndim != 1:
+        raise ValueError("t and yaw_rate must be 1-D arrays of the same length")
+    why = np.full(t.size, "", dtype=object)
+    why[~(np.isfinite(t) & np.isfinite(r))] = "not finite"
+    why[(why == "") & (np.abs(np.nan_to_num(r)) > limit)] = f"beyond {limit:g} rad/s"
+    ok = why == ""
+    if ok.sum() >= window:
+        kept = r[ok]
+        residual = kept - median_filter(kept, size=window, mode="nearest")
+        scale = 1.4826 * float(np.median(np.abs(residual)))
+        spikes = np.abs(residual) > spike_sigmas * scale + floor
+        idx = np.nonzero(ok)[0][spikes]
+        why[idx] = "a spike"
+        ok[idx] = False
+    dropped = []
+    for k in np.nonzero(~ok)[0]:
+        tk = float(t[k]) if np.isfinite(t[k]) else math.nan
+        if dropped and dropped[-1][2] == why[k] and dropped[-1][3] == k - 1:
+            dropped[-1] = (dropped[-1][0], tk, why[k], k)
+        else:
+            dropped.append((tk, tk, why[k], k))
+    return GyroCleaning(t[ok], r[ok], [(a, b, w) for a, b, w, _ in dropped], int((~ok).sum()))
+
+
+def bridged_yaw_rate_sigma(gap, t: float) -> float:
+    """The one-sigma uncertainty (rad/s) of a yaw rate bridged across a gyro gap at time t.
+
+    It grows with the time to the nearest sample at ``YAW_ACCEL_SIGMA``
+    (1 rad/s^2), up to :data:`GYRO_RATE_LIMIT`: a short dropout is nearly
+    known, a gyro that stopped long ago says nothing.
+
+    Parameters
+    ----------
+    gap : GyroGap
+        The gap the frame falls in.
+    t : float
+        The frame's time, s.
+
+    Examples
+    --------
+    >>> from mmbvel.tracking import GyroGap
+    >>> round(bridged_yaw_rate_sigma(GyroGap(1.0, 1.4, "gap"), 1.1), 6)
+    0.1
+    """
+    near = min(abs(t - gap.start), abs(gap.end - t))
+    if not math.isfinite(near):
+        near = abs(t - gap.start) if math.isfinite(gap.start) else abs(gap.end - t)
+    return float(min(GYRO_RATE_LIMIT, YAW_ACCEL_SIGMA * near))
