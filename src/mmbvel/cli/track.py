@@ -24,14 +24,17 @@ index (0, 1, ...), or a ROS 2 bag (a directory with metadata.yaml, or a
 stamps; --imu-topic for the yaw rate). Writes, flushed row by row
 so an interrupted run keeps what it did:
 
-  DIR/velocity.csv    t,u,v,sigma_u,sigma_v,valid,slip_deg,distance_m,quality:
-                      the CG's forward (u) and leftward (v) velocity in the
-                      unit of --vc, the side-slip angle atan2(v, u) in
-                      degrees, the distance so far (m) and the frame's
-                      estimate's quality (0-1); empty numbers and
-                      valid=false for a frame that could not be read, held
-                      no usable blur, or that the filter's gate rejected as
-                      an outlier (a warning names each one)
+  DIR/velocity.csv    t,u,v,sigma_u,sigma_v,valid,slip_deg,distance_m,quality,
+                      reason: the CG's forward (u) and leftward (v) velocity
+                      in the unit of --vc, the side-slip angle atan2(v, u)
+                      in degrees, the distance so far (m), the frame's
+                      estimate's quality (0-1) and why a row is not valid;
+                      empty numbers and valid=false for a frame that could
+                      not be read, repeated the one before (a stuck
+                      camera), held no usable blur, or that the filter's
+                      gate rejected as an outlier (a warning names each
+                      one); a valid row after dropped frames or with a
+                      repeated timestamp says so in its reason
   DIR/trajectory.tum  t x y z qx qy qz qw (metres, z = 0, yaw quaternion)
 
 Sensor: --config SENSOR.toml (see `mmbvel sensor`) gives vc and its unit,
@@ -59,10 +62,20 @@ GYRO.csv has the header t,yaw_rate (s, rad/s, counter-clockwise positive)
 on the frames' clock. It is interpolated to the frame times and integrated
 with the trapezoid rule; a gap longer than 3 gyro periods, or a frame
 outside the log, is bridged by interpolation (held at the end samples
-outside) and flagged. Without --gyro the heading stays 0.
+outside) and flagged. Samples that are not finite (nan, inf), beyond
+5 rad/s, or spikes off the median of their neighbours are dropped, with a
+warning, and bridged the same way. Without --gyro the heading stays 0.
 
-Exit status: 0 done, 1 done but some frames could not be read, 2 bad
-arguments or input, 130 interrupted (Ctrl-C; the rows written are kept).
+Faults: a frame identical to the one before, or within its own noise (a
+camera stuck on its last buffer), is "repeated frame" and never reaches
+the filter; a video that stops before its header's frame count keeps a
+row for every frame it counts (unreadable); a gap between a video's or
+bag's timestamps over 1.5 frame periods (dropped frames) and a repeated
+timestamp are flagged and counted, and no velocity is made up for them.
+
+Exit status: 0 done, 1 done but frames were lost (unreadable, repeated,
+dropped, or a video that stopped short), 2 bad arguments or input, 130
+interrupted (Ctrl-C; the rows written are kept).
 """
 
 _MAX_FRAME_WARNINGS = 100
@@ -139,7 +152,8 @@ def run(args) -> int:
     vel_path, tum_path = _output_paths(args)
     source, tracker = _tracker(args)
     try:
-        gyro, gyro_bias = _imu_gyro(args, source) if args.imu_topic else _gyro(args, start=getattr(source, "t0", 0.0))
+        gyro, gyro_bias, cleaning = (_imu_gyro(args, source) if args.imu_topic
+                                     else _gyro(args, start=getattr(source, "t0", 0.0)))
     except BaseException:
         source.close()
         raise
@@ -156,6 +170,7 @@ def run(args) -> int:
     mps = SPEED_UNITS[args.speed_unit]
     say = _Messages()
     _notes(say, args, source, tracker, gyro, gyro_bias)
+    _gyro_notes(say, cleaning)
     stats = _Stats()
     status = 0
     interrupted = False
@@ -172,19 +187,23 @@ def run(args) -> int:
                     if step.gyro_gap not in stats.gyro_gaps:
                         stats.gyro_gaps.add(step.gyro_gap)
                         say.warn(f"{label} at t = {row.t:.3f} s is {step.gyro_gap.describe()}")
+                timing = step.timing.describe() if step.timing is not None else None
                 vel.write(row.t, row.u, row.v, row.sigma_u, row.sigma_v, row.valid, distance=row.distance,
-                          quality=row.quality)
+                          quality=row.quality, reason=row.reason if not row.valid else timing)
                 tum.write(row.t, row.x, row.y, row.heading)
                 if bag is not None:
-                    bag.write(row.t, row, mps=mps)
+                    bag.write(row.t, row, mps=mps, yaw_rate_sigma=_bridged_sigma(step))
                 for can_out in (can_log, can_bus):
                     if can_out is not None:
                         can_out.write(row.t - t_first, row, mps=mps)
-                stats.add(row)
-                if not step.readable:
+                stats.add(row, step)
+                if stats.lost(row, step):
                     status = 1
-                if not row.valid:
-                    say.frame_warning(f"{label} at t = {row.t:.3f} s: {row.reason}")
+                if timing is not None:
+                    say.frame_warning(f"{label} at t = {row.t:.3f} s: {timing}")
+                if not row.valid and stats.first_of_run(row, step, source):
+                    say.frame_warning(f"{label} at t = {row.t:.3f} s: {row.reason}"
+                                      + (" (a camera stuck on its last buffer?)" if row.status == "repeated" else ""))
                 if stop.requested:
                     interrupted = True
                     break
@@ -199,6 +218,7 @@ def run(args) -> int:
         source.close()
         vel.close()
         tum.close()
+        _stopped_note(say, source)
         for extra in (bag, can_log, can_bus):
             if extra is not None:
                 extra.close()
@@ -233,39 +253,74 @@ def _gyro(args, *, start: float = 0.0):
     """The --gyro log as a GyroInterpolator, its stationary bias removed, and that bias (None, 0.0 without one)."""
     from ..io import LogFormatError, read_gyro
     from ..kinematics import unbiased_yaw_rate
-    from ..tracking import GyroInterpolator
+    from ..tracking import GYRO_RATE_LIMIT, GyroInterpolator, clean_gyro
     from .main import UsageError
 
     if not args.gyro:
-        return None, 0.0
+        return None, 0.0, None
     try:
         log = read_gyro(args.gyro)
+        cleaning = clean_gyro(log["t"], log["yaw_rate"])
+        if cleaning.t.size < 2:
+            raise UsageError(f"bad gyro log: {args.gyro}: fewer than two usable samples ({cleaning.count} of "
+                             f"{len(log)} not finite, beyond {GYRO_RATE_LIMIT:g} rad/s or spikes)")
         try:
-            rate, gyro_bias = unbiased_yaw_rate(log["t"], log["yaw_rate"], args.stationary_start, start=start)
+            rate, gyro_bias = unbiased_yaw_rate(cleaning.t, cleaning.yaw_rate, args.stationary_start, start=start)
         except ValueError:
             raise UsageError(f"--stationary-start {args.stationary_start:g} s: the gyro log has fewer than 2 "
                              "samples in that time (it must be on the frames' clock, frame k at k/fps)") from None
-        return GyroInterpolator(log["t"], rate), gyro_bias
+        return GyroInterpolator(cleaning.t, rate, dropped=_dropped_times(cleaning)), gyro_bias, cleaning
     except LogFormatError as exc:
         raise UsageError(f"bad gyro log: {exc}") from None
     except ValueError as exc:
-        line = _bad_line(args.gyro, log)
-        if line:
-            raise UsageError(f"bad gyro log: {args.gyro}:{line}: not a finite number (nan or inf)") from None
         raise UsageError(f"bad gyro log: {args.gyro}: {exc}") from None
+
+
+def _dropped_times(cleaning):
+    """The times of the samples a :class:`~mmbvel.tracking.GyroCleaning` dropped (each run's first and last)."""
+    return [t for first, last, _ in cleaning.dropped for t in (first, last)]
+
+
+def _gyro_notes(say, cleaning) -> None:
+    """A warning for each run of gyro samples dropped as not finite, beyond the limit, or a spike."""
+    if cleaning is None:
+        return
+    for first, last, why in cleaning.dropped[:_MAX_FRAME_WARNINGS]:
+        when = f"t = {first:.3f} s" if first == last else f"t = {first:.3f} to {last:.3f} s"
+        if first != first:  # NaN: the time itself was not a number
+            when = "a sample whose time is not a number"
+        say.warn(f"gyro {when}: {why}; dropped, the yaw rate bridged by interpolation (the frames flagged)")
+    if len(cleaning.dropped) > _MAX_FRAME_WARNINGS:
+        say.note(f"{len(cleaning.dropped) - _MAX_FRAME_WARNINGS} further runs of dropped gyro samples")
+
+
+def _bridged_sigma(step):
+    """The yaw rate's uncertainty of a frame whose rate was bridged across a gyro gap (None: measured)."""
+    from ..tracking import bridged_yaw_rate_sigma
+
+    return None if step.gyro_gap is None else bridged_yaw_rate_sigma(step.gyro_gap, step.row.t)
+
+
+def _stopped_note(say, source) -> None:
+    """The warning of a video that stopped before its header's frame count."""
+    k = getattr(source, "stopped_at", None)
+    if k is not None:
+        say.warn(f"{source.name} stopped after {k} of the {source.total} frames its header counts (truncated or "
+                 f"corrupt): frames {k} to {source.total - 1} are kept as unreadable rows")
 
 
 def _imu_gyro(args, source):
     """The yaw rate of the bag's --imu-topic on the frames' clock, as a GyroInterpolator, its stationary bias removed."""
     from ..io import FrameSourceError, read_imu_yaw_rate
     from ..kinematics import unbiased_yaw_rate
-    from ..tracking import GyroInterpolator
+    from ..tracking import GyroInterpolator, clean_gyro
     from .main import UsageError
 
     try:
         log = read_imu_yaw_rate(args.input, args.imu_topic)
-        rate, bias = unbiased_yaw_rate(log["t"], log["yaw_rate"], args.stationary_start, start=source.t0)
-        return GyroInterpolator(log["t"], rate), bias
+        cleaning = clean_gyro(log["t"], log["yaw_rate"])
+        rate, bias = unbiased_yaw_rate(cleaning.t, cleaning.yaw_rate, args.stationary_start, start=source.t0)
+        return GyroInterpolator(cleaning.t, rate, dropped=_dropped_times(cleaning)), bias, cleaning
     except FrameSourceError as exc:
         source.close()
         raise UsageError(str(exc)) from None
@@ -419,25 +474,6 @@ def _finish(args, say, stats, tracker, gyro, elapsed, interrupted, status, paths
     return 130 if interrupted else status
 
 
-def _bad_line(path, log) -> int | None:
-    """Line number of the first non-finite value in a gyro log (re-read: the reader skips blank lines)."""
-    import numpy as np
-
-    bad = ~(np.isfinite(log["t"]) & np.isfinite(log["yaw_rate"]))
-    if not bad.any():
-        return None
-    want = int(np.nonzero(bad)[0][0])
-    row = -1
-    with open(path, newline="") as fh:
-        for lineno, line in enumerate(fh, start=1):
-            if lineno == 1 or not line.replace(",", "").strip():
-                continue
-            row += 1
-            if row == want:
-                return lineno
-    return None
-
-
 class _Messages:
     """Warnings and notes on stderr, written through the progress bar when there is one."""
 
@@ -480,9 +516,38 @@ class _Stats:
         self.t_last = None
         self.gyro_gaps = set()
         self.gyro_frames = 0
+        self.repeated = 0
+        self.dropped = 0  # frames missing between timestamps
+        self.drop_gaps = 0
+        self.repeated_stamps = 0
+        self._last_status = None
+        self._run_start = True
 
-    def add(self, row) -> None:
+    def lost(self, row, step) -> bool:
+        """Whether frames were lost at this row: unreadable, repeated, or dropped before it."""
+        dropped = step.timing is not None and step.timing.kind == "dropped"
+        return not step.readable or row.status == "repeated" or dropped
+
+    def first_of_run(self, row, step, source) -> bool:
+        """Whether an invalid row is warned of: not a repeated frame after another (a stuck camera is warned once
+        a run), nor a stopped video's rows (warned once at the end)."""
+        stopped = getattr(source, "stopped_at", None)
+        if stopped is not None and step.index >= stopped:
+            return False
+        return self._run_start
+
+    def add(self, row, step=None) -> None:
         self.frames += 1
+        self._run_start = not (row.status == "repeated" and self._last_status == "repeated")
+        self._last_status = row.status
+        self.repeated += row.status == "repeated"
+        timing = getattr(step, "timing", None)
+        if timing is not None:
+            if timing.kind == "dropped":
+                self.dropped += timing.missing
+                self.drop_gaps += 1
+            else:
+                self.repeated_stamps += 1
         self.valid += row.valid
         self.unreadable += row.status == "unreadable"
         self.no_estimate += row.status == "invalid"
@@ -502,7 +567,9 @@ def _summary(stats: _Stats, tracker, args, gyro, elapsed: float, prefetch: bool,
     pct = 100.0 * stats.valid / n if n else 0.0
     lines = [f"mmbvel track: {n} frames over {duration:.3f} s, {stats.valid} valid ({pct:.1f} %): "
              f"{stats.unreadable} unreadable, {stats.no_estimate} without an estimate, "
-             f"{stats.rejected} rejected by the filter, {stats.resets} filter resets"]
+             f"{stats.rejected} rejected by the filter, {stats.resets} filter resets",
+             f"  faults: {stats.repeated} repeated frames, {stats.dropped} dropped frames ({stats.drop_gaps} gaps), "
+             f"{stats.repeated_stamps} repeated timestamps"]
     if gyro is None:
         lines.append("  gyro: none, heading held at 0")
     else:

@@ -9,12 +9,16 @@ Formats (all CSV with a header line, SI units unless said otherwise):
                   counter-clockwise from the world x axis).
 ``gyro.csv``      ``t,yaw_rate``: s, rad/s counter-clockwise positive.
 ``encoder.csv``   ``t,speed``: s, wheel speed (m/s), no lateral component.
-``velocity.csv``  ``t,u,v,sigma_u,sigma_v,valid,slip_deg,distance_m,quality``:
+``velocity.csv``  ``t,u,v,sigma_u,sigma_v,valid,slip_deg,distance_m,quality,reason``:
                   the tracker's output in the unit of vc, the side-slip
                   angle atan2(v, u) in degrees, the distance dead-reckoned
-                  so far (m) and the frame's estimate's quality (0-1);
-                  empty u/v/sigma/slip cells on invalid rows, an empty
-                  quality where the frame had no estimate.
+                  so far (m), the frame's estimate's quality (0-1) and why
+                  the row is not valid (or what was odd about a valid one:
+                  frames dropped before it); empty u/v/sigma/slip cells on
+                  invalid rows, an empty quality where the frame had no
+                  estimate. Written a line at a time, flushed: a run killed
+                  mid-line leaves at most a last line without its newline,
+                  which :func:`read_velocity` does not read.
 ``trajectory.tum``  ``t x y z qx qy qz qw`` (TUM RGB-D format, space
                   separated, no header), z = 0, a yaw-only quaternion.
 """
@@ -49,7 +53,9 @@ GYRO_COLUMNS = ("t", "yaw_rate")
 ENCODER_COLUMNS = ("t", "speed")
 VELOCITY_COLUMNS = ("t", "u", "v", "sigma_u", "sigma_v", "valid")
 #: the columns velocity.csv holds after VELOCITY_COLUMNS (older files may lack them)
-VELOCITY_EXTRA_COLUMNS = ("slip_deg", "distance_m", "quality")
+VELOCITY_EXTRA_COLUMNS = ("slip_deg", "distance_m", "quality", "reason")
+#: velocity.csv's columns of text (kept as strings, empty where there is nothing to say)
+VELOCITY_TEXT_COLUMNS = ("reason",)
 
 
 class LogFormatError(ValueError):
@@ -74,12 +80,15 @@ class TimeSeries:
         return tuple(self.columns)
 
 
-def read_csv_series(path, required, *, allow_empty_cells=()) -> TimeSeries:
+def read_csv_series(path, required, *, allow_empty_cells=(), text_columns=(),
+                    skip_unterminated_last_line: bool = False) -> TimeSeries:
     """Read a CSV with a header into float arrays, checking the required columns.
 
     Empty cells in ``allow_empty_cells`` columns become NaN; anywhere else
-    they are an error, as is any text that is not a number. Times must
-    increase.
+    they are an error, as is any text that is not a number. Columns in
+    ``text_columns`` are kept as arrays of strings. Times must increase.
+    With ``skip_unterminated_last_line``, a last line without its newline
+    (a file whose writer was killed mid-line) is not read.
 
     Raises
     ------
@@ -90,34 +99,40 @@ def read_csv_series(path, required, *, allow_empty_cells=()) -> TimeSeries:
     if not p.exists():
         raise LogFormatError(f"no such file: {str(p)!r}")
     with open(p, newline="") as fh:
-        reader = csv.reader(fh)
-        try:
-            header = [h.strip() for h in next(reader)]
-        except StopIteration:
-            raise LogFormatError(f"{p}: empty file (expected a header {','.join(required)})") from None
-        missing = [c for c in required if c not in header]
-        if missing:
-            raise LogFormatError(f"{p}: missing column(s) {', '.join(missing)}; the header is {','.join(header)}")
-        idx = {c: header.index(c) for c in header}
-        data = {c: [] for c in header}
-        for lineno, row in enumerate(reader, start=2):
-            if not row or all(not c.strip() for c in row):
+        text = fh.read()
+    if skip_unterminated_last_line and text and not text.endswith("\n"):
+        text = text[:text.rfind("\n") + 1]
+    reader = csv.reader(text.splitlines())
+    try:
+        header = [h.strip() for h in next(reader)]
+    except StopIteration:
+        raise LogFormatError(f"{p}: empty file (expected a header {','.join(required)})") from None
+    missing = [c for c in required if c not in header]
+    if missing:
+        raise LogFormatError(f"{p}: missing column(s) {', '.join(missing)}; the header is {','.join(header)}")
+    idx = {c: header.index(c) for c in header}
+    data = {c: [] for c in header}
+    for lineno, row in enumerate(reader, start=2):
+        if not row or all(not c.strip() for c in row):
+            continue
+        if len(row) < len(header):
+            raise LogFormatError(f"{p}:{lineno}: {len(row)} fields, the header has {len(header)}")
+        for c in header:
+            cell = row[idx[c]].strip()
+            if c in text_columns:
+                data[c].append(cell)
                 continue
-            if len(row) < len(header):
-                raise LogFormatError(f"{p}:{lineno}: {len(row)} fields, the header has {len(header)}")
-            for c in header:
-                cell = row[idx[c]].strip()
-                if cell == "" and c in allow_empty_cells:
-                    data[c].append(math.nan)
-                    continue
-                if cell.lower() in ("true", "false"):
-                    data[c].append(1.0 if cell.lower() == "true" else 0.0)
-                    continue
-                try:
-                    data[c].append(float(cell))
-                except ValueError:
-                    raise LogFormatError(f"{p}:{lineno}: column {c!r} is not a number: {cell!r}") from None
-    cols = {c: np.asarray(v, dtype=float) for c, v in data.items()}
+            if cell == "" and c in allow_empty_cells:
+                data[c].append(math.nan)
+                continue
+            if cell.lower() in ("true", "false"):
+                data[c].append(1.0 if cell.lower() == "true" else 0.0)
+                continue
+            try:
+                data[c].append(float(cell))
+            except ValueError:
+                raise LogFormatError(f"{p}:{lineno}: column {c!r} is not a number: {cell!r}") from None
+    cols = {c: np.asarray(v, dtype=object if c in text_columns else float) for c, v in data.items()}
     t = cols.get("t")
     if t is not None and t.size > 1 and np.any(np.diff(t) <= 0):
         k = int(np.nonzero(np.diff(t) <= 0)[0][0])
@@ -160,9 +175,14 @@ def read_encoder(path) -> TimeSeries:
 
 
 def read_velocity(path) -> TimeSeries:
-    """A tracker velocity log, ``t,u,v,sigma_u,sigma_v,valid`` and the columns after them (empty cells are NaN)."""
+    """A tracker velocity log, ``t,u,v,sigma_u,sigma_v,valid`` and the columns after them (empty cells are NaN).
+
+    The ``reason`` column is strings. A last line without its newline (the
+    row a killed run was writing) is not read.
+    """
     return read_csv_series(path, VELOCITY_COLUMNS,
-                           allow_empty_cells=("u", "v", "sigma_u", "sigma_v") + VELOCITY_EXTRA_COLUMNS)
+                           allow_empty_cells=("u", "v", "sigma_u", "sigma_v") + VELOCITY_EXTRA_COLUMNS,
+                           text_columns=VELOCITY_TEXT_COLUMNS, skip_unterminated_last_line=True)
 
 
 def read_reference(path) -> TimeSeries:
@@ -246,21 +266,32 @@ class _LineWriter:
 
 
 class VelocityWriter(_LineWriter):
-    """``velocity.csv`` rows: t,u,v,sigma_u,sigma_v,valid,slip_deg,distance_m,quality (see the module notes)."""
+    """``velocity.csv`` rows: t,u,v,sigma_u,sigma_v,valid,slip_deg,distance_m,quality,reason (see the module notes)."""
 
     def __init__(self, path, *, overwrite: bool = False):
         super().__init__(path, ",".join(VELOCITY_COLUMNS + VELOCITY_EXTRA_COLUMNS), overwrite=overwrite)
 
     def write(self, t, u, v, sigma_u, sigma_v, valid: bool, *, distance: float = math.nan,
-              quality: float | None = None) -> None:
-        """One row; the slip angle is atan2(v, u) of a valid row."""
+              quality: float | None = None, reason: str | None = None) -> None:
+        """One row; the slip angle is atan2(v, u) of a valid row, ``reason`` quoted as CSV quotes text."""
         cells = [_cell(t, "%.6f")]
         for x in (u, v, sigma_u, sigma_v):
             cells.append("" if (x is None or not valid) else _cell(x, "%.6g"))
         cells.append("true" if valid else "false")
         slip = math.degrees(math.atan2(v, u)) if valid and u is not None and v is not None else math.nan
         cells += [_cell(slip, "%.6g"), _cell(distance, "%.6f"), _cell(math.nan if quality is None else quality, "%.4g")]
+        cells.append(_text_cell(reason))
         self._write(",".join(cells))
+
+
+def _text_cell(text: str | None) -> str:
+    """A CSV cell of text: quoted (inner quotes doubled) when it holds a comma, a quote or a line break."""
+    if not text:
+        return ""
+    text = " ".join(str(text).splitlines())
+    if any(ch in text for ch in ',"'):
+        return '"' + text.replace('"', '""') + '"'
+    return text
 
 
 class TumWriter(_LineWriter):

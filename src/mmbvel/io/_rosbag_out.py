@@ -12,8 +12,10 @@ or a video's own clock otherwise). Topics:
                          A frame without a valid velocity publishes no twist.
 ``/mmbvel/odom``         ``nav_msgs/msg/Odometry``, ``odom_frame_id`` to
                          ``frame_id``: the dead-reckoned pose (its covariance
-                         grown from the velocity's variances frame by frame)
-                         and the twist.
+                         grown from the velocity's and the heading's
+                         variances frame by frame; the heading's grows
+                         faster where the yaw rate was bridged across a
+                         gyro gap) and the twist.
 ``/tf_static``           ``tf2_msgs/msg/TFMessage``, once: ``frame_id`` to the
                          sensor's frame, from the mount (offset and rotation).
 ``/diagnostics``         ``diagnostic_msgs/msg/DiagnosticArray``, every frame:
@@ -57,7 +59,8 @@ class RosbagWriter:
         The sensor in ``frame_id``: x, y (m) and yaw (deg), for ``/tf_static``.
     gyro_sigma : float
         The yaw rate's noise, rad/s: the heading's variance grows by
-        (gyro_sigma dt)^2 a step.
+        (gyro_sigma dt)^2 a step (more where :meth:`write` is given a
+        larger ``yaw_rate_sigma``: a yaw rate bridged across a gap).
     overwrite : bool
         Replace an existing bag.
 
@@ -98,6 +101,7 @@ class RosbagWriter:
         self._tf_written = False
         self._pose_var = [1e-9] * 3  # x, y (m^2), heading (rad^2): known at the start, never exactly
         self._gyro_var = float(gyro_sigma) ** 2
+        self._speed = 0.0  # m/s of the last valid row
         self._last_t = None
         self._warm_up()
 
@@ -189,7 +193,7 @@ class RosbagWriter:
         return bytes(prefix) + struct.pack("<I", len(quality) + 1) + quality + b"\0"
 
     # ------------------------------------------------------------------ rows
-    def write(self, t: float, row, *, mps: float = 1.0) -> None:
+    def write(self, t: float, row, *, mps: float = 1.0, yaw_rate_sigma: float | None = None) -> None:
         """One frame's messages: its twist and odometry when ``row`` is valid, the diagnostics always.
 
         Parameters
@@ -200,13 +204,31 @@ class RosbagWriter:
             The tracker's row (u, v, sigmas in the run's speed unit).
         mps : float
             Metres per second of the run's speed unit.
+        yaw_rate_sigma : float, optional
+            The yaw rate's uncertainty over the step (rad/s) when it exceeds
+            the gyro's noise: a rate bridged across a gyro gap
+            (:func:`mmbvel.tracking.bridged_yaw_rate_sigma`).
+
+        Notes
+        -----
+        The heading's variance grows by ``(sigma_r dt)^2`` a step, and the
+        position's across the direction of travel by ``(U dt)^2`` times the
+        heading's variance (a heading off by d psi moves the step sideways
+        by U dt d psi).
         """
         if not self._tf_written:
             self._put("tf", t, self._static_tf(t))
             self._tf_written = True
         dt = 0.0 if self._last_t is None else max(0.0, t - self._last_t)
         self._last_t = t
-        self._pose_var[2] += self._gyro_var * dt**2
+        rate_var = self._gyro_var if yaw_rate_sigma is None else max(self._gyro_var, float(yaw_rate_sigma) ** 2)
+        self._pose_var[2] += rate_var * dt**2
+        if row.valid:
+            self._speed = math.hypot(row.u, row.v) * mps  # held through invalid rows, as the dead reckoning holds it
+        c, s = math.cos(row.heading), math.sin(row.heading)
+        across = (self._speed * dt) ** 2 * self._pose_var[2]
+        self._pose_var[0] += s * s * across
+        self._pose_var[1] += c * c * across
         twist = [0.0] * 42  # linear xyz, angular xyz, the 6 x 6 covariance (plain floats: cheaper than arrays here)
         if row.valid:
             u, v = row.u * mps, row.v * mps
@@ -219,7 +241,6 @@ class RosbagWriter:
             twist[20] = twist[27] = twist[34] = twist[41] = UNMEASURED
             self._put_cdr("twist", t, self._fast["twist"].encode(t, twist))
             # the pose's variance grows by the velocity's over the step, in the world frame
-            c, s = math.cos(row.heading), math.sin(row.heading)
             self._pose_var[0] += (c * c * su**2 + s * s * sv**2) * dt**2
             self._pose_var[1] += (s * s * su**2 + c * c * sv**2) * dt**2
         else:

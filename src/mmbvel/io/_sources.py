@@ -43,7 +43,13 @@ class FrameSource:
         Frame rate (given, or the video's own, else 30).
     total : int or None
         Number of frames when known (a folder's files, a video's frame count).
+    stopped_at : int or None
+        Set when the stream ended before ``total`` (a video truncated or
+        broken mid-stream): the number of frames it gave; the frames after
+        it come as unreadable, up to ``total``.
     """
+
+    stopped_at = None
 
     kind = ""
 
@@ -146,6 +152,7 @@ class _CaptureSource(FrameSource):
         last_t = None
         pending = []  # times of failed reads, reported only if a good frame follows (else the stream ended)
         k = 0
+        t_good = None
         try:
             while True:
                 if self._first is not None:
@@ -165,6 +172,7 @@ class _CaptureSource(FrameSource):
                 if not ok or img is None:
                     pending.append(t)
                     if len(pending) > _MAX_READ_FAILURES:
+                        yield from self._missing(k, t_good)
                         return
                     continue
                 for tp in pending:
@@ -175,9 +183,20 @@ class _CaptureSource(FrameSource):
                     code = cv2.COLOR_BGRA2GRAY if img.shape[2] == 4 else cv2.COLOR_BGR2GRAY
                     img = cv2.cvtColor(img, code)
                 yield k, t, img, None
+                t_good = t
                 k += 1
         finally:
             self.close()
+
+    def _missing(self, k: int, t_good):
+        """The frames a video's header counts after the ``k`` it gave, as unreadable rows a frame period apart."""
+        if self.kind != "video" or not self.total or k >= self.total:
+            return
+        self.stopped_at = k
+        t0 = 0.0 if t_good is None else t_good
+        error = f"the video stopped after {k} of the {self.total} frames its header counts (truncated or corrupt)"
+        for j in range(k, self.total):
+            yield j, t0 + (j - k + 1) / self.fps, None, error
 
 
 def open_source(input, fps: float | None = None, *, image_topic: str | None = None) -> FrameSource:

@@ -28,6 +28,19 @@ from ..kinematics import (
     trapezoid_step,
 )
 from ._deadreckon import DeadReckoner, Mount
+from ._faults import (
+    GYRO_RATE_LIMIT,
+    GyroCleaning,
+    OcclusionCheck,
+    RepeatedFrameCheck,
+    TimestampCheck,
+    TimingFault,
+    bridged_yaw_rate_sigma,
+    clean_gyro,
+    frame_change,
+    noise_sigma,
+    sharp_edge_counts,
+)
 from ._gyro import GyroGap, GyroInterpolator, find_gyro_gaps
 from ._kalman import CHI2_2DOF_999, FilterStep, VelocityFilter, kf_predict, kf_update
 from ._stream import TrackedFrame, track_frames
@@ -35,6 +48,17 @@ from ._tracker import ExposureCorrector, Tracker, TrackRow
 
 __all__ = [
     "CHI2_2DOF_999",
+    "GYRO_RATE_LIMIT",
+    "GyroCleaning",
+    "OcclusionCheck",
+    "RepeatedFrameCheck",
+    "TimestampCheck",
+    "TimingFault",
+    "bridged_yaw_rate_sigma",
+    "clean_gyro",
+    "frame_change",
+    "noise_sigma",
+    "sharp_edge_counts",
     "DeadReckoner",
     "ExposureCorrector",
     "FilterStep",

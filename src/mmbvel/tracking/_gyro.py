@@ -75,6 +75,10 @@ class GyroInterpolator:
         yaw rates (rad/s, counter-clockwise positive), all finite.
     max_gap_periods : float
         A spacing longer than this many median periods is a gap.
+    dropped : array_like of float, optional
+        Times of samples taken out of the log (not finite, spikes:
+        :func:`~mmbvel.tracking.clean_gyro`): the spacing around each is a
+        gap however short.
 
     Attributes
     ----------
@@ -93,7 +97,7 @@ class GyroInterpolator:
     (0.0, None)
     """
 
-    def __init__(self, t, yaw_rate, *, max_gap_periods: float = 3.0):
+    def __init__(self, t, yaw_rate, *, max_gap_periods: float = 3.0, dropped=()):
         t = np.asarray(t, dtype=float)
         r = np.asarray(yaw_rate, dtype=float)
         if t.ndim != 1 or t.shape != r.shape:
@@ -113,6 +117,13 @@ class GyroInterpolator:
         self.period = float(np.median(np.diff(t)))
         self.gaps = find_gyro_gaps(t, max_gap_periods=max_gap_periods)
         self._limit = self.max_gap_periods * self.period
+        d = np.asarray(dropped, dtype=float).ravel()
+        self._dropped = np.sort(d[np.isfinite(d)])
+        for a in self._dropped:
+            i = int(np.searchsorted(t, a))
+            if 0 < i < t.size and (float(t[i - 1]), float(t[i])) not in self.gaps:
+                self.gaps.append((float(t[i - 1]), float(t[i])))
+        self.gaps.sort()
 
     @property
     def span(self) -> tuple[float, float]:
@@ -144,6 +155,8 @@ class GyroInterpolator:
         w = min(max((t - t0) / (t1 - t0), 0.0), 1.0)
         rate = r0 + w * (r1 - r0)
         gap = None
-        if t1 - t0 > self._limit and t0 + eps < t < t1 - eps:
-            gap = GyroGap(t0, t1, "gap")
+        if t0 + eps < t < t1 - eps:
+            j = int(np.searchsorted(self._dropped, t0, side="right"))
+            if t1 - t0 > self._limit or (j < self._dropped.size and self._dropped[j] < t1):
+                gap = GyroGap(t0, t1, "gap")
         return rate, gap

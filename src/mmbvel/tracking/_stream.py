@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..kinematics import unbiased_yaw_rate
+from ._faults import TimestampCheck, TimingFault
 from ._gyro import GyroGap, GyroInterpolator
 from ._tracker import Tracker, TrackRow
 
@@ -35,12 +36,16 @@ class TrackedFrame:
         False when the frame could not be read (it came as None).
     gyro_gap : GyroGap or None
         The gap of the gyro log its yaw rate was bridged across, if any.
+    timing : TimingFault or None
+        Frames dropped before this one, or its time stamp repeating the one
+        before (:class:`TimestampCheck` at the estimator's frame interval).
     """
 
     index: int
     row: TrackRow
     readable: bool
     gyro_gap: GyroGap | None = None
+    timing: TimingFault | None = None
 
 
 def _rate_source(gyro, stationary_start: float):
@@ -93,7 +98,9 @@ def track_frames(tracker: Tracker, frames: Iterable, *, gyro=None,
     Yields
     ------
     TrackedFrame
-        One per frame, in order.
+        One per frame, in order. A gap over 1.5 frame periods (dropped
+        frames) or a repeated time stamp is flagged in its ``timing``; no
+        row is made up for the frames that are missing.
 
     Raises
     ------
@@ -120,11 +127,15 @@ def track_frames(tracker: Tracker, frames: Iterable, *, gyro=None,
 
 def _track(tracker, frames, rate_at, stationary_start):
     t_first = None
+    timing = TimestampCheck(getattr(tracker.estimator, "frame_interval", 1.0 / 30.0))
     for k, item in enumerate(frames):
         index, (t, frame, error) = (item[0], item[1:]) if len(item) == 4 else (k, item)
         if t_first is None:
             t_first = float(t)  # 0 on a folder's clock; a bag's first image stamp
+        fault = timing(t)
+        if fault is not None and fault.kind == "repeated" and tracker.dead_reckoner.t is not None:
+            t = max(float(t), tracker.dead_reckoner.t)  # an earlier stamp is held at the last one: time never runs back
         rate, gap = rate_at(t)
         row = tracker.process(t, frame, rate, error=error,
                               stationary=0 < stationary_start and t - t_first <= stationary_start)
-        yield TrackedFrame(index, row, frame is not None, gap)
+        yield TrackedFrame(index, row, frame is not None, gap, fault)
