@@ -1,4 +1,4 @@
-"""``mmbvel bench``: benchmarks kept apart from the tests (accuracy, speed, turn, calibration)."""
+"""``mmbvel bench``: benchmarks kept apart from the tests (accuracy, speed, turn, calibration, faults)."""
 
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ def add_parser(sub):
     from ..bench.accuracy import SCENARIOS
     from ..estimator import METHODS
 
-    p = sub.add_parser("bench", help="benchmarks (accuracy, speed, turn, calibration)", description=_HELP,
+    p = sub.add_parser("bench", help="benchmarks (accuracy, speed, turn, calibration, faults)", description=_HELP,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     bsub = p.add_subparsers(dest="bench", metavar="BENCH")
     a = bsub.add_parser("accuracy", help="velocity errors per method and speed band", description=_HELP,
@@ -76,6 +76,14 @@ def add_parser(sub):
                                                      "temporary folder, removed)")
     cp.add_argument("--json", metavar="FILE", help="also write every figure as JSON")
     cp.set_defaults(run=run_calibration)
+    fp = bsub.add_parser("faults", help="camera and gyro faults injected into a drive: flagged, never a wrong number",
+                         description=_FAULTS_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    fp.add_argument("--quick", action="store_true", help="a 2 s drive with 0.4 s faults")
+    fp.add_argument("--duration", type=positive_float("--duration"), default=10.0, metavar="S",
+                    help="length of the drive, s (default 10)")
+    fp.add_argument("--seed", type=int, default=2017, help="random seed (default 2017)")
+    fp.add_argument("--json", metavar="FILE", help="also write the results as JSON")
+    fp.set_defaults(run=run_faults)
     p.set_defaults(run=lambda args: (p.print_help(), 2)[1])
     return p
 
@@ -113,6 +121,42 @@ within 0.05 deg, the share within 0.01, the calibration under 2 minutes;
 tracked with the calibration, mean |u err| <= 0.3 %, mean |v err| <= 0.03 m/s,
 the path's worst error <= 0.2 % of the distance. About 3 minutes a case.
 """
+
+
+_FAULTS_HELP = """\
+mmbvel bench faults: one drive (10 s at 30 fps, 256 x 192, a weave at 8-17
+m/s) with each fault a real camera or gyro has injected in turn: repeated
+frames for 1 s (a stuck camera), a lossless video cut at 60 % of its bytes,
+dropped frames (gaps of 1, 2 and 5), repeated timestamps, an exposure or
+gain jump x2 and x0.5, dark frames, saturated frames, a lens covered on
+20 % of the frame (a sharp disk of constant grey, or the same patch in
+every frame), the gyro stopping half-way, a 0.5 s run of NaN, and spikes.
+Per class: the rows kept, the rows flagged, the frames wrong but valid
+(|u error| > 5 % of u, or > 1 km/h below 20 km/h; target 0), the mean |u
+error| of the valid rows and the path's largest error; the first line is
+the drive without a fault. About 2 minutes; --quick about 15 s.
+"""
+
+
+def run_faults(args) -> int:
+    from ..bench.faults import format_faults
+    from ..bench.faults import run_faults as run
+
+    duration, seconds = (2.0, 0.4) if args.quick else (args.duration, 1.0)
+    if duration < 2.0:
+        from .main import UsageError
+
+        raise UsageError("--duration must be at least 2 s")
+    print(f"faults benchmark: a {duration:g} s drive at 30 fps, frame faults of {seconds:g} s, seed {args.seed}",
+          flush=True)
+    results = run(duration=duration, fault_seconds=seconds, seed=args.seed,
+                  progress=lambda it: progress(it, desc="faults", total=len(it)))
+    print(format_faults(results))
+    if args.json:
+        from dataclasses import asdict
+
+        _write_json(args.json, [asdict(r) for r in results])
+    return 0
 
 
 def run_calibration(args) -> int:

@@ -211,13 +211,20 @@ def read_reference(path) -> TimeSeries:
 
 
 def read_tum(path) -> np.ndarray:
-    """A TUM trajectory as an (n, 8) array ``t x y z qx qy qz qw`` (comment lines skipped)."""
+    """A TUM trajectory as an (n, 8) array ``t x y z qx qy qz qw`` (comment lines skipped).
+
+    A last line without its newline (the line a killed run was writing) is not read.
+    """
     p = Path(path)
     if not p.exists():
         raise LogFormatError(f"no such file: {str(p)!r}")
     rows = []
     with open(p) as fh:
-        for lineno, line in enumerate(fh, start=1):
+        text = fh.read()
+    if text and not text.endswith("\n"):
+        text = text[:text.rfind("\n") + 1]
+    if text:
+        for lineno, line in enumerate(text.splitlines(), start=1):
             s = line.strip()
             if not s or s.startswith("#"):
                 continue

@@ -270,6 +270,8 @@ class TimestampCheck:
     '2 dropped frames before it (0.300 s after the frame before)'
     >>> check(0.5).kind
     'repeated'
+    >>> check(0.7) is None  # the frame stamped 0.5 again took its period
+    True
     """
 
     def __init__(self, period: float, *, max_periods: float = 1.5):
@@ -280,6 +282,7 @@ class TimestampCheck:
         self.period = float(period)
         self.max_periods = float(max_periods)
         self._last = None
+        self._repeats = 0  # frames stamped with the last time again: the next gap holds their periods too
 
     def __call__(self, t: float) -> TimingFault | None:
         """The fault of the frame at time t, or None."""
@@ -289,9 +292,11 @@ class TimestampCheck:
             return None
         dt = t - last
         if dt <= 1e-6 * self.period:
+            self._repeats += 1
             return TimingFault("repeated", dt)
-        if dt > self.max_periods * self.period:
-            return TimingFault("dropped", dt, max(1, int(round(dt / self.period)) - 1))
+        repeats, self._repeats = self._repeats, 0
+        if dt > (self.max_periods + repeats) * self.period:
+            return TimingFault("dropped", dt, max(1, int(round(dt / self.period)) - 1 - repeats))
         return None
 
 
