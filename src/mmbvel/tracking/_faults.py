@@ -49,8 +49,6 @@ GYRO_RATE_LIMIT = 5.0
 #: rad/s^2: the yaw acceleration that sets how fast a bridged yaw rate's uncertainty grows
 YAW_ACCEL_SIGMA = 1.0
 
-# Immerkaer's noise operator: the difference of two Laplacians, blind to planes and edges of first order
-_NOISE_KERNEL = np.array([[1.0, -2.0, 1.0], [-2.0, 4.0, -2.0], [1.0, -2.0, 1.0]], dtype=np.float32)
 
 
 def _grey(frame) -> np.ndarray:
@@ -96,13 +94,13 @@ def noise_sigma(frame) -> float:
     >>> round(noise_sigma(f), 1)
     2.0
     """
-    import cv2
-
     f = _grey(frame)
     h, w = f.shape
     if h < 3 or w < 3:
         return 0.0
-    c = cv2.filter2D(f, cv2.CV_32F, _NOISE_KERNEL, borderType=cv2.BORDER_REFLECT)[1:-1, 1:-1]
+    # N is separable: the second difference along x, then along y
+    d2x = f[:, :-2] - 2.0 * f[:, 1:-1] + f[:, 2:]
+    c = d2x[:-2] - 2.0 * d2x[1:-1] + d2x[2:]
     return float(math.sqrt(math.pi / 2) * np.abs(c, dtype=np.float64).sum() / (6.0 * (w - 2) * (h - 2)))
 
 
@@ -356,8 +354,6 @@ def clean_gyro(t, yaw_rate, *, limit: float = GYRO_RATE_LIMIT, window: int = 5, 
     >>> c.t.size, [(round(a, 2), why) for a, _, why in c.dropped]
     (8, [(0.03, 'not finite'), (0.06, 'a spike')])
     """
-    from scipy.ndimage import median_filter
-
     t = np.asarray(t, dtype=float)
     r = np.asarray(yaw_rate, dtype=float)
     if t.shape != r.shape or t.ndim != 1:
@@ -368,7 +364,9 @@ def clean_gyro(t, yaw_rate, *, limit: float = GYRO_RATE_LIMIT, window: int = 5, 
     ok = why == ""
     if ok.sum() >= window:
         kept = r[ok]
-        residual = kept - median_filter(kept, size=window, mode="nearest")
+        half = window // 2
+        padded = np.pad(kept, half, mode="edge")
+        residual = kept - np.median(np.lib.stride_tricks.sliding_window_view(padded, 2 * half + 1), axis=1)
         scale = 1.4826 * float(np.median(np.abs(residual)))
         spikes = np.abs(residual) > spike_sigmas * scale + floor
         idx = np.nonzero(ok)[0][spikes]
