@@ -568,7 +568,8 @@ def test_track_refuses_to_overwrite(drive, tmp_path, capsys):
     assert len(read_velocity(out / "velocity.csv")) == N_FRAMES
 
 
-@pytest.mark.parametrize("body, line", [("0,0\n0.01,abc\n", 3), ("0,0\n0.01,0\n\n0.02,nan\n", 5), ("0,0\n0,0\n", 3)])
+# a nan sample is not refused: it becomes a flagged gap (tests/test_faults.py)
+@pytest.mark.parametrize("body, line", [("0,0\n0.01,abc\n", 3), ("0,0\n0,0\n", 3)])
 def test_track_bad_gyro_file_exits_2_naming_file_and_line(drive, tmp_path, capsys, body, line):
     gyro = tmp_path / "gyro.csv"
     gyro.write_text("t,yaw_rate\n" + body)
