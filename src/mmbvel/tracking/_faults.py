@@ -94,21 +94,30 @@ def noise_sigma(frame) -> float:
     >>> round(noise_sigma(f), 1)
     2.0
     """
-    f = _grey(frame)
+    f = np.asarray(frame)
+    # 8-bit frames in int16 (the operator's values stay within +-2040): exact, and half the memory of float32
+    f = f.astype(np.int16) if f.dtype == np.uint8 else _grey(f)
     h, w = f.shape
     if h < 3 or w < 3:
         return 0.0
     # N is separable: the second difference along x, then along y
-    d2x = f[:, :-2] - 2.0 * f[:, 1:-1] + f[:, 2:]
-    c = d2x[:-2] - 2.0 * d2x[1:-1] + d2x[2:]
-    return float(math.sqrt(math.pi / 2) * np.abs(c, dtype=np.float64).sum() / (6.0 * (w - 2) * (h - 2)))
+    d2x = f[:, :-2] + f[:, 2:] - 2 * f[:, 1:-1]
+    c = d2x[:-2] + d2x[2:] - 2 * d2x[1:-1]
+    total = np.abs(c).sum(dtype=np.int64 if c.dtype == np.int16 else np.float64)
+    return float(math.sqrt(math.pi / 2) * total / (6.0 * (w - 2) * (h - 2)))
 
 
-def frame_change(frame, previous) -> float:
-    """Mean absolute difference of two frames, grey levels (inf for frames of different shapes)."""
-    a, b = _grey(frame), _grey(previous)
-    if a.shape != b.shape:
+def frame_change(frame, previous, *, step: int = 1) -> float:
+    """Mean absolute difference of two frames, grey levels (inf for frames of different shapes).
+
+    ``step``: on every ``step``-th row and column only (a stuck frame is
+    identical everywhere; a quarter of the pixels measures the change of a
+    256 x 192 frame to about 1 %).
+    """
+    a, b = np.asarray(frame), np.asarray(previous)
+    if a.shape != b.shape or a.ndim != 2:
         return math.inf
+    a, b = _grey(a[::step, ::step]), _grey(b[::step, ::step])
     return float(np.abs(a - b, dtype=np.float32).mean(dtype=np.float64))
 
 
@@ -151,7 +160,7 @@ class RepeatedFrameCheck:
         previous, self._previous = self._previous, f
         if previous is None:
             return False
-        change = frame_change(f, previous)
+        change = frame_change(f, previous, step=2)
         if change == 0.0:
             return True
         if not math.isfinite(change):
@@ -163,8 +172,11 @@ class RepeatedFrameCheck:
         self._previous = None
 
 
-def sharp_edge_counts(frame, threshold: float) -> tuple[int, int]:
+def sharp_edge_counts(frame, threshold: float, *, step: int = 1) -> tuple[int, int]:
     """Pixels whose central difference along x, and along y, exceeds ``threshold`` grey levels a pixel.
+
+    ``step``: along x on every ``step``-th row only, along y on every
+    ``step``-th column, the counts scaled back to the whole frame.
 
     Examples
     --------
@@ -172,11 +184,15 @@ def sharp_edge_counts(frame, threshold: float) -> tuple[int, int]:
     >>> f = np.zeros((32, 32)); f[8:24, 8:24] = 100.0
     >>> sharp_edge_counts(f, 20.0)
     (64, 64)
+    >>> sharp_edge_counts(f, 20.0, step=2)
+    (64, 64)
     """
-    f = _grey(frame)
-    dx = np.abs(f[:, 2:] - f[:, :-2]) * 0.5
-    dy = np.abs(f[2:, :] - f[:-2, :]) * 0.5
-    return int(np.count_nonzero(dx > threshold)), int(np.count_nonzero(dy > threshold))
+    f = np.asarray(frame)
+    rows, cols = _grey(f[::step]), _grey(f[:, ::step])
+    t2 = np.float32(2.0 * threshold)  # |f(x + 1) - f(x - 1)| / 2 > threshold
+    nx = np.count_nonzero(np.abs(rows[:, 2:] - rows[:, :-2]) > t2)
+    ny = np.count_nonzero(np.abs(cols[2:, :] - cols[:-2, :]) > t2)
+    return int(nx * step), int(ny * step)
 
 
 class OcclusionCheck:
@@ -216,7 +232,7 @@ class OcclusionCheck:
         """The reason the frame cannot be read, or None; ``sigma`` its noise if known."""
         f = np.asarray(frame)
         threshold = self.sigmas * max(noise_sigma(f) if sigma is None else sigma, 0.5 * _lsb(f))
-        nx, ny = sharp_edge_counts(f, threshold)
+        nx, ny = sharp_edge_counts(f, threshold, step=2)
         if min(nx, ny) >= self.share * f.size:
             return "a sharp outline across the frame (a lens partly covered?)"
         return None
