@@ -164,3 +164,9 @@ def test_track_learns_the_share_says_so_and_saves_it(tmp_path, capsys):
     # an existing file is refused before tracking, without --overwrite
     assert main(base + ["-o", str(tmp_path / "t4"), "--save-stroke", str(saved)]) == 2
     assert "--overwrite" in capsys.readouterr().err and not (tmp_path / "t4" / "velocity.csv").exists()
+
+
+def test_learning_from_a_locked_cam_starts_at_its_share():
+    est = mmbvel.Estimator(VC, stroke=0.08, learn_stroke=True)
+    assert est._learner.at == pytest.approx(0.08) and est._learner.in_use
+    assert est.stroke_model == LockedCam(0.08)

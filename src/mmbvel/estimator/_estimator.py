@@ -212,7 +212,7 @@ class Estimator:
             raise ValueError("learn_stroke needs the spectral-fit method and a locked stroke (the triangle or a "
                              f"locked cam), not method {method!r} with stroke {stroke_model!r}")
         self._first_stroke = stroke_model
-        self._learner = ShareLearner(config.learn, config.cam.sigma_scale) if learn_stroke else None
+        self._learner = self._new_learner() if learn_stroke else None
 
     # ---------------------------------------------------------------- state
     @property
@@ -397,8 +397,13 @@ class Estimator:
         self.stream.new_sensor()
         self._turn_checks.restart()
         if self._learner is not None:
-            self._learner = ShareLearner(self.config.learn, self.config.cam.sigma_scale)
+            self._learner = self._new_learner()
             self._use_stroke(self._first_stroke)
+
+    def _new_learner(self) -> ShareLearner:
+        """The learning of the share from the stroke the estimator was given (a locked cam's share, or 0)."""
+        start = self._first_stroke.turn_share or 0.0
+        return ShareLearner(self.config.learn, self.config.cam.sigma_scale, start=start)
         if self.fit_stage is not None:
             self.fit_stage.prepare(self.front_end.shape, self.front_end.kernel_widths)
 

@@ -120,14 +120,16 @@ class ShareLearner:
         The information's temper for neighbouring bins' correlation
         (``CamConfig.sigma_scale``): the sigma is this times the
         curvature's, or the frames' own scatter's when that is larger.
+    start : float
+        The share the stream starts with (0: the triangle).
     """
 
-    def __init__(self, config: LearnConfig, sigma_scale: float = 1.0):
+    def __init__(self, config: LearnConfig, sigma_scale: float = 1.0, start: float = 0.0):
         self.config = config
         self.sigma_scale = float(sigma_scale)
         self.frames = 0
-        self.in_use = False
-        self.at = 0.0  # the share the frames of the current sums were fitted with
+        self.at = float(start)  # the share the frames of the current sums were fitted with
+        self.in_use = self.at > 0.0
         self._share = None
         self._sigma = None
         self._countdown = 0
