@@ -399,13 +399,13 @@ class Estimator:
         if self._learner is not None:
             self._learner = self._new_learner()
             self._use_stroke(self._first_stroke)
+        if self.fit_stage is not None:
+            self.fit_stage.prepare(self.front_end.shape, self.front_end.kernel_widths)
 
     def _new_learner(self) -> ShareLearner:
         """The learning of the share from the stroke the estimator was given (a locked cam's share, or 0)."""
         start = self._first_stroke.turn_share or 0.0
         return ShareLearner(self.config.learn, self.config.cam.sigma_scale, start=start)
-        if self.fit_stage is not None:
-            self.fit_stage.prepare(self.front_end.shape, self.front_end.kernel_widths)
 
 
 def estimate(frame, vc: float, method: MethodName = DEFAULT_METHOD, **options) -> EstimateResult:
