@@ -952,11 +952,15 @@ def test_a_stroke_value_and_its_older_spelling_give_the_same_estimate(render):
 
     frame = render("polyhaven_asphalt_02", 45.0, 1.0, half_stroke=35.0, seed=2, profile="cam", turn_fraction=0.12)
     for old, value in ((dict(stroke=0.12), LockedCam(0.12)), (dict(stroke="cam", turn_share=0.12), UnlockedCam(0.12)),
-                       (dict(), TRIANGLE)):
+                       (dict(stroke="triangle"), TRIANGLE)):
         a, b = Estimator(25.0, **old), Estimator(25.0, stroke=value)
         assert a.stroke_model == b.stroke_model == value
         assert (a.stroke, a.turn_share) == (b.stroke, b.turn_share)
         assert a.estimate(frame) == b.estimate(frame)
+    # the default is the triangle, but this frame's rounded turns send it to the cam's model (CamConfig.fallback_z)
+    default = Estimator(25.0)
+    assert default.stroke_model == TRIANGLE
+    assert abs(default.estimate(frame).u - 45.0) < abs(Estimator(25.0, stroke="triangle").estimate(frame).u - 45.0)
     assert Estimator(25.0, stroke=LockedCam(0.12)).stroke == 0.12 and Estimator(25.0, stroke=0.12).turn_share is None
     assert Estimator(25.0, stroke=UnlockedCam()).stroke == "cam"
     assert as_stroke("cam") == UnlockedCam(None)

@@ -49,7 +49,7 @@ def cam_drive(textures):
 def test_a_stream_learns_its_locked_cams_share(cam_drive):
     frames, us = cam_drive
     est, learnt = _errors(frames, us, learn_stroke=True)
-    _, triangle = _errors(frames, us)
+    _, triangle = _errors(frames, us, stroke="triangle")
     _, known = _errors(frames, us, stroke=LockedCam(0.12))
     share = est.learnt_share
     # measured: 0.118-0.125 after 8 s, sigma about 0.008
@@ -91,7 +91,7 @@ def test_a_cam_unlike_the_model_is_learnt_from_brute_force_frames(textures):
               for _ in range(n)]
     u_true = 0.9 * VC
     results = {}
-    for key, opts in (("triangle", {}), ("learn", {"learn_stroke": True, "config": cfg})):
+    for key, opts in (("triangle", {"stroke": "triangle"}), ("learn", {"learn_stroke": True, "config": cfg})):
         est = mmbvel.Estimator(VC, speed_unit="m/s", **opts)
         rs = [est.estimate(f) for f in frames]
         assert all(r.valid for r in rs), [r.error for r in rs if not r.valid][:3]
@@ -170,3 +170,32 @@ def test_learning_from_a_locked_cam_starts_at_its_share():
     est = mmbvel.Estimator(VC, stroke=0.08, learn_stroke=True)
     assert est._learner.at == pytest.approx(0.08) and est._learner.in_use
     assert est.stroke_model == LockedCam(0.08)
+
+
+def test_a_frame_seen_alone_falls_back_to_the_cams_model(textures):
+    """Single frames with rounded turns (brute force, linear turns) read closer by default than as the triangle;
+    ideal frames read exactly as the triangle does (their score test does not ask for the cam)."""
+    from mmbvel.sim import MotionState, SensorConfig, render_frame
+
+    tex = textures["polyhaven_asphalt_02"]
+    T, h = 0.008, 20.0
+    u_px = 0.8 * 2 * h / T
+    rng = np.random.default_rng(21)
+    stroke = lambda t, T_, hh: trapezoid_cam_px(t, T_, hh, 0.2)  # noqa: E731
+    default, triangle = [], []
+    for _ in range(4):
+        f = brute_force_frame(tex, u_px=u_px, v_px=-0.03 * u_px, w=0.0, exposure=T, half_stroke_px=h, shape=(96, 128),
+                              origin=tuple(rng.uniform(0, 900, 2)), n=300, stroke=stroke) + rng.normal(0, 2.0, (96, 128))
+        a, b = mmbvel.Estimator(VC).estimate(f), mmbvel.Estimator(VC, stroke="triangle").estimate(f)
+        assert a.valid and b.valid, (a.error, b.error)
+        default.append(a.u / (0.8 * VC) - 1.0)
+        triangle.append(b.u / (0.8 * VC) - 1.0)
+    assert np.mean(triangle) > 0.01, triangle  # the turns read u fast under the triangle
+    assert np.mean(np.abs(default)) < 0.5 * np.mean(np.abs(triangle)), (default, triangle)
+    sensor = SensorConfig(vc=VC, speed_unit="m/s", scale=1000.0, noise_sigma=2.0).with_half_stroke(40.0)
+    for k in range(4):
+        f = render_frame(tex, sensor, MotionState(u=6.0 + 2 * k, v=0.2, origin=tuple(rng.uniform(0, 900, 2))), rng=rng)
+        assert mmbvel.Estimator(VC).estimate(f) == mmbvel.Estimator(VC, stroke="triangle").estimate(f)
+    # no fallback where the stroke is given, or where the stream learns its share
+    assert mmbvel.Estimator(VC, stroke="triangle")._cam_stage is None
+    assert mmbvel.Estimator(VC, learn_stroke=True)._learner is not None

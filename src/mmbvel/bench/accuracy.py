@@ -153,7 +153,7 @@ def run_accuracy(cases, *, vc: float = 25.0, methods=METHODS, frames_per_case: i
             ox, oy = tw / 2 - 128 + rng.uniform(-40, 40), th / 2 - 96 + rng.uniform(-40, 40)
         else:
             ox, oy = rng.uniform(0, 1024, size=2)
-        kw = dict(stroke) if isinstance(stroke, dict) else {"stroke": stroke or "triangle"}
+        kw = dict(stroke) if isinstance(stroke, dict) else {"stroke": stroke}
         if calibrated_turn and kw["stroke"] == "cam":
             kw["turn_share"] = case.turn_fraction
         ests = {m: Estimator(vc, m, frame_interval=1.0 / fps, **(kw if m == "spectral-fit" else {})) for m in methods}

@@ -56,7 +56,7 @@ def stroke_name(kw) -> str:
     """The --stroke value back from :func:`stroke_arg`'s keyword arguments."""
     if kw["stroke"] == "cam" and kw["turn_share"] is not None:
         return f"cam:{kw['turn_share']:g}"
-    return str(kw["stroke"])
+    return "triangle" if kw["stroke"] is None else str(kw["stroke"])
 
 
 STROKE_HELP = ("stroke the spectral-fit model assumes: triangle (default); cam (a cam's rounded turns and a stroke "

@@ -127,9 +127,10 @@ def apply_sensor(args, *, need_vc: bool = True, speed_unit_default: str = "m/s",
     """Merge ``--config`` and the flags (:func:`merged_sensor`) and write the values to run with into ``args``.
 
     Sets ``args.vc`` (the calibrated vc), ``args.speed_unit``, ``args.stroke``
-    (:func:`stroke_arg`'s keywords), ``args.learn_stroke`` (where the command
-    has ``--no-learn-stroke``: neither it nor ``--stroke`` given, and the
-    file's stroke the triangle), ``args.exposure``, ``args.fps`` (the
+    (:func:`stroke_arg`'s keywords; where the command has
+    ``--no-learn-stroke`` and no stroke is given, ``None``: the Estimator's
+    default), ``args.learn_stroke`` (there: neither it nor ``--stroke``
+    given, and the file's stroke the triangle), ``args.exposure``, ``args.fps`` (the
     file's, else ``fps_default``), and, where the command has them,
     ``args.mount_rotation`` (with the calibration's), ``args.mount_mirror``
     and ``args.camera_offset``; ``args.sensor`` keeps the merged file.
@@ -154,7 +155,10 @@ def apply_sensor(args, *, need_vc: bool = True, speed_unit_default: str = "m/s",
         args.stroke = s.stroke_options()
     if hasattr(args, "no_learn_stroke"):
         # learnt from the stream unless a stroke is given: a flag, or a file's cam (its "triangle" is the default's)
-        args.learn_stroke = not args.no_learn_stroke and stroke_flag is None and s.stroke == "triangle"
+        given = stroke_flag is not None or s.stroke != "triangle"
+        args.learn_stroke = not args.no_learn_stroke and not given
+        if not given:
+            args.stroke = {"stroke": None, "turn_share": None}  # the default: single frames may fall back to a cam
     if hasattr(args, "exposure"):
         args.exposure = s.exposure
     if hasattr(args, "fps"):

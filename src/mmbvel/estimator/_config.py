@@ -316,6 +316,11 @@ class CamConfig:
         The sigma scale of an unlocked cam's fit, in place of
         :attr:`FitConfig.sigma_scale` (the candidates' remaining misfit adds
         to the error; their spread is added too). Default 1.9.
+    fallback_z : float or None
+        A frame fitted with the triangle (the default stroke) whose score
+        test for rounded turns exceeds this is fitted again as an unlocked
+        cam of unknown share, the triangle competing, when the stream does
+        not learn its share (``learn_stroke``). None: never. Default 3.0.
     """
 
     turn_candidates: tuple[float, ...] = (0.05, 0.1, 0.15, 0.2)
@@ -328,6 +333,7 @@ class CamConfig:
     search_pieces: int = 3
     model_pieces: int = 6
     sigma_scale: float = 1.9
+    fallback_z: float | None = 3.0
 
     def __post_init__(self):
         _positive_int("CamConfig", search_pieces=self.search_pieces, model_pieces=self.model_pieces)

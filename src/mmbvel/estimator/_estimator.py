@@ -28,7 +28,7 @@ from ._methods import DEFAULT_METHOD, METHODS, MethodName, get_method
 from ._result import EstimateResult, TurnCheck
 from ._ridge import RidgeStage
 from ._stream import StreamState, TurnChecks, tracked_fit
-from ._stroke import TRIANGLE, LockedCam, Stroke, StrokeName, as_stroke
+from ._stroke import TRIANGLE, LockedCam, Stroke, StrokeName, UnlockedCam, as_stroke
 
 __all__ = ["METHODS", "DEFAULT_METHOD", "Estimator", "estimate"]
 
@@ -75,11 +75,14 @@ class Estimator:
         ``"opencv"`` (default: ``cv2.dft``'s packed real transform, the
         fastest here), ``"scipy"``, ``"numpy"``, or the optional
         ``"pyfftw"`` / ``"mkl_fft"`` when installed.
-    stroke : Triangle, LockedCam, UnlockedCam, str or float
+    stroke : Triangle, LockedCam, UnlockedCam, str, float or None
         The stroke the model of ``spectral-fit`` assumes, a value of
         :mod:`mmbvel.estimator._stroke` or its older spelling:
-        ``"triangle"`` (:class:`~mmbvel.estimator.Triangle`, the default:
-        the image model's instant turns); a number (a
+        ``"triangle"`` (:class:`~mmbvel.estimator.Triangle`: the image
+        model's instant turns); None (the default) is the triangle, a
+        frame whose score test asks for rounded turns fitted again as an
+        unlocked cam (``CamConfig.fallback_z``; not on a stream that learns
+        its share); a number (a
         :class:`~mmbvel.estimator.LockedCam` whose turns last that share of
         the exposure, paper Fig. 11, with the stroke locked to the
         exposure); or ``"cam"`` (an :class:`~mmbvel.estimator.UnlockedCam`:
@@ -169,7 +172,7 @@ class Estimator:
         rho_max: float = 0.45,
         fft_backend: str = DEFAULT_BACKEND,
         highpass: Literal["window", "box"] = "window",
-        stroke: Stroke | StrokeName | float = "triangle",
+        stroke: Stroke | StrokeName | float | None = None,
         turn_share: float | None = None,
         config: EstimatorConfig | None = None,
         learn_stroke: bool = False,
@@ -184,7 +187,7 @@ class Estimator:
         make_rfft2((8, 8), fft_backend)  # fail now, with a clear message, for an unknown backend
         if highpass not in ("window", "box"):
             raise ValueError(f"highpass must be 'window' or 'box', not {highpass!r}")
-        stroke_model = as_stroke(stroke, turn_share)
+        stroke_model = as_stroke("triangle" if stroke is None else stroke, turn_share)
         if config is None:
             config = default_config()
         elif not isinstance(config, EstimatorConfig):
@@ -205,6 +208,9 @@ class Estimator:
         self.front_end = FrontEnd(spec, rho_min, rho_max, fft_backend, highpass, config.front_end)
         self.ridge_stage = RidgeStage(spec, config.ridge, limits)
         self.fit_stage = SpectralFit(stroke_model, config) if spec.model_fit else None
+        # the triangle's frames that ask for rounded turns are fitted again as an unlocked cam
+        fallback = spec.model_fit and stroke is None and turn_share is None and config.cam.fallback_z is not None
+        self._cam_stage = SpectralFit(UnlockedCam(), config) if fallback else None
         self.stream = StreamState()
         self._spec = spec
         self._turn_checks = TurnChecks(config.turn_check)
@@ -362,8 +368,13 @@ class Estimator:
         if self.fit_stage is None or not ridges.result.valid:
             return ridges
         outcome = self.fit_stage.fit(ridges, spectrum.P, spectrum.band, self.vc, st.half_stroke)
+        fallback = self._cam_stage is not None and self._learner is None
+        z = self._check_turns(outcome, always=fallback)
+        if fallback and z is not None and z > self.config.cam.fallback_z:
+            cam = self._cam_stage.fit(ridges, spectrum.P, spectrum.band, self.vc, st.half_stroke)
+            if cam.result.valid:
+                outcome = cam._replace(turn_samples=None, half_stroke=outcome.half_stroke)
         st.keep(outcome, self.config.stream.track_full_every - 1)
-        self._check_turns(outcome)
         return outcome
 
     def _tracked(self, spectrum: Spectrum) -> FitOutcome | None:
@@ -374,17 +385,27 @@ class Estimator:
             self._check_turns(outcome)
         return outcome
 
-    def _check_turns(self, outcome: FitOutcome) -> None:
-        """The score tests of a fit that may be tested: rounded turns (the triangle's), and the share being learnt."""
+    def _check_turns(self, outcome: FitOutcome, *, always: bool = False) -> float | None:
+        """The score tests of a fit that may be tested: rounded turns (the triangle's), and the share being learnt.
+
+        Returns the score for rounded turns when it was computed: on the
+        check's frames, or on every one with ``always``.
+        """
         if outcome.turn_samples is None:
-            return
-        if self.stroke_model == TRIANGLE and self._turn_checks.due():
-            self._turn_checks.add(self.fit_stage.turn_score(*outcome.turn_samples))
+            return None
+        z = None
+        if self.stroke_model == TRIANGLE:
+            due = self._turn_checks.due()
+            if due or always:
+                z = self.fit_stage.turn_score(*outcome.turn_samples)
+            if due:
+                self._turn_checks.add(z)
         learner = self._learner
         if learner is not None and learner.due():
             share = learner.add(*self.fit_stage.share_score(*outcome.turn_samples, learner.at))
             if share is not None:
                 self._use_stroke(LockedCam(share) if share > 0.0 else TRIANGLE)
+        return z
 
     def _use_stroke(self, stroke) -> None:
         """Fit the next frames with ``stroke`` (a learnt share): the stream's track holds the old stroke's pieces."""
@@ -399,8 +420,9 @@ class Estimator:
         if self._learner is not None:
             self._learner = self._new_learner()
             self._use_stroke(self._first_stroke)
-        if self.fit_stage is not None:
-            self.fit_stage.prepare(self.front_end.shape, self.front_end.kernel_widths)
+        for stage in (self.fit_stage, self._cam_stage):
+            if stage is not None:
+                stage.prepare(self.front_end.shape, self.front_end.kernel_widths)
 
     def _new_learner(self) -> ShareLearner:
         """The learning of the share from the stroke the estimator was given (a locked cam's share, or 0)."""
