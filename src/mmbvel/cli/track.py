@@ -12,6 +12,7 @@ from pathlib import Path
 
 from ..units import SPEED_UNITS
 from ._common import learnt_share_line, positive_float, progress, rounded_turn_warning
+from ._serve import add_serve_options
 from ._sensor import add_sensor_options, apply_sensor
 
 _HELP = """\
@@ -73,6 +74,13 @@ row for every frame it counts (unreadable); a gap between a video's or
 bag's timestamps over 1.5 frame periods (dropped frames) and a repeated
 timestamp are flagged and counted, and no velocity is made up for them.
 
+Live view: --serve [HOST:]PORT serves a page (http://HOST:PORT/) that shows
+the run as it is measured: the latest velocity, the plots of u, v and the
+slip angle, the frame and its spectrum, the path and the warnings; when the
+input ends it keeps showing the drive until Ctrl-C. HOST is 127.0.0.1 (this
+machine) unless named; any other host needs a token (--token, or a random
+one printed with the address). See `mmbvel view` for a finished DIR.
+
 Exit status: 0 done, 1 done but frames were lost (unreadable, repeated,
 dropped, or a video that stopped short), 2 bad arguments or input, 130
 interrupted (Ctrl-C; the rows written are kept).
@@ -123,6 +131,7 @@ def add_parser(sub):
                    help="write the sensor file (--config's, with the flags) with the turn share learnt from the frames "
                         "as its calibration and a locked cam as its stroke (when one was learnt); --overwrite "
                         "replaces an existing file")
+    add_serve_options(p)
     p.set_defaults(run=run)
     return p
 
@@ -150,6 +159,30 @@ class _Stop:
 
 
 def run(args) -> int:
+    from .main import UsageError
+
+    if not args.serve:
+        if args.token is not None:
+            raise UsageError("--token is for --serve")
+        return _run(args, None)
+    from ..live import LiveState
+    from ._serve import serve_until_stopped, start_server
+
+    server = start_server(args, LiveState(info={"mode": "live", "input": str(args.input)}), "track")
+    try:
+        status = _run(args, server.state)
+    except BaseException:
+        server.stop()
+        raise
+    if status == 130:  # Ctrl-C while tracking stops the view too
+        server.stop()
+        return status
+    serve_until_stopped(server, "track")
+    return status
+
+
+def _run(args, live) -> int:
+    """The command, with the live view's state ``live`` (None without --serve) fed a row a frame."""
     from ..tracking import track_frames
 
     apply_sensor(args, fps_default=None)
@@ -173,6 +206,10 @@ def run(args) -> int:
     t_first = getattr(source, "t0", 0.0)  # the CAN timestamp counts from it (the DBC's 48-bit microseconds)
     mps = SPEED_UNITS[args.speed_unit]
     say = _Messages()
+    if live is not None:
+        say.live = live
+        live.info.update(speed_unit=args.speed_unit, method=args.method, vc=round(args.vc, 6), fps=source.fps)
+        live.status = lambda: _stroke_lines(tracker, live=True)
     _notes(say, args, source, tracker, gyro, gyro_bias)
     _gyro_notes(say, cleaning)
     stats = _Stats()
@@ -195,6 +232,8 @@ def run(args) -> int:
                 vel.write(row.t, row.u, row.v, row.sigma_u, row.sigma_v, row.valid, distance=row.distance,
                           quality=row.quality, reason=row.reason if not row.valid else timing)
                 tum.write(row.t, row.x, row.y, row.heading)
+                if live is not None:  # references only: the view's thread does the rest
+                    live.add(row, step.frame, tracker.estimator.previous if row.raw_u is not None else None)
                 if bag is not None:
                     bag.write(row.t, row, mps=mps, yaw_rate_sigma=_bridged_sigma(step))
                 for can_out in (can_log, can_bus):
@@ -476,7 +515,9 @@ def _finish(args, say, stats, tracker, gyro, elapsed, interrupted, status, paths
         status = max(status, _save_stroke(args, learnt, say))
     if interrupted:
         print("mmbvel track: interrupted; the rows written so far are kept", file=sys.stderr)
-    _summary(stats, tracker, args, gyro, elapsed, not args.no_prefetch, paths)
+    summary = _summary(stats, tracker, args, gyro, elapsed, not args.no_prefetch, paths)
+    if say.live is not None:
+        say.live.finish(summary)
     if stats.frames == 0 and not interrupted:
         raise UsageError(f"no frames could be taken from {args.input!r}")
     return 130 if interrupted else status
@@ -512,6 +553,7 @@ class _Messages:
 
     def __init__(self):
         self.bar = None
+        self.live = None  # the live view's state, which lists the warnings too
         self.count = 0
         self.suppressed = 0
 
@@ -527,6 +569,8 @@ class _Messages:
 
     def warn(self, text: str) -> None:
         self._write(f"mmbvel track: warning: {text}")
+        if self.live is not None:
+            self.live.warn(text)
 
     def frame_warning(self, text: str) -> None:
         # one line per bad frame, but a dark tunnel must not bury the terminal
@@ -591,7 +635,24 @@ class _Stats:
         self.t_last = row.t
 
 
-def _summary(stats: _Stats, tracker, args, gyro, elapsed: float, prefetch: bool, paths) -> None:
+def _stroke_lines(tracker, *, live: bool = False) -> list:
+    """The stroke check's verdict and the learnt turn share, as the summary (or, ``live``, the live view) says them."""
+    check = tracker.estimator.turn_check
+    learnt = tracker.estimator.learnt_share
+    lines = []
+    if check.checks and not (learnt is not None and learnt.in_use):  # the learnt share speaks for the stroke then
+        if check.rounded and live:
+            return [rounded_turn_warning(check, "track")] + ([learnt_share_line(learnt)] if learnt else [])
+        verdict = ("rounded turns (a cam): see the warning" if check.rounded else
+                   "no sign of rounded turns" if check.checks >= 10 else "too few checks for a verdict")
+        lines.append(f"stroke check: mean turn score {check.mean_z:.2f} over {check.checks} checks ({verdict})")
+    if learnt is not None:
+        lines.append(learnt_share_line(learnt))
+    return lines
+
+
+def _summary(stats: _Stats, tracker, args, gyro, elapsed: float, prefetch: bool, paths) -> str:
+    """Print the closing summary; returns its text."""
     unit = args.speed_unit
     mps = SPEED_UNITS[unit]
     n = stats.frames
@@ -618,15 +679,10 @@ def _summary(stats: _Stats, tracker, args, gyro, elapsed: float, prefetch: bool,
         lines.append(f"  distance {distance:.3f} m")
     x, y, heading = tracker.dead_reckoner.x, tracker.dead_reckoner.y, tracker.dead_reckoner.heading
     lines.append(f"  final pose x = {x:.3f} m, y = {y:.3f} m, heading = {math.degrees(heading):.2f} deg")
-    check = tracker.estimator.turn_check
-    learnt = tracker.estimator.learnt_share
-    if check.checks and not (learnt is not None and learnt.in_use):  # the learnt share speaks for the stroke then
-        verdict = ("rounded turns (a cam): see the warning" if check.rounded else
-                   "no sign of rounded turns" if check.checks >= 10 else "too few checks for a verdict")
-        lines.append(f"  stroke check: mean turn score {check.mean_z:.2f} over {check.checks} checks ({verdict})")
-    if learnt is not None:
-        lines.append("  " + learnt_share_line(learnt))
+    lines += ["  " + line for line in _stroke_lines(tracker)]
     fps = n / elapsed if elapsed > 0 else math.inf
     lines.append(f"  processing {fps:.1f} frames/s ({'decoding ahead in a thread' if prefetch else 'no prefetch'})")
     lines.append(f"  wrote {paths[0]} and {paths[1]}")
-    print("\n".join(lines), flush=True)
+    text = "\n".join(lines)
+    print(text, flush=True)
+    return text

@@ -10,7 +10,7 @@ updates), and :meth:`Tracker.process`. Pure of files.
 from __future__ import annotations
 
 from collections.abc import Iterable, Iterator, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -39,6 +39,8 @@ class TrackedFrame:
     timing : TimingFault or None
         Frames dropped before this one, or its time stamp repeating the one
         before (:class:`TimestampCheck` at the estimator's frame interval).
+    frame : ndarray or None
+        The frame as it came (not copied), for a caller that shows it.
     """
 
     index: int
@@ -46,6 +48,7 @@ class TrackedFrame:
     readable: bool
     gyro_gap: GyroGap | None = None
     timing: TimingFault | None = None
+    frame: np.ndarray | None = field(default=None, repr=False, compare=False)
 
 
 def _rate_source(gyro, stationary_start: float):
@@ -138,4 +141,4 @@ def _track(tracker, frames, rate_at, stationary_start):
         rate, gap = rate_at(t)
         row = tracker.process(t, frame, rate, error=error,
                               stationary=0 < stationary_start and t - t_first <= stationary_start)
-        yield TrackedFrame(index, row, frame is not None, gap, fault)
+        yield TrackedFrame(index, row, frame is not None, gap, fault, frame)
