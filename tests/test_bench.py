@@ -62,12 +62,17 @@ def test_speed_report_checks_the_targets_and_times_independent_frames():
     assert "spectral-fit (independent frames)" in rep["methods"]
     checks = check_speed(rep)
     assert [t.split(" ")[0] for t, _ in checks] == ["combined", "spectral-fit", "spectral-fit", "memory", "cost",
-                                                    "tracking"]
+                                                    "tracking", "tracking"]
     # track's loop with a ROS 2 bag and a CAN log beside it, against the bare loop, in the same run
     outs = rep["outputs"]
     assert outs["frames"] == 150 and outs["bare"] > 0 and len(outs["pair_ratios"]) == 7
     assert 0 < outs["ratio"] == pytest.approx(np.median(outs["pair_ratios"]))
     assert "with a ROS 2 bag and a CAN log written" in format_speed(rep)
+    # and with --serve and a viewer reading its event stream
+    serve = rep["serve"]
+    assert serve["frames"] == 150 and len(serve["pair_ratios"]) == 7 and serve["with --serve and a viewer"] > 0
+    assert "with --serve" in checks[-1][0] and checks[-1][1] == (serve["ratio"] >= 0.95)
+    assert "with --serve and a viewer reading its events" in format_speed(rep)
     # each verdict is the comparison its text states
     s = rep["methods"]["spectral-fit"]
     assert checks[1][1] == (s["median_ms"] <= 2.0) and checks[2][1] == (s["x_phaseCorrelate"] <= 4.0)

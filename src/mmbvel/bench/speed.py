@@ -11,6 +11,7 @@ import gc
 import math
 import os
 import platform
+import threading
 import time
 import tracemalloc
 
@@ -197,6 +198,7 @@ def run_speed(
     report["memory"] = _memory(frames, stream_frames, progress)
     report["sizes"] = _size_costs(sizes, size_repeats)
     report["outputs"] = _output_costs(frames)
+    report["serve"] = _serve_costs(frames)
     return report
 
 
@@ -212,9 +214,6 @@ def _output_costs(frames, *, n: int = 150, blocks: int = 7) -> dict | None:
     import tempfile
     from pathlib import Path
 
-    from ..io import Prefetcher, TumWriter, VelocityWriter, open_source, write_frame
-    from ..tracking import Tracker, track_frames
-
     try:
         from ..io import CanEncoder, CanLogWriter, RosbagWriter
         CanEncoder()
@@ -223,34 +222,101 @@ def _output_costs(frames, *, n: int = 150, blocks: int = 7) -> dict | None:
         return None
     rates = {"bare": [], "with --rosbag-out and --can-log": []}
     with tempfile.TemporaryDirectory(prefix="mmbvel-speed-") as tmp:
-        folder = Path(tmp) / "frames"
-        folder.mkdir()
-        for k in range(n):
-            write_frame(folder / f"frame_{k:06d}.png", frames[k % len(frames)])
+        folder = _png_folder(Path(tmp) / "frames", frames, n)
         for b in range(2 * blocks):
             outputs = b % 2 == 1
             out = Path(tmp) / f"out{b}"
-            writers = [VelocityWriter(out / "velocity.csv"), TumWriter(out / "trajectory.tum")]
             extra = [RosbagWriter(out / "bag"), CanLogWriter(out / "can.blf", CanEncoder())] if outputs else []
-            tracker = Tracker(Estimator(25.0, DEFAULT_METHOD))
-            source = open_source(folder)
-            t0 = time.perf_counter()  # the loop alone: opening and closing a bag cost once a run (about 0.1 s)
-            with Prefetcher(source, maxsize=8) as items:
-                for step in track_frames(tracker, items):
-                    row = step.row
-                    writers[0].write(row.t, row.u, row.v, row.sigma_u, row.sigma_v, row.valid, distance=row.distance,
-                                     quality=row.quality)
-                    writers[1].write(row.t, row.x, row.y, row.heading)
-                    for w in extra:
-                        w.write(row.t, row, mps=1 / 3.6)
-            elapsed = time.perf_counter() - t0
-            for w in writers + extra:
-                w.close()
+            elapsed = _track_loop(folder, out, extra=extra)
             rates["with --rosbag-out and --can-log" if outputs else "bare"].append(n / elapsed)
+    return _pair_rates(rates, "with --rosbag-out and --can-log", n)
+
+
+def _serve_costs(frames, *, n: int = 150, blocks: int = 7) -> dict:
+    """``mmbvel track``'s loop bare and with ``--serve`` and one viewer reading the event stream.
+
+    As :func:`_output_costs`: interleaved pairs of blocks, the ratio the
+    median of the pairs'. The viewer is a thread of this process reading
+    the server-sent events as a browser does (the rows five times a second,
+    the frame and its spectrum three times a second); starting the server
+    and connecting the viewer (once a run) are left out of the time.
+    """
+    import tempfile
+    import urllib.request
+    from pathlib import Path
+
+    from ..live import LiveServer, LiveState
+
+    def read(stream):
+        try:
+            while stream.readline():
+                pass
+        except OSError:
+            pass
+
+    rates = {"bare": [], "with --serve and a viewer": []}
+    with tempfile.TemporaryDirectory(prefix="mmbvel-speed-") as tmp:
+        folder = _png_folder(Path(tmp) / "frames", frames, n)
+        for b in range(2 * blocks):
+            out = Path(tmp) / f"out{b}"
+            if b % 2 == 0:
+                rates["bare"].append(n / _track_loop(folder, out))
+                continue
+            state = LiveState()
+            with LiveServer(state, port=0) as server:
+                stream = urllib.request.urlopen(server.url + "api/events", timeout=30)
+                viewer = threading.Thread(target=read, args=(stream,), daemon=True)
+                viewer.start()
+                while server.viewers < 1:
+                    time.sleep(0.01)
+                rates["with --serve and a viewer"].append(n / _track_loop(folder, out, live=state))
+            viewer.join(timeout=5)
+            stream.close()
+    return _pair_rates(rates, "with --serve and a viewer", n)
+
+
+def _png_folder(folder, frames, n: int):
+    """``n`` PNG frames (cycling ``frames``) written into ``folder``; the folder."""
+    from ..io import write_frame
+
+    folder.mkdir(parents=True)
+    for k in range(n):
+        write_frame(folder / f"frame_{k:06d}.png", frames[k % len(frames)])
+    return folder
+
+
+def _track_loop(folder, out, *, extra=(), live=None) -> float:
+    """The seconds of track's loop over ``folder`` (prefetched, filter on, velocity.csv and trajectory.tum into
+    ``out``), with the ``extra`` writers and the live view's ``live`` state fed as track feeds them."""
+    from ..io import Prefetcher, TumWriter, VelocityWriter, open_source
+    from ..tracking import Tracker, track_frames
+
+    writers = [VelocityWriter(out / "velocity.csv"), TumWriter(out / "trajectory.tum")]
+    tracker = Tracker(Estimator(25.0, DEFAULT_METHOD))
+    source = open_source(folder)
+    t0 = time.perf_counter()  # the loop alone: opening and closing a bag cost once a run (about 0.1 s)
+    with Prefetcher(source, maxsize=8) as items:
+        for step in track_frames(tracker, items):
+            row = step.row
+            writers[0].write(row.t, row.u, row.v, row.sigma_u, row.sigma_v, row.valid, distance=row.distance,
+                             quality=row.quality)
+            writers[1].write(row.t, row.x, row.y, row.heading)
+            for w in extra:
+                w.write(row.t, row, mps=1 / 3.6)
+            if live is not None:
+                live.add(row, step.frame, tracker.estimator.previous if row.raw_u is not None else None)
+    elapsed = time.perf_counter() - t0
+    for w in writers + list(extra):
+        w.close()
+    return elapsed
+
+
+def _pair_rates(rates: dict, with_name: str, n: int) -> dict:
+    """The medians of ``rates`` (frames/s by name) and the median of the pairs' ratios ``with_name`` / bare."""
     med = {k: float(np.median(v)) for k, v in rates.items()}
     # the ratio of each block with outputs to the bare block before it, the median of those: a machine's
     # slow spells (it is shared) fall on both halves of a pair
-    med["pair_ratios"] = [float(r) for r in np.divide(rates["with --rosbag-out and --can-log"], rates["bare"])]
+    med["pair_ratios"] = [float(r) for r in np.divide(rates[with_name], rates["bare"])]
     med["ratio"] = float(np.median(med["pair_ratios"]))
     med["frames"] = n
     return med
@@ -407,6 +473,10 @@ def check_speed(rep: dict) -> list:
     if outs:
         out.append((f"tracking with --rosbag-out and --can-log at {100 * outs['ratio']:.0f} % of its bare frame rate "
                     ">= 90 %", outs["ratio"] >= 0.9))
+    serve = rep.get("serve")
+    if serve:
+        out.append((f"tracking with --serve and a viewer at {100 * serve['ratio']:.0f} % of its bare frame rate "
+                    ">= 95 %", serve["ratio"] >= 0.95))
     return out
 
 
@@ -445,6 +515,11 @@ def format_speed(rep: dict) -> str:
         lines += ["", f"track's loop on {outs['frames']} PNG frames: {outs['bare']:.0f} frames/s bare, "
                       f"{outs['with --rosbag-out and --can-log']:.0f} with a ROS 2 bag and a CAN log written "
                       f"(medians; {100 * outs['ratio']:.0f} % the median of interleaved pairs' ratios)"]
+    serve = rep.get("serve")
+    if serve:
+        lines.append(f"track's loop on {serve['frames']} PNG frames: {serve['bare']:.0f} frames/s bare, "
+                     f"{serve['with --serve and a viewer']:.0f} with --serve and a viewer reading its events "
+                     f"(medians; {100 * serve['ratio']:.0f} % the median of interleaved pairs' ratios)")
     lines += ["", "Targets:"]
     lines += [f"  [{'PASS' if ok else 'FAIL'}] {text}" for text, ok in check_speed(rep)]
     if f"{DEFAULT_METHOD} (independent frames)" in rep["methods"]:
