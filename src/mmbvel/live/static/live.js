@@ -141,7 +141,7 @@
 
   function plot(canvas, name, value, sigma, colour, unit) {
     const [ctx, w, h] = context(canvas);
-    const L = 52, R = 8, T = 18, B = 20, pw = w - L - R, ph = h - T - B;
+    const L = 52, R = 18, T = 18, B = 20, pw = w - L - R, ph = h - T - B;
     // the window fills from the left until the drive is longer than it, then scrolls
     const tLast = S.last ? S.last[F.t] : 0, tFirst = S.recent.length ? S.recent[0][F.t] : tLast;
     const win = S.choice === "all" ? span() : +S.choice;
@@ -159,7 +159,7 @@
     const X = (t) => L + (t - t0) / win * pw, Y = (y) => T + (hi - y) / (hi - lo) * ph;
     // grid and ticks
     ctx.font = "11px system-ui, sans-serif"; ctx.lineWidth = 1; ctx.strokeStyle = "#e6e9ef"; ctx.fillStyle = "#667085";
-    const ys = niceStep(hi - lo, 4);
+    const ys = niceStep(hi - lo, 5);
     ctx.textAlign = "right"; ctx.textBaseline = "middle";
     for (let y = Math.ceil(lo / ys) * ys; y <= hi; y += ys) {
       ctx.beginPath(); ctx.moveTo(L, Y(y)); ctx.lineTo(L + pw, Y(y)); ctx.stroke();
