@@ -229,12 +229,36 @@ _PIXELS = """(id) => { const c = document.getElementById(id); const d = c.getCon
   let n = 0; for (let i = 3; i < d.length; i += 4) if (d[i] > 0) n++; return [n, c.width * c.height]; }"""
 
 
+def _drawn(page, canvas, *, share=0.002, timeout=15.0) -> bool:
+    """Whether the canvas comes to have drawn pixels on more than ``share`` of it (read back through JS)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        drawn, total = page.evaluate(_PIXELS, canvas)
+        if total > 0 and drawn > share * total:
+            return True
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.1)
+
+
+def _wait_text(page, selector, ok, *, timeout=15.0):
+    """Poll the text of ``selector`` until ``ok(text)`` (from Python: the page's policy allows no eval)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        text = page.inner_text(selector)
+        if ok(text):
+            return text
+        assert time.monotonic() < deadline, f"{selector}: {text!r}"
+        time.sleep(0.1)
+
+
 def _page(pw):
     browser = pw.chromium.launch(executable_path=CHROMIUM if os.path.exists(CHROMIUM) else shutil.which("chromium"),
                                  args=["--no-sandbox", "--headless=new"])
     page = browser.new_page(viewport={"width": 1400, "height": 1000})
     errors = []
     page.on("pageerror", lambda e: errors.append(str(e)))
+    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)  # a CSP violation too
     return browser, page, errors
 
 
@@ -254,9 +278,8 @@ def test_page_updates_while_frames_arrive_and_shows_the_last_row(frames):
                 time.sleep(0.15)
             runner.join()
             state.finish("done")
-            page.wait_for_function("document.getElementById('runstate').textContent === 'finished'", timeout=10_000)
-            page.wait_for_function(f"document.getElementById('clock').textContent === 't = {rows[-1].t:.2f} s'",
-                                   timeout=10_000)
+            _wait_text(page, "#runstate", lambda text: text == "finished")
+            _wait_text(page, "#clock", lambda text: text == f"t = {rows[-1].t:.2f} s")
             assert len({s for s in seen if s}) >= 3, seen  # the time shown moved on while the frames came
             last = rows[-1]
             assert last.valid
@@ -264,10 +287,9 @@ def test_page_updates_while_frames_arrive_and_shows_the_last_row(frames):
             assert abs(float(page.inner_text("#v")) - last.v) <= 0.005 + 1e-9
             assert page.inner_text("#valid") == "valid"
             assert abs(float(page.inner_text("#distance")) - last.distance) <= 0.05 + 1e-9
-            page.wait_for_function("document.getElementById('frame-caption').textContent.includes('t =')")
+            _wait_text(page, "#frame-caption", lambda text: "t =" in text)
             for canvas in ("plot-u", "plot-v", "plot-slip", "path", "frame", "spectrum"):
-                drawn, total = page.evaluate(_PIXELS, canvas)
-                assert total > 0 and drawn > 0.002 * total, canvas
+                assert _drawn(page, canvas), canvas
             assert not errors
         finally:
             browser.close()
@@ -287,12 +309,11 @@ def test_page_with_a_token_and_the_view_of_a_finished_folder(tracked):
         browser, page, errors = _page(pw)
         try:
             page.goto(f"http://127.0.0.1:{server.port}/?token={server.token}")
-            page.wait_for_function("document.getElementById('runstate').textContent === 'finished'", timeout=10_000)
-            page.wait_for_function("document.getElementById('u').textContent !== '\u2013'", timeout=10_000)
+            _wait_text(page, "#runstate", lambda text: text == "finished")
+            _wait_text(page, "#u", lambda text: text != "\u2013")
             assert abs(float(page.inner_text("#u")) - records[-1][1]) <= 0.005 + 1e-9
             assert page.inner_text("#mode") == "view" and notes[0] in page.inner_text("#lines")
-            drawn, total = page.evaluate(_PIXELS, "plot-u")
-            assert drawn > 0.002 * total
+            assert _drawn(page, "plot-u") and _drawn(page, "path")
             assert not errors
         finally:
             browser.close()

@@ -205,11 +205,7 @@ def _run(args, live) -> int:
     can_log = _can_output(args, "--can-log", (source, vel, tum, bag, can_bus))
     t_first = getattr(source, "t0", 0.0)  # the CAN timestamp counts from it (the DBC's 48-bit microseconds)
     mps = SPEED_UNITS[args.speed_unit]
-    say = _Messages()
-    if live is not None:
-        say.live = live
-        live.info.update(speed_unit=args.speed_unit, method=args.method, vc=round(args.vc, 6), fps=source.fps)
-        live.status = lambda: _stroke_lines(tracker, live=True)
+    say = _Messages(live=_live_info(live, args, source, tracker))
     _notes(say, args, source, tracker, gyro, gyro_bias)
     _gyro_notes(say, cleaning)
     stats = _Stats()
@@ -266,6 +262,14 @@ def _run(args, live) -> int:
             if extra is not None:
                 extra.close()
     return _finish(args, say, stats, tracker, gyro, elapsed, interrupted, status, (vel_path, tum_path))
+
+
+def _live_info(live, args, source, tracker):
+    """The live view's state (None without --serve) told the run's unit, method, vc and frame rate, and its status."""
+    if live is not None:
+        live.info.update(speed_unit=args.speed_unit, method=args.method, vc=round(args.vc, 6), fps=source.fps)
+        live.status = lambda: _stroke_lines(tracker, live=True)  # read in the view's thread, once a second
+    return live
 
 
 def _output_paths(args):
@@ -551,9 +555,9 @@ def _save_stroke(args, learnt, say) -> int:
 class _Messages:
     """Warnings and notes on stderr, written through the progress bar when there is one."""
 
-    def __init__(self):
+    def __init__(self, live=None):
         self.bar = None
-        self.live = None  # the live view's state, which lists the warnings too
+        self.live = live  # the live view's state, which lists the warnings too
         self.count = 0
         self.suppressed = 0
 
