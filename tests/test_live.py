@@ -225,16 +225,28 @@ def _browser():
     return sync_playwright
 
 
-_PIXELS = """(id) => { const c = document.getElementById(id); const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
-  let n = 0; for (let i = 3; i < d.length; i += 4) if (d[i] > 0) n++; return [n, c.width * c.height]; }"""
+# the pixels of a canvas that are drawn (opaque), coloured (a plot's series: the grid, axes and text are grey) or
+# dark (the path's line: its grid is light)
+_PIXELS = """([id, kind]) => { const c = document.getElementById(id); const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+  let n = 0;
+  for (let i = 0; i < d.length; i += 4) {
+    const r = d[i], g = d[i + 1], b = d[i + 2], a = d[i + 3];
+    if (kind === 'coloured' ? a > 128 && Math.max(r, g, b) - Math.min(r, g, b) > 80
+        : kind === 'dark' ? a > 128 && r < 90 && g < 90 : a > 0) n++;
+  }
+  return [n, c.width * c.height]; }"""
+# (which pixels, how many: a count, or a share of the canvas below 1); a 2 s run fills 1/30 of a plot's width
+_KIND = {"plot-u": ("coloured", 40), "plot-v": ("coloured", 40), "plot-slip": ("coloured", 40),
+         "path": ("dark", 40), "frame": ("opaque", 0.95), "spectrum": ("opaque", 0.95)}
 
 
-def _drawn(page, canvas, *, share=0.002, timeout=15.0) -> bool:
-    """Whether the canvas comes to have drawn pixels on more than ``share`` of it (read back through JS)."""
+def _drawn(page, canvas, *, timeout=15.0) -> bool:
+    """Whether the canvas comes to show its content (:data:`_KIND`: which pixels, on what share of it), read back."""
+    kind, share = _KIND[canvas]
     deadline = time.monotonic() + timeout
     while True:
-        drawn, total = page.evaluate(_PIXELS, canvas)
-        if total > 0 and drawn > share * total:
+        drawn, total = page.evaluate(_PIXELS, [canvas, kind])
+        if total > 0 and drawn > (share * total if share < 1 else share):
             return True
         if time.monotonic() > deadline:
             return False
