@@ -7,7 +7,7 @@
   const token = new URLSearchParams(location.search).get("token");
   const query = token ? "?token=" + encodeURIComponent(token) : "";
   const S = { recent: [], path: [], last: null, counts: null, status: null, image: null, unit: "km/h",
-              choice: "60", keep: 61, pending: false, frameImg: null, spectrumImg: null };
+              choice: "60", keep: 61, pending: false, pictures: true, frameImg: null, spectrumImg: null };
   const $ = (id) => document.getElementById(id);
 
   function fmt(x, digits) { return x === null || x === undefined || !isFinite(x) ? "\u2013" : x.toFixed(digits); }
@@ -60,6 +60,7 @@
     const state = $("runstate");
     state.textContent = st.finished !== null ? "finished" : "running";
     state.className = "pill " + (st.finished !== null ? "finished" : "running");
+    if (!S.frameImg) S.pictures = true;
     list($("lines"), st.lines || []);
     const warnings = (st.warnings || []).slice();
     if (st.more_warnings) warnings.push(st.more_warnings + " further warnings (see the terminal)");
@@ -77,7 +78,7 @@
     S.image = msg;
     const f = new Image(), s = new Image();
     let loaded = 0;
-    const done = () => { if (++loaded === 2) { S.frameImg = f; S.spectrumImg = s; schedule(); } };
+    const done = () => { if (++loaded === 2) { S.frameImg = f; S.spectrumImg = s; S.pictures = true; schedule(); } };
     f.onload = done; s.onload = done;
     f.src = msg.frame; s.src = msg.spectrum;
     $("frame-caption").textContent = "latest frame, t = " + fmt(msg.t, 2) + " s (" + msg.shape[1] + " x " + msg.shape[0] + " px)";
@@ -118,7 +119,7 @@
     plot($("plot-v"), "v", (r) => r[F.v], (r) => r[F.sv], COLOURS.v, S.unit);
     plot($("plot-slip"), "slip", (r) => r[F.slip], slipSigma, COLOURS.slip, "deg");
     drawPath($("path"));
-    drawPictures();
+    if (S.pictures) { S.pictures = false; drawPictures(); }  // only when there is a new picture (or a resize)
   }
 
   function context(canvas) {
@@ -281,6 +282,6 @@
     return S.recent.length > 1 ? Math.max(S.recent[S.recent.length - 1][F.t] - S.recent[0][F.t], 1) : 60;
   }
   $("window").addEventListener("change", (e) => { S.choice = e.target.value; schedule(); });
-  window.addEventListener("resize", schedule);
+  window.addEventListener("resize", () => { S.pictures = true; schedule(); });
   connect();
 })();
