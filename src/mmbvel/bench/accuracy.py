@@ -307,7 +307,7 @@ def check_targets(per_method, method=DEFAULT_METHOD):
     return out
 
 
-def format_report(records, *, unit: str = "km/h", stroke="triangle") -> str:
+def format_report(records, *, unit: str = "km/h", stroke=None) -> str:
     """Plain-text tables per scenario: per method (like paper Table II) and per speed band (like Table IV)."""
     per_method, per_band = summarize(records)
     lines = []
@@ -346,7 +346,7 @@ def format_report(records, *, unit: str = "km/h", stroke="triangle") -> str:
         lines.append("")
     checks = check_targets(per_method)
     if checks:
-        model = "" if stroke == "triangle" else f", stroke model {stroke}"
+        model = "" if stroke is None else f", stroke model {stroke}"
         lines.append(f"Targets for the default method ({DEFAULT_METHOD}{model}):")
         for sc, text, ok in checks:
             lines.append(f"  [{'PASS' if ok else 'FAIL'}] {sc}: {text}")

@@ -43,7 +43,9 @@ def add_parser(sub):
     a.add_argument("--noise", type=float, default=2.0, help="noise sigma, 8-bit grey levels (default 2)")
     a.add_argument("--vc", type=positive_float("--vc"), default=25.0, help="modulation speed, km/h (default 25)")
     a.add_argument("--seed", type=int, default=2017, help="random seed (default 2017)")
-    a.add_argument("--stroke", type=stroke_arg, default=stroke_arg("triangle"), help=STROKE_HELP)
+    a.add_argument("--stroke", type=stroke_arg, default=None,
+                   help=STROKE_HELP + "; by default the Estimator's default: the triangle, a frame whose score test "
+                                      "asks for rounded turns fitted again as an unlocked cam")
     a.add_argument("--calibrated-turn", action="store_true",
                    help="with --stroke cam: spectral-fit knows each case's turn share, as for a cam whose turn "
                         "profile was measured (the phase is still fitted per frame)")
@@ -243,16 +245,20 @@ def run_accuracy(args) -> int:
         n_speeds = min(n_speeds, 8)
     if n_speeds < 2 or args.frames < 1:
         raise UsageError("--speeds must be >= 2 and --frames >= 1")
-    if args.calibrated_turn and args.stroke["stroke"] != "cam":
+    if args.calibrated_turn and (args.stroke is None or args.stroke["stroke"] != "cam"):
         raise UsageError("--calibrated-turn needs --stroke cam (the turn share of a cam whose stroke is not locked)")
-    model = stroke_name(args.stroke) + (" with each case's turn share (calibrated)" if args.calibrated_turn else "")
+    if args.stroke is None:
+        args.stroke, model = {"stroke": None, "turn_share": None}, None
+    else:
+        model = stroke_name(args.stroke) + (" with each case's turn share (calibrated)" if args.calibrated_turn else "")
     scenarios = SCENARIOS if "all" in args.scenario else tuple(dict.fromkeys(args.scenario))
     cases = []
     for sc in scenarios:
         cases += make_cases(scenario=sc, textures=textures, n_speeds=n_speeds if sc != "roll" else max(n_speeds // 2, 2),
                             noise_sigma=args.noise, seed=args.seed)
     print(f"accuracy benchmark: {', '.join(scenarios)}: {len(cases)} cases x {args.frames} frames, vc = {args.vc:g} km/h, "
-          f"noise sigma {args.noise:g} (mechanism: 2-6), seed {args.seed}, spectral-fit stroke model {model}", flush=True)
+          f"noise sigma {args.noise:g} (mechanism: 2-6), seed {args.seed}, spectral-fit stroke model "
+          f"{model or 'the default (the triangle, falling back to the cam)'}", flush=True)
     records = run_accuracy(cases, vc=args.vc, methods=tuple(args.methods), frames_per_case=args.frames,
                            progress=lambda it: progress(it, desc="cases", total=len(cases)),
                            stroke=args.stroke, calibrated_turn=args.calibrated_turn)

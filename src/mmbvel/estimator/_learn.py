@@ -63,29 +63,18 @@ def share_score(p, kx, ky, group, n_groups: int, theta, share: float, *, blur=No
         frame alone puts the share at ``share + g / info``. NaN when the
         information is not positive.
     """
-    pieces = None if share <= 1e-9 else M.stroke_pieces(0.0, share, n_turn=n_turn)
-    pr = M._Problem(p, kx, ky, group, n_groups, blur, pieces, clip)
-    th = np.array(theta, dtype=float)
-    w = np.ones_like(pr.p)
-    Mm = None
-    for _ in range(max(rounds, 1)):
-        _, G, dG, b, Mm, pc = pr.evaluate(th, w, Mm, True, with_nll=False)
-        w = 1.0 / (Mm * Mm)
+    def pieces(s):
+        return None if s <= 1e-9 else M.stroke_pieces(0.0, s, n_turn=n_turn)
+
     lo = max(share - step / 2.0, 0.0)
-    n = None if pr.offsets is None else pr.n
-    G_lo, G_hi = (M._blurred_power(pr.kx, pr.ky, n, th, M.stroke_pieces(0.0, s, n_turn=n_turn) if s > 1e-9 else None,
-                                   False, pr.offsets) for s in (lo, lo + step))
-    dG4 = np.vstack([dG, ((G_hi - G_lo) / np.float32(step))[None]])
-    r = (pc - Mm) * w
-    S, g = M._scoring(dG4, G, b, w, r, pr.starts)
-    S3i = M._inv3(S[:3, :3])
-    if S3i is None:
-        return math.nan, math.nan
-    c = S[:3, 3]
-    info = float(S[3, 3] - c @ S3i @ c)
-    if not info > 0:
-        return math.nan, math.nan
-    return float(g[3] - c @ S3i @ g[:3]), info
+
+    def secant(pr, th, G):
+        n = None if pr.offsets is None else pr.n
+        G_lo, G_hi = (M._blurred_power(pr.kx, pr.ky, n, th, pieces(s), False, pr.offsets) for s in (lo, lo + step))
+        return (G_hi - G_lo) / np.float32(step)
+
+    return M.profiled_score(p, kx, ky, group, n_groups, theta, pieces(share), secant, blur=blur, clip=clip,
+                            rounds=rounds)
 
 
 class LearntShare(NamedTuple):

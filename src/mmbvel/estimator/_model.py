@@ -545,28 +545,48 @@ def turn_score(p, kx, ky, group, n_groups: int, theta, *, blur=None, clip: float
         ideal stroke's -0.4 to +0.9 on real photos); a stream's mean says
         more.
     """
-    pr = _Problem(p, kx, ky, group, n_groups, blur, None, clip)
+    def rounded_minus_ideal(pr, th, G):
+        # the rounded stroke's |K|^2 on the same (shifted) samples, less the ideal V's
+        return _blurred_power(pr.kx, pr.ky, None if pr.offsets is None else pr.n, th,
+                              stroke_pieces(0.0, turn, n_turn=n_turn), False, pr.offsets) - G
+
+    g, info = profiled_score(p, kx, ky, group, n_groups, theta, None, rounded_minus_ideal, blur=blur, clip=clip,
+                             rounds=rounds)
+    return g / math.sqrt(info) if info > 0 else math.nan
+
+
+def profiled_score(p, kx, ky, group, n_groups: int, theta, pieces, direction, *, blur=None, clip: float = 8.0,
+                   rounds: int = 2) -> tuple[float, float]:
+    """The efficient score and information of a step of the model ``|K|^2`` along ``direction``, at the fit ``theta``.
+
+    The model ``b (|K|^2 + lambda D) + c`` with ``D = direction(problem,
+    theta, |K|^2)`` (the change of ``|K|^2`` on the samples, per unit of
+    lambda), (U, V, H) and every group's level and background profiled out:
+    the score of lambda at 0 less its projection on (U, V, H), and the
+    Schur complement of its information. The levels come from ``rounds``
+    rounds of reweighted least squares at ``theta`` (which should be the
+    fit's, with the stroke ``pieces``). Returns ``(g, info)``, NaN when the
+    (U, V, H) block is singular or the information is not positive.
+    """
+    pr = _Problem(p, kx, ky, group, n_groups, blur, pieces, clip)
     th = np.array(theta, dtype=float)
     w = np.ones_like(pr.p)
     Mm = None
     for _ in range(max(rounds, 1)):
         _, G, dG, b, Mm, pc = pr.evaluate(th, w, Mm, True, with_nll=False)
         w = 1.0 / (Mm * Mm)
-    # the rounded stroke's |K|^2 on the same (shifted) samples
-    Gt = _blurred_power(pr.kx, pr.ky, None if pr.offsets is None else pr.n, th,
-                        stroke_pieces(0.0, turn, n_turn=n_turn), False, pr.offsets)
-    # the model's derivative in lambda is b (Gt - G): _scoring multiplies every row by the levels b
-    dG4 = np.vstack([dG, (Gt - G)[None]])
+    # the model's derivative in lambda is b D: _scoring multiplies every row by the levels b
+    dG4 = np.vstack([dG, np.asarray(direction(pr, th, G), dtype=np.float32)[None]])
     r = (pc - Mm) * w
     S, g = _scoring(dG4, G, b, w, r, pr.starts)
     S3i = _inv3(S[:3, :3])
     if S3i is None:
-        return math.nan
+        return math.nan, math.nan
     c = S[:3, 3]
     info = float(S[3, 3] - c @ S3i @ c)
     if not info > 0:
-        return math.nan
-    return float((g[3] - c @ S3i @ g[:3]) / math.sqrt(info))
+        return math.nan, math.nan
+    return float(g[3] - c @ S3i @ g[:3]), info
 
 
 def plain_blur_evidence(p, kx, ky, group, n_groups: int, theta, *, shrink: float = 10.0, pieces=None,
