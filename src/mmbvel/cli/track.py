@@ -218,12 +218,7 @@ def _run(args, live) -> int:
     try:
         with _Stop() as stop:
             for step in track_frames(tracker, bar, gyro=gyro, stationary_start=args.stationary_start):
-                row, label = step.row, source.label(step.index)
-                if step.gyro_gap is not None:
-                    stats.gyro_frames += 1
-                    if step.gyro_gap not in stats.gyro_gaps:
-                        stats.gyro_gaps.add(step.gyro_gap)
-                        say.warn(f"{label} at t = {row.t:.3f} s is {step.gyro_gap.describe()}")
+                row = step.row
                 timing = step.timing.describe() if step.timing is not None else None
                 vel.write(row.t, row.u, row.v, row.sigma_u, row.sigma_v, row.valid, distance=row.distance,
                           quality=row.quality, reason=row.reason if not row.valid else timing)
@@ -235,14 +230,8 @@ def _run(args, live) -> int:
                 for can_out in (can_log, can_bus):
                     if can_out is not None:
                         can_out.write(row.t - t_first, row, mps=mps)
-                stats.add(row, step)
-                if stats.lost(row, step):
+                if _count_and_warn(say, stats, step, timing, source):
                     status = 1
-                if timing is not None:
-                    say.frame_warning(f"{label} at t = {row.t:.3f} s: {timing}")
-                if not row.valid and stats.first_of_run(row, step, source):
-                    say.frame_warning(f"{label} at t = {row.t:.3f} s: {row.reason}"
-                                      + (" (a camera stuck on its last buffer?)" if row.status == "repeated" else ""))
                 if stop.requested:
                     interrupted = True
                     break
@@ -525,6 +514,24 @@ def _finish(args, say, stats, tracker, gyro, elapsed, interrupted, status, paths
     if stats.frames == 0 and not interrupted:
         raise UsageError(f"no frames could be taken from {args.input!r}")
     return 130 if interrupted else status
+
+
+def _count_and_warn(say, stats, step, timing, source) -> bool:
+    """A frame's counts in the summary and its warnings (a gyro gap, its timing, the first invalid frame of a run);
+    whether frames were lost."""
+    row, label = step.row, source.label(step.index)
+    if step.gyro_gap is not None:
+        stats.gyro_frames += 1
+        if step.gyro_gap not in stats.gyro_gaps:
+            stats.gyro_gaps.add(step.gyro_gap)
+            say.warn(f"{label} at t = {row.t:.3f} s is {step.gyro_gap.describe()}")
+    stats.add(row, step)
+    if timing is not None:
+        say.frame_warning(f"{label} at t = {row.t:.3f} s: {timing}")
+    if not row.valid and stats.first_of_run(row, step, source):
+        say.frame_warning(f"{label} at t = {row.t:.3f} s: {row.reason}"
+                          + (" (a camera stuck on its last buffer?)" if row.status == "repeated" else ""))
+    return stats.lost(row, step)
 
 
 def _save_stroke(args, learnt, say) -> int:
