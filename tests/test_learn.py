@@ -164,6 +164,12 @@ def test_track_learns_the_share_says_so_and_saves_it(tmp_path, capsys):
     # an existing file is refused before tracking, without --overwrite
     assert main(base + ["-o", str(tmp_path / "t4"), "--save-stroke", str(saved)]) == 2
     assert "--overwrite" in capsys.readouterr().err and not (tmp_path / "t4" / "velocity.csv").exists()
+    # estimate --sequence learns too, and says what it learnt; frames seen alone do not
+    frames = sorted(str(f) for f in (drive / "frames").iterdir())[:90]
+    assert main(["estimate", *frames, "--vc", vc, "--speed-unit", "m/s", "--sequence"]) == 0
+    assert "stroke learnt from the frames: turn share" in capsys.readouterr().err
+    assert main(["estimate", *frames[:5], "--vc", vc, "--speed-unit", "m/s"]) == 0
+    assert "stroke learnt" not in capsys.readouterr().err
 
 
 def test_learning_from_a_locked_cam_starts_at_its_share():
