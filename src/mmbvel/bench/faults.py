@@ -27,7 +27,7 @@ import numpy as np
 
 from ..estimator import Estimator
 from ..sim import DriveSimulator, SensorConfig, load_texture, motion_from_columns
-from ..tracking import GyroInterpolator, Tracker, clean_gyro, track_frames
+from ..tracking import Tracker, clean_gyro, track_frames
 
 __all__ = ["FAULT_CLASSES", "FaultResult", "format_faults", "render_drive", "run_faults"]
 
@@ -197,8 +197,7 @@ def _gyro_fault(name: str, gyro: dict, duration: float):
 
 def _gyro_interpolator(t, r):
     """The gyro as ``mmbvel track`` prepares it: faulty samples dropped, the rest interpolated, the drops flagged."""
-    c = clean_gyro(t, r)
-    return GyroInterpolator(c.t, c.yaw_rate, dropped=[x for a, b, _ in c.dropped for x in (a, b)])
+    return clean_gyro(t, r).interpolator()
 
 
 def _score(name, out, drive, injected) -> FaultResult:

@@ -289,7 +289,7 @@ def _gyro(args, *, start: float = 0.0):
     """The --gyro log as a GyroInterpolator, its stationary bias removed, and that bias (None, 0.0 without one)."""
     from ..io import LogFormatError, read_gyro
     from ..kinematics import unbiased_yaw_rate
-    from ..tracking import GYRO_RATE_LIMIT, GyroInterpolator, clean_gyro
+    from ..tracking import GYRO_RATE_LIMIT, clean_gyro
     from .main import UsageError
 
     if not args.gyro:
@@ -305,16 +305,11 @@ def _gyro(args, *, start: float = 0.0):
         except ValueError:
             raise UsageError(f"--stationary-start {args.stationary_start:g} s: the gyro log has fewer than 2 "
                              "samples in that time (it must be on the frames' clock, frame k at k/fps)") from None
-        return GyroInterpolator(cleaning.t, rate, dropped=_dropped_times(cleaning)), gyro_bias, cleaning
+        return cleaning.interpolator(rate), gyro_bias, cleaning
     except LogFormatError as exc:
         raise UsageError(f"bad gyro log: {exc}") from None
     except ValueError as exc:
         raise UsageError(f"bad gyro log: {args.gyro}: {exc}") from None
-
-
-def _dropped_times(cleaning):
-    """The times of the samples a :class:`~mmbvel.tracking.GyroCleaning` dropped (each run's first and last)."""
-    return [t for first, last, _ in cleaning.dropped for t in (first, last)]
 
 
 def _gyro_notes(say, cleaning) -> None:
@@ -349,14 +344,14 @@ def _imu_gyro(args, source):
     """The yaw rate of the bag's --imu-topic on the frames' clock, as a GyroInterpolator, its stationary bias removed."""
     from ..io import FrameSourceError, read_imu_yaw_rate
     from ..kinematics import unbiased_yaw_rate
-    from ..tracking import GyroInterpolator, clean_gyro
+    from ..tracking import clean_gyro
     from .main import UsageError
 
     try:
         log = read_imu_yaw_rate(args.input, args.imu_topic)
         cleaning = clean_gyro(log["t"], log["yaw_rate"])
         rate, bias = unbiased_yaw_rate(cleaning.t, cleaning.yaw_rate, args.stationary_start, start=source.t0)
-        return GyroInterpolator(cleaning.t, rate, dropped=_dropped_times(cleaning)), bias, cleaning
+        return cleaning.interpolator(rate), bias, cleaning
     except FrameSourceError as exc:
         source.close()
         raise UsageError(str(exc)) from None

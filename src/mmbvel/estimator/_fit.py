@@ -34,9 +34,9 @@ from ._cam import (
 )
 from ._config import EstimatorConfig
 from ._frontend import Band
+from ._learn import share_score
 from ._result import EstimateResult
 from ._slopes import v_geometry
-from ._learn import share_score
 from ._stroke import TRIANGLE, Stroke
 
 __all__ = ["Samples", "Track", "FitOutcome", "SampleSelector", "SpectralFit"]

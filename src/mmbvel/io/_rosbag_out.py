@@ -285,7 +285,7 @@ class _FixedCdr:
     """
 
     def __init__(self, ts, msgtype: str, n: int, build):
-        self._ts, self._msgtype, self._n, self._build = ts, msgtype, n, build
+        self._ts, self._msgtype, self._build = ts, msgtype, build
         probe = [k / 7.0 for k in range(1, n + 1)]
         data = bytes(ts.serialize_cdr(build(12.25, probe), msgtype))
         self._prefix = bytearray(data[:len(data) - 8 * n])

@@ -30,6 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._gyro import GyroInterpolator
+
 __all__ = [
     "GYRO_RATE_LIMIT",
     "GyroCleaning",
@@ -334,6 +336,19 @@ class GyroCleaning:
     yaw_rate: np.ndarray
     dropped: list
     count: int = 0
+
+    @property
+    def dropped_times(self) -> list:
+        """The times of the first and last sample of each run dropped (NaN where a time was not finite)."""
+        return [x for first, last, _ in self.dropped for x in (first, last)]
+
+    def interpolator(self, yaw_rate=None) -> GyroInterpolator:
+        """The samples kept as a :class:`GyroInterpolator` that flags the gaps the drops left.
+
+        ``yaw_rate``: the kept samples' rates to use instead (the bias
+        removed, say), one for each of :attr:`t`.
+        """
+        return GyroInterpolator(self.t, self.yaw_rate if yaw_rate is None else yaw_rate, dropped=self.dropped_times)
 
 
 def clean_gyro(t, yaw_rate, *, limit: float = GYRO_RATE_LIMIT, window: int = 5, spike_sigmas: float = 8.0,
