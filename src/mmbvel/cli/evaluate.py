@@ -231,6 +231,7 @@ def _evaluate(args, data, notes):
     import numpy as np
 
     from ..evaluation import align_start, camera_to_cg, encoder_baseline, position_errors, velocity_errors
+    from ..io import tum_heading
     from ..sim import SPEED_UNITS
 
     truth, gyro, enc, vel, tum, cfg = (data[k] for k in ("truth", "gyro", "encoder", "velocity", "tum", "config"))
@@ -260,7 +261,7 @@ def _evaluate(args, data, notes):
 
     # --- MMB position
     t_p, x_p, y_p = tum[:, 0], tum[:, 1], tum[:, 2]
-    h_p = 2.0 * np.arctan2(tum[:, 6], tum[:, 7])
+    h_p = tum_heading(tum)
     if not args.no_align:
         x_p, y_p, h_p = align_start(t_p, x_p, y_p, h_p, truth)
     res["position"] = {"MMB": position_errors(t_p, x_p, y_p, truth, min_distance=args.min_distance)}

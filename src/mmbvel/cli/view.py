@@ -73,7 +73,7 @@ def read_run(folder) -> tuple[list, list]:
     UsageError
         For a folder without a readable velocity.csv.
     """
-    from ..io import LogFormatError, read_tum, read_velocity
+    from ..io import LogFormatError, read_tum, read_velocity, tum_heading
     from .main import UsageError
 
     folder = Path(folder)
@@ -86,7 +86,8 @@ def read_run(folder) -> tuple[list, list]:
         raise UsageError(str(exc)) from None
     if len(vel) == 0:
         raise UsageError(f"{folder / 'velocity.csv'} has no rows")
-    records = [_record(vel, k, tum) for k in range(len(vel))]
+    headings = None if tum is None else tum_heading(tum)
+    records = [_record(vel, k, tum, headings) for k in range(len(vel))]
     valid = sum(r[5] for r in records)
     reasons = Counter(r[12].split(" (")[0] for r in records if not r[5])
     notes = [f"{valid} of {len(records)} rows valid ({100.0 * valid / len(records):.1f} %)"]
@@ -98,8 +99,8 @@ def read_run(folder) -> tuple[list, list]:
     return records, notes
 
 
-def _record(vel, k: int, tum) -> list:
-    """Row ``k`` of velocity.csv, with the pose of line ``k`` of trajectory.tum, as a record."""
+def _record(vel, k: int, tum, headings) -> list:
+    """Row ``k`` of velocity.csv, with the pose of line ``k`` of trajectory.tum (its ``headings``), as a record."""
     def num(name):
         if name not in vel.names:
             return None
@@ -114,7 +115,7 @@ def _record(vel, k: int, tum) -> list:
     x = y = heading = None
     if tum is not None and k < len(tum):
         x, y = float(tum[k, 1]), float(tum[k, 2])
-        heading = 2.0 * math.atan2(float(tum[k, 6]), float(tum[k, 7]))
+        heading = float(headings[k])
     reason = str(vel["reason"][k]) if "reason" in vel.names else ""
     return [float(vel["t"][k]), u if valid else None, v if valid else None, num("sigma_u") if valid else None,
             num("sigma_v") if valid else None, valid, slip if valid else None, num("distance_m"), num("quality"),

@@ -15,6 +15,7 @@ from ._logs import (
     read_tum,
     read_velocity,
     write_csv_series,
+    tum_heading,
     yaw_quaternion,
 )
 from ._rosbag import (
@@ -64,6 +65,7 @@ __all__ = [
     "read_velocity",
     "write_csv_series",
     "write_frame",
+    "tum_heading",
     "yaw_quaternion",
     "IMAGE_EXTENSIONS",
     "FrameSource",

@@ -45,6 +45,7 @@ __all__ = [
     "read_velocity",
     "read_reference",
     "read_tum",
+    "tum_heading",
     "yaw_quaternion",
 ]
 
@@ -100,8 +101,8 @@ def read_csv_series(path, required, *, allow_empty_cells=(), text_columns=(),
         raise LogFormatError(f"no such file: {str(p)!r}")
     with open(p, newline="") as fh:
         text = fh.read()
-    if skip_unterminated_last_line and text and not text.endswith("\n"):
-        text = text[:text.rfind("\n") + 1]
+    if skip_unterminated_last_line:
+        text = _complete_lines(text)
     reader = csv.reader(text.splitlines())
     try:
         header = [h.strip() for h in next(reader)]
@@ -221,8 +222,7 @@ def read_tum(path) -> np.ndarray:
     rows = []
     with open(p) as fh:
         text = fh.read()
-    if text and not text.endswith("\n"):
-        text = text[:text.rfind("\n") + 1]
+    text = _complete_lines(text)
     if text:
         for lineno, line in enumerate(text.splitlines(), start=1):
             s = line.strip()
@@ -238,9 +238,28 @@ def read_tum(path) -> np.ndarray:
     return np.asarray(rows, dtype=float).reshape(-1, 8)
 
 
+def _complete_lines(text: str) -> str:
+    """``text`` without a last line that has no newline (the line a killed writer was in the middle of)."""
+    return text if not text or text.endswith("\n") else text[:text.rfind("\n") + 1]
+
+
 def yaw_quaternion(heading: float):
     """(qx, qy, qz, qw) of a rotation by ``heading`` about +z."""
     return 0.0, 0.0, math.sin(heading / 2), math.cos(heading / 2)
+
+
+def tum_heading(tum: np.ndarray) -> np.ndarray:
+    """The headings (rad) of a :func:`read_tum` trajectory's yaw quaternions: the inverse of :func:`yaw_quaternion`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> tum = np.array([[0.0, 0, 0, 0, *yaw_quaternion(0.5)]])
+    >>> round(float(tum_heading(tum)[0]), 6)
+    0.5
+    """
+    tum = np.asarray(tum, dtype=float)
+    return 2.0 * np.arctan2(tum[:, 6], tum[:, 7])
 
 
 class _LineWriter:
