@@ -61,8 +61,18 @@ def test_speed_report_checks_the_targets_and_times_independent_frames():
                     size_repeats=3)
     assert "spectral-fit (independent frames)" in rep["methods"]
     checks = check_speed(rep)
-    assert [t.split(" ")[0] for t, _ in checks] == ["combined", "spectral-fit", "spectral-fit", "memory", "cost",
-                                                    "tracking", "tracking"]
+    assert [t.split(" ")[0] for t, _ in checks] == ["combined", "spectral-fit", "spectral-fit", "drive:", "drive:",
+                                                    "drive:", "drive:", "memory", "cost", "tracking", "tracking"]
+    # a rendered drive's frames too: the stream, a frame with no history, the one-shot call, combined
+    drive = rep["drive"]
+    names = drive["keys"]
+    assert set(names) == {"stream", "alone", "one-shot", "combined"} and drive["frames"] == 48
+    for key, name in names.items():
+        st = drive["methods"][name]
+        assert st["mean_ms"] > 0 and st["x_phaseCorrelate"] == pytest.approx(
+            st["mean_ms"] / drive["references"]["phaseCorrelate (frame pair)"]["mean_ms"])
+    one = drive["methods"][names["one-shot"]]
+    assert checks[5][1] == (one["x_no_history"] <= 1.15) and "a rendered drive (48 frames" in format_speed(rep)
     # track's loop with a ROS 2 bag and a CAN log beside it, against the bare loop, in the same run
     outs = rep["outputs"]
     assert outs["frames"] == 150 and outs["bare"] > 0 and len(outs["pair_ratios"]) == 7

@@ -18,6 +18,7 @@ import tracemalloc
 import numpy as np
 
 from ..estimator import DEFAULT_METHOD, METHODS, Estimator
+from ._drive_speed import drive_checks, drive_frames, drive_latencies, format_drive
 from ..sim import MotionState, SensorConfig, load_texture, render_frame
 
 __all__ = ["single_thread", "make_frames", "time_calls", "time_interleaved", "run_speed", "format_speed", "machine_info"]
@@ -195,6 +196,10 @@ def run_speed(
     frames = make_frames()
     report = {"machine": machine_info(), "frame_shape": list(frames[0].shape), "repeats": repeats}
     report["references"], report["methods"] = _latencies(frames, methods, repeats)
+    if DEFAULT_METHOD in methods and "combined" in methods:
+        drive = drive_frames()
+        report["drive"] = drive_latencies(drive, max(2 * len(drive), repeats // 8), time_interleaved,
+                                          _reference_fns, _stats)
     report["memory"] = _memory(frames, stream_frames, progress)
     report["sizes"] = _size_costs(sizes, size_repeats)
     report["outputs"] = _output_costs(frames)
@@ -463,6 +468,8 @@ def check_speed(rep: dict) -> list:
         out.append((f"{DEFAULT_METHOD} (default, on a stream) {s['median_ms']:.2f} ms <= 2 ms", s["median_ms"] <= 2.0))
         out.append((f"{DEFAULT_METHOD} (default, on a stream) {s['x_phaseCorrelate']:.2f} x phaseCorrelate <= 4 x",
                     s["x_phaseCorrelate"] <= 4.0))
+    if "drive" in rep:
+        out += drive_checks(rep["drive"])
     mem = rep["memory"]
     out.append((f"memory growth over {mem['frames']} frames {mem['rss_growth_mb']:+.2f} MB <= 1 MB",
                 mem["rss_growth_mb"] <= 1.0))
@@ -496,6 +503,8 @@ def format_speed(rep: dict) -> str:
         lines.append(
             f"{'method ' + name:<42} {s['median_ms']:>9.3f} {s['p99_ms']:>8.3f} {s['fps']:>9.0f} {s['x_phaseCorrelate']:>11.2f} {s['x_rfft2']:>8.1f}"
         )
+    if "drive" in rep:
+        lines += [""] + format_drive(rep["drive"])
     mem = rep["memory"]
     lines += [
         "",

@@ -29,6 +29,7 @@ from ._result import EstimateResult, TurnCheck
 from ._ridge import RidgeStage
 from ._stream import StreamState, TurnChecks, tracked_fit
 from ._stroke import TRIANGLE, LockedCam, Stroke, StrokeName, UnlockedCam, as_stroke
+from ._threads import one_blas_thread
 
 __all__ = ["METHODS", "DEFAULT_METHOD", "Estimator", "estimate"]
 
@@ -312,6 +313,13 @@ class Estimator:
             ``valid`` is False (and u, v None) when the frame holds no
             usable modulated blur; ``error`` then says why.
         """
+        if self.fit_stage is None:  # the paper's methods: no matrix products to speak of
+            return self._estimate(frame)
+        with one_blas_thread():  # the fit's many small products: see mmbvel.estimator._threads
+            return self._estimate(frame)
+
+    def _estimate(self, frame) -> EstimateResult:
+        """:meth:`estimate`'s work."""
         spectrum = self.front_end.spectrum(frame)
         if spectrum.invalid is not None:
             return EstimateResult.invalid(spectrum.invalid, self.method)
@@ -357,9 +365,10 @@ class Estimator:
             return None
         if spectrum.new_shape:
             self._new_shape()
-        ridges = self.ridge_stage.run(spectrum.P, spectrum.band, self.vc, None, None)
-        return self.fit_stage.stroke_profile(ridges, spectrum.P, spectrum.band, self.vc, shares, unlocked=not locked,
-                                             sample_step=sample_step)
+        with one_blas_thread():
+            ridges = self.ridge_stage.run(spectrum.P, spectrum.band, self.vc, None, None)
+            return self.fit_stage.stroke_profile(ridges, spectrum.P, spectrum.band, self.vc, shares,
+                                                 unlocked=not locked, sample_step=sample_step)
 
     def _full_path(self, spectrum: Spectrum):
         """The ridge stage, then (spectral-fit) the model fit: a ridge stage's or a fit's outcome."""

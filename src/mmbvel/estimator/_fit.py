@@ -17,6 +17,7 @@ and returns a :class:`FitOutcome`.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import replace
 from typing import NamedTuple
@@ -202,6 +203,15 @@ class SampleSelector:
         return True
 
 
+@functools.lru_cache(maxsize=8)
+def _cubature(shape, kernel_widths) -> np.ndarray:
+    """The fits' 4-point cubature of a frame size's window kernel (:func:`~mmbvel.estimator._model.window_cubature`;
+    cached, read-only)."""
+    offsets = M.window_cubature(shape, 4, widths=kernel_widths)
+    offsets.flags.writeable = False
+    return offsets
+
+
 class SpectralFit:
     """The model stage for one stroke model.
 
@@ -223,7 +233,7 @@ class SpectralFit:
         """Start on frames of ``shape`` whose spectrum is blurred by a kernel of RMS ``kernel_widths`` bins."""
         self.shape = shape
         self.selector = SampleSelector(shape, self.config)
-        self._blur = M.window_cubature(shape, 4, widths=kernel_widths)
+        self._blur = _cubature(tuple(shape), tuple(kernel_widths))
 
     # ------------------------------------------------------------------ the full path
     def fit(self, ridges, P: np.ndarray, band: Band, vc: float, h_prev: float | None) -> FitOutcome:

@@ -10,6 +10,7 @@ plans and polar grids of one frame size and returns each frame's
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import numpy as np
@@ -158,7 +159,7 @@ class FrontEnd:
             # the model-based fit takes the periodic component's spectrum, with no window (every pixel
             # counts: see make_periodic_power); the paper's methods keep their Hann window
             self.window = None
-            self.kernel_widths = (S.kernel_width_bins(np.ones(shape[1])), S.kernel_width_bins(np.ones(shape[0])))
+            self.kernel_widths = _rectangle_kernel_widths(tuple(shape))
         else:
             self.window = S.hann_window(shape)
         self._bands = {}
@@ -183,13 +184,9 @@ class FrontEnd:
         if self.band is not None and rho_max == self.band.rho_max:
             return
         if rho_max not in self._bands:
-            shape = self.shape
-            grid = S.polar_grid(shape, rho_min=self.rho_min, rho_max=rho_max)
-            # the windowed path samples the same directions for the rings' medians as whiten_rings,
-            # and the constraint windows' directions, in one remap: the maps of both, by window width
-            maps = np.stack([grid.map_x, grid.map_y])
-            samples = S.band_grid(shape, rho_min=self.rho_min, rho_max=rho_max) if self.method.model_fit else None
-            self._bands[rho_max] = Band(rho_max, grid, maps, maps[:, :, :: S.MEDIAN_STEP].shape[2], samples, {})
+            grids = _band_grids(tuple(self.shape), self.rho_min, rho_max, self.method.model_fit)
+            # the windows' remap tables are this front end's own (each frame writes its windows' into them)
+            self._bands[rho_max] = Band(rho_max, *grids, {})
         self.band = self._bands[rho_max]
 
     def _check_compression(self, gray: np.ndarray) -> None:
@@ -201,6 +198,31 @@ class FrontEnd:
         b = S.blockiness(gray)
         rho = next((r for level, r in self.config.jpeg_bands if b >= level), self.rho_max)
         self._use_band(min(rho, self.rho_max))
+
+
+@functools.lru_cache(maxsize=8)
+def _rectangle_kernel_widths(shape) -> tuple[float, float]:
+    """The periodic component's kernel widths (bins, x then y) for frames of ``shape`` (cached)."""
+    return S.kernel_width_bins(np.ones(shape[1])), S.kernel_width_bins(np.ones(shape[0]))
+
+
+@functools.lru_cache(maxsize=16)
+def _band_grids(shape, rho_min: float, rho_max: float, samples: bool):
+    """A band's ``(grid, maps, n_med, samples)`` of :class:`Band`, built once a frame size and band and shared.
+
+    The windowed path samples the same directions for the rings' medians as
+    whiten_rings, and the constraint windows' directions, in one remap: the
+    maps of both. Every array is read-only.
+    """
+    grid = S.polar_grid(shape, rho_min=rho_min, rho_max=rho_max)
+    maps = np.stack([grid.map_x, grid.map_y])
+    band = S.band_grid(shape, rho_min=rho_min, rho_max=rho_max) if samples else None
+    arrays = [grid.rho, grid.theta, grid.map_x, grid.map_y, maps]
+    for tier in band.tiers if band is not None else ():
+        arrays += [a for a in tier if isinstance(a, np.ndarray)]
+    for a in arrays:
+        a.flags.writeable = False
+    return grid, maps, maps[:, :, :: S.MEDIAN_STEP].shape[2], band
 
 
 def blocky_crawl(frame, limit: float) -> str | None:

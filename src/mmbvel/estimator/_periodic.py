@@ -8,6 +8,9 @@ the DFT of what is left holds no cross of leakage from those jumps.
 
 from __future__ import annotations
 
+import functools
+from typing import NamedTuple
+
 import numpy as np
 
 __all__ = ["smooth_component_factors", "smooth_component_spectrum", "make_periodic_power"]
@@ -128,26 +131,71 @@ def _packed_periodic_power(shape):
     (:func:`smooth_component_factors`) is built as its rank-2 numerator
     ``a(q) d_rows(r) + d_cols(q) b(r)``, one small matrix product, times
     ``1 / L``; the border jumps' DFTs are matrix products too (1-D FFT
-    calls cost more than that at these sizes).
+    calls cost more than that at these sizes). The tables are built once a
+    frame size and shared (:func:`_packed_tables`); each function has its
+    own buffers.
     """
     import cv2
 
     h, w = shape
-    nr = w // 2 + 1
-    nk = (w - 1) // 2  # complex columns k = 1 .. nk
-    q, r, inv_lap = _inverse_laplacian(shape)
-    inv_lap2 = np.repeat(inv_lap.astype(np.float32), 2, axis=1)  # for the (re, im) pairs
+    t = _packed_tables(tuple(shape))
+    nk, cols, ks = t.nk, t.cols, t.ks
     left = np.empty((h, 2), np.complex64)  # [a(q), d_cols^(q)]
-    left[:, 0] = 1.0 - np.exp(2j * np.pi * q / h)
-    right = np.empty((2, nr), np.complex64)  # [d_rows^(r), b(r)]
-    right[1] = 1.0 - np.exp(2j * np.pi * r / w)
-    dft_rows = np.exp(-2j * np.pi * np.outer(np.arange(w), r) / w).astype(np.complex64)
-    dft_cols = np.exp(-2j * np.pi * np.outer(q, q) / h).astype(np.complex64)
+    left[:, 0] = t.a
+    right = np.empty((2, w // 2 + 1), np.complex64)  # [d_rows^(r), b(r)]
+    right[1] = t.b
     d_rows, d_cols = np.empty(w, np.float32), np.empty(h, np.float32)
     buf = np.empty((h, w), np.float32)
-    smooth = np.empty((h, nr), np.complex64)
+    smooth = np.empty((h, w // 2 + 1), np.complex64)
     smooth_pairs = smooth.view(np.float32)
     diff = np.empty((h, 2 * nk), np.float32)
+    packed = np.zeros((h + 1, len(cols)), np.float32)
+
+    def g(x, out):
+        cv2.dft(x, dst=buf)
+        np.subtract(x[-1], x[0], out=d_rows)
+        np.subtract(x[:, -1], x[:, 0], out=d_cols)
+        np.matmul(d_rows, t.dft_rows, out=right[0])
+        np.matmul(d_cols, t.dft_cols, out=left[:, 1])
+        np.matmul(left, right, out=smooth)
+        np.multiply(smooth_pairs, t.inv_lap2, out=smooth_pairs)
+        # |F - s|^2 on the (re, im) pairs as plain floats
+        np.subtract(buf[:, 1 : 2 * nk + 1], smooth_pairs[:, 2 : 2 * nk + 2], out=diff)
+        np.square(diff, out=diff)
+        np.add(diff[:, 0::2], diff[:, 1::2], out=out[:, 1 : nk + 1])
+        packed[:h] = buf[:, cols]
+        se = smooth[:, ks]
+        re = packed[t.i_re] - se.real
+        im = packed[t.i_im] * t.sign - se.imag
+        out[:, ks] = re * re + im * im
+        out[0, 0] = 0.0
+        return out
+
+    return g
+
+
+class _PackedTables(NamedTuple):
+    """The constant tables of :func:`_packed_periodic_power` for one frame size (read-only, shared)."""
+
+    nk: int  # complex columns k = 1 .. nk of the packed output
+    cols: list  # the packed output's real columns (0, and W - 1 for even W) ...
+    ks: list  # ... and the half-plane columns they hold (0, W / 2)
+    a: np.ndarray  # a(q) = 1 - exp(2 pi i q / H)
+    b: np.ndarray  # b(r) = 1 - exp(2 pi i r / W)
+    dft_rows: np.ndarray  # the W-point DFT onto the half-plane's columns
+    dft_cols: np.ndarray  # the H-point DFT
+    inv_lap2: np.ndarray  # 1 / L repeated for the (re, im) pairs
+    i_re: np.ndarray  # the packed rows of each row's real part ...
+    i_im: np.ndarray  # ... and imaginary part, in columns 0 and W / 2
+    sign: np.ndarray  # -1 on the conjugate rows
+
+
+@functools.lru_cache(maxsize=8)
+def _packed_tables(shape) -> _PackedTables:
+    """:class:`_PackedTables` for frames of ``shape`` (cached: built once a size, about 5 ms at 256 x 192)."""
+    h, w = shape
+    nk = (w - 1) // 2
+    q, r, inv_lap = _inverse_laplacian(shape)
     # columns 0 and W / 2: row m of the unpacked column is (re, im) = (c[i_re], sign c[i_im]) of
     # the packed one, a zero appended for the real rows (m = 0, H / 2)
     cols = [0] + ([w - 1] if w % 2 == 0 else [])
@@ -157,27 +205,17 @@ def _packed_periodic_power(shape):
     i_im = np.where(m == 0, h, 2 * m)
     if h % 2 == 0:
         i_re[h // 2], i_im[h // 2] = h - 1, h
-    sign = np.where(q > h // 2, -1.0, 1.0).astype(np.float32)[:, None]
-    packed = np.zeros((h + 1, len(cols)), np.float32)
-
-    def g(x, out):
-        cv2.dft(x, dst=buf)
-        np.subtract(x[-1], x[0], out=d_rows)
-        np.subtract(x[:, -1], x[:, 0], out=d_cols)
-        np.matmul(d_rows, dft_rows, out=right[0])
-        np.matmul(d_cols, dft_cols, out=left[:, 1])
-        np.matmul(left, right, out=smooth)
-        np.multiply(smooth_pairs, inv_lap2, out=smooth_pairs)
-        # |F - s|^2 on the (re, im) pairs as plain floats
-        np.subtract(buf[:, 1 : 2 * nk + 1], smooth_pairs[:, 2 : 2 * nk + 2], out=diff)
-        np.square(diff, out=diff)
-        np.add(diff[:, 0::2], diff[:, 1::2], out=out[:, 1 : nk + 1])
-        packed[:h] = buf[:, cols]
-        se = smooth[:, ks]
-        re = packed[i_re] - se.real
-        im = packed[i_im] * sign - se.imag
-        out[:, ks] = re * re + im * im
-        out[0, 0] = 0.0
-        return out
-
-    return g
+    tables = _PackedTables(
+        nk, cols, ks,
+        (1.0 - np.exp(2j * np.pi * q / h)).astype(np.complex64),
+        (1.0 - np.exp(2j * np.pi * r / w)).astype(np.complex64),
+        np.exp(-2j * np.pi * np.outer(np.arange(w), r) / w).astype(np.complex64),
+        np.exp(-2j * np.pi * np.outer(q, q) / h).astype(np.complex64),
+        np.repeat(inv_lap.astype(np.float32), 2, axis=1),
+        i_re, i_im,
+        np.where(q > h // 2, -1.0, 1.0).astype(np.float32)[:, None],
+    )
+    for a in tables:
+        if isinstance(a, np.ndarray):
+            a.flags.writeable = False
+    return tables
