@@ -1,5 +1,6 @@
 """The estimator: velocity from the ridge lines of a frame's power spectrum (paper Sec. III)."""
 
+from ._bound import fisher_bound
 from ._calibrate import DEFAULT_SHARES, TurnShareCalibration, calibrate_turn_share
 from ._config import (
     CamConfig,
@@ -67,5 +68,6 @@ __all__ = [
     "config_context",
     "default_config",
     "estimate",
+    "fisher_bound",
     "turn_share_from_frames",
 ]

@@ -1,0 +1,129 @@
+"""The Cramer-Rao bound of ``spectral-fit``'s model: its Fisher information at the true velocity.
+
+``spectral-fit`` reports sigmas from the Fisher information of its Whittle
+fit at the parameters it *found*; a design tool needs the same information
+at the parameters that are *true*, on a frame whose truth is known (a
+rendered one). This takes a frame through the estimator's own front end
+(the periodic component's spectrum, the rings' medians), selects the samples
+the fine stage would select about the true V, solves every radial group's
+level and background by reweighted least squares at the true (U, V, H), and
+returns the inverse of the information of (U, V, H) with the levels
+profiled out (:func:`~mmbvel.estimator._model.profiled_score`'s Schur
+complement), propagated to (u, v). No sigma scale is applied: it is the
+bound the model allows, not the estimator's report.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import _model as M
+from . import _spectrum as S
+from ._config import EstimatorConfig, default_config
+from ._fit import SpectralFit
+from ._frontend import FrontEnd
+from ._methods import get_method
+from ._stroke import TRIANGLE, Stroke, as_stroke
+
+__all__ = ["fisher_bound"]
+
+
+class _BoundStage:
+    """The front end and the sample selection of one frame size, kept between frames of that size."""
+
+    def __init__(self, stroke: Stroke, config: EstimatorConfig):
+        spec = get_method("spectral-fit")
+        self.front_end = FrontEnd(spec, 0.03, 0.45, "opencv", "window", config.front_end)
+        self.fit = SpectralFit(stroke, config)
+        self.config = config
+        self.shape = None
+
+    def samples(self, frame, U: float, V: float, H: float):
+        spectrum = self.front_end.spectrum(frame)
+        if spectrum.invalid is not None:
+            return None
+        if self.front_end.shape != self.shape:
+            self.shape = self.front_end.shape
+            self.fit.prepare(self.shape, self.front_end.kernel_widths)
+        P, band = spectrum.P, spectrum.band
+        med = S.ring_medians(S.polar_spectrum(P, band.grid))
+        cfg = self.config.fit
+        # the fine stage's strips (SpectralFit.fine_fit), about the true V
+        widths = [min(max(cfg.ridge_widths / math.hypot(U, V + sgn * H), cfg.min_half_width), cfg.half_width)
+                  for sgn in (1.0, -1.0)]
+        t1, t2 = math.atan(-abs(U) / (V + H)), math.atan(-abs(U) / (V - H))
+        return self.fit.selector.select(P, band, [(t1, widths[0]), (t2, widths[1])], med)
+
+
+def fisher_bound(frame, vc: float, u: float, v: float, half_stroke: float, *, stroke=None, rounds: int = 3,
+                 config: EstimatorConfig | None = None, _stage: _BoundStage | None = None) -> np.ndarray:
+    """Covariance of (u, v) at the Cramer-Rao bound of ``spectral-fit``'s model, for a frame of known velocity.
+
+    Parameters
+    ----------
+    frame : ndarray
+        A grey frame of the true motion (u, v), e.g. rendered by
+        :func:`mmbvel.sim.render_frame`.
+    vc : float
+        Modulation speed; u, v in its unit.
+    u, v : float
+        The true velocity.
+    half_stroke : float
+        The true half-stroke ``vc T / 2`` in pixels.
+    stroke : Stroke, str or float, optional
+        The stroke model (as :class:`~mmbvel.Estimator`'s ``stroke``): the
+        triangle by default; a locked cam's turn share for a cam.
+    rounds : int
+        Rounds of reweighted least squares for the groups' levels.
+    config : EstimatorConfig, optional
+
+    Returns
+    -------
+    cov : ndarray, shape (2, 2)
+        Covariance of (u, v) from the inverse Fisher information of
+        (U, V, H) (Whittle's likelihood, every spectrum sample independent),
+        the groups' levels and backgrounds profiled out; all NaN when the
+        frame holds no spectrum or the information is singular.
+
+    Notes
+    -----
+    ``U = H u / vc``, ``V = H v / vc`` (:mod:`mmbvel.estimator._model`), so
+    ``d(u, v) / d(U, V, H) = vc / H [[1, 0, -U / H], [0, 1, -V / H]]``.
+
+    Examples
+    --------
+    >>> from mmbvel.sim import SensorConfig, load_texture, render_frame
+    >>> sensor = SensorConfig(vc=25.0, noise_sigma=2.0).with_half_stroke(40.0)
+    >>> frame = render_frame(load_texture("polyhaven_asphalt_02"), sensor, u=40.0, rng=1)
+    >>> cov = fisher_bound(frame, 25.0, 40.0, 0.0, 40.0)
+    >>> bool(0 < cov[0, 0] ** 0.5 < 0.4)
+    True
+    """
+    config = config or default_config()
+    model = TRIANGLE if stroke is None else as_stroke(stroke, None)
+    if model.unlocked:
+        raise ValueError("the bound needs a stroke locked to the exposure (the triangle or a locked cam's share)")
+    stage = _stage or _BoundStage(model, config)
+    H = float(half_stroke)
+    U, V = H * u / vc, H * v / vc
+    nan = np.full((2, 2), np.nan)
+    samples = stage.samples(frame, U, V, H)
+    if samples is None or samples.p.size < 10:
+        return nan
+    pieces = model.pieces(config.cam.model_pieces)
+    pr = M._Problem(samples.p, samples.kx, samples.ky, samples.group, config.fit.groups, stage.fit._blur, pieces,
+                    config.fit.clip)
+    th = np.array([U, V, H], dtype=float)
+    w = np.ones_like(pr.p)
+    Mm = None
+    for _ in range(max(rounds, 1)):
+        _, G, dG, b, Mm, pc = pr.evaluate(th, w, Mm, True, with_nll=False)
+        w = 1.0 / (Mm * Mm)
+    info, _ = M._scoring(dG, G, b, w, (pc - Mm) * w, pr.starts)
+    Si = M._inv3(info)
+    if Si is None:
+        return nan
+    jac = vc / H * np.array([[1.0, 0.0, -U / H], [0.0, 1.0, -V / H]])
+    return jac @ Si @ jac.T
