@@ -21,6 +21,17 @@ from ._predict import (
     resolve_texture,
     worst_relative,
 )
+from ._recommend import (
+    MAX_V_ANGLE_DEG,
+    HalfStrokeRow,
+    Recommendation,
+    SizeRow,
+    VcSearch,
+    half_stroke_tradeoff,
+    recommend,
+    search_vc,
+    smallest_size,
+)
 
 __all__ = [
     "METHOD_TEXT",
@@ -32,4 +43,13 @@ __all__ = [
     "predict",
     "resolve_texture",
     "worst_relative",
+    "MAX_V_ANGLE_DEG",
+    "HalfStrokeRow",
+    "Recommendation",
+    "SizeRow",
+    "VcSearch",
+    "half_stroke_tradeoff",
+    "recommend",
+    "search_vc",
+    "smallest_size",
 ]
