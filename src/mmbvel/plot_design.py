@@ -61,7 +61,8 @@ def plot_design(path, prediction, *, recommendation=None, unit: str = "km/h") ->
         ax_v.plot(s.speeds, s.schedule_sigma_v, "^:", color="tab:green", label="vc(u) scheduled")
     ax_u.set_xlabel(f"u ({unit})")
     ax_u.set_ylabel("sigma_u / u (%)")
-    ax_u.set_yscale("log")
+    ax_u.set_ylim(bottom=0)
+    ax_v.set_ylim(bottom=0)
     ax_v.set_xlabel(f"u ({unit})")
     ax_v.set_ylabel(f"sigma_v ({unit})")
     for ax in (ax_u, ax_v):

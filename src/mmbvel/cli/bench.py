@@ -1,4 +1,4 @@
-"""``mmbvel bench``: benchmarks kept apart from the tests (accuracy, speed, turn, calibration, faults)."""
+"""``mmbvel bench``: benchmarks kept apart from the tests (accuracy, speed, turn, calibration, faults, design)."""
 
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ def add_parser(sub):
     from ..bench.accuracy import SCENARIOS
     from ..estimator import METHODS
 
-    p = sub.add_parser("bench", help="benchmarks (accuracy, speed, turn, calibration, faults)", description=_HELP,
+    p = sub.add_parser("bench", help="benchmarks (accuracy, speed, turn, calibration, faults, design)", description=_HELP,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     bsub = p.add_subparsers(dest="bench", metavar="BENCH")
     a = bsub.add_parser("accuracy", help="velocity errors per method and speed band", description=_HELP,
@@ -86,8 +86,51 @@ def add_parser(sub):
     fp.add_argument("--seed", type=int, default=2017, help="random seed (default 2017)")
     fp.add_argument("--json", metavar="FILE", help="also write the results as JSON")
     fp.set_defaults(run=run_faults)
+    dp = bsub.add_parser("design", help="does `mmbvel design` predict the estimator's RMS error?",
+                         description=_DESIGN_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    dp.add_argument("--quick", action="store_true", help="one texture, four speeds, 24 reference frames")
+    dp.add_argument("--textures", nargs="+", help="texture names (default: three bundled photos of different grain)")
+    dp.add_argument("--reference-frames", type=int, default=48, help="frames a speed of the measurement (default 48)")
+    dp.add_argument("--json", metavar="FILE", help="also write the records and the summary as JSON")
+    dp.set_defaults(run=run_design)
     p.set_defaults(run=lambda args: (p.print_help(), 2)[1])
     return p
+
+
+_DESIGN_HELP = """\
+mmbvel bench design: for each texture (default: three bundled photos) and u
+= 10, 20, ..., 80 km/h (vc 25 km/h, half-stroke 40 px, 192 x 256, noise 2),
+the prediction of `mmbvel design` (16 frames a speed, seed 0) against the
+default estimator's RMS error measured on --reference-frames other frames a
+speed (other seeds). Prints the factor max(pred/meas, meas/pred), median and
+worst, for u and v; beside it the bound alone and the prediction frames' own
+RMS. Targets: median <= 1.3, worst <= 2. About a minute on two cores.
+"""
+
+
+def run_design(args) -> int:
+    from ..bench.design import DEFAULT_TEXTURES, format_design_report, run_design_bench, summarize_design
+    from ..sim import list_textures
+    from .main import UsageError
+
+    textures = args.textures or list(DEFAULT_TEXTURES)
+    known = set(list_textures()) | {"procedural"}
+    bad = [t for t in textures if t not in known]
+    if bad:
+        raise UsageError(f"unknown texture(s) {', '.join(bad)}; choose from {', '.join(sorted(known))}")
+    speeds, ref = tuple(range(10, 81, 10)), args.reference_frames
+    if args.quick:
+        textures, speeds, ref = textures[:1], (10, 30, 50, 80), min(ref, 24)
+    if ref < 4:
+        raise UsageError("--reference-frames must be at least 4")
+    print(f"design benchmark: {len(textures)} textures x {len(speeds)} speeds, {ref} reference frames a speed ...",
+          file=sys.stderr, flush=True)
+    records = run_design_bench(textures=textures, speeds=speeds, reference_frames=ref,
+                               progress=lambda it: progress(it, desc="textures", total=len(textures)))
+    print(format_design_report(records, frames=16, reference_frames=ref))
+    if args.json:
+        _write_json(args.json, {"records": records, "summary": summarize_design(records)})
+    return 0
 
 
 _SPEED_HELP = """\

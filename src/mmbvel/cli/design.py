@@ -189,17 +189,16 @@ def run(args) -> int:
               file=sys.stderr, flush=True)
         rec = recommend(design, texture, speeds, prediction=pred, v=args.v, target_u=target, seed=args.seed,
                         progress=lambda it: progress(it, desc="vc candidates"))
-    own = pred.worst_relative_u()
     elapsed = time.perf_counter() - t0
     if args.json:
         _print_json(pred, rec)
         if rec is not None:
-            print(_format_recommendation(rec, design, own), file=sys.stderr)
+            print(_format_recommendation(rec, design), file=sys.stderr)
     else:
         print(_format_table(pred, elapsed))
         if rec is not None:
             print()
-            print(_format_recommendation(rec, design, own))
+            print(_format_recommendation(rec, design))
     if args.plot:
         from ..plot_design import plot_design
 
@@ -269,14 +268,14 @@ def _format_table(pred, elapsed: float) -> str:
     return "\n".join(lines)
 
 
-def _format_recommendation(rec, design, own: float) -> str:
+def _format_recommendation(rec, design) -> str:
     unit = design.speed_unit
     s = rec.vc
-    lines = ["Recommendations (the bound on rendered frames x the efficiency above; the vc pick checked on "
-             "rendered frames)"]
+    lines = [f"Recommendations: the bound on {rec.frames} rendered frames a speed x the efficiency above (the same "
+             "frames for every candidate); only the vc pick is checked by estimating rendered frames"]
     lines.append(f"  stroke speed: vc {s.best:.3g} {unit} gives the smallest worst sigma_u / u over "
                  f"{s.speeds.min():g}-{s.speeds.max():g} {unit}: {100 * s.best_worst:.3f} % (the design's vc "
-                 f"{design.vc:g}: {100 * own:.3f} %; eq. 22 for one speed: vc = u)")
+                 f"{design.vc:g}: {100 * s.worst_at(design.vc):.3f} %; eq. 22 for one speed: vc = u)")
     if rec.check is not None:
         c = rec.check
         lines.append(f"    checked on {c.frames} rendered frames a speed at vc {c.design.vc:.3g}: worst sigma_u / u "

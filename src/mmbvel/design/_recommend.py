@@ -58,6 +58,10 @@ class VcSearch:
         """The worst relative error of each candidate vc."""
         return np.array([worst_relative(self.speeds, s) for s in self.sigma_u])
 
+    def worst_at(self, vc: float) -> float:
+        """The worst relative error of the grid's vc nearest ``vc``."""
+        return float(self.worst[int(np.argmin(np.abs(np.log(self.grid / vc))))])
+
     @property
     def schedule_worst(self) -> float:
         """The worst relative error of the schedule."""
@@ -99,6 +103,7 @@ class Recommendation:
     target_u: float | None
     check: DesignPrediction | None
     efficiency: tuple[float, float]
+    frames: int = 3
 
 
 def _reachable(design: SensorDesign, speeds, v: float) -> bool:
@@ -141,7 +146,8 @@ def search_vc(design: SensorDesign, texture, speeds, *, efficiency=(1.0, 1.0), v
         The estimator's RMS error over the bound for u and v (from :func:`~mmbvel.design.predict`).
     grid : sequence of float, optional
         The vc to try; by default 15 log-spaced from half the lowest speed
-        (at least a twentieth of the highest) to 1.5 times the highest.
+        (at least a twentieth of the highest) to 1.5 times the highest; the
+        design's own vc is always added.
     frames : int
         Frames per speed and candidate for the bound.
 
@@ -155,7 +161,7 @@ def search_vc(design: SensorDesign, texture, speeds, *, efficiency=(1.0, 1.0), v
     if grid is None:
         lo = max(speeds.min(), speeds.max() / 20.0) / 2.0
         grid = np.geomspace(lo, 1.5 * speeds.max(), 15)
-    grid = np.asarray(grid, float)
+    grid = np.unique(np.append(np.asarray(grid, float), design.vc))  # the design's own vc, on the same scale
     su = np.full((grid.size, speeds.size), np.inf)
     sv = np.full_like(su, np.inf)
     it = range(grid.size) if progress is None else progress(range(grid.size))
@@ -269,7 +275,7 @@ def recommend(design: SensorDesign, texture, speeds, *, prediction: DesignPredic
     sizes, smallest = ((), None)
     if target_u is not None:
         sizes, smallest = smallest_size(design, texture, pos, target_u, efficiency=eff, v=v, seed=seed)
-    return Recommendation(vcs, hs, sizes, smallest, target_u, check, eff)
+    return Recommendation(vcs, hs, sizes, smallest, target_u, check, eff, frames)
 
 
 def _with_best(vcs: VcSearch, vc: float) -> VcSearch:
