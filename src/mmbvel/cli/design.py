@@ -171,9 +171,14 @@ def run(args) -> int:
         raise UsageError("--frames must be 2-10000")
     if args.plot:
         _check_matplotlib()
-    try:
-        from ..design import resolve_texture
+    from pathlib import Path
 
+    from ..design import resolve_texture
+
+    looks_like_file = "/" in args.texture or Path(args.texture).suffix.lower() in (".png", ".jpg", ".jpeg", ".tif", ".tiff")
+    if looks_like_file and not Path(args.texture).exists():
+        raise UsageError(f"--texture: no such file {args.texture!r} (or give a bundled texture's name)")
+    try:
         texture, _ = resolve_texture(args.texture)
     except ValueError as exc:
         raise UsageError(f"--texture: {exc}") from None
@@ -264,7 +269,7 @@ def _format_table(pred, elapsed: float) -> str:
               "the Cramer-Rao bound of its model; x bound: sigma_u / CRB u; valid: share of frames valid; rms: the "
               f"estimator's RMS error on this run's {pred.frames} frames a speed.",
               f"how: {pred.method}. Efficiency {pred.efficiency_u:.2f} (u), {pred.efficiency_v:.2f} (v); seed "
-              f"{pred.seed}; {elapsed:.1f} s."]
+              f"{pred.seed}; prediction {pred.seconds:.1f} s" + (f", {elapsed:.1f} s in all." if elapsed > pred.seconds + 0.5 else ".")]
     return "\n".join(lines)
 
 
