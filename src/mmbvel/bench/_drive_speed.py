@@ -59,7 +59,9 @@ def drive_latencies(frames, repeats: int, time_interleaved, reference_fns, stats
     -------
     dict
         ``references`` (name -> stats) and ``methods`` (name -> stats with
-        ``x_phaseCorrelate``, and for the one-shot call ``x_no_history``).
+        ``x_phaseCorrelate``, the ratio of means; for the one-shot call
+        also ``x_no_history``, the median of its frames' ratios to the same
+        frames with no history).
     """
     vc = DRIVE["vc"]
     fns = reference_fns(frames)
@@ -86,7 +88,10 @@ def drive_latencies(frames, repeats: int, time_interleaved, reference_fns, stats
         # the mean's ratio: on a stream the frames that take the full path are the cost
         st["x_phaseCorrelate"] = st["mean_ms"] / refs["phaseCorrelate (frame pair)"]["mean_ms"]
         out[name] = st
-    out[names["one-shot"]]["x_no_history"] = out[names["one-shot"]]["mean_ms"] / out[names["alone"]]["mean_ms"]
+    # the one-shot call against a frame with no history: the same frames in the same order, the same work but
+    # the set-up; the median of the frames' paired ratios (a slow spell of a shared machine hits one call, not both)
+    pairs = times[names["one-shot"]] / times[names["alone"]]
+    out[names["one-shot"]]["x_no_history"] = float(np.median(pairs))
     return {"references": refs, "methods": out, "keys": names, "phase_median_ms": pc,
             "frames": len(frames), "drive": dict(DRIVE)}
 
