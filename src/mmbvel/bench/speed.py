@@ -160,8 +160,10 @@ def machine_info() -> dict:
     except OSError:
         pass
     from .. import __version__
+    from ..estimator._model import compiled_kernel
 
     return {
+        "fit_kernel": "compiled" if compiled_kernel() else "numpy (the compiled kernel was not built)",
         "cpu": cpu,
         "cores": os.cpu_count(),
         "python": platform.python_version(),
@@ -493,7 +495,8 @@ def format_speed(rep: dict) -> str:
     lines = [
         f"machine: {m['cpu']} ({m['cores']} cores), {m['platform']}",
         f"python {m['python']}, numpy {m['numpy']}, scipy {m['scipy']}, opencv {m['opencv']}, mmbvel {m['mmbvel']}",
-        f"single-threaded; frames {rep['frame_shape'][1]} x {rep['frame_shape'][0]}; {rep['repeats']} timed calls each",
+        f"single-threaded; frames {rep['frame_shape'][1]} x {rep['frame_shape'][0]}; {rep['repeats']} timed calls each; "
+        f"the fit's inner loop {m.get('fit_kernel', 'numpy')}",
         "",
         f"{'':<42} {'median ms':>9} {'p99 ms':>8} {'frames/s':>9} {'x phaseCorr':>11} {'x rfft2':>8}",
     ]

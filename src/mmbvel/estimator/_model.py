@@ -54,6 +54,16 @@ __all__ = [
 HANN_BLUR_BINS = 1.0 / math.sqrt(3.0)
 _TWO_PI = 2.0 * math.pi
 
+try:  # the ideal V's blurred model and gradient in one compiled pass (built by pip at install; optional)
+    from . import _ckernel as _KERNEL
+except ImportError:  # pragma: no cover - a build without a C compiler: the numpy path
+    _KERNEL = None
+
+
+def compiled_kernel() -> bool:
+    """Whether the fit's inner loop (the ideal V's blurred power and gradient) runs compiled (``_ckernel``)."""
+    return _KERNEL is not None
+
 
 def stroke_pieces(phase: float = 0.0, turn_fraction: float = 0.0, *, n_turn: int = 3):
     """The stroke as linear pieces over one exposure: time fractions and normalised stroke speeds.
@@ -416,8 +426,13 @@ def _scoring(dG, G, b, w, r, starts):
     g : ndarray
         The matching score: the Gauss-Newton step is ``S^-1 g``.
     """
+    k = dG.shape[0]  # (U, V, H), or more rows for a score test (see turn_score)
+    if _KERNEL is not None and k <= 8:
+        # one compiled pass, the sums and the small matrices in float64
+        out = np.empty(k * k + k)
+        _KERNEL.fisher(np.ascontiguousarray(dG, np.float32), k, G, b, w, r, np.asarray(starts, np.int64), out)
+        return out[: k * k].reshape(k, k), out[k * k :]
     J3 = dG * b
-    k = J3.shape[0]  # (U, V, H), or more rows for a score test (see turn_score)
     X = np.empty((2 * k + 5, G.size), np.float32)
     Jw = X[k : 2 * k]
     np.multiply(J3, w, out=Jw)
@@ -469,7 +484,7 @@ class _Problem:
             order = np.argsort(group.astype(np.uint8 if n_groups <= 256 else np.int32), kind="stable")
             group = group[order]
             p, kx, ky = np.asarray(p)[order], np.asarray(kx)[order], np.asarray(ky)[order]
-        self.p = np.asarray(p, dtype=np.float32)
+        self.p = np.ascontiguousarray(p, dtype=np.float32)
         kx = np.asarray(kx, dtype=np.float32)
         ky = np.asarray(ky, dtype=np.float32)
         self.n = self.p.size
@@ -484,6 +499,9 @@ class _Problem:
             self.ky = (ky[None, :] + off[:, 1:]).ravel()
         else:
             self.kx, self.ky = kx, ky
+        # the compiled kernel takes the samples once and the cubature's shifts as numbers
+        self._base = (np.ascontiguousarray(kx), np.ascontiguousarray(ky),
+                      [(0.0, 0.0)] if blur is None else [tuple(map(float, o)) for o in self.offsets])
         sizes_all = np.bincount(group, minlength=n_groups)
         self.sizes = sizes = sizes_all[sizes_all > 0]
         self.starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
@@ -491,12 +509,22 @@ class _Problem:
 
     def evaluate(self, th, w, M_prev, jac, with_nll=True):
         """Model, levels and (optionally) the likelihood at ``th``; levels by least squares with weights ``w``."""
-        if self.offsets is not None:
-            out = _blurred_power(self.kx, self.ky, self.n, th, self.pieces, jac, self.offsets)
+        if self.pieces is None and _KERNEL is not None:
+            G = np.empty(self.n, np.float32)
+            dG = np.empty((3, self.n), np.float32) if jac else None
+            kx, ky, offsets = self._base
+            _KERNEL.v_power(kx, ky, offsets, float(th[0]), float(th[1]), float(th[2]), G, dG)
         else:
-            out = _blurred_power(self.kx, self.ky, None, th, self.pieces, jac)
-        G, dG = out if jac else (out, None)
+            if self.offsets is not None:
+                out = _blurred_power(self.kx, self.ky, self.n, th, self.pieces, jac, self.offsets)
+            else:
+                out = _blurred_power(self.kx, self.ky, None, th, self.pieces, jac)
+            G, dG = out if jac else (out, None)
         p, clip = self.p, self.clip
+        if _KERNEL is not None and w.dtype == np.float32 and (M_prev is None or M_prev.dtype == np.float32):
+            b, M, pc = (np.empty(self.n, np.float32) for _ in range(3))
+            nll = _KERNEL.levels(G, p, w, M_prev, float(clip or 0.0), self.starts, b, M, pc, with_nll)
+            return nll, G, dG, b, M, pc
         pc = p if (not clip or M_prev is None) else np.minimum(p, clip * M_prev)
         b, c = _solve_linear(G, pc, w, self.starts, self.sizes)
         M = b * G

@@ -1,0 +1,405 @@
+/* The ideal V's blurred model power and its gradient, one fused pass: the fit's inner loop compiled.
+ *
+ * The same numbers as mmbvel.estimator._model._blurred_power with pieces None (the closed form of
+ * _v_parts averaged over the window's cubature points), in float32, to within float32 rounding: see
+ * that module for the formulas. sin(pi a) and cos(pi a) come from an exact reduction a = k + r,
+ * |r| <= 1/2 (k an integer, so the reduction loses nothing), and polynomials in r accurate to a few
+ * units of float32 rounding; everything in the loop is arithmetic, so the compiler vectorises it (an
+ * AVX2 clone where the CPU has it).
+ *
+ * Built by pip at install as the optional extension mmbvel.estimator._ckernel; without it the numpy
+ * path runs.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <string.h>
+
+/* sin(pi x), cos(pi x): x = k + r with k = rint(x); (-1)^k (sin(pi r), cos(pi r)). Plain arithmetic and
+ * integer bit operations (no libm call), so that every loop below vectorises on any x86-64 */
+static inline void sincospi(float x, float *s, float *c)
+{
+    const float magic = 12582912.0f; /* 1.5 * 2^23: (x + magic) - magic rounds x to an integer, |x| < 2^22 */
+    float k = (x + magic) - magic;
+    float r = x - k;
+    float r2 = r * r;
+    /* Taylor series of sin(pi r) and cos(pi r) to r^11 and r^12: under 6e-8 for |r| <= 1/2 */
+    float sp = r * (3.14159265f + r2 * (-5.16771278f + r2 * (2.55016404f + r2 * (-0.599264530f
+              + r2 * (0.0821458866f + r2 * -0.00737043094f)))));
+    float cp = 1.0f + r2 * (-4.93480220f + r2 * (4.05871213f + r2 * (-1.33526277f
+              + r2 * (0.235330630f + r2 * (-0.0258068914f + r2 * 0.00192957431f)))));
+    float sign = (float)(1 - (((int)k & 1) << 1)); /* (-1)^k */
+    *s = sign * sp;
+    *c = sign * cp;
+}
+
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
+#define MMBVEL_CLONES __attribute__((target_clones("avx2", "default")))
+#else
+#define MMBVEL_CLONES
+#endif
+
+/* The two halves' sinc terms at one sample: Sa, Sb, sa, ca, sb, cb, pa, pb (see v_power in _model.py) */
+#define V_TERMS                                                                                          \
+    float x = kx[i] + ox, y = ky[i] + oy;                                                                \
+    /* a = omega . (U, V + H), b = omega . (U, V - H); the nudge keeps sinc's 0 / 0 away */               \
+    float a = x * pu + y * pvp + 1e-30f;                                                                 \
+    float b = x * pu + y * pvm + 1e-30f;                                                                 \
+    float sa, ca, sb, cb;                                                                                \
+    sincospi(a, &sa, &ca);                                                                               \
+    sincospi(b, &sb, &cb);                                                                               \
+    float pa = 3.14159265f * a, pb = 3.14159265f * b;                                                    \
+    float Sa = sa / pa, Sb = sb / pb;                                                                    \
+    float C = ca * cb - sa * sb; /* cos(pi (a + b)) */                                                   \
+    float SaSb = Sa * Sb;
+
+/* One cubature point's 4 |K|^2 at the n samples, added into G. */
+MMBVEL_CLONES
+static void v_point(const float *restrict kx, const float *restrict ky, Py_ssize_t n, float ox, float oy,
+                    float pu, float pvp, float pvm, float *restrict G)
+{
+    for (Py_ssize_t i = 0; i < n; i++) {
+        V_TERMS
+        G[i] += Sa * Sa + Sb * Sb + 2.0f * SaSb * C;
+    }
+}
+
+/* The same with the gradient's parts: d(4 |K|^2)/d(U, V, H) / (2 pi) = (kx A, ky A, ky B), into d0-d2. */
+MMBVEL_CLONES
+static void v_point_jac(const float *restrict kx, const float *restrict ky, Py_ssize_t n, float ox, float oy,
+                        float pu, float pvp, float pvm, float *restrict G, float *restrict d0, float *restrict d1,
+                        float *restrict d2)
+{
+    for (Py_ssize_t i = 0; i < n; i++) {
+        V_TERMS
+        G[i] += Sa * Sa + Sb * Sb + 2.0f * SaSb * C;
+        float dSa = (ca - Sa) / pa, dSb = (cb - Sb) / pb;
+        float t = (sa * cb + ca * sb) * SaSb;
+        float Ga = (Sb * C + Sa) * dSa - t;
+        float Gb = (Sa * C + Sb) * dSb - t;
+        float A = Ga + Gb, B = Ga - Gb;
+        d0[i] += x * A;
+        d1[i] += y * A;
+        d2[i] += y * B;
+    }
+}
+
+static int get_buffer(PyObject *obj, Py_buffer *view, int writable, Py_ssize_t n, const char *name)
+{
+    if (PyObject_GetBuffer(obj, view, (writable ? PyBUF_WRITABLE : 0) | PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0)
+        return -1;
+    if (view->itemsize != 4 || view->format == NULL || strcmp(view->format, "f") != 0 ||
+        (n >= 0 && view->len != n * 4)) {
+        PyBuffer_Release(view);
+        PyErr_Format(PyExc_ValueError, "%s must be a contiguous float32 array of the samples' length", name);
+        return -1;
+    }
+    return 0;
+}
+
+/* v_power(kx, ky, offsets, U, V, H, G, dG or None): G (n) and dG (3 x n, flat) filled */
+static PyObject *v_power(PyObject *self, PyObject *args)
+{
+    PyObject *okx, *oky, *ooff, *oG, *odG;
+    double U, V, H;
+    if (!PyArg_ParseTuple(args, "OOOdddOO", &okx, &oky, &ooff, &U, &V, &H, &oG, &odG))
+        return NULL;
+    Py_buffer bkx, bky, bG, bdG;
+    if (get_buffer(okx, &bkx, 0, -1, "kx") < 0)
+        return NULL;
+    Py_ssize_t n = bkx.len / 4;
+    int jac = odG != Py_None;
+    PyObject *offsets = PySequence_Fast(ooff, "offsets must be a sequence of (dx, dy) pairs");
+    int ok = offsets != NULL && get_buffer(oky, &bky, 0, n, "ky") == 0;
+    if (!ok) {
+        Py_XDECREF(offsets);
+        PyBuffer_Release(&bkx);
+        return NULL;
+    }
+    if (get_buffer(oG, &bG, 1, n, "G") < 0) {
+        ok = 0;
+    } else if (jac && get_buffer(odG, &bdG, 1, 3 * n, "dG") < 0) {
+        PyBuffer_Release(&bG);
+        ok = 0;
+    }
+    if (!ok) {
+        Py_DECREF(offsets);
+        PyBuffer_Release(&bkx);
+        PyBuffer_Release(&bky);
+        return NULL;
+    }
+    Py_ssize_t m = PySequence_Fast_GET_SIZE(offsets);
+    float *ox = PyMem_Malloc(sizeof(float) * (m > 0 ? m : 1)), *oy = PyMem_Malloc(sizeof(float) * (m > 0 ? m : 1));
+    for (Py_ssize_t j = 0; ok && j < m; j++) {
+        PyObject *pair = PySequence_Fast_GET_ITEM(offsets, j);
+        double dx, dy;
+        if (!PyArg_ParseTuple(pair, "dd", &dx, &dy)) {
+            ok = 0;
+            break;
+        }
+        ox[j] = (float)dx;
+        oy[j] = (float)dy;
+    }
+    if (ok && m < 1) {
+        PyErr_SetString(PyExc_ValueError, "offsets must hold at least one (dx, dy) pair");
+        ok = 0;
+    }
+    if (ok) {
+        float *kx = bkx.buf, *ky = bky.buf, *G = bG.buf;
+        float *d0 = jac ? bdG.buf : NULL, *d1 = jac ? d0 + n : NULL, *d2 = jac ? d0 + 2 * n : NULL;
+        Py_BEGIN_ALLOW_THREADS
+        memset(G, 0, sizeof(float) * n);
+        if (jac)
+            memset(d0, 0, sizeof(float) * 3 * n);
+        for (Py_ssize_t j = 0; j < m; j++) {
+            if (jac)
+                v_point_jac(kx, ky, n, ox[j], oy[j], (float)U, (float)(V + H), (float)(V - H), G, d0, d1, d2);
+            else
+                v_point(kx, ky, n, ox[j], oy[j], (float)U, (float)(V + H), (float)(V - H), G);
+        }
+        /* |K|^2 = G / 4, its gradient (2 pi / 4) (kx A, ky A, ky B), each the cubature's mean */
+        float cG = 0.25f / (float)m, cD = (float)(0.5 * 3.14159265358979 / (double)m);
+        for (Py_ssize_t i = 0; i < n; i++)
+            G[i] *= cG;
+        if (jac)
+            for (Py_ssize_t i = 0; i < 3 * n; i++)
+                d0[i] *= cD;
+        Py_END_ALLOW_THREADS
+    }
+    PyMem_Free(ox);
+    PyMem_Free(oy);
+    Py_DECREF(offsets);
+    PyBuffer_Release(&bkx);
+    PyBuffer_Release(&bky);
+    PyBuffer_Release(&bG);
+    if (jac)
+        PyBuffer_Release(&bdG);
+    if (!ok)
+        return NULL;
+    Py_RETURN_NONE;
+}
+
+/* The Fisher information and score of the fit with every group's level and background profiled out
+ * (_scoring in _model.py), in float64: with J = dG * b (k rows), A = sum w J J^T, gt = sum J r and, per
+ * group, Bb = sum w J G, Bc = sum w J, dgg = sum w G^2, dg = sum w G, d1 = sum w, gb = sum r G,
+ * gc = sum r, the Schur complement S = A - sum_g (Pb Bb^T + Pc Bc^T) and g = gt - sum_g (Pb gb + Pc gc),
+ * where (Pb, Pc) are the rows of B D^-1 (0 for a group whose 2 x 2 block is singular). out: S (k x k),
+ * then g (k). */
+static void fisher_info(const float *restrict dG, int k, Py_ssize_t n, const float *restrict G,
+                        const float *restrict b, const float *restrict w, const float *restrict r,
+                        const long long *restrict starts, Py_ssize_t n_groups, double *restrict out)
+{
+    double S[64] = {0}, g[8] = {0};
+    for (Py_ssize_t q = 0; q < n_groups; q++) {
+        Py_ssize_t lo = (Py_ssize_t)starts[q], hi = q + 1 < n_groups ? (Py_ssize_t)starts[q + 1] : n;
+        double dgg = 0, dg = 0, d1 = 0, gb = 0, gc = 0;
+        double bb[8] = {0}, bc[8] = {0};
+        for (Py_ssize_t i = lo; i < hi; i++) {
+            double wi = w[i], gi = G[i], ri = r[i], bi = b[i];
+            double J[8];
+            for (int a = 0; a < k; a++)
+                J[a] = (double)dG[a * n + i] * bi;
+            for (int a = 0; a < k; a++) {
+                double wJ = wi * J[a];
+                for (int c = a; c < k; c++)
+                    S[a * k + c] += wJ * J[c];
+                bb[a] += wJ * gi;
+                bc[a] += wJ;
+                g[a] += J[a] * ri;
+            }
+            dgg += wi * gi * gi;
+            dg += wi * gi;
+            d1 += wi;
+            gb += ri * gi;
+            gc += ri;
+        }
+        double det = dgg * d1 - dg * dg, lim = dgg * d1;
+        if (!(det > 1e-9 * (lim > 1e-300 ? lim : 1e-300)))
+            continue; /* G flat within the group: its levels hold no information on (U, V, H) */
+        double inv = 1.0 / det;
+        for (int a = 0; a < k; a++) {
+            double pb = bb[a] * (d1 * inv) - bc[a] * (dg * inv);
+            double pc = bc[a] * (dgg * inv) - bb[a] * (dg * inv);
+            for (int c = a; c < k; c++)
+                S[a * k + c] -= pb * bb[c] + pc * bc[c];
+            g[a] -= pb * gb + pc * gc;
+        }
+    }
+    for (int a = 0; a < k; a++) {
+        for (int c = a; c < k; c++)
+            out[a * k + c] = out[c * k + a] = S[a * k + c];
+        out[k * k + a] = g[a];
+    }
+}
+
+/* fisher(dG, k, G, b, w, r, starts, out): S (k x k) and g (k) of fisher_info into the float64 buffer out */
+static PyObject *fisher(PyObject *self, PyObject *args)
+{
+    PyObject *odG, *oG, *ob, *ow, *or_, *ost, *oout;
+    int k;
+    if (!PyArg_ParseTuple(args, "OiOOOOOO", &odG, &k, &oG, &ob, &ow, &or_, &ost, &oout))
+        return NULL;
+    if (k < 1 || k > 8) {
+        PyErr_SetString(PyExc_ValueError, "the gradient must have 1 to 8 rows");
+        return NULL;
+    }
+    Py_buffer v[5], bst, bout;
+    PyObject *objs[5] = {oG, ob, ow, or_, odG};
+    const char *names[5] = {"G", "b", "w", "r", "dG"};
+    Py_ssize_t n = -1;
+    int got = 0, ok = 1;
+    for (; got < 5; got++) {
+        if (get_buffer(objs[got], &v[got], 0, got == 4 ? k * n : n, names[got]) < 0) {
+            ok = 0;
+            break;
+        }
+        if (got == 0)
+            n = v[0].len / 4;
+    }
+    int have_st = 0, have_out = 0;
+    if (ok && PyObject_GetBuffer(ost, &bst, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) == 0) {
+        have_st = 1;
+        if (bst.itemsize != 8 || bst.format == NULL || (strcmp(bst.format, "q") != 0 && strcmp(bst.format, "l") != 0)) {
+            PyErr_SetString(PyExc_ValueError, "starts must be a contiguous int64 array");
+            ok = 0;
+        }
+    } else {
+        ok = 0;
+    }
+    Py_ssize_t n_groups = have_st ? bst.len / 8 : 0;
+    if (ok && PyObject_GetBuffer(oout, &bout, PyBUF_WRITABLE | PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) == 0) {
+        have_out = 1;
+        if (bout.itemsize != 8 || bout.format == NULL || strcmp(bout.format, "d") != 0 || bout.len != 8 * (k * k + k)) {
+            PyErr_SetString(PyExc_ValueError, "out must be a contiguous float64 array of k^2 + k values");
+            ok = 0;
+        }
+    } else {
+        ok = 0;
+    }
+    if (ok) {
+        Py_BEGIN_ALLOW_THREADS
+        fisher_info(v[4].buf, k, n, v[0].buf, v[1].buf, v[2].buf, v[3].buf, bst.buf, n_groups, bout.buf);
+        Py_END_ALLOW_THREADS
+    }
+    for (int j = 0; j < got; j++)
+        PyBuffer_Release(&v[j]);
+    if (have_st)
+        PyBuffer_Release(&bst);
+    if (have_out)
+        PyBuffer_Release(&bout);
+    if (!ok)
+        return NULL;
+    Py_RETURN_NONE;
+}
+
+/* The groups' levels by weighted least squares, the model M = b G + c, the clipped samples and Whittle's
+ * negative log-likelihood (the tail of _Problem.evaluate in _model.py), in float64 sums. pc starts as
+ * min(p, clip M_prev) (p where clip is 0 or there is no M_prev) and ends as min(p, clip M) with clip. */
+static double levels(const float *restrict G, const float *restrict p, const float *restrict w,
+                     const float *restrict Mprev, float clip, const long long *restrict starts, Py_ssize_t n_groups,
+                     Py_ssize_t n, float *restrict bo, float *restrict Mo, float *restrict pco, int with_nll)
+{
+    double nll = 0.0;
+    for (Py_ssize_t q = 0; q < n_groups; q++) {
+        Py_ssize_t lo = (Py_ssize_t)starts[q], hi = q + 1 < n_groups ? (Py_ssize_t)starts[q + 1] : n;
+        double sw = 0, sg = 0, sgg = 0, sp = 0, sgp = 0;
+        for (Py_ssize_t i = lo; i < hi; i++) {
+            float pc = p[i];
+            if (clip > 0.0f && Mprev != NULL && clip * Mprev[i] < pc)
+                pc = clip * Mprev[i];
+            pco[i] = pc;
+            double wi = w[i], gi = G[i];
+            sw += wi;
+            sg += wi * gi;
+            sgg += wi * gi * gi;
+            sp += wi * pc;
+            sgp += wi * pc * gi;
+        }
+        double det = sgg * sw - sg * sg, bl, cl;
+        if (det > 1e-9 * sgg * sw) {
+            bl = (sgp * sw - sg * sp) / det;
+            cl = (sgg * sp - sg * sgp) / det;
+        } else { /* G flat within the group: its mean alone */
+            bl = 0.0;
+            cl = sp / (sw > 1e-300 ? sw : 1e-300);
+        }
+        float bf = (float)(bl > 1e-6 ? bl : 1e-6), cf = (float)(cl > 1e-3 ? cl : 1e-3);
+        for (Py_ssize_t i = lo; i < hi; i++) {
+            float M = bf * G[i] + cf;
+            bo[i] = bf;
+            Mo[i] = M;
+            if (clip > 0.0f)
+                pco[i] = p[i] < clip * M ? p[i] : clip * M;
+            if (with_nll)
+                nll += log((double)M) + (double)pco[i] / (double)M;
+        }
+    }
+    return with_nll ? nll : NAN;
+}
+
+/* levels(G, p, w, M_prev or None, clip, starts, b, M, pc, with_nll) -> nll: see levels() */
+static PyObject *py_levels(PyObject *self, PyObject *args)
+{
+    PyObject *o[3], *oMp, *ost, *ob, *oM, *opc;
+    float clip;
+    int with_nll;
+    if (!PyArg_ParseTuple(args, "OOOOfOOOOp", &o[0], &o[1], &o[2], &oMp, &clip, &ost, &ob, &oM, &opc, &with_nll))
+        return NULL;
+    Py_buffer v[7], bst;
+    const char *names[7] = {"G", "p", "w", "b", "M", "pc", "M_prev"};
+    PyObject *objs[7] = {o[0], o[1], o[2], ob, oM, opc, oMp};
+    int nbuf = oMp == Py_None ? 6 : 7;
+    Py_ssize_t n = -1;
+    int got = 0, ok = 1, have_st = 0;
+    for (; got < nbuf; got++) {
+        if (get_buffer(objs[got], &v[got], got >= 3 && got <= 5, n, names[got]) < 0) {
+            ok = 0;
+            break;
+        }
+        if (got == 0)
+            n = v[0].len / 4;
+    }
+    if (ok && PyObject_GetBuffer(ost, &bst, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) == 0) {
+        have_st = 1;
+        if (bst.itemsize != 8 || bst.format == NULL || (strcmp(bst.format, "q") != 0 && strcmp(bst.format, "l") != 0)) {
+            PyErr_SetString(PyExc_ValueError, "starts must be a contiguous int64 array");
+            ok = 0;
+        }
+    } else {
+        ok = 0;
+    }
+    double nll = NAN;
+    if (ok) {
+        Py_BEGIN_ALLOW_THREADS
+        nll = levels(v[0].buf, v[1].buf, v[2].buf, nbuf == 7 ? v[6].buf : NULL, clip, bst.buf, bst.len / 8, n,
+                     v[3].buf, v[4].buf, v[5].buf, with_nll);
+        Py_END_ALLOW_THREADS
+    }
+    for (int j = 0; j < got; j++)
+        PyBuffer_Release(&v[j]);
+    if (have_st)
+        PyBuffer_Release(&bst);
+    if (!ok)
+        return NULL;
+    return PyFloat_FromDouble(nll);
+}
+
+static PyMethodDef methods[] = {
+    {"levels", py_levels, METH_VARARGS,
+     "levels(G, p, w, M_prev, clip, starts, b, M, pc, with_nll) -> nll\n\n"
+     "The groups' levels b and backgrounds by weighted least squares, M = b G + c, the clipped samples pc\n"
+     "and Whittle's negative log-likelihood (nan without with_nll); b, M, pc (float32) are filled."},
+    {"fisher", fisher, METH_VARARGS,
+     "fisher(dG, k, G, b, w, r, starts, out)\n\n"
+     "The fit's Fisher information S (k x k) and score g (k), the groups' levels profiled out (see\n"
+     "_model._scoring), into out (float64, k^2 + k)."},
+    {"v_power", v_power, METH_VARARGS,
+     "v_power(kx, ky, offsets, U, V, H, G, dG)\n\n"
+     "The ideal V's |K|^2 averaged over the cubature points ``offsets`` ((dx, dy) pairs, cycles/px) at the\n"
+     "float32 samples (kx, ky), into G; with dG (float32, 3 x n) not None, its gradient in (U, V, H)."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_ckernel", "The fit's inner loop compiled.", -1, methods};
+
+PyMODINIT_FUNC PyInit__ckernel(void) { return PyModule_Create(&module); }

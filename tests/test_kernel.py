@@ -1,0 +1,117 @@
+"""The compiled inner loop of the fit against the numpy path: the same model, information, levels and estimates."""
+
+import numpy as np
+import pytest
+
+from mmbvel.estimator import Estimator
+from mmbvel.estimator import _model as M
+from mmbvel.sim import MotionState, SensorConfig, load_texture, render_frame
+
+pytestmark = pytest.mark.skipif(not M.compiled_kernel(), reason="the compiled kernel was not built")
+
+
+@pytest.fixture
+def numpy_path(monkeypatch):
+    """Run the block with the numpy path (the kernel hidden)."""
+
+    def use(flag: bool):
+        monkeypatch.setattr(M, "_KERNEL", None if flag else KERNEL)
+
+    return use
+
+
+KERNEL = M._KERNEL
+
+
+def _problem(seed=0, n=1500, blur=True):
+    rng = np.random.default_rng(seed)
+    kx = rng.uniform(0.005, 0.45, n).astype(np.float32)
+    ky = rng.uniform(-0.45, 0.45, n).astype(np.float32)
+    group = np.sort(rng.integers(0, 8, n))
+    p = rng.exponential(1.0, n).astype(np.float32)
+    off = M._four_point(0.0019, 0.0025) if blur else None
+    return M._Problem(p, kx, ky, group, 8, off, None, 8.0)
+
+
+def _rel(a, b):
+    return float(np.max(np.abs(np.asarray(a, float) - b)) / np.max(np.abs(b)))
+
+
+@pytest.mark.parametrize("blur", [True, False])
+@pytest.mark.parametrize("theta", [(30.0, 3.0, 40.0), (120.0, -25.0, 60.0), (0.5, 0.1, 20.0)])
+def test_model_power_and_gradient_match_the_numpy_path(numpy_path, blur, theta):
+    pr = _problem(blur=blur)
+    w = np.ones_like(pr.p)
+    numpy_path(False)
+    fast = pr.evaluate(np.array(theta), w, None, True)
+    fast_g = pr.evaluate(np.array(theta), w, None, False)
+    numpy_path(True)
+    slow = pr.evaluate(np.array(theta), w, None, True)
+    # G, b, M: float32 on both paths; the gradient's sinc slope (cos - sinc) / (pi a) cancels near a = 0,
+    # so in float32 both paths hold it to ~1e-4 of its largest value (checked against float64 below)
+    for a, b, tol in zip(fast[1:5], slow[1:5], (2e-5, 5e-4, 2e-5, 2e-5)):
+        assert _rel(a, b) < tol
+    assert _rel(fast_g[1], slow[1]) < 2e-5
+    assert fast[0] == pytest.approx(slow[0], rel=1e-6)
+
+
+@pytest.mark.parametrize("theta", [(30.0, 3.0, 40.0), (120.0, -25.0, 60.0)])
+def test_model_power_and_gradient_against_float64(theta):
+    """The kernel against psf_power's float64 path with the ideal V's two pieces."""
+    pr = _problem(seed=1, blur=False)
+    f, s = M.stroke_pieces(0.0, 0.0)
+    G64, dG64 = M.psf_power(pr.kx.astype(float), pr.ky.astype(float), *theta, f, s, jacobian=True)
+    G = np.empty(pr.n, np.float32)
+    dG = np.empty((3, pr.n), np.float32)
+    KERNEL.v_power(pr.kx, pr.ky, [(0.0, 0.0)], *theta, G, dG)
+    assert _rel(G, G64) < 5e-6 and _rel(dG, dG64) < 3e-4
+
+
+def test_fisher_information_and_levels_match_the_numpy_path(numpy_path):
+    pr = _problem(seed=3)
+    th = np.array([40.0, 5.0, 45.0])
+    numpy_path(True)
+    _, G, dG, b, Mm, pc = pr.evaluate(th, np.ones_like(pr.p), None, True)
+    w = 1.0 / (Mm * Mm)
+    r = (pc - Mm) * w
+    S0, g0 = M._scoring(dG, G, b, w, r, pr.starts)
+    step = pr.evaluate(th, w, Mm, True)  # the clipped samples from the last model, as a second step has them
+    numpy_path(False)
+    S1, g1 = M._scoring(dG, G, b, w, r, pr.starts)
+    fast = pr.evaluate(th, w, Mm, True)
+    assert _rel(S1, S0) < 1e-5 and _rel(g1, g0) < 1e-5
+    for a, b_ in zip(fast[1:], step[1:]):
+        assert _rel(a, b_) < 2e-5
+    assert fast[0] == pytest.approx(step[0], rel=1e-6)
+    # more rows than (U, V, H), as the score tests give
+    dG4 = np.vstack([dG, dG[2:3] * 0.5 + dG[0:1]])
+    S4, g4 = M._scoring(dG4, G, b, w, r, pr.starts)
+    numpy_path(True)
+    S4n, g4n = M._scoring(dG4, G, b, w, r, pr.starts)
+    assert S4.shape == (4, 4) and _rel(S4, S4n) < 1e-5 and _rel(g4, g4n) < 1e-5
+
+
+def test_estimates_match_the_numpy_path(numpy_path):
+    rng = np.random.default_rng(5)
+    tex = load_texture("polyhaven_asphalt_04")
+    sensor = SensorConfig(vc=25.0, noise_sigma=2.0)
+    frames = [render_frame(tex, sensor, MotionState(u=u, v=v, origin=(31.0 * u, 7.0 * u)), rng=rng)
+              for u, v in ((12.0, 1.0), (35.0, -2.0), (60.0, 3.0), (85.0, -4.0))]
+    out = {}
+    for numpy in (False, True):
+        numpy_path(numpy)
+        e = Estimator(25.0)
+        out[numpy] = [(r.u, r.v, r.sigma_u, r.sigma_v) for r in ((e.reset(), e.estimate(f))[1] for f in frames)]
+    for fast, slow in zip(out[False], out[True]):
+        assert fast[:2] == pytest.approx(slow[:2], rel=1e-4, abs=1e-4)
+        assert fast[2:] == pytest.approx(slow[2:], rel=1e-3)
+
+
+def test_bad_buffers_are_refused():
+    kx = np.zeros(10, np.float32)
+    with pytest.raises(ValueError, match="float32"):
+        KERNEL.v_power(kx, np.zeros(10), [(0.0, 0.0)], 1.0, 0.0, 2.0, np.empty(10, np.float32), None)
+    with pytest.raises(ValueError, match="at least one"):
+        KERNEL.v_power(kx, kx, [], 1.0, 0.0, 2.0, np.empty(10, np.float32), None)
+    with pytest.raises(ValueError, match="float32"):
+        KERNEL.v_power(kx, kx, [(0.0, 0.0)], 1.0, 0.0, 2.0, np.empty(9, np.float32), None)
