@@ -97,16 +97,35 @@ def noise_sigma(frame) -> float:
     2.0
     """
     f = np.asarray(frame)
-    # 8-bit frames in int16 (the operator's values stay within +-2040): exact, and half the memory of float32
-    f = f.astype(np.int16) if f.dtype == np.uint8 else _grey(f)
+    if f.dtype != np.uint8:
+        f = _grey(f)
     h, w = f.shape
     if h < 3 or w < 3:
         return 0.0
-    # N is separable: the second difference along x, then along y
-    d2x = f[:, :-2] + f[:, 2:] - 2 * f[:, 1:-1]
-    c = d2x[:-2] + d2x[2:] - 2 * d2x[1:-1]
-    total = np.abs(c).sum(dtype=np.int64 if c.dtype == np.int16 else np.float64)
+    if f.dtype == np.uint8:
+        total = _laplacian_difference_l1(f)
+    else:
+        # N is separable: the second difference along x, then along y
+        d2x = f[:, :-2] + f[:, 2:] - 2 * f[:, 1:-1]
+        c = d2x[:-2] + d2x[2:] - 2 * d2x[1:-1]
+        total = np.abs(c).sum(dtype=np.float64)
     return float(math.sqrt(math.pi / 2) * total / (6.0 * (w - 2) * (h - 2)))
+
+
+_SECOND_DIFFERENCE = np.array([1.0, -2.0, 1.0], dtype=np.float32)
+
+
+def _laplacian_difference_l1(frame: np.ndarray) -> int:
+    """``sum |frame * N|`` over the interior of an 8-bit frame, exactly, in OpenCV (which releases the GIL).
+
+    N is separable (the second difference along x, then along y); its
+    values stay within +-2040, so int16 holds them and the integer L1 sum
+    is exact.
+    """
+    import cv2
+
+    c = cv2.sepFilter2D(frame, cv2.CV_16S, _SECOND_DIFFERENCE, _SECOND_DIFFERENCE, borderType=cv2.BORDER_REPLICATE)
+    return int(cv2.norm(c[1:-1, 1:-1], cv2.NORM_L1))
 
 
 def frame_change(frame, previous, *, step: int = 1) -> float:
@@ -119,7 +138,13 @@ def frame_change(frame, previous, *, step: int = 1) -> float:
     a, b = np.asarray(frame), np.asarray(previous)
     if a.shape != b.shape or a.ndim != 2:
         return math.inf
-    a, b = _grey(a[::step, ::step]), _grey(b[::step, ::step])
+    a, b = a[::step, ::step], b[::step, ::step]
+    if a.dtype == np.uint8 and b.dtype == np.uint8 and a.size:
+        import cv2
+
+        # an integer sum of |a - b|, exact, over the mean's count: the same number as the float path's
+        return float(cv2.norm(np.ascontiguousarray(a), np.ascontiguousarray(b), cv2.NORM_L1)) / a.size
+    a, b = _grey(a), _grey(b)
     return float(np.abs(a - b, dtype=np.float32).mean(dtype=np.float64))
 
 
@@ -190,10 +215,31 @@ def sharp_edge_counts(frame, threshold: float, *, step: int = 1) -> tuple[int, i
     (64, 64)
     """
     f = np.asarray(frame)
-    rows, cols = _grey(f[::step]), _grey(f[:, ::step])
     t2 = np.float32(2.0 * threshold)  # |f(x + 1) - f(x - 1)| / 2 > threshold
+    if f.dtype == np.uint8 and f.ndim == 2 and min(f.shape) > 2 and math.isfinite(t2):
+        return _sharp_edge_counts_8bit(f, math.floor(float(t2)), step)
+    rows, cols = _grey(f[::step]), _grey(f[:, ::step])
     nx = np.count_nonzero(np.abs(rows[:, 2:] - rows[:, :-2]) > t2)
     ny = np.count_nonzero(np.abs(cols[2:, :] - cols[:-2, :]) > t2)
+    return int(nx * step), int(ny * step)
+
+
+def _sharp_edge_counts_8bit(frame: np.ndarray, floor_t2: int, step: int) -> tuple[int, int]:
+    """:func:`sharp_edge_counts` of an 8-bit frame in OpenCV: an integer difference exceeds the doubled
+    threshold exactly when it exceeds its floor, ``floor_t2``."""
+    import cv2
+
+    def count(a, b):
+        d = cv2.absdiff(a, b)
+        if floor_t2 < 0:
+            return d.size
+        if floor_t2 >= 255:
+            return 0
+        return cv2.countNonZero(cv2.threshold(d, floor_t2, 255, cv2.THRESH_BINARY)[1])
+
+    rows, cols = frame[::step], np.ascontiguousarray(frame[:, ::step])
+    nx = count(rows[:, 2:], rows[:, :-2])
+    ny = count(cols[2:, :], cols[:-2, :])
     return int(nx * step), int(ny * step)
 
 

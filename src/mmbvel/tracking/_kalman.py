@@ -106,13 +106,19 @@ def kf_update(x, P, z, R, H=None):
     P = np.asarray(P, dtype=float)
     z = np.asarray(z, dtype=float)
     R = np.asarray(R, dtype=float)
-    H = np.eye(x.size) if H is None else np.asarray(H, dtype=float)
-    y = z - H @ x
-    S = H @ P @ H.T + R
-    # K = P H^T S^-1, solved rather than inverted (S is symmetric)
-    K = np.linalg.solve(S, H @ P).T
+    if H is None:  # the state measured directly: H = I, and its products are the matrices themselves
+        y = z - x
+        S = P + R
+        K = np.linalg.solve(S, P).T
+        I_KH = np.eye(x.size) - K
+    else:
+        H = np.asarray(H, dtype=float)
+        y = z - H @ x
+        S = H @ P @ H.T + R
+        # K = P H^T S^-1, solved rather than inverted (S is symmetric)
+        K = np.linalg.solve(S, H @ P).T
+        I_KH = np.eye(x.size) - K @ H
     nis = float(y @ np.linalg.solve(S, y))
-    I_KH = np.eye(x.size) - K @ H
     P_new = I_KH @ P @ I_KH.T + K @ R @ K.T
     return x + K @ y, 0.5 * (P_new + P_new.T), y, nis
 

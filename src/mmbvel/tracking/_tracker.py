@@ -140,20 +140,34 @@ class ExposureCorrector:
     def correct(self, t: float, u: float, v: float) -> tuple[float, float]:
         """The image velocity (u, v) of the frame at time t, corrected for the speed change during its exposure."""
         vc, T = self.vc, self.exposure
+        t = float(t)
         recent = [r for r in self._recent if t - r[0] <= _ACCEL_WINDOW and r[0] < t]
-        recent.append((t, u, v))
+        recent.append((t, float(u), float(v)))
         self._recent = recent
         du = dv = 0.0
         if len(recent) >= _ACCEL_MIN_FRAMES and recent[-1][0] - recent[0][0] >= 0.5 * _ACCEL_WINDOW:
-            ts, us, vs = np.array(recent).T
-            i, j = np.triu_indices(ts.size, 1)
-            du, dv = (min(max(float(np.median((c[j] - c[i]) / (ts[j] - ts[i]))), -self._a_max), self._a_max)
-                      for c in (us, vs))
+            ts, us, vs = zip(*recent)
+            du, dv = (min(max(_theil_sen_slope(ts, c), -self._a_max), self._a_max) for c in (us, vs))
         if u >= _ACCEL_MIN_U * vc and du != 0.0:
             u, v = physics.velocity_while_speeding_up(u, v, du, T, vc)
         if dv != 0.0:
             u, v = physics.velocity_while_v_changes(u, v, dv, T, vc)
         return float(u), float(v)
+
+
+def _theil_sen_slope(t, c) -> float:
+    """The median of the slopes ``(c_j - c_i) / (t_j - t_i)`` of all pairs i < j (NaN if any is NaN).
+
+    In Python floats: a window holds about ten frames, whose 45 slopes
+    numpy's fixed costs would make five times dearer; the same operations
+    in the same precision give the same number as ``np.median``.
+    """
+    n = len(t)
+    slopes = sorted((c[j] - c[i]) / (t[j] - t[i]) for i in range(n - 1) for j in range(i + 1, n))
+    m = len(slopes)
+    if any(s != s for s in slopes):
+        return math.nan
+    return slopes[m // 2] if m % 2 else (slopes[m // 2 - 1] + slopes[m // 2]) / 2
 
 
 class Tracker:
