@@ -183,7 +183,7 @@ def run(args) -> int:
 
 def _run(args, live) -> int:
     """The command, with the live view's state ``live`` (None without --serve) fed a row a frame."""
-    from ..tracking import track_frames
+    from ..tracking import run_track
 
     apply_sensor(args, fps_default=None)
     vel_path, tum_path = _output_paths(args)
@@ -196,13 +196,13 @@ def _run(args, live) -> int:
         raise
     can_bus = _can_output(args, "--can", (source,))  # before any file: a bus that cannot be opened leaves nothing
     try:
-        vel, tum = _writers(args, source, vel_path, tum_path)
+        logs = _writers(args, source, vel_path, tum_path)
     except BaseException:
         if can_bus is not None:
             can_bus.close()
         raise
-    bag = _bag_writer(args, (source, vel, tum, can_bus))
-    can_log = _can_output(args, "--can-log", (source, vel, tum, bag, can_bus))
+    bag = _bag_writer(args, (source, logs, can_bus))
+    can_log = _can_output(args, "--can-log", (source, logs, bag, can_bus))
     t_first = getattr(source, "t0", 0.0)  # the CAN timestamp counts from it (the DBC's 48-bit microseconds)
     mps = SPEED_UNITS[args.speed_unit]
     say = _Messages(live=_live_info(live, args, source, tracker))
@@ -214,23 +214,12 @@ def _run(args, live) -> int:
     frames = source if args.no_prefetch else _prefetcher(source)
     bar = progress(frames, desc="track", total=source.total)
     say.bar = bar
+    outputs = _outputs(logs, live, bag, (can_log, can_bus), tracker, mps=mps, t_first=t_first)
     t_wall = time.perf_counter()
     try:
         with _Stop() as stop:
-            for step in track_frames(tracker, bar, gyro=gyro, stationary_start=args.stationary_start):
-                row = step.row
-                timing = step.timing.describe() if step.timing is not None else None
-                vel.write(row.t, row.u, row.v, row.sigma_u, row.sigma_v, row.valid, distance=row.distance,
-                          quality=row.quality, reason=row.reason if not row.valid else timing)
-                tum.write(row.t, row.x, row.y, row.heading)
-                if live is not None:  # references only: the view's thread does the rest
-                    live.add(row, step.frame, tracker.estimator.previous if row.raw_u is not None else None)
-                if bag is not None:
-                    bag.write(row.t, row, mps=mps, yaw_rate_sigma=_bridged_sigma(step))
-                for can_out in (can_log, can_bus):
-                    if can_out is not None:
-                        can_out.write(row.t - t_first, row, mps=mps)
-                if _count_and_warn(say, stats, step, timing, source):
+            for step in run_track(tracker, bar, outputs, gyro=gyro, stationary_start=args.stationary_start):
+                if _count_and_warn(say, stats, step, source):
                     status = 1
                 if stop.requested:
                     interrupted = True
@@ -244,8 +233,7 @@ def _run(args, live) -> int:
         if not args.no_prefetch:
             frames.close()
         source.close()
-        vel.close()
-        tum.close()
+        logs.close()
         _stopped_note(say, source)
         for extra in (bag, can_log, can_bus):
             if extra is not None:
@@ -391,14 +379,35 @@ def _tracker(args):
 
 
 def _writers(args, source, vel_path, tum_path):
-    from ..io import TumWriter, VelocityWriter
+    """velocity.csv and trajectory.tum, as one TrackLogWriter."""
+    from ..io import TrackLogWriter
     from .main import UsageError
 
     try:
-        return (VelocityWriter(vel_path, overwrite=args.overwrite), TumWriter(tum_path, overwrite=args.overwrite))
+        return TrackLogWriter(vel_path, tum_path, overwrite=args.overwrite)
     except (FileExistsError, OSError) as exc:
         source.close()
         raise UsageError(str(exc)) from None
+
+
+def _outputs(logs, live, bag, can_outs, tracker, *, mps: float, t_first: float) -> list:
+    """The outputs of :func:`mmbvel.tracking.run_track`, in the order each frame reaches them: the logs, the live
+    view (None without --serve), the ROS 2 bag (None without --rosbag-out), the CAN log and bus (either None)."""
+    outputs = [logs]
+    if live is not None:
+        estimator = tracker.estimator
+
+        def view(step):  # references only: the view's thread does the rest
+            row = step.row
+            live.add(row, step.frame, estimator.previous if row.raw_u is not None else None)
+
+        outputs.append(view)
+    if bag is not None:
+        outputs.append(lambda step: bag.write(step.row.t, step.row, mps=mps, yaw_rate_sigma=_bridged_sigma(step)))
+    for can_out in can_outs:
+        if can_out is not None:
+            outputs.append(lambda step, out=can_out: out.write(step.row.t - t_first, step.row, mps=mps))
+    return outputs
 
 
 def _bag_writer(args, opened):
@@ -511,20 +520,20 @@ def _finish(args, say, stats, tracker, gyro, elapsed, interrupted, status, paths
     return 130 if interrupted else status
 
 
-def _count_and_warn(say, stats, step, timing, source) -> bool:
+def _count_and_warn(say, stats, step, source) -> bool:
     """A frame's counts in the summary and its warnings (a gyro gap, its timing, the first invalid frame of a run);
     whether frames were lost."""
-    row, label = step.row, source.label(step.index)
+    row = step.row
     if step.gyro_gap is not None:
         stats.gyro_frames += 1
         if step.gyro_gap not in stats.gyro_gaps:
             stats.gyro_gaps.add(step.gyro_gap)
-            say.warn(f"{label} at t = {row.t:.3f} s is {step.gyro_gap.describe()}")
+            say.warn(f"{source.label(step.index)} at t = {row.t:.3f} s is {step.gyro_gap.describe()}")
     stats.add(row, step)
-    if timing is not None:
-        say.frame_warning(f"{label} at t = {row.t:.3f} s: {timing}")
+    if step.timing is not None:
+        say.frame_warning(f"{source.label(step.index)} at t = {row.t:.3f} s: {step.timing.describe()}")
     if not row.valid and stats.first_of_run(row, step, source):
-        say.frame_warning(f"{label} at t = {row.t:.3f} s: {row.reason}"
+        say.frame_warning(f"{source.label(step.index)} at t = {row.t:.3f} s: {row.reason}"
                           + (" (a camera stuck on its last buffer?)" if row.status == "repeated" else ""))
     return stats.lost(row, step)
 

@@ -5,6 +5,7 @@ from ._images import FrameReadError, read_frame, write_frame
 from ._logs import (
     LogFormatError,
     TimeSeries,
+    TrackLogWriter,
     TumWriter,
     VelocityWriter,
     read_csv_series,
@@ -53,6 +54,7 @@ __all__ = [
     "FrameReadError",
     "LogFormatError",
     "TimeSeries",
+    "TrackLogWriter",
     "TumWriter",
     "VelocityWriter",
     "read_csv_series",

@@ -16,9 +16,10 @@ Formats (all CSV with a header line, SI units unless said otherwise):
                   the row is not valid (or what was odd about a valid one:
                   frames dropped before it); empty u/v/sigma/slip cells on
                   invalid rows, an empty quality where the frame had no
-                  estimate. Written a line at a time, flushed: a run killed
-                  mid-line leaves at most a last line without its newline,
-                  which :func:`read_velocity` does not read.
+                  estimate. Written a line at a time, each handed to the
+                  operating system in one write: a run killed mid-line
+                  leaves at most a last line without its newline, which
+                  :func:`read_velocity` does not read.
 ``trajectory.tum``  ``t x y z qx qy qz qw`` (TUM RGB-D format, space
                   separated, no header), z = 0, a yaw-only quaternion.
 """
@@ -42,6 +43,7 @@ __all__ = [
     "read_encoder",
     "VelocityWriter",
     "TumWriter",
+    "TrackLogWriter",
     "read_velocity",
     "read_reference",
     "read_tum",
@@ -263,7 +265,13 @@ def tum_heading(tum: np.ndarray) -> np.ndarray:
 
 
 class _LineWriter:
-    """Write rows as they come, flushed, so an interrupted run keeps every row it wrote."""
+    """Write rows as they come, each handed to the operating system at once, so an interrupted run keeps every
+    row it wrote.
+
+    The file is unbuffered: a line is one ``write`` call of its whole bytes,
+    which a killed process cannot leave in a buffer of its own (the
+    operating system writes it out).
+    """
 
     def __init__(self, path, header: str | None, *, overwrite: bool = False):
         p = Path(path)
@@ -271,14 +279,19 @@ class _LineWriter:
             raise FileExistsError(f"{str(p)!r} exists; pass overwrite=True (--overwrite) to replace it")
         p.parent.mkdir(parents=True, exist_ok=True)
         self.path = p
-        self._fh = open(p, "w", newline="")
+        self._fh = open(p, "wb", buffering=0)
         if header:
-            self._fh.write(header + "\n")
-            self._fh.flush()
+            self._write(header)
 
     def _write(self, line: str) -> None:
-        self._fh.write(line + "\n")
-        self._fh.flush()
+        data = (line + "\n").encode()
+        while data:  # a regular file takes it all at once; a short write (a full disk's last bytes) goes on
+            data = data[self._fh.write(data):]
+
+    @property
+    def closed(self) -> bool:
+        """Whether the file is closed."""
+        return self._fh.closed
 
     def close(self) -> None:
         if not self._fh.closed:
@@ -329,3 +342,52 @@ class TumWriter(_LineWriter):
     def write(self, t, x, y, heading) -> None:
         qx, qy, qz, qw = yaw_quaternion(heading)
         self._write(f"{t:.6f} {x:.6f} {y:.6f} 0.000000 {qx:.9f} {qy:.9f} {qz:.9f} {qw:.9f}")
+
+
+class TrackLogWriter:
+    """``velocity.csv`` and ``trajectory.tum`` of a tracked stream: a row of each per tracked frame.
+
+    Parameters
+    ----------
+    velocity_path, trajectory_path : path
+        The two files (:class:`VelocityWriter`, :class:`TumWriter`).
+    overwrite : bool
+        Replace existing files.
+
+    Notes
+    -----
+    :meth:`write` takes a :class:`mmbvel.tracking.TrackedFrame` (any object
+    with its ``row`` and ``timing``): the velocity row's reason is the row's
+    own when it is not valid, else what was odd about its timing (frames
+    dropped before it, a repeated stamp). The writer is also a callable of
+    the step, an output of :func:`mmbvel.tracking.run_track`.
+    """
+
+    def __init__(self, velocity_path, trajectory_path, *, overwrite: bool = False):
+        self.velocity = VelocityWriter(velocity_path, overwrite=overwrite)
+        try:
+            self.trajectory = TumWriter(trajectory_path, overwrite=overwrite)
+        except BaseException:
+            self.velocity.close()
+            raise
+
+    def write(self, step) -> None:
+        """The velocity row and the pose of one tracked frame."""
+        row = step.row
+        reason = row.reason if not row.valid else (step.timing.describe() if step.timing is not None else None)
+        self.velocity.write(row.t, row.u, row.v, row.sigma_u, row.sigma_v, row.valid, distance=row.distance,
+                            quality=row.quality, reason=reason)
+        self.trajectory.write(row.t, row.x, row.y, row.heading)
+
+    __call__ = write
+
+    def close(self) -> None:
+        """Close both files."""
+        self.velocity.close()
+        self.trajectory.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

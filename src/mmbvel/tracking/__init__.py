@@ -43,7 +43,7 @@ from ._faults import (
 )
 from ._gyro import GyroGap, GyroInterpolator, find_gyro_gaps
 from ._kalman import CHI2_2DOF_999, FilterStep, VelocityFilter, kf_predict, kf_update
-from ._stream import TrackedFrame, track_frames
+from ._stream import TrackedFrame, run_track, track_frames
 from ._tracker import ExposureCorrector, Tracker, TrackRow
 
 __all__ = [
@@ -85,6 +85,7 @@ __all__ = [
     "kf_predict",
     "kf_update",
     "lever_arm_velocity",
+    "run_track",
     "stationary_gyro_bias",
     "track_frames",
     "unbiased_yaw_rate",

@@ -4,7 +4,9 @@ What ``mmbvel track`` runs between reading its input and writing its files,
 and what any other caller (the report's drives) can run on frames it makes
 itself: the gyro's yaw rate at each frame (bridged across gaps, which are
 reported), the stationary start (the gyro's bias removed, zero-velocity
-updates), and :meth:`Tracker.process`. Pure of files.
+updates), and :meth:`Tracker.process`. :func:`run_track` is ``mmbvel
+track``'s loop: the same, each frame handed to the outputs the caller
+gives (callables; the files are theirs). Pure of files.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from ._faults import TimestampCheck, TimingFault
 from ._gyro import GyroGap, GyroInterpolator
 from ._tracker import Tracker, TrackRow
 
-__all__ = ["TrackedFrame", "track_frames"]
+__all__ = ["TrackedFrame", "run_track", "track_frames"]
 
 
 @dataclass(frozen=True)
@@ -142,3 +144,44 @@ def _track(tracker, frames, rate_at, stationary_start):
         row = tracker.process(t, frame, rate, error=error,
                               stationary=0 < stationary_start and t - t_first <= stationary_start)
         yield TrackedFrame(index, row, frame is not None, gap, fault, frame)
+
+
+def run_track(tracker: Tracker, frames: Iterable, outputs=(), *, gyro=None,
+              stationary_start: float = 0.0) -> Iterator[TrackedFrame]:
+    """``mmbvel track``'s loop: :func:`track_frames`, each frame handed to every output as it comes.
+
+    Parameters
+    ----------
+    tracker, frames, gyro, stationary_start
+        As :func:`track_frames`; ``frames`` typically a
+        :class:`mmbvel.io.Prefetcher` decoding a source ahead in a thread.
+    outputs : sequence of callable
+        Each called with every :class:`TrackedFrame`, in order, before it
+        is yielded (a :class:`mmbvel.io.TrackLogWriter` writing
+        velocity.csv and trajectory.tum, a ROS 2 bag, a CAN log, the live
+        view's state).
+
+    Yields
+    ------
+    TrackedFrame
+        Each frame, once every output has it: a caller that stops
+        iterating (Ctrl-C) leaves every output complete to that frame.
+
+    Examples
+    --------
+    >>> import mmbvel
+    >>> from mmbvel.sim import SensorConfig, MotionState, render_frame, load_texture
+    >>> tex = load_texture("polyhaven_asphalt_floor")
+    >>> sensor = SensorConfig(vc=6.944, speed_unit="m/s").with_half_stroke(40)
+    >>> frames = [(k / 30, render_frame(tex, sensor, MotionState(u=10.0, origin=(-k * 10.0 * 1000 / 30, 0.0))), None)
+    ...           for k in range(3)]
+    >>> seen = []
+    >>> steps = list(run_track(Tracker(mmbvel.Estimator(6.944, speed_unit="m/s")), frames, [seen.append]))
+    >>> len(seen), seen[-1] is steps[-1]
+    (3, True)
+    """
+    outputs = tuple(outputs)
+    for step in track_frames(tracker, frames, gyro=gyro, stationary_start=stationary_start):
+        for out in outputs:
+            out(step)
+        yield step
