@@ -62,7 +62,12 @@ def test_speed_report_checks_the_targets_and_times_independent_frames():
     assert "spectral-fit (independent frames)" in rep["methods"]
     checks = check_speed(rep)
     assert [t.split(" ")[0] for t, _ in checks] == ["combined", "spectral-fit", "spectral-fit", "memory", "cost",
-                                                    "tracking", "tracking"]
+                                                    "track's", "tracking", "tracking"]
+    # track's loop against the bare estimator on the same frames, in the same run
+    track = rep["track"]
+    assert track["frames"] == 150 and len(track["pair_ratios"]) == 7 and track["bare"] > 0 and track["track"] > 0
+    assert 0 < track["ratio"] == pytest.approx(np.median(track["pair_ratios"]))
+    assert checks[5][1] == (track["ratio"] >= 0.85) and "of the bare estimator's rate" in format_speed(rep)
     # track's loop with a ROS 2 bag and a CAN log beside it, against the bare loop, in the same run
     outs = rep["outputs"]
     assert outs["frames"] == 150 and outs["bare"] > 0 and len(outs["pair_ratios"]) == 7

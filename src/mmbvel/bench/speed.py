@@ -47,13 +47,18 @@ def make_frames(n: int = 16, shape=(192, 256), *, seed: int = 0, texture: str = 
     """
     rng = np.random.default_rng(seed)
     tex = load_texture(texture)
-    sensor = SensorConfig(vc=25.0, noise_sigma=2.0, shape=shape).with_half_stroke(40.0 * shape[1] / 256)
+    sensor = _frames_sensor(shape)
     frames = []
     steps = list(range(n)) + list(range(n - 1, -1, -1))
     for j, k in enumerate(steps):
         u = u0 + 0.25 * k
         frames.append(render_frame(tex, sensor, MotionState(u=u, v=2.0, origin=(j * 31.0, j * 7.0)), rng=rng))
     return frames
+
+
+def _frames_sensor(shape=(192, 256)) -> SensorConfig:
+    """The sensor :func:`make_frames` renders with (its exposure is what track's timing corrects for)."""
+    return SensorConfig(vc=25.0, noise_sigma=2.0, shape=shape).with_half_stroke(40.0 * shape[1] / 256)
 
 
 def time_calls(fn, frames, *, repeats: int, warmup: int = 20) -> np.ndarray:
@@ -197,9 +202,44 @@ def run_speed(
     report["references"], report["methods"] = _latencies(frames, methods, repeats)
     report["memory"] = _memory(frames, stream_frames, progress)
     report["sizes"] = _size_costs(sizes, size_repeats)
+    report["track"] = _track_costs(frames)
     report["outputs"] = _output_costs(frames)
     report["serve"] = _serve_costs(frames)
     return report
+
+
+def _track_costs(frames, *, n: int = 150, blocks: int = 7) -> dict:
+    """``mmbvel track``'s loop on a folder of PNG frames against the bare estimator on the same frames decoded.
+
+    The bare estimator is :func:`_track_estimator`'s (the one track builds
+    with its defaults: the default method, the stream's frame interval,
+    the cam's turn share learnt from the frames) calling ``estimate`` on
+    each of the folder's frames, decoded beforehand and held in memory, in
+    order. Track's loop is :func:`_track_loop`: the folder decoded ahead in
+    a thread, the fault checks, the exposure correction, the filter, a
+    100 Hz gyro log, velocity.csv and trajectory.tum. Both start fresh for
+    each block, in interleaved pairs of blocks; the ratio (track over bare)
+    is the median of the pairs'.
+    """
+    import tempfile
+    from pathlib import Path
+
+    from ..io import read_frame
+
+    rates = {"bare": [], "track": []}
+    with tempfile.TemporaryDirectory(prefix="mmbvel-speed-") as tmp:
+        folder = _png_folder(Path(tmp) / "frames", frames, n)
+        decoded = [read_frame(p) for p in sorted(folder.iterdir())]
+        for b in range(2 * blocks):
+            if b % 2 == 0:
+                estimator = _track_estimator()
+                t0 = time.perf_counter()
+                for frame in decoded:
+                    estimator.estimate(frame)
+                rates["bare"].append(n / (time.perf_counter() - t0))
+            else:
+                rates["track"].append(n / _track_loop(folder, Path(tmp) / f"out{b}"))
+    return _pair_rates(rates, "track", n)
 
 
 def _output_costs(frames, *, n: int = 150, blocks: int = 7) -> dict | None:
@@ -285,28 +325,45 @@ def _png_folder(folder, frames, n: int):
     return folder
 
 
-def _track_loop(folder, out, *, extra=(), live=None) -> float:
-    """The seconds of track's loop over ``folder`` (prefetched, filter on, velocity.csv and trajectory.tum into
-    ``out``), with the ``extra`` writers and the live view's ``live`` state fed as track feeds them."""
-    from ..io import Prefetcher, TumWriter, VelocityWriter, open_source
-    from ..tracking import Tracker, track_frames
+def _track_estimator() -> Estimator:
+    """The estimator ``mmbvel track --vc 25 --speed-unit km/h`` builds for a folder at 30 frames/s: the default
+    method, the stream's frame interval, the cam's turn share learnt from the frames (no stroke given)."""
+    return Estimator(25.0, DEFAULT_METHOD, speed_unit="km/h", frame_interval=1.0 / 30.0, learn_stroke=True)
 
-    writers = [VelocityWriter(out / "velocity.csv"), TumWriter(out / "trajectory.tum")]
-    tracker = Tracker(Estimator(25.0, DEFAULT_METHOD))
-    source = open_source(folder)
-    t0 = time.perf_counter()  # the loop alone: opening and closing a bag cost once a run (about 0.1 s)
-    with Prefetcher(source, maxsize=8) as items:
-        for step in track_frames(tracker, items):
+
+def _track_loop(folder, out, *, extra=(), live=None) -> float:
+    """The seconds of ``mmbvel track``'s loop over ``folder``, with the ``extra`` writers and the live view's
+    ``live`` state fed as track feeds them.
+
+    The loop is the command's (:func:`mmbvel.tracking.run_track`) with its
+    defaults and a sensor file's exposure: :func:`_track_estimator`, the
+    fault checks, the exposure correction (:func:`make_frames`' exposure),
+    the filter, a 100 Hz gyro log (yaw rate 0) on the frames' clock, the
+    folder decoded ahead in a thread, velocity.csv and trajectory.tum into
+    ``out``. Opening and closing the files (a bag's cost about 0.1 s, once
+    a run) are left out.
+    """
+    from ..io import Prefetcher, TrackLogWriter, open_source
+    from ..tracking import GyroInterpolator, Tracker, run_track
+
+    source = open_source(folder, 30.0)
+    logs = TrackLogWriter(out / "velocity.csv", out / "trajectory.tum")
+    tracker = Tracker(_track_estimator(), exposure=_frames_sensor().exposure)
+    t_gyro = np.arange(0.0, source.total / source.fps + 1.0, 0.01)
+    gyro = GyroInterpolator(t_gyro, np.zeros_like(t_gyro))
+    outputs = [logs] + [(lambda step, w=w: w.write(step.row.t, step.row, mps=1 / 3.6)) for w in extra]
+    if live is not None:
+        def view(step):
             row = step.row
-            writers[0].write(row.t, row.u, row.v, row.sigma_u, row.sigma_v, row.valid, distance=row.distance,
-                             quality=row.quality)
-            writers[1].write(row.t, row.x, row.y, row.heading)
-            for w in extra:
-                w.write(row.t, row, mps=1 / 3.6)
-            if live is not None:
-                live.add(row, step.frame, tracker.estimator.previous if row.raw_u is not None else None)
+            live.add(row, step.frame, tracker.estimator.previous if row.raw_u is not None else None)
+
+        outputs.append(view)
+    t0 = time.perf_counter()
+    with Prefetcher(source, maxsize=8) as items:
+        for _ in run_track(tracker, items, outputs, gyro=gyro):
+            pass
     elapsed = time.perf_counter() - t0
-    for w in writers + list(extra):
+    for w in [logs, *extra]:
         w.close()
     return elapsed
 
@@ -469,6 +526,10 @@ def check_speed(rep: dict) -> list:
     worst = max(r[k] for r in rep["sizes"] for k in r if k.endswith("_per_nlogn") and not k.startswith("rfft2")
                 and r["pixels"] >= 256 * 192)
     out.append((f"cost per n log n from 256x192 up at most {worst:.2f} x that at 256x192 <= 1.2", worst <= 1.2))
+    track = rep.get("track")
+    if track:
+        out.append((f"track's loop at {100 * track['ratio']:.0f} % of the bare estimator's rate >= 85 %",
+                    track["ratio"] >= 0.85))
     outs = rep.get("outputs")
     if outs:
         out.append((f"tracking with --rosbag-out and --can-log at {100 * outs['ratio']:.0f} % of its bare frame rate "
@@ -510,11 +571,18 @@ def format_speed(rep: dict) -> str:
     for r in rep["sizes"]:
         cells = [f"{r[k]:>10.3f} ({r[k.replace('_ms', '_per_nlogn')]:>5.2f})".rjust(22) for k in keys]
         lines.append(f"{r['size']:>10} " + " ".join(cells))
+    lines.append("")
+    track = rep.get("track")
+    if track:
+        lines.append(f"track's loop on {track['frames']} PNG frames: {track['track']:.0f} frames/s, the bare "
+                     f"estimator on them decoded {track['bare']:.0f} (medians; track's loop at "
+                     f"{100 * track['ratio']:.0f} % of the bare estimator's rate, the median of interleaved pairs' "
+                     "ratios)")
     outs = rep.get("outputs")
     if outs:
-        lines += ["", f"track's loop on {outs['frames']} PNG frames: {outs['bare']:.0f} frames/s bare, "
-                      f"{outs['with --rosbag-out and --can-log']:.0f} with a ROS 2 bag and a CAN log written "
-                      f"(medians; {100 * outs['ratio']:.0f} % the median of interleaved pairs' ratios)"]
+        lines.append(f"track's loop on {outs['frames']} PNG frames: {outs['bare']:.0f} frames/s bare, "
+                     f"{outs['with --rosbag-out and --can-log']:.0f} with a ROS 2 bag and a CAN log written "
+                     f"(medians; {100 * outs['ratio']:.0f} % the median of interleaved pairs' ratios)")
     serve = rep.get("serve")
     if serve:
         lines.append(f"track's loop on {serve['frames']} PNG frames: {serve['bare']:.0f} frames/s bare, "

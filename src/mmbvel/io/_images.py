@@ -27,20 +27,13 @@ def read_frame(path) -> np.ndarray:
     import cv2
 
     p = Path(path)
-    if not p.exists():
-        raise FrameReadError(f"no such file: {str(p)!r}")
-    if p.is_dir():
-        raise FrameReadError(f"is a directory, not an image: {str(p)!r}")
     try:
-        size = os.path.getsize(p)
-    except OSError as exc:
-        raise FrameReadError(f"cannot read {str(p)!r}: {exc.strerror}") from None
-    if size == 0:
-        raise FrameReadError(f"empty file: {str(p)!r}")
-    try:
+        # the bytes first, in one call; the checks that name what is wrong only when they are not there
         data = np.fromfile(p, dtype=np.uint8)
     except OSError as exc:
-        raise FrameReadError(f"cannot read {str(p)!r}: {exc.strerror}") from None
+        data = exc
+    if not isinstance(data, np.ndarray) or data.size == 0:
+        _unreadable(p, data)
     truncated = _looks_truncated(data)
     if truncated:
         raise FrameReadError(f"truncated {truncated} file: {str(p)!r}")
@@ -57,6 +50,21 @@ def read_frame(path) -> np.ndarray:
     if img.dtype not in (np.uint8, np.uint16):
         img = img.astype(np.float32)
     return img
+
+
+def _unreadable(p: Path, error) -> None:
+    """Raise the FrameReadError that says why ``p`` gave no bytes (``error``: the OSError of reading it, if any)."""
+    if not p.exists():
+        raise FrameReadError(f"no such file: {str(p)!r}")
+    if p.is_dir():
+        raise FrameReadError(f"is a directory, not an image: {str(p)!r}")
+    try:
+        size = os.path.getsize(p)
+    except OSError as exc:
+        raise FrameReadError(f"cannot read {str(p)!r}: {exc.strerror}") from None
+    if size == 0:
+        raise FrameReadError(f"empty file: {str(p)!r}")
+    raise FrameReadError(f"cannot read {str(p)!r}: {getattr(error, 'strerror', None) or error}")
 
 
 def write_frame(path, frame: np.ndarray) -> None:
