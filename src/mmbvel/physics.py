@@ -340,6 +340,9 @@ def velocity_while_v_changes(u, v, accel_v, exposure, vc):
     >>> round(u, 3), round(v, 4)
     (39.834, 0.9959)
     """
+    if _floats(u, v, accel_v, exposure, vc):  # a stream's frame: the same operations without numpy's fixed costs
+        f = 1.0 - accel_v * exposure / (4.0 * vc)
+        return float(u * f), float(v * f)
     f = 1.0 - np.asarray(accel_v, dtype=float) * exposure / (4.0 * vc)
     return _scalar(np.asarray(u, dtype=float) * f), _scalar(np.asarray(v, dtype=float) * f)
 
@@ -380,10 +383,18 @@ def velocity_while_speeding_up(u, v, accel, exposure, vc):
     >>> round(v, 4)
     -0.0212
     """
+    if _floats(u, v, accel, exposure, vc):  # a stream's frame: the same operations without numpy's fixed costs
+        d = accel * exposure / (4.0 * u)
+        return float(u * (1.0 + d * v / vc)), float(v - d * (vc - v * v / vc))
     u = np.asarray(u, dtype=float)
     v = np.asarray(v, dtype=float)
     d = np.asarray(accel, dtype=float) * exposure / (4.0 * u)
     return _scalar(u * (1.0 + d * v / vc)), _scalar(v - d * (vc - v * v / vc))
+
+
+def _floats(*values) -> bool:
+    """Whether every value is a float (Python's or a numpy float64, which computes alike)."""
+    return all(isinstance(x, float) for x in values)
 
 
 def _scalar(a):

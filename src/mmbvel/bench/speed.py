@@ -339,12 +339,13 @@ def _track_loop(folder, out, *, extra=(), live=None) -> float:
     defaults and a sensor file's exposure: :func:`_track_estimator`, the
     fault checks, the exposure correction (:func:`make_frames`' exposure),
     the filter, a 100 Hz gyro log (yaw rate 0) on the frames' clock, the
-    folder decoded ahead in a thread, velocity.csv and trajectory.tum into
+    folder decoded ahead in a thread (which also makes the checks of each
+    frame that need no other), velocity.csv and trajectory.tum into
     ``out``. Opening and closing the files (a bag's cost about 0.1 s, once
     a run) are left out.
     """
     from ..io import Prefetcher, TrackLogWriter, open_source
-    from ..tracking import GyroInterpolator, Tracker, run_track
+    from ..tracking import GyroInterpolator, Tracker, inspect_ahead, run_track
 
     source = open_source(folder, 30.0)
     logs = TrackLogWriter(out / "velocity.csv", out / "trajectory.tum")
@@ -359,7 +360,7 @@ def _track_loop(folder, out, *, extra=(), live=None) -> float:
 
         outputs.append(view)
     t0 = time.perf_counter()
-    with Prefetcher(source, maxsize=8) as items:
+    with Prefetcher(source, maxsize=8, prepare=inspect_ahead(tracker)) as items:
         for _ in run_track(tracker, items, outputs, gyro=gyro):
             pass
     elapsed = time.perf_counter() - t0

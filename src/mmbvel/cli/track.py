@@ -211,7 +211,7 @@ def _run(args, live) -> int:
     stats = _Stats()
     status = 0
     interrupted = False
-    frames = source if args.no_prefetch else _prefetcher(source)
+    frames = source if args.no_prefetch else _prefetcher(source, tracker)
     bar = progress(frames, desc="track", total=source.total)
     say.bar = bar
     outputs = _outputs(logs, live, bag, (can_log, can_bus), tracker, mps=mps, t_first=t_first)
@@ -456,10 +456,12 @@ def _can_output(args, flag: str, opened):
         raise UsageError(f"{flag}: {exc}") from None
 
 
-def _prefetcher(source):
+def _prefetcher(source, tracker):
+    """The source decoded ahead in a thread, which also makes the checks of each frame that need no other."""
     from ..io import Prefetcher
+    from ..tracking import inspect_ahead
 
-    return Prefetcher(source, maxsize=8)
+    return Prefetcher(source, maxsize=8, prepare=inspect_ahead(tracker))
 
 
 def _notes(say, args, source, tracker, gyro, gyro_bias) -> None:

@@ -296,6 +296,11 @@ class Prefetcher:
         and its iterator closed, in the background thread only.
     maxsize : int
         Items decoded ahead at most: the memory bound.
+    prepare : callable, optional
+        Applied to each item in the background thread; its result is the
+        item handed on (e.g. :func:`mmbvel.tracking.inspect_ahead`: the
+        checks of each frame that need no other frame, made beside the
+        estimator).
 
     Notes
     -----
@@ -312,10 +317,13 @@ class Prefetcher:
     [0, 1, 2, 3, 4]
     """
 
-    def __init__(self, iterable, *, maxsize: int = 8):
+    def __init__(self, iterable, *, maxsize: int = 8, prepare=None):
         if maxsize < 1:
             raise ValueError(f"maxsize must be at least 1, got {maxsize!r}")
+        if prepare is not None and not callable(prepare):
+            raise TypeError(f"prepare must be callable, not {type(prepare).__name__}")
         self._iterable = iterable
+        self._prepare = prepare
         self._queue: queue.Queue = queue.Queue(maxsize=maxsize)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -335,8 +343,9 @@ class Prefetcher:
         it = None
         try:
             it = iter(self._iterable)
+            prepare = self._prepare
             for item in it:
-                if not self._put(item):
+                if not self._put(item if prepare is None else prepare(item)):
                     return
             self._put(_END)
         except BaseException as exc:  # handed to the consumer, which re-raises it

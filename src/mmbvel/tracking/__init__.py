@@ -30,6 +30,7 @@ from ..kinematics import (
 from ._deadreckon import DeadReckoner, Mount
 from ._faults import (
     GYRO_RATE_LIMIT,
+    FrameInspection,
     GyroCleaning,
     OcclusionCheck,
     RepeatedFrameCheck,
@@ -43,12 +44,13 @@ from ._faults import (
 )
 from ._gyro import GyroGap, GyroInterpolator, find_gyro_gaps
 from ._kalman import CHI2_2DOF_999, FilterStep, VelocityFilter, kf_predict, kf_update
-from ._stream import TrackedFrame, run_track, track_frames
+from ._stream import TrackedFrame, inspect_ahead, run_track, track_frames
 from ._tracker import ExposureCorrector, Tracker, TrackRow
 
 __all__ = [
     "CHI2_2DOF_999",
     "GYRO_RATE_LIMIT",
+    "FrameInspection",
     "GyroCleaning",
     "OcclusionCheck",
     "RepeatedFrameCheck",
@@ -78,6 +80,7 @@ __all__ = [
     "dead_reckon",
     "find_gyro_gaps",
     "heading_from_gyro",
+    "inspect_ahead",
     "integrate_heading",
     "integrate_motion",
     "integrate_path",

@@ -34,6 +34,7 @@ from ._gyro import GyroInterpolator
 
 __all__ = [
     "GYRO_RATE_LIMIT",
+    "FrameInspection",
     "GyroCleaning",
     "OcclusionCheck",
     "RepeatedFrameCheck",
@@ -284,6 +285,22 @@ class OcclusionCheck:
         if min(nx, ny) >= self.share * f.size:
             return "a sharp outline across the frame (a lens partly covered?)"
         return None
+
+
+@dataclass(frozen=True)
+class FrameInspection:
+    """The checks of one frame that need no other frame, made ahead of tracking it (in a decoding thread).
+
+    Attributes
+    ----------
+    sigma : float
+        Its noise sigma (:func:`noise_sigma`).
+    occlusion : str or None
+        :class:`OcclusionCheck`'s verdict at that sigma.
+    """
+
+    sigma: float
+    occlusion: str | None
 
 
 @dataclass(frozen=True)

@@ -17,11 +17,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..kinematics import unbiased_yaw_rate
-from ._faults import TimestampCheck, TimingFault
+from ._faults import FrameInspection, TimestampCheck, TimingFault
 from ._gyro import GyroGap, GyroInterpolator
 from ._tracker import Tracker, TrackRow
 
-__all__ = ["TrackedFrame", "run_track", "track_frames"]
+__all__ = ["TrackedFrame", "inspect_ahead", "run_track", "track_frames"]
 
 
 @dataclass(frozen=True)
@@ -84,7 +84,8 @@ def track_frames(tracker: Tracker, frames: Iterable, *, gyro=None,
         ``(t, frame, error)`` tuples in time order, or ``(index, t, frame,
         error)`` as :func:`mmbvel.io.open_source` yields them: t in
         seconds, frame a 2-D array or None when it could not be read, error
-        why (or None).
+        why (or None); or ``(index, t, frame, error, inspection)`` with the
+        frame's :meth:`Tracker.inspect` made ahead (:func:`inspect_ahead`).
     gyro : None, mapping or callable
         The yaw rate (rad/s, counter-clockwise positive) on the frames'
         clock. A log ``{"t": ..., "yaw_rate": ...}`` is interpolated
@@ -134,14 +135,18 @@ def _track(tracker, frames, rate_at, stationary_start):
     t_first = None
     timing = TimestampCheck(getattr(tracker.estimator, "frame_interval", 1.0 / 30.0))
     for k, item in enumerate(frames):
-        index, (t, frame, error) = (item[0], item[1:]) if len(item) == 4 else (k, item)
+        inspection = None
+        if len(item) == 5:
+            index, t, frame, error, inspection = item
+        else:
+            index, (t, frame, error) = (item[0], item[1:]) if len(item) == 4 else (k, item)
         if t_first is None:
             t_first = float(t)  # 0 on a folder's clock; a bag's first image stamp
         fault = timing(t)
         if fault is not None and fault.kind == "repeated" and tracker.dead_reckoner.t is not None:
             t = max(float(t), tracker.dead_reckoner.t)  # an earlier stamp is held at the last one: time never runs back
         rate, gap = rate_at(t)
-        row = tracker.process(t, frame, rate, error=error,
+        row = tracker.process(t, frame, rate, error=error, inspection=inspection,
                               stationary=0 < stationary_start and t - t_first <= stationary_start)
         yield TrackedFrame(index, row, frame is not None, gap, fault, frame)
 
@@ -185,3 +190,28 @@ def run_track(tracker: Tracker, frames: Iterable, outputs=(), *, gyro=None,
         for out in outputs:
             out(step)
         yield step
+
+
+def inspect_ahead(tracker: Tracker):
+    """A function that adds a source's item its frame's :meth:`Tracker.inspect`, for a thread decoding ahead.
+
+    It maps ``(index, t, frame, error)`` to ``(index, t, frame, error,
+    inspection)``, which :func:`track_frames` takes: given to a
+    :class:`mmbvel.io.Prefetcher` as its ``prepare``, the checks of each
+    frame that need no other frame run in the decoding thread, beside the
+    estimator. It reads no state the tracking changes.
+
+    Examples
+    --------
+    >>> import numpy as np, mmbvel
+    >>> frame = np.full((32, 32), 100, np.uint8)
+    >>> index, t, f, error, found = inspect_ahead(Tracker(mmbvel.Estimator(25.0)))((0, 0.0, frame, None))
+    >>> found.sigma, found.occlusion
+    (0.0, None)
+    """
+    def prepare(item):
+        index, t, frame, error = item
+        inspection: FrameInspection | None = tracker.inspect(frame) if frame is not None else None
+        return index, t, frame, error, inspection
+
+    return prepare

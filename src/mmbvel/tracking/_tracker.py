@@ -14,7 +14,7 @@ import numpy as np
 from .. import physics
 from ..units import mps_per_unit
 from ._deadreckon import DeadReckoner, Mount
-from ._faults import OcclusionCheck, RepeatedFrameCheck, noise_sigma
+from ._faults import FrameInspection, OcclusionCheck, RepeatedFrameCheck, noise_sigma
 from ._kalman import VelocityFilter
 
 __all__ = ["ExposureCorrector", "TrackRow", "Tracker"]
@@ -256,8 +256,29 @@ class Tracker:
         self._repeated = RepeatedFrameCheck() if fault_checks else None
         self._occluded = OcclusionCheck() if fault_checks else None
 
+    def inspect(self, frame) -> FrameInspection | None:
+        """The fault checks of ``frame`` that need no other frame, for :meth:`process`'s ``inspection``.
+
+        Its noise sigma and the occlusion check: they touch every pixel,
+        hold no state, and run in OpenCV without the GIL, so a thread that
+        decodes frames ahead can make them too (:func:`inspect_ahead`).
+        None without fault checks or for a frame that is not 2-D.
+
+        Examples
+        --------
+        >>> import numpy as np, mmbvel
+        >>> frame = (100 + np.random.default_rng(0).normal(0, 2.0, (64, 64))).astype(np.uint8)
+        >>> found = Tracker(mmbvel.Estimator(25.0)).inspect(frame)
+        >>> round(found.sigma), found.occlusion
+        (2, None)
+        """
+        if self._occluded is None or frame is None or np.ndim(frame) != 2:
+            return None
+        sigma = noise_sigma(frame)
+        return FrameInspection(sigma, self._occluded(frame, sigma=sigma))
+
     def process(self, t: float, frame=None, yaw_rate: float = 0.0, *, error: str | None = None,
-                stationary: bool = False) -> TrackRow:
+                stationary: bool = False, inspection: FrameInspection | None = None) -> TrackRow:
         """Track one frame.
 
         Parameters
@@ -276,6 +297,8 @@ class Tracker:
             the frame is still estimated for the record (raw_u, raw_v), but
             the filter is given (0, 0) with a tight noise instead, as a
             stationary start lets an IMU do.
+        inspection : FrameInspection, optional
+            The frame's :meth:`inspect`, made ahead; made here without it.
 
         Returns
         -------
@@ -288,7 +311,7 @@ class Tracker:
             self.estimator.reset()
             self._estimator_stale = True
 
-        z, R, raw_u, raw_v, status, reason = self._measure(t, frame, yaw_rate, error)
+        z, R, raw_u, raw_v, status, reason = self._measure(t, frame, yaw_rate, error, inspection)
         if stationary:
             z = np.zeros(2)
             R = np.eye(2) * self._sigma_floor**2
@@ -308,7 +331,7 @@ class Tracker:
                         x=x, y=y, heading=heading, yaw_rate=yaw_rate, raw_u=raw_u, raw_v=raw_v, status=status, nis=nis,
                         quality=self._quality, distance=self.dead_reckoner.distance, cov_uv=cov_uv)
 
-    def _measure(self, t: float, frame, yaw_rate: float, error: str | None):
+    def _measure(self, t: float, frame, yaw_rate: float, error: str | None, inspection=None):
         """Estimate the frame and turn it into a body-frame measurement.
 
         Parameters
@@ -321,6 +344,8 @@ class Tracker:
             Yaw rate at t, rad/s, for the mount's lever-arm term.
         error : str or None
             Why the frame is None.
+        inspection : FrameInspection or None
+            The frame's :meth:`inspect`, if made ahead.
 
         Returns
         -------
@@ -342,10 +367,10 @@ class Tracker:
         if frame is None:
             return z, R, raw_u, raw_v, "unreadable", error or "no frame"
         if self._repeated is not None and np.ndim(frame) == 2:
-            sigma = noise_sigma(frame)
+            sigma = noise_sigma(frame) if inspection is None else inspection.sigma
             if self._repeated(frame, sigma=sigma):
                 return z, R, raw_u, raw_v, "repeated", "repeated frame"
-            occluded = self._occluded(frame, sigma=sigma)
+            occluded = self._occluded(frame, sigma=sigma) if inspection is None else inspection.occlusion
             if occluded:
                 return z, R, raw_u, raw_v, "invalid", occluded
         try:
