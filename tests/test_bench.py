@@ -66,7 +66,7 @@ def test_speed_report_checks_the_targets_and_times_independent_frames():
     # track's loop against the bare estimator on the same frames, in the same run
     track = rep["track"]
     assert track["frames"] == 150 and len(track["pair_ratios"]) == 7 and track["bare"] > 0 and track["track"] > 0
-    assert 0 < track["ratio"] == pytest.approx(np.median(track["pair_ratios"]))
+    assert 0 < track["ratio"] == pytest.approx(np.median(track["pair_ratios"])) and track["cpu_ratio"] > 0
     assert checks[5][1] == (track["ratio"] >= 0.85) and "of the bare estimator's rate" in format_speed(rep)
     # track's loop with a ROS 2 bag and a CAN log beside it, against the bare loop, in the same run
     outs = rep["outputs"]

@@ -7,7 +7,16 @@ import pytest
 
 from mmbvel import Estimator
 from mmbvel.bench.speed import make_frames
-from mmbvel.io import FrameReadError, TrackLogWriter, TumWriter, VelocityWriter, read_frame, read_tum, read_velocity
+from mmbvel.io import (
+    FrameReadError,
+    Prefetcher,
+    TrackLogWriter,
+    TumWriter,
+    VelocityWriter,
+    read_frame,
+    read_tum,
+    read_velocity,
+)
 from mmbvel.tracking import (
     ExposureCorrector,
     OcclusionCheck,
@@ -16,6 +25,7 @@ from mmbvel.tracking import (
     TrackedFrame,
     TimingFault,
     frame_change,
+    inspect_ahead,
     kf_update,
     noise_sigma,
     run_track,
@@ -145,3 +155,47 @@ def test_read_frame_names_what_is_wrong_with_a_file(tmp_path):
                           ("dir.png", "is a directory"), ("junk.png", "not a readable image")):
         with pytest.raises(FrameReadError, match=message):
             read_frame(tmp_path / name)
+
+
+def test_inspections_made_ahead_give_the_rows_made_without_them():
+    """Each frame's checks made in the decoding thread (inspect_ahead) change no row, stuck and covered frames too."""
+    frames = make_frames(8)
+    covered = frames[3].copy()
+    covered[40:120, 60:160] = 5
+    stream = [(k, k / 30, f, None) for k, f in enumerate(frames[:3] + [covered, frames[4], frames[4]] + frames[6:])]
+    stream.insert(7, (7, 7 / 30, None, "unreadable"))
+    stream = [(k, k / 30, f, e) for k, (_, _, f, e) in enumerate(stream)]
+    plain = [s.row for s in track_frames(Tracker(Estimator(25.0)), stream)]
+    tracker = Tracker(Estimator(25.0))
+    with Prefetcher(stream, maxsize=3, prepare=inspect_ahead(tracker)) as items:
+        ahead = [s.row for s in track_frames(tracker, items)]
+    assert ahead == plain
+    assert [r.status for r in plain][3:6] == ["invalid", "updated", "repeated"] and not plain[7].valid
+
+
+def test_prefetcher_prepares_each_item_in_its_thread_and_checks_prepare():
+    import threading
+
+    where = []
+    with Prefetcher(range(4), prepare=lambda x: (where.append(threading.current_thread().name), 2 * x)[1]) as items:
+        assert list(items) == [0, 2, 4, 6]
+    assert set(where) == {"mmbvel-prefetch"}
+    with pytest.raises(TypeError, match="prepare must be callable"):
+        Prefetcher(range(3), prepare=3)
+
+
+def test_track_writes_the_same_files_decoding_ahead_or_not(tmp_path):
+    from mmbvel.cli.main import main
+    from mmbvel.io import write_frame
+
+    folder = tmp_path / "frames"
+    for k, f in enumerate(make_frames(6)):
+        write_frame(folder / f"f{k:03d}.png", f)
+    outs = []
+    for extra in ([], ["--no-prefetch"]):
+        out = tmp_path / f"out{len(extra)}"
+        assert main(["track", str(folder), "--vc", "25", "--speed-unit", "km/h", "--exposure", "0.01152",
+                     "-o", str(out), *extra]) == 0
+        outs.append(out)
+    for name in ("velocity.csv", "trajectory.tum"):
+        assert (outs[0] / name).read_bytes() == (outs[1] / name).read_bytes()

@@ -219,7 +219,9 @@ def _track_costs(frames, *, n: int = 150, blocks: int = 7) -> dict:
     a thread, the fault checks, the exposure correction, the filter, a
     100 Hz gyro log, velocity.csv and trajectory.tum. Both start fresh for
     each block, in interleaved pairs of blocks; the ratio (track over bare)
-    is the median of the pairs'.
+    is the median of the pairs'. ``cpu_ratio`` compares the CPU time of the
+    main thread alone (the bare estimator's over track's, median of the
+    pairs'): the ratio track's loop reaches when a core of its own decodes.
     """
     import tempfile
     from pathlib import Path
@@ -227,19 +229,23 @@ def _track_costs(frames, *, n: int = 150, blocks: int = 7) -> dict:
     from ..io import read_frame
 
     rates = {"bare": [], "track": []}
+    cpu = {"bare": [], "track": []}
     with tempfile.TemporaryDirectory(prefix="mmbvel-speed-") as tmp:
         folder = _png_folder(Path(tmp) / "frames", frames, n)
         decoded = [read_frame(p) for p in sorted(folder.iterdir())]
         for b in range(2 * blocks):
             if b % 2 == 0:
                 estimator = _track_estimator()
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.thread_time()
                 for frame in decoded:
                     estimator.estimate(frame)
+                cpu["bare"].append(time.thread_time() - c0)
                 rates["bare"].append(n / (time.perf_counter() - t0))
             else:
-                rates["track"].append(n / _track_loop(folder, Path(tmp) / f"out{b}"))
-    return _pair_rates(rates, "track", n)
+                rates["track"].append(n / _track_loop(folder, Path(tmp) / f"out{b}", cpu=cpu["track"]))
+    out = _pair_rates(rates, "track", n)
+    out["cpu_ratio"] = float(np.median(np.divide(cpu["bare"], cpu["track"])))
+    return out
 
 
 def _output_costs(frames, *, n: int = 150, blocks: int = 7) -> dict | None:
@@ -331,9 +337,9 @@ def _track_estimator() -> Estimator:
     return Estimator(25.0, DEFAULT_METHOD, speed_unit="km/h", frame_interval=1.0 / 30.0, learn_stroke=True)
 
 
-def _track_loop(folder, out, *, extra=(), live=None) -> float:
+def _track_loop(folder, out, *, extra=(), live=None, cpu=None) -> float:
     """The seconds of ``mmbvel track``'s loop over ``folder``, with the ``extra`` writers and the live view's
-    ``live`` state fed as track feeds them.
+    ``live`` state fed as track feeds them; the main thread's CPU seconds appended to the list ``cpu``, if given.
 
     The loop is the command's (:func:`mmbvel.tracking.run_track`) with its
     defaults and a sensor file's exposure: :func:`_track_estimator`, the
@@ -359,11 +365,13 @@ def _track_loop(folder, out, *, extra=(), live=None) -> float:
             live.add(row, step.frame, tracker.estimator.previous if row.raw_u is not None else None)
 
         outputs.append(view)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     with Prefetcher(source, maxsize=8, prepare=inspect_ahead(tracker)) as items:
         for _ in run_track(tracker, items, outputs, gyro=gyro):
             pass
     elapsed = time.perf_counter() - t0
+    if cpu is not None:
+        cpu.append(time.thread_time() - c0)
     for w in [logs, *extra]:
         w.close()
     return elapsed
@@ -578,7 +586,8 @@ def format_speed(rep: dict) -> str:
         lines.append(f"track's loop on {track['frames']} PNG frames: {track['track']:.0f} frames/s, the bare "
                      f"estimator on them decoded {track['bare']:.0f} (medians; track's loop at "
                      f"{100 * track['ratio']:.0f} % of the bare estimator's rate, the median of interleaved pairs' "
-                     "ratios)")
+                     f"ratios); by CPU time a frame of the main thread alone, {100 * track['cpu_ratio']:.0f} % "
+                     "(the ratio with a core of its own for the decoding)")
     outs = rep.get("outputs")
     if outs:
         lines.append(f"track's loop on {outs['frames']} PNG frames: {outs['bare']:.0f} frames/s bare, "
