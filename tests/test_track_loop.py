@@ -32,7 +32,7 @@ from mmbvel.tracking import (
     sharp_edge_counts,
     track_frames,
 )
-from mmbvel.tracking._tracker import _theil_sen_slope
+from mmbvel.tracking._tracker import _theil_sen_slopes
 
 
 def _eight_bit_frames():
@@ -67,14 +67,16 @@ def test_the_checks_still_find_a_stuck_frame_and_a_covered_lens_in_8_bits():
     assert OcclusionCheck()(covered) is not None and OcclusionCheck()(f) is None
 
 
-def test_theil_sen_slope_is_numpys_median_of_the_pairwise_slopes():
+def test_theil_sen_slopes_are_numpys_medians_of_the_pairwise_slopes():
     rng = np.random.default_rng(4)
     for n in range(2, 14):
         t = np.sort(rng.random(n)) * 0.3 + 10.0
-        c = rng.normal(40.0, 5.0, n)
+        u, v = rng.normal(40.0, 5.0, n), rng.normal(0.0, 2.0, n)
         i, j = np.triu_indices(n, 1)
-        assert _theil_sen_slope(tuple(t), tuple(c)) == float(np.median((c[j] - c[i]) / (t[j] - t[i])))
-    assert math.isnan(_theil_sen_slope((0.0, 0.1, 0.2), (1.0, math.nan, 2.0)))
+        expected = tuple(float(np.median((c[j] - c[i]) / (t[j] - t[i]))) for c in (u, v))
+        assert _theil_sen_slopes([(float(a), float(b), float(c)) for a, b, c in zip(t, u, v)]) == expected
+    du, dv = _theil_sen_slopes([(0.0, 1.0, 0.0), (0.1, math.nan, 1.0), (0.2, 2.0, 2.0)])
+    assert math.isnan(du) and dv == 10.0
 
 
 def test_exposure_correction_leans_v_back_while_u_grows():

@@ -313,6 +313,14 @@ class VelocityWriter(_LineWriter):
     def write(self, t, u, v, sigma_u, sigma_v, valid: bool, *, distance: float = math.nan,
               quality: float | None = None, reason: str | None = None) -> None:
         """One row; the slip angle is atan2(v, u) of a valid row, ``reason`` quoted as CSV quotes text."""
+        if valid and quality is not None:
+            numbers = (t, u, v, sigma_u, sigma_v, distance, quality)
+            if all(type(x) is float and math.isfinite(x) for x in numbers):
+                # a valid row of finite floats, as the cells below format it, in one formatting
+                slip = math.degrees(math.atan2(v, u))
+                line = _VALID_ROW % (t, u, v, sigma_u, sigma_v, slip, distance, quality)
+                self._write(line + _text_cell(reason))
+                return
         cells = [_cell(t, "%.6f")]
         for x in (u, v, sigma_u, sigma_v):
             cells.append("" if (x is None or not valid) else _cell(x, "%.6g"))
@@ -321,6 +329,9 @@ class VelocityWriter(_LineWriter):
         cells += [_cell(slip, "%.6g"), _cell(distance, "%.6f"), _cell(math.nan if quality is None else quality, "%.4g")]
         cells.append(_text_cell(reason))
         self._write(",".join(cells))
+
+
+_VALID_ROW = "%.6f,%.6g,%.6g,%.6g,%.6g,true,%.6g,%.6f,%.4g,"
 
 
 def _text_cell(text: str | None) -> str:

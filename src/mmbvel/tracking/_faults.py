@@ -181,14 +181,23 @@ class RepeatedFrameCheck:
             raise ValueError(f"ratio must be positive, got {ratio!r}")
         self.ratio = float(ratio)
         self._previous = None
+        self._previous_sample = None
 
     def __call__(self, frame, *, sigma: float | None = None) -> bool:
         """True when ``frame`` repeats the last frame given (which it then stays); ``sigma`` its noise if known."""
         f = np.asarray(frame)
+        # an 8-bit frame's every other row and column, kept for the next frame's comparison: made once a frame
+        sample = np.ascontiguousarray(f[::2, ::2]) if f.dtype == np.uint8 and f.ndim == 2 and f.size else None
         previous, self._previous = self._previous, f
+        previous_sample, self._previous_sample = self._previous_sample, sample
         if previous is None:
             return False
-        change = frame_change(f, previous, step=2)
+        if sample is not None and previous_sample is not None and previous.shape == f.shape:
+            import cv2
+
+            change = float(cv2.norm(sample, previous_sample, cv2.NORM_L1)) / sample.size  # frame_change's number
+        else:
+            change = frame_change(f, previous, step=2)
         if change == 0.0:
             return True
         if not math.isfinite(change):
@@ -197,7 +206,7 @@ class RepeatedFrameCheck:
 
     def reset(self) -> None:
         """Forget the last frame (after an unreadable one, the next is compared with nothing)."""
-        self._previous = None
+        self._previous = self._previous_sample = None
 
 
 def sharp_edge_counts(frame, threshold: float, *, step: int = 1) -> tuple[int, int]:

@@ -9,6 +9,7 @@ turn.
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -113,12 +114,14 @@ class GyroInterpolator:
         if not max_gap_periods > 1:
             raise ValueError(f"max_gap_periods must exceed 1, got {max_gap_periods!r}")
         self.t, self.yaw_rate = t, r
+        self._t_list, self._rate_list = t.tolist(), r.tolist()  # a frame's look-up in Python floats: no numpy calls
         self.max_gap_periods = float(max_gap_periods)
         self.period = float(np.median(np.diff(t)))
         self.gaps = find_gyro_gaps(t, max_gap_periods=max_gap_periods)
         self._limit = self.max_gap_periods * self.period
         d = np.asarray(dropped, dtype=float).ravel()
         self._dropped = np.sort(d[np.isfinite(d)])
+        self._dropped_list = self._dropped.tolist()
         for a in self._dropped:
             i = int(np.searchsorted(t, a))
             if 0 < i < t.size and (float(t[i - 1]), float(t[i])) not in self.gaps:
@@ -141,22 +144,23 @@ class GyroInterpolator:
         gap : GyroGap or None
         """
         t = float(t)
-        ts = self.t
+        ts, rates = self._t_list, self._rate_list
         # a tiny tolerance: frame and gyro clocks that share the start must not flag frame 0
         eps = 1e-9 * max(1.0, abs(t))
         if t < ts[0] - eps:
-            return float(self.yaw_rate[0]), GyroGap(-math.inf, float(ts[0]), "before")
+            return rates[0], GyroGap(-math.inf, ts[0], "before")
         if t > ts[-1] + eps:
-            return float(self.yaw_rate[-1]), GyroGap(float(ts[-1]), math.inf, "after")
-        i = int(np.searchsorted(ts, t, side="right")) - 1
-        i = min(max(i, 0), ts.size - 2)
-        t0, t1 = float(ts[i]), float(ts[i + 1])
-        r0, r1 = float(self.yaw_rate[i]), float(self.yaw_rate[i + 1])
+            return rates[-1], GyroGap(ts[-1], math.inf, "after")
+        i = bisect.bisect_right(ts, t) - 1
+        i = min(max(i, 0), len(ts) - 2)
+        t0, t1 = ts[i], ts[i + 1]
+        r0, r1 = rates[i], rates[i + 1]
         w = min(max((t - t0) / (t1 - t0), 0.0), 1.0)
         rate = r0 + w * (r1 - r0)
         gap = None
         if t0 + eps < t < t1 - eps:
-            j = int(np.searchsorted(self._dropped, t0, side="right"))
-            if t1 - t0 > self._limit or (j < self._dropped.size and self._dropped[j] < t1):
+            dropped = self._dropped_list
+            j = bisect.bisect_right(dropped, t0)
+            if t1 - t0 > self._limit or (j < len(dropped) and dropped[j] < t1):
                 gap = GyroGap(t0, t1, "gap")
         return rate, gap

@@ -146,8 +146,7 @@ class ExposureCorrector:
         self._recent = recent
         du = dv = 0.0
         if len(recent) >= _ACCEL_MIN_FRAMES and recent[-1][0] - recent[0][0] >= 0.5 * _ACCEL_WINDOW:
-            ts, us, vs = zip(*recent)
-            du, dv = (min(max(_theil_sen_slope(ts, c), -self._a_max), self._a_max) for c in (us, vs))
+            du, dv = (min(max(slope, -self._a_max), self._a_max) for slope in _theil_sen_slopes(recent))
         if u >= _ACCEL_MIN_U * vc and du != 0.0:
             u, v = physics.velocity_while_speeding_up(u, v, du, T, vc)
         if dv != 0.0:
@@ -155,19 +154,32 @@ class ExposureCorrector:
         return float(u), float(v)
 
 
-def _theil_sen_slope(t, c) -> float:
-    """The median of the slopes ``(c_j - c_i) / (t_j - t_i)`` of all pairs i < j (NaN if any is NaN).
+def _theil_sen_slopes(samples) -> tuple[float, float]:
+    """The medians of the slopes of u and of v over all pairs i < j of ``(t, u, v)`` samples (NaN if one is NaN).
 
-    In Python floats: a window holds about ten frames, whose 45 slopes
+    In Python floats: a window holds about ten frames, whose 45 pairs
     numpy's fixed costs would make five times dearer; the same operations
-    in the same precision give the same number as ``np.median``.
+    in the same precision give the same numbers as ``np.median``.
     """
-    n = len(t)
-    slopes = sorted((c[j] - c[i]) / (t[j] - t[i]) for i in range(n - 1) for j in range(i + 1, n))
-    m = len(slopes)
-    if any(s != s for s in slopes):
+    n = len(samples)
+    su, sv = [], []
+    for i in range(n - 1):
+        ti, ui, vi = samples[i]
+        for j in range(i + 1, n):
+            tj, uj, vj = samples[j]
+            dt = tj - ti
+            su.append((uj - ui) / dt)
+            sv.append((vj - vi) / dt)
+    return _median(su), _median(sv)
+
+
+def _median(values: list) -> float:
+    """``np.median`` of a list of floats: the middle one, or the mean of the middle two (NaN if one is NaN)."""
+    if any(x != x for x in values):
         return math.nan
-    return slopes[m // 2] if m % 2 else (slopes[m // 2 - 1] + slopes[m // 2]) / 2
+    values.sort()
+    m = len(values)
+    return values[m // 2] if m % 2 else (values[m // 2 - 1] + values[m // 2]) / 2
 
 
 class Tracker:
