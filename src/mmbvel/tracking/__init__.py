@@ -1,8 +1,10 @@
 """The tracking layer: a velocity filter, the camera mount, gyro heading and dead reckoning over a frame stream.
 
-Pure maths (numpy only, no files): :class:`Tracker` turns frames and yaw
-rates into :class:`TrackRow` s, :func:`track_frames` runs it over a stream;
-``mmbvel track`` does the reading and writing. The kinematics (heading, dead
+Pure maths (numpy, and OpenCV's integer arithmetic for the fault checks of
+8-bit frames; no files): :class:`Tracker` turns frames and yaw rates into
+:class:`TrackRow` s, :func:`track_frames` runs it over a stream,
+:func:`run_track` hands each frame to the outputs a caller gives; ``mmbvel
+track`` does the reading and writing. The kinematics (heading, dead
 reckoning, lever arm, gyro bias) are :mod:`mmbvel.kinematics`'s, re-exported
 here. The paper integrates the MMB velocity with a MEMS gyro in Sec.
 V-E-4; the filter's process noise follows its vehicle-dynamics bounds (Sec.
