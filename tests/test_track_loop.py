@@ -201,3 +201,10 @@ def test_track_writes_the_same_files_decoding_ahead_or_not(tmp_path):
         outs.append(out)
     for name in ("velocity.csv", "trajectory.tum"):
         assert (outs[0] / name).read_bytes() == (outs[1] / name).read_bytes()
+
+
+def test_single_thread_pins_the_loaded_openblas_without_threadpoolctl():
+    from mmbvel.bench.speed import _openblas_single_thread, single_thread
+
+    single_thread()
+    assert _openblas_single_thread() >= 0

@@ -26,7 +26,14 @@ SIZES = ((128, 96), (256, 192), (512, 384), (1024, 768))
 
 
 def single_thread() -> None:
-    """Pin OpenCV and the FFT to one thread (scipy.fft already uses workers=1 here)."""
+    """Pin OpenCV, the FFT and the BLAS to one thread (scipy.fft already uses workers=1 here).
+
+    The BLAS through threadpoolctl when it is installed, else through
+    OpenBLAS's own ``set_num_threads`` in the libraries this process has
+    loaded: a threaded matrix product waits for a busy second core (on a
+    shared 2-core machine the default method's frame took ten times as
+    long).
+    """
     import cv2
 
     cv2.setNumThreads(1)
@@ -35,7 +42,32 @@ def single_thread() -> None:
 
         threadpool_limits(1)
     except ImportError:
-        pass
+        _openblas_single_thread()
+
+
+def _openblas_single_thread() -> int:
+    """Set every loaded OpenBLAS to one thread by its ``set_num_threads``; how many were set (Linux only)."""
+    import ctypes
+
+    try:
+        with open("/proc/self/maps") as fh:
+            libs = {line.split()[-1] for line in fh if "openblas" in line.lower() and ".so" in line}
+    except OSError:
+        return 0
+    done = 0
+    for path in sorted(libs):
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for name in ("openblas_set_num_threads", "scipy_openblas_set_num_threads64_", "openblas_set_num_threads64_",
+                     "scipy_openblas_set_num_threads"):
+            fn = getattr(lib, name, None)
+            if fn is not None:
+                fn(1)
+                done += 1
+                break
+    return done
 
 
 def make_frames(n: int = 16, shape=(192, 256), *, seed: int = 0, texture: str = "polyhaven_asphalt_02", u0: float = 50.0):
