@@ -62,7 +62,8 @@ def test_speed_report_checks_the_targets_and_times_independent_frames():
     assert "spectral-fit (independent frames)" in rep["methods"]
     checks = check_speed(rep)
     assert [t.split(" ")[0] for t, _ in checks] == ["combined", "spectral-fit", "spectral-fit", "drive:", "drive:",
-                                                    "drive:", "drive:", "memory", "cost", "tracking", "tracking"]
+                                                    "drive:", "drive:", "memory", "cost", "track's", "tracking",
+                                                    "tracking"]
     # a rendered drive's frames too: the stream, a frame with no history, the one-shot call, combined
     drive = rep["drive"]
     names = drive["keys"]
@@ -73,6 +74,11 @@ def test_speed_report_checks_the_targets_and_times_independent_frames():
             st["mean_ms"] / drive["references"]["phaseCorrelate (frame pair)"]["mean_ms"])
     one = drive["methods"][names["one-shot"]]
     assert checks[5][1] == (one["x_no_history"] <= 1.15) and "a rendered drive (48 frames" in format_speed(rep)
+    # track's loop against the bare estimator on the same frames, in the same run
+    track = rep["track"]
+    assert track["frames"] == 150 and len(track["pair_ratios"]) == 7 and track["bare"] > 0 and track["track"] > 0
+    assert 0 < track["ratio"] == pytest.approx(np.median(track["pair_ratios"])) and track["cpu_ratio"] > 0
+    assert checks[9][1] == (track["ratio"] >= 0.85) and "of the bare estimator's rate" in format_speed(rep)
     # track's loop with a ROS 2 bag and a CAN log beside it, against the bare loop, in the same run
     outs = rep["outputs"]
     assert outs["frames"] == 150 and outs["bare"] > 0 and len(outs["pair_ratios"]) == 7

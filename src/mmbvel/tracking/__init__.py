@@ -1,8 +1,10 @@
 """The tracking layer: a velocity filter, the camera mount, gyro heading and dead reckoning over a frame stream.
 
-Pure maths (numpy only, no files): :class:`Tracker` turns frames and yaw
-rates into :class:`TrackRow` s, :func:`track_frames` runs it over a stream;
-``mmbvel track`` does the reading and writing. The kinematics (heading, dead
+Pure maths (numpy, and OpenCV's integer arithmetic for the fault checks of
+8-bit frames; no files): :class:`Tracker` turns frames and yaw rates into
+:class:`TrackRow` s, :func:`track_frames` runs it over a stream,
+:func:`run_track` hands each frame to the outputs a caller gives; ``mmbvel
+track`` does the reading and writing. The kinematics (heading, dead
 reckoning, lever arm, gyro bias) are :mod:`mmbvel.kinematics`'s, re-exported
 here. The paper integrates the MMB velocity with a MEMS gyro in Sec.
 V-E-4; the filter's process noise follows its vehicle-dynamics bounds (Sec.
@@ -30,6 +32,7 @@ from ..kinematics import (
 from ._deadreckon import DeadReckoner, Mount
 from ._faults import (
     GYRO_RATE_LIMIT,
+    FrameInspection,
     GyroCleaning,
     OcclusionCheck,
     RepeatedFrameCheck,
@@ -43,12 +46,13 @@ from ._faults import (
 )
 from ._gyro import GyroGap, GyroInterpolator, find_gyro_gaps
 from ._kalman import CHI2_2DOF_999, FilterStep, VelocityFilter, kf_predict, kf_update
-from ._stream import TrackedFrame, track_frames
+from ._stream import TrackedFrame, inspect_ahead, run_track, track_frames
 from ._tracker import ExposureCorrector, Tracker, TrackRow
 
 __all__ = [
     "CHI2_2DOF_999",
     "GYRO_RATE_LIMIT",
+    "FrameInspection",
     "GyroCleaning",
     "OcclusionCheck",
     "RepeatedFrameCheck",
@@ -78,6 +82,7 @@ __all__ = [
     "dead_reckon",
     "find_gyro_gaps",
     "heading_from_gyro",
+    "inspect_ahead",
     "integrate_heading",
     "integrate_motion",
     "integrate_path",
@@ -85,6 +90,7 @@ __all__ = [
     "kf_predict",
     "kf_update",
     "lever_arm_velocity",
+    "run_track",
     "stationary_gyro_bias",
     "track_frames",
     "unbiased_yaw_rate",

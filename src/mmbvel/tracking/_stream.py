@@ -4,7 +4,9 @@ What ``mmbvel track`` runs between reading its input and writing its files,
 and what any other caller (the report's drives) can run on frames it makes
 itself: the gyro's yaw rate at each frame (bridged across gaps, which are
 reported), the stationary start (the gyro's bias removed, zero-velocity
-updates), and :meth:`Tracker.process`. Pure of files.
+updates), and :meth:`Tracker.process`. :func:`run_track` is ``mmbvel
+track``'s loop: the same, each frame handed to the outputs the caller
+gives (callables; the files are theirs). Pure of files.
 """
 
 from __future__ import annotations
@@ -15,11 +17,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..kinematics import unbiased_yaw_rate
-from ._faults import TimestampCheck, TimingFault
+from ._faults import FrameInspection, TimestampCheck, TimingFault
 from ._gyro import GyroGap, GyroInterpolator
 from ._tracker import Tracker, TrackRow
 
-__all__ = ["TrackedFrame", "track_frames"]
+__all__ = ["TrackedFrame", "inspect_ahead", "run_track", "track_frames"]
 
 
 @dataclass(frozen=True)
@@ -82,7 +84,8 @@ def track_frames(tracker: Tracker, frames: Iterable, *, gyro=None,
         ``(t, frame, error)`` tuples in time order, or ``(index, t, frame,
         error)`` as :func:`mmbvel.io.open_source` yields them: t in
         seconds, frame a 2-D array or None when it could not be read, error
-        why (or None).
+        why (or None); or ``(index, t, frame, error, inspection)`` with the
+        frame's :meth:`Tracker.inspect` made ahead (:func:`inspect_ahead`).
     gyro : None, mapping or callable
         The yaw rate (rad/s, counter-clockwise positive) on the frames'
         clock. A log ``{"t": ..., "yaw_rate": ...}`` is interpolated
@@ -132,13 +135,83 @@ def _track(tracker, frames, rate_at, stationary_start):
     t_first = None
     timing = TimestampCheck(getattr(tracker.estimator, "frame_interval", 1.0 / 30.0))
     for k, item in enumerate(frames):
-        index, (t, frame, error) = (item[0], item[1:]) if len(item) == 4 else (k, item)
+        inspection = None
+        if len(item) == 5:
+            index, t, frame, error, inspection = item
+        else:
+            index, (t, frame, error) = (item[0], item[1:]) if len(item) == 4 else (k, item)
         if t_first is None:
             t_first = float(t)  # 0 on a folder's clock; a bag's first image stamp
         fault = timing(t)
         if fault is not None and fault.kind == "repeated" and tracker.dead_reckoner.t is not None:
             t = max(float(t), tracker.dead_reckoner.t)  # an earlier stamp is held at the last one: time never runs back
         rate, gap = rate_at(t)
-        row = tracker.process(t, frame, rate, error=error,
+        row = tracker.process(t, frame, rate, error=error, inspection=inspection,
                               stationary=0 < stationary_start and t - t_first <= stationary_start)
         yield TrackedFrame(index, row, frame is not None, gap, fault, frame)
+
+
+def run_track(tracker: Tracker, frames: Iterable, outputs=(), *, gyro=None,
+              stationary_start: float = 0.0) -> Iterator[TrackedFrame]:
+    """``mmbvel track``'s loop: :func:`track_frames`, each frame handed to every output as it comes.
+
+    Parameters
+    ----------
+    tracker, frames, gyro, stationary_start
+        As :func:`track_frames`; ``frames`` typically a
+        :class:`mmbvel.io.Prefetcher` decoding a source ahead in a thread.
+    outputs : sequence of callable
+        Each called with every :class:`TrackedFrame`, in order, before it
+        is yielded (a :class:`mmbvel.io.TrackLogWriter` writing
+        velocity.csv and trajectory.tum, a ROS 2 bag, a CAN log, the live
+        view's state).
+
+    Yields
+    ------
+    TrackedFrame
+        Each frame, once every output has it: a caller that stops
+        iterating (Ctrl-C) leaves every output complete to that frame.
+
+    Examples
+    --------
+    >>> import mmbvel
+    >>> from mmbvel.sim import SensorConfig, MotionState, render_frame, load_texture
+    >>> tex = load_texture("polyhaven_asphalt_floor")
+    >>> sensor = SensorConfig(vc=6.944, speed_unit="m/s").with_half_stroke(40)
+    >>> frames = [(k / 30, render_frame(tex, sensor, MotionState(u=10.0, origin=(-k * 10.0 * 1000 / 30, 0.0))), None)
+    ...           for k in range(3)]
+    >>> seen = []
+    >>> steps = list(run_track(Tracker(mmbvel.Estimator(6.944, speed_unit="m/s")), frames, [seen.append]))
+    >>> len(seen), seen[-1] is steps[-1]
+    (3, True)
+    """
+    outputs = tuple(outputs)
+    for step in track_frames(tracker, frames, gyro=gyro, stationary_start=stationary_start):
+        for out in outputs:
+            out(step)
+        yield step
+
+
+def inspect_ahead(tracker: Tracker):
+    """A function that adds a source's item its frame's :meth:`Tracker.inspect`, for a thread decoding ahead.
+
+    It maps ``(index, t, frame, error)`` to ``(index, t, frame, error,
+    inspection)``, which :func:`track_frames` takes: given to a
+    :class:`mmbvel.io.Prefetcher` as its ``prepare``, the checks of each
+    frame that need no other frame run in the decoding thread, beside the
+    estimator. It reads no state the tracking changes.
+
+    Examples
+    --------
+    >>> import numpy as np, mmbvel
+    >>> frame = np.full((32, 32), 100, np.uint8)
+    >>> index, t, f, error, found = inspect_ahead(Tracker(mmbvel.Estimator(25.0)))((0, 0.0, frame, None))
+    >>> found.sigma, found.occlusion
+    (0.0, None)
+    """
+    def prepare(item):
+        index, t, frame, error = item
+        inspection: FrameInspection | None = tracker.inspect(frame) if frame is not None else None
+        return index, t, frame, error, inspection
+
+    return prepare

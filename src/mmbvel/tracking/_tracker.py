@@ -14,7 +14,7 @@ import numpy as np
 from .. import physics
 from ..units import mps_per_unit
 from ._deadreckon import DeadReckoner, Mount
-from ._faults import OcclusionCheck, RepeatedFrameCheck, noise_sigma
+from ._faults import FrameInspection, OcclusionCheck, RepeatedFrameCheck, noise_sigma
 from ._kalman import VelocityFilter
 
 __all__ = ["ExposureCorrector", "TrackRow", "Tracker"]
@@ -140,20 +140,46 @@ class ExposureCorrector:
     def correct(self, t: float, u: float, v: float) -> tuple[float, float]:
         """The image velocity (u, v) of the frame at time t, corrected for the speed change during its exposure."""
         vc, T = self.vc, self.exposure
+        t = float(t)
         recent = [r for r in self._recent if t - r[0] <= _ACCEL_WINDOW and r[0] < t]
-        recent.append((t, u, v))
+        recent.append((t, float(u), float(v)))
         self._recent = recent
         du = dv = 0.0
         if len(recent) >= _ACCEL_MIN_FRAMES and recent[-1][0] - recent[0][0] >= 0.5 * _ACCEL_WINDOW:
-            ts, us, vs = np.array(recent).T
-            i, j = np.triu_indices(ts.size, 1)
-            du, dv = (min(max(float(np.median((c[j] - c[i]) / (ts[j] - ts[i]))), -self._a_max), self._a_max)
-                      for c in (us, vs))
+            du, dv = (min(max(slope, -self._a_max), self._a_max) for slope in _theil_sen_slopes(recent))
         if u >= _ACCEL_MIN_U * vc and du != 0.0:
             u, v = physics.velocity_while_speeding_up(u, v, du, T, vc)
         if dv != 0.0:
             u, v = physics.velocity_while_v_changes(u, v, dv, T, vc)
         return float(u), float(v)
+
+
+def _theil_sen_slopes(samples) -> tuple[float, float]:
+    """The medians of the slopes of u and of v over all pairs i < j of ``(t, u, v)`` samples (NaN if one is NaN).
+
+    In Python floats: a window holds about ten frames, whose 45 pairs
+    numpy's fixed costs would make five times dearer; the same operations
+    in the same precision give the same numbers as ``np.median``.
+    """
+    n = len(samples)
+    su, sv = [], []
+    for i in range(n - 1):
+        ti, ui, vi = samples[i]
+        for j in range(i + 1, n):
+            tj, uj, vj = samples[j]
+            dt = tj - ti
+            su.append((uj - ui) / dt)
+            sv.append((vj - vi) / dt)
+    return _median(su), _median(sv)
+
+
+def _median(values: list) -> float:
+    """``np.median`` of a list of floats: the middle one, or the mean of the middle two (NaN if one is NaN)."""
+    if any(x != x for x in values):
+        return math.nan
+    values.sort()
+    m = len(values)
+    return values[m // 2] if m % 2 else (values[m // 2 - 1] + values[m // 2]) / 2
 
 
 class Tracker:
@@ -242,8 +268,29 @@ class Tracker:
         self._repeated = RepeatedFrameCheck() if fault_checks else None
         self._occluded = OcclusionCheck() if fault_checks else None
 
+    def inspect(self, frame) -> FrameInspection | None:
+        """The fault checks of ``frame`` that need no other frame, for :meth:`process`'s ``inspection``.
+
+        Its noise sigma and the occlusion check: they touch every pixel,
+        hold no state, and run in OpenCV without the GIL, so a thread that
+        decodes frames ahead can make them too (:func:`inspect_ahead`).
+        None without fault checks or for a frame that is not 2-D.
+
+        Examples
+        --------
+        >>> import numpy as np, mmbvel
+        >>> frame = (100 + np.random.default_rng(0).normal(0, 2.0, (64, 64))).astype(np.uint8)
+        >>> found = Tracker(mmbvel.Estimator(25.0)).inspect(frame)
+        >>> round(found.sigma), found.occlusion
+        (2, None)
+        """
+        if self._occluded is None or frame is None or np.ndim(frame) != 2:
+            return None
+        sigma = noise_sigma(frame)
+        return FrameInspection(sigma, self._occluded(frame, sigma=sigma))
+
     def process(self, t: float, frame=None, yaw_rate: float = 0.0, *, error: str | None = None,
-                stationary: bool = False) -> TrackRow:
+                stationary: bool = False, inspection: FrameInspection | None = None) -> TrackRow:
         """Track one frame.
 
         Parameters
@@ -262,6 +309,8 @@ class Tracker:
             the frame is still estimated for the record (raw_u, raw_v), but
             the filter is given (0, 0) with a tight noise instead, as a
             stationary start lets an IMU do.
+        inspection : FrameInspection, optional
+            The frame's :meth:`inspect`, made ahead; made here without it.
 
         Returns
         -------
@@ -274,7 +323,7 @@ class Tracker:
             self.estimator.reset()
             self._estimator_stale = True
 
-        z, R, raw_u, raw_v, status, reason = self._measure(t, frame, yaw_rate, error)
+        z, R, raw_u, raw_v, status, reason = self._measure(t, frame, yaw_rate, error, inspection)
         if stationary:
             z = np.zeros(2)
             R = np.eye(2) * self._sigma_floor**2
@@ -294,7 +343,7 @@ class Tracker:
                         x=x, y=y, heading=heading, yaw_rate=yaw_rate, raw_u=raw_u, raw_v=raw_v, status=status, nis=nis,
                         quality=self._quality, distance=self.dead_reckoner.distance, cov_uv=cov_uv)
 
-    def _measure(self, t: float, frame, yaw_rate: float, error: str | None):
+    def _measure(self, t: float, frame, yaw_rate: float, error: str | None, inspection=None):
         """Estimate the frame and turn it into a body-frame measurement.
 
         Parameters
@@ -307,6 +356,8 @@ class Tracker:
             Yaw rate at t, rad/s, for the mount's lever-arm term.
         error : str or None
             Why the frame is None.
+        inspection : FrameInspection or None
+            The frame's :meth:`inspect`, if made ahead.
 
         Returns
         -------
@@ -328,10 +379,10 @@ class Tracker:
         if frame is None:
             return z, R, raw_u, raw_v, "unreadable", error or "no frame"
         if self._repeated is not None and np.ndim(frame) == 2:
-            sigma = noise_sigma(frame)
+            sigma = noise_sigma(frame) if inspection is None else inspection.sigma
             if self._repeated(frame, sigma=sigma):
                 return z, R, raw_u, raw_v, "repeated", "repeated frame"
-            occluded = self._occluded(frame, sigma=sigma)
+            occluded = self._occluded(frame, sigma=sigma) if inspection is None else inspection.occlusion
             if occluded:
                 return z, R, raw_u, raw_v, "invalid", occluded
         try:
