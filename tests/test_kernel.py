@@ -67,6 +67,24 @@ def test_model_power_and_gradient_against_float64(theta):
     assert _rel(G, G64) < 5e-6 and _rel(dG, dG64) < 3e-4
 
 
+@pytest.mark.parametrize("blur", [True, False])
+@pytest.mark.parametrize("phase,share,n_turn", [(0.0, 0.1, 6), (0.3, 0.15, 3), (0.0, 0.0, 3)])
+def test_a_cams_model_power_and_gradient_match_the_numpy_path(numpy_path, blur, phase, share, n_turn):
+    pr = _problem(seed=2, blur=blur)
+    pieces = M.stroke_pieces(phase, share, n_turn=n_turn)
+    th = np.array([45.0, -6.0, 38.0])
+    numpy_path(False)
+    fast = pr.power(th, pieces, True)
+    fast_g = pr.power(th, pieces, False)
+    numpy_path(True)
+    slow = pr.power(th, pieces, True)
+    assert _rel(fast[0], slow[0]) < 1e-5 and _rel(fast_g[0], slow[0]) < 1e-5 and fast_g[1] is None
+    assert _rel(fast[1], slow[1]) < 5e-4
+    if not blur:  # and against psf_power's float64 path
+        G64, dG64 = M.psf_power(pr.kx.astype(float), pr.ky.astype(float), *th, *pieces, jacobian=True)
+        assert _rel(fast[0], G64) < 1e-5 and _rel(fast[1], dG64) < 3e-4
+
+
 def test_fisher_information_and_levels_match_the_numpy_path(numpy_path):
     pr = _problem(seed=3)
     th = np.array([40.0, 5.0, 45.0])
@@ -115,3 +133,5 @@ def test_bad_buffers_are_refused():
         KERNEL.v_power(kx, kx, [], 1.0, 0.0, 2.0, np.empty(10, np.float32), None)
     with pytest.raises(ValueError, match="float32"):
         KERNEL.v_power(kx, kx, [(0.0, 0.0)], 1.0, 0.0, 2.0, np.empty(9, np.float32), None)
+    with pytest.raises(ValueError, match="as many s as f"):
+        KERNEL.pieces_power(kx, kx, [(0.0, 0.0)], 1.0, 0.0, 2.0, [0.5, 0.5], [1.0], np.empty(10, np.float32), None)

@@ -84,6 +84,55 @@ static void v_point_jac(const float *restrict kx, const float *restrict ky, Py_s
     }
 }
 
+/* One piece of a piecewise-linear stroke at one cubature point, added into the sums of K and its parts:
+ * K = sum_j f_j sinc(a_j) exp(-i ph_j), a_j = omega . D_j, ph_j = 2 pi omega . c_j (psf_power in _model.py). */
+MMBVEL_CLONES
+static void piece_point(const float *restrict kx, const float *restrict ky, Py_ssize_t n, float ox, float oy,
+                        float dx, float dy, float cx2, float cy2, float fw, float wxa, float wya, float wxb,
+                        float wyb, int jac, float *restrict Kr, float *restrict Ki, float *restrict Ar,
+                        float *restrict Ai, float *restrict Br, float *restrict Bi)
+{
+    for (Py_ssize_t i = 0; i < n; i++) {
+        float x = kx[i] + ox, y = ky[i] + oy;
+        float a = x * dx + y * dy + 1e-30f;
+        float sa, ca, sp, cp;
+        sincospi(a, &sa, &ca);
+        sincospi(x * cx2 + y * cy2, &sp, &cp); /* ph / pi = 2 omega . c_j */
+        float pa = 3.14159265f * a;
+        float sn = sa / pa;
+        float snc = sn * cp, sns = sn * sp;
+        Kr[i] += fw * snc;
+        Ki[i] -= fw * sns;
+        if (jac) {
+            float ds = (ca - sn) / a; /* sinc'(a) */
+            float dsc = ds * cp, dss = ds * sp;
+            Ar[i] += wxa * dsc - wya * sns;
+            Ai[i] -= wxa * dss + wya * snc;
+            Br[i] += wxb * dsc - wyb * sns;
+            Bi[i] -= wxb * dss + wyb * snc;
+        }
+    }
+}
+
+/* |K|^2 and its parts (gA, gB) at one point from the sums, added into G and the gradient (kx gA, ky gA, ky gB) */
+MMBVEL_CLONES
+static void pieces_finish(const float *restrict kx, const float *restrict ky, Py_ssize_t n, float ox, float oy,
+                          int jac, const float *restrict Kr, const float *restrict Ki, const float *restrict Ar,
+                          const float *restrict Ai, const float *restrict Br, const float *restrict Bi,
+                          float *restrict G, float *restrict d0, float *restrict d1, float *restrict d2)
+{
+    for (Py_ssize_t i = 0; i < n; i++) {
+        G[i] += Kr[i] * Kr[i] + Ki[i] * Ki[i];
+        if (jac) {
+            float x = kx[i] + ox, y = ky[i] + oy;
+            float gA = 2.0f * (Kr[i] * Ar[i] + Ki[i] * Ai[i]), gB = 2.0f * (Kr[i] * Br[i] + Ki[i] * Bi[i]);
+            d0[i] += x * gA;
+            d1[i] += y * gA;
+            d2[i] += y * gB;
+        }
+    }
+}
+
 static int get_buffer(PyObject *obj, Py_buffer *view, int writable, Py_ssize_t n, const char *name)
 {
     if (PyObject_GetBuffer(obj, view, (writable ? PyBUF_WRITABLE : 0) | PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0)
@@ -174,6 +223,126 @@ static PyObject *v_power(PyObject *self, PyObject *args)
     PyBuffer_Release(&bG);
     if (jac)
         PyBuffer_Release(&bdG);
+    if (!ok)
+        return NULL;
+    Py_RETURN_NONE;
+}
+
+/* pieces_power(kx, ky, offsets, U, V, H, f, s, G, dG or None): the piecewise-linear stroke's |K|^2 (and its
+ * gradient in (U, V, H)) averaged over the cubature points, as _blurred_power in _model.py with pieces */
+static PyObject *pieces_power(PyObject *self, PyObject *args)
+{
+    PyObject *okx, *oky, *ooff, *of, *os, *oG, *odG;
+    double U, V, H;
+    if (!PyArg_ParseTuple(args, "OOOdddOOOO", &okx, &oky, &ooff, &U, &V, &H, &of, &os, &oG, &odG))
+        return NULL;
+    int jac = odG != Py_None;
+    PyObject *offsets = PySequence_Fast(ooff, "offsets must be a sequence of (dx, dy) pairs");
+    PyObject *fs = offsets ? PySequence_Fast(of, "f must be a sequence of floats") : NULL;
+    PyObject *ss = fs ? PySequence_Fast(os, "s must be a sequence of floats") : NULL;
+    Py_buffer bkx, bky, bG, bdG;
+    int nb = 0, ok = ss != NULL;
+    Py_ssize_t n = 0, m = 0, np_ = 0;
+    if (ok && get_buffer(okx, &bkx, 0, -1, "kx") == 0) {
+        nb = 1;
+        n = bkx.len / 4;
+        if (get_buffer(oky, &bky, 0, n, "ky") == 0) {
+            nb = 2;
+            if (get_buffer(oG, &bG, 1, n, "G") == 0) {
+                nb = 3;
+                if (jac && get_buffer(odG, &bdG, 1, 3 * n, "dG") == 0)
+                    nb = 4;
+            }
+        }
+    }
+    ok = ok && nb == (jac ? 4 : 3);
+    if (ok) {
+        m = PySequence_Fast_GET_SIZE(offsets);
+        np_ = PySequence_Fast_GET_SIZE(fs);
+        if (m < 1 || np_ < 1 || PySequence_Fast_GET_SIZE(ss) != np_) {
+            PyErr_SetString(PyExc_ValueError, "need at least one offset, and as many s as f (at least one)");
+            ok = 0;
+        }
+    }
+    float *work = ok ? PyMem_Malloc(sizeof(float) * (6 * n + 2 * m + 9 * np_ + 1)) : NULL;
+    if (ok && work == NULL) {
+        PyErr_NoMemory();
+        ok = 0;
+    }
+    float *ox = work ? work + 6 * n : NULL, *oy = ox ? ox + m : NULL, *coef = oy ? oy + m : NULL;
+    for (Py_ssize_t j = 0; ok && j < m; j++) {
+        double dx, dy;
+        if (!PyArg_ParseTuple(PySequence_Fast_GET_ITEM(offsets, j), "dd", &dx, &dy))
+            ok = 0;
+        else {
+            ox[j] = (float)dx;
+            oy[j] = (float)dy;
+        }
+    }
+    /* the pieces' coefficients (as psf_power computes them, in float64): D_j, 2 c_j, f_j and the weights */
+    double cfx = 0.0, cfy = 0.0, cf = 0.0, cfs = 0.0;
+    for (Py_ssize_t j = 0; ok && j < np_; j++) {
+        double f = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(fs, j));
+        double sj = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(ss, j));
+        if (PyErr_Occurred()) {
+            ok = 0;
+            break;
+        }
+        double dx = 2.0 * f * U, dy = 2.0 * f * (V + H * sj);
+        double cx = cfx + 0.5 * dx, cy = cfy + 0.5 * dy; /* centre of the piece along the path */
+        double C = 2.0 * (cf + 0.5 * f), Cs = 2.0 * (cfs + 0.5 * f * sj);
+        cfx += dx;
+        cfy += dy;
+        cf += f;
+        cfs += f * sj;
+        float *c = coef + 9 * j;
+        c[0] = (float)dx;
+        c[1] = (float)dy;
+        c[2] = (float)(2.0 * cx);
+        c[3] = (float)(2.0 * cy);
+        c[4] = (float)f;
+        c[5] = (float)(2.0 * f * f);
+        c[6] = (float)(2.0 * 3.14159265358979 * f * C);
+        c[7] = (float)(2.0 * f * f * sj);
+        c[8] = (float)(2.0 * 3.14159265358979 * f * Cs);
+    }
+    if (ok) {
+        const float *kx = bkx.buf, *ky = bky.buf;
+        float *G = bG.buf, *d0 = jac ? bdG.buf : NULL, *d1 = jac ? d0 + n : NULL, *d2 = jac ? d0 + 2 * n : NULL;
+        float *Kr = work, *Ki = Kr + n, *Ar = Ki + n, *Ai = Ar + n, *Br = Ai + n, *Bi = Br + n;
+        Py_BEGIN_ALLOW_THREADS
+        memset(G, 0, sizeof(float) * n);
+        if (jac)
+            memset(d0, 0, sizeof(float) * 3 * n);
+        for (Py_ssize_t q = 0; q < m; q++) {
+            memset(work, 0, sizeof(float) * 6 * n);
+            for (Py_ssize_t j = 0; j < np_; j++) {
+                const float *c = coef + 9 * j;
+                piece_point(kx, ky, n, ox[q], oy[q], c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], jac,
+                            Kr, Ki, Ar, Ai, Br, Bi);
+            }
+            pieces_finish(kx, ky, n, ox[q], oy[q], jac, Kr, Ki, Ar, Ai, Br, Bi, G, d0, d1, d2);
+        }
+        float inv = 1.0f / (float)m;
+        for (Py_ssize_t i = 0; i < n; i++)
+            G[i] *= inv;
+        if (jac)
+            for (Py_ssize_t i = 0; i < 3 * n; i++)
+                d0[i] *= inv;
+        Py_END_ALLOW_THREADS
+    }
+    PyMem_Free(work);
+    if (nb >= 1)
+        PyBuffer_Release(&bkx);
+    if (nb >= 2)
+        PyBuffer_Release(&bky);
+    if (nb >= 3)
+        PyBuffer_Release(&bG);
+    if (nb >= 4)
+        PyBuffer_Release(&bdG);
+    Py_XDECREF(offsets);
+    Py_XDECREF(fs);
+    Py_XDECREF(ss);
     if (!ok)
         return NULL;
     Py_RETURN_NONE;
@@ -385,6 +554,10 @@ static PyObject *py_levels(PyObject *self, PyObject *args)
 }
 
 static PyMethodDef methods[] = {
+    {"pieces_power", pieces_power, METH_VARARGS,
+     "pieces_power(kx, ky, offsets, U, V, H, f, s, G, dG)\n\n"
+     "The piecewise-linear stroke's |K|^2 (pieces f, s of _model.stroke_pieces) averaged over the cubature\n"
+     "points, into G; with dG (float32, 3 x n) not None, its gradient in (U, V, H)."},
     {"levels", py_levels, METH_VARARGS,
      "levels(G, p, w, M_prev, clip, starts, b, M, pc, with_nll) -> nll\n\n"
      "The groups' levels b and backgrounds by weighted least squares, M = b G + c, the clipped samples pc\n"

@@ -455,6 +455,11 @@ class LearnConfig:
     model_sigma : float
         The model's misfit of the share, added to the reported sigma in
         quadrature. Default 0.005.
+    min_share : float
+        The smallest share taken: a share learnt below it keeps the
+        triangle. Default 0.03: unmodelled, such a share moves u by about
+        0.08 % (the effect grows as the share squared), while the cam's
+        model costs several times the triangle's closed form a frame.
     """
 
     every: int = 3
@@ -465,12 +470,15 @@ class LearnConfig:
     step: float = 0.05
     max_share: float = 0.4
     model_sigma: float = 0.005
+    min_share: float = 0.03
 
     def __post_init__(self):
         _positive_int("LearnConfig", every=self.every, settled_every=self.settled_every,
                       sample_step=self.sample_step, min_frames=self.min_frames)
-        if not (0 < self.use_sigma and 0 < self.step < 0.2 and 0 < self.max_share < 0.45 and self.model_sigma >= 0):
-            raise ValueError("LearnConfig: need use_sigma > 0, 0 < step < 0.2, 0 < max_share < 0.45, model_sigma >= 0")
+        if not (0 < self.use_sigma and 0 < self.step < 0.2 and 0 < self.max_share < 0.45 and self.model_sigma >= 0
+                and 0 <= self.min_share < self.max_share):
+            raise ValueError("LearnConfig: need use_sigma > 0, 0 < step < 0.2, 0 < max_share < 0.45, model_sigma >= 0, "
+                             "0 <= min_share < max_share")
 
 
 @dataclass(frozen=True)

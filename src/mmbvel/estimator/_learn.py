@@ -69,8 +69,7 @@ def share_score(p, kx, ky, group, n_groups: int, theta, share: float, *, blur=No
     lo = max(share - step / 2.0, 0.0)
 
     def secant(pr, th, G):
-        n = None if pr.offsets is None else pr.n
-        G_lo, G_hi = (M._blurred_power(pr.kx, pr.ky, n, th, pieces(s), False, pr.offsets) for s in (lo, lo + step))
+        G_lo, G_hi = (pr.power(th, pieces(s), False)[0] for s in (lo, lo + step))
         return (G_hi - G_lo) / np.float32(step)
 
     return M.profiled_score(p, kx, ky, group, n_groups, theta, pieces(share), secant, blur=blur, clip=clip,
@@ -185,10 +184,14 @@ class ShareLearner:
         self._share, self._sigma = share, math.hypot(sigma, cfg.model_sigma)
         if sigma >= cfg.use_sigma or abs(share - self.at) <= 2.0 * sigma:
             return None
-        self.at = share
-        self.in_use = bool(share > 0.0)
+        # a share too small to matter keeps (or brings back) the triangle and its closed form
+        target = share if share >= cfg.min_share else 0.0
+        if target == self.at:
+            return None
+        self.at = target
+        self.in_use = bool(target > 0.0)
         self._restart()
-        return share
+        return target
 
     @property
     def learnt(self) -> LearntShare:

@@ -507,19 +507,27 @@ class _Problem:
         self.starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
         self.pieces, self.clip = pieces, clip
 
+    def power(self, th, pieces, jac: bool):
+        """``(G, dG)``: the model ``|K|^2`` at ``th`` with the stroke ``pieces`` (None: the ideal V) over the
+        cubature, and with ``jac`` its (3, n) gradient (else None); compiled where the kernel is built."""
+        if _KERNEL is None:
+            out = _blurred_power(self.kx, self.ky, None if self.offsets is None else self.n, th, pieces, jac,
+                                 self.offsets)
+            return out if jac else (out, None)
+        G = np.empty(self.n, np.float32)
+        dG = np.empty((3, self.n), np.float32) if jac else None
+        kx, ky, offsets = self._base
+        U, V, H = float(th[0]), float(th[1]), float(th[2])
+        if pieces is None:
+            _KERNEL.v_power(kx, ky, offsets, U, V, H, G, dG)
+        else:
+            f, s = pieces
+            _KERNEL.pieces_power(kx, ky, offsets, U, V, H, np.asarray(f).tolist(), np.asarray(s).tolist(), G, dG)
+        return G, dG
+
     def evaluate(self, th, w, M_prev, jac, with_nll=True):
         """Model, levels and (optionally) the likelihood at ``th``; levels by least squares with weights ``w``."""
-        if self.pieces is None and _KERNEL is not None:
-            G = np.empty(self.n, np.float32)
-            dG = np.empty((3, self.n), np.float32) if jac else None
-            kx, ky, offsets = self._base
-            _KERNEL.v_power(kx, ky, offsets, float(th[0]), float(th[1]), float(th[2]), G, dG)
-        else:
-            if self.offsets is not None:
-                out = _blurred_power(self.kx, self.ky, self.n, th, self.pieces, jac, self.offsets)
-            else:
-                out = _blurred_power(self.kx, self.ky, None, th, self.pieces, jac)
-            G, dG = out if jac else (out, None)
+        G, dG = self.power(th, self.pieces, jac)
         p, clip = self.p, self.clip
         if _KERNEL is not None and w.dtype == np.float32 and (M_prev is None or M_prev.dtype == np.float32):
             b, M, pc = (np.empty(self.n, np.float32) for _ in range(3))
@@ -575,8 +583,7 @@ def turn_score(p, kx, ky, group, n_groups: int, theta, *, blur=None, clip: float
     """
     def rounded_minus_ideal(pr, th, G):
         # the rounded stroke's |K|^2 on the same (shifted) samples, less the ideal V's
-        return _blurred_power(pr.kx, pr.ky, None if pr.offsets is None else pr.n, th,
-                              stroke_pieces(0.0, turn, n_turn=n_turn), False, pr.offsets) - G
+        return pr.power(th, stroke_pieces(0.0, turn, n_turn=n_turn), False)[0] - G
 
     g, info = profiled_score(p, kx, ky, group, n_groups, theta, None, rounded_minus_ideal, blur=blur, clip=clip,
                              rounds=rounds)
