@@ -135,3 +135,29 @@ def test_bad_buffers_are_refused():
         KERNEL.v_power(kx, kx, [(0.0, 0.0)], 1.0, 0.0, 2.0, np.empty(9, np.float32), None)
     with pytest.raises(ValueError, match="as many s as f"):
         KERNEL.pieces_power(kx, kx, [(0.0, 0.0)], 1.0, 0.0, 2.0, [0.5, 0.5], [1.0], np.empty(10, np.float32), None)
+
+
+@pytest.mark.parametrize("shape", [(192, 256), (97, 130)])
+def test_the_samples_near_the_ridges_are_the_numpy_paths(shape):
+    """The compiled selection takes the same samples in the same order, masked lines and crawls included."""
+    from mmbvel.estimator import default_config
+    from mmbvel.estimator._fit import SampleSelector
+    from mmbvel.estimator._frontend import Band, _band_grids
+
+    cfg = default_config()
+    sel = SampleSelector(shape, cfg)
+    band = Band(0.45, *_band_grids(shape, 0.03, 0.45, True), {})
+    rng = np.random.default_rng(9)
+    h, w = shape
+    for k in range(40):
+        t1, t2 = rng.uniform(-1.55, -0.05), rng.uniform(0.05, 1.55)
+        strips = [(t1, rng.uniform(0.003, 0.08)), (t2, rng.uniform(0.003, 0.08))]
+        masked = tuple(rng.uniform(-1.5, 1.5, k % 3))
+        crawl = k % 5 == 0
+        ax, ay = cfg.fit.axis_bins / w, -1.0 if crawl else cfg.fit.axis_bins / h
+        fast = sel._compiled(band, strips, masked, ax, ay, 120)
+        slow = sel._strips(band, strips, masked, ax, ay, 120)
+        assert fast[0].size > 0
+        for a, b in zip(fast, slow):
+            assert a.dtype == b.dtype and np.array_equal(a, b)
+    assert not sel._mark.any()  # the marks are cleared after each selection

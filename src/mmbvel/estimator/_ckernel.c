@@ -348,6 +348,296 @@ static PyObject *pieces_power(PyObject *self, PyObject *args)
     Py_RETURN_NONE;
 }
 
+/* The periodic component's power from cv2.dft's packed (CCS) real transform of the frame (the tail of
+ * _packed_periodic_power in _periodic.py): the smooth component's rank-2 spectrum
+ * (a(q) D_rows(k) + D_cols(q) b(k)) / L(q, k) taken from each bin's F, |F - s|^2 into out (H x (W/2 + 1)).
+ * Complex tables as (re, im) float pairs: a (H), b (W/2 + 1), dft_rows (W x (W/2 + 1)), dft_cols (H x H). */
+static void periodic_tail(const float *restrict x, const float *restrict buf, Py_ssize_t h, Py_ssize_t w,
+                          const float *restrict a, const float *restrict bq, const float *restrict dft_rows,
+                          const float *restrict dft_cols, const float *restrict inv_lap, float *restrict work,
+                          float *restrict out)
+{
+    Py_ssize_t nr = w / 2 + 1, nk = (w - 1) / 2;
+    float *Dr = work, *Dc = work + 2 * nr; /* D_rows (nr pairs), D_cols (h pairs) */
+    memset(work, 0, sizeof(float) * 2 * (nr + h));
+    for (Py_ssize_t c = 0; c < w; c++) {
+        float d = x[(h - 1) * w + c] - x[c];
+        const float *row = dft_rows + 2 * c * nr;
+        for (Py_ssize_t k = 0; k < 2 * nr; k++)
+            Dr[k] += d * row[k];
+    }
+    for (Py_ssize_t r = 0; r < h; r++) {
+        float d = x[r * w + w - 1] - x[r * w];
+        const float *row = dft_cols + 2 * r * h;
+        for (Py_ssize_t q = 0; q < 2 * h; q++)
+            Dc[q] += d * row[q];
+    }
+    for (Py_ssize_t q = 0; q < h; q++) {
+        float ar = a[2 * q], ai = a[2 * q + 1], cr = Dc[2 * q], ci = Dc[2 * q + 1];
+        const float *L = inv_lap + q * nr, *F = buf + q * w;
+        float *o = out + q * nr;
+        /* the complex columns k = 1 .. nk: (re, im) at 2k - 1, 2k of the packed row */
+        for (Py_ssize_t k = 1; k <= nk; k++) {
+            float sr = (ar * Dr[2 * k] - ai * Dr[2 * k + 1] + cr * bq[2 * k] - ci * bq[2 * k + 1]) * L[k];
+            float si = (ar * Dr[2 * k + 1] + ai * Dr[2 * k] + cr * bq[2 * k + 1] + ci * bq[2 * k]) * L[k];
+            float er = F[2 * k - 1] - sr, ei = F[2 * k] - si;
+            o[k] = er * er + ei * ei;
+        }
+        /* columns 0 and W / 2 (even W): a real column's DFT packed along the rows of packed column 0 and W - 1 */
+        Py_ssize_t m = q < h - q ? q : h - q;
+        Py_ssize_t ire = m == 0 ? 0 : 2 * m - 1, iim = m == 0 ? h : 2 * m;
+        if (h % 2 == 0 && q == h / 2) {
+            ire = h - 1;
+            iim = h;
+        }
+        float sign = q > h / 2 ? -1.0f : 1.0f;
+        for (int e = 0; e < (w % 2 == 0 ? 2 : 1); e++) {
+            Py_ssize_t k = e == 0 ? 0 : w / 2, col = e == 0 ? 0 : w - 1;
+            float fr = buf[ire * w + col], fi = iim < h ? sign * buf[iim * w + col] : 0.0f;
+            float sr = (ar * Dr[2 * k] - ai * Dr[2 * k + 1] + cr * bq[2 * k] - ci * bq[2 * k + 1]) * L[k];
+            float si = (ar * Dr[2 * k + 1] + ai * Dr[2 * k] + cr * bq[2 * k + 1] + ci * bq[2 * k]) * L[k];
+            float er = fr - sr, ei = fi - si;
+            o[k] = er * er + ei * ei;
+        }
+    }
+    out[0] = 0.0f;
+}
+
+/* periodic(x, buf, a, b, dft_rows, dft_cols, inv_lap, out): see periodic_tail; x, buf H x W float32 */
+static PyObject *periodic(PyObject *self, PyObject *args)
+{
+    PyObject *o[8];
+    Py_ssize_t h, w;
+    if (!PyArg_ParseTuple(args, "nnOOOOOOOO", &h, &w, &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6], &o[7]))
+        return NULL;
+    if (h < 2 || w < 2) {
+        PyErr_SetString(PyExc_ValueError, "the frame must be at least 2 x 2");
+        return NULL;
+    }
+    Py_ssize_t nr = w / 2 + 1;
+    Py_ssize_t lens[8] = {h * w, h * w, 2 * h, 2 * nr, 2 * w * nr, 2 * h * h, h * nr, h * nr};
+    const char *names[8] = {"x", "buf", "a", "b", "dft_rows", "dft_cols", "inv_lap", "out"};
+    Py_buffer v[8];
+    int got = 0, ok = 1;
+    for (; got < 8; got++) {
+        if (get_buffer(o[got], &v[got], got == 7, lens[got], names[got]) < 0) {
+            ok = 0;
+            break;
+        }
+    }
+    float *work = ok ? PyMem_Malloc(sizeof(float) * 2 * (nr + h)) : NULL;
+    if (ok && work == NULL) {
+        PyErr_NoMemory();
+        ok = 0;
+    }
+    if (ok) {
+        Py_BEGIN_ALLOW_THREADS
+        periodic_tail(v[0].buf, v[1].buf, h, w, v[2].buf, v[3].buf, v[4].buf, v[5].buf, v[6].buf, work, v[7].buf);
+        Py_END_ALLOW_THREADS
+    }
+    PyMem_Free(work);
+    for (int j = 0; j < got; j++)
+        PyBuffer_Release(&v[j]);
+    if (!ok)
+        return NULL;
+    Py_RETURN_NONE;
+}
+
+/* A buffer of n items of one type: format "f" (float32), "d" (float64), "q"/"l" (int64) or "B" (uint8) */
+static int get_typed(PyObject *obj, Py_buffer *view, int writable, Py_ssize_t n, const char *name, char type)
+{
+    if (PyObject_GetBuffer(obj, view, (writable ? PyBUF_WRITABLE : 0) | PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0)
+        return -1;
+    const char *f = view->format ? view->format : "B";
+    int ok;
+    switch (type) {
+    case 'q':
+        ok = view->itemsize == 8 && (strcmp(f, "q") == 0 || strcmp(f, "l") == 0);
+        break;
+    case 'd':
+        ok = view->itemsize == 8 && strcmp(f, "d") == 0;
+        break;
+    case 'B':
+        ok = view->itemsize == 1 && (strcmp(f, "B") == 0 || strcmp(f, "?") == 0);
+        break;
+    default:
+        ok = view->itemsize == 4 && strcmp(f, "f") == 0;
+    }
+    if (!ok || (n >= 0 && view->len != n * view->itemsize)) {
+        PyBuffer_Release(view);
+        PyErr_Format(PyExc_ValueError, "%s: a contiguous array of the wrong type or length", name);
+        return -1;
+    }
+    return 0;
+}
+
+/* The band's samples within each strip (theta, width) of a ridge line, as SampleSelector.select in _fit.py
+ * takes them: each tier's direction window (wrapping at +-pi/2), off the axes, within the width of the line,
+ * away from masked lines, each sample once; rings clipped, groups, and (sort) ordered by group (stable). The
+ * line distances in float32 with no fused multiply-add, as numpy computes them. */
+__attribute__((optimize("fp-contract=off")))
+static Py_ssize_t strip_samples(const double *th, const long long *idx, const float *kx, const float *ky,
+                                const long long *ring, const long long *tstart, const double *tlo, Py_ssize_t nt,
+                                const double *st, Py_ssize_t ns, const double *ml, Py_ssize_t nm, float ax, float ay,
+                                double half_width, float line_min, unsigned char *mark, long long n_med,
+                                long long groups, long long *oi, float *ox, float *oy, long long *orng,
+                                long long *og)
+{
+    Py_ssize_t cnt = 0;
+    for (Py_ssize_t s_ = 0; s_ < ns; s_++) {
+        double t = st[2 * s_], wd = st[2 * s_ + 1];
+        float ct = (float)cos(t), sn = (float)sin(t), wf = (float)wd;
+        int narrow = wd < half_width;
+        Py_ssize_t begin = cnt;
+        for (Py_ssize_t q = 0; q < nt; q++) {
+            double lo = tlo[q];
+            double half = wd < lo ? asin(wd / lo) : 1.5707963267948966;
+            double a = t - half, b = t + half, win[6];
+            int nw = 0;
+            win[nw++] = a, win[nw++] = b;
+            if (a < -1.5707963267948966)
+                win[nw++] = a + 3.141592653589793, win[nw++] = 1.5707963267948966;
+            if (b > 1.5707963267948966)
+                win[nw++] = -1.5707963267948966, win[nw++] = b - 3.141592653589793;
+            const double *T = th + tstart[q];
+            Py_ssize_t len = (Py_ssize_t)(tstart[q + 1] - tstart[q]);
+            for (int k = 0; k < nw; k += 2) {
+                /* numpy's searchsorted (side left): the first direction >= each end */
+                Py_ssize_t lo_i = 0, hi_i = len;
+                while (lo_i < hi_i) {
+                    Py_ssize_t mid = (lo_i + hi_i) / 2;
+                    if (T[mid] < win[k]) lo_i = mid + 1; else hi_i = mid;
+                }
+                Py_ssize_t i0 = lo_i;
+                lo_i = 0, hi_i = len;
+                while (lo_i < hi_i) {
+                    Py_ssize_t mid = (lo_i + hi_i) / 2;
+                    if (T[mid] < win[k + 1]) lo_i = mid + 1; else hi_i = mid;
+                }
+                for (Py_ssize_t i = tstart[q] + i0; i < tstart[q] + lo_i; i++) {
+                    float x = kx[i], y = ky[i];
+                    if (!(x > ax) || !(fabsf(y) > ay))
+                        continue;
+                    if (narrow) {
+                        float d = y * ct - x * sn;
+                        if (!(fabsf(d) <= wf))
+                            continue;
+                    }
+                    int out = 0;
+                    for (Py_ssize_t j = 0; j < nm && !out; j++) {
+                        float c2 = (float)cos(ml[j]), s2 = (float)sin(ml[j]);
+                        float d = y * c2 - x * s2;
+                        out = !(fabsf(d) > line_min);
+                    }
+                    if (out || mark[idx[i]])
+                        continue;
+                    oi[cnt] = idx[i];
+                    ox[cnt] = x;
+                    oy[cnt] = y;
+                    long long r = ring[i] < n_med - 1 ? ring[i] : n_med - 1;
+                    orng[cnt] = r;
+                    og[cnt] = r * groups / n_med;
+                    cnt++;
+                }
+            }
+        }
+        for (Py_ssize_t i = begin; i < cnt; i++)
+            mark[oi[i]] = 1; /* the union of the strips: a later strip skips these */
+    }
+    for (Py_ssize_t i = 0; i < cnt; i++)
+        mark[oi[i]] = 0;
+    return cnt;
+}
+
+/* select_strips(th, idx, kx, ky, ring, tier_starts, tier_lo, strips, masked, ax, ay, half_width, line_min, mark,
+ *               n_med, groups, out_idx, out_kx, out_ky, out_ring, out_group) -> n: see strip_samples */
+static PyObject *select_strips(PyObject *self, PyObject *args)
+{
+    PyObject *o[7], *ostr, *omask, *omark, *out[5];
+    float ax, ay, line_min;
+    double half_width;
+    long long n_med, groups;
+    if (!PyArg_ParseTuple(args, "OOOOOOOOOffdfOLLOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6], &ostr,
+                          &omask, &ax, &ay, &half_width, &line_min, &omark, &n_med, &groups, &out[0], &out[1],
+                          &out[2], &out[3], &out[4]))
+        return NULL;
+    if (n_med < 1 || groups < 1) {
+        PyErr_SetString(PyExc_ValueError, "n_med and groups must be positive");
+        return NULL;
+    }
+    PyObject *strips = PySequence_Fast(ostr, "strips must be a sequence of (theta, width)");
+    PyObject *masked = strips ? PySequence_Fast(omask, "masked must be a sequence of directions") : NULL;
+    if (masked == NULL) {
+        Py_XDECREF(strips);
+        return NULL;
+    }
+    Py_ssize_t ns = PySequence_Fast_GET_SIZE(strips), nm = PySequence_Fast_GET_SIZE(masked);
+    double *vals = PyMem_Malloc(sizeof(double) * (2 * ns + nm + 1));
+    int ok = vals != NULL;
+    if (!ok)
+        PyErr_NoMemory();
+    for (Py_ssize_t j = 0; ok && j < ns; j++)
+        ok = PyArg_ParseTuple(PySequence_Fast_GET_ITEM(strips, j), "dd", &vals[2 * j], &vals[2 * j + 1]);
+    for (Py_ssize_t j = 0; ok && j < nm; j++) {
+        vals[2 * ns + j] = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(masked, j));
+        ok = !PyErr_Occurred();
+    }
+    Py_buffer v[13];
+    const char types[13] = {'d', 'q', 'f', 'f', 'q', 'q', 'd', 'B', 'q', 'f', 'f', 'q', 'q'};
+    const char *names[13] = {"th", "idx", "kx", "ky", "ring", "tier_starts", "tier_lo", "mark", "out_idx", "out_kx",
+                             "out_ky", "out_ring", "out_group"};
+    PyObject *objs[13] = {o[0], o[1], o[2], o[3], o[4], o[5], o[6], omark, out[0], out[1], out[2], out[3], out[4]};
+    int got = 0;
+    Py_ssize_t n = -1, nt = 0;
+    for (; ok && got < 13; got++) {
+        Py_ssize_t want = (got <= 4 || got >= 8) ? n : -1;
+        if (get_typed(objs[got], &v[got], got >= 7, want, names[got], types[got]) < 0) {
+            ok = 0;
+            break;
+        }
+        if (got == 0)
+            n = v[0].len / 8;
+        if (got == 5)
+            nt = v[5].len / 8 - 1;
+        if (got == 6 && (nt < 0 || v[6].len / 8 != nt)) {
+            PyErr_SetString(PyExc_ValueError, "tier_starts needs one entry more than tier_lo");
+            got++;
+            ok = 0;
+            break;
+        }
+    }
+    Py_ssize_t cnt = 0;
+    if (ok) {
+        const long long *ts = v[5].buf;
+        if (ts[0] < 0 || ts[nt] > n) {
+            PyErr_SetString(PyExc_ValueError, "tier_starts out of range");
+            ok = 0;
+        }
+        const long long *ix = v[1].buf;
+        Py_ssize_t marks = v[7].len;
+        for (Py_ssize_t i = 0; ok && i < n; i++)
+            if (ix[i] < 0 || ix[i] >= marks) {
+                PyErr_SetString(PyExc_ValueError, "a sample index lies outside mark");
+                ok = 0;
+            }
+    }
+    if (ok) {
+        Py_BEGIN_ALLOW_THREADS
+        cnt = strip_samples(v[0].buf, v[1].buf, v[2].buf, v[3].buf, v[4].buf, v[5].buf, v[6].buf, nt, vals, ns,
+                            vals + 2 * ns, nm, ax, ay, half_width, line_min, v[7].buf, n_med, groups, v[8].buf,
+                            v[9].buf, v[10].buf, v[11].buf, v[12].buf);
+        Py_END_ALLOW_THREADS
+    }
+    for (int j = 0; j < got; j++)
+        PyBuffer_Release(&v[j]);
+    PyMem_Free(vals);
+    Py_DECREF(strips);
+    Py_DECREF(masked);
+    if (!ok)
+        return NULL;
+    return PyLong_FromSsize_t(cnt);
+}
+
 /* The Fisher information and score of the fit with every group's level and background profiled out
  * (_scoring in _model.py), in float64: with J = dG * b (k rows), A = sum w J J^T, gt = sum J r and, per
  * group, Bb = sum w J G, Bc = sum w J, dgg = sum w G^2, dg = sum w G, d1 = sum w, gb = sum r G,
@@ -554,6 +844,15 @@ static PyObject *py_levels(PyObject *self, PyObject *args)
 }
 
 static PyMethodDef methods[] = {
+    {"select_strips", select_strips, METH_VARARGS,
+     "select_strips(th, idx, kx, ky, ring, tier_starts, tier_lo, strips, masked, ax, ay, half_width, line_min,\n"
+     "              mark, n_med, groups, out_idx, out_kx, out_ky, out_ring, out_group) -> n\n\n"
+     "The band's samples near the strips' ridge lines, as _fit.SampleSelector.select takes them, into the\n"
+     "out arrays (the first n); the band's tiers concatenated, each sorted by direction."},
+    {"periodic", periodic, METH_VARARGS,
+     "periodic(h, w, x, buf, a, b, dft_rows, dft_cols, inv_lap, out)\n\n"
+     "The periodic component's power spectrum from cv2.dft's packed output buf of the frame x (see\n"
+     "_periodic._packed_periodic_power), into out; the complex tables as float32 (re, im) pairs."},
     {"pieces_power", pieces_power, METH_VARARGS,
      "pieces_power(kx, ky, offsets, U, V, H, f, s, G, dG)\n\n"
      "The piecewise-linear stroke's |K|^2 (pieces f, s of _model.stroke_pieces) averaged over the cubature\n"

@@ -128,6 +128,7 @@ class SampleSelector:
         self.config = config
         self._mark = np.zeros(h * (w // 2 + 1), bool)
         self._cache = None
+        self._flat: dict = {}  # the band's tiers concatenated for the compiled kernel, by band
 
     @property
     def cached_indices(self) -> np.ndarray | None:
@@ -162,6 +163,46 @@ class SampleSelector:
         # (the omega_x axis only when no ridge lies along it, as when crawling)
         ax = fit.axis_bins / w
         ay = -1.0 if crawl else fit.axis_bins / h
+        if M._KERNEL is not None:
+            idx, kx, ky, ring, group = self._compiled(band, strips, masked, ax, ay, med[:, 0].size)
+        else:
+            idx, kx, ky, ring, group = self._strips(band, strips, masked, ax, ay, med[:, 0].size)
+        if reuse:
+            # kept for the next frames, sorted by group (as the fit needs them) once for all of them
+            order = np.argsort(group.astype(np.uint8), kind="stable")
+            idx, kx, ky, ring, group = (a[order] for a in (idx, kx, ky, ring, group))
+            for a in (idx, kx, ky, ring, group):
+                a.flags.writeable = False  # shared with the next frames' fits
+            self._cache = (key, tuple(strips), (idx, kx, ky, ring, group))
+        p = P.ravel()[idx] / med[:, 0][ring]
+        return Samples(p, kx, ky, group)
+
+    def _compiled(self, band: Band, strips, masked, ax: float, ay: float, n_med: int):
+        """:meth:`_strips` in the compiled kernel (the same samples, in the same order)."""
+        flat = self._flat.get(band.rho_max)
+        if flat is None or flat[0] is not band.samples:
+            tiers = band.samples.tiers
+            cat = [np.concatenate([t[j] for t in tiers]) for j in range(1, 6)]
+            th, idx, kx, ky, ring = (np.ascontiguousarray(a, dt) for a, dt in
+                                     zip(cat, (np.float64, np.int64, np.float32, np.float32, np.int64)))
+            starts = np.concatenate([[0], np.cumsum([t[1].size for t in tiers])]).astype(np.int64)
+            lo = np.array([t[0] for t in tiers], np.float64)
+            flat = (band.samples, (th, idx, kx, ky, ring, starts, lo))
+            self._flat[band.rho_max] = flat
+        th = flat[1][0]
+        out = (np.empty(th.size, np.int64), np.empty(th.size, np.float32), np.empty(th.size, np.float32),
+               np.empty(th.size, np.int64), np.empty(th.size, np.int64))
+        h, w = self.shape
+        n = M._KERNEL.select_strips(*flat[1], [(float(t), float(wd)) for t, wd in strips],
+                                    [float(t) for t in masked], ax, ay, self.config.fit.half_width,
+                                    self.config.ridge.line_bins / max(h, w), self._mark.view(np.uint8), n_med,
+                                    self.config.fit.groups, *out)
+        return tuple(a[:n] for a in out)
+
+    def _strips(self, band: Band, strips, masked, ax: float, ay: float, n_med: int):
+        """``(idx, kx, ky, ring, group)`` of the band's samples near the strips' lines (each once), in strip order."""
+        fit = self.config.fit
+        h, w = self.shape
         mark = self._mark
         parts = []
         for t, wd in strips:
@@ -179,18 +220,8 @@ class SampleSelector:
             parts.append((i, kx[keep], ky[keep], ring[keep]))
         idx, kx, ky, ring = (np.concatenate(c) for c in zip(*parts))
         mark[idx] = False
-        ring_med = med[:, 0]
-        ring = np.minimum(ring, ring_med.size - 1)  # ring >= 0: the band starts at rho_min
-        group = ring * fit.groups // ring_med.size
-        if reuse:
-            # kept for the next frames, sorted by group (as the fit needs them) once for all of them
-            order = np.argsort(group.astype(np.uint8), kind="stable")
-            idx, kx, ky, ring, group = (a[order] for a in (idx, kx, ky, ring, group))
-            for a in (idx, kx, ky, ring, group):
-                a.flags.writeable = False  # shared with the next frames' fits
-            self._cache = (key, tuple(strips), (idx, kx, ky, ring, group))
-        p = P.ravel()[idx] / ring_med[ring]
-        return Samples(p, kx, ky, group)
+        ring = np.minimum(ring, n_med - 1)  # ring >= 0: the band starts at rho_min
+        return idx, kx, ky, ring, ring * fit.groups // n_med
 
     def _near(self, old, new, rho: float) -> bool:
         """Whether every ridge line of ``new`` lies within ``reuse`` strip widths of ``old``'s, and its width too."""

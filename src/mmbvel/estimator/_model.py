@@ -485,8 +485,8 @@ class _Problem:
             group = group[order]
             p, kx, ky = np.asarray(p)[order], np.asarray(kx)[order], np.asarray(ky)[order]
         self.p = np.ascontiguousarray(p, dtype=np.float32)
-        kx = np.asarray(kx, dtype=np.float32)
-        ky = np.asarray(ky, dtype=np.float32)
+        kx = np.ascontiguousarray(kx, dtype=np.float32)
+        ky = np.ascontiguousarray(ky, dtype=np.float32)
         self.n = self.p.size
         self.offsets = None
         if blur is not None:
@@ -494,18 +494,34 @@ class _Problem:
             if offsets.shape == (2,):  # (bx, by): the 4-point rule
                 offsets = _four_point(*offsets)
             self.offsets = offsets
-            off = offsets.astype(np.float32)
-            self.kx = (kx[None, :] + off[:, :1]).ravel()  # the m shifted copies, one after another
-            self.ky = (ky[None, :] + off[:, 1:]).ravel()
-        else:
-            self.kx, self.ky = kx, ky
-        # the compiled kernel takes the samples once and the cubature's shifts as numbers
-        self._base = (np.ascontiguousarray(kx), np.ascontiguousarray(ky),
-                      [(0.0, 0.0)] if blur is None else [tuple(map(float, o)) for o in self.offsets])
+        # the compiled kernel takes the samples once and the cubature's shifts as numbers; the numpy path
+        # their m shifted copies (kx, ky), made when first asked for
+        self._base = (kx, ky, [(0.0, 0.0)] if blur is None else [tuple(map(float, o)) for o in self.offsets])
+        self._shifted = None
         sizes_all = np.bincount(group, minlength=n_groups)
         self.sizes = sizes = sizes_all[sizes_all > 0]
         self.starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
         self.pieces, self.clip = pieces, clip
+
+    @property
+    def kx(self) -> np.ndarray:
+        """The samples' omega_x, the cubature's m shifted copies one after another (float32)."""
+        return self._copies()[0]
+
+    @property
+    def ky(self) -> np.ndarray:
+        """The samples' omega_y, as :attr:`kx`."""
+        return self._copies()[1]
+
+    def _copies(self):
+        if self._shifted is None:
+            kx, ky, _ = self._base
+            if self.offsets is None:
+                self._shifted = (kx, ky)
+            else:
+                off = self.offsets.astype(np.float32)
+                self._shifted = ((kx[None, :] + off[:, :1]).ravel(), (ky[None, :] + off[:, 1:]).ravel())
+        return self._shifted
 
     def power(self, th, pieces, jac: bool):
         """``(G, dG)``: the model ``|K|^2`` at ``th`` with the stroke ``pieces`` (None: the ideal V) over the

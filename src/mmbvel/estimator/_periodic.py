@@ -150,6 +150,20 @@ def _packed_periodic_power(shape):
     smooth_pairs = smooth.view(np.float32)
     diff = np.empty((h, 2 * nk), np.float32)
     packed = np.zeros((h + 1, len(cols)), np.float32)
+    try:  # the tail after the transform in one compiled pass (built by pip at install; optional)
+        from . import _ckernel
+    except ImportError:  # pragma: no cover - a build without a C compiler
+        _ckernel = None
+    if _ckernel is not None:
+        pairs = [a.view(np.float32) for a in (t.a, t.b, t.dft_rows, t.dft_cols)]
+        inv_lap = np.ascontiguousarray(t.inv_lap2[:, ::2])
+
+        def g_compiled(x, out):
+            cv2.dft(x, dst=buf)
+            _ckernel.periodic(h, w, x, buf, *pairs, inv_lap, out)
+            return out
+
+        return g_compiled
 
     def g(x, out):
         cv2.dft(x, dst=buf)
