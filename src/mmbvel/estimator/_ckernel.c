@@ -644,6 +644,7 @@ static PyObject *select_strips(PyObject *self, PyObject *args)
  * gc = sum r, the Schur complement S = A - sum_g (Pb Bb^T + Pc Bc^T) and g = gt - sum_g (Pb gb + Pc gc),
  * where (Pb, Pc) are the rows of B D^-1 (0 for a group whose 2 x 2 block is singular). out: S (k x k),
  * then g (k). */
+MMBVEL_CLONES
 static void fisher_info(const float *restrict dG, int k, Py_ssize_t n, const float *restrict G,
                         const float *restrict b, const float *restrict w, const float *restrict r,
                         const long long *restrict starts, Py_ssize_t n_groups, double *restrict out)
@@ -653,6 +654,41 @@ static void fisher_info(const float *restrict dG, int k, Py_ssize_t n, const flo
         Py_ssize_t lo = (Py_ssize_t)starts[q], hi = q + 1 < n_groups ? (Py_ssize_t)starts[q + 1] : n;
         double dgg = 0, dg = 0, d1 = 0, gb = 0, gc = 0;
         double bb[8] = {0}, bc[8] = {0};
+        if (k == 3) {
+            /* (U, V, H): the same sums with the rows unrolled, vectorised over the samples */
+            const float *g0 = dG, *g1 = dG + n, *g2 = dG + 2 * n;
+            double s00 = 0, s01 = 0, s02 = 0, s11 = 0, s12 = 0, s22 = 0, b0 = 0, b1 = 0, b2 = 0;
+            double c0 = 0, c1 = 0, c2 = 0, t0 = 0, t1 = 0, t2 = 0;
+#pragma omp simd reduction(+ : s00, s01, s02, s11, s12, s22, b0, b1, b2, c0, c1, c2, t0, t1, t2, dgg, dg, d1, gb, gc)
+            for (Py_ssize_t i = lo; i < hi; i++) {
+                double wi = w[i], gi = G[i], ri = r[i], bi = b[i];
+                double J0 = (double)g0[i] * bi, J1 = (double)g1[i] * bi, J2 = (double)g2[i] * bi;
+                double w0 = wi * J0, w1 = wi * J1, w2 = wi * J2;
+                s00 += w0 * J0;
+                s01 += w0 * J1;
+                s02 += w0 * J2;
+                s11 += w1 * J1;
+                s12 += w1 * J2;
+                s22 += w2 * J2;
+                b0 += w0 * gi;
+                b1 += w1 * gi;
+                b2 += w2 * gi;
+                c0 += w0;
+                c1 += w1;
+                c2 += w2;
+                t0 += J0 * ri;
+                t1 += J1 * ri;
+                t2 += J2 * ri;
+                dgg += wi * gi * gi;
+                dg += wi * gi;
+                d1 += wi;
+                gb += ri * gi;
+                gc += ri;
+            }
+            S[0] += s00, S[1] += s01, S[2] += s02, S[4] += s11, S[5] += s12, S[8] += s22;
+            bb[0] = b0, bb[1] = b1, bb[2] = b2, bc[0] = c0, bc[1] = c1, bc[2] = c2;
+            g[0] += t0, g[1] += t1, g[2] += t2;
+        } else
         for (Py_ssize_t i = lo; i < hi; i++) {
             double wi = w[i], gi = G[i], ri = r[i], bi = b[i];
             double J[8];
