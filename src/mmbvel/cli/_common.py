@@ -32,6 +32,22 @@ def finite_float(name: str):
     return _number(name, positive=False)
 
 
+def positive_int(name: str):
+    """An argparse type for a positive int, with a message naming the option."""
+    import argparse
+
+    def parse(text: str) -> int:
+        try:
+            n = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a whole number, got {text!r}") from None
+        if n < 1:
+            raise argparse.ArgumentTypeError(f"{name} must be at least 1, got {text!r}")
+        return n
+
+    return parse
+
+
 def stroke_arg(text: str):
     """An argparse type for --stroke: "triangle", "cam", "cam:SHARE", or a locked cam's turn share in [0, 0.45).
 

@@ -19,7 +19,7 @@ scale are not needed. Slopes: m1 = (vc + v)/u, m2 = (v - vc)/u.
 """
 
 # subcommand modules of this package, in the order --help lists them
-_COMMANDS = ("estimate", "sensor", "calibrate", "calibrate_stroke", "simulate", "simulate_drive", "track", "view", "evaluate", "dbc", "demo", "bench", "paper")
+_COMMANDS = ("estimate", "sensor", "calibrate", "calibrate_stroke", "simulate", "simulate_drive", "track", "batch", "view", "evaluate", "dbc", "demo", "bench", "paper")
 
 
 def build_parser() -> argparse.ArgumentParser:

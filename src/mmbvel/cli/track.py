@@ -90,24 +90,11 @@ _MAX_FRAME_WARNINGS = 100
 
 
 def add_parser(sub):
-    from ..estimator import DEFAULT_METHOD, METHODS
-
     p = sub.add_parser("track", help="velocity stream and dead-reckoned trajectory from frames, a video or a camera",
                        description=_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("input", metavar="INPUT", help="folder of frames, video file, or camera index")
     p.add_argument("-o", "--out", required=True, metavar="DIR", help="output folder for velocity.csv and trajectory.tum")
-    add_sensor_options(p, fps_help="frame rate: a folder's frames are k/fps apart (default: the sensor file's, else 30); "
-                                   "a video's own rate by default", learn=True)
-    gyro = p.add_mutually_exclusive_group()
-    gyro.add_argument("--gyro", metavar="GYRO.csv", help="yaw-rate log t,yaw_rate (s, rad/s CCW) for the heading")
-    gyro.add_argument("--imu-topic", metavar="TOPIC",
-                      help="a ROS 2 bag INPUT's sensor_msgs/msg/Imu topic: its angular_velocity.z is the yaw rate")
-    p.add_argument("--image-topic", metavar="TOPIC",
-                   help="a ROS 2 bag INPUT's image topic (sensor_msgs/msg/Image or CompressedImage; default: its only one)")
-    p.add_argument("--stationary-start", metavar="S", type=float, default=0.0,
-                   help="the vehicle stands still for the first S seconds: the gyro's bias is taken as its mean "
-                        "yaw rate then and removed, and the velocity is held at zero (zero-velocity updates)")
-    p.add_argument("--method", default=DEFAULT_METHOD, choices=METHODS, help=f"estimator (default: {DEFAULT_METHOD})")
+    add_tracking_options(p)
     p.add_argument("--rosbag-out", metavar="PATH", help="also write a ROS 2 bag: the twist (with covariance), the "
                    "odometry, the mount's static transform and diagnostics, stamped with the frames' times")
     p.add_argument("--rosbag-storage", default="mcap", choices=("mcap", "sqlite3"),
@@ -118,14 +105,6 @@ def add_parser(sub):
     p.add_argument("--can-interface", default="socketcan", metavar="NAME",
                    help="python-can's interface for --can: socketcan (default), virtual, pcan, kvaser, ...")
     p.add_argument("--can-bitrate", type=int, metavar="N", help="the bus's bit rate for --can (default: the bus's)")
-    p.add_argument("--no-filter", action="store_true", help="write the raw per-frame estimates (no Kalman filter)")
-    p.add_argument("--accel-sigma", type=positive_float("--accel-sigma"), default=0.5, metavar="G",
-                   help="filter process noise: acceleration sigma in g (default 0.5)")
-    p.add_argument("--gate", type=positive_float("--gate"), default=None, metavar="CHI2",
-                   help="innovation gate on the NIS, chi-square 2 dof (default 13.8 = 99.9 %%)")
-    p.add_argument("--reset-after", type=positive_float("--reset-after"), default=1.0, metavar="S",
-                   help="restart the filter after this many seconds without an accepted frame (default 1)")
-    p.add_argument("--no-prefetch", action="store_true", help="decode frames in the main thread (for comparison)")
     p.add_argument("--overwrite", action="store_true", help="replace existing velocity.csv / trajectory.tum in DIR")
     p.add_argument("--save-stroke", metavar="SENSOR.toml",
                    help="write the sensor file (--config's, with the flags) with the turn share learnt from the frames "
@@ -134,6 +113,44 @@ def add_parser(sub):
     add_serve_options(p)
     p.set_defaults(run=run)
     return p
+
+
+def add_tracking_options(p, *, gyro: bool = True) -> None:
+    """Add the sensor, gyro, topic, estimator and filter options of ``mmbvel track`` to the parser ``p``.
+
+    ``mmbvel batch`` shares them, so that both commands take the same flags
+    with the same defaults and checks.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+    gyro : bool
+        Also ``--gyro`` (exclusive with ``--imu-topic``); without it only
+        ``--imu-topic`` (a batch takes each recording's own gyro.csv).
+    """
+    from ..estimator import DEFAULT_METHOD, METHODS
+
+    add_sensor_options(p, fps_help="frame rate: a folder's frames are k/fps apart (default: the sensor file's, else 30); "
+                                   "a video's own rate by default", learn=True)
+    group = p.add_mutually_exclusive_group() if gyro else p
+    if gyro:
+        group.add_argument("--gyro", metavar="GYRO.csv", help="yaw-rate log t,yaw_rate (s, rad/s CCW) for the heading")
+    group.add_argument("--imu-topic", metavar="TOPIC",
+                       help="a ROS 2 bag INPUT's sensor_msgs/msg/Imu topic: its angular_velocity.z is the yaw rate")
+    p.add_argument("--image-topic", metavar="TOPIC",
+                   help="a ROS 2 bag INPUT's image topic (sensor_msgs/msg/Image or CompressedImage; default: its only one)")
+    p.add_argument("--stationary-start", metavar="S", type=float, default=0.0,
+                   help="the vehicle stands still for the first S seconds: the gyro's bias is taken as its mean "
+                        "yaw rate then and removed, and the velocity is held at zero (zero-velocity updates)")
+    p.add_argument("--method", default=DEFAULT_METHOD, choices=METHODS, help=f"estimator (default: {DEFAULT_METHOD})")
+    p.add_argument("--no-filter", action="store_true", help="write the raw per-frame estimates (no Kalman filter)")
+    p.add_argument("--accel-sigma", type=positive_float("--accel-sigma"), default=0.5, metavar="G",
+                   help="filter process noise: acceleration sigma in g (default 0.5)")
+    p.add_argument("--gate", type=positive_float("--gate"), default=None, metavar="CHI2",
+                   help="innovation gate on the NIS, chi-square 2 dof (default 13.8 = 99.9 %%)")
+    p.add_argument("--reset-after", type=positive_float("--reset-after"), default=1.0, metavar="S",
+                   help="restart the filter after this many seconds without an accepted frame (default 1)")
+    p.add_argument("--no-prefetch", action="store_true", help="decode frames in the main thread (for comparison)")
 
 
 class _Stop:
