@@ -31,7 +31,7 @@ VIDEO_SUFFIXES = (".mp4", ".avi", ".mkv", ".mov", ".m4v", ".webm", ".mpg", ".mpe
 #: the columns of summary.csv, in order
 SUMMARY_COLUMNS = ("name", "input", "status", "message", "frames", "valid_share", "distance_m", "mean_speed",
                    "speed_unit", "u_error_mps", "u_error_percent", "v_error_mps", "path_error_mean_m",
-                   "path_error_max_m", "path_error_max_percent", "seconds")
+                   "path_error_max_m", "path_error_max_percent", "seconds", "cpu_seconds")
 
 
 @dataclass(frozen=True)
@@ -179,7 +179,7 @@ def summarize_track(out_dir, *, speed_unit: str = "m/s", truth=None, min_distanc
     Returns
     -------
     dict
-        The keys of :data:`SUMMARY_COLUMNS` from ``frames`` on (``seconds``
+        The keys of :data:`SUMMARY_COLUMNS` from ``frames`` on (the times
         aside); an error figure is None without a truth.
 
     Raises
@@ -241,7 +241,7 @@ def write_summary(path, rows) -> None:
     >>> with tempfile.TemporaryDirectory() as d:
     ...     write_summary(Path(d) / "s.csv", [{"name": "a", "status": "ok", "frames": 60, "valid_share": 0.95}])
     ...     print((Path(d) / "s.csv").read_text().splitlines()[1])
-    a,,ok,,60,0.95,,,,,,,,,,
+    a,,ok,,60,0.95,,,,,,,,,,,
     """
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh, lineterminator="\n")

@@ -44,8 +44,8 @@ read). Writes:
                    evaluate` prints for the track: u_error_mps,
                    u_error_percent, v_error_mps (mean |error| per valid
                    frame), path_error_mean_m, path_error_max_m,
-                   path_error_max_percent (after 10 m); seconds (the task's
-                   time)
+                   path_error_max_percent (after 10 m); seconds and
+                   cpu_seconds (the task's wall and its process's CPU time)
 
 A recording that fails (an input that cannot be read, a bad sensor.toml)
 is reported and the others go on. Dask is an optional extra: pip install
@@ -369,7 +369,7 @@ def track_recording(recording, out_dir: str, options: dict, overwrite: bool = Fa
     from ..recordings import summarize_track
     from .main import UsageError
 
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     row = {"name": recording.name, "input": str(recording.input)}
     code, message, args = 2, "", None
     with _captured() as log:
@@ -397,5 +397,5 @@ def track_recording(recording, out_dir: str, options: dict, overwrite: bool = Fa
         message = f"{warnings} warning{'s' if warnings != 1 else ''} (see the log)" if warnings else ""
     else:
         row["status"] = "failed"
-    row.update(message=message, seconds=time.perf_counter() - t0, log=text)
+    row.update(message=message, seconds=time.perf_counter() - t0, cpu_seconds=time.process_time() - cpu0, log=text)
     return row

@@ -1,4 +1,4 @@
-"""``mmbvel bench``: benchmarks kept apart from the tests (accuracy, speed, turn, calibration, faults)."""
+"""``mmbvel bench``: benchmarks kept apart from the tests (accuracy, speed, turn, calibration, faults, batch)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import argparse
 import json
 import sys
 
-from ._common import STROKE_HELP, positive_float, progress, stroke_arg, stroke_name
+from ._common import STROKE_HELP, positive_float, positive_int, progress, stroke_arg, stroke_name
 
 _HELP = """\
 mmbvel bench accuracy: render frames of known velocity from every bundled real
@@ -28,7 +28,7 @@ def add_parser(sub):
     from ..bench.accuracy import SCENARIOS
     from ..estimator import METHODS
 
-    p = sub.add_parser("bench", help="benchmarks (accuracy, speed, turn, calibration, faults)", description=_HELP,
+    p = sub.add_parser("bench", help="benchmarks (accuracy, speed, turn, calibration, faults, batch)", description=_HELP,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     bsub = p.add_subparsers(dest="bench", metavar="BENCH")
     a = bsub.add_parser("accuracy", help="velocity errors per method and speed band", description=_HELP,
@@ -86,8 +86,61 @@ def add_parser(sub):
     fp.add_argument("--seed", type=int, default=2017, help="random seed (default 2017)")
     fp.add_argument("--json", metavar="FILE", help="also write the results as JSON")
     fp.set_defaults(run=run_faults)
+    bp = bsub.add_parser("batch", help="mmbvel batch with 1 worker and with 2: the speed-up",
+                         description=_BATCH_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    bp.add_argument("--quick", action="store_true", help="4 recordings of 2 s at 128 x 96 (a smoke run, not the target)")
+    bp.add_argument("--recordings", type=positive_int("--recordings"), default=4, help="recordings (default 4)")
+    bp.add_argument("--duration", type=positive_float("--duration"), default=20.0, metavar="S",
+                    help="length of each recording, s (default 20)")
+    bp.add_argument("--size", default="256x192", metavar="WxH", help="frame size (default 256x192)")
+    bp.add_argument("--workers", type=positive_int("--workers"), nargs="+", default=[1, 2], metavar="N",
+                    help="worker counts to time (default 1 2; the speed-up is the first's time over the last's)")
+    bp.add_argument("--repeats", type=positive_int("--repeats"), default=1,
+                    help="runs per worker count, the fastest kept (default 1)")
+    bp.add_argument("--seed", type=int, default=2017, help="the first recording's seed (default 2017)")
+    bp.add_argument("--workdir", metavar="DIR", help="keep the recordings and outputs here (default: a temporary "
+                                                     "folder, removed)")
+    bp.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
+    bp.set_defaults(run=run_batch)
     p.set_defaults(run=lambda args: (p.print_help(), 2)[1])
     return p
+
+
+_BATCH_HELP = """\
+mmbvel bench batch: render 4 urban recordings (20 s at 30 fps, 256 x 192) and
+run `mmbvel batch` on them with 1 worker and with 2, each a fresh command
+with a fresh local cluster. Reports per worker count the tracking time
+(first task submitted to last row back), the start-up (the cluster's
+workers started and their imports done, excluded from the speed-up) and
+the whole command's wall time; checks that every run wrote the same bytes.
+Target: 2 workers on 2 cores track >= 1.7 x faster than 1. About 1 minute.
+Needs Dask distributed (pip install 'mmbvel[cluster]').
+"""
+
+
+def run_batch(args) -> int:
+    from ..bench.batch import format_batch_speed, run_batch_speed
+    from .main import UsageError
+
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        raise UsageError("the batch benchmark runs mmbvel batch on Dask distributed: pip install 'mmbvel[cluster]'") from None
+    recordings, duration, size = args.recordings, args.duration, args.size
+    if args.quick:
+        duration, size = min(duration, 2.0), "128x96"
+    print(f"batch benchmark: {recordings} recordings of {duration:g} s at {size}, workers {args.workers}, "
+          f"{args.repeats} run(s) each", flush=True)
+    try:
+        result = run_batch_speed(recordings=recordings, duration=duration, size=size, workers=tuple(args.workers),
+                                 repeats=args.repeats, seed=args.seed, workdir=args.workdir,
+                                 progress=lambda it: progress(it, desc="runs", total=len(it)))
+    except RuntimeError as exc:
+        raise UsageError(str(exc)) from None
+    print(format_batch_speed(result))
+    if args.json:
+        _write_json(args.json, result)
+    return 0
 
 
 _SPEED_HELP = """\
