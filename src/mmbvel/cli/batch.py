@@ -58,9 +58,14 @@ arguments (ROOT missing or without recordings, OUT not empty without
 --overwrite, Dask not installed), 130 interrupted.
 """
 
-#: the worker processes' environment: one thread each for the numerical libraries
-_SINGLE_THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-                      "OPENCV_FOR_THREADS_NUM": "1"}
+#: the local workers' environment, set before they start: one thread each for the numerical libraries; and glibc's
+#: malloc keeping the memory a track frees. A track allocates and frees arrays of 0.1-1 MB every frame; given back to
+#: the system each time (Dask's own MALLOC_TRIM_THRESHOLD_ of 64 KiB does that), every frame page-faults them in
+#: again: 2000 faults a frame at 256 x 192, the kernel's time 0.7 x the task's own. Kept (up to 256 MiB a worker),
+#: the faults go and a task runs 1.5-3 x faster.
+_WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+               "OPENCV_FOR_THREADS_NUM": "1", "MALLOC_MMAP_THRESHOLD_": str(32 * 2**20),
+               "MALLOC_TRIM_THRESHOLD_": str(256 * 2**20)}
 _LOGS = "logs"
 _INSTALL = "mmbvel batch runs on Dask distributed, which is not installed: pip install 'mmbvel[cluster]'"
 
@@ -178,10 +183,22 @@ def _cluster(distributed, args, n_tasks: int):
             n = len(client.scheduler_info().get("workers", {}))
             where = f"the cluster at {args.scheduler} ({n} workers)"
         else:
+            import dask
+
             n = min(args.workers or _cores(), n_tasks)
-            cluster = stack.enter_context(distributed.LocalCluster(
-                n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                silence_logs=logging.ERROR, env=dict(_SINGLE_THREAD_ENV)))
+            environ = {**dask.config.get("distributed.nanny.pre-spawn-environ"), **_WORKER_ENV}
+            saved = {k: os.environ.get(k) for k in environ}
+            try:
+                with dask.config.set({"distributed.nanny.pre-spawn-environ": environ}):
+                    cluster = stack.enter_context(distributed.LocalCluster(
+                        n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                        silence_logs=logging.ERROR))
+            finally:  # the nannies set it in this process too, to spawn the workers with it
+                for k, v in saved.items():
+                    if v is None:
+                        os.environ.pop(k, None)
+                    else:
+                        os.environ[k] = v
             client = stack.enter_context(distributed.Client(cluster))
             where = f"a local cluster of {n} worker{'s' if n > 1 else ''}"
         client.run(_warm_worker, not args.scheduler)
