@@ -60,18 +60,40 @@ def _render(root: Path, n: int, duration: float, size: str, seed: int, parallel:
             raise RuntimeError(f"simulate-drive failed ({proc.returncode}): {err.strip()}")
 
 
+def _busy_cpu_seconds() -> float | None:
+    """The CPU time all processes of the machine have used since boot (Linux's /proc/stat; None elsewhere)."""
+    try:
+        with open("/proc/stat") as fh:
+            fields = [int(x) for x in fh.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+    idle = fields[3] + (fields[4] if len(fields) > 4 else 0)  # idle and iowait
+    return (sum(fields[:8]) - idle) / os.sysconf("SC_CLK_TCK")
+
+
+def _own_cpu_seconds() -> float:
+    import resource
+
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)  # the batch command and its workers, once reaped
+    return r.ru_utime + r.ru_stime
+
+
 def _batch(root: Path, out: Path, workers: int) -> dict:
-    """One `mmbvel batch` run: its wall time and the start-up and tracking times it reports."""
+    """One `mmbvel batch` run: its wall time, the start-up and tracking times it reports, and the others' load."""
+    busy0, own0 = _busy_cpu_seconds(), _own_cpu_seconds()
     t0 = time.perf_counter()
     proc = subprocess.run(_command("batch", str(root), "-o", str(out), "--workers", str(workers)), env=_env(),
                           capture_output=True, text=True)
     wall = time.perf_counter() - t0
+    busy1, own1 = _busy_cpu_seconds(), _own_cpu_seconds()
+    other = None if busy0 is None or busy1 is None else max(busy1 - busy0 - (own1 - own0), 0.0) / wall
     if proc.returncode != 0:
         raise RuntimeError(f"mmbvel batch --workers {workers} failed ({proc.returncode}): {proc.stderr.strip()}")
     m = _TIMES.search(proc.stdout)
     if m is None:
         raise RuntimeError(f"mmbvel batch printed no timing line:\n{proc.stdout}")
-    return {"workers": workers, "wall_s": wall, "startup_s": float(m.group(3)), "tracking_s": float(m.group(2))}
+    return {"workers": workers, "wall_s": wall, "startup_s": float(m.group(3)), "tracking_s": float(m.group(2)),
+            "other_load": other}
 
 
 def _task_times(out: Path) -> dict:
@@ -119,7 +141,9 @@ def run_batch_speed(*, recordings: int = 4, duration: float = 20.0, size: str = 
         (``workers``, ``wall_s``, ``startup_s``, ``tracking_s``; ``task_s``
         and ``cpu_s``, the sums of the tasks' wall and CPU times; ``busy``,
         ``cpu_s`` over the workers' tracking time: below 1 the workers
-        waited, for a core taken by something else or for work);
+        waited, for a core taken by something else or for work;
+        ``other_load``, the cores the machine's other processes kept busy
+        on average during the command, None off Linux);
         ``speedup`` (tracking), ``speedup_wall`` (the whole commands),
         ``identical`` (every run wrote the same bytes), ``target``.
     """
@@ -174,14 +198,16 @@ def format_batch_speed(result: dict) -> str:
     lines = [f"mmbvel batch on {result['recordings']} recordings ({result['frames']} frames, {result['duration_s']:g} s "
              f"each at {result['size']}), {result['cores']} cores; rendered in {result['render_s']:.1f} s",
              f"{'workers':>7} {'tracking s':>11} {'start-up s':>11} {'command s':>10} {'frames/s':>9} "
-             f"{'task CPU s':>10} {'busy %':>7}"]
+             f"{'task CPU s':>10} {'busy %':>7} {'others':>7}"]
     for run in result["runs"]:
         lines.append(f"{run['workers']:>7} {run['tracking_s']:>11.2f} {run['startup_s']:>11.2f} {run['wall_s']:>10.2f} "
-                     f"{result['frames'] / run['tracking_s']:>9.1f} {run['cpu_s']:>10.2f} {100 * run['busy']:>7.1f}")
+                     f"{result['frames'] / run['tracking_s']:>9.1f} {run['cpu_s']:>10.2f} {100 * run['busy']:>7.1f} "
+                     + ("      -" if run["other_load"] is None else f"{run['other_load']:>7.2f}"))
     first, last = result["runs"][0]["workers"], result["runs"][-1]["workers"]
     lines.append(f"speed-up {last} workers / {first}: {result['speedup']:.2f} x tracking (start-up excluded), "
                  f"{result['speedup_wall']:.2f} x the whole command")
-    lines.append("busy: the tasks' CPU time over the workers' tracking time (below 100 %: a worker waited)")
+    lines.append("busy: the tasks' CPU time over the workers' tracking time (below 100 %: a worker waited); others: "
+                 "the cores the machine's other processes took meanwhile (a shared machine: compare with care)")
     lines.append("outputs: " + ("the same bytes from every run" if result["identical"] else "DIFFER between runs"))
     missed = check_batch_speed(result)
     lines.append(f"target: tracking speed-up >= {result['target']:g} x: " + ("PASS" if not missed else

@@ -113,8 +113,9 @@ with a fresh local cluster. Reports per worker count the tracking time
 (first task submitted to last row back), the start-up (the cluster's
 workers started and their imports done, excluded from the speed-up) and
 the whole command's wall time; checks that every run wrote the same bytes.
-Target: 2 workers on 2 cores track >= 1.7 x faster than 1. About 1 minute.
-Needs Dask distributed (pip install 'mmbvel[cluster]').
+Target: 2 workers on 2 cores track >= 1.7 x faster than 1. About 1 minute;
+the figures need a machine nobody else is using (the report says how busy
+it was). Needs Dask distributed (pip install 'mmbvel[cluster]').
 """
 
 
