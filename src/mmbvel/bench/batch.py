@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import os
 import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -164,8 +165,6 @@ def run_batch_speed(*, recordings: int = 4, duration: float = 20.0, size: str = 
         for n, k in (progress(plan) if progress else plan):
             out = work / f"out_{n}_workers_{k + 1}"
             if out.exists():
-                import shutil
-
                 shutil.rmtree(out)
             run = _batch(root, out, n)
             run.update(_task_times(out))

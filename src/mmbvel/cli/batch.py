@@ -99,6 +99,8 @@ def run(args) -> int:
     from .main import UsageError
 
     options = {k: getattr(args, k) for k in _tracking_defaults()}
+    if options["config"]:  # the workers may not share this process's working folder
+        options["config"] = str(Path(options["config"]).absolute())
     recordings, out = _check_arguments(args)
     try:
         import distributed
@@ -136,7 +138,7 @@ def _check_arguments(args):
     from ..recordings import find_recordings
     from .main import UsageError
 
-    root, out = Path(args.root), Path(args.out)
+    root, out = Path(args.root).absolute(), Path(args.out).absolute()
     if not root.is_dir():
         raise UsageError(f"ROOT {str(root)!r} is not a folder" if root.exists() else f"no such folder: {str(root)!r}")
     if out.exists() and not out.is_dir():
@@ -207,11 +209,12 @@ def _cluster(distributed, args, n_tasks: int):
 
 def _warm_worker(single_thread: bool) -> None:
     """Import what a track needs before the clock starts; ``single_thread``: OpenCV on one thread too."""
+    import importlib
+
     import cv2
 
-    from . import track  # noqa: F401  (the imports of the tracking stack)
-    from .. import estimator, io, recordings, tracking  # noqa: F401
-
+    for name in ("mmbvel.cli.track", "mmbvel.estimator", "mmbvel.tracking", "mmbvel.io", "mmbvel.recordings"):
+        importlib.import_module(name)
     if single_thread:
         cv2.setNumThreads(1)
 
