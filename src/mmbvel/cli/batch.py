@@ -32,7 +32,8 @@ ROOT/NAME/ is one recording: a frames/ folder, a video file or a ROS 2 bag
 The sensor, estimator and filter flags given here apply to every recording
 and override its sensor.toml, as in `mmbvel track`; --image-topic and
 --imu-topic apply to the bags (with --imu-topic a bag's gyro.csv is not
-read). Writes:
+read). Each task decodes its frames in its own thread (track --no-prefetch).
+Writes:
 
   OUT/NAME/        what `mmbvel track` writes for the recording, byte for
                    byte (velocity.csv, trajectory.tum)
@@ -82,7 +83,7 @@ def add_parser(sub):
                        help="run on an existing Dask cluster, its scheduler at ADDRESS (e.g. tcp://10.0.0.5:8786)")
     p.add_argument("--overwrite", action="store_true", help="write into an OUT that is not empty, replacing the "
                                                             "files of the recordings tracked")
-    add_tracking_options(p, gyro=False)
+    add_tracking_options(p, gyro=False, prefetch=False)
     p.set_defaults(run=run)
     return p
 
@@ -91,7 +92,7 @@ def add_parser(sub):
 def _tracking_defaults() -> dict:
     """The options batch shares with track, by their argparse names, and their defaults."""
     p = argparse.ArgumentParser(add_help=False)
-    add_tracking_options(p, gyro=False)
+    add_tracking_options(p, gyro=False, prefetch=False)
     return vars(p.parse_args([]))
 
 
@@ -343,8 +344,10 @@ def _parser():
 
 
 def _track_args(recording, out_dir: str, options: dict, overwrite: bool):
-    """The arguments of `mmbvel track INPUT -o OUT_DIR [--config sensor.toml] [--gyro gyro.csv]` with batch's flags."""
-    argv = ["track", str(recording.input), "-o", out_dir]
+    """The arguments of `mmbvel track INPUT -o OUT_DIR --no-prefetch [--config sensor.toml] [--gyro gyro.csv]`, with
+    batch's flags."""
+    # the workers are the parallelism: a thread decoding ahead beside each task only takes the GIL and a core
+    argv = ["track", str(recording.input), "-o", out_dir, "--no-prefetch"]
     if recording.sensor is not None:
         argv += ["--config", str(recording.sensor)]
     bag = recording.kind == "rosbag"

@@ -115,7 +115,7 @@ def add_parser(sub):
     return p
 
 
-def add_tracking_options(p, *, gyro: bool = True) -> None:
+def add_tracking_options(p, *, gyro: bool = True, prefetch: bool = True) -> None:
     """Add the sensor, gyro, topic, estimator and filter options of ``mmbvel track`` to the parser ``p``.
 
     ``mmbvel batch`` shares them, so that both commands take the same flags
@@ -127,6 +127,8 @@ def add_tracking_options(p, *, gyro: bool = True) -> None:
     gyro : bool
         Also ``--gyro`` (exclusive with ``--imu-topic``); without it only
         ``--imu-topic`` (a batch takes each recording's own gyro.csv).
+    prefetch : bool
+        Also ``--no-prefetch`` (a batch always decodes in the task's thread).
     """
     from ..estimator import DEFAULT_METHOD, METHODS
 
@@ -150,7 +152,8 @@ def add_tracking_options(p, *, gyro: bool = True) -> None:
                    help="innovation gate on the NIS, chi-square 2 dof (default 13.8 = 99.9 %%)")
     p.add_argument("--reset-after", type=positive_float("--reset-after"), default=1.0, metavar="S",
                    help="restart the filter after this many seconds without an accepted frame (default 1)")
-    p.add_argument("--no-prefetch", action="store_true", help="decode frames in the main thread (for comparison)")
+    if prefetch:
+        p.add_argument("--no-prefetch", action="store_true", help="decode frames in the main thread (for comparison)")
 
 
 class _Stop:
