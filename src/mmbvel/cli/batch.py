@@ -209,13 +209,16 @@ def _cluster(distributed, args, n_tasks: int):
 
 
 def _warm_worker(single_thread: bool) -> None:
-    """Import what a track needs before the clock starts; ``single_thread``: OpenCV on one thread too."""
+    """Import what a task needs and build track's parser before the first task; ``single_thread``: OpenCV on one
+    thread too."""
     import importlib
 
     import cv2
 
-    for name in ("mmbvel.cli.track", "mmbvel.estimator", "mmbvel.tracking", "mmbvel.io", "mmbvel.recordings"):
+    for name in ("mmbvel.cli.track", "mmbvel.estimator", "mmbvel.tracking", "mmbvel.io", "mmbvel.recordings",
+                 "mmbvel.evaluation", "numpy.fft"):
         importlib.import_module(name)
+    _parser()  # every command's module: 0.1 s
     if single_thread:
         cv2.setNumThreads(1)
 
