@@ -112,7 +112,7 @@ def test_batch_summary_holds_the_figures(batch_run):
     for name in ("a_frames", "b_video"):
         row = rows[name]
         assert float(row["u_error_percent"]) < 3.0 and float(row["v_error_mps"]) < 0.2
-        assert 0.0 <= float(row["path_error_max_m"]) < 1.0 and float(row["path_error_mean_m"]) <= float(row["path_error_max_m"])
+        assert 0.0 <= float(row["path_error_mean_m"]) <= float(row["path_error_max_m"]) < 1.0
     assert all(rows["c_bag"][k] == "" for k in ("u_error_mps", "u_error_percent", "v_error_mps", "path_error_max_m"))
     log = (out / "logs" / "a_frames.txt").read_text()
     assert "mmbvel track: 45 frames" in log and "sensor file" in log
@@ -128,9 +128,10 @@ def test_batch_figures_match_evaluate(root, batch_run):
                  "--out", str(root / "evaluation")]) == 0
     res = json.loads((root / "evaluation" / "evaluation.json").read_text())
     velocity, position = res["velocity"]["MMB"], res["position"]["MMB"]
-    for column, figure in (("u_error_mps", velocity["u"]["mean_abs"]), ("u_error_percent", velocity["u"]["mean_percent"]),
-                           ("v_error_mps", velocity["v"]["mean_abs"]), ("path_error_mean_m", position["mean"]),
-                           ("path_error_max_m", position["max"])):
+    figures = {"u_error_mps": velocity["u"]["mean_abs"], "u_error_percent": velocity["u"]["mean_percent"],
+               "v_error_mps": velocity["v"]["mean_abs"], "path_error_mean_m": position["mean"],
+               "path_error_max_m": position["max"]}
+    for column, figure in figures.items():
         assert float(row[column]) == pytest.approx(figure, rel=1e-5), column
 
 

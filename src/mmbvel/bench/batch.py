@@ -72,6 +72,23 @@ def _busy_cpu_seconds() -> float | None:
     return (sum(fields[:8]) - idle) / os.sysconf("SC_CLK_TCK")
 
 
+def _wait_for_idle(limit: float, *, share: float = 0.05, window: float = 2.0) -> float:
+    """Wait up to ``limit`` seconds for a ``window`` in which the machine's cores are busy under ``share``.
+
+    Returns the seconds waited (at once off Linux).
+    """
+    t0 = time.perf_counter()
+    cores = os.cpu_count() or 1
+    while time.perf_counter() - t0 < limit:
+        busy0 = _busy_cpu_seconds()
+        if busy0 is None:
+            break
+        time.sleep(window)
+        if (_busy_cpu_seconds() - busy0) / (window * cores) < share:
+            break
+    return time.perf_counter() - t0
+
+
 def _own_cpu_seconds() -> float:
     import resource
 
@@ -111,7 +128,8 @@ def _outputs(out: Path) -> dict:
 
 
 def run_batch_speed(*, recordings: int = 4, duration: float = 20.0, size: str = "256x192", workers=(1, 2),
-                    repeats: int = 1, seed: int = 2017, workdir=None, progress=None) -> dict:
+                    repeats: int = 1, seed: int = 2017, wait_idle: float = 60.0, workdir=None,
+                    progress=None) -> dict:
     """Time ``mmbvel batch`` on rendered recordings with each number of workers.
 
     Parameters
@@ -128,6 +146,9 @@ def run_batch_speed(*, recordings: int = 4, duration: float = 20.0, size: str = 
         Runs per worker count; the fastest is kept.
     seed : int
         The first recording's seed (the next ones count up).
+    wait_idle : float
+        Before each run, wait up to this many seconds for the machine to be
+        idle (its cores under 5 % busy for 2 s; 0: start at once).
     workdir : str or Path, optional
         Keep the recordings and outputs here (default: a temporary folder,
         removed).
@@ -144,7 +165,8 @@ def run_batch_speed(*, recordings: int = 4, duration: float = 20.0, size: str = 
         ``cpu_s`` over the workers' tracking time: below 1 the workers
         waited, for a core taken by something else or for work;
         ``other_load``, the cores the machine's other processes kept busy
-        on average during the command, None off Linux);
+        on average during the command, None off Linux; ``waited_s`` for the
+        machine to be idle before it);
         ``speedup`` (tracking), ``speedup_wall`` (the whole commands),
         ``identical`` (every run wrote the same bytes), ``target``.
     """
@@ -166,7 +188,9 @@ def run_batch_speed(*, recordings: int = 4, duration: float = 20.0, size: str = 
             out = work / f"out_{n}_workers_{k + 1}"
             if out.exists():
                 shutil.rmtree(out)
+            waited = _wait_for_idle(wait_idle) if wait_idle > 0 else 0.0
             run = _batch(root, out, n)
+            run["waited_s"] = waited
             run.update(_task_times(out))
             run["busy"] = run["cpu_s"] / (run["tracking_s"] * n)
             if n not in best or run["tracking_s"] < best[n]["tracking_s"]:
@@ -194,7 +218,8 @@ def check_batch_speed(result: dict) -> list[str]:
 
 def format_batch_speed(result: dict) -> str:
     """The benchmark's report as text."""
-    lines = [f"mmbvel batch on {result['recordings']} recordings ({result['frames']} frames, {result['duration_s']:g} s "
+    lines = [f"mmbvel batch on {result['recordings']} recordings ({result['frames']} frames, "
+             f"{result['duration_s']:g} s "
              f"each at {result['size']}), {result['cores']} cores; rendered in {result['render_s']:.1f} s",
              f"{'workers':>7} {'tracking s':>11} {'start-up s':>11} {'command s':>10} {'frames/s':>9} "
              f"{'task CPU s':>10} {'busy %':>7} {'others':>7}"]

@@ -152,7 +152,8 @@ def _check_arguments(args):
         if (root / "frames").is_dir() or (root / "metadata.yaml").is_file():
             hint = " (ROOT looks like one recording itself: give the folder above it, or use mmbvel track)"
         elif skipped:
-            hint = f" ({len(skipped)} sub-folders hold none: {', '.join(skipped[:5])}{', ...' if len(skipped) > 5 else ''})"
+            names = ", ".join(skipped[:5]) + (", ..." if len(skipped) > 5 else "")
+            hint = f" ({len(skipped)} sub-folders hold none: {names})"
         raise UsageError(f"no recordings under {str(root)!r}: a recording is a sub-folder holding frames/, a video "
                          f"or a ROS 2 bag{hint}")
     if any(r.name == _LOGS for r in recordings):

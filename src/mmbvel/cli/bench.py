@@ -88,7 +88,8 @@ def add_parser(sub):
     fp.set_defaults(run=run_faults)
     bp = bsub.add_parser("batch", help="mmbvel batch with 1 worker and with 2: the speed-up",
                          description=_BATCH_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
-    bp.add_argument("--quick", action="store_true", help="4 recordings of 2 s at 128 x 96 (a smoke run, not the target)")
+    bp.add_argument("--quick", action="store_true",
+                    help="4 recordings of 2 s at 128 x 96 (a smoke run, not the target)")
     bp.add_argument("--recordings", type=positive_int("--recordings"), default=4, help="recordings (default 4)")
     bp.add_argument("--duration", type=positive_float("--duration"), default=20.0, metavar="S",
                     help="length of each recording, s (default 20)")
@@ -98,6 +99,8 @@ def add_parser(sub):
     bp.add_argument("--repeats", type=positive_int("--repeats"), default=1,
                     help="runs per worker count, the fastest kept (default 1)")
     bp.add_argument("--seed", type=int, default=2017, help="the first recording's seed (default 2017)")
+    bp.add_argument("--wait-idle", type=float, default=60.0, metavar="S",
+                    help="before each run, wait up to S seconds for the machine to be idle (default 60; 0: never)")
     bp.add_argument("--workdir", metavar="DIR", help="keep the recordings and outputs here (default: a temporary "
                                                      "folder, removed)")
     bp.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
@@ -126,7 +129,8 @@ def run_batch(args) -> int:
     try:
         import distributed  # noqa: F401
     except ImportError:
-        raise UsageError("the batch benchmark runs mmbvel batch on Dask distributed: pip install 'mmbvel[cluster]'") from None
+        raise UsageError("the batch benchmark runs mmbvel batch on Dask distributed: "
+                         "pip install 'mmbvel[cluster]'") from None
     recordings, duration, size = args.recordings, args.duration, args.size
     if args.quick:
         duration, size = min(duration, 2.0), "128x96"
@@ -134,7 +138,8 @@ def run_batch(args) -> int:
           f"{args.repeats} run(s) each", flush=True)
     try:
         result = run_batch_speed(recordings=recordings, duration=duration, size=size, workers=tuple(args.workers),
-                                 repeats=args.repeats, seed=args.seed, workdir=args.workdir,
+                                 repeats=args.repeats, seed=args.seed, wait_idle=args.wait_idle,
+                                 workdir=args.workdir,
                                  progress=lambda it: progress(it, desc="runs", total=len(it)))
     except RuntimeError as exc:
         raise UsageError(str(exc)) from None
