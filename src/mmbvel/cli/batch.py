@@ -63,7 +63,7 @@ arguments (ROOT missing or without recordings, OUT not empty without
 #: malloc keeping the memory a track frees. A track allocates and frees arrays of 0.1-1 MB every frame; given back to
 #: the system each time (Dask's own MALLOC_TRIM_THRESHOLD_ of 64 KiB does that), every frame page-faults them in
 #: again: 2000 faults a frame at 256 x 192, the kernel's time 0.7 x the task's own. Kept (up to 256 MiB a worker),
-#: the faults go and a task runs 1.5-3 x faster.
+#: the faults go: the batch benchmark's four tasks take 13 s of CPU instead of 34.
 _WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
                "OPENCV_FOR_THREADS_NUM": "1", "MALLOC_MMAP_THRESHOLD_": str(32 * 2**20),
                "MALLOC_TRIM_THRESHOLD_": str(256 * 2**20)}
@@ -350,7 +350,8 @@ def _parser():
 def _track_args(recording, out_dir: str, options: dict, overwrite: bool):
     """The arguments of `mmbvel track INPUT -o OUT_DIR --no-prefetch [--config sensor.toml] [--gyro gyro.csv]`, with
     batch's flags."""
-    # the workers are the parallelism: a thread decoding ahead beside each task only takes the GIL and a core
+    # the workers are the parallelism: a thread decoding ahead beside each task takes a share of a core that another
+    # worker has, and the GIL (5 % slower on the batch benchmark's 2 workers, no byte of the output changed)
     argv = ["track", str(recording.input), "-o", out_dir, "--no-prefetch"]
     if recording.sensor is not None:
         argv += ["--config", str(recording.sensor)]
