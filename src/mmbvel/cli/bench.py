@@ -86,6 +86,14 @@ def add_parser(sub):
     fp.add_argument("--seed", type=int, default=2017, help="random seed (default 2017)")
     fp.add_argument("--json", metavar="FILE", help="also write the results as JSON")
     fp.set_defaults(run=run_faults)
+    _add_design(bsub)
+    _add_batch(bsub)
+    p.set_defaults(run=lambda args: (p.print_help(), 2)[1])
+    return p
+
+
+def _add_design(bsub) -> None:
+    """``bench design``'s options."""
     dp = bsub.add_parser("design", help="does `mmbvel design` predict the estimator's RMS error?",
                          description=_DESIGN_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     dp.add_argument("--quick", action="store_true", help="one texture, four speeds, 24 reference frames")
@@ -93,6 +101,10 @@ def add_parser(sub):
     dp.add_argument("--reference-frames", type=int, default=48, help="frames a speed of the measurement (default 48)")
     dp.add_argument("--json", metavar="FILE", help="also write the records and the summary as JSON")
     dp.set_defaults(run=run_design)
+
+
+def _add_batch(bsub) -> None:
+    """``bench batch``'s options."""
     bp = bsub.add_parser("batch", help="mmbvel batch with 1 worker and with 2: the speed-up",
                          description=_BATCH_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     bp.add_argument("--quick", action="store_true",
@@ -112,8 +124,6 @@ def add_parser(sub):
                                                      "folder, removed)")
     bp.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
     bp.set_defaults(run=run_batch)
-    p.set_defaults(run=lambda args: (p.print_help(), 2)[1])
-    return p
 
 
 _DESIGN_HELP = """\
