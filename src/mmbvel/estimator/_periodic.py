@@ -159,6 +159,8 @@ def _packed_periodic_power(shape):
         inv_lap = np.ascontiguousarray(t.inv_lap2[:, ::2])
 
         def g_compiled(x, out):
+            if x.dtype != np.float32 or not x.flags.c_contiguous:
+                x = np.ascontiguousarray(x, np.float32)
             cv2.dft(x, dst=buf)
             _ckernel.periodic(h, w, x, buf, *pairs, inv_lap, out)
             return out
