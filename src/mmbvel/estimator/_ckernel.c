@@ -133,6 +133,16 @@ static void pieces_finish(const float *restrict kx, const float *restrict ky, Py
     }
 }
 
+/* The cubature's sums to its mean: G (n) times cG and, when d is not NULL, the gradient (3 x n) times cD */
+static void scale_sums(float *restrict G, float *restrict d, Py_ssize_t n, float cG, float cD)
+{
+    for (Py_ssize_t i = 0; i < n; i++)
+        G[i] *= cG;
+    if (d != NULL)
+        for (Py_ssize_t i = 0; i < 3 * n; i++)
+            d[i] *= cD;
+}
+
 static int get_buffer(PyObject *obj, Py_buffer *view, int writable, Py_ssize_t n, const char *name)
 {
     if (PyObject_GetBuffer(obj, view, (writable ? PyBUF_WRITABLE : 0) | PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0)
@@ -207,12 +217,7 @@ static PyObject *v_power(PyObject *self, PyObject *args)
                 v_point(kx, ky, n, ox[j], oy[j], (float)U, (float)(V + H), (float)(V - H), G);
         }
         /* |K|^2 = G / 4, its gradient (2 pi / 4) (kx A, ky A, ky B), each the cubature's mean */
-        float cG = 0.25f / (float)m, cD = (float)(0.5 * 3.14159265358979 / (double)m);
-        for (Py_ssize_t i = 0; i < n; i++)
-            G[i] *= cG;
-        if (jac)
-            for (Py_ssize_t i = 0; i < 3 * n; i++)
-                d0[i] *= cD;
+        scale_sums(G, d0, n, 0.25f / (float)m, (float)(0.5 * 3.14159265358979 / (double)m));
         Py_END_ALLOW_THREADS
     }
     PyMem_Free(ox);
@@ -323,12 +328,7 @@ static PyObject *pieces_power(PyObject *self, PyObject *args)
             }
             pieces_finish(kx, ky, n, ox[q], oy[q], jac, Kr, Ki, Ar, Ai, Br, Bi, G, d0, d1, d2);
         }
-        float inv = 1.0f / (float)m;
-        for (Py_ssize_t i = 0; i < n; i++)
-            G[i] *= inv;
-        if (jac)
-            for (Py_ssize_t i = 0; i < 3 * n; i++)
-                d0[i] *= inv;
+        scale_sums(G, d0, n, 1.0f / (float)m, 1.0f / (float)m);
         Py_END_ALLOW_THREADS
     }
     PyMem_Free(work);
@@ -752,14 +752,11 @@ static PyObject *fisher(PyObject *self, PyObject *args)
             n = v[0].len / 4;
     }
     int have_st = 0, have_out = 0;
-    if (ok && PyObject_GetBuffer(ost, &bst, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) == 0) {
-        have_st = 1;
-        if (bst.itemsize != 8 || bst.format == NULL || (strcmp(bst.format, "q") != 0 && strcmp(bst.format, "l") != 0)) {
-            PyErr_SetString(PyExc_ValueError, "starts must be a contiguous int64 array");
+    if (ok) {
+        if (get_typed(ost, &bst, 0, -1, "starts (int64)", 'q') == 0)
+            have_st = 1;
+        else
             ok = 0;
-        }
-    } else {
-        ok = 0;
     }
     Py_ssize_t n_groups = have_st ? bst.len / 8 : 0;
     if (ok && PyObject_GetBuffer(oout, &bout, PyBUF_WRITABLE | PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) == 0) {
@@ -854,14 +851,11 @@ static PyObject *py_levels(PyObject *self, PyObject *args)
         if (got == 0)
             n = v[0].len / 4;
     }
-    if (ok && PyObject_GetBuffer(ost, &bst, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) == 0) {
-        have_st = 1;
-        if (bst.itemsize != 8 || bst.format == NULL || (strcmp(bst.format, "q") != 0 && strcmp(bst.format, "l") != 0)) {
-            PyErr_SetString(PyExc_ValueError, "starts must be a contiguous int64 array");
+    if (ok) {
+        if (get_typed(ost, &bst, 0, -1, "starts (int64)", 'q') == 0)
+            have_st = 1;
+        else
             ok = 0;
-        }
-    } else {
-        ok = 0;
     }
     double nll = NAN;
     if (ok) {
@@ -908,6 +902,7 @@ static PyMethodDef methods[] = {
     {NULL, NULL, 0, NULL},
 };
 
-static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_ckernel", "The fit's inner loop compiled.", -1, methods};
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_ckernel", "The fit's inner loop compiled.", -1, methods,
+                                     NULL, NULL, NULL, NULL};
 
 PyMODINIT_FUNC PyInit__ckernel(void) { return PyModule_Create(&module); }
