@@ -403,6 +403,56 @@ static void periodic_tail(const float *restrict x, const float *restrict buf, Py
     out[0] = 0.0f;
 }
 
+/* |F|^2 on the rfft2 half-plane from cv2.dft's packed (CCS) real transform buf (H x W), into out
+ * (H x (W/2 + 1)): make_power2 in _fft.py. */
+static void packed_power_tail(const float *restrict buf, Py_ssize_t h, Py_ssize_t w, float *restrict out)
+{
+    Py_ssize_t nr = w / 2 + 1, nk = (w - 1) / 2;
+    for (Py_ssize_t q = 0; q < h; q++) {
+        const float *F = buf + q * w;
+        float *o = out + q * nr;
+        for (Py_ssize_t k = 1; k <= nk; k++)
+            o[k] = F[2 * k - 1] * F[2 * k - 1] + F[2 * k] * F[2 * k];
+        Py_ssize_t m = q < h - q ? q : h - q;
+        Py_ssize_t ire = m == 0 ? 0 : 2 * m - 1, iim = m == 0 ? h : 2 * m;
+        if (h % 2 == 0 && q == h / 2) {
+            ire = h - 1;
+            iim = h;
+        }
+        for (int e = 0; e < (w % 2 == 0 ? 2 : 1); e++) {
+            Py_ssize_t k = e == 0 ? 0 : w / 2, col = e == 0 ? 0 : w - 1;
+            float fr = buf[ire * w + col], fi = iim < h ? buf[iim * w + col] : 0.0f;
+            o[k] = fr * fr + fi * fi;
+        }
+    }
+}
+
+/* packed_power(h, w, buf, out): see packed_power_tail */
+static PyObject *packed_power(PyObject *self, PyObject *args)
+{
+    PyObject *ob, *oo;
+    Py_ssize_t h, w;
+    if (!PyArg_ParseTuple(args, "nnOO", &h, &w, &ob, &oo))
+        return NULL;
+    if (h < 2 || w < 2) {
+        PyErr_SetString(PyExc_ValueError, "the frame must be at least 2 x 2");
+        return NULL;
+    }
+    Py_buffer bb, bo;
+    if (get_buffer(ob, &bb, 0, h * w, "buf") < 0)
+        return NULL;
+    if (get_buffer(oo, &bo, 1, h * (w / 2 + 1), "out") < 0) {
+        PyBuffer_Release(&bb);
+        return NULL;
+    }
+    Py_BEGIN_ALLOW_THREADS
+    packed_power_tail(bb.buf, h, w, bo.buf);
+    Py_END_ALLOW_THREADS
+    PyBuffer_Release(&bb);
+    PyBuffer_Release(&bo);
+    Py_RETURN_NONE;
+}
+
 /* periodic(x, buf, a, b, dft_rows, dft_cols, inv_lap, out): see periodic_tail; x, buf H x W float32 */
 static PyObject *periodic(PyObject *self, PyObject *args)
 {
@@ -874,6 +924,9 @@ static PyObject *py_levels(PyObject *self, PyObject *args)
 }
 
 static PyMethodDef methods[] = {
+    {"packed_power", packed_power, METH_VARARGS,
+     "packed_power(h, w, buf, out)\n\n"
+     "|rfft2|^2 from cv2.dft's packed output buf (H x W float32) into out (H x (W/2 + 1) float32)."},
     {"select_strips", select_strips, METH_VARARGS,
      "select_strips(th, idx, kx, ky, ring, tier_starts, tier_lo, strips, masked, ax, ay, half_width, line_min,\n"
      "              mark, n_med, groups, out_idx, out_kx, out_ky, out_ring, out_group) -> n\n\n"

@@ -153,6 +153,18 @@ def make_power2(shape, backend: str = DEFAULT_BACKEND):
         out[: h // 2 + 1, k] = col
         out[h // 2 + 1 :, k] = col[1 : (h + 1) // 2][::-1]  # the real column's conjugate symmetry
 
+    try:  # the unpacking in one compiled pass (built by pip at install; optional)
+        from . import _ckernel
+    except ImportError:  # pragma: no cover - a build without a C compiler
+        _ckernel = None
+    if _ckernel is not None:
+        def g_compiled(x, out):
+            cv2.dft(x, dst=buf)
+            _ckernel.packed_power(h, w, buf, out)
+            return out
+
+        return g_compiled
+
     def g(x, out):
         cv2.dft(x, dst=buf)
         inner = out[:, 1 : nk + 1]
