@@ -336,8 +336,10 @@ def test_ridge_points_windows_match_ridge_points(render):
     for (lo, hi), c in zip(windows, counts):
         ref = S.ridge_points(white, grid, lo, hi, margin=6.0)
         assert c == ref[0].size
+        # the same points; their sub-bin directions to the rounding of float32 logs (the compiled lanes take C's
+        # logf, whose last bit can differ from numpy's: the offset divides by a second difference of them)
         for got, want in zip(arrays, ref):
-            np.testing.assert_allclose(got[start : start + c], want, rtol=1e-12, atol=0)
+            np.testing.assert_allclose(got[start : start + c], want, rtol=1e-6, atol=0)
         start += c
     assert counts[0] >= 10 and counts[1] >= 10 and counts[2] == 0
 

@@ -161,3 +161,37 @@ def test_the_samples_near_the_ridges_are_the_numpy_paths(shape):
         for a, b in zip(fast, slow):
             assert a.dtype == b.dtype and np.array_equal(a, b)
     assert not sel._mark.any()  # the marks are cleared after each selection
+
+
+def test_the_constraint_windows_ridge_points_match_the_numpy_path(monkeypatch):
+    """ridge_lanes compiled: the same peaks and ridge points; directions to float32's log rounding."""
+    from mmbvel.bench.speed import make_frames
+    from mmbvel.estimator import _spectrum as S
+
+    calls = []
+    lanes = S.ridge_lanes
+
+    def record(white, grid, windows, *, margin=5.0, slices=None):
+        calls.append((white.copy(), grid, list(windows), margin, slices))
+        return lanes(white, grid, windows, margin=margin, slices=slices)
+
+    monkeypatch.setattr(S, "ridge_lanes", record)
+    for method in ("combined", "constrained"):
+        e = Estimator(25.0, method)
+        for f in make_frames(6):
+            e.estimate(f)
+    monkeypatch.setattr(S, "ridge_lanes", lanes)
+    assert len(calls) >= 10
+    for white, grid, windows, margin, slices in calls:
+        fast = lanes(white, grid, windows, margin=margin, slices=slices)
+        monkeypatch.setattr(S, "_KERNEL", None)
+        slow = lanes(white, grid, windows, margin=margin, slices=slices)
+        monkeypatch.setattr(S, "_KERNEL", KERNEL)
+        for a, b in zip(fast, slow):
+            assert a.dtype == b.dtype and a.shape == b.shape
+        assert np.array_equal(fast[2], slow[2]) and np.array_equal(fast[4], slow[4])  # peaks, ridge points
+        # the sub-bin offset divides by a second difference of float32 logs: an ulp there moves it by ~1e-4
+        # of a direction step (here 5e-7 rad)
+        np.testing.assert_allclose(fast[3], slow[3], rtol=0, atol=2e-6)
+        np.testing.assert_allclose(fast[0], slow[0], rtol=0, atol=1e-6)
+        np.testing.assert_allclose(fast[1], slow[1], rtol=0, atol=1e-6)

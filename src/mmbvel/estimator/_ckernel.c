@@ -156,6 +156,35 @@ static int get_buffer(PyObject *obj, Py_buffer *view, int writable, Py_ssize_t n
     return 0;
 }
 
+/* A buffer of n items of one type: format "f" (float32), "d" (float64), "q"/"l" (int64) or "B" (uint8) */
+static int get_typed(PyObject *obj, Py_buffer *view, int writable, Py_ssize_t n, const char *name, char type)
+{
+    if (PyObject_GetBuffer(obj, view, (writable ? PyBUF_WRITABLE : 0) | PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0)
+        return -1;
+    const char *f = view->format ? view->format : "B";
+    int ok;
+    switch (type) {
+    case 'q':
+        ok = view->itemsize == 8 && (strcmp(f, "q") == 0 || strcmp(f, "l") == 0);
+        break;
+    case 'd':
+        ok = view->itemsize == 8 && strcmp(f, "d") == 0;
+        break;
+    case 'B':
+        ok = view->itemsize == 1 && (strcmp(f, "B") == 0 || strcmp(f, "?") == 0);
+        break;
+    default:
+        ok = view->itemsize == 4 && strcmp(f, "f") == 0;
+    }
+    if (!ok || (n >= 0 && view->len != n * view->itemsize)) {
+        PyBuffer_Release(view);
+        PyErr_Format(PyExc_ValueError, "%s: a contiguous array of the wrong type or length", name);
+        return -1;
+    }
+    return 0;
+}
+
+
 /* v_power(kx, ky, offsets, U, V, H, G, dG or None): G (n) and dG (3 x n, flat) filled */
 static PyObject *v_power(PyObject *self, PyObject *args)
 {
@@ -453,6 +482,114 @@ static PyObject *packed_power(PyObject *self, PyObject *args)
     Py_RETURN_NONE;
 }
 
+/* Every ring's peak in every constraint window of the whitened polar samples white (n_rho x m x n), refined
+ * to a sub-bin direction, and whether it is a ridge point (ridge_lanes in _spectrum.py, the same operations in
+ * the same precisions: float32 for the samples and their logs, float64 for the directions). Outputs are
+ * m x n_rho: wx, wy, theta (float64), peak (float32), keep (uint8). */
+__attribute__((optimize("fp-contract=off")))
+static void lanes(const float *white, Py_ssize_t n_rho, Py_ssize_t m, Py_ssize_t n, const double *theta0,
+                  const long long *k_max, const double *log_span, const double *log_bins, const double *rho,
+                  double dtheta, double margin_bits, double *wx, double *wy, float *peak, double *theta,
+                  unsigned char *keep)
+{
+    Py_ssize_t total = n_rho * m * n;
+    for (Py_ssize_t r = 0; r < n_rho; r++) {
+        for (Py_ssize_t j = 0; j < m; j++) {
+            const float *x = white + (r * m + j) * n;
+            /* numpy's argmax: the first largest, or the first NaN */
+            Py_ssize_t k = 0;
+            float best = x[0];
+            if (!isnan(best))
+                for (Py_ssize_t i = 1; i < n; i++) {
+                    float v = x[i];
+                    if (isnan(v)) {
+                        k = i;
+                        break;
+                    }
+                    if (v > best) {
+                        best = v;
+                        k = i;
+                    }
+                }
+            Py_ssize_t f = (r * m + j) * n + k;
+            float y[3];
+            for (int d = 0; d < 3; d++) {
+                Py_ssize_t g = f + d - 1;
+                g = g < 0 ? 0 : (g >= total ? total - 1 : g); /* take(mode="clip") */
+                y[d] = white[g];
+            }
+            double thr = log_bins[r] + log_span[j];
+            thr = thr > 1.0 ? thr : 1.0;
+            thr += margin_bits;
+            Py_ssize_t o = j * n_rho + r;
+            peak[o] = y[1];
+            keep[o] = ((double)y[1] > thr) && k >= 1 && k <= k_max[j];
+            float l0 = logf(y[0] > 1e-12f ? y[0] : 1e-12f), l1 = logf(y[1] > 1e-12f ? y[1] : 1e-12f);
+            float l2 = logf(y[2] > 1e-12f ? y[2] : 1e-12f);
+            float den = (l0 - 2.0f * l1) + l2;
+            float off = 0.0f;
+            if (den < 0.0f) {
+                off = (0.5f * (l0 - l2)) / den;
+                off = off > -0.5f ? off : -0.5f;
+                off = off < 0.5f ? off : 0.5f;
+            }
+            double t = theta0[j] + ((double)k + (double)off) * dtheta;
+            theta[o] = t;
+            wx[o] = rho[r] * cos(t);
+            wy[o] = rho[r] * sin(t);
+        }
+    }
+}
+
+/* ridge_lanes(white, m, n, theta0, k_max, log_span, log_bins, rho, dtheta, margin_bits, wx, wy, peak, theta,
+ *             keep): see lanes */
+static PyObject *ridge_lanes(PyObject *self, PyObject *args)
+{
+    PyObject *o[11];
+    Py_ssize_t m, n;
+    double dtheta, margin_bits;
+    if (!PyArg_ParseTuple(args, "OnnOOOOOddOOOOO", &o[0], &m, &n, &o[1], &o[2], &o[3], &o[4], &o[5], &dtheta,
+                          &margin_bits, &o[6], &o[7], &o[8], &o[9], &o[10]))
+        return NULL;
+    if (m < 1 || n < 1) {
+        PyErr_SetString(PyExc_ValueError, "need at least one window of one direction");
+        return NULL;
+    }
+    Py_buffer v[11];
+    const char types[11] = {'f', 'd', 'q', 'd', 'd', 'd', 'd', 'd', 'f', 'd', 'B'};
+    const char *names[11] = {"white", "theta0", "k_max", "log_span", "log_bins", "rho", "wx", "wy", "peak",
+                             "theta", "keep"};
+    int got = 0, ok = 1;
+    Py_ssize_t n_rho = -1;
+    for (; got < 11; got++) {
+        Py_ssize_t want = got == 0 ? -1 : (got <= 3 ? m : (got <= 5 ? n_rho : m * n_rho));
+        if (get_typed(o[got], &v[got], got >= 6, want, names[got], types[got]) < 0) {
+            ok = 0;
+            break;
+        }
+        if (got == 0) {
+            if (v[0].len % (4 * m * n) != 0 || v[0].len == 0) {
+                PyErr_SetString(PyExc_ValueError, "white must hold n_rho x m x n float32 samples");
+                got++;
+                ok = 0;
+                break;
+            }
+            n_rho = v[0].len / (4 * m * n);
+        }
+    }
+    if (ok) {
+        Py_BEGIN_ALLOW_THREADS
+        lanes(v[0].buf, n_rho, m, n, v[1].buf, v[2].buf, v[3].buf, v[4].buf, v[5].buf, dtheta, margin_bits,
+              v[6].buf, v[7].buf, v[8].buf, v[9].buf, v[10].buf);
+        Py_END_ALLOW_THREADS
+    }
+    for (int j = 0; j < got; j++)
+        PyBuffer_Release(&v[j]);
+    if (!ok)
+        return NULL;
+    Py_RETURN_NONE;
+}
+
 /* periodic(x, buf, a, b, dft_rows, dft_cols, inv_lap, out): see periodic_tail; x, buf H x W float32 */
 static PyObject *periodic(PyObject *self, PyObject *args)
 {
@@ -491,34 +628,6 @@ static PyObject *periodic(PyObject *self, PyObject *args)
     if (!ok)
         return NULL;
     Py_RETURN_NONE;
-}
-
-/* A buffer of n items of one type: format "f" (float32), "d" (float64), "q"/"l" (int64) or "B" (uint8) */
-static int get_typed(PyObject *obj, Py_buffer *view, int writable, Py_ssize_t n, const char *name, char type)
-{
-    if (PyObject_GetBuffer(obj, view, (writable ? PyBUF_WRITABLE : 0) | PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0)
-        return -1;
-    const char *f = view->format ? view->format : "B";
-    int ok;
-    switch (type) {
-    case 'q':
-        ok = view->itemsize == 8 && (strcmp(f, "q") == 0 || strcmp(f, "l") == 0);
-        break;
-    case 'd':
-        ok = view->itemsize == 8 && strcmp(f, "d") == 0;
-        break;
-    case 'B':
-        ok = view->itemsize == 1 && (strcmp(f, "B") == 0 || strcmp(f, "?") == 0);
-        break;
-    default:
-        ok = view->itemsize == 4 && strcmp(f, "f") == 0;
-    }
-    if (!ok || (n >= 0 && view->len != n * view->itemsize)) {
-        PyBuffer_Release(view);
-        PyErr_Format(PyExc_ValueError, "%s: a contiguous array of the wrong type or length", name);
-        return -1;
-    }
-    return 0;
 }
 
 /* The band's samples within each strip (theta, width) of a ridge line, as SampleSelector.select in _fit.py
@@ -924,6 +1033,10 @@ static PyObject *py_levels(PyObject *self, PyObject *args)
 }
 
 static PyMethodDef methods[] = {
+    {"ridge_lanes", ridge_lanes, METH_VARARGS,
+     "ridge_lanes(white, m, n, theta0, k_max, log_span, log_bins, rho, dtheta, margin_bits, wx, wy, peak,\n"
+     "            theta, keep)\n\n"
+     "Every ring's refined peak in every window (see _spectrum.ridge_lanes) into the m x n_rho outputs."},
     {"packed_power", packed_power, METH_VARARGS,
      "packed_power(h, w, buf, out)\n\n"
      "|rfft2|^2 from cv2.dft's packed output buf (H x W float32) into out (H x (W/2 + 1) float32)."},

@@ -27,6 +27,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+try:  # the constraint windows' ridge points in one compiled pass (built by pip at install; optional)
+    from . import _ckernel as _KERNEL
+except ImportError:  # pragma: no cover - a build without a C compiler
+    _KERNEL = None
+
 from ._periodic import (
     make_periodic_power,
     smooth_component_factors,
@@ -435,6 +440,13 @@ def ridge_lanes(white: np.ndarray, grid: PolarGrid, windows, *, margin: float = 
                        for (a, b), (lo, hi) in zip(slices, windows)])
     theta0, k_max, log_span = consts[:, 0:1], consts[:, 1:2], consts[:, 2:3]
     log_bins, offsets = _window_tables(grid, m, n)
+    if _KERNEL is not None and white.dtype == np.float32 and white.flags.c_contiguous:
+        wx, wy, theta = (np.empty((m, n_rho)) for _ in range(3))
+        peak, keep = np.empty((m, n_rho), np.float32), np.empty((m, n_rho), bool)
+        _KERNEL.ridge_lanes(white, m, n, np.ascontiguousarray(consts[:, 0]), consts[:, 1].astype(np.int64),
+                            np.ascontiguousarray(consts[:, 2]), log_bins, grid.rho, float(grid.theta[1] - grid.theta[0]),
+                            margin / math.log(2.0), wx, wy, peak, theta, keep.view(np.uint8))
+        return wx, wy, peak, theta, keep
     # _noise_threshold's level, (ln max(span rho min(H, W), 2) + margin) / ln 2, in log2 terms
     threshold = np.maximum(log_bins + log_span, 1.0)
     threshold += margin / math.log(2.0)
