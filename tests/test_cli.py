@@ -253,3 +253,16 @@ def test_estimate_sequence_with_exposure_corrects_the_speed_change(tmp_path, cap
     assert exc.value.code == 2
     assert main(["estimate", paths[0], "--vc", "25", "--exposure", "0.01"]) == 2
     assert "--exposure needs --sequence" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("module", ["mmbvel", "mmbvel.cli.main"])
+def test_python_dash_m_reports_a_usage_error_as_the_command_does(module):
+    """`python -m mmbvel` and `python -m mmbvel.cli.main`: a user mistake is one line and exit 2, no traceback."""
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", module, "design", "--texture", "no_such_road", "--size", "192x256",
+                           "--vc", "25", "--half-stroke", "40", "--noise", "2", "--u", "20"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert "no bundled texture 'no_such_road'" in proc.stderr and "Traceback" not in proc.stderr

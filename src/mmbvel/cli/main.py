@@ -67,4 +67,8 @@ class UsageError(Exception):
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    # run as the package's module, not as __main__: the commands raise mmbvel.cli.main.UsageError, which a
+    # second copy of this module (this one, as __main__) would not catch
+    from mmbvel.cli.main import main as _main
+
+    sys.exit(_main())
