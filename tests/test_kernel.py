@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from mmbvel.estimator import Estimator
+from mmbvel.estimator import _compiled as C
 from mmbvel.estimator import _model as M
 from mmbvel.sim import MotionState, SensorConfig, load_texture, render_frame
 
@@ -15,12 +16,12 @@ def numpy_path(monkeypatch):
     """Run the block with the numpy path (the kernel hidden)."""
 
     def use(flag: bool):
-        monkeypatch.setattr(M, "_KERNEL", None if flag else KERNEL)
+        monkeypatch.setattr(C, "KERNEL", None if flag else KERNEL)
 
     return use
 
 
-KERNEL = M._KERNEL
+KERNEL = C.KERNEL
 
 
 def _problem(seed=0, n=1500, blur=True):
@@ -184,9 +185,9 @@ def test_the_constraint_windows_ridge_points_match_the_numpy_path(monkeypatch):
     assert len(calls) >= 10
     for white, grid, windows, margin, slices in calls:
         fast = lanes(white, grid, windows, margin=margin, slices=slices)
-        monkeypatch.setattr(S, "_KERNEL", None)
+        monkeypatch.setattr(C, "KERNEL", None)
         slow = lanes(white, grid, windows, margin=margin, slices=slices)
-        monkeypatch.setattr(S, "_KERNEL", KERNEL)
+        monkeypatch.setattr(C, "KERNEL", KERNEL)
         for a, b in zip(fast, slow):
             assert a.dtype == b.dtype and a.shape == b.shape
         assert np.array_equal(fast[2], slow[2]) and np.array_equal(fast[4], slow[4])  # peaks, ridge points

@@ -138,9 +138,18 @@ def make_power2(shape, backend: str = DEFAULT_BACKEND):
         return g
     import cv2
 
+    from ._compiled import KERNEL
+
+    buf = np.empty((h, w), np.float32)
+    if KERNEL is not None:  # the unpacking in one compiled pass
+        def g_compiled(x, out):
+            cv2.dft(x, dst=buf)
+            KERNEL.packed_power(h, w, buf, out)
+            return out
+
+        return g_compiled
     nk = (w - 1) // 2  # complex columns k = 1 .. nk
     nm = (h - 1) // 2  # complex rows m = 1 .. nm of a packed column
-    buf = np.empty((h, w), np.float32)
     col = np.empty(h // 2 + 1, np.float32)
 
     def packed_column(c, k, out):
@@ -152,18 +161,6 @@ def make_power2(shape, backend: str = DEFAULT_BACKEND):
             col[h // 2] = c[h - 1] * c[h - 1]
         out[: h // 2 + 1, k] = col
         out[h // 2 + 1 :, k] = col[1 : (h + 1) // 2][::-1]  # the real column's conjugate symmetry
-
-    try:  # the unpacking in one compiled pass (built by pip at install; optional)
-        from . import _ckernel
-    except ImportError:  # pragma: no cover - a build without a C compiler
-        _ckernel = None
-    if _ckernel is not None:
-        def g_compiled(x, out):
-            cv2.dft(x, dst=buf)
-            _ckernel.packed_power(h, w, buf, out)
-            return out
-
-        return g_compiled
 
     def g(x, out):
         cv2.dft(x, dst=buf)

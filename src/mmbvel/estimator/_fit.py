@@ -24,6 +24,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from . import _compiled as C
 from . import _model as M
 from . import _spectrum as S
 from ._cam import (
@@ -128,7 +129,6 @@ class SampleSelector:
         self.config = config
         self._mark = np.zeros(h * (w // 2 + 1), bool)
         self._cache = None
-        self._flat: dict = {}  # the band's tiers concatenated for the compiled kernel, by band
 
     @property
     def cached_indices(self) -> np.ndarray | None:
@@ -163,7 +163,7 @@ class SampleSelector:
         # (the omega_x axis only when no ridge lies along it, as when crawling)
         ax = fit.axis_bins / w
         ay = -1.0 if crawl else fit.axis_bins / h
-        if M._KERNEL is not None:
+        if C.KERNEL is not None:
             idx, kx, ky, ring, group = self._compiled(band, strips, masked, ax, ay, med[:, 0].size)
         else:
             idx, kx, ky, ring, group = self._strips(band, strips, masked, ax, ay, med[:, 0].size)
@@ -179,21 +179,12 @@ class SampleSelector:
 
     def _compiled(self, band: Band, strips, masked, ax: float, ay: float, n_med: int):
         """:meth:`_strips` in the compiled kernel (the same samples, in the same order)."""
-        flat = self._flat.get(band.rho_max)
-        if flat is None or flat[0] is not band.samples:
-            tiers = band.samples.tiers
-            cat = [np.concatenate([t[j] for t in tiers]) for j in range(1, 6)]
-            th, idx, kx, ky, ring = (np.ascontiguousarray(a, dt) for a, dt in
-                                     zip(cat, (np.float64, np.int64, np.float32, np.float32, np.int64)))
-            starts = np.concatenate([[0], np.cumsum([t[1].size for t in tiers])]).astype(np.int64)
-            lo = np.array([t[0] for t in tiers], np.float64)
-            flat = (band.samples, (th, idx, kx, ky, ring, starts, lo))
-            self._flat[band.rho_max] = flat
-        th = flat[1][0]
+        flat = band.samples.flat
+        th = flat[0]
         out = (np.empty(th.size, np.int64), np.empty(th.size, np.float32), np.empty(th.size, np.float32),
                np.empty(th.size, np.int64), np.empty(th.size, np.int64))
         h, w = self.shape
-        n = M._KERNEL.select_strips(*flat[1], [(float(t), float(wd)) for t, wd in strips],
+        n = C.KERNEL.select_strips(*flat, [(float(t), float(wd)) for t, wd in strips],
                                     [float(t) for t in masked], ax, ay, self.config.fit.half_width,
                                     self.config.ridge.line_bins / max(h, w), self._mark.view(np.uint8), n_med,
                                     self.config.fit.groups, *out)

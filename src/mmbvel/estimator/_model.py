@@ -36,6 +36,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import _compiled as C
+from ._compiled import compiled_kernel  # noqa: F401
 from ._cubature import HANN_BLUR_BINS, _four_point, window_blur, window_cubature  # noqa: F401
 
 __all__ = [
@@ -52,18 +54,7 @@ __all__ = [
     "HANN_BLUR_BINS",
 ]
 
-#: RMS width, in frequency bins, of the Hann window's spectral power kernel (1 / sqrt(3))
 _TWO_PI = 2.0 * math.pi
-
-try:  # the ideal V's blurred model and gradient in one compiled pass (built by pip at install; optional)
-    from . import _ckernel as _KERNEL
-except ImportError:  # pragma: no cover - a build without a C compiler: the numpy path
-    _KERNEL = None
-
-
-def compiled_kernel() -> bool:
-    """Whether the fit's inner loop (the ideal V's blurred power and gradient) runs compiled (``_ckernel``)."""
-    return _KERNEL is not None
 
 
 def stroke_pieces(phase: float = 0.0, turn_fraction: float = 0.0, *, n_turn: int = 3):
@@ -379,10 +370,10 @@ def _scoring(dG, G, b, w, r, starts):
         The matching score: the Gauss-Newton step is ``S^-1 g``.
     """
     k = dG.shape[0]  # (U, V, H), or more rows for a score test (see turn_score)
-    if _KERNEL is not None and k <= 8:
+    if C.KERNEL is not None and k <= 8:
         # one compiled pass, the sums and the small matrices in float64
         out = np.empty(k * k + k)
-        _KERNEL.fisher(np.ascontiguousarray(dG, np.float32), k, G, b, w, r, np.asarray(starts, np.int64), out)
+        C.KERNEL.fisher(np.ascontiguousarray(dG, np.float32), k, G, b, w, r, np.asarray(starts, np.int64), out)
         return out[: k * k].reshape(k, k), out[k * k :]
     J3 = dG * b
     X = np.empty((2 * k + 5, G.size), np.float32)
@@ -478,7 +469,8 @@ class _Problem:
     def power(self, th, pieces, jac: bool):
         """``(G, dG)``: the model ``|K|^2`` at ``th`` with the stroke ``pieces`` (None: the ideal V) over the
         cubature, and with ``jac`` its (3, n) gradient (else None); compiled where the kernel is built."""
-        if _KERNEL is None:
+        kernel = C.KERNEL
+        if kernel is None:
             out = _blurred_power(self.kx, self.ky, None if self.offsets is None else self.n, th, pieces, jac,
                                  self.offsets)
             return out if jac else (out, None)
@@ -487,19 +479,19 @@ class _Problem:
         kx, ky, offsets = self._base
         U, V, H = float(th[0]), float(th[1]), float(th[2])
         if pieces is None:
-            _KERNEL.v_power(kx, ky, offsets, U, V, H, G, dG)
+            kernel.v_power(kx, ky, offsets, U, V, H, G, dG)
         else:
             f, s = pieces
-            _KERNEL.pieces_power(kx, ky, offsets, U, V, H, np.asarray(f).tolist(), np.asarray(s).tolist(), G, dG)
+            kernel.pieces_power(kx, ky, offsets, U, V, H, np.asarray(f).tolist(), np.asarray(s).tolist(), G, dG)
         return G, dG
 
     def evaluate(self, th, w, M_prev, jac, with_nll=True):
         """Model, levels and (optionally) the likelihood at ``th``; levels by least squares with weights ``w``."""
         G, dG = self.power(th, self.pieces, jac)
         p, clip = self.p, self.clip
-        if _KERNEL is not None and w.dtype == np.float32 and (M_prev is None or M_prev.dtype == np.float32):
+        if C.KERNEL is not None and w.dtype == np.float32 and (M_prev is None or M_prev.dtype == np.float32):
             b, M, pc = (np.empty(self.n, np.float32) for _ in range(3))
-            nll = _KERNEL.levels(G, p, w, M_prev, float(clip or 0.0), self.starts, b, M, pc, with_nll)
+            nll = C.KERNEL.levels(G, p, w, M_prev, float(clip or 0.0), self.starts, b, M, pc, with_nll)
             return nll, G, dG, b, M, pc
         pc = p if (not clip or M_prev is None) else np.minimum(p, clip * M_prev)
         b, c = _solve_linear(G, pc, w, self.starts, self.sizes)

@@ -137,35 +137,32 @@ def _packed_periodic_power(shape):
     """
     import cv2
 
+    from ._compiled import KERNEL
+
     h, w = shape
     t = _packed_tables(tuple(shape))
+    buf = np.empty((h, w), np.float32)
+    if KERNEL is not None:  # the tail after the transform in one compiled pass
+        pairs = [a.view(np.float32) for a in (t.a, t.b, t.dft_rows, t.dft_cols)]
+
+        def g_compiled(x, out):
+            if x.dtype != np.float32 or not x.flags.c_contiguous:
+                x = np.ascontiguousarray(x, np.float32)
+            cv2.dft(x, dst=buf)
+            KERNEL.periodic(h, w, x, buf, *pairs, t.inv_lap, out)
+            return out
+
+        return g_compiled
     nk, cols, ks = t.nk, t.cols, t.ks
     left = np.empty((h, 2), np.complex64)  # [a(q), d_cols^(q)]
     left[:, 0] = t.a
     right = np.empty((2, w // 2 + 1), np.complex64)  # [d_rows^(r), b(r)]
     right[1] = t.b
     d_rows, d_cols = np.empty(w, np.float32), np.empty(h, np.float32)
-    buf = np.empty((h, w), np.float32)
     smooth = np.empty((h, w // 2 + 1), np.complex64)
     smooth_pairs = smooth.view(np.float32)
     diff = np.empty((h, 2 * nk), np.float32)
     packed = np.zeros((h + 1, len(cols)), np.float32)
-    try:  # the tail after the transform in one compiled pass (built by pip at install; optional)
-        from . import _ckernel
-    except ImportError:  # pragma: no cover - a build without a C compiler
-        _ckernel = None
-    if _ckernel is not None:
-        pairs = [a.view(np.float32) for a in (t.a, t.b, t.dft_rows, t.dft_cols)]
-        inv_lap = np.ascontiguousarray(t.inv_lap2[:, ::2])
-
-        def g_compiled(x, out):
-            if x.dtype != np.float32 or not x.flags.c_contiguous:
-                x = np.ascontiguousarray(x, np.float32)
-            cv2.dft(x, dst=buf)
-            _ckernel.periodic(h, w, x, buf, *pairs, inv_lap, out)
-            return out
-
-        return g_compiled
 
     def g(x, out):
         cv2.dft(x, dst=buf)
@@ -200,6 +197,7 @@ class _PackedTables(NamedTuple):
     b: np.ndarray  # b(r) = 1 - exp(2 pi i r / W)
     dft_rows: np.ndarray  # the W-point DFT onto the half-plane's columns
     dft_cols: np.ndarray  # the H-point DFT
+    inv_lap: np.ndarray  # 1 / L (float32)
     inv_lap2: np.ndarray  # 1 / L repeated for the (re, im) pairs
     i_re: np.ndarray  # the packed rows of each row's real part ...
     i_im: np.ndarray  # ... and imaginary part, in columns 0 and W / 2
@@ -227,6 +225,7 @@ def _packed_tables(shape) -> _PackedTables:
         (1.0 - np.exp(2j * np.pi * r / w)).astype(np.complex64),
         np.exp(-2j * np.pi * np.outer(np.arange(w), r) / w).astype(np.complex64),
         np.exp(-2j * np.pi * np.outer(q, q) / h).astype(np.complex64),
+        inv_lap.astype(np.float32),
         np.repeat(inv_lap.astype(np.float32), 2, axis=1),
         i_re, i_im,
         np.where(q > h // 2, -1.0, 1.0).astype(np.float32)[:, None],

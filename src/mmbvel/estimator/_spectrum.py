@@ -22,16 +22,13 @@ return stroke (m2 < 0) at theta > 0 whenever |v| < vc.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-try:  # the constraint windows' ridge points in one compiled pass (built by pip at install; optional)
-    from . import _ckernel as _KERNEL
-except ImportError:  # pragma: no cover - a build without a C compiler
-    _KERNEL = None
-
+from . import _compiled as C
 from ._periodic import (
     make_periodic_power,
     smooth_component_factors,
@@ -440,10 +437,10 @@ def ridge_lanes(white: np.ndarray, grid: PolarGrid, windows, *, margin: float = 
                        for (a, b), (lo, hi) in zip(slices, windows)])
     theta0, k_max, log_span = consts[:, 0:1], consts[:, 1:2], consts[:, 2:3]
     log_bins, offsets = _window_tables(grid, m, n)
-    if _KERNEL is not None and white.dtype == np.float32 and white.flags.c_contiguous:
+    if C.KERNEL is not None and white.dtype == np.float32 and white.flags.c_contiguous:
         wx, wy, theta = (np.empty((m, n_rho)) for _ in range(3))
         peak, keep = np.empty((m, n_rho), np.float32), np.empty((m, n_rho), bool)
-        _KERNEL.ridge_lanes(white, m, n, np.ascontiguousarray(consts[:, 0]), consts[:, 1].astype(np.int64),
+        C.KERNEL.ridge_lanes(white, m, n, np.ascontiguousarray(consts[:, 0]), consts[:, 1].astype(np.int64),
                             np.ascontiguousarray(consts[:, 2]), log_bins, grid.rho, float(grid.theta[1] - grid.theta[0]),
                             margin / math.log(2.0), wx, wy, peak, theta, keep.view(np.uint8))
         return wx, wy, peak, theta, keep
@@ -623,6 +620,22 @@ class BandGrid:
     """
 
     tiers: tuple  # of (rho_lo, theta_sorted, flat_index, kx, ky, ring)
+
+    @functools.cached_property
+    def flat(self) -> tuple:
+        """The tiers concatenated, for the compiled selection: ``(theta, index, kx, ky, ring, tier_starts, tier_lo)``.
+
+        float64, int64, float32, float32, int64, int64 (one more than tiers)
+        and float64; built on first use and kept with the grid (read-only).
+        """
+        cat = [np.concatenate([t[j] for t in self.tiers]) for j in range(1, 6)]
+        arrays = [np.ascontiguousarray(a, dt) for a, dt in
+                  zip(cat, (np.float64, np.int64, np.float32, np.float32, np.int64))]
+        arrays.append(np.concatenate([[0], np.cumsum([t[1].size for t in self.tiers])]).astype(np.int64))
+        arrays.append(np.array([t[0] for t in self.tiers], np.float64))
+        for a in arrays:
+            a.flags.writeable = False
+        return tuple(arrays)
 
 
 def band_grid(shape, *, rho_min: float = 0.03, rho_max: float = 0.45, n_tiers: int = 3) -> BandGrid:
