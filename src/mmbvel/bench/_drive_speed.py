@@ -43,7 +43,7 @@ def drive_frames(n: int = 48, shape=(192, 256), *, seed: int = 2017) -> list:
     return [f.frame for f in sim.frames(0, n)]
 
 
-def drive_latencies(frames, repeats: int, time_interleaved, reference_fns, stats) -> dict:
+def drive_latencies(frames, repeats: int) -> dict:
     """The drive's timings: the references and the four ways of estimating, with their ratios.
 
     Parameters
@@ -51,9 +51,8 @@ def drive_latencies(frames, repeats: int, time_interleaved, reference_fns, stats
     frames : list of ndarray
         From :func:`drive_frames`.
     repeats : int
-        Timed calls per function.
-    time_interleaved, reference_fns, stats : callable
-        The speed bench's timing loop, its references and its statistics.
+        Timed calls per function (in blocks of the drive's frames, as
+        :func:`~mmbvel.bench.speed.time_interleaved` times them).
 
     Returns
     -------
@@ -63,8 +62,13 @@ def drive_latencies(frames, repeats: int, time_interleaved, reference_fns, stats
         also ``x_no_history``, the median of its frames' ratios to the same
         frames with no history).
     """
+    from .speed import _reference_fns as reference_fns
+    from .speed import _stats as stats
+    from .speed import time_interleaved
+
     vc = DRIVE["vc"]
     fns = reference_fns(frames)
+    ref_names = list(fns)
     stream = Estimator(vc, DEFAULT_METHOD, speed_unit="m/s")
     alone = Estimator(vc, DEFAULT_METHOD, speed_unit="m/s")
     combined = Estimator(vc, "combined", speed_unit="m/s")
@@ -80,7 +84,7 @@ def drive_latencies(frames, repeats: int, time_interleaved, reference_fns, stats
     fns[names["combined"]] = lambda i: combined.estimate(frames[i])
     # blocks of the drive's length: the stream sees its frames in order, as a camera gives them
     times = time_interleaved(fns, frames, repeats=repeats, block=len(frames), warmup=len(frames))
-    refs = {k: stats(times[k]) for k in reference_fns(frames[:2])}
+    refs = {k: stats(times[k]) for k in ref_names}
     pc = refs["phaseCorrelate (frame pair)"]["median_ms"]
     out = {}
     for key, name in names.items():

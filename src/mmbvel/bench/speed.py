@@ -208,8 +208,7 @@ def run_speed(
     report["references"], report["methods"] = _latencies(frames, methods, repeats)
     if DEFAULT_METHOD in methods and "combined" in methods:
         drive = drive_frames()
-        report["drive"] = drive_latencies(drive, max(4 * len(drive), repeats // 8), time_interleaved,
-                                          _reference_fns, _stats)
+        report["drive"] = drive_latencies(drive, max(4 * len(drive), repeats // 8))
     report["memory"] = _memory(frames, stream_frames, progress)
     report["sizes"] = _size_costs(sizes, size_repeats)
     report["track"] = _track_costs(frames)
