@@ -17,11 +17,13 @@ from mmbvel.tracking import (
     GyroInterpolator,
     Mount,
     Tracker,
+    FILTER_MODELS,
     VelocityFilter,
     find_gyro_gaps,
     integrate_heading,
     kf_predict,
     kf_update,
+    singer_transition,
     track_frames,
 )
 
@@ -58,10 +60,11 @@ def test_kf_predict_adds_process_noise():
     np.testing.assert_allclose(P, [[2.0, 1.0], [1.0, 1.0]])
 
 
-def test_filter_reduces_the_error_of_noisy_constant_velocity():
+@pytest.mark.parametrize("model", FILTER_MODELS)
+def test_filter_reduces_the_error_of_noisy_constant_velocity(model):
     """Noisy measurements of a constant (u, v): the filtered error is far below the raw one, and its sigma is honest."""
     rng = np.random.default_rng(7)
-    f = VelocityFilter(accel_sigma=0.2, speed_unit="m/s")
+    f = VelocityFilter(accel_sigma=0.2, speed_unit="m/s", model=model)
     sig = np.array([0.5, 0.3])
     R = np.diag(sig**2)
     truth = np.array([10.0, 0.5])
@@ -72,18 +75,19 @@ def test_filter_reduces_the_error_of_noisy_constant_velocity():
         assert step.accepted
         if k >= 30:
             raw_err.append(z - truth)
-            filt_err.append(f.x - truth)
-            z_scores.append((f.x - truth) / np.array(f.sigmas))
+            filt_err.append(np.array(f.velocity) - truth)
+            z_scores.append((np.array(f.velocity) - truth) / np.array(f.sigmas))
     rms_raw = np.sqrt(np.mean(np.square(raw_err), axis=0))
     rms_filt = np.sqrt(np.mean(np.square(filt_err), axis=0))
     assert np.all(rms_filt < 0.5 * rms_raw)
-    # the filtered sigma neither hides nor exaggerates the error (a random walk model on a constant: conservative)
+    # the filtered sigma neither hides nor exaggerates the error (a moving model on a constant: conservative)
     rms_z = np.sqrt(np.mean(np.square(z_scores), axis=0))
     assert np.all((rms_z > 0.3) & (rms_z < 1.5))
 
 
-def test_gate_rejects_an_outlier_and_keeps_the_state():
-    f = VelocityFilter(speed_unit="m/s")
+@pytest.mark.parametrize("model", FILTER_MODELS)
+def test_gate_rejects_an_outlier_and_keeps_the_state(model):
+    f = VelocityFilter(speed_unit="m/s", model=model)
     R = np.diag([0.05**2, 0.03**2])
     for k in range(30):
         assert f.step(k / FPS, [10.0, 0.2], R).accepted
@@ -96,7 +100,7 @@ def test_gate_rejects_an_outlier_and_keeps_the_state():
 
 def test_filter_gate_widens_over_a_stretch_without_measurements():
     """The covariance grows over a gap in one step, (0.5 g dt)^2: a speed change the gap allows is accepted."""
-    f = VelocityFilter(speed_unit="m/s", reset_after=1.0)
+    f = VelocityFilter(speed_unit="m/s", reset_after=1.0, model="random-walk")
     R = np.diag([0.05**2, 0.03**2])
     for k in range(30):
         f.step(k / FPS, [10.0, 0.0], R)
@@ -110,7 +114,7 @@ def test_filter_gate_widens_over_a_stretch_without_measurements():
 
 def test_filter_resets_after_a_long_run_without_updates():
     """More than reset_after seconds without an accepted measurement: the next one restarts the filter (no gate)."""
-    f = VelocityFilter(speed_unit="m/s", reset_after=1.0)
+    f = VelocityFilter(speed_unit="m/s", reset_after=1.0, model="random-walk")
     R = np.diag([0.05**2, 0.03**2])
     for k in range(30):
         f.step(k / FPS, [10.0, 0.0], R)
@@ -127,13 +131,91 @@ def test_filter_resets_after_a_long_run_without_updates():
 
 
 def test_filter_process_noise_follows_the_acceleration_sigma_and_unit():
-    f = VelocityFilter(accel_sigma=0.5, speed_unit="km/h")
+    f = VelocityFilter(accel_sigma=0.5, speed_unit="km/h", model="random-walk")
     q = 0.5 * 9.8 / FPS * 3.6  # km/h per frame
     np.testing.assert_allclose(f.process_noise(1 / FPS), np.diag([q * q, q * q]))
     with pytest.raises(ValueError, match="speed_unit"):
         VelocityFilter(speed_unit="knots")
     with pytest.raises(ValueError, match="accel_sigma"):
         VelocityFilter(accel_sigma=0.0)
+
+
+def test_singer_transition_is_the_integral_of_its_model():
+    """F and Q of one axis against the ODE's transition and a numerical integral of its noise, short and long steps."""
+    tau = 2.0
+    for dt in (1e-4, 1 / 30, 0.5, 5.0):
+        F, Q = singer_transition(dt, tau)
+        np.testing.assert_allclose(F, [[1.0, tau * (1 - math.exp(-dt / tau))], [0.0, math.exp(-dt / tau)]])
+        s = np.linspace(0.0, dt, 40001)
+        col = np.stack([tau * (1 - np.exp(-s / tau)), np.exp(-s / tau)])
+        integral = (2 / tau) * np.trapezoid(col[:, None, :] * col[None, :, :], s, axis=2)
+        np.testing.assert_allclose(Q, integral, rtol=1e-7)
+    # a long step forgets the acceleration: its variance tends to the stationary 1
+    assert singer_transition(100.0, tau)[1][1, 1] == pytest.approx(1.0)
+
+
+def test_accel_filter_follows_a_steady_acceleration_without_lag_and_averages_the_noise():
+    """u rising at 0.2 g with 1 % noise a frame: the accel model's error is a fraction of the raw one, centred on 0.
+
+    A random walk of the same noise level lags the ramp (its mean error is negative).
+    """
+    rng = np.random.default_rng(11)
+    a = 0.2 * 9.8
+    errs = {}
+    for model in FILTER_MODELS:
+        f = VelocityFilter(speed_unit="m/s", model=model)
+        e = []
+        for k in range(240):
+            t = k / FPS
+            truth = 10.0 + a * t
+            sig = 0.01 * truth
+            f.step(t, [truth + rng.normal(0, sig), rng.normal(0, 0.05)], np.diag([sig**2, 0.05**2]))
+            if k >= 60:
+                e.append(f.velocity[0] - truth)
+        errs[model] = np.array(e)
+    raw_rms = 0.01 * (10.0 + a * 6.0)
+    acc, rw = errs["accel"], errs["random-walk"]
+    assert np.sqrt(np.mean(acc**2)) < 0.5 * raw_rms
+    assert abs(acc.mean()) < 0.02
+    assert np.sqrt(np.mean(acc**2)) < 0.8 * np.sqrt(np.mean(rw**2))
+
+
+def test_accel_filter_takes_a_hard_braking_as_a_manoeuvre():
+    """Cruise, then 1 g of braking at once: the accel model's gate does not reject the frames that follow.
+
+    It frees the acceleration (a manoeuvre) and follows the braking within a few frames.
+    """
+    rng = np.random.default_rng(12)
+    f = VelocityFilter(speed_unit="m/s")
+    R = np.diag([0.05**2, 0.03**2])
+    u = 20.0
+    for k in range(90):
+        t = k / FPS
+        if k >= 45:
+            u -= 9.8 / FPS
+        step = f.step(t, [u + rng.normal(0, 0.05), rng.normal(0, 0.03)], R)
+        assert step.accepted, (k, step)
+    assert f.manoeuvres >= 1
+    assert f.velocity[0] == pytest.approx(u, abs=0.1)
+    assert f.x[2] == pytest.approx(-9.8, abs=1.5)
+    # the lateral axis stayed still: only the axis whose innovation stood out was freed
+    assert abs(f.x[3]) < 0.5
+
+
+def test_accel_filter_keeps_an_outlier_out_and_checks_its_arguments():
+    f = VelocityFilter(speed_unit="m/s")
+    R = np.diag([0.05**2, 0.03**2])
+    for k in range(30):
+        f.step(k / FPS, [10.0, 0.2], R)
+    # 4 m/s in one frame is 120 m/s^2, far beyond a manoeuvre's 1.3 g
+    assert f.step(30 / FPS, [14.0, 0.2], R).status == "rejected"
+    assert f.manoeuvres == 0
+    with pytest.raises(ValueError, match="model"):
+        VelocityFilter(model="constant")
+    with pytest.raises(ValueError, match="accel_time"):
+        VelocityFilter(accel_time=0.0)
+    with pytest.raises(ValueError, match="manoeuvre_accel"):
+        VelocityFilter(manoeuvre_accel=-1.0)
 
 
 # ------------------------------------------------------------------ mount
@@ -627,3 +709,15 @@ def test_track_stationary_start_removes_gyro_bias(drive, tmp_path, capsys):
     assert np.all(tum[still, 1] == 0.0)
     assert main(["track", str(drive), "--vc", str(VC), "--out", str(tmp_path / "o2"), "--gyro", str(gyro),
                  "--stationary-start", "-1"]) == 2
+
+
+def test_track_filter_model_choices_are_the_filters():
+    """`--filter-model` offers exactly the filter's models (the CLI spells them out to stay light at start-up)."""
+    import argparse
+
+    from mmbvel.cli.track import add_tracking_options
+
+    p = argparse.ArgumentParser()
+    add_tracking_options(p)
+    action = next(a for a in p._actions if a.dest == "filter_model")
+    assert tuple(action.choices) == FILTER_MODELS and action.default == FILTER_MODELS[0]

@@ -52,11 +52,15 @@ cannot be seen. --camera-offset is the camera's position from the CG in
 metres (forward, left); with the gyro's yaw rate w it removes the lever
 arm: u_cg = u_cam + w y_c, v_cg = v_cam - w x_c.
 
-Filter: state (u, v), a random walk whose velocity steps have a sigma of
---accel-sigma g per second (0.5 g: between the paper's +0.3 g / -1.3 g
-bounds, eqs. 28-29), measurements with the estimator's sigmas. A
-measurement whose normalised innovation exceeds --gate (chi-square, 2 dof;
-13.8 = 99.9 %) is rejected. After --reset-after seconds without an
+Filter: state (u, v) and its acceleration, an acceleration of --accel-sigma
+g (0.15) that lasts about --accel-time seconds (2; a Singer model), and
+measurements with the estimator's sigmas: it averages the frames' noise
+without lagging a steady acceleration. A measurement whose normalised
+innovation exceeds --gate (chi-square, 2 dof; 13.8 = 99.9 %) is tried again
+as a manoeuvre (the acceleration of each axis that stands out freed by
+1.3 g, the paper's braking bound, eqs. 28-29), and rejected if it still
+fails. --filter-model random-walk: state (u, v) alone, velocity steps of
+--accel-sigma g per second (0.5). After --reset-after seconds without an
 accepted measurement the filter restarts from the next valid frame.
 
 GYRO.csv has the header t,yaw_rate (s, rad/s, counter-clockwise positive)
@@ -146,8 +150,14 @@ def add_tracking_options(p, *, gyro: bool = True, prefetch: bool = True) -> None
                         "yaw rate then and removed, and the velocity is held at zero (zero-velocity updates)")
     p.add_argument("--method", default=DEFAULT_METHOD, choices=METHODS, help=f"estimator (default: {DEFAULT_METHOD})")
     p.add_argument("--no-filter", action="store_true", help="write the raw per-frame estimates (no Kalman filter)")
-    p.add_argument("--accel-sigma", type=positive_float("--accel-sigma"), default=0.5, metavar="G",
-                   help="filter process noise: acceleration sigma in g (default 0.5)")
+    p.add_argument("--filter-model", choices=("accel", "random-walk"), default="accel",  # tracking.FILTER_MODELS
+                   help="the filter's motion model: the velocity and its acceleration (accel, the default) or a "
+                        "random walk of the velocity")
+    p.add_argument("--accel-sigma", type=positive_float("--accel-sigma"), default=None, metavar="G",
+                   help="filter process noise: the acceleration's sigma in g (default 0.15 with accel, 0.5 with "
+                        "random-walk)")
+    p.add_argument("--accel-time", type=positive_float("--accel-time"), default=2.0, metavar="S",
+                   help="accel filter: how long an acceleration lasts, seconds (its correlation time; default 2)")
     p.add_argument("--gate", type=positive_float("--gate"), default=None, metavar="CHI2",
                    help="innovation gate on the NIS, chi-square 2 dof (default 13.8 = 99.9 %%)")
     p.add_argument("--reset-after", type=positive_float("--reset-after"), default=1.0, metavar="S",
@@ -389,7 +399,8 @@ def _tracker(args):
         vfilter = None
         if not args.no_filter:
             vfilter = VelocityFilter(accel_sigma=args.accel_sigma, speed_unit=args.speed_unit,
-                                     gate=args.gate or CHI2_2DOF_999, reset_after=args.reset_after)
+                                     gate=args.gate or CHI2_2DOF_999, reset_after=args.reset_after,
+                                     model=args.filter_model, accel_time=args.accel_time)
         tracker = Tracker(estimator, mount=mount, velocity_filter=vfilter, reset_after=args.reset_after,
                           exposure=args.exposure)
     except ValueError as exc:

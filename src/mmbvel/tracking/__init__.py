@@ -45,7 +45,7 @@ from ._faults import (
     sharp_edge_counts,
 )
 from ._gyro import GyroGap, GyroInterpolator, find_gyro_gaps
-from ._kalman import CHI2_2DOF_999, FilterStep, VelocityFilter, kf_predict, kf_update
+from ._kalman import CHI2_2DOF_999, FILTER_MODELS, FilterStep, VelocityFilter, kf_predict, kf_update, singer_transition
 from ._stream import TrackedFrame, inspect_ahead, run_track, track_frames
 from ._tracker import ExposureCorrector, Tracker, TrackRow
 
@@ -74,6 +74,8 @@ __all__ = [
     "Tracker",
     "Trajectory",
     "VelocityFilter",
+    "FILTER_MODELS",
+    "singer_transition",
     "body_to_world",
     "camera_position",
     "camera_velocity",

@@ -21,12 +21,15 @@ import numpy as np
 
 from ..units import mps_per_unit
 
-__all__ = ["CHI2_2DOF_999", "FilterStep", "VelocityFilter", "kf_predict", "kf_update"]
+__all__ = ["CHI2_2DOF_999", "FILTER_MODELS", "FilterStep", "VelocityFilter", "kf_predict", "kf_update",
+           "singer_transition"]
 
 #: chi-square quantile for 2 degrees of freedom at 99.9 %: -2 ln(0.001)
 CHI2_2DOF_999 = -2.0 * math.log(1e-3)  # 13.8155...
 
 _G = 9.8  # m/s^2, as in the paper's eq. 28
+#: an axis whose innovation is this many sigmas off is freed for a manoeuvre
+_MANOEUVRE_Z = 2.0
 
 
 def kf_predict(x, P, Q, F=None):
@@ -149,17 +152,77 @@ class FilterStep:
         return self.status in ("initialised", "updated", "reset")
 
 
-class VelocityFilter:
-    """Constant-velocity random-walk Kalman filter on (u, v) with an innovation gate.
+#: the filter's models of how the velocity changes between frames
+FILTER_MODELS = ("accel", "random-walk")
+
+
+def singer_transition(dt: float, tau: float) -> tuple[np.ndarray, np.ndarray]:
+    """One axis of the Singer model over dt: the transition of [velocity, acceleration] and its unit process noise.
+
+    The acceleration is a first-order Gauss-Markov process, ``a' = -a / tau + w``
+    with ``w`` white, scaled here so that the acceleration's stationary
+    variance is 1 (``w``'s spectral density ``2 / tau``); the velocity
+    integrates it, ``u' = a``.
 
     Parameters
     ----------
-    accel_sigma : float
-        Standard deviation of the acceleration, in g, that drives the random
-        walk: the velocity may change by ``accel_sigma * g * dt`` (one sigma)
-        over a step of dt seconds. The paper bounds the longitudinal change
-        by +0.3 g / -1.3 g per frame (eqs. 28-29); 0.5 g is a symmetric
-        middle that admits hard braking within 3 sigma.
+    dt : float
+        Step, seconds (>= 0).
+    tau : float
+        The acceleration's correlation time, seconds (> 0).
+
+    Returns
+    -------
+    F : ndarray, shape (2, 2)
+        ``[[1, tau (1 - e)], [0, e]]`` with ``e = exp(-dt / tau)``.
+    Q : ndarray, shape (2, 2)
+        The process noise over the step for a stationary acceleration
+        variance of 1: the integral of ``F(s) G (2 / tau) G^T F(s)^T`` over
+        ``s`` in [0, dt] with ``G = [0, 1]``. For dt much shorter than tau it
+        is ``(2 / tau) [[dt^3 / 3, dt^2 / 2], [dt^2 / 2, dt]]``, white jerk.
+
+    Examples
+    --------
+    >>> F, Q = singer_transition(0.0, 2.0)
+    >>> F.tolist(), Q.tolist()
+    ([[1.0, 0.0], [0.0, 1.0]], [[0.0, 0.0], [0.0, 0.0]])
+    """
+    x = dt / tau
+    one_e = -math.expm1(-x)  # 1 - e, exact for small x
+    one_e2 = -math.expm1(-2.0 * x)  # 1 - e^2
+    # (2 / tau) times the integrals of tau^2 (1 - E)^2, tau (1 - E) E and E^2 over [0, dt], E = exp(-s / tau)
+    if x < 1e-3:  # the first's closed form cancels to x^3: its series
+        q11 = tau**2 * (2.0 / 3.0 * x**3 - 0.5 * x**4 + 7.0 / 30.0 * x**5)
+    else:
+        q11 = tau**2 * (2.0 * x - 4.0 * one_e + one_e2)
+    q12 = tau * (2.0 * one_e - one_e2)
+    F = np.array([[1.0, tau * one_e], [0.0, 1.0 - one_e]])
+    Q = np.array([[q11, q12], [q12, one_e2]])
+    return F, Q
+
+
+class VelocityFilter:
+    """Kalman filter on (u, v) with an innovation gate: the velocity and its acceleration, or a random walk.
+
+    ``model="accel"`` (the default): the state is ``[u, v, a_u, a_v]``, each
+    axis a Singer model (:func:`singer_transition`): an acceleration of
+    ``accel_sigma`` g (one sigma) that lasts about ``accel_time`` seconds.
+    Between frames the velocity follows the acceleration, so the filter
+    averages the frames' noise over a few tenths of a second without lagging
+    a steady acceleration or braking. A measurement outside the gate is
+    tried once more as a manoeuvre, the acceleration freed by up to
+    ``manoeuvre_accel`` g (a hard braking's onset); only if it fails that
+    too is it rejected. ``model="random-walk"``: the state is ``[u, v]``,
+    a random walk whose velocity may change by ``accel_sigma * g * dt`` (one
+    sigma) over a step of dt seconds.
+
+    Parameters
+    ----------
+    accel_sigma : float, optional
+        The acceleration's sigma, in g. Default 0.15 with ``"accel"`` (a
+        car's accelerations in ordinary driving); 0.5 with ``"random-walk"``
+        (between the paper's bounds of +0.3 g / -1.3 g a frame, eqs. 28-29,
+        admitting hard braking within 3 sigma).
     speed_unit : str
         Unit of u and v (``"km/h"``, ``"m/s"``, ``"mph"``), to turn the
         acceleration into speed steps.
@@ -170,19 +233,30 @@ class VelocityFilter:
         Seconds without an accepted measurement after which the next
         measurement re-initialises the filter instead of being gated; this
         also releases a filter stuck on a wrong state.
+    model : str
+        ``"accel"`` or ``"random-walk"`` (:data:`FILTER_MODELS`).
+    accel_time : float
+        ``"accel"``: the acceleration's correlation time, seconds. Default 2.
+    manoeuvre_accel : float
+        ``"accel"``: how far the acceleration may jump at a measurement that
+        fails the gate, in g (one sigma). Default 1.3, the paper's braking
+        bound.
 
     Attributes
     ----------
-    x : ndarray, shape (2,) or None
-        State mean [u, v]; None until the first measurement.
-    P : ndarray, shape (2, 2) or None
+    x : ndarray, shape (4,) or (2,), or None
+        State mean ([u, v, a_u, a_v] or [u, v]); None until the first
+        measurement. :attr:`velocity` is its (u, v).
+    P : ndarray or None
         State covariance.
-    Q : ndarray, shape (2, 2)
+    Q : ndarray
         Process noise of the last prediction.
     R : ndarray, shape (2, 2) or None
         Covariance of the last measurement.
     t : float or None
         Time of the state.
+    manoeuvres : int
+        Measurements taken as a manoeuvre (``"accel"``).
 
     Examples
     --------
@@ -196,40 +270,97 @@ class VelocityFilter:
     'rejected'
     """
 
-    def __init__(self, *, accel_sigma: float = 0.5, speed_unit: str = "m/s", gate: float | None = CHI2_2DOF_999,
-                 reset_after: float = 1.0):
+    def __init__(self, *, accel_sigma: float | None = None, speed_unit: str = "m/s",
+                 gate: float | None = CHI2_2DOF_999, reset_after: float = 1.0, model: str = "accel",
+                 accel_time: float = 2.0, manoeuvre_accel: float = 1.3):
+        if model not in FILTER_MODELS:
+            raise ValueError(f"model must be one of {', '.join(FILTER_MODELS)}, not {model!r}")
+        if accel_sigma is None:
+            accel_sigma = 0.15 if model == "accel" else 0.5
         if not (accel_sigma > 0 and math.isfinite(accel_sigma)):
             raise ValueError(f"accel_sigma must be a positive number of g, got {accel_sigma!r}")
         if gate is not None and not gate > 0:
             raise ValueError(f"gate must be positive (or None), got {gate!r}")
         if not reset_after > 0:
             raise ValueError(f"reset_after must be positive seconds, got {reset_after!r}")
+        if not (accel_time > 0 and math.isfinite(accel_time)):
+            raise ValueError(f"accel_time must be positive seconds, got {accel_time!r}")
+        if not (manoeuvre_accel >= 0 and math.isfinite(manoeuvre_accel)):
+            raise ValueError(f"manoeuvre_accel must be a number of g >= 0, got {manoeuvre_accel!r}")
+        self.model = model
         self.accel_sigma = float(accel_sigma)
+        self.accel_time = float(accel_time)
+        self.manoeuvre_accel = float(manoeuvre_accel)
         self.speed_unit = speed_unit
         self.gate = gate
         self.reset_after = float(reset_after)
-        # speed change (one sigma) per second of random walk, in the speed unit
-        self._rate = self.accel_sigma * _G / mps_per_unit(speed_unit)
+        g = _G / mps_per_unit(speed_unit)  # one g in the speed unit per second
+        # random walk: speed change (one sigma) per second; accel: the acceleration's sigma, speed unit per second
+        self._rate = self.accel_sigma * g
+        self._jump = self.manoeuvre_accel * g
+        self._n = 4 if model == "accel" else 2
+        self._H = np.eye(2, self._n)
+        self._steps: dict = {}  # dt -> (F, Q) of the accel model
         self.x = None
         self.P = None
-        self.Q = np.zeros((2, 2))
+        self.Q = np.zeros((self._n, self._n))
         self.R = None
         self.t = None
         self.t_update = None  # time of the last accepted measurement
+        self.manoeuvres = 0
 
     @property
     def initialised(self) -> bool:
         """True once a measurement has set the state."""
         return self.x is not None
 
+    @property
+    def velocity(self) -> tuple[float, float] | None:
+        """The state's (u, v), or None before the first measurement."""
+        if self.x is None:
+            return None
+        return float(self.x[0]), float(self.x[1])
+
     def process_noise(self, dt: float) -> np.ndarray:
-        """Q for a step of dt seconds: ``(accel_sigma g dt)^2 I`` in the speed unit squared."""
-        q = self._rate * dt
-        return np.diag([q * q, q * q])
+        """Q for a step of dt seconds, in the speed unit squared (per second squared for the accelerations).
+
+        ``"random-walk"``: ``(accel_sigma g dt)^2 I``. ``"accel"``: each
+        axis's :func:`singer_transition` noise times ``(accel_sigma g)^2``.
+        """
+        if self.model == "random-walk":
+            q = self._rate * dt
+            return np.diag([q * q, q * q])
+        return self._transition(dt)[1]
+
+    def _transition(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """The accel model's F and Q over dt (4 x 4, axes u, v, a_u, a_v), kept per step length."""
+        key = round(dt, 9)
+        found = self._steps.get(key)
+        if found is None:
+            f, q = singer_transition(dt, self.accel_time)
+            q = q * self._rate**2
+            F, Q = np.eye(4), np.zeros((4, 4))
+            F[0, 2] = F[1, 3] = f[0, 1]
+            F[2, 2] = F[3, 3] = f[1, 1]
+            Q[0, 0] = Q[1, 1] = q[0, 0]
+            Q[0, 2] = Q[2, 0] = Q[1, 3] = Q[3, 1] = q[0, 1]
+            Q[2, 2] = Q[3, 3] = q[1, 1]
+            if len(self._steps) > 64:
+                self._steps.clear()
+            found = self._steps[key] = (F, Q)
+        return found
 
     def reset(self) -> None:
         """Forget the state; the next measurement initialises it."""
         self.x = self.P = self.R = self.t = self.t_update = None
+
+    def _predicted(self, dt: float):
+        """The state and covariance predicted dt seconds ahead, and the process noise used."""
+        if self.model == "random-walk":
+            Q = self.process_noise(dt)
+            return self.x.copy(), self.P + Q, Q
+        F, Q = self._transition(dt)
+        return F @ self.x, F @ self.P @ F.T + Q, Q
 
     def predict(self, t: float) -> None:
         """Propagate the state to time t (no-op before the first measurement or for t <= the state's time)."""
@@ -237,9 +368,18 @@ class VelocityFilter:
             return
         dt = t - self.t
         if dt > 0:
-            self.Q = self.process_noise(dt)
-            self.x, self.P = kf_predict(self.x, self.P, self.Q)
+            self.x, self.P, self.Q = self._predicted(dt)
             self.t = t
+
+    def _initialise(self, z: np.ndarray, R: np.ndarray) -> None:
+        if self.model == "random-walk":
+            self.x, self.P = z.copy(), R.copy()
+        else:
+            self.x = np.concatenate([z, (0.0, 0.0)])
+            self.P = np.zeros((4, 4))
+            self.P[:2, :2] = R
+            self.P[2, 2] = self.P[3, 3] = self._rate**2
+        self.R = R
 
     def step(self, t: float, z=None, R=None) -> FilterStep:
         """Predict to time t, then fuse the measurement z (covariance R) if it passes the gate.
@@ -264,8 +404,8 @@ class VelocityFilter:
         """
         if z is None:
             # the state stays at the last update's time: over a stretch without measurements the covariance
-            # grows in one step at the next one, (accel_sigma g dt)^2 for the whole stretch, as far as the
-            # vehicle can have changed its speed, not by the sum of the frames' steps
+            # grows in one step at the next one, as far as the vehicle can have changed its speed in the
+            # whole stretch, not by the sum of the frames' steps
             return FilterStep("empty" if self.x is None else "predicted")
         if R is None:
             raise ValueError("a measurement needs its covariance R")
@@ -273,17 +413,32 @@ class VelocityFilter:
         R = np.asarray(R, dtype=float)
         if self.x is None or t - self.t_update > self.reset_after:
             status = "initialised" if self.x is None else "reset"
-            self.x, self.P, self.R = z.copy(), R.copy(), R
+            self._initialise(z, R)
             self.t = self.t_update = t
             return FilterStep(status)
         dt = max(t - self.t, 0.0)
-        Q = self.process_noise(dt)
-        x, P = kf_predict(self.x, self.P, Q)
-        x, P, _, nis = kf_update(x, P, z, R)
+        x, P, Q = self._predicted(dt)
+        H = None if self.model == "random-walk" else self._H
+        xu, Pu, _, nis = kf_update(x, P, z, R, H)
+        if self.gate is not None and nis > self.gate and self.model == "accel" and self._jump > 0:
+            # a manoeuvre: the acceleration may have jumped since the last update
+            # an acceleration step of manoeuvre_accel (one sigma) at the last update, [dt, 1] of it, on each
+            # axis whose innovation stands out by itself
+            y = z - x[:2]
+            g = np.array([dt, 1.0])
+            jump = np.outer(g, g) * self._jump**2
+            Pm = P.copy()
+            for i in (0, 1):
+                if y[i] ** 2 > _MANOEUVRE_Z**2 * (P[i, i] + R[i, i]):
+                    Pm[i::2, i::2] += jump
+            xm, Pm, _, nis_m = kf_update(x, Pm, z, R, H)
+            if nis_m <= self.gate:
+                self.manoeuvres += 1
+                xu, Pu, nis = xm, Pm, nis_m
         if self.gate is not None and nis > self.gate:
             return FilterStep("rejected", nis)  # the state stays at its time; the next step predicts from there
         self.Q = Q
-        self.x, self.P, self.R = x, P, R
+        self.x, self.P, self.R = xu, Pu, R
         self.t = self.t_update = t
         return FilterStep("updated", nis)
 

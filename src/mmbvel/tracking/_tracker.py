@@ -437,13 +437,13 @@ class Tracker:
         if z is not None:
             status = step.status
             if step.accepted:
-                u, v = (float(c) for c in self.filter.x)
+                u, v = self.filter.velocity
                 su, sv = self.filter.sigmas
             else:
                 reason = (f"outlier rejected by the filter (NIS {step.nis:.1f} > gate {self.filter.gate:.1f}; "
                           f"estimate u={raw_u:.4g}, v={raw_v:.4g})")
         if self.filter.initialised:
-            dr_u, dr_v = (float(c) for c in self.filter.x)
+            dr_u, dr_v = self.filter.velocity
         else:
             dr_u = dr_v = None
         return u, v, su, sv, dr_u, dr_v, status, reason, step.nis
