@@ -8,14 +8,17 @@ import pytest
 
 from mmbvel.cli.main import main
 from mmbvel.evaluation import (
+    GAUSSIAN_MEDIAN_RATIO,
     align_start,
     beyond_range,
     camera_to_cg,
     dead_reckon,
     encoder_baseline,
     heading_from_gyro,
+    nis_consistency,
     phase_correlation_velocities,
     position_errors,
+    sigma_coverage,
     velocity_errors,
 )
 from mmbvel.io import TumWriter, VelocityWriter, write_csv_series, write_frame
@@ -244,6 +247,48 @@ def test_phase_correlation_checks_its_input(asphalt):
         phase_correlation_velocities([a, a], 30.0, 30.0, t=[0.0])
 
 
+def test_sigma_coverage_of_gaussian_errors_and_of_too_small_sigmas():
+    """Errors drawn with their sigma cover 68 / 95 / 99.7 %; sigmas half the truth cover less, and the median says 2x."""
+    rng = np.random.default_rng(21)
+    s = rng.uniform(0.5, 2.0, 20000)
+    e = rng.normal(0.0, s)
+    r = sigma_coverage(e, s)
+    assert r["n"] == 20000
+    for k, want in ((1.0, 0.683), (2.0, 0.954), (3.0, 0.997)):
+        assert r["within"][k] == pytest.approx(want, abs=0.01)
+        assert r["expected"][k] == pytest.approx(want, abs=0.001)
+    assert r["median_ratio"] == pytest.approx(GAUSSIAN_MEDIAN_RATIO, abs=0.02)
+    small = sigma_coverage(e, s / 2)
+    assert small["within"][2.0] == pytest.approx(0.683, abs=0.01)
+    assert small["median_ratio"] == pytest.approx(2 * GAUSSIAN_MEDIAN_RATIO, abs=0.04)
+    # sigmas that are not positive and finite, and errors that are not finite, are left out, not counted as covered
+    r = sigma_coverage([0.1, np.nan, 0.1, 5.0], [1.0, 1.0, 0.0, 1.0])
+    assert r["n"] == 2 and r["within"][1.0] == 0.5
+    with pytest.raises(ValueError, match="one length"):
+        sigma_coverage([1.0, 2.0], [1.0])
+
+
+def test_nis_consistency_tells_a_consistent_filter_from_overconfident_and_timid_ones():
+    rng = np.random.default_rng(22)
+    nis = rng.chisquare(2, 3000)
+    assert nis_consistency(nis)["verdict"] == "consistent"
+    assert nis_consistency(nis)["over_gate"] == pytest.approx(0.001, abs=0.002)
+    assert nis_consistency(4.0 * nis)["verdict"] == "sigmas too small"
+    assert nis_consistency(0.25 * nis)["verdict"] == "sigmas too wide"
+    assert nis_consistency([np.nan])["verdict"] == "no measurements"
+
+
+def test_velocity_errors_with_sigmas_gives_the_coverage_of_the_compared_frames():
+    truth = {"t": [0.0, 1.0], "u": [10.0, 10.0], "v": [0.0, 0.0]}
+    r = velocity_errors([0.0, 0.5, 1.0, 2.0], [10.1, 10.25, 10.1, 10.1], [0.0, 0.0, 0.0, 0.0], [1, 1, 1, 1], truth,
+                        sigma_u=[0.1, 0.1, 0.1, 0.1], sigma_v=[0.1, 0.1, 0.1, 0.1])
+    cu = r["coverage"]["u"]
+    assert cu["n"] == 3  # the frame at 2 s lies outside the truth
+    assert cu["within"][1.0] == pytest.approx(2 / 3) and cu["within"][3.0] == 1.0
+    with pytest.raises(ValueError, match="sigma_u"):
+        velocity_errors([0.0, 1.0], [10.0, 10.0], [0.0, 0.0], [1, 1], truth, sigma_u=[0.1], sigma_v=[0.1])
+
+
 # ----------------------------------------------------------------------------- the command
 
 
@@ -298,7 +343,15 @@ def test_evaluate_a_drifting_arc_with_plots(tmp_path, capsys):
     assert all(t["passed"] for t in res["targets"])
     assert "series" not in res["position"]["MMB"]
     assert res["paper"]["table_vi"]["MMB"] == {"mean": 3.24, "rmse": 3.91, "max": 8.0}
-    assert sorted(res["plots"]) == ["error_over_distance.png", "lateral_speed.png", "paths.png", "speed.png"]
+    assert sorted(res["plots"]) == ["error_over_distance.png", "lateral_speed.png", "paths.png", "sigma_calibration.png",
+                                    "speed.png"]
+    # the stream's sigmas are its noise's (0.02, 0.01 m/s): honest, and said so
+    cov = res["velocity"]["MMB"]["coverage"]
+    for axis in ("u", "v"):
+        assert cov[axis]["n"] == 179
+        assert 0.9 <= cov[axis]["within"]["2.0"] <= 0.99
+        assert 0.5 <= cov[axis]["median_ratio"] <= 0.85
+    assert "MMB sigmas" in text and "filter: no measurements" in text
     for name in res["plots"]:
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 

@@ -24,6 +24,7 @@ from mmbvel.tracking import (
     kf_predict,
     kf_update,
     singer_transition,
+    velocity_update,
     track_frames,
 )
 
@@ -138,6 +139,22 @@ def test_filter_process_noise_follows_the_acceleration_sigma_and_unit():
         VelocityFilter(speed_unit="knots")
     with pytest.raises(ValueError, match="accel_sigma"):
         VelocityFilter(accel_sigma=0.0)
+
+
+def test_velocity_update_is_kf_update_with_the_velocity_measured():
+    """The filter's fast update equals the general one with H = [I 0], for a 2- and a 4-state."""
+    rng = np.random.default_rng(5)
+    for n in (2, 4):
+        A = rng.normal(size=(n, n))
+        P = A @ A.T + np.eye(n)
+        B = rng.normal(size=(2, 2))
+        R = B @ B.T + 0.1 * np.eye(2)
+        x, z = rng.normal(size=n), rng.normal(size=2)
+        xf, Pf, nis_f = velocity_update(x, P, z, R)
+        xg, Pg, _, nis_g = kf_update(x, P, z, R, np.eye(2, n))
+        np.testing.assert_allclose(xf, xg, atol=1e-12)
+        np.testing.assert_allclose(Pf, Pg, atol=1e-12)
+        assert nis_f == pytest.approx(nis_g, rel=1e-12)
 
 
 def test_singer_transition_is_the_integral_of_its_model():

@@ -1,4 +1,4 @@
-"""Figures for a whole drive: speeds over time, the paths on a map, position error over distance.
+"""Figures for a whole drive: speeds over time, the paths on a map, position error over distance, the sigmas' calibration.
 
 Like :mod:`mmbvel.plot`, matplotlib is optional (``pip install
 'mmbvel[plot]'``), imported inside each function, and every figure is drawn
@@ -19,7 +19,8 @@ import numpy as np
 
 from .plot import _new_figure, _save
 
-__all__ = ["plot_drive_speed", "plot_drive_lateral_speed", "plot_drive_paths", "plot_error_over_distance"]
+__all__ = ["plot_drive_speed", "plot_drive_lateral_speed", "plot_drive_paths", "plot_error_over_distance",
+           "plot_sigma_calibration"]
 
 #: colours by method label; anything else takes the next matplotlib default
 METHOD_COLOURS = {"truth": "black", "MMB": "tab:blue", "encoder": "tab:orange", "phase correlation": "tab:green"}
@@ -212,4 +213,60 @@ def plot_error_over_distance(series, path, *, target_percent: float | None = 0.2
         ax.grid(True, lw=0.5, alpha=0.5)
         if ax.get_legend_handles_labels()[0]:
             ax.legend(loc="best", fontsize=8)
+    return _save(fig, path)
+
+
+def plot_sigma_calibration(ratios, path, *, title: str = "are the sigmas honest?") -> Path:
+    """Observed against expected coverage: the share of errors within k sigma against a Gaussian's, for k in 0-3.5.
+
+    Parameters
+    ----------
+    ratios : mapping
+        ``label -> |error| / sigma`` per stream (for example ``"u"`` and
+        ``"v"``: the ``series["ratio"]`` of
+        :func:`mmbvel.evaluation.sigma_coverage`).
+    path : str or path-like
+        Where to write the PNG.
+    title : str, optional
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Notes
+    -----
+    On the diagonal the sigmas are honest; below it they are too small (the
+    errors lie beyond their sigmas more often than a Gaussian's would), above
+    it too wide. The marks are 1, 2 and 3 sigma.
+
+    Raises
+    ------
+    ImportError
+        If matplotlib is not installed.
+    """
+    from math import erf, sqrt
+
+    k = np.linspace(0.0, 3.5, 141)
+    expected = np.array([erf(x / sqrt(2.0)) for x in k])
+    fig = _new_figure((5.6, 5.2))
+    ax = fig.subplots()
+    ax.plot([0, 1], [0, 1], color="black", lw=1.0, ls="--", label="honest (Gaussian)")
+    marks = [int(np.argmin(np.abs(k - m))) for m in (1.0, 2.0, 3.0)]
+    for j, (label, r) in enumerate(dict(ratios).items()):
+        r = np.sort(np.asarray(r, dtype=float))
+        r = r[np.isfinite(r)]
+        if not r.size:
+            continue
+        observed = np.searchsorted(r, k, side="right") / r.size
+        c = f"C{j}"
+        ax.plot(expected, observed, color=c, lw=1.4, label=f"{label} ({r.size} frames)")
+        ax.plot(expected[marks], observed[marks], "o", color=c, ms=4)
+    ax.set_xlabel("expected share within k sigma (Gaussian)")
+    ax.set_ylabel("observed share within k sigma")
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1)
+    ax.set_title(title)
+    ax.grid(True, lw=0.5, alpha=0.5)
+    ax.legend(loc="upper left", fontsize=8)
     return _save(fig, path)

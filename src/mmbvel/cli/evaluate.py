@@ -29,11 +29,16 @@ dead-reckoning baselines that use the same gyro (DRIVE_DIR/gyro.csv):
 Prints per-frame velocity errors (like the paper's Tables IV and V),
 position errors (mean / RMSE / max in m and the largest error as % of the
 distance so far, like Table VI, with the paper's numbers quoted for
-context), and the targets: mean |u error| <= 0.7 % of u, mean |v error| <=
-0.07 m/s, >= 98 % valid frames, position error < 0.2 % of the distance
-travelled at every moment after the first 10 m, and a maximum position error
-at most half the encoder's. Writes DIR/evaluation.json and, with matplotlib,
-speed.png, lateral_speed.png, paths.png and error_over_distance.png.
+context), how honest velocity.csv's sigmas are (the share of frames with
+|error| within 1, 2 and 3 sigma, 68 / 95 / 99.7 % for a Gaussian, and the
+median |error| / sigma, 0.67; the filter's mean normalised innovation
+squared from the nis column, 2 where its model holds), and the targets:
+mean |u error| <= 0.7 % of u, mean |v error| <= 0.07 m/s, >= 98 % valid
+frames, position error < 0.2 % of the distance travelled at every moment
+after the first 10 m, and a maximum position error at most half the
+encoder's. Writes DIR/evaluation.json and, with matplotlib, speed.png,
+lateral_speed.png, paths.png, error_over_distance.png and
+sigma_calibration.png (observed against expected coverage).
 
 Units: m, s, rad, m/s; world X, Y, heading counter-clockwise from +X; body u
 forward, v left. velocity.csv is in the unit of vc: m/s unless --speed-unit
@@ -230,7 +235,8 @@ def _start_pose(truth, t0) -> dict:
 def _evaluate(args, data, notes):
     import numpy as np
 
-    from ..evaluation import align_start, camera_to_cg, encoder_baseline, position_errors, velocity_errors
+    from ..evaluation import (align_start, camera_to_cg, encoder_baseline, nis_consistency, position_errors,
+                              velocity_errors)
     from ..io import tum_heading
     from ..sim import SPEED_UNITS
 
@@ -250,7 +256,11 @@ def _evaluate(args, data, notes):
             raise _usage("--velocity-at camera needs the camera offset in drive.json (camera_offset: [x, y] in m)")
         u_v, v_v = camera_to_cg(u_v, v_v, _gyro_rate(gyro, t_v), offset)
     _unit_hint(u_v, vel["valid"], t_v, truth, args.speed_unit, SPEED_UNITS, notes)
-    res["velocity"] = {"MMB": velocity_errors(t_v, u_v, v_v, vel["valid"], truth)}
+    res["velocity"] = {"MMB": velocity_errors(t_v, u_v, v_v, vel["valid"], truth, sigma_u=vel["sigma_u"] * k,
+                                              sigma_v=vel["sigma_v"] * k)}
+    res["filter"] = nis_consistency(vel["nis"]) if "nis" in vel.columns else {"n": 0, "verdict": "no nis column"}
+    cover = res["velocity"]["MMB"]["coverage"]
+    curves["sigma_ratio"] = {axis: cover[axis]["series"]["ratio"] for axis in ("u", "v") if cover[axis]["n"]}
     ok = (vel["valid"] != 0) & np.isfinite(u_v) & np.isfinite(v_v)
     curves["speed"]["MMB"] = (t_v, np.where(ok, u_v, np.nan))
     curves["lateral"]["MMB"] = (t_v, np.where(ok, v_v, np.nan))
@@ -465,6 +475,7 @@ def _format(res, notes):
                      f"{_f(b['mean_percent'], 2):>7}     {paper}")
     lines.append("  paper Table V (lateral): mean |v error| <= 0.83 km/h (0.23 m/s), side-slip error <= 0.6 deg")
     lines.append("")
+    lines += _sigma_lines(vel["MMB"].get("coverage"), res.get("filter"))
     pos = res["position"]
     lines.append("Position errors (m; MMB: trajectory.tum; baselines dead-reckoned with gyro.csv from the true start)")
     lines.append(f"{'method':<18} {'mean':>8} {'RMSE':>8} {'max':>8} {'final':>8} {'max % of dist':>14} {'distance m':>11}")
@@ -497,20 +508,48 @@ def _format(res, notes):
     return "\n".join(lines)
 
 
+def _sigma_lines(coverage, nis) -> list[str]:
+    """The sigmas' honesty: velocity.csv's errors within 1, 2, 3 sigma and the median |e| / sigma; the filter's NIS."""
+    lines = []
+    if coverage:
+        lines.append("MMB sigmas (velocity.csv's sigma_u, sigma_v): share of frames with |error| <= k sigma")
+        lines.append(f"{'':<4} {'frames':>7} {'1 sigma':>8} {'2 sigma':>8} {'3 sigma':>8} {'median |e|/sigma':>17}")
+        for axis in ("u", "v"):
+            c = coverage[axis]
+            cells = " ".join(f"{_f(100 * c['within'][k], 1):>8}" for k in (1.0, 2.0, 3.0))
+            lines.append(f"{axis:<4} {c['n']:>7d} {cells} {_f(c['median_ratio'], 2):>17}")
+        lines.append("  (a Gaussian error of that sigma: 68.3, 95.4, 99.7 %, median 0.67)")
+    if nis and nis.get("n"):
+        lo, hi = nis["interval"]
+        lines.append(f"filter: mean NIS {_f(nis['mean'], 2)} over {nis['n']} measurements (2 expected for u and v; "
+                     f"{_f(lo, 2)}-{_f(hi, 2)} for independent ones), {_f(100 * nis['over_gate'], 2)} % over the "
+                     f"99.9 % gate: {nis['verdict']}")
+    elif nis:
+        lines.append(f"filter: {nis['verdict']} (velocity.csv of an older track, or --no-filter)")
+    if lines:
+        lines.append("")
+    return lines
+
+
 def _jsonable(x):
     return jsonable(x, skip=("series",))
 
 
 def _plots(out, data, curves):
-    from ..plot_drive import plot_drive_lateral_speed, plot_drive_paths, plot_drive_speed, plot_error_over_distance
+    from ..plot_drive import (plot_drive_lateral_speed, plot_drive_paths, plot_drive_speed, plot_error_over_distance,
+                              plot_sigma_calibration)
 
     truth = data["truth"]
-    return [
+    written = [
         plot_drive_speed(truth["t"], truth["u"], curves["speed"], out / "speed.png"),
         plot_drive_lateral_speed(truth["t"], truth["v"], curves["lateral"], out / "lateral_speed.png"),
         plot_drive_paths(truth["x"], truth["y"], curves["paths"], out / "paths.png"),
         plot_error_over_distance(curves["distance"], out / "error_over_distance.png"),
     ]
+    if curves.get("sigma_ratio"):
+        written.append(plot_sigma_calibration(curves["sigma_ratio"], out / "sigma_calibration.png",
+                                              title="MMB: are velocity.csv's sigmas honest?"))
+    return written
 
 
 def run(args) -> int:

@@ -26,10 +26,12 @@ stamps; --imu-topic for the yaw rate). Writes, flushed row by row
 so an interrupted run keeps what it did:
 
   DIR/velocity.csv    t,u,v,sigma_u,sigma_v,valid,slip_deg,distance_m,quality,
-                      reason: the CG's forward (u) and leftward (v) velocity
-                      in the unit of --vc, the side-slip angle atan2(v, u)
-                      in degrees, the distance so far (m), the frame's
-                      estimate's quality (0-1) and why a row is not valid;
+                      reason,nis: the CG's forward (u) and leftward (v)
+                      velocity in the unit of --vc, the side-slip angle
+                      atan2(v, u) in degrees, the distance so far (m), the
+                      frame's estimate's quality (0-1), why a row is not
+                      valid, and the filter's normalised innovation squared
+                      of the frame (chi-square, 2 dof, where it is right);
                       empty numbers and valid=false for a frame that could
                       not be read, repeated the one before (a stuck
                       camera), held no usable blur, or that the filter's

@@ -80,7 +80,8 @@ def _abs_stats(e) -> dict:
     }
 
 
-def velocity_errors(t_est, u_est, v_est, valid, truth, *, min_speed: float = 0.5, bands_kmh=SPEED_BANDS_KMH) -> dict:
+def velocity_errors(t_est, u_est, v_est, valid, truth, *, min_speed: float = 0.5, bands_kmh=SPEED_BANDS_KMH,
+                    sigma_u=None, sigma_v=None) -> dict:
     """Per-frame velocity errors of an estimate stream against the truth.
 
     Parameters
@@ -100,6 +101,9 @@ def velocity_errors(t_est, u_est, v_est, valid, truth, *, min_speed: float = 0.5
     bands_kmh : sequence of (float, float), optional
         Speed bands (km/h) of ``|u_true|`` for the per-band statistics
         (paper Table IV); frames faster than the last band form an open band.
+    sigma_u, sigma_v : array_like, optional
+        The stream's reported sigmas (m/s, one per frame): with them the
+        result has ``coverage``.
 
     Returns
     -------
@@ -114,7 +118,8 @@ def velocity_errors(t_est, u_est, v_est, valid, truth, *, min_speed: float = 0.5
         ``bands``: a list of per-band dicts (``lo_kmh``, ``hi_kmh``, ``n``,
         ``mean_abs``, ``std_abs``, ``mean_percent``, in m/s and %);
         ``series``: ``t``, ``u_true``, ``v_true``, ``e_u``, ``e_v`` arrays of
-        the compared frames.
+        the compared frames; with the sigmas, ``coverage``: ``{"u": ...,
+        "v": ...}`` of :func:`sigma_coverage` over the compared frames.
 
     Examples
     --------
@@ -140,6 +145,11 @@ def velocity_errors(t_est, u_est, v_est, valid, truth, *, min_speed: float = 0.5
     res["slip_deg"] = _slip_stats(u[use][moving], v[use][moving], ut[moving], vt[moving])
     res["bands"] = _band_stats(eu, ut, moving, bands_kmh)
     res["series"] = {"t": t[use], "u_true": ut, "v_true": vt, "e_u": eu, "e_v": ev}
+    if sigma_u is not None and sigma_v is not None:
+        su, sv = (np.asarray(x, dtype=float) for x in (sigma_u, sigma_v))
+        if su.shape != t.shape or sv.shape != t.shape:
+            raise ValueError(f"sigma_u and sigma_v must have the frames' length {t.size}, got {su.shape}, {sv.shape}")
+        res["coverage"] = {"u": sigma_coverage(eu, su[use]), "v": sigma_coverage(ev, sv[use])}
     return res
 
 
@@ -339,3 +349,94 @@ def align_start(t, x, y, heading, truth) -> tuple[np.ndarray, np.ndarray, np.nda
     c, s = math.cos(d), math.sin(d)
     dx, dy = x - x[0], y - y[0]
     return X0 + c * dx - s * dy, Y0 + s * dx + c * dy, heading + d
+
+
+#: the sigma multiples :func:`sigma_coverage` counts within
+COVERAGE_LEVELS = (1.0, 2.0, 3.0)
+#: the median of |e| / sigma for a Gaussian error of that sigma
+GAUSSIAN_MEDIAN_RATIO = 0.6744897501960817
+
+
+def sigma_coverage(errors, sigmas, levels=COVERAGE_LEVELS) -> dict:
+    """How honest a stream of sigmas is: the share of errors within k sigma, and the median |error| / sigma.
+
+    Parameters
+    ----------
+    errors, sigmas : array_like
+        Each estimate's error and its reported standard deviation (one
+        length; pairs with a sigma that is not positive and finite, or an
+        error that is not finite, are left out).
+    levels : sequence of float
+        The multiples k of sigma counted.
+
+    Returns
+    -------
+    dict
+        ``n`` pairs; ``within``: ``{k: share with |e| <= k sigma}``;
+        ``expected``: what a Gaussian error of that sigma gives
+        (``erf(k / sqrt 2)``: 68.3, 95.4, 99.7 %); ``median_ratio``: the
+        median of ``|e| / sigma`` (0.674 expected); ``ratio`` (a "series"
+        entry: the sorted ratios, for a calibration plot).
+
+    Examples
+    --------
+    >>> r = sigma_coverage([0.1, -0.3, 0.5, 2.5], [1.0, 1.0, 1.0, 1.0])
+    >>> r["n"], r["within"][1.0], r["within"][3.0], r["median_ratio"]
+    (4, 0.75, 1.0, 0.4)
+    """
+    e = np.asarray(errors, dtype=float).ravel()
+    s = np.asarray(sigmas, dtype=float).ravel()
+    if e.shape != s.shape:
+        raise ValueError(f"errors and sigmas must have one length, got {e.size} and {s.size}")
+    keep = np.isfinite(e) & np.isfinite(s) & (s > 0)
+    ratio = np.sort(np.abs(e[keep]) / s[keep])
+    n = int(ratio.size)
+    within = {float(k): (float(np.mean(ratio <= k)) if n else math.nan) for k in levels}
+    expected = {float(k): math.erf(k / math.sqrt(2.0)) for k in levels}
+    return {"n": n, "within": within, "expected": expected,
+            "median_ratio": float(np.median(ratio)) if n else math.nan, "series": {"ratio": ratio}}
+
+
+def nis_consistency(nis, dof: int = 2) -> dict:
+    """Whether a filter's normalised innovations squared fit its model: their mean against the measured dimensions.
+
+    Parameters
+    ----------
+    nis : array_like
+        The NIS of each tested measurement (NaN entries are left out).
+    dof : int
+        Measured dimensions (2: u and v).
+
+    Returns
+    -------
+    dict
+        ``n``, ``mean``, ``median``, ``expected`` (``dof``), ``interval``
+        (the 95 % range of the mean of ``n`` independent chi-square values,
+        ``dof +- 1.96 sqrt(2 dof / n)``; consecutive frames' innovations
+        are correlated, so a real stream scatters more), ``over_gate``
+        (share above the 99.9 % quantile) and ``verdict``: ``"consistent"``
+        (mean within a quarter of ``dof``, or inside the interval), ``"sigmas too
+        small"`` (mean high: the measurements or the process noise claim too
+        much) or ``"sigmas too wide"`` (mean low).
+
+    Examples
+    --------
+    >>> nis_consistency([1.0, 3.0, 2.0, 2.0])["verdict"]
+    'consistent'
+    """
+    x = np.asarray(nis, dtype=float).ravel()
+    x = x[np.isfinite(x)]
+    n = int(x.size)
+    if n == 0:
+        return {"n": 0, "mean": math.nan, "median": math.nan, "expected": float(dof), "interval": (math.nan, math.nan),
+                "over_gate": math.nan, "verdict": "no measurements"}
+    mean = float(x.mean())
+    half = 1.96 * math.sqrt(2.0 * dof / n)
+    gate = -2.0 * math.log(1e-3) if dof == 2 else math.nan
+    if abs(mean - dof) <= max(half, 0.25 * dof):
+        verdict = "consistent"
+    else:
+        verdict = "sigmas too small" if mean > dof else "sigmas too wide"
+    return {"n": n, "mean": mean, "median": float(np.median(x)), "expected": float(dof),
+            "interval": (dof - half, dof + half), "over_gate": float(np.mean(x > gate)) if dof == 2 else math.nan,
+            "verdict": verdict}

@@ -9,14 +9,17 @@ Formats (all CSV with a header line, SI units unless said otherwise):
                   counter-clockwise from the world x axis).
 ``gyro.csv``      ``t,yaw_rate``: s, rad/s counter-clockwise positive.
 ``encoder.csv``   ``t,speed``: s, wheel speed (m/s), no lateral component.
-``velocity.csv``  ``t,u,v,sigma_u,sigma_v,valid,slip_deg,distance_m,quality,reason``:
+``velocity.csv``  ``t,u,v,sigma_u,sigma_v,valid,slip_deg,distance_m,quality,reason,nis``:
                   the tracker's output in the unit of vc, the side-slip
                   angle atan2(v, u) in degrees, the distance dead-reckoned
-                  so far (m), the frame's estimate's quality (0-1) and why
+                  so far (m), the frame's estimate's quality (0-1), why
                   the row is not valid (or what was odd about a valid one:
-                  frames dropped before it); empty u/v/sigma/slip cells on
-                  invalid rows, an empty quality where the frame had no
-                  estimate. Written a line at a time, each handed to the
+                  frames dropped before it) and the filter's normalised
+                  innovation squared of the frame's measurement (chi-square
+                  with 2 degrees of freedom where the filter's model and
+                  sigmas hold); empty u/v/sigma/slip cells on invalid rows,
+                  an empty quality where the frame had no estimate, an
+                  empty nis where the filter tested no measurement. Written a line at a time, each handed to the
                   operating system in one write: a run killed mid-line
                   leaves at most a last line without its newline, which
                   :func:`read_velocity` does not read.
@@ -56,7 +59,7 @@ GYRO_COLUMNS = ("t", "yaw_rate")
 ENCODER_COLUMNS = ("t", "speed")
 VELOCITY_COLUMNS = ("t", "u", "v", "sigma_u", "sigma_v", "valid")
 #: the columns velocity.csv holds after VELOCITY_COLUMNS (older files may lack them)
-VELOCITY_EXTRA_COLUMNS = ("slip_deg", "distance_m", "quality", "reason")
+VELOCITY_EXTRA_COLUMNS = ("slip_deg", "distance_m", "quality", "reason", "nis")
 #: velocity.csv's columns of text (kept as strings, empty where there is nothing to say)
 VELOCITY_TEXT_COLUMNS = ("reason",)
 
@@ -305,21 +308,22 @@ class _LineWriter:
 
 
 class VelocityWriter(_LineWriter):
-    """``velocity.csv`` rows: t,u,v,sigma_u,sigma_v,valid,slip_deg,distance_m,quality,reason (see the module notes)."""
+    """``velocity.csv`` rows: t,u,v,sigma_u,sigma_v,valid,slip_deg,distance_m,quality,reason,nis (see the module notes)."""
 
     def __init__(self, path, *, overwrite: bool = False):
         super().__init__(path, ",".join(VELOCITY_COLUMNS + VELOCITY_EXTRA_COLUMNS), overwrite=overwrite)
 
     def write(self, t, u, v, sigma_u, sigma_v, valid: bool, *, distance: float = math.nan,
-              quality: float | None = None, reason: str | None = None) -> None:
+              quality: float | None = None, reason: str | None = None, nis: float | None = None) -> None:
         """One row; the slip angle is atan2(v, u) of a valid row, ``reason`` quoted as CSV quotes text."""
+        nis_cell = "," + ("" if nis is None else _cell(nis, "%.4g"))
         if valid and quality is not None:
             numbers = (t, u, v, sigma_u, sigma_v, distance, quality)
             if all(type(x) is float and math.isfinite(x) for x in numbers):
                 # a valid row of finite floats, as the cells below format it, in one formatting
                 slip = math.degrees(math.atan2(v, u))
                 line = _VALID_ROW % (t, u, v, sigma_u, sigma_v, slip, distance, quality)
-                self._write(line + _text_cell(reason))
+                self._write(line + _text_cell(reason) + nis_cell)
                 return
         cells = [_cell(t, "%.6f")]
         for x in (u, v, sigma_u, sigma_v):
@@ -328,7 +332,7 @@ class VelocityWriter(_LineWriter):
         slip = math.degrees(math.atan2(v, u)) if valid and u is not None and v is not None else math.nan
         cells += [_cell(slip, "%.6g"), _cell(distance, "%.6f"), _cell(math.nan if quality is None else quality, "%.4g")]
         cells.append(_text_cell(reason))
-        self._write(",".join(cells))
+        self._write(",".join(cells) + nis_cell)
 
 
 _VALID_ROW = "%.6f,%.6g,%.6g,%.6g,%.6g,true,%.6g,%.6f,%.4g,"
@@ -387,7 +391,7 @@ class TrackLogWriter:
         row = step.row
         reason = row.reason if not row.valid else (step.timing.describe() if step.timing is not None else None)
         self.velocity.write(row.t, row.u, row.v, row.sigma_u, row.sigma_v, row.valid, distance=row.distance,
-                            quality=row.quality, reason=reason)
+                            quality=row.quality, reason=reason, nis=row.nis)
         self.trajectory.write(row.t, row.x, row.y, row.heading)
 
     __call__ = write

@@ -45,7 +45,8 @@ from ._faults import (
     sharp_edge_counts,
 )
 from ._gyro import GyroGap, GyroInterpolator, find_gyro_gaps
-from ._kalman import CHI2_2DOF_999, FILTER_MODELS, FilterStep, VelocityFilter, kf_predict, kf_update, singer_transition
+from ._kalman import (CHI2_2DOF_999, FILTER_MODELS, FilterStep, VelocityFilter, kf_predict, kf_update,
+                      singer_transition, velocity_update)
 from ._stream import TrackedFrame, inspect_ahead, run_track, track_frames
 from ._tracker import ExposureCorrector, Tracker, TrackRow
 
@@ -76,6 +77,7 @@ __all__ = [
     "VelocityFilter",
     "FILTER_MODELS",
     "singer_transition",
+    "velocity_update",
     "body_to_world",
     "camera_position",
     "camera_velocity",

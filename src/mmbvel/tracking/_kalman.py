@@ -22,7 +22,7 @@ import numpy as np
 from ..units import mps_per_unit
 
 __all__ = ["CHI2_2DOF_999", "FILTER_MODELS", "FilterStep", "VelocityFilter", "kf_predict", "kf_update",
-           "singer_transition"]
+           "singer_transition", "velocity_update"]
 
 #: chi-square quantile for 2 degrees of freedom at 99.9 %: -2 ln(0.001)
 CHI2_2DOF_999 = -2.0 * math.log(1e-3)  # 13.8155...
@@ -124,6 +124,33 @@ def kf_update(x, P, z, R, H=None):
     nis = float(y @ np.linalg.solve(S, y))
     P_new = I_KH @ P @ I_KH.T + K @ R @ K.T
     return x + K @ y, 0.5 * (P_new + P_new.T), y, nis
+
+
+def velocity_update(x, P, z, R):
+    """:func:`kf_update` for a state whose first two components, (u, v), are measured: ``H = [I 0]``.
+
+    The same update in a few products of the 2 x 2 innovation covariance's
+    explicit inverse, for the filter's every frame; the covariance in the
+    form ``P - K S K^T``, symmetrised (S is well conditioned: it holds the
+    measurement's own covariance).
+
+    Returns
+    -------
+    x, P : ndarray
+        The updated mean and covariance.
+    nis : float
+        The normalised innovation squared.
+    """
+    y0, y1 = z[0] - x[0], z[1] - x[1]
+    a, b, d = P[0, 0] + R[0, 0], P[0, 1] + R[0, 1], P[1, 1] + R[1, 1]
+    det = a * d - b * b
+    Si = np.array([[d, -b], [-b, a]]) / det
+    nis = (d * y0 * y0 - 2.0 * b * y0 * y1 + a * y1 * y1) / det
+    PH = P[:, :2]
+    K = PH @ Si
+    x_new = x + K @ np.array([y0, y1])
+    P_new = P - K @ PH.T
+    return x_new, 0.5 * (P_new + P_new.T), float(nis)
 
 
 @dataclass(frozen=True)
@@ -299,7 +326,6 @@ class VelocityFilter:
         self._rate = self.accel_sigma * g
         self._jump = self.manoeuvre_accel * g
         self._n = 4 if model == "accel" else 2
-        self._H = np.eye(2, self._n)
         self._steps: dict = {}  # dt -> (F, Q) of the accel model
         self.x = None
         self.P = None
@@ -418,8 +444,7 @@ class VelocityFilter:
             return FilterStep(status)
         dt = max(t - self.t, 0.0)
         x, P, Q = self._predicted(dt)
-        H = None if self.model == "random-walk" else self._H
-        xu, Pu, _, nis = kf_update(x, P, z, R, H)
+        xu, Pu, nis = velocity_update(x, P, z, R)
         if self.gate is not None and nis > self.gate and self.model == "accel" and self._jump > 0:
             # a manoeuvre: the acceleration may have jumped since the last update
             # an acceleration step of manoeuvre_accel (one sigma) at the last update, [dt, 1] of it, on each
@@ -431,7 +456,7 @@ class VelocityFilter:
             for i in (0, 1):
                 if y[i] ** 2 > _MANOEUVRE_Z**2 * (P[i, i] + R[i, i]):
                     Pm[i::2, i::2] += jump
-            xm, Pm, _, nis_m = kf_update(x, Pm, z, R, H)
+            xm, Pm, nis_m = velocity_update(x, Pm, z, R)
             if nis_m <= self.gate:
                 self.manoeuvres += 1
                 xu, Pu, nis = xm, Pm, nis_m
