@@ -55,13 +55,13 @@ metres (forward, left); with the gyro's yaw rate w it removes the lever
 arm: u_cg = u_cam + w y_c, v_cg = v_cam - w x_c.
 
 Filter: state (u, v) and its acceleration, an acceleration of --accel-sigma
-g (0.15) that lasts about --accel-time seconds (2; a Singer model), and
-measurements with the estimator's sigmas: it averages the frames' noise
-without lagging a steady acceleration. A measurement whose normalised
-innovation exceeds --gate (chi-square, 2 dof; 13.8 = 99.9 %) is tried again
-as a manoeuvre (the acceleration of each axis that stands out freed by
-1.3 g, the paper's braking bound, eqs. 28-29), and rejected if it still
-fails. --filter-model random-walk: state (u, v) alone, velocity steps of
+g (0.15; v's rate of change --lateral-accel-sigma, 0.05) that lasts about
+--accel-time seconds (2; a Singer model), and measurements with the
+estimator's sigmas: it averages the frames' noise without lagging a steady
+acceleration. A measurement whose normalised innovation exceeds --gate
+(chi-square, 2 dof; 13.8 = 99.9 %) and whose u stands out is tried again as
+a manoeuvre (the longitudinal acceleration freed by 1.3 g, the paper's
+braking bound, eqs. 28-29), and rejected if it still fails. --filter-model random-walk: state (u, v) alone, velocity steps of
 --accel-sigma g per second (0.5). After --reset-after seconds without an
 accepted measurement the filter restarts from the next valid frame.
 
@@ -158,6 +158,8 @@ def add_tracking_options(p, *, gyro: bool = True, prefetch: bool = True) -> None
     p.add_argument("--accel-sigma", type=positive_float("--accel-sigma"), default=None, metavar="G",
                    help="filter process noise: the acceleration's sigma in g (default 0.15 with accel, 0.5 with "
                         "random-walk)")
+    p.add_argument("--lateral-accel-sigma", type=positive_float("--lateral-accel-sigma"), default=None, metavar="G",
+                   help="accel filter: the sigma of v's rate of change in g (default 0.05)")
     p.add_argument("--accel-time", type=positive_float("--accel-time"), default=2.0, metavar="S",
                    help="accel filter: how long an acceleration lasts, seconds (its correlation time; default 2)")
     p.add_argument("--gate", type=positive_float("--gate"), default=None, metavar="CHI2",
@@ -402,7 +404,8 @@ def _tracker(args):
         if not args.no_filter:
             vfilter = VelocityFilter(accel_sigma=args.accel_sigma, speed_unit=args.speed_unit,
                                      gate=args.gate or CHI2_2DOF_999, reset_after=args.reset_after,
-                                     model=args.filter_model, accel_time=args.accel_time)
+                                     model=args.filter_model, accel_time=args.accel_time,
+                                     lateral_accel_sigma=args.lateral_accel_sigma)
         tracker = Tracker(estimator, mount=mount, velocity_filter=vfilter, reset_after=args.reset_after,
                           exposure=args.exposure)
     except ValueError as exc:

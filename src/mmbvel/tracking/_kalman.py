@@ -28,7 +28,7 @@ __all__ = ["CHI2_2DOF_999", "FILTER_MODELS", "FilterStep", "VelocityFilter", "kf
 CHI2_2DOF_999 = -2.0 * math.log(1e-3)  # 13.8155...
 
 _G = 9.8  # m/s^2, as in the paper's eq. 28
-#: an axis whose innovation is this many sigmas off is freed for a manoeuvre
+#: a u innovation this many sigmas off frees the longitudinal acceleration for a manoeuvre
 _MANOEUVRE_Z = 2.0
 
 
@@ -233,13 +233,15 @@ class VelocityFilter:
 
     ``model="accel"`` (the default): the state is ``[u, v, a_u, a_v]``, each
     axis a Singer model (:func:`singer_transition`): an acceleration of
-    ``accel_sigma`` g (one sigma) that lasts about ``accel_time`` seconds.
-    Between frames the velocity follows the acceleration, so the filter
-    averages the frames' noise over a few tenths of a second without lagging
-    a steady acceleration or braking. A measurement outside the gate is
-    tried once more as a manoeuvre, the acceleration freed by up to
-    ``manoeuvre_accel`` g (a hard braking's onset); only if it fails that
-    too is it rejected. ``model="random-walk"``: the state is ``[u, v]``,
+    ``accel_sigma`` g (one sigma; ``lateral_accel_sigma`` for v, the
+    side-slip velocity's rate of change, which is not the lateral
+    acceleration ``u r``) that lasts about ``accel_time`` seconds. Between
+    frames the velocity follows the acceleration, so the filter averages the
+    frames' noise over a few tenths of a second without lagging a steady
+    acceleration or braking. A measurement outside the gate whose u stands
+    out by itself is tried once more as a manoeuvre, the longitudinal
+    acceleration freed by ``manoeuvre_accel`` g (a hard braking's onset);
+    only if it fails that too is it rejected. ``model="random-walk"``: the state is ``[u, v]``,
     a random walk whose velocity may change by ``accel_sigma * g * dt`` (one
     sigma) over a step of dt seconds.
 
@@ -262,6 +264,9 @@ class VelocityFilter:
         also releases a filter stuck on a wrong state.
     model : str
         ``"accel"`` or ``"random-walk"`` (:data:`FILTER_MODELS`).
+    lateral_accel_sigma : float, optional
+        ``"accel"``: the sigma of v's rate of change, in g. Default 0.05
+        (0.5 m/s^2); the random walk takes ``accel_sigma`` for both.
     accel_time : float
         ``"accel"``: the acceleration's correlation time, seconds. Default 2.
     manoeuvre_accel : float
@@ -299,7 +304,7 @@ class VelocityFilter:
 
     def __init__(self, *, accel_sigma: float | None = None, speed_unit: str = "m/s",
                  gate: float | None = CHI2_2DOF_999, reset_after: float = 1.0, model: str = "accel",
-                 accel_time: float = 2.0, manoeuvre_accel: float = 1.3):
+                 accel_time: float = 2.0, manoeuvre_accel: float = 1.3, lateral_accel_sigma: float | None = None):
         if model not in FILTER_MODELS:
             raise ValueError(f"model must be one of {', '.join(FILTER_MODELS)}, not {model!r}")
         if accel_sigma is None:
@@ -312,10 +317,15 @@ class VelocityFilter:
             raise ValueError(f"reset_after must be positive seconds, got {reset_after!r}")
         if not (accel_time > 0 and math.isfinite(accel_time)):
             raise ValueError(f"accel_time must be positive seconds, got {accel_time!r}")
+        if lateral_accel_sigma is None:
+            lateral_accel_sigma = 0.05 if model == "accel" else accel_sigma
+        if not (lateral_accel_sigma > 0 and math.isfinite(lateral_accel_sigma)):
+            raise ValueError(f"lateral_accel_sigma must be a positive number of g, got {lateral_accel_sigma!r}")
         if not (manoeuvre_accel >= 0 and math.isfinite(manoeuvre_accel)):
             raise ValueError(f"manoeuvre_accel must be a number of g >= 0, got {manoeuvre_accel!r}")
         self.model = model
         self.accel_sigma = float(accel_sigma)
+        self.lateral_accel_sigma = float(lateral_accel_sigma)
         self.accel_time = float(accel_time)
         self.manoeuvre_accel = float(manoeuvre_accel)
         self.speed_unit = speed_unit
@@ -324,6 +334,7 @@ class VelocityFilter:
         g = _G / mps_per_unit(speed_unit)  # one g in the speed unit per second
         # random walk: speed change (one sigma) per second; accel: the acceleration's sigma, speed unit per second
         self._rate = self.accel_sigma * g
+        self._rate_v = self.lateral_accel_sigma * g
         self._jump = self.manoeuvre_accel * g
         self._n = 4 if model == "accel" else 2
         self._steps: dict = {}  # dt -> (F, Q) of the accel model
@@ -364,13 +375,11 @@ class VelocityFilter:
         found = self._steps.get(key)
         if found is None:
             f, q = singer_transition(dt, self.accel_time)
-            q = q * self._rate**2
             F, Q = np.eye(4), np.zeros((4, 4))
             F[0, 2] = F[1, 3] = f[0, 1]
             F[2, 2] = F[3, 3] = f[1, 1]
-            Q[0, 0] = Q[1, 1] = q[0, 0]
-            Q[0, 2] = Q[2, 0] = Q[1, 3] = Q[3, 1] = q[0, 1]
-            Q[2, 2] = Q[3, 3] = q[1, 1]
+            for axis, rate in ((0, self._rate), (1, self._rate_v)):
+                Q[axis::2, axis::2] = q * rate**2
             if len(self._steps) > 64:
                 self._steps.clear()
             found = self._steps[key] = (F, Q)
@@ -404,7 +413,7 @@ class VelocityFilter:
             self.x = np.concatenate([z, (0.0, 0.0)])
             self.P = np.zeros((4, 4))
             self.P[:2, :2] = R
-            self.P[2, 2] = self.P[3, 3] = self._rate**2
+            self.P[2, 2], self.P[3, 3] = self._rate**2, self._rate_v**2
         self.R = R
 
     def step(self, t: float, z=None, R=None) -> FilterStep:
@@ -446,20 +455,17 @@ class VelocityFilter:
         x, P, Q = self._predicted(dt)
         xu, Pu, nis = velocity_update(x, P, z, R)
         if self.gate is not None and nis > self.gate and self.model == "accel" and self._jump > 0:
-            # a manoeuvre: the acceleration may have jumped since the last update
-            # an acceleration step of manoeuvre_accel (one sigma) at the last update, [dt, 1] of it, on each
-            # axis whose innovation stands out by itself
-            y = z - x[:2]
-            g = np.array([dt, 1.0])
-            jump = np.outer(g, g) * self._jump**2
-            Pm = P.copy()
-            for i in (0, 1):
-                if y[i] ** 2 > _MANOEUVRE_Z**2 * (P[i, i] + R[i, i]):
-                    Pm[i::2, i::2] += jump
-            xm, Pm, nis_m = velocity_update(x, Pm, z, R)
-            if nis_m <= self.gate:
-                self.manoeuvres += 1
-                xu, Pu, nis = xm, Pm, nis_m
+            # a manoeuvre: a step of the longitudinal acceleration of manoeuvre_accel (one sigma) since the last
+            # update ([dt, 1] of it), when u's innovation stands out by itself
+            y = z[0] - x[0]
+            if y * y > _MANOEUVRE_Z**2 * (P[0, 0] + R[0, 0]):
+                g = np.array([dt, 1.0])
+                Pm = P.copy()
+                Pm[0::2, 0::2] += np.outer(g, g) * self._jump**2
+                xm, Pm, nis_m = velocity_update(x, Pm, z, R)
+                if nis_m <= self.gate:
+                    self.manoeuvres += 1
+                    xu, Pu, nis = xm, Pm, nis_m
         if self.gate is not None and nis > self.gate:
             return FilterStep("rejected", nis)  # the state stays at its time; the next step predicts from there
         self.Q = Q
