@@ -293,7 +293,7 @@ def test_velocity_errors_with_sigmas_gives_the_coverage_of_the_compared_frames()
 
 
 def _write_drive(root, *, u=10.0, v=0.3, r=0.1, duration=6.0, fps=30.0, scale=30.0, start=(0.0, 0.0, 0.0),
-                 frames=None, seed=0):
+                 frames=None, seed=0, pose_sigma=None):
     """A drive folder and a track folder with a noisy MMB stream; unmodulated frames when ``frames`` is a texture."""
     rng = np.random.default_rng(seed)
     drive, track = root / "drive", root / "track"
@@ -310,7 +310,7 @@ def _write_drive(root, *, u=10.0, v=0.3, r=0.1, duration=6.0, fps=30.0, scale=30
     valid[5] = False
     with VelocityWriter(track / "velocity.csv") as w:
         for k in range(tf.size):
-            w.write(tf[k], ue[k], ve[k], 0.02, 0.01, bool(valid[k]))
+            w.write(tf[k], ue[k], ve[k], 0.02, 0.01, bool(valid[k]), pose_sigma=pose_sigma)
     path = dead_reckon(tf, np.where(valid, ue, np.nan), np.where(valid, ve, np.nan), truth["t"], truth["yaw_rate"], *start)
     with TumWriter(track / "trajectory.tum") as w:
         for k in range(tf.size):
@@ -354,6 +354,22 @@ def test_evaluate_a_drifting_arc_with_plots(tmp_path, capsys):
     assert "MMB sigmas" in text and "filter: no measurements" in text
     for name in res["plots"]:
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_evaluate_checks_the_pose_sigmas_against_the_path_error(tmp_path, capsys):
+    """velocity.csv's pose sigmas: wide ones hold the path's few-cm error inside the 2-sigma ellipse, tight ones not."""
+    for sigma, lo, hi in ((0.5, 99.0, 100.0), (0.001, 0.0, 20.0)):
+        drive, track = _write_drive(tmp_path / str(sigma), start=(5.0, -3.0, 1.0), pose_sigma=(sigma, sigma, 0.0, 0.01))
+        assert main(["evaluate", str(drive), str(track), "--no-plots"]) == 0
+        text = capsys.readouterr().out
+        assert "MMB pose sigmas" in text
+        res = json.loads((track / "evaluation.json").read_text())
+        assert res["pose_sigma"]["n"] == 180
+        assert lo <= 100 * res["pose_sigma"]["inside_2sigma"] <= hi  # (the first poses' error is within 1 mm)
+    # a track without them says so
+    drive, track = _write_drive(tmp_path / "old")
+    assert main(["evaluate", str(drive), str(track), "--no-plots"]) == 0
+    assert "pose sigmas are empty" in capsys.readouterr().out
 
 
 def test_evaluate_without_alignment_sees_the_start_offset(tmp_path, capsys):

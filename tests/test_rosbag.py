@@ -236,6 +236,11 @@ def test_rosbag_out_holds_the_velocity_csv_rows(drive, tmp_path, capsys, storage
     assert odom.header.frame_id == "odom" and odom.child_frame_id == "base_link"
     pcov = np.asarray(odom.pose.covariance).reshape(6, 6)
     assert pcov[0, 0] > by_topic["/mmbvel/odom"][1][1].pose.covariance[0] > 0
+    # the odometry's covariance is the track's own pose covariance (velocity.csv's sigma_x, sigma_y, cov_xy, ...)
+    assert pcov[0, 0] == pytest.approx(vel["sigma_x"][-1] ** 2, rel=2e-3)
+    assert pcov[1, 1] == pytest.approx(vel["sigma_y"][-1] ** 2, rel=2e-3)
+    assert pcov[0, 1] == pytest.approx(vel["cov_xy"][-1], rel=2e-3, abs=1e-12)
+    assert pcov[5, 5] == pytest.approx(vel["sigma_heading"][-1] ** 2, rel=2e-3)
     # an existing bag is not replaced without --overwrite, and nothing else is written then
     status, _ = _track(tmp_path, "out2", bag, "--rosbag-out", out_bag)
     assert status == 2 and "--overwrite" in capsys.readouterr().err

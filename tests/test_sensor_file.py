@@ -182,7 +182,7 @@ def test_track_with_a_drive_sensor_file_writes_the_new_columns(tmp_path, capsys)
                  str(drive / "gyro.csv"), "-o", str(out)]) == 0
     assert "note: sensor file" in capsys.readouterr().err
     header = (out / "velocity.csv").read_text().splitlines()[0]
-    assert header == "t,u,v,sigma_u,sigma_v,valid,slip_deg,distance_m,quality,reason,nis"
+    assert header == "t,u,v,sigma_u,sigma_v,valid,slip_deg,distance_m,quality,reason,nis,sigma_x,sigma_y,cov_xy,sigma_heading"
     vel = read_velocity(out / "velocity.csv")
     ok = vel["valid"] > 0
     assert ok.sum() >= 10

@@ -111,7 +111,8 @@ def test_track_log_writer_writes_the_rows_velocity_and_tum_writers_write(tmp_pat
             row = step.row
             vel.write(row.t, row.u, row.v, row.sigma_u, row.sigma_v, row.valid, distance=row.distance,
                       quality=row.quality, reason=row.reason if not row.valid else
-                      (step.timing.describe() if step.timing else None), nis=row.nis)
+                      (step.timing.describe() if step.timing else None), nis=row.nis,
+                      pose_sigma=(row.sigma_x, row.sigma_y, row.cov_xy, row.sigma_heading))
             tum.write(row.t, row.x, row.y, row.heading)
     assert (tmp_path / "a" / "velocity.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
     assert (tmp_path / "a" / "trajectory.tum").read_bytes() == (tmp_path / "b.tum").read_bytes()

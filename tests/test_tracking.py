@@ -18,6 +18,7 @@ from mmbvel.tracking import (
     Mount,
     Tracker,
     FILTER_MODELS,
+    bridged_yaw_rate_sigma,
     VelocityFilter,
     find_gyro_gaps,
     integrate_heading,
@@ -440,8 +441,9 @@ def test_track_frames_is_the_tracker_frame_by_frame_with_the_gyro_and_a_stationa
     ref = _tracker(_Scripted(script))
     expect = []
     for t, frame, error in frames:
-        rate, _ = gyro(t)
-        expect.append(ref.process(t, frame, rate, error=error, stationary=t <= S))
+        rate, gap = gyro(t)
+        expect.append(ref.process(t, frame, rate, error=error, stationary=t <= S,
+                                  yaw_rate_sigma=None if gap is None else bridged_yaw_rate_sigma(gap, t)))
     out = list(track_frames(_tracker(_Scripted(script)), frames, gyro={"t": t_g, "yaw_rate": r_g}, stationary_start=S))
     assert [f.row for f in out] == expect
     assert [f.index for f in out] == list(range(24))

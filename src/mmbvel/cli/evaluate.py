@@ -32,7 +32,9 @@ distance so far, like Table VI, with the paper's numbers quoted for
 context), how honest velocity.csv's sigmas are (the share of frames with
 |error| within 1, 2 and 3 sigma, 68 / 95 / 99.7 % for a Gaussian, and the
 median |error| / sigma, 0.67; the filter's mean normalised innovation
-squared from the nis column, 2 where its model holds), and the targets:
+squared from the nis column, 2 where its model holds; how often the path's
+error lies inside the 2-sigma ellipse of the pose sigmas, 86.5 % for a
+Gaussian), and the targets:
 mean |u error| <= 0.7 % of u, mean |v error| <= 0.07 m/s, >= 98 % valid
 frames, position error < 0.2 % of the distance travelled at every moment
 after the first 10 m, and a maximum position error at most half the
@@ -272,9 +274,11 @@ def _evaluate(args, data, notes):
     # --- MMB position
     t_p, x_p, y_p = tum[:, 0], tum[:, 1], tum[:, 2]
     h_p = tum_heading(tum)
+    h_written = h_p
     if not args.no_align:
         x_p, y_p, h_p = align_start(t_p, x_p, y_p, h_p, truth)
     res["position"] = {"MMB": position_errors(t_p, x_p, y_p, truth, min_distance=args.min_distance)}
+    res["pose_sigma"] = _pose_sigma(t_p, x_p, y_p, float(h_p[0] - h_written[0]) if h_p.size else 0.0, vel, truth)
     if res["position"]["MMB"]["n"] == 0:
         notes.append("no trajectory.tum pose lies within truth.csv's time span")
     curves["paths"]["MMB"] = (x_p, y_p)
@@ -488,6 +492,14 @@ def _format(res, notes):
         r = t6[name]
         lines.append(f"  {name:<16} {r['mean']:>8.2f} {r['rmse']:>8.2f} {r['max']:>8.0f} {'':>8} "
                      f"{100 * r['max'] / t6['distance_m']:>14.3f}  (max / total distance)")
+    ps = res.get("pose_sigma", {})
+    if ps.get("n"):
+        lines.append(f"MMB pose sigmas (velocity.csv's sigma_x, sigma_y, cov_xy): the position error inside its "
+                     f"2-sigma ellipse {_f(100 * ps['inside_2sigma'], 1)} % of the time (86.5 % for a Gaussian), "
+                     f"inside the 95 % ellipse {_f(100 * ps['inside_95'], 1)} %; median Mahalanobis distance "
+                     f"{_f(ps['median_distance'], 2)} (1.18), median sigma {_f(ps['median_sigma'], 3)} m")
+    elif ps:
+        lines.append(f"MMB pose sigmas: {ps.get('status')}")
     pcr = res["phase_correlation"]
     if pcr.get("status") == "done":
         lines.append(
@@ -506,6 +518,24 @@ def _format(res, notes):
     for n in notes:
         lines.append(f"note: {n}")
     return "\n".join(lines)
+
+
+def _pose_sigma(t_p, x_p, y_p, rotation, vel, truth) -> dict:
+    """:func:`~mmbvel.evaluation.pose_coverage` of the trajectory against velocity.csv's pose sigmas (same rows)."""
+    import numpy as np
+
+    from ..evaluation import pose_coverage, truth_at
+
+    names = ("sigma_x", "sigma_y", "cov_xy")
+    if not all(k in vel.columns for k in names) or len(vel) != t_p.size or not np.allclose(vel["t"], t_p, atol=1e-5):
+        return {"n": 0, "status": "velocity.csv has no pose sigmas for trajectory.tum's rows (an older track)"}
+    inside, tv = truth_at(truth, t_p, ("x", "y"))
+    ex = np.full(t_p.size, np.nan)
+    ey = np.full(t_p.size, np.nan)
+    ex[inside], ey[inside] = x_p[inside] - tv["x"], y_p[inside] - tv["y"]
+    res = pose_coverage(ex, ey, vel["sigma_x"], vel["sigma_y"], vel["cov_xy"], rotation=rotation)
+    res["status"] = "done" if res["n"] else "velocity.csv's pose sigmas are empty (an older track)"
+    return res
 
 
 def _sigma_lines(coverage, nis) -> list[str]:

@@ -30,8 +30,13 @@ so an interrupted run keeps what it did:
                       velocity in the unit of --vc, the side-slip angle
                       atan2(v, u) in degrees, the distance so far (m), the
                       frame's estimate's quality (0-1), why a row is not
-                      valid, and the filter's normalised innovation squared
-                      of the frame (chi-square, 2 dof, where it is right);
+                      valid, the filter's normalised innovation squared
+                      of the frame (chi-square, 2 dof, where it is right),
+                      and the pose's sigma_x, sigma_y (m), cov_xy (m^2)
+                      and sigma_heading (rad), grown from the frames'
+                      sigmas, the gyro's noise and bias (measured by
+                      --stationary-start, else a MEMS gyro's 0.002 rad/s)
+                      and the sensor file's calibration sigmas;
                       empty numbers and valid=false for a frame that could
                       not be read, repeated the one before (a stuck
                       camera), held no usable blur, or that the filter's
@@ -217,7 +222,7 @@ def run(args) -> int:
 
 def _run(args, live) -> int:
     """The command, with the live view's state ``live`` (None without --serve) fed a row a frame."""
-    from ..tracking import run_track
+    from ..tracking import PoseCovariance, run_track
 
     apply_sensor(args, fps_default=None)
     vel_path, tum_path = _output_paths(args)
@@ -242,6 +247,7 @@ def _run(args, live) -> int:
     say = _Messages(live=_live_info(live, args, source, tracker))
     _notes(say, args, source, tracker, gyro, gyro_bias)
     _gyro_notes(say, cleaning)
+    tracker.pose_covariance = PoseCovariance(_pose_noise(args, cleaning, t_first))
     stats = _Stats()
     status = 0
     interrupted = False
@@ -332,6 +338,41 @@ def _gyro(args, *, start: float = 0.0):
         raise UsageError(f"bad gyro log: {exc}") from None
     except ValueError as exc:
         raise UsageError(f"bad gyro log: {args.gyro}: {exc}") from None
+
+
+#: a MEMS gyro's in-run bias drift (rad/s, about 6 deg/h), left after a stationary start measured its bias
+_GYRO_BIAS_DRIFT = 3e-5
+#: the estimator's own scale error on a sensor that matches its model, added to a calibrated vc's
+_MODEL_SCALE_SIGMA = 0.001
+
+
+def _pose_noise(args, cleaning, t_first: float):
+    """The pose covariance's noise of this run: the gyro's noise and bias as its log tells, the sensor file's sigmas.
+
+    A stationary start measures the gyro's noise (the samples' scatter) and
+    its bias (to that noise over the samples' root count, plus a MEMS gyro's
+    drift); without one the bias is a MEMS gyro's, 0.002 rad/s. A calibrated
+    vc and mount give their sigmas (vc's with the estimator's own 0.1 %).
+    """
+    import numpy as np
+
+    from ..tracking import PoseNoise
+
+    base = PoseNoise()
+    kw = {}
+    if cleaning is not None and cleaning.t.size >= 2:
+        kw["gyro_rate"] = float(1.0 / np.median(np.diff(cleaning.t)))
+        still = (cleaning.t >= t_first) & (cleaning.t <= t_first + args.stationary_start)
+        if args.stationary_start > 0 and still.sum() >= 10:
+            noise = float(np.std(cleaning.yaw_rate[still]))
+            kw["gyro_noise"] = noise
+            kw["gyro_bias_sigma"] = float(np.hypot(noise / np.sqrt(still.sum()), _GYRO_BIAS_DRIFT))
+    cal = args.sensor.calibration if getattr(args, "sensor", None) is not None else None
+    if cal is not None and cal.vc_scale is not None:
+        kw["scale_sigma"] = float(np.hypot(cal.vc_scale.sigma / cal.vc_scale.value, _MODEL_SCALE_SIGMA))
+    if cal is not None and cal.rotation_deg is not None:
+        kw["mount_sigma_deg"] = float(cal.rotation_deg.sigma)
+    return PoseNoise(**{**base.__dict__, **kw})
 
 
 def _gyro_notes(say, cleaning) -> None:

@@ -9,12 +9,13 @@ The dead reckoning is :mod:`mmbvel.kinematics`'s (:func:`dead_reckon`,
 
 from ..kinematics import Trajectory, dead_reckon, heading_from_gyro
 from ._dead_reckoning import camera_to_cg, encoder_baseline
-from ._errors import (COVERAGE_LEVELS, GAUSSIAN_MEDIAN_RATIO, SPEED_BANDS_KMH, align_start, nis_consistency,
-                      position_errors, sigma_coverage, truth_at, velocity_errors)
+from ._errors import (COVERAGE_LEVELS, GAUSSIAN_ELLIPSE_2SIGMA, GAUSSIAN_MEDIAN_RATIO, SPEED_BANDS_KMH, align_start,
+                      nis_consistency, pose_coverage, position_errors, sigma_coverage, truth_at, velocity_errors)
 from ._phase_correlation import PhaseCorrelationVelocities, beyond_range, phase_correlation_velocities
 
 __all__ = [
     "COVERAGE_LEVELS",
+    "GAUSSIAN_ELLIPSE_2SIGMA",
     "GAUSSIAN_MEDIAN_RATIO",
     "SPEED_BANDS_KMH",
     "PhaseCorrelationVelocities",
@@ -27,6 +28,7 @@ __all__ = [
     "heading_from_gyro",
     "nis_consistency",
     "phase_correlation_velocities",
+    "pose_coverage",
     "position_errors",
     "sigma_coverage",
     "truth_at",

@@ -440,3 +440,58 @@ def nis_consistency(nis, dof: int = 2) -> dict:
     return {"n": n, "mean": mean, "median": float(np.median(x)), "expected": float(dof),
             "interval": (dof - half, dof + half), "over_gate": float(np.mean(x > gate)) if dof == 2 else math.nan,
             "verdict": verdict}
+
+
+#: the share of a 2-D Gaussian error inside its 2-sigma ellipse (Mahalanobis distance 2): 1 - exp(-2)
+GAUSSIAN_ELLIPSE_2SIGMA = 1.0 - math.exp(-2.0)
+
+
+def pose_coverage(ex, ey, sigma_x, sigma_y, cov_xy=None, *, rotation: float = 0.0) -> dict:
+    """How honest a path's covariance is: the share of poses whose position error lies inside its 2-sigma ellipse.
+
+    Parameters
+    ----------
+    ex, ey : array_like
+        The position error of each pose (m, world frame).
+    sigma_x, sigma_y, cov_xy : array_like
+        Its reported covariance (m, m, m^2; ``cov_xy`` None: 0), in the
+        frame the trajectory was written in.
+    rotation : float
+        The rotation (rad) the trajectory was turned by before comparing
+        (:func:`align_start`): the covariance turns with it.
+
+    Returns
+    -------
+    dict
+        ``n`` poses with a covariance; ``inside_2sigma`` (Mahalanobis
+        distance <= 2; a Gaussian gives :data:`GAUSSIAN_ELLIPSE_2SIGMA`,
+        86.5 %); ``inside_95`` (the 95 % ellipse, ``d^2 <= 5.99``);
+        ``median_distance`` (1.18 for a Gaussian); ``median_sigma`` (the
+        median of the larger axis's sigma, m).
+
+    Examples
+    --------
+    >>> r = pose_coverage([0.1, 0.0, 3.0], [0.0, 0.1, 0.0], [1.0, 1.0, 1.0], [1.0, 1.0, 1.0])
+    >>> r["n"], round(r["inside_2sigma"], 3)
+    (3, 0.667)
+    """
+    ex, ey, sx, sy = (np.asarray(a, dtype=float).ravel() for a in (ex, ey, sigma_x, sigma_y))
+    cxy = np.zeros_like(sx) if cov_xy is None else np.asarray(cov_xy, dtype=float).ravel()
+    if not (ex.shape == ey.shape == sx.shape == sy.shape == cxy.shape):
+        raise ValueError("ex, ey, sigma_x, sigma_y and cov_xy must have one length")
+    c, s = math.cos(rotation), math.sin(rotation)
+    a, d, b = sx * sx, sy * sy, cxy
+    # R S R^T for the rotation
+    a2 = c * c * a - 2 * c * s * b + s * s * d
+    d2 = s * s * a + 2 * c * s * b + c * c * d
+    b2 = c * s * (a - d) + (c * c - s * s) * b
+    det = a2 * d2 - b2 * b2
+    keep = np.isfinite(ex) & np.isfinite(ey) & np.isfinite(det) & (det > 0) & (a2 > 0)
+    m2 = (d2 * ex * ex - 2 * b2 * ex * ey + a2 * ey * ey)[keep] / det[keep]
+    n = int(keep.sum())
+    if n == 0:
+        return {"n": 0, "inside_2sigma": math.nan, "inside_95": math.nan, "median_distance": math.nan,
+                "median_sigma": math.nan}
+    big = np.sqrt(np.maximum(a2, d2))[keep]
+    return {"n": n, "inside_2sigma": float(np.mean(m2 <= 4.0)), "inside_95": float(np.mean(m2 <= -2 * math.log(0.05))),
+            "median_distance": float(np.median(np.sqrt(m2))), "median_sigma": float(np.median(big))}

@@ -9,7 +9,7 @@ Formats (all CSV with a header line, SI units unless said otherwise):
                   counter-clockwise from the world x axis).
 ``gyro.csv``      ``t,yaw_rate``: s, rad/s counter-clockwise positive.
 ``encoder.csv``   ``t,speed``: s, wheel speed (m/s), no lateral component.
-``velocity.csv``  ``t,u,v,sigma_u,sigma_v,valid,slip_deg,distance_m,quality,reason,nis``:
+``velocity.csv``  ``t,u,v,sigma_u,sigma_v,valid,slip_deg,distance_m,quality,reason,nis,sigma_x,sigma_y,cov_xy,sigma_heading``:
                   the tracker's output in the unit of vc, the side-slip
                   angle atan2(v, u) in degrees, the distance dead-reckoned
                   so far (m), the frame's estimate's quality (0-1), why
@@ -17,9 +17,12 @@ Formats (all CSV with a header line, SI units unless said otherwise):
                   frames dropped before it) and the filter's normalised
                   innovation squared of the frame's measurement (chi-square
                   with 2 degrees of freedom where the filter's model and
-                  sigmas hold); empty u/v/sigma/slip cells on invalid rows,
-                  an empty quality where the frame had no estimate, an
-                  empty nis where the filter tested no measurement. Written a line at a time, each handed to the
+                  sigmas hold) and the dead-reckoned pose's uncertainty
+                  (trajectory.tum's x, y in m, their covariance in m^2,
+                  the heading's sigma in rad); empty u/v/sigma/slip cells
+                  on invalid rows, an empty quality where the frame had no
+                  estimate, an empty nis where the filter tested no
+                  measurement. Written a line at a time, each handed to the
                   operating system in one write: a run killed mid-line
                   leaves at most a last line without its newline, which
                   :func:`read_velocity` does not read.
@@ -59,7 +62,8 @@ GYRO_COLUMNS = ("t", "yaw_rate")
 ENCODER_COLUMNS = ("t", "speed")
 VELOCITY_COLUMNS = ("t", "u", "v", "sigma_u", "sigma_v", "valid")
 #: the columns velocity.csv holds after VELOCITY_COLUMNS (older files may lack them)
-VELOCITY_EXTRA_COLUMNS = ("slip_deg", "distance_m", "quality", "reason", "nis")
+VELOCITY_EXTRA_COLUMNS = ("slip_deg", "distance_m", "quality", "reason", "nis", "sigma_x", "sigma_y", "cov_xy",
+                          "sigma_heading")
 #: velocity.csv's columns of text (kept as strings, empty where there is nothing to say)
 VELOCITY_TEXT_COLUMNS = ("reason",)
 
@@ -308,15 +312,24 @@ class _LineWriter:
 
 
 class VelocityWriter(_LineWriter):
-    """``velocity.csv`` rows: t,u,v,sigma_u,sigma_v,valid,slip_deg,distance_m,quality,reason,nis (see the module notes)."""
+    """``velocity.csv`` rows: t,u,v,sigma_u,sigma_v,valid,...,reason,nis and the pose's sigmas (see the module notes)."""
 
     def __init__(self, path, *, overwrite: bool = False):
         super().__init__(path, ",".join(VELOCITY_COLUMNS + VELOCITY_EXTRA_COLUMNS), overwrite=overwrite)
 
     def write(self, t, u, v, sigma_u, sigma_v, valid: bool, *, distance: float = math.nan,
-              quality: float | None = None, reason: str | None = None, nis: float | None = None) -> None:
-        """One row; the slip angle is atan2(v, u) of a valid row, ``reason`` quoted as CSV quotes text."""
+              quality: float | None = None, reason: str | None = None, nis: float | None = None,
+              pose_sigma=None) -> None:
+        """One row; the slip angle is atan2(v, u) of a valid row, ``reason`` quoted as CSV quotes text.
+
+        ``pose_sigma``: ``(sigma_x, sigma_y, cov_xy, sigma_heading)`` of the
+        dead-reckoned pose, or None (empty cells).
+        """
         nis_cell = "," + ("" if nis is None else _cell(nis, "%.4g"))
+        if pose_sigma is None or any(p is None for p in pose_sigma):
+            nis_cell += ",,,,"
+        else:
+            nis_cell += _POSE_CELLS % tuple(pose_sigma)
         if valid and quality is not None:
             numbers = (t, u, v, sigma_u, sigma_v, distance, quality)
             if all(type(x) is float and math.isfinite(x) for x in numbers):
@@ -336,6 +349,7 @@ class VelocityWriter(_LineWriter):
 
 
 _VALID_ROW = "%.6f,%.6g,%.6g,%.6g,%.6g,true,%.6g,%.6f,%.4g,"
+_POSE_CELLS = ",%.4g,%.4g,%.4g,%.4g"
 
 
 def _text_cell(text: str | None) -> str:
@@ -391,7 +405,8 @@ class TrackLogWriter:
         row = step.row
         reason = row.reason if not row.valid else (step.timing.describe() if step.timing is not None else None)
         self.velocity.write(row.t, row.u, row.v, row.sigma_u, row.sigma_v, row.valid, distance=row.distance,
-                            quality=row.quality, reason=reason, nis=row.nis)
+                            quality=row.quality, reason=reason, nis=row.nis,
+                            pose_sigma=(row.sigma_x, row.sigma_y, row.cov_xy, row.sigma_heading))
         self.trajectory.write(row.t, row.x, row.y, row.heading)
 
     __call__ = write

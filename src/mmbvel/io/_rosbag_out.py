@@ -211,10 +211,12 @@ class RosbagWriter:
 
         Notes
         -----
-        The heading's variance grows by ``(sigma_r dt)^2`` a step, and the
-        position's across the direction of travel by ``(U dt)^2`` times the
-        heading's variance (a heading off by d psi moves the step sideways
-        by U dt d psi).
+        The odometry's pose covariance is the row's own
+        (``sigma_x, sigma_y, cov_xy, sigma_heading``: the tracker's
+        :class:`~mmbvel.tracking.PoseCovariance`). A row without one (built
+        by hand) grows a simple one: the heading's variance by
+        ``(sigma_r dt)^2`` a step, and the position's by the velocity's and,
+        across the direction of travel, by ``(U dt)^2`` times the heading's.
         """
         if not self._tf_written:
             self._put("tf", t, self._static_tf(t))
@@ -249,6 +251,12 @@ class RosbagWriter:
         half = row.heading / 2
         pose = [float(row.x), float(row.y), 0.0, 0.0, 0.0, math.sin(half), math.cos(half)] + [0.0] * 36
         pose[7], pose[14], pose[42] = self._pose_var  # x, y, heading; the covariance starts at 7
+        own = (getattr(row, "sigma_x", None), getattr(row, "sigma_y", None), getattr(row, "cov_xy", None),
+               getattr(row, "sigma_heading", None))
+        if None not in own:  # the tracker's pose covariance
+            pose[7], pose[14], pose[42] = own[0] ** 2 + 1e-9, own[1] ** 2 + 1e-9, own[3] ** 2 + 1e-9
+            lim = 0.999 * own[0] * own[1]
+            pose[8] = pose[13] = min(max(own[2], -lim), lim)
         pose[21] = pose[28] = pose[35] = UNMEASURED
         self._put_cdr("odom", t, self._fast["odom"].encode(t, pose + twist))
         self._put_cdr("diagnostics", t, self._diagnostic_cdr(t, row))

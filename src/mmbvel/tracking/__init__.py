@@ -47,6 +47,7 @@ from ._faults import (
 from ._gyro import GyroGap, GyroInterpolator, find_gyro_gaps
 from ._kalman import (CHI2_2DOF_999, FILTER_MODELS, FilterStep, VelocityFilter, kf_predict, kf_update,
                       singer_transition, velocity_update)
+from ._posecov import PoseCovariance, PoseNoise
 from ._stream import TrackedFrame, inspect_ahead, run_track, track_frames
 from ._tracker import ExposureCorrector, Tracker, TrackRow
 
@@ -75,6 +76,8 @@ __all__ = [
     "Tracker",
     "Trajectory",
     "VelocityFilter",
+    "PoseCovariance",
+    "PoseNoise",
     "FILTER_MODELS",
     "singer_transition",
     "velocity_update",

@@ -178,6 +178,11 @@ class DeadReckoner:
         self._body = None  # last known body velocity (m/s), held through unknown steps
         self._world = None  # world velocity (m/s) at the last step, None before any is known
 
+    @property
+    def body_velocity(self) -> tuple[float, float] | None:
+        """The body velocity the last step moved with (m/s; held through unknown steps), None before any."""
+        return self._body
+
     def step(self, t: float, u, v, yaw_rate: float = 0.0):
         """Advance to time t with body velocity (u, v) (None if unknown) and yaw rate (rad/s).
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..kinematics import unbiased_yaw_rate
-from ._faults import FrameInspection, TimestampCheck, TimingFault
+from ._faults import FrameInspection, TimestampCheck, TimingFault, bridged_yaw_rate_sigma
 from ._gyro import GyroGap, GyroInterpolator
 from ._tracker import Tracker, TrackRow
 
@@ -147,7 +147,8 @@ def _track(tracker, frames, rate_at, stationary_start):
             t = max(float(t), tracker.dead_reckoner.t)  # an earlier stamp is held at the last one: time never runs back
         rate, gap = rate_at(t)
         row = tracker.process(t, frame, rate, error=error, inspection=inspection,
-                              stationary=0 < stationary_start and t - t_first <= stationary_start)
+                              stationary=0 < stationary_start and t - t_first <= stationary_start,
+                              yaw_rate_sigma=None if gap is None else bridged_yaw_rate_sigma(gap, t))
         yield TrackedFrame(index, row, frame is not None, gap, fault, frame)
 
 

@@ -16,6 +16,7 @@ from ..units import mps_per_unit
 from ._deadreckon import DeadReckoner, Mount
 from ._faults import FrameInspection, OcclusionCheck, RepeatedFrameCheck, noise_sigma
 from ._kalman import VelocityFilter
+from ._posecov import PoseCovariance, PoseNoise
 
 __all__ = ["ExposureCorrector", "TrackRow", "Tracker"]
 
@@ -69,6 +70,9 @@ class TrackRow:
         valid.
     distance : float
         Distance dead-reckoned from the start to this frame, m.
+    sigma_x, sigma_y, cov_xy, sigma_heading : float or None
+        The pose's uncertainty (:class:`~mmbvel.tracking.PoseCovariance`):
+        m, m, m^2, rad.
     """
 
     t: float
@@ -89,6 +93,10 @@ class TrackRow:
     quality: float | None = None
     distance: float = 0.0
     cov_uv: float | None = None
+    sigma_x: float | None = None
+    sigma_y: float | None = None
+    cov_xy: float | None = None
+    sigma_heading: float | None = None
 
 
 class ExposureCorrector:
@@ -211,6 +219,10 @@ class Tracker:
         fitted to the last 0.3 s of the frames' own (u, v). Only for a stroke
         whose up-stroke is the exposure's first half (the triangle, or a cam
         locked to the exposure); ignored for ``stroke="cam"``.
+    pose_noise : PoseNoise, optional
+        What the pose's covariance grows from besides the frames' sigmas
+        (the gyro's noise and remaining bias, the speed's scale error, the
+        mount's): :class:`~mmbvel.tracking.PoseNoise`'s defaults.
     fault_checks : bool
         Check each frame before estimating it (default True): a frame
         identical to the one before, or within the sensor's noise
@@ -235,7 +247,7 @@ class Tracker:
     """
 
     def __init__(self, estimator, *, mount: Mount | None = None, velocity_filter="auto", reset_after: float | None = None,
-                 exposure: float | None = None, fault_checks: bool = True):
+                 exposure: float | None = None, fault_checks: bool = True, pose_noise: PoseNoise | None = None):
         unit = estimator.speed_unit
         self.estimator = estimator
         self.mount = mount if mount is not None else Mount(speed_unit=unit)
@@ -252,6 +264,9 @@ class Tracker:
             reset_after = velocity_filter.reset_after if velocity_filter is not None else 1.0
         self.reset_after = float(reset_after)
         self.dead_reckoner = DeadReckoner(speed_unit=unit)
+        self.pose_covariance = PoseCovariance(pose_noise)
+        self._mps = mps_per_unit(unit)
+        self._held_cov = (0.0, 0.0, 0.0)  # the last measured velocity's covariance (m^2/s^2), held without a filter
         self._during = None
         if exposure is not None:
             during = ExposureCorrector(estimator.vc, exposure, speed_unit=unit)
@@ -290,7 +305,8 @@ class Tracker:
         return FrameInspection(sigma, self._occluded(frame, sigma=sigma))
 
     def process(self, t: float, frame=None, yaw_rate: float = 0.0, *, error: str | None = None,
-                stationary: bool = False, inspection: FrameInspection | None = None) -> TrackRow:
+                stationary: bool = False, inspection: FrameInspection | None = None,
+                yaw_rate_sigma: float | None = None) -> TrackRow:
         """Track one frame.
 
         Parameters
@@ -311,6 +327,9 @@ class Tracker:
             stationary start lets an IMU do.
         inspection : FrameInspection, optional
             The frame's :meth:`inspect`, made ahead; made here without it.
+        yaw_rate_sigma : float, optional
+            The yaw rate's uncertainty (rad/s) where a gyro gap was bridged,
+            for the pose's covariance.
 
         Returns
         -------
@@ -338,10 +357,40 @@ class Tracker:
         if valid:
             self._last_valid_t = t
             self._estimator_stale = False
+        t_before = self.dead_reckoner.t
         x, y, heading = self.dead_reckoner.step(t, dr_u, dr_v, yaw_rate)
+        sx, sy, cxy, sh = self._pose_step(t - t_before if t_before is not None else 0.0, heading, valid, R,
+                                          yaw_rate_sigma)
         return TrackRow(t=t, u=u, v=v, sigma_u=su, sigma_v=sv, valid=valid, reason=None if valid else reason,
                         x=x, y=y, heading=heading, yaw_rate=yaw_rate, raw_u=raw_u, raw_v=raw_v, status=status, nis=nis,
-                        quality=self._quality, distance=self.dead_reckoner.distance, cov_uv=cov_uv)
+                        quality=self._quality, distance=self.dead_reckoner.distance, cov_uv=cov_uv,
+                        sigma_x=sx, sigma_y=sy, cov_xy=cxy, sigma_heading=sh)
+
+    def _pose_step(self, dt: float, heading: float, measured: bool, R, yaw_rate_sigma):
+        """Grow the pose's covariance over the step the dead reckoning took: its sigmas and the x-y covariance.
+
+        A measured frame's velocity error is its measurement's (white from
+        frame to frame); an unmeasured one's is the filter's (or, without a
+        filter, the last measurement's), held over the gap.
+        """
+        pc = self.pose_covariance
+        body = self.dead_reckoner.body_velocity
+        if body is not None and dt > 0:
+            k = self._mps * self._mps
+            if measured and R is not None:
+                cov = (float(R[0, 0]) * k, float(R[1, 1]) * k, float(R[0, 1]) * k)
+                self._held_cov = cov
+            elif self.filter is not None and self.filter.initialised:
+                P = self.filter.P
+                cov = (float(P[0, 0]) * k, float(P[1, 1]) * k, float(P[0, 1]) * k)
+            else:
+                cov = self._held_cov
+            pc.step(dt, heading, body[0], body[1], cov, measured=measured and R is not None,
+                    yaw_rate_sigma=yaw_rate_sigma)
+        elif dt > 0:  # nothing moves yet; the heading still integrates the gyro
+            pc.step(dt, heading, 0.0, 0.0, (0.0, 0.0, 0.0), yaw_rate_sigma=yaw_rate_sigma)
+        sx, sy, sh = pc.sigmas
+        return sx, sy, pc.cov_xy, sh
 
     def _measure(self, t: float, frame, yaw_rate: float, error: str | None, inspection=None):
         """Estimate the frame and turn it into a body-frame measurement.
