@@ -24,6 +24,11 @@ def test_accuracy_benchmark_small_sample():
     text = format_report(records)
     assert "Table II" in text and "Table IV" in text and "Targets" in text
     assert all(isinstance(ok, bool) for _, _, ok in check_targets(per_method))
+    # the sigmas' table: coverage at 1, 2 and 3 sigma grows, and the median |e| / sigma is there
+    assert "Sigmas: share of valid frames" in text
+    s = per_method[("ideal", "spectral-fit")]
+    assert 0 <= s["cover1_u"] <= s["cover_u"] <= s["cover3_u"] <= 1 and s["ratio_u"] > 0
+    assert 0 <= s["cover1_v"] <= s["cover_v"] <= s["cover3_v"] <= 1 and s["ratio_v"] > 0
 
 
 @pytest.mark.parametrize("scenario", ["mechanism", "markings", "crawl", "roll"])

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..estimator import DEFAULT_METHOD, METHODS, Estimator
+from ..evaluation import sigma_coverage
 from ..sim import MotionState, SensorConfig, list_textures, load_texture, procedural_asphalt, render_frame
 from ..sim._features import FEATURES, add_feature
 
@@ -201,7 +202,8 @@ def _stats(rows):
     nan = math.nan
     out = dict(n=n, valid=len(ok) / n if n else nan,
                wrong=sum(is_wrong(r["u"], r["u_true"]) for r in ok) / n if n else nan)
-    keys = ("eu_mean", "eu_std", "eu_pct", "ev_mean", "ev_std", "eu_max", "slip_deg", "cover_u", "cover_v", "sigma_u_pct")
+    keys = ("eu_mean", "eu_std", "eu_pct", "ev_mean", "ev_std", "eu_max", "slip_deg", "cover_u", "cover_v", "sigma_u_pct",
+            "cover1_u", "cover3_u", "ratio_u", "cover1_v", "cover3_v", "ratio_v")
     out.update({k: nan for k in keys})
     if not ok:
         return out
@@ -226,6 +228,10 @@ def _stats(rows):
         cover_v=float(np.mean(ev <= 2 * sv)),
         sigma_u_pct=float(np.median(su[moving] / ut[moving] * 100)) if moving.any() else nan,
     )
+    for axis, e, sg in (("u", eu, su), ("v", ev, sv)):
+        c = sigma_coverage(e, sg)
+        out.update({f"cover1_{axis}": c["within"][1.0], f"cover3_{axis}": c["within"][3.0],
+                    f"ratio_{axis}": c["median_ratio"]})
     return out
 
 
@@ -328,6 +334,18 @@ def format_report(records, *, unit: str = "km/h", stroke=None) -> str:
                 f"{k[1]:<12} {s['n']:>6d} {100 * s['valid']:>7.1f} {100 * s['wrong']:>6.2f} {s['eu_mean']:>10.3f} "
                 f"{s['eu_std']:>6.3f} {s['eu_pct']:>8.2f} {s['ev_mean']:>10.3f} {s['ev_std']:>6.3f} {s['slip_deg']:>8.3f} "
                 f"{100 * s['cover_u']:>6.1f} {100 * s['cover_v']:>6.1f} {s['sigma_u_pct']:>8.2f}"
+            )
+        lines.append("")
+        lines.append("Sigmas: share of valid frames with |error| <= 1, 2, 3 sigma (68.3, 95.4, 99.7 % for a Gaussian) "
+                     "and the median |error| / sigma (0.67)")
+        lines.append(f"{'method':<12} {'u 1s%':>6} {'2s%':>6} {'3s%':>6} {'med':>5}   {'v 1s%':>6} {'2s%':>6} {'3s%':>6} "
+                     f"{'med':>5}")
+        for k in keys:
+            s = per_method[k]
+            lines.append(
+                f"{k[1]:<12} {100 * s['cover1_u']:>6.1f} {100 * s['cover_u']:>6.1f} {100 * s['cover3_u']:>6.1f} "
+                f"{s['ratio_u']:>5.2f}   {100 * s['cover1_v']:>6.1f} {100 * s['cover_v']:>6.1f} "
+                f"{100 * s['cover3_v']:>6.1f} {s['ratio_v']:>5.2f}"
             )
         bands = [k for k in per_band if k[0] == sc]
         if bands:
