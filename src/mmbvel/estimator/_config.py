@@ -310,8 +310,9 @@ class CamConfig:
         Pieces a cam's top turn is cut into while candidates are compared.
         Default 3.
     model_pieces : int
-        ...and in the model fitted then (3 pieces bias u, 6 do not
-        measurably). Default 6.
+        ...and in the model fitted then. Default 12: on a locked cam of
+        share 0.2, 6 pieces read u 0.17 % low, 12 0.10 %, 24 0.07 %
+        (the turn's piecewise-linear path; the rest is the estimator's).
     sigma_scale : float
         The sigma scale of an unlocked cam's fit, in place of
         :attr:`FitConfig.sigma_scale` (the candidates' remaining misfit adds
@@ -331,7 +332,7 @@ class CamConfig:
     iterations: int = 3
     turn_h_steps: tuple[float, ...] = (0.85, 1.0, 1.2)
     search_pieces: int = 3
-    model_pieces: int = 6
+    model_pieces: int = 12
     sigma_scale: float = 1.9
     fallback_z: float | None = 3.0
 
