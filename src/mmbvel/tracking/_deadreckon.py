@@ -124,6 +124,8 @@ class Mount:
 
     def covariance(self, sigma_u: float, sigma_v: float) -> np.ndarray:
         """Covariance of the body velocity, ``M diag(sigma_u^2, sigma_v^2) M^T`` (gyro noise neglected)."""
+        if self.rotation_deg == 0.0 and not self.mirror:  # the default mount: M = I
+            return np.array([[sigma_u * sigma_u, 0.0], [0.0, sigma_v * sigma_v]])
         M = self.matrix
         return M @ np.diag([sigma_u * sigma_u, sigma_v * sigma_v]) @ M.T
 
