@@ -1,15 +1,19 @@
 """A small Kalman filter on the velocity (u, v): pure predict/update functions and a stateful wrapper.
 
-The state is ``x = [u, v]`` with a constant-velocity random walk between
-frames, ``x_k = x_{k-1} + w``, ``w ~ N(0, Q)``; each valid frame measures
-the state directly, ``z = x + n``, ``n ~ N(0, R)`` with R from the
-estimator's own sigmas (paper eqs. 13-20). The process noise comes from the
-same vehicle-dynamics reasoning as the paper's boundary constraints (Sec.
-III-B, eqs. 28-29): a speed cannot change by much more than a fraction of g
-times the frame interval.
+Each valid frame measures the velocity, ``z = (u, v) + n``, ``n ~ N(0, R)``
+with R from the estimator's own sigmas (paper eqs. 13-20). Between frames
+the default model (``"accel"``) carries the velocity and its acceleration,
+each axis a Singer model (:func:`singer_transition`): an acceleration of a
+fraction of g that lasts a second or two, so that the filter averages the
+frames' noise without lagging a steady acceleration; a measurement the gate
+refuses is tried again as a manoeuvre, the longitudinal acceleration freed
+by the paper's braking bound (Sec. III-B, eqs. 28-29). The ``"random-walk"``
+model keeps the velocity alone, ``x_k = x_{k-1} + w``, a speed that changes
+by a fraction of g times the frame interval.
 
 Names follow filterpy: x, P, F, Q, H, R, with ``kf_predict`` / ``kf_update``
-pure functions and :class:`VelocityFilter` calling them.
+pure functions; :class:`VelocityFilter` runs its update through
+:func:`velocity_update`, the same update for ``H = [I 0]``.
 """
 
 from __future__ import annotations
