@@ -196,3 +196,43 @@ def test_the_constraint_windows_ridge_points_match_the_numpy_path(monkeypatch):
         np.testing.assert_allclose(fast[3], slow[3], rtol=0, atol=2e-6)
         np.testing.assert_allclose(fast[0], slow[0], rtol=0, atol=1e-6)
         np.testing.assert_allclose(fast[1], slow[1], rtol=0, atol=1e-6)
+
+
+def test_the_windows_line_fits_match_the_numpy_path(numpy_path):
+    """lane_fits compiled: each window's slope, its variance, counts, median peak and energy as numpy's sums give
+    them (to float64's rounding), with unit weights and with the paper's; on the paper's methods' own frames, the
+    same estimates as the whole numpy path's."""
+    from mmbvel.bench.speed import make_frames
+    from mmbvel.estimator import _windowed as W
+
+    rng = np.random.default_rng(41)
+    for _ in range(40):
+        m, n = 2, int(rng.integers(20, 120))
+        wx = rng.normal(0, 0.2, (m, n))
+        wy = 0.7 * wx + rng.normal(0, 0.01, (m, n))
+        pw = rng.uniform(0.2, 30, (m, n)).astype(np.float32)
+        tp = rng.uniform(-3, 3, (m, n))
+        keep = rng.random((m, n)) < rng.uniform(0.05, 0.9)
+        for beta in (None, 0.3, -1.2):
+            fast = W._compiled_line_fits(wx, wy, pw, tp, keep, beta, 3)
+            spectrum = W.WindowedSpectrum.__new__(W.WindowedSpectrum)
+            spectrum._white = spectrum._grid = spectrum._windows = spectrum._slices = None
+            numpy_path(True)
+            import mmbvel.estimator._spectrum as S
+            lanes, S.ridge_lanes = S.ridge_lanes, lambda *a, **k: (wx, wy, pw, tp, keep)
+            try:
+                slow = spectrum.line_fits(5.0, beta, 3)
+            finally:
+                S.ridge_lanes = lanes
+                numpy_path(False)
+            assert (fast is None) == (slow is None)
+            if fast is not None:
+                for a, b in zip(fast, slow):
+                    np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-15)
+    frames = make_frames(8)
+    for method in ("combined", "constrained", "weighted"):
+        fast = [r.u for r in map(Estimator(25.0, method).estimate, frames)]
+        numpy_path(True)
+        slow = [r.u for r in map(Estimator(25.0, method).estimate, frames)]
+        numpy_path(False)
+        np.testing.assert_allclose(fast, slow, rtol=1e-6)  # (the whole numpy path: its float32 spectra's rounding)

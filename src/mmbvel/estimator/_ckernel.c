@@ -13,6 +13,7 @@
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <math.h>
+#include <stdlib.h>
 #include <string.h>
 
 /* sin(pi x), cos(pi x): x = k + r with k = rint(x); (-1)^k (sin(pi r), cos(pi r)). Plain arithmetic and
@@ -590,6 +591,147 @@ static PyObject *ridge_lanes(PyObject *self, PyObject *args)
     Py_RETURN_NONE;
 }
 
+/* The paper's line fit in each window over its kept ring points (see _windowed.WindowedSpectrum.line_fits):
+ * out[j] = (gamma, var, count, median peak, energy above 1). beta_prev NaN: unit weights; else paper_weights. */
+static int cmp_float(const void *a, const void *b)
+{
+    float x = *(const float *)a, y = *(const float *)b;
+    return (x > y) - (x < y);
+}
+
+static void fits(Py_ssize_t m, Py_ssize_t n, const double *wx, const double *wy, const float *pw,
+                 const double *tp, const unsigned char *keep, double beta_prev, float *scratch, double *out)
+{
+    const double half_pi = 1.5707963267948966, pi = 3.141592653589793;
+    for (Py_ssize_t j = 0; j < m; j++) {
+        const double *x = wx + j * n, *y = wy + j * n, *t = tp + j * n;
+        const float *p = pw + j * n;
+        const unsigned char *k = keep + j * n;
+        double cnt = 0.0, energy = 0.0;
+        float pmax = 0.0f;
+        Py_ssize_t c = 0;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            if (!k[i])
+                continue;
+            cnt += 1.0;
+            if (p[i] > pmax)
+                pmax = p[i];
+            float e = p[i] - 1.0f; /* in float32, as numpy's pw - 1.0 */
+            if (e > 0.0f)
+                energy += (double)e;
+            scratch[c++] = p[i];
+        }
+        double *o = out + 5 * j;
+        o[2] = cnt;
+        o[4] = energy;
+        if (c == 0) {
+            o[0] = o[1] = o[3] = NAN;
+            continue;
+        }
+        qsort(scratch, (size_t)c, sizeof(float), cmp_float);
+        float pair = c % 2 ? 0.0f : scratch[c / 2 - 1] + scratch[c / 2]; /* in float32, as numpy's */
+        o[3] = c % 2 ? (double)scratch[c / 2] : 0.5 * (double)pair;
+        /* the weights: 1 on kept points, or paper_weights normalised to a mean of 1 */
+        double sw = 0.0, scale = 1.0;
+        int paper = !isnan(beta_prev);
+        if (paper) {
+            for (Py_ssize_t i = 0; i < n; i++) {
+                if (!k[i])
+                    continue;
+                float wp = p[i] / pmax;
+                double d = fmod(t[i] - (half_pi + beta_prev) + half_pi, pi);
+                if (d < 0)
+                    d += pi;
+                d -= half_pi;
+                double w = fabs(d) / half_pi * (double)wp;
+                sw += w > 1e-9 ? w : 1e-9;
+            }
+            scale = cnt / sw;
+        }
+        double sxx = 0.0, sxy = 0.0, sw2 = 0.0;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            if (!k[i])
+                continue;
+            double w = 1.0;
+            if (paper) {
+                float wp = p[i] / pmax;
+                double d = fmod(t[i] - (half_pi + beta_prev) + half_pi, pi);
+                if (d < 0)
+                    d += pi;
+                d -= half_pi;
+                w = fabs(d) / half_pi * (double)wp;
+                w = (w > 1e-9 ? w : 1e-9) * scale;
+            }
+            sxx += w * x[i] * x[i];
+            sxy += w * x[i] * y[i];
+            sw2 += w * w;
+        }
+        double gamma = sxy / sxx;
+        double n_eff = cnt * cnt / sw2, srr = 0.0, sxx2 = 0.0;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            if (!k[i])
+                continue;
+            double w = 1.0;
+            if (paper) {
+                float wp = p[i] / pmax;
+                double d = fmod(t[i] - (half_pi + beta_prev) + half_pi, pi);
+                if (d < 0)
+                    d += pi;
+                d -= half_pi;
+                w = fabs(d) / half_pi * (double)wp;
+                w = (w > 1e-9 ? w : 1e-9) * scale;
+            }
+            double r = y[i] - gamma * x[i];
+            srr += w * r * r;
+            sxx2 += (w * x[i]) * (w * x[i]);
+        }
+        double den = cnt * (1.0 - 1.0 / n_eff);
+        double s2 = srr / (den > 1e-12 ? den : 1e-12);
+        o[0] = sxx > 0.0 ? gamma : NAN;
+        o[1] = s2 * sxx2 / (sxx * sxx);
+    }
+}
+
+/* lane_fits(m, n, wx, wy, peak, theta, keep, beta_prev, out): see fits; out m x 5 float64 */
+static PyObject *lane_fits(PyObject *self, PyObject *args)
+{
+    PyObject *o[6];
+    Py_ssize_t m, n;
+    double beta_prev;
+    if (!PyArg_ParseTuple(args, "nnOOOOOdO", &m, &n, &o[0], &o[1], &o[2], &o[3], &o[4], &beta_prev, &o[5]))
+        return NULL;
+    if (m < 1 || n < 1) {
+        PyErr_SetString(PyExc_ValueError, "need at least one window of one ring");
+        return NULL;
+    }
+    Py_buffer v[6];
+    const char types[6] = {'d', 'd', 'f', 'd', 'B', 'd'};
+    const char *names[6] = {"wx", "wy", "peak", "theta", "keep", "out"};
+    int got = 0, ok = 1;
+    for (; got < 6; got++) {
+        if (get_typed(o[got], &v[got], got == 5, got == 5 ? 5 * m : m * n, names[got], types[got]) < 0) {
+            ok = 0;
+            break;
+        }
+    }
+    float *scratch = ok ? (float *)PyMem_Malloc((size_t)n * sizeof(float)) : NULL;
+    if (ok && scratch == NULL) {
+        PyErr_NoMemory();
+        ok = 0;
+    }
+    if (ok) {
+        Py_BEGIN_ALLOW_THREADS
+        fits(m, n, v[0].buf, v[1].buf, v[2].buf, v[3].buf, v[4].buf, beta_prev, scratch, v[5].buf);
+        Py_END_ALLOW_THREADS
+    }
+    PyMem_Free(scratch);
+    for (int j = 0; j < got; j++)
+        PyBuffer_Release(&v[j]);
+    if (!ok)
+        return NULL;
+    Py_RETURN_NONE;
+}
+
 /* periodic(x, buf, a, b, dft_rows, dft_cols, inv_lap, out): see periodic_tail; x, buf H x W float32 */
 static PyObject *periodic(PyObject *self, PyObject *args)
 {
@@ -1033,6 +1175,10 @@ static PyObject *py_levels(PyObject *self, PyObject *args)
 }
 
 static PyMethodDef methods[] = {
+    {"lane_fits", lane_fits, METH_VARARGS,
+     "lane_fits(m, n, wx, wy, peak, theta, keep, beta_prev, out)\n\n"
+     "The paper's line fit in each of m windows over its kept points (see _windowed.line_fits): out[j] = "
+     "(gamma, var, count, median peak, energy); beta_prev NaN for unit weights."},
     {"ridge_lanes", ridge_lanes, METH_VARARGS,
      "ridge_lanes(white, m, n, theta0, k_max, log_span, log_bins, rho, dtheta, margin_bits, wx, wy, peak,\n"
      "            theta, keep)\n\n"

@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 
+from . import _compiled as C
 from . import _spectrum as S
 from ._frontend import Band
 from ._slopes import angle_sigmas
@@ -106,6 +107,8 @@ class WindowedSpectrum:
         """
         wx, wy, pw, tp, keep = S.ridge_lanes(self._white, self._grid, self._windows, margin=margin,
                                                slices=self._slices)
+        if C.KERNEL is not None and wx.dtype == np.float64 and pw.dtype == np.float32 and keep.dtype == bool:
+            return _compiled_line_fits(wx, wy, pw, tp, keep, beta_prev, min_points)
         n = np.add.reduce(keep, axis=1, dtype=float)
         counts = [int(c) for c in n.tolist()]
         if min(counts) < min_points:
@@ -145,6 +148,20 @@ class WindowedSpectrum:
             polar = S.polar_spectrum(self._P, self._grid)
             self._full = S.whiten_rings(polar, out=polar, med=self.med)
         return self._full
+
+
+def _compiled_line_fits(wx, wy, pw, tp, keep, beta_prev, min_points: int):
+    """:meth:`WindowedSpectrum.line_fits`'s sums in the compiled kernel (the same fits, to float64's rounding)."""
+    m, n = wx.shape
+    out = np.empty((m, 5))
+    C.KERNEL.lane_fits(m, n, np.ascontiguousarray(wx), np.ascontiguousarray(wy), np.ascontiguousarray(pw),
+                       np.ascontiguousarray(tp), np.ascontiguousarray(keep).view(np.uint8),
+                       math.nan if beta_prev is None else float(beta_prev), out)
+    gammas, var, counts, peaks, energies = (out[:, k].tolist() for k in range(5))
+    counts = [int(c) for c in counts]
+    if min(counts) < min_points or not all(map(math.isfinite, gammas)):
+        return None
+    return gammas, np.sqrt(np.maximum(out[:, 1], 0.0)).tolist(), counts, peaks, energies
 
 
 def constraint_windows(prev, prev_sigma_gamma, vc: float, limits) -> list:
