@@ -85,9 +85,9 @@ def test_a_frame_is_estimated_with_one_blas_thread_and_the_count_restored(frames
     est = Estimator(25.0)
     spectrum = est.front_end.spectrum
 
-    def watched(frame, power=None):
+    def watched(frame):
         seen.append(_blas_threads())
-        return spectrum(frame, power)
+        return spectrum(frame)
 
     est.front_end.spectrum = watched
     with ctl.limit(limits=2, user_api="blas"):

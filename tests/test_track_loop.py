@@ -1,7 +1,6 @@
 """track's loop: the fast paths give the numbers the general ones give, the logs are on disk row by row."""
 
 import math
-import threading
 
 import numpy as np
 import pytest
@@ -175,37 +174,6 @@ def test_inspections_made_ahead_give_the_rows_made_without_them():
         ahead = [s.row for s in track_frames(tracker, items)]
     assert ahead == plain
     assert [r.status for r in plain][3:6] == ["invalid", "updated", "repeated"] and not plain[7].valid
-
-
-def test_a_power_spectrum_made_ahead_gives_the_estimates_made_without_it():
-    """Estimator.power_ahead in another thread: every estimate the same to the bit, over a compression check, a
-    JPEG frame, a new size and frames it leaves to the estimator (float, blank)."""
-    import cv2
-
-    frames = make_frames(36)
-    jpeg = cv2.imdecode(cv2.imencode(".jpg", frames[30], [cv2.IMWRITE_JPEG_QUALITY, 70])[1], cv2.IMREAD_GRAYSCALE)
-    small = np.ascontiguousarray(frames[5][:96, :128])
-    # frame 30 is the stream's second compression check: a JPEG there narrows the band
-    stream = frames[:30] + [jpeg, frames[31], frames[32], frames[33].astype(np.float32), np.zeros_like(frames[34]),
-                            small, frames[35]]
-    a, b = Estimator(25.0), Estimator(25.0)
-    ahead = b.power_ahead()
-    made = [None] * len(stream)
-
-    def run():
-        for k, f in enumerate(stream):
-            made[k] = ahead(f)
-
-    worker = threading.Thread(target=run)
-    worker.start()
-    worker.join()
-    assert made[33] is None and made[34] is None and made[0] is not None  # float and blank frames: the estimator's
-    bands = []
-    for k, f in enumerate(stream):
-        assert b.estimate(f, power=made[k]) == a.estimate(f), k
-        bands.append(b.front_end.band.rho_max)
-    assert bands[29] == 0.45 and bands[30] < 0.45  # the check ran on the power made ahead
-    assert Estimator(25.0, method="combined").power_ahead()(frames[0]) is None
 
 
 def test_prefetcher_prepares_each_item_in_its_thread_and_checks_prepare():

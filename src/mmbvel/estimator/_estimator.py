@@ -22,7 +22,7 @@ from ..units import mps_per_unit
 from ._config import EstimatorConfig, default_config
 from ._fft import DEFAULT_BACKEND, make_rfft2
 from ._fit import FitOutcome, SpectralFit
-from ._frontend import FrontEnd, PowerAhead, Spectrum, blocky_crawl
+from ._frontend import FrontEnd, Spectrum, blocky_crawl
 from ._learn import LearntShare, ShareLearner
 from ._methods import DEFAULT_METHOD, METHODS, MethodName, get_method
 from ._result import EstimateResult, TurnCheck
@@ -298,7 +298,7 @@ class Estimator:
         return self.stream.previous
 
     # ------------------------------------------------------------- estimate
-    def estimate(self, frame, *, power=None) -> EstimateResult:
+    def estimate(self, frame) -> EstimateResult:
         """Estimate the velocity from one frame; updates the state carried to the next.
 
         Parameters
@@ -306,10 +306,6 @@ class Estimator:
         frame : array_like
             Grey (H x W) or colour (H x W x 3, BGR) image, any integer or
             float dtype; 16-bit frames are scaled to 8-bit grey levels.
-        power : ndarray, optional
-            The frame's power spectrum made ahead by :meth:`power_ahead`'s
-            function (in a thread decoding ahead): the estimate is the same,
-            without the transform's time.
 
         Returns
         -------
@@ -318,23 +314,13 @@ class Estimator:
             usable modulated blur; ``error`` then says why.
         """
         if self.fit_stage is None:  # the paper's methods: no matrix products to speak of
-            return self._estimate(frame, power)
+            return self._estimate(frame)
         with one_blas_thread():  # the fit's many small products: see mmbvel.estimator._threads
-            return self._estimate(frame, power)
+            return self._estimate(frame)
 
-    def power_ahead(self) -> PowerAhead:
-        """A function that makes a frame's power spectrum for :meth:`estimate`'s ``power``, in another thread.
-
-        Its own buffers; it reads nothing the estimator changes. A thread
-        decoding a stream ahead calls it on each frame (it returns None for a
-        frame it leaves to :meth:`estimate`: not 8-bit grey, not spectral-fit,
-        or refused by the frame checks).
-        """
-        return PowerAhead(self.front_end)
-
-    def _estimate(self, frame, power=None) -> EstimateResult:
+    def _estimate(self, frame) -> EstimateResult:
         """:meth:`estimate`'s work."""
-        spectrum = self.front_end.spectrum(frame, power)
+        spectrum = self.front_end.spectrum(frame)
         if spectrum.invalid is not None:
             return EstimateResult.invalid(spectrum.invalid, self.method)
         if spectrum.new_shape:

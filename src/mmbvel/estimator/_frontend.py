@@ -20,7 +20,7 @@ from ._config import FrontEndConfig
 from ._fft import make_power2
 from ._methods import Method
 
-__all__ = ["Band", "Spectrum", "FrontEnd", "PowerAhead", "blocky_crawl"]
+__all__ = ["Band", "Spectrum", "FrontEnd", "blocky_crawl"]
 
 
 class Band(NamedTuple):
@@ -87,14 +87,8 @@ class FrontEnd:
         self._bands: dict = {}
         self._jpeg_check = 0
 
-    def spectrum(self, frame, power: np.ndarray | None = None) -> Spectrum:
-        """The frame's power spectrum, or why the frame cannot hold a usable blur.
-
-        ``power``: the frame's power spectrum computed ahead by a
-        :class:`PowerAhead` of this front end (another thread's), taken
-        in place of computing it when the frame is an 8-bit grey frame of
-        the size in use; the result is the same to the bit.
-        """
+    def spectrum(self, frame) -> Spectrum:
+        """The frame's power spectrum, or why the frame cannot hold a usable blur."""
         if (
             type(frame) is np.ndarray
             and frame.dtype == np.uint8
@@ -102,14 +96,6 @@ class FrontEnd:
             and frame.flags.c_contiguous
             and self.highpass == "window"
         ):
-            if power is not None and power.shape == self._power.shape and self.method.model_fit:
-                # checked and transformed ahead (PowerAhead): only the compression check, when due, is left
-                if self._jpeg_check > 0:
-                    self._jpeg_check -= 1
-                else:
-                    np.copyto(self._gray, frame, casting="unsafe")
-                    self._check_compression(self._gray)
-                return Spectrum(power, self.band, new_shape=False)
             # an 8-bit grey frame like the last (a stream): the checks on its bytes (the same
             # grey levels, a quarter of the memory), then as below
             reason = S.check_frame(frame, finite=True)
@@ -212,42 +198,6 @@ class FrontEnd:
         b = S.blockiness(gray)
         rho = next((r for level, r in self.config.jpeg_bands if b >= level), self.rho_max)
         self._use_band(min(rho, self.rho_max))
-
-
-class PowerAhead:
-    """A front end's power spectrum of a stream's frames, computed in another thread ahead of the estimator.
-
-    For ``spectral-fit`` (its periodic component's spectrum) on 8-bit grey
-    frames with the default ``highpass="window"``: ``ahead(frame)`` checks
-    the frame and returns its power spectrum (a new array), or None for a
-    frame it leaves to the estimator (another kind of frame, or one the
-    checks refuse: the estimator says why). It has its own buffers and
-    reads nothing the estimator changes, so a thread decoding ahead may
-    call it on each frame in turn while the estimator works on an earlier
-    one; :meth:`FrontEnd.spectrum` then takes the result as its own (the
-    same to the bit). The compression check, which depends on the stream's
-    state, stays with the estimator.
-    """
-
-    def __init__(self, front_end: FrontEnd):
-        self._applies = front_end.method.model_fit and front_end.highpass == "window"
-        self._backend = front_end.fft_backend
-        self._shape = None
-        self._fn = None
-        self._gray = None
-
-    def __call__(self, frame) -> np.ndarray | None:
-        if not (self._applies and type(frame) is np.ndarray and frame.dtype == np.uint8 and frame.ndim == 2
-                and frame.flags.c_contiguous):
-            return None
-        if S.check_frame(frame, finite=True):
-            return None
-        if frame.shape != self._shape:
-            self._shape = frame.shape
-            self._fn = S.make_periodic_power(frame.shape, self._backend)
-            self._gray = np.empty(frame.shape, np.float32)
-        np.copyto(self._gray, frame, casting="unsafe")
-        return self._fn(self._gray, np.empty((frame.shape[0], frame.shape[1] // 2 + 1), np.float32))
 
 
 @functools.lru_cache(maxsize=8)

@@ -135,10 +135,8 @@ def _track(tracker, frames, rate_at, stationary_start):
     t_first = None
     timing = TimestampCheck(getattr(tracker.estimator, "frame_interval", 1.0 / 30.0))
     for k, item in enumerate(frames):
-        inspection = power = None
-        if len(item) == 6:
-            index, t, frame, error, inspection, power = item
-        elif len(item) == 5:
+        inspection = None
+        if len(item) == 5:
             index, t, frame, error, inspection = item
         else:
             index, (t, frame, error) = (item[0], item[1:]) if len(item) == 4 else (k, item)
@@ -148,7 +146,7 @@ def _track(tracker, frames, rate_at, stationary_start):
         if fault is not None and fault.kind == "repeated" and tracker.dead_reckoner.t is not None:
             t = max(float(t), tracker.dead_reckoner.t)  # an earlier stamp is held at the last one: time never runs back
         rate, gap = rate_at(t)
-        row = tracker.process(t, frame, rate, error=error, inspection=inspection, power=power,
+        row = tracker.process(t, frame, rate, error=error, inspection=inspection,
                               stationary=0 < stationary_start and t - t_first <= stationary_start,
                               yaw_rate_sigma=None if gap is None else bridged_yaw_rate_sigma(gap, t))
         yield TrackedFrame(index, row, frame is not None, gap, fault, frame)
@@ -196,32 +194,25 @@ def run_track(tracker: Tracker, frames: Iterable, outputs=(), *, gyro=None,
 
 
 def inspect_ahead(tracker: Tracker):
-    """A function that adds a source's item its frame's :meth:`Tracker.inspect` and power spectrum, for a thread
-    decoding ahead.
+    """A function that adds a source's item its frame's :meth:`Tracker.inspect`, for a thread decoding ahead.
 
     It maps ``(index, t, frame, error)`` to ``(index, t, frame, error,
-    inspection, power)``, which :func:`track_frames` takes: given to a
+    inspection)``, which :func:`track_frames` takes: given to a
     :class:`mmbvel.io.Prefetcher` as its ``prepare``, the checks of each
-    frame that need no other frame, and the frame's power spectrum
-    (:meth:`mmbvel.Estimator.power_ahead`, the same to the bit as the
-    estimator's own), run in the decoding thread, beside the estimator. It
-    reads no state the tracking changes.
+    frame that need no other frame run in the decoding thread, beside the
+    estimator. It reads no state the tracking changes.
 
     Examples
     --------
     >>> import numpy as np, mmbvel
     >>> frame = np.full((32, 32), 100, np.uint8)
-    >>> index, t, f, error, found, power = inspect_ahead(Tracker(mmbvel.Estimator(25.0)))((0, 0.0, frame, None))
-    >>> found.sigma, found.occlusion, power  # (a blank frame: the estimator says why it holds no blur)
-    (0.0, None, None)
+    >>> index, t, f, error, found = inspect_ahead(Tracker(mmbvel.Estimator(25.0)))((0, 0.0, frame, None))
+    >>> found.sigma, found.occlusion
+    (0.0, None)
     """
-    make = getattr(tracker.estimator, "power_ahead", None)
-    ahead = make() if make is not None else None
-
     def prepare(item):
         index, t, frame, error = item
         inspection: FrameInspection | None = tracker.inspect(frame) if frame is not None else None
-        power = ahead(frame) if ahead is not None and frame is not None else None
-        return index, t, frame, error, inspection, power
+        return index, t, frame, error, inspection
 
     return prepare

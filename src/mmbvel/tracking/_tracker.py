@@ -306,7 +306,7 @@ class Tracker:
 
     def process(self, t: float, frame=None, yaw_rate: float = 0.0, *, error: str | None = None,
                 stationary: bool = False, inspection: FrameInspection | None = None,
-                yaw_rate_sigma: float | None = None, power=None) -> TrackRow:
+                yaw_rate_sigma: float | None = None) -> TrackRow:
         """Track one frame.
 
         Parameters
@@ -330,9 +330,6 @@ class Tracker:
         yaw_rate_sigma : float, optional
             The yaw rate's uncertainty (rad/s) where a gyro gap was bridged,
             for the pose's covariance.
-        power : ndarray, optional
-            The frame's power spectrum made ahead
-            (:meth:`mmbvel.Estimator.power_ahead`), for the estimator.
 
         Returns
         -------
@@ -345,7 +342,7 @@ class Tracker:
             self.estimator.reset()
             self._estimator_stale = True
 
-        z, R, raw_u, raw_v, status, reason = self._measure(t, frame, yaw_rate, error, inspection, power)
+        z, R, raw_u, raw_v, status, reason = self._measure(t, frame, yaw_rate, error, inspection)
         if stationary:
             z = np.zeros(2)
             R = np.eye(2) * self._sigma_floor**2
@@ -395,7 +392,7 @@ class Tracker:
         sx, sy, sh = pc.sigmas
         return sx, sy, pc.cov_xy, sh
 
-    def _measure(self, t: float, frame, yaw_rate: float, error: str | None, inspection=None, power=None):
+    def _measure(self, t: float, frame, yaw_rate: float, error: str | None, inspection=None):
         """Estimate the frame and turn it into a body-frame measurement.
 
         Parameters
@@ -410,8 +407,6 @@ class Tracker:
             Why the frame is None.
         inspection : FrameInspection or None
             The frame's :meth:`inspect`, if made ahead.
-        power : ndarray or None
-            The frame's power spectrum, if made ahead.
 
         Returns
         -------
@@ -440,7 +435,7 @@ class Tracker:
             if occluded:
                 return z, R, raw_u, raw_v, "invalid", occluded
         try:
-            est = self.estimator.estimate(frame) if power is None else self.estimator.estimate(frame, power=power)
+            est = self.estimator.estimate(frame)
         except Exception as exc:  # an estimator bug must not stop the stream
             return z, R, raw_u, raw_v, "invalid", f"internal error: {type(exc).__name__}: {exc}"
         if not est.valid:
