@@ -599,10 +599,23 @@ static int cmp_float(const void *a, const void *b)
     return (x > y) - (x < y);
 }
 
+/* _methods.paper_weights of one point: its distance in direction from the last V's other ridge, times its power
+ * over the window's strongest (in float32, as numpy's), floored at 1e-9 */
+static inline double paper_weight(float p, float pmax, double t, double beta_prev)
+{
+    const double half_pi = 1.5707963267948966, pi = 3.141592653589793;
+    float wp = p / pmax;
+    double d = fmod(t - (half_pi + beta_prev) + half_pi, pi);
+    if (d < 0)
+        d += pi;
+    d -= half_pi;
+    double w = fabs(d) / half_pi * (double)wp;
+    return w > 1e-9 ? w : 1e-9;
+}
+
 static void fits(Py_ssize_t m, Py_ssize_t n, const double *wx, const double *wy, const float *pw,
                  const double *tp, const unsigned char *keep, double beta_prev, float *scratch, double *out)
 {
-    const double half_pi = 1.5707963267948966, pi = 3.141592653589793;
     for (Py_ssize_t j = 0; j < m; j++) {
         const double *x = wx + j * n, *y = wy + j * n, *t = tp + j * n;
         const float *p = pw + j * n;
@@ -638,13 +651,7 @@ static void fits(Py_ssize_t m, Py_ssize_t n, const double *wx, const double *wy,
             for (Py_ssize_t i = 0; i < n; i++) {
                 if (!k[i])
                     continue;
-                float wp = p[i] / pmax;
-                double d = fmod(t[i] - (half_pi + beta_prev) + half_pi, pi);
-                if (d < 0)
-                    d += pi;
-                d -= half_pi;
-                double w = fabs(d) / half_pi * (double)wp;
-                sw += w > 1e-9 ? w : 1e-9;
+                sw += paper_weight(p[i], pmax, t[i], beta_prev);
             }
             scale = cnt / sw;
         }
@@ -654,13 +661,7 @@ static void fits(Py_ssize_t m, Py_ssize_t n, const double *wx, const double *wy,
                 continue;
             double w = 1.0;
             if (paper) {
-                float wp = p[i] / pmax;
-                double d = fmod(t[i] - (half_pi + beta_prev) + half_pi, pi);
-                if (d < 0)
-                    d += pi;
-                d -= half_pi;
-                w = fabs(d) / half_pi * (double)wp;
-                w = (w > 1e-9 ? w : 1e-9) * scale;
+                w = paper_weight(p[i], pmax, t[i], beta_prev) * scale;
             }
             sxx += w * x[i] * x[i];
             sxy += w * x[i] * y[i];
@@ -673,13 +674,7 @@ static void fits(Py_ssize_t m, Py_ssize_t n, const double *wx, const double *wy,
                 continue;
             double w = 1.0;
             if (paper) {
-                float wp = p[i] / pmax;
-                double d = fmod(t[i] - (half_pi + beta_prev) + half_pi, pi);
-                if (d < 0)
-                    d += pi;
-                d -= half_pi;
-                w = fabs(d) / half_pi * (double)wp;
-                w = (w > 1e-9 ? w : 1e-9) * scale;
+                w = paper_weight(p[i], pmax, t[i], beta_prev) * scale;
             }
             double r = y[i] - gamma * x[i];
             srr += w * r * r;
