@@ -340,39 +340,18 @@ def _gyro(args, *, start: float = 0.0):
         raise UsageError(f"bad gyro log: {args.gyro}: {exc}") from None
 
 
-#: a MEMS gyro's in-run bias drift (rad/s, about 6 deg/h), left after a stationary start measured its bias
-_GYRO_BIAS_DRIFT = 3e-5
-#: the estimator's own scale error on a sensor that matches its model, added to a calibrated vc's
-_MODEL_SCALE_SIGMA = 0.001
-
-
 def _pose_noise(args, cleaning, t_first: float):
-    """The pose covariance's noise of this run: the gyro's noise and bias as its log tells, the sensor file's sigmas.
-
-    A stationary start measures the gyro's noise (the samples' scatter) and
-    its bias (to that noise over the samples' root count, plus a MEMS gyro's
-    drift); without one the bias is a MEMS gyro's, 0.002 rad/s. A calibrated
-    vc and mount give their sigmas (vc's with the estimator's own 0.1 %).
-    """
-    import numpy as np
-
+    """The pose covariance's noise of this run (:meth:`~mmbvel.tracking.PoseNoise.measured`): the gyro's log over
+    the stationary start, the sensor file's calibration sigmas."""
     from ..tracking import PoseNoise
 
-    base = PoseNoise()
-    kw = {}
-    if cleaning is not None and cleaning.t.size >= 2:
-        kw["gyro_rate"] = float(1.0 / np.median(np.diff(cleaning.t)))
-        still = (cleaning.t >= t_first) & (cleaning.t <= t_first + args.stationary_start)
-        if args.stationary_start > 0 and still.sum() >= 10:
-            noise = float(np.std(cleaning.yaw_rate[still]))
-            kw["gyro_noise"] = noise
-            kw["gyro_bias_sigma"] = float(np.hypot(noise / np.sqrt(still.sum()), _GYRO_BIAS_DRIFT))
     cal = args.sensor.calibration if getattr(args, "sensor", None) is not None else None
-    if cal is not None and cal.vc_scale is not None:
-        kw["scale_sigma"] = float(np.hypot(cal.vc_scale.sigma / cal.vc_scale.value, _MODEL_SCALE_SIGMA))
-    if cal is not None and cal.rotation_deg is not None:
-        kw["mount_sigma_deg"] = float(cal.rotation_deg.sigma)
-    return PoseNoise(**{**base.__dict__, **kw})
+    scale = cal.vc_scale if cal is not None else None
+    rotation = cal.rotation_deg if cal is not None else None
+    return PoseNoise.measured(None if cleaning is None else cleaning.t, None if cleaning is None else cleaning.yaw_rate,
+                              start=t_first, stationary=args.stationary_start,
+                              vc_scale_sigma=None if scale is None else scale.sigma / scale.value,
+                              mount_sigma_deg=None if rotation is None else rotation.sigma)
 
 
 def _gyro_notes(say, cleaning) -> None:

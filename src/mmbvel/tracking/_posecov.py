@@ -29,7 +29,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["PoseNoise", "PoseCovariance"]
+__all__ = ["GYRO_BIAS_DRIFT", "MODEL_SCALE_SIGMA", "PoseNoise", "PoseCovariance"]
+
+#: a MEMS gyro's in-run bias drift (rad/s, about 6 deg/h), left after a stationary start measured its bias
+GYRO_BIAS_DRIFT = 3e-5
+#: the estimator's own scale error on a sensor that matches its model, added to a calibrated vc's
+MODEL_SCALE_SIGMA = 0.001
 
 
 @dataclass(frozen=True)
@@ -61,6 +66,52 @@ class PoseNoise:
     gyro_bias_sigma: float = 0.002
     scale_sigma: float = 0.003
     mount_sigma_deg: float = 0.1
+
+    @classmethod
+    def measured(cls, t_gyro=None, yaw_rate=None, *, start: float = 0.0, stationary: float = 0.0,
+                 vc_scale_sigma: float | None = None, mount_sigma_deg: float | None = None) -> "PoseNoise":
+        """The noise a run's own logs tell: the gyro's rate, and over a stationary start its noise and bias.
+
+        Parameters
+        ----------
+        t_gyro, yaw_rate : array_like, optional
+            The gyro log (s, rad/s) on the frames' clock; without one the
+            defaults stand.
+        start, stationary : float
+            The first frame's time and the seconds the vehicle stands still
+            from it: the samples then give the gyro's noise (their scatter)
+            and its bias's sigma (that noise over the root of their count,
+            with :data:`GYRO_BIAS_DRIFT` added); at least 10 samples.
+        vc_scale_sigma : float, optional
+            A calibrated vc's relative sigma: the scale sigma is it with the
+            estimator's own :data:`MODEL_SCALE_SIGMA`.
+        mount_sigma_deg : float, optional
+            A calibrated mount rotation's sigma, degrees.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> t = np.arange(0.0, 20.0, 0.01)
+        >>> rate = 0.002 + np.random.default_rng(0).normal(0.0, 0.001, t.size)
+        >>> n = PoseNoise.measured(t, rate, stationary=10.0, vc_scale_sigma=0.001)
+        >>> round(n.gyro_rate), round(n.gyro_noise, 4), round(n.gyro_bias_sigma, 6), round(n.scale_sigma, 5)
+        (100, 0.001, 4.3e-05, 0.00141)
+        """
+        kw = {}
+        if t_gyro is not None and yaw_rate is not None and len(t_gyro) >= 2:
+            t = np.asarray(t_gyro, dtype=float)
+            r = np.asarray(yaw_rate, dtype=float)
+            kw["gyro_rate"] = float(1.0 / np.median(np.diff(t)))
+            still = (t >= start) & (t <= start + stationary)
+            if stationary > 0 and still.sum() >= 10:
+                noise = float(np.std(r[still]))
+                kw["gyro_noise"] = noise
+                kw["gyro_bias_sigma"] = float(math.hypot(noise / math.sqrt(still.sum()), GYRO_BIAS_DRIFT))
+        if vc_scale_sigma is not None:
+            kw["scale_sigma"] = float(math.hypot(vc_scale_sigma, MODEL_SCALE_SIGMA))
+        if mount_sigma_deg is not None:
+            kw["mount_sigma_deg"] = float(mount_sigma_deg)
+        return cls(**kw)
 
     def __post_init__(self):
         for name in ("gyro_noise", "gyro_bias_sigma", "scale_sigma", "mount_sigma_deg"):
