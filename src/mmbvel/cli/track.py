@@ -367,13 +367,6 @@ def _gyro_notes(say, cleaning) -> None:
         say.note(f"{len(cleaning.dropped) - _MAX_FRAME_WARNINGS} further runs of dropped gyro samples")
 
 
-def _bridged_sigma(step):
-    """The yaw rate's uncertainty of a frame whose rate was bridged across a gyro gap (None: measured)."""
-    from ..tracking import bridged_yaw_rate_sigma
-
-    return None if step.gyro_gap is None else bridged_yaw_rate_sigma(step.gyro_gap, step.row.t)
-
-
 def _stopped_note(say, source) -> None:
     """The warning of a video that stopped before its header's frame count."""
     k = getattr(source, "stopped_at", None)
@@ -459,7 +452,7 @@ def _outputs(logs, live, bag, can_outs, tracker, *, mps: float, t_first: float) 
 
         outputs.append(view)
     if bag is not None:
-        outputs.append(lambda step: bag.write(step.row.t, step.row, mps=mps, yaw_rate_sigma=_bridged_sigma(step)))
+        outputs.append(lambda step: bag.write(step.row.t, step.row, mps=mps))  # the row holds its pose covariance
     for can_out in can_outs:
         if can_out is not None:
             outputs.append(lambda step, out=can_out: out.write(step.row.t - t_first, step.row, mps=mps))

@@ -58,7 +58,8 @@ class RosbagWriter:
     mount : (float, float, float)
         The sensor in ``frame_id``: x, y (m) and yaw (deg), for ``/tf_static``.
     gyro_sigma : float
-        The yaw rate's noise, rad/s: the heading's variance grows by
+        For rows without a pose covariance of their own (built by hand):
+        the yaw rate's noise, rad/s; the heading's variance grows by
         (gyro_sigma dt)^2 a step (more where :meth:`write` is given a
         larger ``yaw_rate_sigma``: a yaw rate bridged across a gap).
     overwrite : bool
@@ -205,9 +206,11 @@ class RosbagWriter:
         mps : float
             Metres per second of the run's speed unit.
         yaw_rate_sigma : float, optional
-            The yaw rate's uncertainty over the step (rad/s) when it exceeds
-            the gyro's noise: a rate bridged across a gyro gap
-            (:func:`mmbvel.tracking.bridged_yaw_rate_sigma`).
+            For a row without a pose covariance of its own: the yaw rate's
+            uncertainty over the step (rad/s) when it exceeds the gyro's
+            noise, a rate bridged across a gyro gap
+            (:func:`mmbvel.tracking.bridged_yaw_rate_sigma`). The tracker's
+            rows carry it in their covariance already.
 
         Notes
         -----
@@ -223,14 +226,6 @@ class RosbagWriter:
             self._tf_written = True
         dt = 0.0 if self._last_t is None else max(0.0, t - self._last_t)
         self._last_t = t
-        rate_var = self._gyro_var if yaw_rate_sigma is None else max(self._gyro_var, float(yaw_rate_sigma) ** 2)
-        self._pose_var[2] += rate_var * dt**2
-        if row.valid:
-            self._speed = math.hypot(row.u, row.v) * mps  # held through invalid rows, as the dead reckoning holds it
-        c, s = math.cos(row.heading), math.sin(row.heading)
-        across = (self._speed * dt) ** 2 * self._pose_var[2]
-        self._pose_var[0] += s * s * across
-        self._pose_var[1] += c * c * across
         twist = [0.0] * 42  # linear xyz, angular xyz, the 6 x 6 covariance (plain floats: cheaper than arrays here)
         if row.valid:
             u, v = row.u * mps, row.v * mps
@@ -242,24 +237,38 @@ class RosbagWriter:
             twist[7] = twist[12] = min(max((row.cov_uv or 0.0) * mps * mps, -lim), lim)
             twist[20] = twist[27] = twist[34] = twist[41] = UNMEASURED
             self._put_cdr("twist", t, self._fast["twist"].encode(t, twist))
-            # the pose's variance grows by the velocity's over the step, in the world frame
-            self._pose_var[0] += (c * c * su**2 + s * s * sv**2) * dt**2
-            self._pose_var[1] += (s * s * su**2 + c * c * sv**2) * dt**2
         else:
             for k in (6, 13, 20, 27, 34, 41):
                 twist[k] = UNMEASURED
         half = row.heading / 2
         pose = [float(row.x), float(row.y), 0.0, 0.0, 0.0, math.sin(half), math.cos(half)] + [0.0] * 36
-        pose[7], pose[14], pose[42] = self._pose_var  # x, y, heading; the covariance starts at 7
         own = (getattr(row, "sigma_x", None), getattr(row, "sigma_y", None), getattr(row, "cov_xy", None),
                getattr(row, "sigma_heading", None))
         if None not in own:  # the tracker's pose covariance
             pose[7], pose[14], pose[42] = own[0] ** 2 + 1e-9, own[1] ** 2 + 1e-9, own[3] ** 2 + 1e-9
             lim = 0.999 * own[0] * own[1]
             pose[8] = pose[13] = min(max(own[2], -lim), lim)
+        else:
+            pose[7], pose[14], pose[42] = self._simple_pose_var(dt, row, twist, mps, yaw_rate_sigma)
         pose[21] = pose[28] = pose[35] = UNMEASURED
         self._put_cdr("odom", t, self._fast["odom"].encode(t, pose + twist))
         self._put_cdr("diagnostics", t, self._diagnostic_cdr(t, row))
+
+    def _simple_pose_var(self, dt: float, row, twist, mps: float, yaw_rate_sigma) -> list:
+        """A hand-built row's pose variances (x, y, heading), grown by :meth:`write`'s simple model from the last."""
+        rate_var = self._gyro_var if yaw_rate_sigma is None else max(self._gyro_var, float(yaw_rate_sigma) ** 2)
+        var = self._pose_var
+        var[2] += rate_var * dt**2
+        if row.valid:
+            self._speed = math.hypot(row.u, row.v) * mps  # held through invalid rows, as the dead reckoning holds it
+        c, s = math.cos(row.heading), math.sin(row.heading)
+        across = (self._speed * dt) ** 2 * var[2]
+        var[0] += s * s * across
+        var[1] += c * c * across
+        if row.valid:  # the velocity's variance over the step, in the world frame
+            var[0] += (c * c * twist[6] + s * s * twist[13]) * dt**2
+            var[1] += (s * s * twist[6] + c * c * twist[13]) * dt**2
+        return var
 
     def close(self) -> None:
         """Close the bag (its metadata written); safe to call twice."""
