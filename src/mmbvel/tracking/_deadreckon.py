@@ -87,6 +87,11 @@ class Mount:
         mps_per_unit(self.speed_unit)  # a clear ValueError for an unknown unit
 
     @property
+    def turns_nothing(self) -> bool:
+        """The default mount's axes (no rotation, no mirror): M = I, image velocity is body velocity."""
+        return self.rotation_deg == 0.0 and not self.mirror
+
+    @property
     def matrix(self) -> np.ndarray:
         """The 2 x 2 matrix M taking (u_img, v_img) to the camera's (forward, left) velocity."""
         a = math.radians(self.rotation_deg)
@@ -110,7 +115,7 @@ class Mount:
         u_cg, v_cg : float or ndarray
             In the same unit as the input.
         """
-        if self.rotation_deg == 0.0 and not self.mirror:
+        if self.turns_nothing:
             u_cam, v_cam = u_img, v_img  # the default mount: no mixing of u and v (nor of a missing one)
         else:
             (a, b), (c, d) = self.matrix
@@ -124,7 +129,7 @@ class Mount:
 
     def covariance(self, sigma_u: float, sigma_v: float) -> np.ndarray:
         """Covariance of the body velocity, ``M diag(sigma_u^2, sigma_v^2) M^T`` (gyro noise neglected)."""
-        if self.rotation_deg == 0.0 and not self.mirror:  # the default mount: M = I
+        if self.turns_nothing:
             return np.array([[sigma_u * sigma_u, 0.0], [0.0, sigma_v * sigma_v]])
         M = self.matrix
         return M @ np.diag([sigma_u * sigma_u, sigma_v * sigma_v]) @ M.T
