@@ -80,6 +80,7 @@ import numpy as np
 __all__ = [
     "Trajectory",
     "body_to_world",
+    "body_to_world_covariance",
     "camera_position",
     "camera_velocity",
     "cg_velocity",
@@ -300,6 +301,30 @@ def body_to_world(u, v, heading):
     """
     c, s = _cos_sin(heading)
     return u * c - v * s, u * s + v * c
+
+
+def body_to_world_covariance(var_u, var_v, cov_uv, heading):
+    """The covariance of a body-frame velocity (or position error) in the world frame, ``R(psi) S R(psi)^T``.
+
+    The rotation of :func:`body_to_world` applied to a 2 x 2 covariance
+    ``S = [[var_u, cov_uv], [cov_uv, var_v]]``.
+
+    Returns
+    -------
+    xx, yy, xy : float or ndarray
+        The world-frame variances and covariance.
+
+    Examples
+    --------
+    >>> xx, yy, xy = body_to_world_covariance(4.0, 1.0, 0.0, math.pi / 2)
+    >>> round(xx, 12), round(yy, 12), round(xy, 12)
+    (1.0, 4.0, 0.0)
+    """
+    c, s = _cos_sin(heading)
+    xx = c * c * var_u - 2 * c * s * cov_uv + s * s * var_v
+    yy = s * s * var_u + 2 * c * s * cov_uv + c * c * var_v
+    xy = c * s * (var_u - var_v) + (c * c - s * s) * cov_uv
+    return xx, yy, xy
 
 
 def integrate_path(t, u, v, heading, *, x0: float = 0.0, y0: float = 0.0):

@@ -13,7 +13,10 @@ import math
 
 import numpy as np
 
-__all__ = ["SPEED_BANDS_KMH", "velocity_errors", "position_errors", "align_start", "truth_at"]
+from ..kinematics import body_to_world_covariance
+
+__all__ = ["SPEED_BANDS_KMH", "COVERAGE_LEVELS", "GAUSSIAN_ELLIPSE_2SIGMA", "GAUSSIAN_MEDIAN_RATIO", "velocity_errors",
+           "position_errors", "align_start", "truth_at", "sigma_coverage", "nis_consistency", "pose_coverage"]
 
 #: speed bands of the paper's Table IV, km/h; faster frames form one open band
 SPEED_BANDS_KMH = ((0.0, 20.0), (20.0, 40.0), (40.0, 60.0), (60.0, 80.0), (80.0, 100.0))
@@ -479,12 +482,7 @@ def pose_coverage(ex, ey, sigma_x, sigma_y, cov_xy=None, *, rotation: float = 0.
     cxy = np.zeros_like(sx) if cov_xy is None else np.asarray(cov_xy, dtype=float).ravel()
     if not (ex.shape == ey.shape == sx.shape == sy.shape == cxy.shape):
         raise ValueError("ex, ey, sigma_x, sigma_y and cov_xy must have one length")
-    c, s = math.cos(rotation), math.sin(rotation)
-    a, d, b = sx * sx, sy * sy, cxy
-    # R S R^T for the rotation
-    a2 = c * c * a - 2 * c * s * b + s * s * d
-    d2 = s * s * a + 2 * c * s * b + c * c * d
-    b2 = c * s * (a - d) + (c * c - s * s) * b
+    a2, d2, b2 = body_to_world_covariance(sx * sx, sy * sy, cxy, float(rotation))  # R S R^T for the rotation
     det = a2 * d2 - b2 * b2
     keep = np.isfinite(ex) & np.isfinite(ey) & np.isfinite(det) & (det > 0) & (a2 > 0)
     m2 = (d2 * ex * ex - 2 * b2 * ex * ey + a2 * ey * ey)[keep] / det[keep]

@@ -29,6 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..kinematics import body_to_world, body_to_world_covariance
+
 __all__ = ["GYRO_BIAS_DRIFT", "MODEL_SCALE_SIGMA", "PoseNoise", "PoseCovariance"]
 
 #: a MEMS gyro's in-run bias drift (rad/s, about 6 deg/h), left after a stationary start measured its bias
@@ -180,8 +182,7 @@ class PoseCovariance:
         """
         if not dt > 0:
             return
-        c, s = math.cos(heading), math.sin(heading)
-        wx, wy = c * u - s * v, s * u + c * v  # R(psi) (u, v)
+        wx, wy = body_to_world(u, v, heading)  # R(psi) (u, v)
         jx, jy = -wy, wx  # R(psi) J (u, v)
         A = np.zeros((6, 6))
         A[0, 2] = A[0, 5] = jx
@@ -190,11 +191,7 @@ class PoseCovariance:
         A[2, 3] = 1.0
         F = np.eye(6) + A * dt + (A @ A) * (0.5 * dt * dt)
         P = F @ self.P @ F.T
-        var_u, var_v, cov_uv = velocity_cov
-        # the velocity's error in the world frame, R(psi) S R(psi)^T
-        sxx = c * c * var_u - 2 * c * s * cov_uv + s * s * var_v
-        syy = s * s * var_u + 2 * c * s * cov_uv + c * c * var_v
-        sxy = c * s * (var_u - var_v) + (c * c - s * s) * cov_uv
+        sxx, syy, sxy = body_to_world_covariance(*velocity_cov, heading)  # the velocity's error in the world frame
         self._gap = 0 if measured else self._gap + 1
         k = 2 * self._gap - 1 if self._gap else 1  # gap^2 - (gap - 1)^2: a held error grows as the gap squared
         d2 = dt * dt * k
