@@ -224,14 +224,12 @@ def _stats(rows):
         ev_std=float(ev.std()),
         eu_max=float(eu.max()),
         slip_deg=float(slip[moving].mean()) if moving.any() else nan,
-        cover_u=float(np.mean(eu <= 2 * su)),
-        cover_v=float(np.mean(ev <= 2 * sv)),
         sigma_u_pct=float(np.median(su[moving] / ut[moving] * 100)) if moving.any() else nan,
     )
     for axis, e, sg in (("u", eu, su), ("v", ev, sv)):
         c = sigma_coverage(e, sg)
-        out.update({f"cover1_{axis}": c["within"][1.0], f"cover3_{axis}": c["within"][3.0],
-                    f"ratio_{axis}": c["median_ratio"]})
+        out.update({f"cover1_{axis}": c["within"][1.0], f"cover_{axis}": c["within"][2.0],
+                    f"cover3_{axis}": c["within"][3.0], f"ratio_{axis}": c["median_ratio"]})
     return out
 
 
