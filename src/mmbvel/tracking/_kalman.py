@@ -395,11 +395,8 @@ class VelocityFilter:
 
     def _predicted(self, dt: float):
         """The state and covariance predicted dt seconds ahead, and the process noise used."""
-        if self.model == "random-walk":
-            Q = self.process_noise(dt)
-            return self.x.copy(), self.P + Q, Q
-        F, Q = self._transition(dt)
-        return F @ self.x, F @ self.P @ F.T + Q, Q
+        F, Q = (None, self.process_noise(dt)) if self.model == "random-walk" else self._transition(dt)
+        return (*kf_predict(self.x, self.P, Q, F), Q)
 
     def predict(self, t: float) -> None:
         """Propagate the state to time t (no-op before the first measurement or for t <= the state's time)."""
