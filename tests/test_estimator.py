@@ -537,42 +537,6 @@ def test_a_stream_skips_the_ridge_stage_while_its_fit_settles_and_runs_it_every_
         assert not r.valid and r.error
 
 
-def test_a_calibrated_cams_stream_skips_the_phase_search_on_most_frames(textures):
-    """stroke='cam' with a known turn share: on a stream most frames are fitted from the last frame's V, phase and
-    share (n_points (0, 0)), without the candidates' search, even as the unlocked stroke's phase drifts, and read
-    what a fresh Estimator reads; without a share the triangle competes on every frame, so nothing is tracked."""
-    from mmbvel.sim import MotionState, SensorConfig, render_frame
-
-    tex = textures["polyhaven_asphalt_02"]
-    rng = np.random.default_rng(12)
-    frames, speeds = [], []
-    for j in range(10):
-        # the stroke not locked to the frames: its phase drifts by 0.07 periods a frame
-        sensor = SensorConfig(vc=25.0, noise_sigma=3.0, profile="cam", turn_fraction=0.12,
-                              phase=(0.2 + 0.07 * j) % 1.0).with_half_stroke(38.0)
-        u = 55.0 + 0.3 * j
-        frames.append(render_frame(tex, sensor, MotionState(u=u, v=-1.5, origin=(41.0 * j, 3.0 * j)), rng=rng))
-        speeds.append(u)
-    stream = Estimator(25.0, stroke="cam", turn_share=0.12)
-    tracked, diffs = [], []
-    for frame, u in zip(frames, speeds):
-        r = stream.estimate(frame)
-        fresh = Estimator(25.0, stroke="cam", turn_share=0.12).estimate(frame)
-        assert r.valid and fresh.valid, (r.error, fresh.error)
-        tracked.append(r.n_points == (0, 0))
-        assert abs(r.u - u) < 3 * r.sigma_u and abs(r.v + 1.5) < 3 * r.sigma_v
-        # (the fresh fit searches the phase, which has moved on since the last full frame)
-        diffs.append(abs(r.u - fresh.u) / fresh.sigma_u)
-        assert diffs[-1] < 2.0
-        # (a tracked frame's sigma holds the last full frame's spread over the phase candidates, which varies
-        # from frame to frame: 0.6-1.6 x a fresh fit's here)
-        assert 0.5 < r.sigma_u / fresh.sigma_u < 2.0
-    assert not tracked[0] and sum(tracked) >= 6
-    assert np.mean(diffs) < 1.0
-    unknown = Estimator(25.0, stroke="cam")
-    assert not any(unknown.estimate(f).n_points == (0, 0) for f in frames[:4])
-
-
 def test_a_frame_seen_alone_is_fitted_close_to_its_optimum(textures):
     """Fisher scoring converges linearly here, so a fit without a previous frame takes two more steps: it
     lands nearer the fit run to convergence (8 steps) than two steps do, within a fraction of sigma."""

@@ -98,3 +98,20 @@ def test_the_profiles_radial_groups(locked_frames):
     assert four.error is None and four.turn_share != eight.turn_share
     with pytest.raises(ValueError, match="groups"):
         turn_share_from_frames(frames, VC, locked=True, shares=shares, groups=0)
+
+
+def test_next_to_zero_the_peak_is_a_parabola_in_the_shares_square():
+    """Next to 0 a turn moves the model as the share's square: a deviance that is a parabola in s^2 (peaking at
+    0.05) is read at its peak, where the vertex of the parabola in s would read 0.03."""
+    from mmbvel.estimator._share_profile import _peak
+
+    shares = np.array([0.0, 0.05, 0.1, 0.15])
+    rng = np.random.default_rng(0)
+    dev = -1e6 * (shares**2 - 0.05**2) ** 2 + rng.normal(0.0, 1e-3, (30, 4))  # 30 frames, nearly the same
+    share, sigma, j = _peak(shares, dev, dev.sum(axis=0), 1, scale=1.0)
+    assert j == 1 and share == pytest.approx(0.05, abs=1e-3) and math.isfinite(sigma)
+    a, b, _ = np.polyfit(shares[:3], dev.sum(axis=0)[:3], 2)
+    assert -b / (2 * a) == pytest.approx(0.03, abs=2e-3)  # what the parabola in s says
+    # away from 0 the parabola stays one in s: a deviance quadratic in s about 0.15 is read there
+    dev = -1e4 * (shares - 0.12) ** 2 * np.ones((30, 1))
+    assert _peak(shares, dev, dev.sum(axis=0), 2, scale=1.0)[0] == pytest.approx(0.12, abs=1e-6)

@@ -78,7 +78,7 @@ def stroke_name(kw) -> str:
 STROKE_HELP = ("stroke the spectral-fit model assumes: triangle (default); cam (a cam's rounded turns and a stroke "
                "not locked to the exposure: the turn share and the phase fitted per frame, about 11 x slower on a "
                "frame seen alone); cam:SHARE (the same with the cam's turn share known, e.g. cam:0.12: more precise, "
-               "about 7 x slower on a frame seen alone, less on a stream, whose frames mostly keep the last phase); "
+               "about 7 x slower on a frame seen alone; a stream learns how its phase drifts and then fits most frames at the phase it predicts, without the search); "
                "or a turn share alone (e.g. 0.1: a cam whose stroke is locked to the exposure, about 3 x slower)")
 
 
@@ -98,6 +98,15 @@ def learnt_share_line(learnt) -> str:
            "not in use: the triangle stands (the share is not clear of 0, or its sigma is still too wide)")
     return (f"stroke learnt from the frames: turn share {learnt.turn_share:.3f} +- {learnt.sigma:.3f} over "
             f"{learnt.frames} scored frames ({use})")
+
+
+def phase_drift_line(drift) -> str:
+    """The summary's line on an unlocked cam's phase drift a stream learnt (``Estimator.phase_drift``)."""
+    if not drift.learnt:
+        return (f"stroke phase: its drift not learnt ({len(drift.picks)} phase picks; every frame searched its "
+                "phase)")
+    return (f"stroke phase: drifts {drift.delta:.4f} periods a frame against the exposure (learnt from the frames; "
+            f"the frames are fitted at the phase it predicts, +- {drift.sigma(drift.k_ref):.3f})")
 
 
 def jsonable(x, *, skip=()):

@@ -6,7 +6,7 @@ import json
 import math
 import sys
 
-from ._common import learnt_share_line, rounded_turn_warning
+from ._common import learnt_share_line, phase_drift_line, rounded_turn_warning
 from ._sensor import add_sensor_options, apply_sensor
 
 _HELP = """\
@@ -112,6 +112,8 @@ def run(args) -> int:
         print(f"mmbvel estimate: warning: {rounded_turn_warning(check, 'estimate')}", file=sys.stderr)
     if learnt is not None and learnt.frames:
         print(f"mmbvel estimate: note: {learnt_share_line(learnt)}", file=sys.stderr)
+    if est.phase_drift is not None and args.sequence:
+        print(f"mmbvel estimate: note: {phase_drift_line(est.phase_drift)}", file=sys.stderr)
     return status
 
 

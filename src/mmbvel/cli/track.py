@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 from ..units import SPEED_UNITS
-from ._common import learnt_share_line, positive_float, progress, rounded_turn_warning
+from ._common import learnt_share_line, phase_drift_line, positive_float, progress, rounded_turn_warning
 from ._serve import add_serve_options
 from ._sensor import add_sensor_options, apply_sensor
 
@@ -714,6 +714,8 @@ def _stroke_lines(tracker, *, live: bool = False) -> list:
         lines.append(f"stroke check: mean turn score {check.mean_z:.2f} over {check.checks} checks ({verdict})")
     if learnt is not None:
         lines.append(learnt_share_line(learnt))
+    if tracker.estimator.phase_drift is not None:
+        lines.append(phase_drift_line(tracker.estimator.phase_drift))
     return lines
 
 

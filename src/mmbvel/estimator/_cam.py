@@ -19,7 +19,15 @@ import numpy as np
 from . import _model as M
 from ._config import CamConfig
 
-__all__ = ["StrokeChoice", "StrokeProfile", "choose_stroke", "cam_candidates", "canonical_phase", "stroke_profile"]
+__all__ = [
+    "StrokeChoice",
+    "StrokeProfile",
+    "best_phase",
+    "choose_stroke",
+    "cam_candidates",
+    "canonical_phase",
+    "stroke_profile",
+]
 
 
 class StrokeChoice(NamedTuple):
@@ -159,7 +167,8 @@ def cam_candidates(samples, uvh, deviance: float, turn, fit_model: Callable, cfg
 
 
 def stroke_profile(samples, uvh, deviance: float, shares, unlocked: bool, fit_model: Callable, cfg: CamConfig, *,
-                   iterations: int = 3, phase_step: float = 1.0 / 32) -> StrokeProfile | None:
+                   iterations: int = 3, phase_step: float = 1.0 / 32, scan: Callable | None = None
+                   ) -> StrokeProfile | None:
     """One frame's cam models of turn share ``shares`` (increasing) fitted to the same ``samples``.
 
     ``uvh`` and ``deviance`` are the triangle's coarse fit; ``fit_model(samples,
@@ -181,7 +190,9 @@ def stroke_profile(samples, uvh, deviance: float, shares, unlocked: bool, fit_mo
     An unlocked cam's phase is profiled out at each share: the phase search of
     :func:`cam_candidates` at the first share, then at every share three
     phases ``phase_step`` apart about its neighbour's, the parabola's vertex
-    fitted too when it lies between them; the best is the share's.
+    fitted too when it lies between them; the best is the share's. With
+    ``scan(pieces, (U, V, H))`` (:meth:`~mmbvel.estimator._fit.SpectralFit.ray_start`)
+    an unlocked cam's first share also tries the best H along its fit's ray.
     """
     shares = [float(s) for s in shares]
     k0 = int(np.argmin(np.abs(np.asarray(shares) - cfg.turn_first)))
@@ -198,10 +209,16 @@ def stroke_profile(samples, uvh, deviance: float, shares, unlocked: bool, fit_mo
     for k, prev in order:
         if unlocked:
             phase, start = (phase0, start0) if prev is None else state[prev]
-            f, phase = _best_phase(samples, shares[k], phase, start, fit_model, cfg, iterations, phase_step)
+            f, phase = best_phase(samples, shares[k], phase, start, fit_model, cfg, iterations, phase_step)
             if prev is None and _holds(f):  # (the phase search's fits stop short, and with coarser turns)
-                f, phase = _best_phase(samples, shares[k], phase, (f.U, f.V, f.H), fit_model, cfg, iterations,
-                                       phase_step)
+                f, phase = best_phase(samples, shares[k], phase, (f.U, f.V, f.H), fit_model, cfg, iterations,
+                                      phase_step)
+                start = None if scan is None or not _holds(f) else scan(
+                    M.stroke_pieces(phase, shares[k], n_turn=cfg.model_pieces), (f.U, f.V, f.H))
+                if start is not None:  # a split segment's ripple in H: the search's H may sit on a side peak
+                    g, g_phase = best_phase(samples, shares[k], phase, start, fit_model, cfg, iterations, phase_step)
+                    if _holds(g) and g.deviance > f.deviance:
+                        f, phase = g, g_phase
         elif prev is None:
             pieces = M.stroke_pieces(0.0, shares[k], n_turn=cfg.model_pieces)
             f = fit_model(samples, pieces, uvh, cfg.h_steps, iterations)
@@ -228,7 +245,7 @@ def _holds(f) -> bool:
     return math.isfinite(f.deviance) and math.isfinite(f.U) and math.isfinite(f.V) and f.H > 1.0
 
 
-def _best_phase(samples, share: float, phase: float, start, fit_model: Callable, cfg: CamConfig, iterations: int,
+def best_phase(samples, share: float, phase: float, start, fit_model: Callable, cfg: CamConfig, iterations: int,
                 step: float):
     """The fit of an unlocked cam of turn ``share`` at its best phase near ``phase``: ``(fit, phase)``.
 

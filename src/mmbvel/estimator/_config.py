@@ -34,6 +34,7 @@ __all__ = [
     "StreamConfig",
     "TurnCheckConfig",
     "LearnConfig",
+    "PhaseConfig",
     "EstimatorConfig",
     "config_context",
     "default_config",
@@ -317,6 +318,22 @@ class CamConfig:
         The sigma scale of an unlocked cam's fit, in place of
         :attr:`FitConfig.sigma_scale` (the candidates' remaining misfit adds
         to the error; their spread is added too). Default 1.9.
+    h_scan : float
+        An unlocked cam's fitted V is then scanned along its ray (U / H and
+        V / H kept) for H within this share of the fitted one, in steps of
+        ``h_scan_step``, and fitted again from the best when that is not
+        the fit's own H. A stroke whose exposure starts mid-segment splits
+        that segment in two, and the two halves' fringes make the likelihood
+        ripple in H: a peak at the true half-stroke some 3 % wide, lower
+        ones beside it, where a fit started 40 % away stops. 0 turns it
+        off. Default 0.25.
+    h_scan_step : float
+        See ``h_scan``. Default 0.02.
+    phase_polish : float
+        An unlocked cam's picked phase is then fitted finely: at this many
+        periods each side of it and the parabola's vertex, with the model's
+        turns (``model_pieces``) on the fine fit's samples. 0 turns it off.
+        Default 1/32.
     fallback_z : float or None
         A frame fitted with the triangle (the default stroke) whose score
         test for rounded turns exceeds this is fitted again as an unlocked
@@ -334,6 +351,9 @@ class CamConfig:
     search_pieces: int = 3
     model_pieces: int = 12
     sigma_scale: float = 1.9
+    h_scan: float = 0.25
+    h_scan_step: float = 0.02
+    phase_polish: float = 1.0 / 32
     fallback_z: float | None = 3.0
 
     def __post_init__(self):
@@ -483,6 +503,71 @@ class LearnConfig:
 
 
 @dataclass(frozen=True)
+class PhaseConfig:
+    """A stream's learning of an unlocked cam's phase drift (:mod:`mmbvel.estimator._phase`).
+
+    Only a cam of known turn share (``stroke="cam", turn_share=...``) learns
+    it.
+
+    Attributes
+    ----------
+    min_frames : int
+        Phase picks (every frame's, while learning) before the drift is
+        fitted. Default 24.
+    inlier : float
+        A pick within this many periods of the drift's prediction is one
+        of it. Default 0.1 (a pick's own scatter is about 0.05).
+    min_inliers : float
+        The share of the picks that must be inliers for the drift to be
+        learnt. Default 0.7.
+    max_rms : float
+        ...and their root-mean-square distance at most this. Default 0.06.
+    pick_sigma : float
+        A pick's standard error (periods), for the filter. Default 0.05.
+    check_sigma : float
+        Once learnt, a full-path frame searches its phase again when the
+        prediction's sigma exceeds this... Default 0.015.
+    check_every : int
+        ...or when this many full-path frames have passed since the last
+        check. Default 4: with ``StreamConfig.track_full_every`` 8, one frame
+        in 32.
+    phase_walk, drift_walk : float
+        The random walk a frame of the phase (periods) and of the drift
+        (periods a frame), the filter's process noise. Defaults 0.002 and
+        1e-5.
+    edge : float
+        A check predicted within this of the fold (0.25 or 0.75) is not
+        taken in: a pick there is pulled inward. Default 0.05.
+    lost : float
+        A check further than this from the prediction (or 3 of its sigmas)
+        is a miss. Default 0.15.
+    misses : int
+        ...and this many in a row start the learning afresh. Default 3.
+    """
+
+    min_frames: int = 24
+    inlier: float = 0.1
+    min_inliers: float = 0.7
+    max_rms: float = 0.06
+    pick_sigma: float = 0.05
+    check_sigma: float = 0.015
+    check_every: int = 4
+    phase_walk: float = 0.002
+    drift_walk: float = 1e-5
+    edge: float = 0.05
+    lost: float = 0.15
+    misses: int = 3
+
+    def __post_init__(self):
+        _positive_int("PhaseConfig", min_frames=self.min_frames, check_every=self.check_every, misses=self.misses)
+        if not (self.min_frames >= 3 and 0 < self.inlier < 0.25 and 0 < self.min_inliers <= 1 and self.max_rms > 0
+                and self.pick_sigma > 0 and self.check_sigma > 0 and self.phase_walk >= 0 and self.drift_walk >= 0
+                and 0 <= self.edge < 0.25 and 0 < self.lost < 0.25):
+            raise ValueError("PhaseConfig: need min_frames >= 3, 0 < inlier < 0.25, 0 < min_inliers <= 1, max_rms, "
+                             "pick_sigma and check_sigma > 0, phase_walk and drift_walk >= 0, 0 < lost < 0.25")
+
+
+@dataclass(frozen=True)
 class EstimatorConfig:
     """Every tunable of the :class:`~mmbvel.Estimator`, one group a stage.
 
@@ -495,6 +580,7 @@ class EstimatorConfig:
     stream : StreamConfig
     turn_check : TurnCheckConfig
     learn : LearnConfig
+    phase : PhaseConfig
     """
 
     front_end: FrontEndConfig = field(default_factory=FrontEndConfig)
@@ -504,6 +590,7 @@ class EstimatorConfig:
     stream: StreamConfig = field(default_factory=StreamConfig)
     turn_check: TurnCheckConfig = field(default_factory=TurnCheckConfig)
     learn: LearnConfig = field(default_factory=LearnConfig)
+    phase: PhaseConfig = field(default_factory=PhaseConfig)
 
 
 _DEFAULT: ContextVar[EstimatorConfig] = ContextVar("mmbvel_estimator_config", default=EstimatorConfig())

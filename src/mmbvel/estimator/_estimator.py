@@ -16,6 +16,7 @@ The methods are in :mod:`mmbvel.estimator._methods`, the tunables in
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Literal
 
 from ..units import mps_per_unit
@@ -25,6 +26,7 @@ from ._fit import FitOutcome, SpectralFit
 from ._frontend import FrontEnd, Spectrum, blocky_crawl
 from ._learn import LearntShare, ShareLearner
 from ._methods import DEFAULT_METHOD, METHODS, MethodName, get_method
+from ._phase import PhaseDrift
 from ._result import EstimateResult, TurnCheck
 from ._ridge import RidgeStage
 from ._stream import StreamState, TurnChecks, tracked_fit
@@ -211,7 +213,10 @@ class Estimator:
         self.fit_stage = SpectralFit(stroke_model, config) if spec.model_fit else None
         # the triangle's frames that ask for rounded turns are fitted again as an unlocked cam
         fallback = spec.model_fit and stroke is None and turn_share is None and config.cam.fallback_z is not None
-        self._cam_stage = SpectralFit(UnlockedCam(), config) if fallback else None
+        # (a quick one: without the scan of H and the phase's polish, which cost a third more on its frames and
+        # move the default's mechanism scenario by under 0.01 km/h)
+        quick = replace(config, cam=replace(config.cam, h_scan=0.0, phase_polish=0.0))
+        self._cam_stage = SpectralFit(UnlockedCam(), quick) if fallback else None
         self.stream = StreamState()
         self._spec = spec
         self._turn_checks = TurnChecks(config.turn_check)
@@ -220,6 +225,10 @@ class Estimator:
                              f"locked cam), not method {method!r} with stroke {stroke_model!r}")
         self._first_stroke = stroke_model
         self._learner = self._new_learner() if learn_stroke else None
+        # an unlocked cam of known share learns its phase's drift over the stream
+        drifts = spec.model_fit and stroke_model.unlocked and stroke_model.turn_share is not None
+        self._phase = PhaseDrift(config.phase) if drifts else None
+        self._frame = 0  # frames seen (the cam turns on between them, valid or not)
 
     # ---------------------------------------------------------------- state
     @property
@@ -267,6 +276,8 @@ class Estimator:
         """Forget the previous frame (the constrained methods start afresh, spectral-fit searches for H)."""
         self.stream.forget()
         self.front_end.recheck_compression()
+        if self._phase is not None:
+            self._phase.restart()
 
     @property
     def turn_check(self) -> TurnCheck:
@@ -318,18 +329,34 @@ class Estimator:
         with one_blas_thread():  # the fit's many small products: see mmbvel.estimator._threads
             return self._estimate(frame)
 
+    @property
+    def phase_drift(self) -> PhaseDrift | None:
+        """An unlocked cam's phase drift as the stream has learnt it (:class:`~mmbvel.estimator._phase.PhaseDrift`:
+        ``learnt``, ``delta`` in periods a frame), or None for any other stroke."""
+        return self._phase
+
     def _estimate(self, frame) -> EstimateResult:
         """:meth:`estimate`'s work."""
+        self._frame += 1
         spectrum = self.front_end.spectrum(frame)
         if spectrum.invalid is not None:
             return EstimateResult.invalid(spectrum.invalid, self.method)
         if spectrum.new_shape:
             self._new_shape()
-        # spectral-fit on a stream: most frames are fitted from the last frame's V
-        outcome = self._tracked(spectrum) if self.stream.track is not None else None
+        # spectral-fit on a stream: most frames are fitted from the last frame's V (an unlocked cam once it
+        # knows its phase's drift: till then each frame searches its phase)
+        phase = None if self._phase is None else self._phase.predict(self._frame)
+        learning = self._phase is not None and phase is None
+        track = self.stream.track
+        outcome = self._tracked(spectrum, phase) if track is not None and not learning else None
         if outcome is None:
             self.stream.track = None  # the full path, which may start tracking again
-            outcome = self._full_path(spectrum)
+            outcome = self._full_path(spectrum, phase)
+            if learning and not outcome.result.valid and track is not None and self.stream.track_left > 0:
+                # a frame the full path refuses (ambiguous ridges, mostly) is fitted from the last frame's V and
+                # phase, as the stream does once the drift is learnt
+                self.stream.track = track
+                outcome = self._tracked(spectrum) or outcome
         result = outcome.result
         if result.valid and outcome.crawl and self._spec.seeded:
             # a standstill or a crawl lives on the omega_x axis, where a JPEG's 8 x 8 block grid puts its
@@ -370,13 +397,24 @@ class Estimator:
             return self.fit_stage.stroke_profile(ridges, spectrum.P, spectrum.band, self.vc, shares,
                                                  unlocked=not locked, sample_step=sample_step)
 
-    def _full_path(self, spectrum: Spectrum):
-        """The ridge stage, then (spectral-fit) the model fit: a ridge stage's or a fit's outcome."""
+    def _full_path(self, spectrum: Spectrum, phase: float | None = None):
+        """The ridge stage, then (spectral-fit) the model fit: a ridge stage's or a fit's outcome.
+
+        ``phase``: an unlocked cam's phase predicted by its drift, taken
+        unless this frame searches it again (:meth:`PhaseDrift.search_due`).
+        """
         st = self.stream
         ridges = self.ridge_stage.run(spectrum.P, spectrum.band, self.vc, st.previous, st.sigma_gamma)
         if self.fit_stage is None or not ridges.result.valid:
             return ridges
-        outcome = self.fit_stage.fit(ridges, spectrum.P, spectrum.band, self.vc, st.half_stroke)
+        outcome = self.fit_stage.fit(ridges, spectrum.P, spectrum.band, self.vc, st.half_stroke, phase)
+        searched = outcome if phase is None else None
+        if phase is not None and self._phase.search_due(self._frame):
+            # the check of the drift: the phase searched as well (its fit may miss the sensor's H, so the
+            # estimate stays the predicted phase's)
+            searched = self.fit_stage.fit(ridges, spectrum.P, spectrum.band, self.vc, st.half_stroke)
+        if searched is not None and searched.pick is not None and self._phase is not None:
+            self._phase.add(self._frame, searched.pick[0])
         fallback = self._cam_stage is not None and self._learner is None
         z = self._check_turns(outcome, always=fallback)
         if fallback and z is not None and z > self.config.cam.fallback_z:
@@ -386,9 +424,10 @@ class Estimator:
         st.keep(outcome, self.config.stream.track_full_every - 1)
         return outcome
 
-    def _tracked(self, spectrum: Spectrum) -> FitOutcome | None:
-        """A frame fitted from the last frame's V, or None (the full path decides)."""
-        outcome = tracked_fit(self.fit_stage, self.stream, spectrum, self.vc, self.config)
+    def _tracked(self, spectrum: Spectrum, phase: float | None = None) -> FitOutcome | None:
+        """A frame fitted from the last frame's V (an unlocked cam's at ``phase``), or None (the full path decides)."""
+        pieces = None if phase is None else self.fit_stage.phase_pieces(phase)
+        outcome = tracked_fit(self.fit_stage, self.stream, spectrum, self.vc, self.config, pieces)
         if outcome is not None:
             self.stream.keep(outcome)
             self._check_turns(outcome)
@@ -426,6 +465,8 @@ class Estimator:
         """Frames of a new size (a new sensor, perhaps): the stream's fits and checks start afresh."""
         self.stream.new_sensor()
         self._turn_checks.restart()
+        if self._phase is not None:
+            self._phase.restart()
         if self._learner is not None:
             self._learner = self._new_learner()
             self._use_stroke(self._first_stroke)

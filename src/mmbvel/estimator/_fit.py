@@ -30,6 +30,7 @@ from . import _spectrum as S
 from ._cam import (
     StrokeChoice,
     StrokeProfile,
+    best_phase,
     cam_candidates,
     choose_stroke,
     stroke_profile,
@@ -98,6 +99,9 @@ class FitOutcome(NamedTuple):
         A fit the stream's check for rounded turns may test.
     track : Track or None
         What the next frames may start from, skipping the ridge stage.
+    pick : (float, float) or None
+        An unlocked cam's ``(phase, turn share)`` found by its search on this
+        frame (None: no search, or the triangle stood).
     """
 
     result: EstimateResult
@@ -106,6 +110,7 @@ class FitOutcome(NamedTuple):
     half_stroke: float | None = None
     turn_samples: tuple | None = None
     track: Track | None = None
+    pick: tuple | None = None
 
 
 def _line_distance(kx, ky, theta: float):
@@ -258,10 +263,14 @@ class SpectralFit:
         self._blur = _cubature(tuple(shape), tuple(kernel_widths))
 
     # ------------------------------------------------------------------ the full path
-    def fit(self, ridges, P: np.ndarray, band: Band, vc: float, h_prev: float | None) -> FitOutcome:
+    def fit(self, ridges, P: np.ndarray, band: Band, vc: float, h_prev: float | None,
+            phase: float | None = None) -> FitOutcome:
         """Maximum-likelihood fit of the V-PSF's power spectrum near both ridges of ``ridges`` (a ridge stage's outcome).
 
-        ``h_prev`` is the last frame's half-stroke (px) on a stream. A fit
+        ``h_prev`` is the last frame's half-stroke (px) on a stream;
+        ``phase`` an unlocked cam's phase when the stream knows it (its
+        drift learnt, :mod:`~mmbvel.estimator._phase`): the frame is then
+        fitted as a cam of that phase and the turn share, with no search. A fit
         that fails, strays from its seed, or gives a flat V with a tiny
         half-stroke makes the frame invalid (crawls keep the ridge stage's
         standstill result).
@@ -278,10 +287,11 @@ class SpectralFit:
         else:
             r0 = None
         found = None
-        if r0 is None and h_prev is not None and not self.stroke.unlocked:
-            found = self._warm_fit(r, P, band, med, lines, vc, h_prev)
+        pieces = None if phase is None else self.phase_pieces(phase)
+        if r0 is None and h_prev is not None and (not self.stroke.unlocked or pieces is not None):
+            found = self._warm_fit(r, P, band, med, lines, vc, h_prev, pieces)
         if found is None:
-            found = self._search_fit(r, P, band, med, lines, vc)
+            found = self._search_fit(r, P, band, med, lines, vc, pieces, h_prev)
             if found is None:
                 return kept if r0 is not None else self._invalid(kept, "the V model did not converge")
         fit, samples, choice = found
@@ -312,7 +322,9 @@ class SpectralFit:
         cfg = self.config
         U, V, H = fit.U, fit.V, fit.H
         u, v = vc * abs(U) / H, vc * V / H
-        su, sv = self.sigmas(fit, vc, choice.variance)
+        # an unlocked cam fitted at the phase the stream predicts (no pick: no search)
+        known_phase = self.stroke.unlocked and choice.pick is None and choice.pieces is not None
+        su, sv = self.sigmas(fit, vc, choice.variance, searched=not known_phase)
         half_stroke = turn = None
         if from_crawl or ridges.crawl:
             # Crawling, the ridges overlap: v then shows only in how far apart they lean (which
@@ -331,27 +343,34 @@ class SpectralFit:
                 f"{devn:.2f} a sample)", r.method), ridges.sigma_gamma, ridges.crawl, half_stroke)
         geometry, sigma_gamma = self.geometry(U, V, H, u, su)
         # a cam with a calibrated share keeps its pick; without one, the triangle competes on every full frame
-        trackable = not self.stroke.unlocked or (choice.pick is not None and self.stroke.turn_share is not None)
+        trackable = not self.stroke.unlocked or self.stroke.turn_share is not None and (
+            choice.pick is not None or known_phase)
         track = None
         if not from_crawl and not ridges.lines and trackable and u >= cfg.stream.track_min_u * vc:
             # a plain fit: the next frames may start from it (see _stream.tracked_fit); a cam's with its phase and turn
             track = Track(U, V, H, ridges.med, band.rho_max, devn, r.quality, choice.pieces, choice.variance,
                           ridges.crawl)
         result = replace(r, u=float(u), v=float(v), sigma_u=float(su), sigma_v=float(min(sv, 2 * vc)), **geometry)
-        return FitOutcome(result, sigma_gamma, ridges.crawl, half_stroke, turn, track)
+        return FitOutcome(result, sigma_gamma, ridges.crawl, half_stroke, turn, track, choice.pick)
 
-    def _warm_fit(self, r: EstimateResult, P, band: Band, med, lines, vc: float, h_prev: float):
+    def phase_pieces(self, phase: float):
+        """The pieces of an unlocked cam of known turn share at ``phase`` (its model's, ``CamConfig.model_pieces``)."""
+        return M.stroke_pieces(phase, self.stroke.turn_share, n_turn=self.config.cam.model_pieces)
+
+    def _warm_fit(self, r: EstimateResult, P, band: Band, med, lines, vc: float, h_prev: float, pieces=None):
         """The fine fit from the last frame's half-stroke and the ridge stage's slopes, or None when it does not hold.
 
         On a stream from one sensor H (px) stays put from frame to frame, so
         no H search is needed. The fit is kept when H moved by less than
         ``warm_h_tol`` and its last step was under ``warm_settled`` sigmas;
         or under ``warm_max_step`` sigmas when neither a shorter nor a longer
-        H explains the samples better. Returns ``(fit, samples, choice)``.
+        H explains the samples better. ``pieces``: the stroke's at a known
+        phase (an unlocked cam), else the stroke model's own. Returns
+        ``(fit, samples, choice)``.
         """
         cfg = self.config.stream
         H = h_prev
-        pieces = self.stroke.pieces(self.config.cam.model_pieces)
+        pieces = self.stroke.pieces(self.config.cam.model_pieces) if pieces is None else pieces
         # (a first step under 1 sigma: the start was at the optimum, and one step suffices)
         fit, samples = self.fine_fit((H * r.u / vc, H * r.v / vc, H), pieces, P, band, med, lines,
                                      cfg.warm_iterations, settle=cfg.warm_settled)
@@ -364,8 +383,13 @@ class SpectralFit:
                 pieces=pieces, clip=self.config.fit.clip) == 1
         return (fit, samples, StrokeChoice(pieces, (fit.U, fit.V, fit.H))) if ok else None
 
-    def _search_fit(self, r: EstimateResult, P, band: Band, med, lines, vc: float):
-        """The coarse stage's H search, the stroke model's, and the fine fit: ``(fit, samples, choice)``, or None."""
+    def _search_fit(self, r: EstimateResult, P, band: Band, med, lines, vc: float, pieces=None, h_prev=None):
+        """The coarse stage's H search, the stroke model's, and the fine fit: ``(fit, samples, choice)``, or None.
+
+        ``pieces``: an unlocked cam's at a known phase, fitted in place of its
+        candidates' search; ``h_prev`` the stream's half-stroke, which an
+        unlocked cam's scan of H also tries.
+        """
         cfg = self.config.fit
         t1, t2 = math.atan(r.gamma1), math.atan(r.gamma2)
         coarse = self.selector.select(P, band, [(t1, cfg.half_width), (t2, cfg.half_width)], med, lines)
@@ -379,7 +403,10 @@ class SpectralFit:
         if not (math.isfinite(fit.U) and math.isfinite(fit.V) and fit.H > 1.0):
             return None
         choice = StrokeChoice(None, uvh)
-        if self.stroke != TRIANGLE:
+        if pieces is not None:
+            f = self.fit_stroke_model(sparse, pieces, uvh, self.config.cam.h_steps)
+            choice = StrokeChoice(pieces, (f.U, f.V, f.H) if f.deviance > -math.inf and f.H > 0 else uvh)
+        elif self.stroke != TRIANGLE:
             choice = self.fit_stroke(sparse, uvh, fit.deviance)
         fit, samples = self.fine_fit(choice.uvh, choice.pieces, P, band, med, lines, cfg.iterations)
         if cfg.recentre and math.isfinite(fit.U) and math.isfinite(fit.V) and fit.H > 1.0:
@@ -388,7 +415,55 @@ class SpectralFit:
                                              cfg.iterations)
             if math.isfinite(again.U) and math.isfinite(again.V) and again.H > 1.0:
                 fit, samples = again, resampled
+        if self.stroke.unlocked and choice.pieces is not None and self.config.cam.h_scan > 0 and \
+                math.isfinite(fit.U) and fit.H > 1.0:
+            fit, samples = self._scan_half_stroke(fit, samples, choice.pieces, P, band, med, lines, h_prev)
+        if choice.pick is not None and self.config.cam.phase_polish > 0 and math.isfinite(fit.U) and fit.H > 1.0:
+            fit, samples, choice = self._polish_phase(fit, samples, choice, P, band, med, lines)
         return fit, samples, choice
+
+    def ray_start(self, samples: Samples, pieces, uvh, h_prev=None):
+        """The V ``uvh`` at the H of the scan along its ray (``CamConfig.h_scan``, and ``h_prev``) that explains
+        ``samples`` best with the stroke ``pieces``, or None when that is ``uvh``'s own."""
+        cam = self.config.cam
+        U, V, H = uvh
+        k = int(round(cam.h_scan / cam.h_scan_step))
+        hs = [H * (1.0 + j * cam.h_scan_step) for j in range(-k, k + 1)]
+        if h_prev is not None and h_prev > 1.0:
+            hs.append(float(h_prev))
+        j = M.best_half_stroke(*samples, self.config.fit.groups, (U / H, V / H), hs, pieces=pieces,
+                               clip=self.config.fit.clip, blur=self._blur)
+        if j == k:
+            return None
+        h = hs[j] / H
+        return U * h, V * h, H * h
+
+    def _polish_phase(self, fit: M.PsfFit, samples: Samples, choice: StrokeChoice, P, band: Band, med, lines):
+        """An unlocked cam's picked phase fitted finely: three phases ``CamConfig.phase_polish`` apart about it and
+        the parabola's vertex, with the model's turns on the fine fit's samples (the search compares coarser
+        candidates on fewer samples). ``(fit, samples, choice)``, the choice's pick moved to the phase kept."""
+        phase, share = choice.pick
+        f, ph = best_phase(samples, share, phase, (fit.U, fit.V, fit.H), self.fit_stroke_model, self.config.cam,
+                           self.config.fit.iterations, self.config.cam.phase_polish)
+        if ph == phase or not (math.isfinite(f.deviance) and f.deviance > fit.deviance):
+            return fit, samples, choice
+        pieces = M.stroke_pieces(ph, share, n_turn=self.config.cam.model_pieces)
+        again, resampled = self.fine_fit((f.U, f.V, f.H), pieces, P, band, med, lines, self.config.fit.iterations)
+        if not (math.isfinite(again.U) and math.isfinite(again.V) and again.H > 1.0):
+            return fit, samples, choice
+        return again, resampled, choice._replace(pieces=pieces, uvh=(again.U, again.V, again.H), pick=(ph, share))
+
+    def _scan_half_stroke(self, fit: M.PsfFit, samples: Samples, pieces, P, band: Band, med, lines, h_prev=None):
+        """An unlocked cam's fit moved to the best H along its ray (``CamConfig.h_scan``; and the stream's
+        ``h_prev``, the sensor's, which one frame's search may miss), fitted again from there when that explains
+        the samples better: ``(fit, samples)``."""
+        start = self.ray_start(samples, pieces, (fit.U, fit.V, fit.H), h_prev)
+        if start is None:
+            return fit, samples
+        again, resampled = self.fine_fit(start, pieces, P, band, med, lines, 2 * self.config.fit.iterations)
+        if math.isfinite(again.U) and math.isfinite(again.V) and again.H > 1.0 and again.deviance > fit.deviance:
+            return again, resampled
+        return fit, samples
 
     # ------------------------------------------------------------------ the steps
     def fine_fit(self, uvh, pieces, P, band: Band, med, lines, iterations: int, settle=None,
@@ -455,8 +530,9 @@ class SpectralFit:
         if not (math.isfinite(fit.U) and math.isfinite(fit.V) and fit.H > 1.0) or fit.deviance < cfg.min_deviance:
             return None
         samples = coarse.every(sample_step)
+        scan = (lambda pieces, uvh: self.ray_start(samples, pieces, uvh)) if self.config.cam.h_scan > 0 else None
         return stroke_profile(samples, (fit.U, fit.V, fit.H), fit.deviance, shares, unlocked, self.fit_stroke_model,
-                              self.config.cam)
+                              self.config.cam, scan=scan)
 
     def not_a_modulation(self, samples: Samples, uvh, pieces, vc: float) -> str | None:
         """Why a fitted V is no modulation's (a plain blur, a sharp frame), or None: the checks of a plain fit."""
@@ -480,7 +556,7 @@ class SpectralFit:
                     "the driving direction, a plain motion blur (no modulation?) or |v| too close to vc")
         return None
 
-    def sigmas(self, fit: M.PsfFit, vc: float, stroke_var=(0.0, 0.0)) -> tuple[float, float]:
+    def sigmas(self, fit: M.PsfFit, vc: float, stroke_var=(0.0, 0.0), *, searched: bool = True) -> tuple[float, float]:
         """sigma_u, sigma_v of ``u = vc U / H``, ``v = vc V / H``.
 
         The fit's covariance (the inverse Fisher information, every sample
@@ -488,14 +564,16 @@ class SpectralFit:
         and scaled by the stroke model's sigma scale (``FitConfig.sigma_scale``,
         an unlocked cam's ``CamConfig.sigma_scale``); for an unlocked cam the
         spread of u / vc, v / vc over its candidates (``stroke_var``) is added
-        in quadrature.
+        in quadrature. Not ``searched``: an unlocked cam fitted at a phase
+        the stream knows, whose sigmas are a locked cam's.
         """
         U, V, H = fit.U, fit.V, fit.H
-        scale = self.config.cam.sigma_scale if self.stroke.unlocked else self.config.fit.sigma_scale
+        unlocked = self.stroke.unlocked and searched
+        scale = self.config.cam.sigma_scale if unlocked else self.config.fit.sigma_scale
         Jac = np.array([[vc / H, 0.0, -vc * abs(U) / H**2], [0.0, vc / H, -vc * V / H**2]])
         cov = Jac @ fit.cov @ Jac.T * scale**2
         su, sv = math.sqrt(max(cov[0, 0], 0.0)), math.sqrt(max(cov[1, 1], 0.0))
-        if self.stroke.unlocked:
+        if unlocked:
             # the turn and phase picked from a few candidates: their spread is part of the error
             su, sv = math.hypot(su, vc * math.sqrt(stroke_var[0])), math.hypot(sv, vc * math.sqrt(stroke_var[1]))
         return su, sv

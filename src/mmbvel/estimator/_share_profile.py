@@ -36,10 +36,11 @@ from ._stroke import turn_fraction
 
 __all__ = ["LOCKED_SHARES", "MODEL_SIGMA", "UNLOCKED_SHARES", "TurnShareProfile", "turn_share_from_frames"]
 
-#: the shares tried for a locked cam by default (its fits are cheap: a finer grid)
+#: the shares tried for a locked cam by default
 LOCKED_SHARES = tuple(round(0.025 * k, 3) for k in range(13))
-#: ...and for an unlocked cam, whose phase is fitted at every share
-UNLOCKED_SHARES = (0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3)
+#: ...and for an unlocked cam, whose phase is fitted at every share: the same grid (one of 0.05 read 0.05 as
+#: 0.053-0.059 on 60 frames of two drives, where 0.025 read 0.046-0.053: the likelihood is not a parabola over 0.1)
+UNLOCKED_SHARES = LOCKED_SHARES
 #: frames needed at least
 MIN_FRAMES = 10
 #: the share's model error, added in quadrature to the likelihood's sigma: over 32 simulated trials (150 frames of
@@ -107,7 +108,7 @@ def turn_share_from_frames(frames, vc: float, *, locked: bool, shares=None, prog
         else its phase is fitted at every share (:class:`~mmbvel.estimator.UnlockedCam`).
     shares : sequence of float, optional
         Turn shares to try, increasing, evenly spaced, in [0, 0.45); by default
-        :data:`LOCKED_SHARES` (steps of 0.025) or :data:`UNLOCKED_SHARES` (0.05).
+        :data:`LOCKED_SHARES` or :data:`UNLOCKED_SHARES` (both in steps of 0.025).
     progress : callable, optional
         Wraps an iterable to show progress (``tqdm.tqdm``).
     groups : int, optional
@@ -124,7 +125,9 @@ def turn_share_from_frames(frames, vc: float, *, locked: bool, shares=None, prog
     log-likelihood l(s) as a function of the share (less a constant). The
     share is the vertex of the parabola through the best share of the grid
     and its two neighbours; at the grid's first share 0 the parabola through
-    the first three, its vertex held to 0 or above. Its sigma is the larger
+    the first three, its vertex held to 0 or above. Where the three start at
+    0 the parabola is one in the share's square (a turn moves the model as
+    w^2 there). Its sigma is the larger
     of two: the curvature's, ``1 / sqrt(-l'')`` tempered by
     ``CamConfig.sigma_scale`` for the correlation of neighbouring spectrum
     bins (the frames' own misfit shows in it), and the sandwich estimate
@@ -195,6 +198,12 @@ def _peak(shares: np.ndarray, dev: np.ndarray, total: np.ndarray, k: int, *, sca
         # no curvature about the best share: the three points are flat or bent up, the likelihood tells nothing
         return float(shares[k]), math.inf, j
     share = -b / (2.0 * a)
+    if x[0] == 0.0:
+        # next to 0 a turn moves the model as the share's square (it cuts the stroke's apex by an area in w^2):
+        # the parabola in s^2 there, whose vertex in s read 0.05 as 0.028 on 60 unlocked frames (0.046 in s^2)
+        aq, bq, _ = np.polyfit(x**2, total[j - 1:j + 2], 2)
+        if aq < 0:
+            share = math.sqrt(max(-bq / (2.0 * aq), 0.0))
     if k == 0:
         share = max(share, 0.0)  # a share below 0 is the triangle's: its best is there
     share = min(max(share, x[0]), x[2])

@@ -118,7 +118,7 @@ class TurnChecks:
 
 
 def tracked_fit(fit: SpectralFit, stream: StreamState, spectrum: Spectrum, vc: float,
-                config: EstimatorConfig) -> FitOutcome | None:
+                config: EstimatorConfig, pieces=None) -> FitOutcome | None:
     """``spectral-fit`` on a stream without the ridge stage: the fine fit from the last frame's V, or None.
 
     The last frame was a plain fit (``stream.track``: its (U, V, H), and
@@ -136,7 +136,9 @@ def tracked_fit(fit: SpectralFit, stream: StreamState, spectrum: Spectrum, vc: f
     and share, and skips the candidates' search. An unlocked stroke's phase
     drifts from frame to frame, but u depends little on it once U, V, H are
     fitted, and every ``track_full_every``-th frame searches it again. The
-    candidates' spread stays in sigma.
+    candidates' spread stays in sigma. Once the stream knows the drift of
+    the phase (:mod:`~mmbvel.estimator._phase`), ``pieces`` are the
+    stroke's at this frame's phase, and the sigmas a locked cam's.
     """
     cfg = config.stream
     tr = stream.track
@@ -145,7 +147,10 @@ def tracked_fit(fit: SpectralFit, stream: StreamState, spectrum: Spectrum, vc: f
         return None
     stream.track_left -= 1
     H0 = tr.H
-    found, samples = fit.fine_fit((tr.U, tr.V, H0), tr.pieces, spectrum.P, spectrum.band, tr.med, (),
+    known_phase = pieces is not None
+    if not known_phase:
+        pieces = tr.pieces
+    found, samples = fit.fine_fit((tr.U, tr.V, H0), pieces, spectrum.P, spectrum.band, tr.med, (),
                                   cfg.track_iterations, settle=cfg.track_settled, settle_shape=True)
     U, V, H = found.U, found.V, found.H
     if not (math.isfinite(U) and math.isfinite(V) and H > 1.0) or abs(H / H0 - 1.0) >= cfg.warm_h_tol \
@@ -155,9 +160,9 @@ def tracked_fit(fit: SpectralFit, stream: StreamState, spectrum: Spectrum, vc: f
     if found.deviance < config.fit.min_deviance or devn < cfg.track_min_deviance * tr.devn:
         return None
     u, v = vc * abs(U) / H, vc * V / H
-    if u < cfg.track_min_u * vc or fit.not_a_modulation(samples, (U, V, H), tr.pieces, vc):
+    if u < cfg.track_min_u * vc or fit.not_a_modulation(samples, (U, V, H), pieces, vc):
         return None
-    su, sv = fit.sigmas(found, vc, tr.stroke_var)
+    su, sv = fit.sigmas(found, vc, (0.0, 0.0) if known_phase else tr.stroke_var, searched=not known_phase)
     if not (math.isfinite(su) and math.isfinite(sv)):
         return None
     geometry, sigma_gamma = fit.geometry(U, V, H, u, su)

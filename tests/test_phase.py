@@ -1,0 +1,143 @@
+"""An unlocked cam: the half-stroke's ripple on a split segment, and a stream's learning of the phase's drift."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+import mmbvel
+from mmbvel.estimator import PhaseConfig, default_config
+from mmbvel.estimator._cam import canonical_phase
+from mmbvel.estimator._phase import PhaseDrift, fit_phase_drift, fold_phase
+
+from brute_force import brute_force_frame
+
+
+def _half_cosine_cam(phase: float, share: float):
+    """A cam stroke written apart from the simulator's: speed +-1 with half-cosine turns over ``share`` of the
+    period, the exposure starting ``phase`` periods into it; px from 0 at t = 0 (for :func:`brute_force_frame`)."""
+    n = 40000
+    grid = (np.arange(n) + 0.5) / n
+    speed = np.where(grid < 0.5, 1.0, -1.0)
+    top = grid - 0.5
+    speed = np.where(np.abs(top) < share / 2, -np.sin(np.pi * top / share), speed)
+    for bottom in (grid, grid - 1.0):
+        speed = np.where(np.abs(bottom) < share / 2, np.sin(np.pi * bottom / share), speed)
+    disp = np.concatenate([[0.0], np.cumsum(speed) / n])
+    knots = np.linspace(0.0, 1.0, n + 1)
+
+    def stroke(t, T, half_stroke_px):
+        tau = t / T + phase
+        return 2.0 * half_stroke_px * (np.interp(tau % 1.0, knots, disp) - np.interp(phase % 1.0, knots, disp))
+
+    return stroke
+
+
+def test_an_unlocked_cams_half_stroke_is_found_on_brute_force_frames(textures):
+    """An exposure that starts mid-segment (phase 0.25) splits that segment in two, and the likelihood ripples
+    in H: the phase search's start, 40 % steps apart, stops on a side peak. The scan along the fitted V's ray
+    finds the sensor's H; shown on frames of the brute-force renderer (a cam written apart from the model)."""
+    tex = textures["polyhaven_asphalt_02"]
+    rng = np.random.default_rng(4)
+    vc_px = 2 * 40.0 / 0.01  # a half-stroke of 40 px at T = 0.01 s
+    d = default_config()
+    configs = {"scan": d, "none": replace(d, cam=replace(d.cam, h_scan=0.0, phase_polish=0.0))}
+    h_err = {k: [] for k in configs}
+    u_err = {k: [] for k in configs}
+    for _ in range(5):
+        u, v = rng.uniform(0.8, 2.0) * vc_px, rng.uniform(-0.05, 0.05) * vc_px
+        frame = brute_force_frame(tex, u_px=u, v_px=v, w=0.0, exposure=0.01, half_stroke_px=40.0, shape=(192, 256),
+                                  origin=(rng.uniform(0, 1000), rng.uniform(0, 1000)), n=800,
+                                  stroke=_half_cosine_cam(0.25, 0.15))
+        frame = np.clip(np.round(frame + 3.0 * rng.standard_normal(frame.shape)), 0, 255).astype(np.uint8)
+        for name, cfg in configs.items():
+            est = mmbvel.Estimator(25.0, stroke="cam", turn_share=0.15, config=cfg)
+            r = est.estimate(frame)
+            assert r.valid, r.error
+            h_err[name].append(abs(est.stream.half_stroke / 40.0 - 1.0))
+            u_err[name].append(abs(r.u / (25.0 * u / vc_px) - 1.0))
+    assert np.median(h_err["scan"]) < 0.02 < 0.08 < np.median(h_err["none"])
+    assert np.mean(u_err["scan"]) < np.mean(u_err["none"])
+
+
+def test_the_drift_is_fitted_through_the_fold_and_past_wrong_picks():
+    """Canonical picks of phi_0 + delta k with a pick's scatter and a few wrong ones: the drift's prediction
+    follows the truth (and (0.5 - phi_0, -delta), which folds the same, is the same drift)."""
+    rng = np.random.default_rng(7)
+    k = np.arange(30)
+    for phi0, delta in ((0.3, 0.137), (0.2, -0.137), (0.9, 0.31)):
+        picks = fold_phase(phi0 + delta * k) + rng.normal(0.0, 0.04, k.size)
+        picks[[3, 11, 20]] = rng.uniform(0.25, 0.75, 3)  # wrong picks
+        picks = np.clip(picks, 0.25, 0.75)
+        p0, d, inliers, rms = fit_phase_drift(k, picks)
+        truth = fold_phase(phi0 + delta * np.arange(30, 60))
+        assert np.max(np.abs(fold_phase(p0 + d * np.arange(30, 60)) - truth)) < 0.05
+        assert inliers.sum() >= 25 and rms < 0.06
+
+
+def test_a_streams_drift_is_learnt_checked_and_learnt_again_when_the_cam_changes():
+    """PhaseDrift: learnt after min_frames picks and kept by checks that agree; a frame dropped from the stream
+    (the phase a step further on) is followed by the checks, and a cam whose rate changed makes them miss, the
+    learning starting afresh to learn the new drift."""
+    cfg = PhaseConfig()
+    rng = np.random.default_rng(3)
+    drift = PhaseDrift(cfg)
+    phase = lambda k: 0.41 + 0.137 * k  # noqa: E731
+    for k in range(1, cfg.min_frames + 1):
+        assert drift.predict(k) is None and drift.search_due(k)
+        drift.add(k, phase(k) + rng.normal(0.0, 0.03))
+    assert drift.learnt and abs(drift.delta - 0.137) < 0.003
+    for k in range(cfg.min_frames + 1, 200):
+        if drift.search_due(k):
+            drift.add(k, phase(k) + rng.normal(0.0, 0.03))
+        assert drift.learnt
+        assert abs(drift.predict(k) - canonical_phase(phase(k))) < 0.03
+    # the camera dropped a frame: every phase from here is 0.137 further on, and the checks take the
+    # prediction there
+    for k in range(200, 300):
+        if drift.search_due(k):
+            drift.add(k, phase(k + 1) + rng.normal(0.0, 0.03))
+    assert drift.learnt and abs(drift.predict(300) - canonical_phase(phase(301))) < 0.03
+    # a cam that now runs at another rate: the checks miss, the learning starts afresh and learns it
+    restarted = False
+    for k in range(300, 500):
+        if drift.search_due(k):
+            drift.add(k, 0.3 * k + rng.normal(0.0, 0.03))
+        restarted |= not drift.learnt
+    assert restarted and drift.learnt and abs(drift.predict(500) - canonical_phase(150.0)) < 0.03
+    with pytest.raises(ValueError, match="PhaseConfig"):
+        PhaseConfig(lost=0.3)
+
+
+def test_a_calibrated_cams_stream_learns_its_phase_and_skips_the_search(textures):
+    """stroke='cam' with a known turn share: the first frames search their phase; then the stream knows the
+    drift, and most frames are fitted from the last frame's V at the predicted phase (n_points (0, 0)), reading
+    u within their sigmas. Without a share nothing is tracked (the triangle competes on every frame)."""
+    from mmbvel.sim import MotionState, SensorConfig, render_frame
+
+    tex = textures["polyhaven_asphalt_02"]
+    rng = np.random.default_rng(12)
+    stream = mmbvel.Estimator(25.0, stroke="cam", turn_share=0.12)
+    n_learn = stream.config.phase.min_frames
+    tracked, errors, frames = [], [], []
+    for j in range(n_learn + 16):
+        # the stroke not locked to the frames: its phase drifts by 0.07 periods a frame
+        sensor = SensorConfig(vc=25.0, noise_sigma=3.0, profile="cam", turn_fraction=0.12,
+                              phase=(0.2 + 0.07 * j) % 1.0).with_half_stroke(38.0)
+        u = 55.0 + 0.1 * j
+        frame = render_frame(tex, sensor, MotionState(u=u, v=-1.5, origin=(41.0 * j, 3.0 * j)), rng=rng)
+        frames.append(frame)
+        r = stream.estimate(frame)
+        assert r.valid, r.error
+        tracked.append(r.n_points == (0, 0))
+        assert abs(r.u - u) < 3 * r.sigma_u and abs(r.v + 1.5) < 3 * r.sigma_v
+        errors.append(abs(r.u / u - 1.0))
+    drift = stream.phase_drift
+    assert drift.learnt and abs(drift.delta - 0.07) < 0.003
+    assert not any(tracked[:n_learn]) and sum(tracked[n_learn:]) >= 10
+    # (frames are counted from 1: the last is frame len(frames); one frame's pick scatters by about 0.05)
+    assert abs(drift.predict(len(frames)) - canonical_phase(0.2 + 0.07 * (len(frames) - 1))) < 0.06
+    assert np.mean(errors[n_learn:]) < 0.006
+    unknown = mmbvel.Estimator(25.0, stroke="cam")
+    assert unknown.phase_drift is None
+    assert not any(unknown.estimate(f).n_points == (0, 0) for f in frames[:4])
