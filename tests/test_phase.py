@@ -141,3 +141,27 @@ def test_a_calibrated_cams_stream_learns_its_phase_and_skips_the_search(textures
     unknown = mmbvel.Estimator(25.0, stroke="cam")
     assert unknown.phase_drift is None
     assert not any(unknown.estimate(f).n_points == (0, 0) for f in frames[:4])
+
+
+def test_track_and_estimate_say_the_drift_they_learnt(tmp_path, capsys):
+    """The whole set-up of a calibrated unlocked cam: simulate-drive's sensor file (stroke "cam" with its share),
+    then track says how the phase drifts; estimate --sequence too, and frames seen alone say nothing of it."""
+    import re
+
+    from mmbvel.cli.main import main
+    from mmbvel.io import read_sensor_file
+
+    drive = tmp_path / "d"
+    assert main(["simulate-drive", "--scenario", "straight", "--duration", "2.5", "--profile", "cam", "--turn-fraction",
+                 "0.12", "--phase-drift", "0.137", "--noise", "3", "-o", str(drive)]) == 0
+    capsys.readouterr()
+    assert main(["track", str(drive / "frames"), "--config", str(drive / "sensor.toml"), "-o", str(tmp_path / "t")]) == 0
+    out = capsys.readouterr().out
+    found = re.search(r"stroke phase: drifts ([0-9.]+) periods a frame", out)
+    assert found and abs(float(found.group(1)) - 0.137) < 0.003, out
+    frames = sorted(str(f) for f in (drive / "frames").iterdir())[:40]
+    options = ["--vc", str(read_sensor_file(drive / "sensor.toml").vc), "--speed-unit", "m/s", "--stroke", "cam:0.12"]
+    assert main(["estimate", *frames, *options, "--sequence"]) == 0
+    assert "stroke phase: drifts 0.13" in capsys.readouterr().err
+    assert main(["estimate", *frames[:3], *options]) == 0
+    assert "stroke phase" not in capsys.readouterr().err
