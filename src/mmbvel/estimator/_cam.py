@@ -26,6 +26,8 @@ __all__ = [
     "choose_stroke",
     "cam_candidates",
     "canonical_phase",
+    "fold_phase",
+    "fold_slope",
     "stroke_profile",
 ]
 
@@ -77,14 +79,22 @@ class StrokeProfile(NamedTuple):
     n: int
 
 
+def fold_phase(phase):
+    """The stroke phase (a number or an array) in [0.25, 0.75]: a phase phi and 0.5 - phi give the same |K|^2
+    (the path turned 180 deg)."""
+    ph = np.mod(phase, 1.0)
+    return np.where(ph < 0.25, 0.5 - ph, np.where(ph > 0.75, 1.5 - ph, ph))
+
+
+def fold_slope(phase):
+    """d :func:`fold_phase` / d phase: +1 on [0.25, 0.75] (mod 1), -1 on the folded branches."""
+    ph = np.mod(phase, 1.0)
+    return np.where((ph >= 0.25) & (ph <= 0.75), 1.0, -1.0)
+
+
 def canonical_phase(phase: float) -> float:
-    """The stroke phase in [0.25, 0.75]: a phase phi and 0.5 - phi give the same |K|^2 (the path turned 180 deg)."""
-    ph = phase % 1.0
-    if ph < 0.25:
-        return 0.5 - ph
-    if ph > 0.75:
-        return 1.5 - ph
-    return ph
+    """:func:`fold_phase` of one phase, a float."""
+    return float(fold_phase(phase))
 
 
 def choose_stroke(stroke, samples, uvh, deviance: float, fit_model: Callable, cfg: CamConfig) -> StrokeChoice:

@@ -215,8 +215,8 @@ class Estimator:
         fallback = spec.model_fit and stroke is None and turn_share is None and config.cam.fallback_z is not None
         # (a quick one: without the scan of H and the phase's polish, which cost a third more on its frames and
         # move the default's mechanism scenario by under 0.01 km/h)
-        quick = replace(config, cam=replace(config.cam, h_scan=0.0, phase_polish=0.0))
-        self._cam_stage = SpectralFit(UnlockedCam(), quick) if fallback else None
+        quick = replace(config.cam, h_scan=0.0, phase_polish=0.0)
+        self._cam_stage = SpectralFit(UnlockedCam(), replace(config, cam=quick)) if fallback else None
         self.stream = StreamState()
         self._spec = spec
         self._turn_checks = TurnChecks(config.turn_check)

@@ -24,16 +24,10 @@ from collections import deque
 
 import numpy as np
 
-from ._cam import canonical_phase
+from ._cam import canonical_phase, fold_phase, fold_slope
 from ._config import PhaseConfig
 
 __all__ = ["PhaseDrift", "fit_phase_drift", "fold_phase"]
-
-
-def fold_phase(phase):
-    """:func:`~mmbvel.estimator._cam.canonical_phase` of an array: every phase in [0.25, 0.75]."""
-    ph = np.mod(phase, 1.0)
-    return np.where(ph < 0.25, 0.5 - ph, np.where(ph > 0.75, 1.5 - ph, ph))
 
 
 def fit_phase_drift(k, picks, *, inlier: float = 0.1, delta_step: float = 1e-3, phase_step: float = 0.01):
@@ -73,16 +67,13 @@ def fit_phase_drift(k, picks, *, inlier: float = 0.1, delta_step: float = 1e-3, 
         keep = np.abs(r) < inlier
         if keep.sum() < 3:
             break
-        # d fold / d phase: +1 on [0.25, 0.75] (mod 1), -1 on the folded branches
-        ph = np.mod(raw, 1.0)
-        s = np.where((ph >= 0.25) & (ph <= 0.75), 1.0, -1.0)
+        s = fold_slope(raw)
         J = np.stack([s, s * k], axis=1)[keep]
         step, *_ = np.linalg.lstsq(J, r[keep], rcond=None)
         phi0, delta = phi0 + float(step[0]), delta + float(step[1])
     r = c - fold_phase(phi0 + delta * k)
     keep = np.abs(r) < inlier
     rms = float(np.sqrt(np.mean(r[keep] ** 2))) if keep.any() else math.inf
-    # back onto the first frame's index
     return phi0 % 1.0, delta, keep, rms
 
 
@@ -174,8 +165,7 @@ class PhaseDrift:
         A = np.array([[1.0, dk], [0.0, 1.0]])
         phi = self.phi + self.delta * dk
         P = A @ self.P @ A.T + np.diag([cfg.phase_walk**2, cfg.drift_walk**2]) * abs(dk)
-        ph = phi % 1.0
-        s = 1.0 if 0.25 <= ph <= 0.75 else -1.0  # d fold / d phase
+        s = float(fold_slope(phi))
         pred = canonical_phase(phi)
         if min(pred - 0.25, 0.75 - pred) < cfg.edge:
             # by the fold a pick there is pulled inward (both sides of it give the same spectrum): no check
