@@ -61,6 +61,26 @@ def trapezoid_cam_px(t, T, half_stroke_px, turn_share):
     return 2.0 * half_stroke_px * np.interp(f, grid, disp)
 
 
+def half_cosine_cam(phase: float, share: float):
+    """A cam stroke written apart from the simulator's: speed +-1 with half-cosine turns over ``share`` of the
+    period, the exposure starting ``phase`` periods into it; px from 0 at t = 0 (for :func:`brute_force_frame`)."""
+    n = 40000
+    grid = (np.arange(n) + 0.5) / n
+    speed = np.where(grid < 0.5, 1.0, -1.0)
+    top = grid - 0.5
+    speed = np.where(np.abs(top) < share / 2, -np.sin(np.pi * top / share), speed)
+    for bottom in (grid, grid - 1.0):
+        speed = np.where(np.abs(bottom) < share / 2, np.sin(np.pi * bottom / share), speed)
+    disp = np.concatenate([[0.0], np.cumsum(speed) / n])
+    knots = np.linspace(0.0, 1.0, n + 1)
+
+    def stroke(t, T, half_stroke_px):
+        tau = t / T + phase
+        return 2.0 * half_stroke_px * (np.interp(tau % 1.0, knots, disp) - np.interp(phase % 1.0, knots, disp))
+
+    return stroke
+
+
 def brute_force_frame(texture, *, u_px, v_px, w, exposure, half_stroke_px, shape, origin, n=1500, accel_u_px=0.0,
                       accel_v_px=0.0, stroke=None):
     """The mean over n time steps of the ground seen through a swept camera on a turning vehicle.

@@ -1,4 +1,5 @@
-"""A stream learns its locked cam's turn share from its own frames, and fits with it once it is clear."""
+"""A stream learns its cam's turn share from its own frames, fits with it once it is clear, and finds whether the
+cam is locked to the exposure."""
 
 import math
 from dataclasses import replace
@@ -7,16 +8,19 @@ import numpy as np
 import pytest
 
 import mmbvel
-from mmbvel.estimator import LearnConfig, LockedCam, default_config
-from mmbvel.estimator._learn import ShareLearner
+from mmbvel.estimator import LearnConfig, LockedCam, UnlockedCam, default_config
+from mmbvel.estimator._learn import LockTest, ShareLearner
 
-from brute_force import brute_force_frame, trapezoid_cam_px
+from brute_force import brute_force_frame, half_cosine_cam, trapezoid_cam_px
 
 VC = 10.0  # m/s
 
 
-def _drive(texture, share, n, *, seed, noise=3.0):
-    """``n`` frames of a straight drive at 8-14 m/s (v about 0.3 m/s) from a cam locked to the exposure."""
+def _drive(texture, share, n, *, seed, noise=3.0, drift=0.0):
+    """``n`` frames of a straight drive at 8-14 m/s (v about 0.3 m/s) from a cam locked to the exposure (with a
+    ``drift``, periods a frame: a cam not locked to it, its phase moving on by that from frame to frame)."""
+    from dataclasses import replace as with_
+
     from mmbvel.sim import MotionState, SensorConfig, render_frame
 
     rng = np.random.default_rng(seed)
@@ -26,18 +30,22 @@ def _drive(texture, share, n, *, seed, noise=3.0):
     for k in range(n):
         u = 11.0 + 3.0 * math.sin(k / 40.0)
         x += u * 1000.0 / 30.0
-        frames.append(render_frame(texture, sensor, MotionState(u=u, v=0.3, origin=(-x, 50.0 * k)), rng=rng))
+        frames.append(render_frame(texture, with_(sensor, phase=(0.3 + drift * k) % 1.0) if drift else sensor,
+                                   MotionState(u=u, v=0.3, origin=(-x, 50.0 * k)), rng=rng))
         us.append(u)
     return frames, np.array(us)
 
 
-def _errors(frames, us, **options):
+def _errors(frames, us, *, min_valid=1.0, **options):
+    """The estimator after the frames, and each frame's relative error of u (NaN where invalid: at most a share of
+    ``1 - min_valid`` of the frames)."""
     est = mmbvel.Estimator(VC, speed_unit="m/s", **options)
     e = []
     for f, u in zip(frames, us):
         r = est.estimate(f)
-        assert r.valid, r.error
-        e.append((r.u - u) / u)
+        assert r.valid or min_valid < 1.0, r.error
+        e.append((r.u - u) / u if r.valid else np.nan)
+    assert np.isfinite(e).mean() >= min_valid
     return est, np.array(e)
 
 
@@ -206,3 +214,83 @@ def test_a_frame_seen_alone_falls_back_to_the_cams_model(textures):
     # no fallback where the stroke is given, or where the stream learns its share
     assert mmbvel.Estimator(VC, stroke="triangle")._cam_stage is None
     assert mmbvel.Estimator(VC, learn_stroke=True)._learner is not None
+
+
+def test_the_lock_test_weighs_what_the_phase_search_gains():
+    t = LockTest(LearnConfig(lock_every=2, lock_frames=3, lock_gain=8.0))
+    assert not t.due() and t.due() and not t.due() and t.due()  # every second fitted frame
+    # a phase search that gains next to nothing: the cam is locked; a test whose search failed is not counted
+    assert t.add(1, 0.5, 0.5) is None and t.add(2, math.nan, 0.4) is None and t.add(3, 2.0, None) is None
+    assert t.add(4, -1.0, 0.5) is None and t.add(5, 2.5, 0.5) is False and t.gains == [0.5, -1.0, 2.5]
+    assert not t.due()  # the verdict stands: no more tests
+    t.restart()
+    for k, gain in enumerate((30.0, -2.0)):
+        assert t.add(k, gain, 0.3) is None
+    assert t.add(2, 25.0, 0.7) is True and t.picks == [(0, 0.3), (1, 0.3), (2, 0.7)]
+
+
+@pytest.mark.parametrize("drift", [0.0, 0.137])
+def test_a_stream_tells_a_locked_cam_from_an_unlocked_one_on_brute_force_frames(textures, drift):
+    """Frames of a half-cosine cam written apart from the model and the simulator, its phase fixed at 0 (locked)
+    or moving on 0.137 periods a frame: the learnt cam is tested, and an unlocked one becomes an unlocked cam that
+    learns its phase's drift."""
+    tex = textures["polyhaven_asphalt_02"]
+    T, h, n = 0.008, 20.0, 24
+    cfg = default_config()
+    cfg = replace(cfg, learn=replace(cfg.learn, every=1, min_frames=8, lock_every=1, lock_frames=4))
+    rng = np.random.default_rng(21)
+    est = mmbvel.Estimator(VC, speed_unit="m/s", learn_stroke=True, config=cfg)
+    valid = 0
+    for k in range(n):
+        u_px = (0.9 + 0.3 * rng.uniform()) * 2 * h / T
+        frame = brute_force_frame(tex, u_px=u_px, v_px=0.02 * u_px, w=0.0, exposure=T, half_stroke_px=h,
+                                  shape=(96, 128), origin=tuple(rng.uniform(0, 900, 2)), n=300,
+                                  stroke=half_cosine_cam(drift * k, 0.15))
+        valid += est.estimate(np.clip(np.round(frame + rng.normal(0, 2.0, frame.shape)), 0, 255).astype(np.uint8)).valid
+    assert valid >= 0.7 * n, valid  # (an unlocked cam's split segments make a rival direction now and then)
+    learnt = est.learnt_share
+    assert learnt.in_use, learnt
+    if drift:
+        assert learnt.unlocked is True and isinstance(est.stroke_model, UnlockedCam) and est.phase_drift is not None
+        assert est.stroke_model.turn_share == pytest.approx(learnt.turn_share, abs=3 * learnt.sigma)
+    else:
+        assert learnt.unlocked is False and isinstance(est.stroke_model, LockedCam) and est.phase_drift is None
+        # measured: mean gains 0.3-1.5 on locked cams, 20-50 on unlocked ones
+        assert max(est._lock_test.gains) < cfg.learn.lock_gain
+
+
+def test_a_stream_learns_an_unlocked_cams_share_and_its_phase_drift(textures):
+    frames, us = _drive(textures["polyhaven_asphalt_02"], 0.12, 300, seed=5, drift=0.137)
+    est, learnt = _errors(frames, us, learn_stroke=True, min_valid=0.95)
+    cfg = default_config()
+    _, as_locked = _errors(frames, us, learn_stroke=True, config=replace(cfg, learn=replace(cfg.learn, unlock=False)),
+                           min_valid=0.95)
+    _, known = _errors(frames, us, stroke=UnlockedCam(0.12), min_valid=0.95)
+    share = est.learnt_share
+    assert share.unlocked is True and share.in_use and isinstance(est.stroke_model, UnlockedCam)
+    # measured: 0.128 +- 0.008 (a 0.1 cam on two 20 s drives read 0.118 and 0.114 if locked, 0.15 read 0.151)
+    assert abs(share.turn_share - 0.12) < 0.02 and share.sigma < 0.015, share
+    assert est.phase_drift.learnt and abs(abs(est.phase_drift.delta) - 0.137) < 0.003
+    last = slice(200, None)  # (the share is learnt by frame 180 or so)
+    # measured 0.35 % learnt, 0.52 % learnt as the locked cam that reads it best (unlock=False), 0.33 % known
+    err = {k: np.nanmean(np.abs(e[last])) for k, e in (("learnt", learnt), ("as_locked", as_locked), ("known", known))}
+    assert err["learnt"] < 0.75 * err["as_locked"] and err["learnt"] < err["known"] + 0.0007, err
+
+
+def test_track_learns_an_unlocked_cam_says_so_and_saves_it(tmp_path, capsys):
+    from mmbvel.cli.main import main
+    from mmbvel.io import read_sensor_file
+
+    drive = tmp_path / "d"
+    assert main(["simulate-drive", "--scenario", "straight", "--duration", "5", "--profile", "cam", "--turn-fraction",
+                 "0.12", "--phase-drift", "0.137", "--noise", "3", "-o", str(drive)]) == 0
+    capsys.readouterr()
+    vc = str(read_sensor_file(drive / "sensor.toml").vc)
+    saved = tmp_path / "learnt.toml"
+    assert main(["track", str(drive / "frames"), "--vc", vc, "--speed-unit", "m/s", "-o", str(tmp_path / "t"),
+                 "--save-stroke", str(saved)]) == 0
+    out, err = capsys.readouterr()
+    assert "the stroke is not locked to the exposure" in out and "stroke phase: drifts 0.13" in out, out
+    s = read_sensor_file(saved)
+    assert s.stroke == "cam" and abs(s.effective_turn_share - 0.12) < 0.04 and s.calibration.turn_share.sigma > 0
+    assert "an unlocked cam of turn share" in err

@@ -10,27 +10,7 @@ from mmbvel.estimator import PhaseConfig, default_config
 from mmbvel.estimator._cam import canonical_phase
 from mmbvel.estimator._phase import PhaseDrift, fit_phase_drift, fold_phase
 
-from brute_force import brute_force_frame
-
-
-def _half_cosine_cam(phase: float, share: float):
-    """A cam stroke written apart from the simulator's: speed +-1 with half-cosine turns over ``share`` of the
-    period, the exposure starting ``phase`` periods into it; px from 0 at t = 0 (for :func:`brute_force_frame`)."""
-    n = 40000
-    grid = (np.arange(n) + 0.5) / n
-    speed = np.where(grid < 0.5, 1.0, -1.0)
-    top = grid - 0.5
-    speed = np.where(np.abs(top) < share / 2, -np.sin(np.pi * top / share), speed)
-    for bottom in (grid, grid - 1.0):
-        speed = np.where(np.abs(bottom) < share / 2, np.sin(np.pi * bottom / share), speed)
-    disp = np.concatenate([[0.0], np.cumsum(speed) / n])
-    knots = np.linspace(0.0, 1.0, n + 1)
-
-    def stroke(t, T, half_stroke_px):
-        tau = t / T + phase
-        return 2.0 * half_stroke_px * (np.interp(tau % 1.0, knots, disp) - np.interp(phase % 1.0, knots, disp))
-
-    return stroke
+from brute_force import brute_force_frame, half_cosine_cam
 
 
 def test_an_unlocked_cams_half_stroke_is_found_on_brute_force_frames(textures):
@@ -48,7 +28,7 @@ def test_an_unlocked_cams_half_stroke_is_found_on_brute_force_frames(textures):
         u, v = rng.uniform(0.8, 2.0) * vc_px, rng.uniform(-0.05, 0.05) * vc_px
         frame = brute_force_frame(tex, u_px=u, v_px=v, w=0.0, exposure=0.01, half_stroke_px=40.0, shape=(192, 256),
                                   origin=(rng.uniform(0, 1000), rng.uniform(0, 1000)), n=800,
-                                  stroke=_half_cosine_cam(0.25, 0.15))
+                                  stroke=half_cosine_cam(0.25, 0.15))
         frame = np.clip(np.round(frame + 3.0 * rng.standard_normal(frame.shape)), 0, 255).astype(np.uint8)
         for name, cfg in configs.items():
             est = mmbvel.Estimator(25.0, stroke="cam", turn_share=0.15, config=cfg)

@@ -94,8 +94,13 @@ def learnt_share_line(learnt) -> str:
     """The summary's line on the turn share a stream learnt (``Estimator.learnt_share``)."""
     if learnt.turn_share is None:
         return f"stroke learnt from the frames: too few scored frames yet ({learnt.frames})"
-    use = ("in use: the frames are fitted as a cam locked to the exposure with it" if learnt.in_use else
-           "not in use: the triangle stands (the share is not clear of 0, or its sigma is still too wide)")
+    if not learnt.in_use:
+        use = "not in use: the triangle stands (the share is not clear of 0, or its sigma is still too wide)"
+    elif learnt.unlocked:
+        use = ("in use: the stroke is not locked to the exposure, and the frames are fitted as such a cam with it, "
+               "at the phase its drift predicts")
+    else:
+        use = "in use: the frames are fitted as a cam locked to the exposure with it"
     return (f"stroke learnt from the frames: turn share {learnt.turn_share:.3f} +- {learnt.sigma:.3f} over "
             f"{learnt.frames} scored frames ({use})")
 

@@ -119,8 +119,8 @@ def add_parser(sub):
     p.add_argument("--overwrite", action="store_true", help="replace existing velocity.csv / trajectory.tum in DIR")
     p.add_argument("--save-stroke", metavar="SENSOR.toml",
                    help="write the sensor file (--config's, with the flags) with the turn share learnt from the frames "
-                        "as its calibration and a locked cam as its stroke (when one was learnt); --overwrite "
-                        "replaces an existing file")
+                        "as its calibration and the cam learnt (locked to the exposure or not) as its stroke (when "
+                        "one was learnt); --overwrite replaces an existing file")
     add_serve_options(p)
     p.set_defaults(run=run)
     return p
@@ -603,14 +603,16 @@ def _save_stroke(args, learnt, say) -> int:
         return 1
     date = datetime.date.today().isoformat()
     cal = replace(args.sensor.calibration, turn_share=Calibrated(learnt.turn_share, learnt.sigma, str(args.input), date))
-    s = replace(args.sensor, stroke="locked-cam", turn_share=None, path=None, calibration=cal)
+    kind = "cam" if learnt.unlocked else "locked-cam"
+    s = replace(args.sensor, stroke=kind, turn_share=None, path=None, calibration=cal)
     try:
         write_sensor_file(args.save_stroke, s, overwrite=args.overwrite,
                           header=f"The turn share learnt by `mmbvel track` from {args.input}, {date}.")
     except (FileExistsError, OSError) as exc:
         say.warn(f"--save-stroke: {exc}")
         return 1
-    say.note(f"wrote {args.save_stroke}: a locked cam of turn share {learnt.turn_share:.3f} +- {learnt.sigma:.3f}")
+    say.note(f"wrote {args.save_stroke}: {'an unlocked' if learnt.unlocked else 'a locked'} cam of turn share "
+             f"{learnt.turn_share:.3f} +- {learnt.sigma:.3f}")
     return 0
 
 

@@ -446,7 +446,7 @@ class TurnCheckConfig:
 
 @dataclass(frozen=True)
 class LearnConfig:
-    """A stream's learning of its locked cam's turn share (:mod:`mmbvel.estimator._learn`).
+    """A stream's learning of its cam's turn share, and whether its stroke is locked (:mod:`mmbvel.estimator._learn`).
 
     Attributes
     ----------
@@ -454,8 +454,10 @@ class LearnConfig:
         Fitted frames between two scored ones while learning. Default 3.
     settled_every : int
         ... once the share has settled (its sigma below a third of
-        ``use_sigma``, not moved by the last ``min_frames`` scores): the
-        learning then only watches. Default 30.
+        ``use_sigma``, not moved by the last ``min_frames`` scores; or,
+        with the triangle in use, the share plus three sigmas below twice
+        ``min_share``, as on an ideal stroke): the learning then only
+        watches. Default 30.
     sample_step : int
         Every ``sample_step``-th sample of the fit is scored. Default 2.
         With 3 and 2 a score costs about 1 ms on a 256 x 192 frame's fit,
@@ -481,6 +483,28 @@ class LearnConfig:
         triangle. Default 0.03: unmodelled, such a share moves u by about
         0.08 % (the effect grows as the share squared), while the cam's
         model costs several times the triangle's closed form a frame.
+    unlock : bool
+        Whether a learnt cam is tested for a stroke not locked to the
+        exposure, and learnt as an unlocked cam (its share and its phase's
+        drift) when it is. Default True.
+    lock_every : int
+        Fitted frames between two tests of the lock, once a share is in use.
+        Default 5.
+    lock_frames : int
+        Tests before the verdict. Default 8.
+    lock_gain : float
+        The mean deviance an unlocked cam's phase search gains over the
+        locked cam's fit, on the same samples, above which the cam is taken
+        as unlocked. Default 8: on 20 s drives a locked cam of share 0.1 or
+        0.2 gained 0.6-1.1 a test, an unlocked one of 0.1 drifting 0.137
+        periods a frame 47 (median 28).
+    profile_step : float
+        An unlocked cam's share is learnt from the likelihood's profile at
+        the share in use and this far each side of it
+        (:meth:`~mmbvel.estimator._fit.SpectralFit.share_profile_score`).
+        Default 0.02 (at most ``min_share``).
+    profile_iterations : int
+        Fisher steps of each of the profile's fits. Default 3.
     """
 
     every: int = 3
@@ -492,10 +516,19 @@ class LearnConfig:
     max_share: float = 0.4
     model_sigma: float = 0.005
     min_share: float = 0.03
+    unlock: bool = True
+    lock_every: int = 5
+    lock_frames: int = 8
+    lock_gain: float = 8.0
+    profile_step: float = 0.02
+    profile_iterations: int = 3
 
     def __post_init__(self):
         _positive_int("LearnConfig", every=self.every, settled_every=self.settled_every,
-                      sample_step=self.sample_step, min_frames=self.min_frames)
+                      sample_step=self.sample_step, min_frames=self.min_frames, lock_every=self.lock_every,
+                      lock_frames=self.lock_frames, profile_iterations=self.profile_iterations)
+        if not 0 < self.profile_step <= max(self.min_share, 1e-3):
+            raise ValueError("LearnConfig: need 0 < profile_step <= min_share (the profile's lower share stays >= 0)")
         if not (0 < self.use_sigma and 0 < self.step < 0.2 and 0 < self.max_share < 0.45 and self.model_sigma >= 0
                 and 0 <= self.min_share < self.max_share):
             raise ValueError("LearnConfig: need use_sigma > 0, 0 < step < 0.2, 0 < max_share < 0.45, model_sigma >= 0, "

@@ -24,7 +24,7 @@ from ._config import EstimatorConfig, default_config
 from ._fft import DEFAULT_BACKEND, make_rfft2
 from ._fit import FitOutcome, SpectralFit
 from ._frontend import FrontEnd, Spectrum, blocky_crawl
-from ._learn import LearntShare, ShareLearner
+from ._learn import LearntShare, LockTest, ShareLearner, lock_gain
 from ._methods import DEFAULT_METHOD, METHODS, MethodName, get_method
 from ._phase import PhaseDrift
 from ._result import EstimateResult, TurnCheck
@@ -225,6 +225,8 @@ class Estimator:
                              f"locked cam), not method {method!r} with stroke {stroke_model!r}")
         self._first_stroke = stroke_model
         self._learner = self._new_learner() if learn_stroke else None
+        # a learnt cam is tested for a stroke not locked to the exposure
+        self._lock_test = LockTest(config.learn) if learn_stroke and config.learn.unlock else None
         # an unlocked cam of known share learns its phase's drift over the stream
         drifts = spec.model_fit and stroke_model.unlocked and stroke_model.turn_share is not None
         self._phase = PhaseDrift(config.phase) if drifts else None
@@ -298,10 +300,19 @@ class Estimator:
         Every ``LearnConfig.every``-th fitted frame (not crawls) is scored;
         once the share's sigma is below ``LearnConfig.use_sigma`` the frames
         are fitted with it (:attr:`stroke_model` becomes that
-        :class:`~mmbvel.estimator.LockedCam`). :meth:`reset` keeps it; a new
-        frame size starts it afresh.
+        :class:`~mmbvel.estimator.LockedCam`). The cam is then tested for a
+        stroke not locked to the exposure (``LearnConfig.unlock``); an
+        unlocked one becomes an :class:`~mmbvel.estimator.UnlockedCam` of the
+        share, which learns its phase's drift (:attr:`phase_drift`) and the
+        share on from there (``unlocked`` in the result). :meth:`reset` keeps
+        it; a new frame size starts it afresh.
         """
-        return None if self._learner is None else self._learner.learnt
+        if self._learner is None:
+            return None
+        learnt = self._learner.learnt
+        if not learnt.unlocked:
+            learnt = learnt._replace(unlocked=None if self._lock_test is None else self._lock_test.verdict)
+        return learnt
 
     @property
     def previous(self) -> EstimateResult | None:
@@ -416,7 +427,7 @@ class Estimator:
         if searched is not None and searched.pick is not None and self._phase is not None:
             self._phase.add(self._frame, searched.pick[0])
         fallback = self._cam_stage is not None and self._learner is None
-        z = self._check_turns(outcome, always=fallback)
+        z = self._check_turns(outcome, spectrum, ridges.med, always=fallback, phase=phase)
         if fallback and z is not None and z > self.config.cam.fallback_z:
             cam = self._cam_stage.fit(ridges, spectrum.P, spectrum.band, self.vc, st.half_stroke)
             if cam.result.valid:
@@ -430,14 +441,19 @@ class Estimator:
         outcome = tracked_fit(self.fit_stage, self.stream, spectrum, self.vc, self.config, pieces)
         if outcome is not None:
             self.stream.keep(outcome)
-            self._check_turns(outcome)
+            self._check_turns(outcome, spectrum, outcome.track.med, phase=phase)
         return outcome
 
-    def _check_turns(self, outcome: FitOutcome, *, always: bool = False) -> float | None:
-        """The score tests of a fit that may be tested: rounded turns (the triangle's), and the share being learnt.
+    def _check_turns(self, outcome: FitOutcome, spectrum: Spectrum, med, *, always: bool = False,
+                     phase: float | None = None) -> float | None:
+        """The score tests of a fit that may be tested: rounded turns (the triangle's), the share being learnt and
+        the lock of a learnt cam's stroke.
 
-        Returns the score for rounded turns when it was computed: on the
-        check's frames, or on every one with ``always``.
+        ``spectrum`` and ``med`` (its rings' medians) are the frame's, from
+        which the learning takes its samples; ``phase`` an unlocked cam's, at
+        which the frame was fitted (its drift known). Returns the score for
+        rounded turns when it was computed: on the check's frames, or on
+        every one with ``always``.
         """
         if outcome.turn_samples is None:
             return None
@@ -449,11 +465,46 @@ class Estimator:
             if due:
                 self._turn_checks.add(z)
         learner = self._learner
-        if learner is not None and learner.due():
-            share = learner.add(*self.fit_stage.share_score(*outcome.turn_samples, learner.at))
+        if learner is None or learner.unlocked and phase is None:
+            return z
+        if learner.due():
+            uvh = outcome.turn_samples[1]
+            wide = self.fit_stage.wide_samples(spectrum.P, spectrum.band, uvh, med)
+            if learner.unlocked:  # the likelihood's profile about the share in use, at the frame's phase
+                share = learner.add(*self.fit_stage.share_profile_score(wide, uvh, learner.at, phase),
+                                    any_sign=True)
+            else:
+                share = learner.add(*self.fit_stage.share_score(wide, uvh, learner.at, phase or 0.0))
             if share is not None:
-                self._use_stroke(LockedCam(share) if share > 0.0 else TRIANGLE)
+                self._use_learnt(share)
+        if self._lock_test is not None and learner.in_use and not learner.unlocked and self._lock_test.due():
+            gain, pick = lock_gain(*outcome.turn_samples, learner.at, self.fit_stage.fit_stroke_model,
+                                   self.config.cam)
+            if self._lock_test.add(self._frame, gain, pick):
+                self._go_unlocked()
         return z
+
+    def _use_learnt(self, share: float) -> None:
+        """Fit with a share the learning took: a locked or an unlocked cam's, or the triangle again."""
+        learner = self._learner
+        if share <= 0.0:
+            if learner.unlocked:  # the cam is gone: it may be tested again once a share is back
+                learner.unlocked = False
+                self._phase = None
+                self._lock_test.restart()
+            self._use_stroke(TRIANGLE)
+        else:
+            self._use_stroke(UnlockedCam(share) if learner.unlocked else LockedCam(share))
+
+    def _go_unlocked(self) -> None:
+        """The learnt cam's stroke is not locked: an unlocked cam of the share, learning its phase's drift from the
+        lock test's picks on."""
+        learner = self._learner
+        learner.go_unlocked()
+        self._use_stroke(UnlockedCam(learner.at))
+        self._phase = PhaseDrift(self.config.phase)
+        for k, phase in self._lock_test.picks:
+            self._phase.add(k, phase)
 
     def _use_stroke(self, stroke) -> None:
         """Fit the next frames with ``stroke`` (a learnt share): the stream's track holds the old stroke's pieces."""
@@ -470,6 +521,9 @@ class Estimator:
         if self._learner is not None:
             self._learner = self._new_learner()
             self._use_stroke(self._first_stroke)
+            if self._lock_test is not None:
+                self._lock_test.restart()
+                self._phase = None  # (the learnt unlocked cam's: a stroke given unlocked cannot learn)
         for stage in (self.fit_stage, self._cam_stage):
             if stage is not None:
                 stage.prepare(self.front_end.shape, self.front_end.kernel_widths)

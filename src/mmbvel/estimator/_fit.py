@@ -96,7 +96,9 @@ class FitOutcome(NamedTuple):
         The fitted H, where the next frame may start from it (None: keep
         the last one).
     turn_samples : (Samples, (U, V, H)) or None
-        A fit the stream's check for rounded turns may test.
+        A fit the stream's check for rounded turns and its learning of the
+        turn share may test (a locked stroke's, or an unlocked cam's at a
+        phase the stream knows).
     track : Track or None
         What the next frames may start from, skipping the ridge stage.
     pick : (float, float) or None
@@ -333,7 +335,7 @@ class SpectralFit:
             sv = max(sv, cfg.fit.crawl_sigma_v * vc * vc / max(u, 0.01 * vc))
         else:
             half_stroke = H  # the next frame's start (crawls leave it: their H is poorly measured)
-            if not self.stroke.unlocked and not ridges.lines:
+            if (not self.stroke.unlocked or known_phase) and not ridges.lines:
                 turn = (samples, (U, V, H))
         devn = fit.deviance / max(fit.n, 1)
         if ridges.lines and devn < cfg.fit.line_min_deviance:
@@ -586,11 +588,52 @@ class SpectralFit:
         sigma_gamma = (su / max(u, 1e-9) * abs(g1), su / max(u, 1e-9) * abs(g2))
         return v_geometry(g1, g2), sigma_gamma
 
-    def share_score(self, samples: Samples, uvh, share: float) -> tuple[float, float]:
-        """A locked cam's turn share's score and information on a fit's samples (:func:`~mmbvel.estimator._learn.share_score`)."""
+    def share_score(self, samples: Samples, uvh, share: float, phase: float = 0.0) -> tuple[float, float]:
+        """A cam's turn share's score and information on a fit's samples, at the stroke ``phase`` it was fitted at
+        (:func:`~mmbvel.estimator._learn.share_score`)."""
         cfg = self.config
         return share_score(*samples.every(cfg.learn.sample_step), cfg.fit.groups, uvh, share, blur=self._blur,
-                           clip=cfg.fit.clip, step=cfg.learn.step, n_turn=cfg.cam.model_pieces, rounds=1)
+                           clip=cfg.fit.clip, step=cfg.learn.step, n_turn=cfg.cam.model_pieces, rounds=1,
+                           phase=phase)
+
+    def wide_samples(self, P: np.ndarray, band: Band, uvh, med: np.ndarray) -> Samples:
+        """The samples within ``FitConfig.half_width`` of either ridge line of the V ``uvh``, as the coarse stage
+        takes them: the turns' signature lies beside the ridges, beyond the fine fit's narrower strips."""
+        U, V, H = uvh
+        hw = self.config.fit.half_width
+        t1, t2 = math.atan(-abs(U) / (V + H)), math.atan(-abs(U) / (V - H))
+        return self.selector.select(P, band, [(t1, hw), (t2, hw)], med)
+
+    def share_profile_score(self, samples: Samples, uvh, share: float, phase: float) -> tuple[float, float]:
+        """An unlocked cam's turn share's slope and curvature of the log-likelihood on a fit's samples, at ``phase``.
+
+        Every ``LearnConfig.sample_step``-th sample is fitted as a cam of
+        ``share`` and of ``share`` -+ ``LearnConfig.profile_step``, each from
+        the frame's (U, V, H) ``uvh`` (a profile of the likelihood in the
+        share, the other parameters refitted): the slope and the (negative)
+        curvature of the three deviances' parabola, halved. Unlike the
+        efficient score at a fixed fit, the profile holds where the model's
+        change with the share is curved (on a 20 s drive a locked cam of
+        0.1 profiled to 0.111, the score to 0.118).
+
+        Returns
+        -------
+        g, info : float
+            The log-likelihood's slope and minus its curvature per unit of
+            share (``info`` may be negative on one frame), or NaN where a fit
+            did not hold.
+        """
+        cfg = self.config
+        step = cfg.learn.profile_step
+        sub = samples.every(cfg.learn.sample_step)
+        d = []
+        for s in (max(share - step, 0.0), max(share - step, 0.0) + step, max(share - step, 0.0) + 2 * step):
+            f = self.fit_stroke_model(sub, M.stroke_pieces(phase, s, n_turn=cfg.cam.model_pieces), uvh, (1.0,),
+                                      cfg.learn.profile_iterations)
+            if not (math.isfinite(f.deviance) and f.H > 1.0):
+                return math.nan, math.nan
+            d.append(f.deviance)
+        return (d[2] - d[0]) / (4.0 * step), -(d[0] - 2.0 * d[1] + d[2]) / (2.0 * step * step)
 
     def turn_score(self, samples: Samples, uvh) -> float:
         """The score test for rounded turns on a fit's samples (:func:`~mmbvel.estimator._model.turn_score`)."""

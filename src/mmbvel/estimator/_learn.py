@@ -15,24 +15,36 @@ Once the step's standard error is below ``LearnConfig.use_sigma``, the
 estimator takes the share (:class:`~mmbvel.estimator.LockedCam`) and the
 learning goes on from there, from fresh sums; the share it reports is the
 last step's (:class:`LearntShare`).
+
+A cam need not be locked to the exposure. Once a share is in use, every
+``LearnConfig.lock_every``-th fitted frame is also fitted with its phase
+searched (:func:`lock_gain`): on a locked cam the search keeps phase 0 and
+gains nothing; on an unlocked one most exposures start mid-stroke and the
+search gains tens of deviance units (:class:`LockTest`). An unlocked verdict
+makes the estimator an :class:`~mmbvel.estimator.UnlockedCam` of the share
+learnt so far, which learns its phase's drift (:mod:`~mmbvel.estimator._phase`,
+from the tests' picks on) and, once it predicts each frame's phase, the
+share on from there with each frame scored at its phase.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
 
 from . import _model as M
-from ._config import LearnConfig
+from ._cam import cam_candidates
+from ._config import CamConfig, LearnConfig
 
-__all__ = ["LearntShare", "ShareLearner", "share_score"]
+__all__ = ["LearntShare", "LockTest", "ShareLearner", "lock_gain", "share_score"]
 
 
 def share_score(p, kx, ky, group, n_groups: int, theta, share: float, *, blur=None, clip: float = 8.0,
-                step: float = 0.05, n_turn: int = 3, rounds: int = 2) -> tuple[float, float]:
-    """The efficient score and information of a locked cam's turn share at ``share``, on one fit's samples.
+                step: float = 0.05, n_turn: int = 3, rounds: int = 2, phase: float = 0.0) -> tuple[float, float]:
+    """The efficient score and information of a cam's turn share at ``share``, on one fit's samples.
 
     Parameters
     ----------
@@ -54,6 +66,9 @@ def share_score(p, kx, ky, group, n_groups: int, theta, share: float, *, blur=No
         Pieces a turn is cut into (``CamConfig.model_pieces``).
     rounds : int
         Rounds of reweighted least squares for the levels at ``theta``.
+    phase : float
+        The stroke's phase the frame was fitted at (0: a locked cam; an
+        unlocked cam's, its drift known).
 
     Returns
     -------
@@ -64,7 +79,7 @@ def share_score(p, kx, ky, group, n_groups: int, theta, share: float, *, blur=No
         information is not positive.
     """
     def pieces(s):
-        return None if s <= 1e-9 else M.stroke_pieces(0.0, s, n_turn=n_turn)
+        return None if s <= 1e-9 else M.stroke_pieces(phase, s, n_turn=n_turn)
 
     lo = max(share - step / 2.0, 0.0)
 
@@ -89,13 +104,20 @@ class LearntShare(NamedTuple):
         Frames scored in all.
     in_use : bool
         Whether the estimator fits with it (a :class:`~mmbvel.estimator.LockedCam`
-        of that share) rather than the triangle.
+        or :class:`~mmbvel.estimator.UnlockedCam` of that share) rather than the triangle.
+    unlocked : bool or None
+        The lock test's verdict (:class:`LockTest`): True when the stroke
+        is not locked to the exposure (the share is then an unlocked cam's,
+        learnt on frames fitted at the phase the stream predicts), False
+        when it is, None while it is not known (no share in use yet, or too
+        few tests).
     """
 
     turn_share: float | None
     sigma: float | None
     frames: int
     in_use: bool
+    unlocked: bool | None = None
 
 
 class ShareLearner:
@@ -118,6 +140,7 @@ class ShareLearner:
         self.frames = 0
         self.at = float(start)  # the share the frames of the current sums were fitted with
         self.in_use = self.at > 0.0
+        self.unlocked = False  # the share is an unlocked cam's (scored at each frame's phase)
         self._share = None
         self._sigma = None
         self._countdown = 0
@@ -134,13 +157,18 @@ class ShareLearner:
             self._countdown -= 1
             return False
         cfg = self.config
-        settled = self._sigma is not None and self._n >= cfg.min_frames and \
+        # settled: a share measured finely, or the triangle's with no share worth its cost within three sigmas
+        settled = self._sigma is not None and self._n >= cfg.min_frames and (
             self._sigma < math.hypot(cfg.use_sigma / 3.0, cfg.model_sigma)
+            or self.at == 0.0 and self._share + 3.0 * self._sigma < 2.0 * cfg.min_share)
         self._countdown = (cfg.settled_every if settled else cfg.every) - 1
         return True
 
-    def add(self, g: float, info: float) -> float | None:
+    def add(self, g: float, info: float, *, any_sign: bool = False) -> float | None:
         """One frame's score and information at :attr:`at`; the share to fit with from now on, when it changes.
+
+        ``any_sign``: a frame's information may be negative (a profile's
+        curvature, noisy on one frame); the sums' must be positive.
 
         Returns
         -------
@@ -148,12 +176,12 @@ class ShareLearner:
             A new share for the estimator to take, else None: see
             :meth:`_step`.
         """
-        if not (math.isfinite(g) and math.isfinite(info) and info > 0):
+        if not (math.isfinite(g) and math.isfinite(info) and (info > 0 or any_sign)):
             return None
         self.frames += 1
         self._sums += (g, info, g * g, g * info, info * info)
         self._n += 1
-        if self._n < self.config.min_frames:
+        if self._n < self.config.min_frames or not self._sums[1] > 0:
             return None
         return self._step()
 
@@ -175,7 +203,9 @@ class ShareLearner:
         d = sg / si
         scatter = math.sqrt(max(sgg - 2.0 * d * sgi + d * d * sii, 0.0)) / si
         sigma_d = max(self.sigma_scale / math.sqrt(si), scatter)
-        if self.at > 0.0:
+        if self.unlocked:  # a profile's parabola: no farther than a step and a half beyond its points
+            share, sigma = self.at + min(max(d, -1.5 * cfg.profile_step), 1.5 * cfg.profile_step), sigma_d
+        elif self.at > 0.0:
             share, sigma = self.at + d, sigma_d
         else:
             share = math.sqrt(cfg.step * max(d, 0.0))
@@ -196,4 +226,71 @@ class ShareLearner:
     @property
     def learnt(self) -> LearntShare:
         """The share learnt so far."""
-        return LearntShare(self._share, self._sigma, self.frames, self.in_use)
+        return LearntShare(self._share, self._sigma, self.frames, self.in_use, self.unlocked)
+
+    def go_unlocked(self) -> None:
+        """The stroke is not locked: the share in use is learnt on from here as an unlocked cam's, from fresh sums."""
+        self.unlocked = True
+        self._restart()
+
+
+def lock_gain(samples, uvh, share: float, fit_model: Callable, cfg: CamConfig) -> tuple[float, float | None]:
+    """How much better an unlocked cam of ``share`` explains a locked cam's fitted frame: ``(gain, phase)``.
+
+    The frame's samples and (U, V, H) (``uvh``) are fitted as a cam of
+    ``share`` locked to the exposure and, with the phase searched as
+    :func:`~mmbvel.estimator._cam.cam_candidates` searches it, as an unlocked
+    one; ``gain`` is the search's best deviance less the locked cam's (about
+    0 on a locked cam: the search holds its phase), ``phase`` the one picked
+    (None when no candidate's fit held). ``fit_model`` is
+    :meth:`~mmbvel.estimator._fit.SpectralFit.fit_stroke_model`.
+    """
+    def fit(smp, pieces, start, steps):
+        return fit_model(smp, pieces, start, steps, None)
+
+    locked = fit(samples, M.stroke_pieces(0.0, share, n_turn=cfg.search_pieces), uvh, cfg.h_steps).deviance
+    best, _ = cam_candidates(samples, uvh, -math.inf, share, fit, cfg)
+    if best[1] is None or not math.isfinite(locked):
+        return math.nan, None
+    return float(best[0] - locked), float(best[1][0])
+
+
+class LockTest:
+    """Whether a learnt cam's stroke is locked to the exposure: the mean :func:`lock_gain` of a few frames.
+
+    Parameters
+    ----------
+    config : LearnConfig
+        ``lock_every``, ``lock_frames`` and ``lock_gain``.
+    """
+
+    def __init__(self, config: LearnConfig):
+        self.config = config
+        self.restart()
+
+    def restart(self) -> None:
+        """Forget the tests (a new share, a new sensor)."""
+        self.gains: list[float] = []
+        self.picks: list[tuple[int, float]] = []
+        self.verdict: bool | None = None  # True: unlocked; False: locked; None: not yet known
+        self._countdown = self.config.lock_every - 1
+
+    def due(self) -> bool:
+        """Whether this fitted frame is tested (counts it); never once the verdict is in."""
+        if self.verdict is not None:
+            return False
+        if self._countdown > 0:
+            self._countdown -= 1
+            return False
+        self._countdown = self.config.lock_every - 1
+        return True
+
+    def add(self, k: int, gain: float, phase: float | None) -> bool | None:
+        """Frame ``k``'s gain and phase pick; the verdict once ``lock_frames`` frames are tested."""
+        if not math.isfinite(gain) or phase is None:
+            return self.verdict
+        self.gains.append(gain)
+        self.picks.append((k, phase))
+        if len(self.gains) >= self.config.lock_frames:
+            self.verdict = bool(np.mean(self.gains) > self.config.lock_gain)
+        return self.verdict

@@ -169,5 +169,5 @@ def tracked_fit(fit: SpectralFit, stream: StreamState, spectrum: Spectrum, vc: f
     # no ridge points this frame; the quality is the last full frame's, less as the V explains less
     result = replace(prev, u=float(u), v=float(v), sigma_u=float(su), sigma_v=float(min(sv, 2 * vc)),
                      quality=float(tr.quality * min(1.0, devn / tr.devn)), n_points=(0, 0), **geometry)
-    turn = (samples, (U, V, H)) if not fit.stroke.unlocked else None
+    turn = (samples, (U, V, H)) if not fit.stroke.unlocked or known_phase else None
     return FitOutcome(result, sigma_gamma, tr.crawl, H, turn, tr._replace(U=U, V=V, H=H))

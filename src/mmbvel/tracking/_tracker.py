@@ -442,7 +442,8 @@ class Tracker:
             return z, R, raw_u, raw_v, "invalid", est.error or "no estimate"
         self._quality = float(est.quality)
         u_img, v_img = est.u, est.v
-        if self._during is not None:
+        if self._during is not None and ExposureCorrector.applies_to(getattr(self.estimator, "stroke", "triangle")):
+            # (a stream that finds its cam not locked to the exposure stops correcting from then on)
             u_img, v_img = self._during.correct(t, u_img, v_img)
         raw_u, raw_v = self.mount.apply(u_img, v_img, yaw_rate)
         z = np.array([raw_u, raw_v])
