@@ -505,6 +505,9 @@ class LearnConfig:
         Default 0.02 (at most ``min_share``).
     profile_iterations : int
         Fisher steps of each of the profile's fits. Default 3.
+    profile_frames : int
+        Scored frames before a step of the profile, which moves by at most
+        twice ``profile_step``. Default 12.
     """
 
     every: int = 3
@@ -522,11 +525,13 @@ class LearnConfig:
     lock_gain: float = 8.0
     profile_step: float = 0.02
     profile_iterations: int = 3
+    profile_frames: int = 12
 
     def __post_init__(self):
         _positive_int("LearnConfig", every=self.every, settled_every=self.settled_every,
                       sample_step=self.sample_step, min_frames=self.min_frames, lock_every=self.lock_every,
-                      lock_frames=self.lock_frames, profile_iterations=self.profile_iterations)
+                      lock_frames=self.lock_frames, profile_iterations=self.profile_iterations,
+                      profile_frames=self.profile_frames)
         if not 0 < self.profile_step <= max(self.min_share, 1e-3):
             raise ValueError("LearnConfig: need 0 < profile_step <= min_share (the profile's lower share stays >= 0)")
         if not (0 < self.use_sigma and 0 < self.step < 0.2 and 0 < self.max_share < 0.45 and self.model_sigma >= 0

@@ -30,6 +30,7 @@ share on from there with each frame scored at its phase.
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -141,6 +142,7 @@ class ShareLearner:
         self.at = float(start)  # the share the frames of the current sums were fitted with
         self.in_use = self.at > 0.0
         self.unlocked = False  # the share is an unlocked cam's (scored at each frame's phase)
+        self._infos: deque = deque(maxlen=31)  # the profiles' recent curvatures, for their outliers
         self._share = None
         self._sigma = None
         self._countdown = 0
@@ -178,10 +180,18 @@ class ShareLearner:
         """
         if not (math.isfinite(g) and math.isfinite(info) and (info > 0 or any_sign)):
             return None
+        if any_sign:
+            # a profile whose fits went astray on one frame (a curvature many times the others', or of the wrong
+            # sign beyond their noise) would rule the sums for the next many frames: it is left out
+            typical = float(np.median(self._infos)) if len(self._infos) >= 3 else None
+            if typical is None and not info > 0 or typical is not None and not -0.5 * typical < info < 4.0 * typical:
+                return None
+            self._infos.append(info)
         self.frames += 1
         self._sums += (g, info, g * g, g * info, info * info)
         self._n += 1
-        if self._n < self.config.min_frames or not self._sums[1] > 0:
+        need = self.config.profile_frames if self.unlocked else self.config.min_frames
+        if self._n < need or not self._sums[1] > 0:
             return None
         return self._step()
 
@@ -196,15 +206,21 @@ class ShareLearner:
         measures ``(share / step)^2`` of it: share = sqrt(step d). The
         estimator moves to the share when its sigma is below
         ``use_sigma`` and the share is more than two sigmas from the
-        current one; the sums then start afresh about it.
+        current one; the sums then start afresh about it. An unlocked cam's
+        profile (:meth:`go_unlocked`) moves by at most twice
+        ``profile_step`` at a time, after ``profile_frames`` scores, as soon
+        as the step stands two sigmas clear of 0: far from the share its
+        frames scatter widely, and the bounded steps walk there.
         """
         cfg = self.config
         sg, si, sgg, sgi, sii = self._sums
         d = sg / si
         scatter = math.sqrt(max(sgg - 2.0 * d * sgi + d * d * sii, 0.0)) / si
         sigma_d = max(self.sigma_scale / math.sqrt(si), scatter)
-        if self.unlocked:  # a profile's parabola: no farther than a step and a half beyond its points
-            share, sigma = self.at + min(max(d, -1.5 * cfg.profile_step), 1.5 * cfg.profile_step), sigma_d
+        clear = abs(d) > 2.0 * sigma_d
+        if self.unlocked:  # a profile's parabola: no farther than a step beyond its points
+            share, sigma = self.at + min(max(d, -2.0 * cfg.profile_step), 2.0 * cfg.profile_step), sigma_d
+            clear = clear or sigma_d < cfg.use_sigma and abs(share - self.at) > 2.0 * sigma_d
         elif self.at > 0.0:
             share, sigma = self.at + d, sigma_d
         else:
@@ -212,7 +228,10 @@ class ShareLearner:
             sigma = 0.5 * sigma_d * math.sqrt(cfg.step / max(d, sigma_d))
         share = float(min(max(share, 0.0), cfg.max_share))
         self._share, self._sigma = share, math.hypot(sigma, cfg.model_sigma)
-        if sigma >= cfg.use_sigma or abs(share - self.at) <= 2.0 * sigma:
+        if self.unlocked:
+            if not clear:
+                return None
+        elif sigma >= cfg.use_sigma or abs(share - self.at) <= 2.0 * sigma:
             return None
         # a share too small to matter keeps (or brings back) the triangle and its closed form
         target = share if share >= cfg.min_share else 0.0
