@@ -252,7 +252,7 @@ def test_a_killed_track_leaves_every_row_it_wrote_complete(drive, tmp_path):
     assert np.isfinite(vel["u"][vel["valid"] == 1]).all()
 
 
-@pytest.mark.skipif(not os.environ.get("MMBVEL_SOAK"), reason="soak test: set MMBVEL_SOAK=1 (about 40 minutes)")
+@pytest.mark.skipif(not os.environ.get("MMBVEL_SOAK"), reason="soak test: set MMBVEL_SOAK=1 (about 5 minutes)")
 def test_soak_100k_frames_memory_stays_flat_and_a_kill_keeps_the_rows(drive, tmp_path):
     frames, _ = drive
     n = int(os.environ.get("MMBVEL_SOAK_FRAMES", "100000"))
