@@ -294,3 +294,17 @@ def test_track_learns_an_unlocked_cam_says_so_and_saves_it(tmp_path, capsys):
     s = read_sensor_file(saved)
     assert s.stroke == "cam" and abs(s.effective_turn_share - 0.12) < 0.04 and s.calibration.turn_share.sigma > 0
     assert "an unlocked cam of turn share" in err
+
+
+def test_an_unlocked_cams_share_falling_to_the_triangle_brings_the_lock_test_back():
+    from mmbvel.estimator import TRIANGLE
+
+    est = mmbvel.Estimator(VC, stroke=0.1, learn_stroke=True)
+    est._lock_test.picks = [(3, 0.3), (8, 0.41)]
+    est._go_unlocked()  # as after a verdict of "unlocked"
+    assert est.stroke_model == UnlockedCam(0.1) and est.learnt_share.unlocked is True
+    assert est.phase_drift is not None and len(est.phase_drift.picks) == 2  # the tests' picks start the drift
+    est._use_learnt(0.0)
+    assert est.stroke_model == TRIANGLE and est.phase_drift is None and est.learnt_share.unlocked is None
+    est._use_learnt(0.12)  # a share learnt later is a locked cam's until tested again
+    assert est.stroke_model == LockedCam(0.12) and est._lock_test.due() is False and est._lock_test.verdict is None

@@ -489,7 +489,7 @@ class Estimator:
         learner = self._learner
         if share <= 0.0:
             if learner.unlocked:  # the cam is gone: it may be tested again once a share is back
-                learner.unlocked = False
+                learner.relock()
                 self._phase = None
                 self._lock_test.restart()
             self._use_stroke(TRIANGLE)

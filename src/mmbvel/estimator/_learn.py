@@ -252,6 +252,10 @@ class ShareLearner:
         self.unlocked = True
         self._restart()
 
+    def relock(self) -> None:
+        """The cam is gone (the share fell to the triangle's): a share learnt later is a locked cam's till tested."""
+        self.unlocked = False
+
 
 def lock_gain(samples, uvh, share: float, fit_model: Callable, cfg: CamConfig) -> tuple[float, float | None]:
     """How much better an unlocked cam of ``share`` explains a locked cam's fitted frame: ``(gain, phase)``.
