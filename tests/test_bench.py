@@ -222,3 +222,23 @@ def test_the_accuracy_report_counts_the_frames_valid_but_wrong():
     per_method, _ = summarize(records)
     assert per_method[("ideal", "ridge")]["wrong"] == pytest.approx(0.25)
     assert "wrong%" in format_report(records)
+
+
+def test_the_learning_benchmark_tracks_a_cam_both_ways_and_judges_the_targets(capsys):
+    """One short drive of an unlocked cam, tracked with the share learnt and with the true stroke; then the table's
+    verdicts on made-up figures either side of each target."""
+    from mmbvel.bench.learn import LearnCase, format_learn, run_case
+
+    r = run_case(LearnCase("unlocked", 0.12, 0.137, "straight", seed=3), duration=12.0)
+    # the stream finds the cam unlocked and learns its drift; the true stroke reads u as well or a little better
+    assert r["unlocked"] is True and abs(r["drift"] - 0.137) < 0.003 and r["in_use_10s"]
+    assert abs(r["share_10s"] - 0.12) < 0.03 and r["valid_last_half"] > 0.9
+    assert r["u_pct_true_stroke"] < 0.6 and r["u_pct"] < 2.0 * r["u_pct_true_stroke"] + 0.1
+    assert r["cpu_ms"] > 0 and r["cpu_ms_true_stroke"] > 0
+    good = dict(r, share_10s=0.125, u_pct=0.15, cost_pct=10.0)
+    assert "verdict: PASS" in format_learn([good])
+    for bad in (dict(good, share_10s=0.135), dict(good, in_use_10s=False), dict(good, u_pct=0.25),
+                dict(good, cost_pct=30.0)):
+        assert "verdict: FAIL" in format_learn([bad])
+    assert main(["bench", "learn", "--duration", "5"]) == 2
+    assert "at least 12 s" in capsys.readouterr().err

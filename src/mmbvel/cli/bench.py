@@ -1,4 +1,5 @@
-"""``mmbvel bench``: benchmarks kept apart from the tests (accuracy, speed, turn, calibration, faults, design, batch)."""
+"""``mmbvel bench``: benchmarks kept apart from the tests (accuracy, speed, turn, calibration, learn, faults, design,
+batch)."""
 
 from __future__ import annotations
 
@@ -28,7 +29,7 @@ def add_parser(sub):
     from ..bench.accuracy import SCENARIOS
     from ..estimator import METHODS
 
-    p = sub.add_parser("bench", help="benchmarks (accuracy, speed, turn, calibration, faults, design, batch)", description=_HELP,
+    p = sub.add_parser("bench", help="benchmarks (accuracy, speed, turn, calibration, learn, faults, design, batch)", description=_HELP,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     bsub = p.add_subparsers(dest="bench", metavar="BENCH")
     a = bsub.add_parser("accuracy", help="velocity errors per method and speed band", description=_HELP,
@@ -78,6 +79,13 @@ def add_parser(sub):
                                                      "temporary folder, removed)")
     cp.add_argument("--json", metavar="FILE", help="also write every figure as JSON")
     cp.set_defaults(run=run_calibration)
+    lp = bsub.add_parser("learn", help="a stream learns its cam (locked or not) from its frames, no stroke given",
+                         description=_LEARN_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    lp.add_argument("--quick", action="store_true", help="three cases (an ideal stroke, a locked and an unlocked cam)")
+    lp.add_argument("--duration", type=positive_float("--duration"), default=20.0, metavar="S",
+                    help="length of each drive, s (default 20; the share is read at 10 s)")
+    lp.add_argument("--json", metavar="FILE", help="also write every figure as JSON")
+    lp.set_defaults(run=run_learn)
     fp = bsub.add_parser("faults", help="camera and gyro faults injected into a drive: flagged, never a wrong number",
                          description=_FAULTS_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     fp.add_argument("--quick", action="store_true", help="a 2 s drive with 0.4 s faults")
@@ -237,6 +245,19 @@ the path's worst error <= 0.2 % of the distance. About 3 minutes a case.
 """
 
 
+_LEARN_HELP = """\
+mmbvel bench learn: sensors whose cam rounds its turns over 5-20 % of the
+stroke period, locked to the exposure or drifting against it, and an ideal
+stroke. A 20 s drive of each (256 x 192, noise 3, vc 25 km/h) is tracked as
+`mmbvel track` tracks a folder with no stroke given (the stream learns the
+share and whether the cam is locked) and with the true stroke given.
+Targets: the share the frames are fitted with after 10 s within 0.01 of the
+cam's, the mean |u error| of the filtered output over the last half <= 0.2 %,
+and the learning's cost (CPU time against the true stroke given) <= 20 % on
+average. About 4 minutes.
+"""
+
+
 _FAULTS_HELP = """\
 mmbvel bench faults: one drive (10 s at 30 fps, 256 x 192, a weave at 8-17
 m/s) with each fault a real camera or gyro has injected in turn: repeated
@@ -288,6 +309,21 @@ def run_calibration(args) -> int:
         for case in progress(cases, desc="sensors", total=len(cases)):
             results.append(run_case(case, work, duration=args.duration))
     print(format_calibration(results))
+    if args.json:
+        _write_json(args.json, results)
+    return 0
+
+
+def run_learn(args) -> int:
+    from ..bench.learn import CASES, format_learn, run_case
+    from .main import UsageError
+
+    if args.duration < 12.0:
+        raise UsageError("--duration must be at least 12 s (the share is read at 10 s)")
+    cases = [c for c in CASES if c.name in ("ideal", "locked-0.1", "unlocked-0.1")] if args.quick else list(CASES)
+    print(f"learning benchmark: {len(cases)} sensors, {args.duration:g} s drives, no stroke given", flush=True)
+    results = [run_case(c, duration=args.duration) for c in progress(cases, desc="sensors", total=len(cases))]
+    print(format_learn(results))
     if args.json:
         _write_json(args.json, results)
     return 0
