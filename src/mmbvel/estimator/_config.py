@@ -477,7 +477,9 @@ class LearnConfig:
         The largest share learnt. Default 0.4.
     model_sigma : float
         The model's misfit of the share, added to the reported sigma in
-        quadrature. Default 0.005.
+        quadrature. Default 0.01: the shares learnt on 13 drives of 20 s
+        (0.05-0.2, locked and unlocked) lay 0.011 RMS from the truth, where
+        the frames alone gave a sigma of about 0.006.
     min_share : float
         The smallest share taken: a share learnt below it keeps the
         triangle. Default 0.03: unmodelled, such a share moves u by about
@@ -517,7 +519,7 @@ class LearnConfig:
     use_sigma: float = 0.02
     step: float = 0.05
     max_share: float = 0.4
-    model_sigma: float = 0.005
+    model_sigma: float = 0.01
     min_share: float = 0.03
     unlock: bool = True
     lock_every: int = 5

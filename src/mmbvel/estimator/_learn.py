@@ -145,6 +145,7 @@ class ShareLearner:
         self._infos: deque = deque(maxlen=31)  # the profiles' recent curvatures, for their outliers
         self._share = None
         self._sigma = None
+        self._stat_sigma = None
         self._countdown = 0
         self._restart()
 
@@ -160,9 +161,10 @@ class ShareLearner:
             return False
         cfg = self.config
         # settled: a share measured finely, or the triangle's with no share worth its cost within three sigmas
-        settled = self._sigma is not None and self._n >= cfg.min_frames and (
-            self._sigma < math.hypot(cfg.use_sigma / 3.0, cfg.model_sigma)
-            or self.at == 0.0 and self._share + 3.0 * self._sigma < 2.0 * cfg.min_share)
+        # (the frames' own sigma: the model's misfit of the share does not shrink with more of them)
+        settled = self._stat_sigma is not None and self._n >= cfg.min_frames and (
+            self._stat_sigma < cfg.use_sigma / 3.0
+            or self.at == 0.0 and self._share + 3.0 * self._stat_sigma < 2.0 * cfg.min_share)
         self._countdown = (cfg.settled_every if settled else cfg.every) - 1
         return True
 
@@ -227,7 +229,7 @@ class ShareLearner:
             share = math.sqrt(cfg.step * max(d, 0.0))
             sigma = 0.5 * sigma_d * math.sqrt(cfg.step / max(d, sigma_d))
         share = float(min(max(share, 0.0), cfg.max_share))
-        self._share, self._sigma = share, math.hypot(sigma, cfg.model_sigma)
+        self._share, self._stat_sigma, self._sigma = share, sigma, math.hypot(sigma, cfg.model_sigma)
         if self.unlocked:
             if not clear:
                 return None
