@@ -42,8 +42,9 @@ def add_sensor_options(p, *, flags=SENSOR_FLAGS, speed_unit_default: str = "m/s"
         p.add_argument("--stroke", type=stroke_arg, default=None, help=STROKE_HELP)
     if learn:
         p.add_argument("--no-learn-stroke", action="store_true",
-                       help="do not learn a locked cam's turn share from the frames (learnt by default, starting from "
-                            "the triangle, unless --stroke or the sensor file's stroke names a cam)")
+                       help="do not learn the cam from the frames: its turn share, whether it is locked to the "
+                            "exposure and an unlocked one's phase drift (learnt by default, starting from the "
+                            "triangle, unless --stroke or the sensor file's stroke names a cam)")
     if "exposure" in flags:
         p.add_argument("--exposure", type=positive_float("--exposure"), default=None, metavar="S",
                        help="the camera's exposure time in seconds: corrects each frame for the change of speed during "

@@ -29,8 +29,8 @@ def add_parser(sub):
     from ..bench.accuracy import SCENARIOS
     from ..estimator import METHODS
 
-    p = sub.add_parser("bench", help="benchmarks (accuracy, speed, turn, calibration, learn, faults, design, batch)", description=_HELP,
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = sub.add_parser("bench", help="benchmarks (accuracy, speed, turn, calibration, learn, faults, design, batch)",
+                       description=_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     bsub = p.add_subparsers(dest="bench", metavar="BENCH")
     a = bsub.add_parser("accuracy", help="velocity errors per method and speed band", description=_HELP,
                         formatter_class=argparse.RawDescriptionHelpFormatter)
