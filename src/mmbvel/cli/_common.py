@@ -78,7 +78,8 @@ def stroke_name(kw) -> str:
 STROKE_HELP = ("stroke the spectral-fit model assumes: triangle (default); cam (a cam's rounded turns and a stroke "
                "not locked to the exposure: the turn share and the phase fitted per frame, about 11 x slower on a "
                "frame seen alone); cam:SHARE (the same with the cam's turn share known, e.g. cam:0.12: more precise, "
-               "about 7 x slower on a frame seen alone; a stream learns how its phase drifts and then fits most frames at the phase it predicts, without the search); "
+               "about 7 x slower on a frame seen alone; a stream learns how its phase drifts and then fits most "
+               "frames at the phase it predicts, without the search); "
                "or a turn share alone (e.g. 0.1: a cam whose stroke is locked to the exposure, about 3 x slower)")
 
 

@@ -15,8 +15,6 @@ bound the model allows, not the estimator's report.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from . import _model as M
@@ -49,12 +47,8 @@ class _BoundStage:
             self.fit.prepare(self.shape, self.front_end.kernel_widths)
         P, band = spectrum.P, spectrum.band
         med = S.ring_medians(S.polar_spectrum(P, band.grid))
-        cfg = self.config.fit
-        # the fine stage's strips (SpectralFit.fine_fit), about the true V
-        widths = [min(max(cfg.ridge_widths / math.hypot(U, V + sgn * H), cfg.min_half_width), cfg.half_width)
-                  for sgn in (1.0, -1.0)]
-        t1, t2 = math.atan(-abs(U) / (V + H)), math.atan(-abs(U) / (V - H))
-        return self.fit.selector.select(P, band, [(t1, widths[0]), (t2, widths[1])], med)
+        # the fine stage's strips, about the true V
+        return self.fit.selector.select(P, band, self.fit.fine_strips((U, V, H)), med)
 
 
 def fisher_bound(frame, vc: float, u: float, v: float, half_stroke: float, *, stroke=None, rounds: int = 3,

@@ -28,6 +28,7 @@ __all__ = [
     "canonical_phase",
     "fold_phase",
     "fold_slope",
+    "searching",
     "stroke_profile",
 ]
 
@@ -208,7 +209,7 @@ def stroke_profile(samples, uvh, deviance: float, shares, unlocked: bool, fit_mo
     k0 = int(np.argmin(np.abs(np.asarray(shares) - cfg.turn_first)))
     phase0, start0 = 0.0, None
     if unlocked:
-        best, _ = cam_candidates(samples, uvh, deviance, max(shares[k0], 1e-6), _searching(fit_model), cfg)
+        best, _ = cam_candidates(samples, uvh, deviance, max(shares[k0], 1e-6), searching(fit_model), cfg)
         if best[1] is None:
             return None
         phase0, start0 = best[1][0], best[2]
@@ -246,7 +247,7 @@ def stroke_profile(samples, uvh, deviance: float, shares, unlocked: bool, fit_mo
     return StrokeProfile(dev, ru, rv, ph, int(samples.p.size))
 
 
-def _searching(fit_model: Callable) -> Callable:
+def searching(fit_model: Callable) -> Callable:
     """``fit_model`` with the phase search's own number of Fisher steps (``CamConfig.iterations``)."""
     return lambda samples, pieces, start, steps: fit_model(samples, pieces, start, steps, None)
 

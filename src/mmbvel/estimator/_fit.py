@@ -39,7 +39,7 @@ from ._config import EstimatorConfig
 from ._frontend import Band
 from ._learn import share_score
 from ._result import EstimateResult
-from ._slopes import v_geometry
+from ._slopes import ridge_slopes, v_geometry
 from ._stroke import TRIANGLE, Stroke
 
 __all__ = ["Samples", "Track", "FitOutcome", "SampleSelector", "SpectralFit"]
@@ -113,6 +113,11 @@ class FitOutcome(NamedTuple):
     turn_samples: tuple | None = None
     track: Track | None = None
     pick: tuple | None = None
+
+
+def _v_holds(fit) -> bool:
+    """Whether a fit's V is one: U and V finite, H over a pixel."""
+    return math.isfinite(fit.U) and math.isfinite(fit.V) and fit.H > 1.0
 
 
 def _line_distance(kx, ky, theta: float):
@@ -298,7 +303,7 @@ class SpectralFit:
                 return kept if r0 is not None else self._invalid(kept, "the V model did not converge")
         fit, samples, choice = found
         U, V, H = fit.U, fit.V, fit.H
-        if not (math.isfinite(U) and math.isfinite(V) and H > 1.0) or fit.deviance < cfg.min_deviance:
+        if not _v_holds(fit) or fit.deviance < cfg.min_deviance:
             # the model did not take hold: the ridges are not a V's
             return kept if r0 is not None else self._invalid(
                 kept, f"the V model explains too little of the spectrum (deviance {fit.deviance:.0f})")
@@ -402,7 +407,7 @@ class SpectralFit:
                               h_candidates=[h * scale for h in cfg.h_candidates], blur=self._blur, clip=cfg.clip,
                               iterations=cfg.coarse_iterations, covariance=False)
         uvh = (fit.U, fit.V, fit.H)
-        if not (math.isfinite(fit.U) and math.isfinite(fit.V) and fit.H > 1.0):
+        if not _v_holds(fit):
             return None
         choice = StrokeChoice(None, uvh)
         if pieces is not None:
@@ -411,11 +416,11 @@ class SpectralFit:
         elif self.stroke != TRIANGLE:
             choice = self.fit_stroke(sparse, uvh, fit.deviance)
         fit, samples = self.fine_fit(choice.uvh, choice.pieces, P, band, med, lines, cfg.iterations)
-        if cfg.recentre and math.isfinite(fit.U) and math.isfinite(fit.V) and fit.H > 1.0:
+        if cfg.recentre and _v_holds(fit):
             # more steps, on strips about the V found (the first lay about the coarse stage's)
             again, resampled = self.fine_fit((fit.U, fit.V, fit.H), choice.pieces, P, band, med, lines,
                                              cfg.iterations)
-            if math.isfinite(again.U) and math.isfinite(again.V) and again.H > 1.0:
+            if _v_holds(again):
                 fit, samples = again, resampled
         if self.stroke.unlocked and choice.pieces is not None and self.config.cam.h_scan > 0 and \
                 math.isfinite(fit.U) and fit.H > 1.0:
@@ -451,7 +456,7 @@ class SpectralFit:
             return fit, samples, choice
         pieces = M.stroke_pieces(ph, share, n_turn=self.config.cam.model_pieces)
         again, resampled = self.fine_fit((f.U, f.V, f.H), pieces, P, band, med, lines, self.config.fit.iterations)
-        if not (math.isfinite(again.U) and math.isfinite(again.V) and again.H > 1.0):
+        if not _v_holds(again):
             return fit, samples, choice
         return again, resampled, choice._replace(pieces=pieces, uvh=(again.U, again.V, again.H), pick=(ph, share))
 
@@ -463,7 +468,7 @@ class SpectralFit:
         if start is None:
             return fit, samples
         again, resampled = self.fine_fit(start, pieces, P, band, med, lines, 2 * self.config.fit.iterations)
-        if math.isfinite(again.U) and math.isfinite(again.V) and again.H > 1.0 and again.deviance > fit.deviance:
+        if _v_holds(again) and again.deviance > fit.deviance:
             return again, resampled
         return fit, samples
 
@@ -475,15 +480,19 @@ class SpectralFit:
         Returns the fit and its :class:`Samples`.
         """
         cfg = self.config.fit
+        samples = self.selector.select(P, band, self.fine_strips(uvh), med, lines, reuse=True)
+        fit = M.fit_psf_power(*samples, cfg.groups, tuple(uvh), pieces=pieces, blur=self._blur, clip=cfg.clip,
+                              iterations=iterations, settle=settle, settle_shape=settle_shape)
+        return fit, samples
+
+    def fine_strips(self, uvh) -> list:
+        """The fine stage's strips ``(theta, half width)`` about both ridge lines of the V ``uvh = (U, V, H)``."""
+        cfg = self.config.fit
         U, V, H = uvh
         # ridge j lies across the segment (U, V +- H): its width goes as 1 / length
         widths = [min(max(cfg.ridge_widths / math.hypot(U, V + sgn * H), cfg.min_half_width), cfg.half_width)
                   for sgn in (1.0, -1.0)]
-        t1, t2 = math.atan(-abs(U) / (V + H)), math.atan(-abs(U) / (V - H))
-        samples = self.selector.select(P, band, [(t1, widths[0]), (t2, widths[1])], med, lines, reuse=True)
-        fit = M.fit_psf_power(*samples, cfg.groups, (U, V, H), pieces=pieces, blur=self._blur, clip=cfg.clip,
-                              iterations=iterations, settle=settle, settle_shape=settle_shape)
-        return fit, samples
+        return [(math.atan(g), w) for g, w in zip(ridge_slopes(U, V, H), widths)]
 
     def fit_stroke(self, samples: Samples, uvh, deviance: float) -> StrokeChoice:
         """The stroke model's pieces and the (U, V, H) fitted with them, from the triangle's fit ``uvh``.
@@ -529,7 +538,7 @@ class SpectralFit:
         fit = M.fit_psf_power(*coarse.every(cfg.coarse_step), cfg.groups, (h0 * r.u / vc, h0 * r.v / vc, h0),
                               h_candidates=[h * scale for h in cfg.h_candidates], blur=self._blur, clip=cfg.clip,
                               iterations=cfg.coarse_iterations, covariance=False)
-        if not (math.isfinite(fit.U) and math.isfinite(fit.V) and fit.H > 1.0) or fit.deviance < cfg.min_deviance:
+        if not _v_holds(fit) or fit.deviance < cfg.min_deviance:
             return None
         samples = coarse.every(sample_step)
         scan = (lambda pieces, uvh: self.ray_start(samples, pieces, uvh)) if self.config.cam.h_scan > 0 else None
@@ -584,7 +593,7 @@ class SpectralFit:
     def geometry(U: float, V: float, H: float, u: float, su: float):
         """The fitted V's slopes and angles (:func:`~mmbvel.estimator._slopes.v_geometry`) and its ridge slopes'
         standard errors (for the next frame's constraint windows)."""
-        g1, g2 = -abs(U) / (V + H), -abs(U) / (V - H)
+        g1, g2 = ridge_slopes(U, V, H)
         sigma_gamma = (su / max(u, 1e-9) * abs(g1), su / max(u, 1e-9) * abs(g2))
         return v_geometry(g1, g2), sigma_gamma
 
@@ -599,10 +608,8 @@ class SpectralFit:
     def wide_samples(self, P: np.ndarray, band: Band, uvh, med: np.ndarray) -> Samples:
         """The samples within ``FitConfig.half_width`` of either ridge line of the V ``uvh``, as the coarse stage
         takes them: the turns' signature lies beside the ridges, beyond the fine fit's narrower strips."""
-        U, V, H = uvh
         hw = self.config.fit.half_width
-        t1, t2 = math.atan(-abs(U) / (V + H)), math.atan(-abs(U) / (V - H))
-        return self.selector.select(P, band, [(t1, hw), (t2, hw)], med)
+        return self.selector.select(P, band, [(math.atan(g), hw) for g in ridge_slopes(*uvh)], med)
 
     def share_profile_score(self, samples: Samples, uvh, share: float, phase: float) -> tuple[float, float]:
         """An unlocked cam's turn share's slope and curvature of the log-likelihood on a fit's samples, at ``phase``.
@@ -626,8 +633,9 @@ class SpectralFit:
         cfg = self.config
         step = cfg.learn.profile_step
         sub = samples.every(cfg.learn.sample_step)
+        lo = max(share - step, 0.0)
         d = []
-        for s in (max(share - step, 0.0), max(share - step, 0.0) + step, max(share - step, 0.0) + 2 * step):
+        for s in (lo, lo + step, lo + 2 * step):
             f = self.fit_stroke_model(sub, M.stroke_pieces(phase, s, n_turn=cfg.cam.model_pieces), uvh, (1.0,),
                                       cfg.learn.profile_iterations)
             if not (math.isfinite(f.deviance) and f.H > 1.0):

@@ -37,7 +37,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import _model as M
-from ._cam import cam_candidates
+from ._cam import cam_candidates, searching
 from ._config import CamConfig, LearnConfig
 
 __all__ = ["LearntShare", "LockTest", "ShareLearner", "lock_gain", "share_score"]
@@ -270,9 +270,7 @@ def lock_gain(samples, uvh, share: float, fit_model: Callable, cfg: CamConfig) -
     (None when no candidate's fit held). ``fit_model`` is
     :meth:`~mmbvel.estimator._fit.SpectralFit.fit_stroke_model`.
     """
-    def fit(smp, pieces, start, steps):
-        return fit_model(smp, pieces, start, steps, None)
-
+    fit = searching(fit_model)
     locked = fit(samples, M.stroke_pieces(0.0, share, n_turn=cfg.search_pieces), uvh, cfg.h_steps).deviance
     best, _ = cam_candidates(samples, uvh, -math.inf, share, fit, cfg)
     if best[1] is None or not math.isfinite(locked):

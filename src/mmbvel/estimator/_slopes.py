@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["velocity_and_sigma", "v_geometry", "angle_sigmas", "clip01"]
+__all__ = ["velocity_and_sigma", "ridge_slopes", "v_geometry", "angle_sigmas", "clip01"]
 
 
 def velocity_and_sigma(g1: float, g2: float, s1: float, s2: float, vc: float):
@@ -25,6 +25,12 @@ def velocity_and_sigma(g1: float, g2: float, s1: float, s2: float, vc: float):
     du1, du2 = -2.0 * vc * g2 * g2 / d2, 2.0 * vc * g1 * g1 / d2
     dv1, dv2 = 2.0 * vc * g2 / d2, -2.0 * vc * g1 / d2
     return u, v, math.hypot(du1 * s1, du2 * s2), math.hypot(dv1 * s1, dv2 * s2)
+
+
+def ridge_slopes(U: float, V: float, H: float) -> tuple[float, float]:
+    """The ridge slopes gamma1, gamma2 of the V whose arms are (U, V + H) and (U, V - H): each ridge lies across its
+    arm (the spectrum's line through the origin normal to it)."""
+    return -abs(U) / (V + H), -abs(U) / (V - H)
 
 
 def v_geometry(g1: float, g2: float) -> dict:
