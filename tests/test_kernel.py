@@ -236,3 +236,42 @@ def test_the_windows_line_fits_match_the_numpy_path(numpy_path):
         slow = [r.u for r in map(Estimator(25.0, method).estimate, frames)]
         numpy_path(False)
         np.testing.assert_allclose(fast, slow, rtol=1e-6)  # (the whole numpy path: its float32 spectra's rounding)
+
+
+@pytest.mark.parametrize("shape", [(192, 256), (97, 131), (2, 9)])
+def test_the_jpeg_block_checks_sums_match_the_numpy_path(numpy_path, shape):
+    """The neighbour differences' sums the block check averages, compiled and in numpy, and the blockiness of a
+    JPEG of quality 30 (its 8 x 8 grid clear) and of the PNG of the same frame."""
+    import cv2
+
+    from mmbvel.estimator import _spectrum as S
+
+    rng = np.random.default_rng(5)
+    g = (100 + 30 * rng.standard_normal(shape)).astype(np.float32)
+    fast = S.edge_sums(g)
+    numpy_path(True)
+    slow = S.edge_sums(g)
+    numpy_path(False)
+    for a, b in zip(fast, slow):
+        assert a.shape == b.shape and a.dtype == np.float64
+        np.testing.assert_allclose(a, b, rtol=1e-12)
+    if min(shape) < 16:
+        return
+    tex = load_texture("polyhaven_asphalt_floor")
+    frame = np.clip(tex[: shape[0], : shape[1]], 0, 255).astype(np.uint8)
+    jpeg = cv2.imdecode(cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, 30])[1], cv2.IMREAD_GRAYSCALE)
+    b_png, b_jpeg = S.blockiness(frame), S.blockiness(jpeg)
+    numpy_path(True)
+    assert (S.blockiness(frame), S.blockiness(jpeg)) == pytest.approx((b_png, b_jpeg), rel=1e-12)
+    numpy_path(False)
+    assert b_png < 1.1 < 1.5 < b_jpeg  # (1.03 and 1.68 on this photo)
+
+
+def test_the_block_checks_kernel_refuses_bad_buffers():
+    g = np.zeros((8, 8), np.float32)
+    with pytest.raises(ValueError, match="float32"):
+        KERNEL.edge_sums(g.astype(np.float64), 8, 8, np.empty(7), np.empty(7))
+    with pytest.raises(ValueError, match="cols"):
+        KERNEL.edge_sums(g, 8, 8, np.empty(6), np.empty(7))
+    with pytest.raises(ValueError, match="at least 2 x 2"):
+        KERNEL.edge_sums(g[:1], 1, 8, np.empty(7), np.empty(0))

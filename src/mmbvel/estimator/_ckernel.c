@@ -1169,6 +1169,53 @@ static PyObject *py_levels(PyObject *self, PyObject *args)
     return PyFloat_FromDouble(nll);
 }
 
+/* edge_sums(x, h, w, cols, rows): cols[j] = sum_i |x[i][j+1] - x[i][j]| (w - 1), rows[i] = sum_j |x[i+1][j] - x[i][j]|
+   (h - 1), in float64, of the float32 frame x (h x w): the neighbour differences the JPEG block check averages */
+static PyObject *edge_sums(PyObject *self, PyObject *args)
+{
+    PyObject *ox, *oc, *orow;
+    Py_ssize_t h, w;
+    if (!PyArg_ParseTuple(args, "OnnOO", &ox, &h, &w, &oc, &orow))
+        return NULL;
+    if (h < 2 || w < 2) {
+        PyErr_SetString(PyExc_ValueError, "edge_sums needs a frame of at least 2 x 2");
+        return NULL;
+    }
+    Py_buffer bx, bc, br;
+    if (get_typed(ox, &bx, 0, h * w, "x (float32, h x w)", 'f') < 0)
+        return NULL;
+    if (get_typed(oc, &bc, 1, w - 1, "cols (float64, w - 1)", 'd') < 0) {
+        PyBuffer_Release(&bx);
+        return NULL;
+    }
+    if (get_typed(orow, &br, 1, h - 1, "rows (float64, h - 1)", 'd') < 0) {
+        PyBuffer_Release(&bx);
+        PyBuffer_Release(&bc);
+        return NULL;
+    }
+    const float *x = bx.buf;
+    double *cols = bc.buf, *rows = br.buf;
+    Py_BEGIN_ALLOW_THREADS
+    memset(cols, 0, sizeof(double) * (size_t)(w - 1));
+    for (Py_ssize_t i = 0; i < h; i++) {
+        const float *r = x + i * w;
+        for (Py_ssize_t j = 0; j < w - 1; j++)
+            cols[j] += fabs((double)r[j + 1] - (double)r[j]);
+        if (i + 1 < h) {
+            const float *n = r + w;
+            double acc = 0.0;
+            for (Py_ssize_t j = 0; j < w; j++)
+                acc += fabs((double)n[j] - (double)r[j]);
+            rows[i] = acc;
+        }
+    }
+    Py_END_ALLOW_THREADS
+    PyBuffer_Release(&bx);
+    PyBuffer_Release(&bc);
+    PyBuffer_Release(&br);
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef methods[] = {
     {"lane_fits", lane_fits, METH_VARARGS,
      "lane_fits(m, n, wx, wy, peak, theta, keep, beta_prev, out)\n\n"
@@ -1206,6 +1253,10 @@ static PyMethodDef methods[] = {
      "v_power(kx, ky, offsets, U, V, H, G, dG)\n\n"
      "The ideal V's |K|^2 averaged over the cubature points ``offsets`` ((dx, dy) pairs, cycles/px) at the\n"
      "float32 samples (kx, ky), into G; with dG (float32, 3 x n) not None, its gradient in (U, V, H)."},
+    {"edge_sums", edge_sums, METH_VARARGS,
+     "edge_sums(x, h, w, cols, rows)\n\n"
+     "The sums of |neighbour differences| of the float32 frame x (h x w) down each column pair (cols, w - 1)\n"
+     "and along each row pair (rows, h - 1), float64: what _spectrum.blockiness averages by block phase."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -177,18 +177,43 @@ def blockiness(gray, block: int = 8) -> float:
     the strongest phase to the median phase, the larger over both axes.
     Any grid offset counts (a crop of a JPEG). Uncompressed frames give
     1.01-1.04.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(0)
+    >>> smooth = rng.normal(100, 5, (64, 64))
+    >>> blocky = smooth + 20 * (np.arange(64) % 8 == 7)  # a step at every 8th column
+    >>> round(blockiness(smooth), 2) < 1.2 < blockiness(blocky)
+    True
     """
-    g = np.asarray(gray, dtype=np.float32)
+    g = np.ascontiguousarray(gray, dtype=np.float32)
+    if g.ndim != 2 or min(g.shape) < 2:
+        return 1.0
+    cols, rows = edge_sums(g)
     out = 1.0
-    for d in (np.abs(np.diff(g, axis=1)).mean(axis=0), np.abs(np.diff(g, axis=0)).mean(axis=1)):
+    for d in (cols, rows):
         n = d.size // block * block
         if n < 2 * block:
             continue
-        ph = d[:n].reshape(-1, block).mean(axis=0)
-        med = float(np.median(ph))
-        top = float(ph.max())
+        ph = sorted(d[:n].reshape(-1, block).sum(axis=0).tolist())  # (the row count cancels in the ratio)
+        m = len(ph)
+        med = ph[m // 2] if m % 2 else 0.5 * (ph[m // 2 - 1] + ph[m // 2])
+        top = ph[-1]
         out = max(out, top / med if med > 0 else (math.inf if top > 0 else 1.0))
     return out
+
+
+def edge_sums(g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The sums of the float32 frame ``g``'s absolute neighbour differences down each column pair (W - 1 of them)
+    and along each row pair (H - 1), in float64 (compiled when ``_ckernel`` is built, the same sums in numpy)."""
+    h, w = g.shape
+    if C.KERNEL is not None:
+        cols, rows = np.empty(w - 1), np.empty(h - 1)
+        C.KERNEL.edge_sums(g, h, w, cols, rows)
+        return cols, rows
+    g64 = g.astype(np.float64)
+    return np.abs(np.diff(g64, axis=1)).sum(axis=0), np.abs(np.diff(g64, axis=0)).sum(axis=1)
 
 
 def kernel_width_bins(window_1d) -> float:
