@@ -28,8 +28,13 @@ def _image(frame, t, encoding="mono8"):
         data = np.repeat(frame[:, :, None], 3, axis=2)
     elif encoding == "mono16":
         data = (frame.astype(np.uint16) * 257).astype("<u2").view(np.uint8)
+    elif encoding in ("yuv422", "yuv422_yuy2"):  # the luma, with the chroma grey (128)
+        data = np.full(frame.shape + (2,), 128, np.uint8)
+        data[:, :, 1 if encoding == "yuv422" else 0] = frame
+    elif encoding == "nv21":  # the luma plane, then the chroma's half-height plane
+        data = np.concatenate([frame, np.full((frame.shape[0] // 2, frame.shape[1]), 128, np.uint8)])
     h, w = frame.shape
-    step = data.reshape(h, -1).shape[1]
+    step = w if encoding == "nv21" else data.reshape(h, -1).shape[1]
     return Image(header=_header(t), height=h, width=w, encoding=encoding, is_bigendian=0, step=step,
                  data=np.ascontiguousarray(data).reshape(-1).view(np.uint8))
 
@@ -97,7 +102,7 @@ def test_a_bag_tracks_as_its_frames_and_gyro_do(drive, tmp_path, capsys):
     np.testing.assert_allclose(from_bag["distance_m"], from_folder["distance_m"], rtol=1e-5, atol=2e-6)
 
 
-@pytest.mark.parametrize("encoding", ["mono8", "mono16", "rgb8", "bgr8", "png"])
+@pytest.mark.parametrize("encoding", ["mono8", "mono16", "rgb8", "bgr8", "png", "yuv422", "yuv422_yuy2", "nv21"])
 def test_every_image_encoding_decodes_to_the_frame(drive, encoding):
     frame = drive[1][0]
     if encoding == "png":
@@ -108,6 +113,62 @@ def test_every_image_encoding_decodes_to_the_frame(drive, encoding):
     got = decode_image(TS.deserialize_cdr(raw, msgtype), msgtype)
     want = frame.astype(np.uint16) * 257 if encoding == "mono16" else frame
     assert got.dtype == want.dtype and np.array_equal(got, want)
+
+
+GAINS = {"r": 0.55, "g": 1.0, "b": 0.7}  # a colour sensor's raw gains (before white balance)
+
+
+def _mosaic(grey, pattern, depth=8):
+    """A colour camera's raw Bayer mosaic of a grey scene: each site the grey level times its colour's gain;
+    ``pattern`` names the 2 x 2 cell's colours row by row (ROS's names)."""
+    top = 255 if depth == 8 else 65535
+    x = grey.astype(float) * (1 if depth == 8 else 257)
+    out = np.empty(grey.shape, float)
+    for k, c in enumerate(pattern):
+        i, j = divmod(k, 2)
+        out[i::2, j::2] = x[i::2, j::2] * GAINS[c]
+    return np.clip(np.rint(out), 0, top).astype(np.uint8 if depth == 8 else np.uint16)
+
+
+def _bayer_image(raw, t, pattern, depth=8):
+    h, w = raw.shape
+    data = raw.astype("<u2").view(np.uint8) if depth == 16 else raw
+    return TS.types["sensor_msgs/msg/Image"](header=_header(t), height=h, width=w, encoding=f"bayer_{pattern}{depth}",
+                                             is_bigendian=0, step=w * depth // 8,
+                                             data=np.ascontiguousarray(data).reshape(-1))
+
+
+@pytest.mark.parametrize("pattern", ["rggb", "bggr", "gbrg", "grbg"])
+@pytest.mark.parametrize("depth", [8, 16])
+def test_a_bayer_mosaic_of_a_grey_scene_reads_as_the_grey_frame(drive, pattern, depth):
+    """The sensor's gains undone site by site: the grey frame back to within the mosaic's rounding (an
+    interpolating demosaic would smooth the texture by several grey levels)."""
+    frame = drive[1][0]
+    msg = _bayer_image(_mosaic(frame, pattern, depth), T0, pattern, depth)
+    raw = TS.serialize_cdr(msg, "sensor_msgs/msg/Image")
+    got = decode_image(TS.deserialize_cdr(raw, "sensor_msgs/msg/Image"), "sensor_msgs/msg/Image")
+    assert got.shape == frame.shape and got.dtype == (np.uint16 if depth == 16 else np.uint8)
+    scale = 257.0 if depth == 16 else 1.0
+    err = np.abs(got / scale - frame)
+    assert err.max() <= 2.5 and err.mean() < 0.6
+
+
+def test_a_bag_of_bayer_frames_tracks_as_its_grey_frames_do(drive, tmp_path, capsys):
+    """A colour camera's raw frames of the grey road (the sensor's gains on each site) read the speeds of the
+    grey frames, within the mosaic's rounding."""
+    root, frames, _ = drive
+    raws = [(T0 + k / 30, _bayer_image(_mosaic(f, "grbg"), T0 + k / 30, "grbg")) for k, f in enumerate(frames)]
+    greys = [(T0 + k / 30, _image(f, T0 + k / 30)) for k, f in enumerate(frames)]
+    _write_bag(tmp_path / "raw", {"/cam/image_raw": ("sensor_msgs/msg/Image", raws)})
+    _write_bag(tmp_path / "grey", {"/cam/image_raw": ("sensor_msgs/msg/Image", greys)})
+    status, raw = _track(tmp_path, "raw_out", tmp_path / "raw")
+    assert status == 0
+    status, grey = _track(tmp_path, "grey_out", tmp_path / "grey")
+    assert status == 0
+    ok = (raw["valid"] > 0) & (grey["valid"] > 0)
+    assert ok.sum() >= 10
+    np.testing.assert_allclose(raw["u"][ok], grey["u"][ok], rtol=0.01)
+    assert np.array_equal(raw["valid"], grey["valid"])
 
 
 def test_a_sqlite_bag_file_of_compressed_images(drive, tmp_path, capsys):
@@ -169,11 +230,12 @@ def test_bad_bags_and_topics_are_clear_errors(drive, tmp_path, capsys):
         assert status == 2 and message in err and "Traceback" not in err, (args, err)
     yuv = tmp_path / "yuv"
     odd = _image(frames[0], T0)
-    odd.encoding = "yuv422"
+    odd.encoding = "32sc4"
     _write_bag(yuv, {"/cam": ("sensor_msgs/msg/Image", [(T0, odd)])})
     status, _ = _track(tmp_path, "oy", yuv)
     err = capsys.readouterr().err
-    assert status == 2 and "/cam (sensor_msgs/msg/Image): encoding 'yuv422' is not supported" in err
+    assert status == 2 and "/cam (sensor_msgs/msg/Image): encoding '32sc4' is not supported" in err
+    assert "bayer_rggb8" in err
     broken = tmp_path / "broken.mcap"
     broken.write_bytes(b"not a bag")
     status, _ = _track(tmp_path, "ob", broken)
