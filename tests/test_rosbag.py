@@ -362,3 +362,28 @@ def test_the_diagnostics_bytes_are_rosbags_own(tmp_path):
         expect = TS.serialize_cdr(w._diagnostic(t, row, row.reason), "diagnostic_msgs/msg/DiagnosticArray")
         assert w._diagnostic_cdr(t, row) == bytes(expect)
     w.close()
+
+
+@pytest.mark.parametrize("encoding, channels", [("rgb16", 3), ("bgra16", 4), ("8uc3", 3), ("8uc4", 4)])
+def test_16_bit_and_opencv_ordered_colour_read_as_grey(drive, encoding, channels):
+    """A grey scene in colour: every channel the grey level (16-bit: times 257, big-endian here), read back."""
+    frame = drive[1][0]
+    h, w = frame.shape
+    wide = encoding.endswith("16")
+    px = np.repeat((frame.astype(np.uint16) * 257 if wide else frame)[:, :, None], channels, axis=2)
+    data = px.astype(">u2").view(np.uint8) if wide else px
+    msg = TS.types["sensor_msgs/msg/Image"](header=_header(T0), height=h, width=w, encoding=encoding,
+                                            is_bigendian=1 if wide else 0, step=w * channels * (2 if wide else 1),
+                                            data=np.ascontiguousarray(data).reshape(-1))
+    got = decode_image(msg, "sensor_msgs/msg/Image")
+    want = frame.astype(np.uint16) * 257 if wide else frame
+    assert got.dtype == want.dtype and np.max(np.abs(got.astype(int) - want)) <= (257 if wide else 1)
+
+
+def test_a_row_too_short_for_its_encoding_is_a_clear_error(drive):
+    frame = drive[1][0]
+    h, w = frame.shape
+    msg = TS.types["sensor_msgs/msg/Image"](header=_header(T0), height=h, width=w, encoding="rgb8", is_bigendian=0,
+                                            step=w, data=np.repeat(frame, 3).reshape(-1))
+    with pytest.raises(ValueError, match="too short for .* pixels of rgb8"):
+        decode_image(msg, "sensor_msgs/msg/Image")
