@@ -64,29 +64,31 @@ def test_a_streams_drift_is_learnt_checked_and_learnt_again_when_the_cam_changes
     drift = PhaseDrift(cfg)
     phase = lambda k: 0.41 + 0.137 * k  # noqa: E731
     for k in range(1, cfg.min_frames + 1):
-        assert drift.predict(k) is None and drift.search_due(k)
+        assert drift.predict(k) is None and drift.check_due(k) == "search"
         drift.add(k, phase(k) + rng.normal(0.0, 0.03))
     assert drift.learnt and abs(drift.delta - 0.137) < 0.003
     for k in range(cfg.min_frames + 1, 200):
-        if drift.search_due(k):
+        if drift.check_due(k):
             drift.add(k, phase(k) + rng.normal(0.0, 0.03))
         assert drift.learnt
         assert abs(drift.predict(k) - canonical_phase(phase(k))) < 0.03
     # the camera dropped a frame: every phase from here is 0.137 further on, and the checks take the
     # prediction there
     for k in range(200, 300):
-        if drift.search_due(k):
+        if drift.check_due(k):
             drift.add(k, phase(k + 1) + rng.normal(0.0, 0.03))
     assert drift.learnt and abs(drift.predict(300) - canonical_phase(phase(301))) < 0.03
     # a cam that now runs at another rate: the checks miss, the learning starts afresh and learns it
     restarted = False
     for k in range(300, 500):
-        if drift.search_due(k):
+        if drift.check_due(k):
             drift.add(k, 0.3 * k + rng.normal(0.0, 0.03))
         restarted |= not drift.learnt
     assert restarted and drift.learnt and abs(drift.predict(500) - canonical_phase(150.0)) < 0.03
     with pytest.raises(ValueError, match="PhaseConfig"):
         PhaseConfig(lost=0.3)
+    with pytest.raises(ValueError, match="check_step"):
+        PhaseConfig(check_step=0.0)
 
 
 def test_a_calibrated_cams_stream_learns_its_phase_and_skips_the_search(textures):
@@ -121,6 +123,57 @@ def test_a_calibrated_cams_stream_learns_its_phase_and_skips_the_search(textures
     unknown = mmbvel.Estimator(25.0, stroke="cam")
     assert unknown.phase_drift is None
     assert not any(unknown.estimate(f).n_points == (0, 0) for f in frames[:4])
+
+
+def test_a_learnt_drift_is_checked_about_its_prediction_and_searched_when_the_phase_jumps(textures, monkeypatch):
+    """Once the drift is learnt, full-path frames check the phase about the prediction (three phases and the
+    parabola's vertex, on the frame's own fit) and search the whole period on every check_every-th; the
+    prediction stays near the truth. A frame dropped from the stream moves the phase 0.07 on, and the
+    prediction follows."""
+    from mmbvel.estimator._fit import SpectralFit
+    from mmbvel.sim import MotionState, SensorConfig, render_frame
+
+    tex = textures["polyhaven_asphalt_02"]
+    rng = np.random.default_rng(21)
+    stream = mmbvel.Estimator(25.0, stroke="cam", turn_share=0.12)
+    local = []
+    original = SpectralFit.local_phase
+
+    def spy(self, samples, uvh, phase):
+        pick = original(self, samples, uvh, phase)
+        local.append(pick)
+        return pick
+
+    monkeypatch.setattr(SpectralFit, "local_phase", spy)
+    n_learn = stream.config.phase.min_frames
+    misses = []
+    drop = n_learn + 56  # from this frame on the phase is one frame further on
+
+    def true_phase(j):
+        return (0.2 + 0.07 * (j + (j >= drop))) % 1.0
+
+    for j in range(n_learn + 96):
+        sensor = SensorConfig(vc=25.0, noise_sigma=3.0, profile="cam", turn_fraction=0.12,
+                              phase=true_phase(j)).with_half_stroke(38.0)
+        u = 55.0 + 0.1 * j
+        frame = render_frame(tex, sensor, MotionState(u=u, v=-1.5, origin=(41.0 * j, 3.0 * j)), rng=rng)
+        r = stream.estimate(frame)
+        assert r.valid, r.error
+        drift = stream.phase_drift
+        if drift.learnt and j + 1 < len(range(n_learn + 96)) and not drop - 1 <= j < drop + 24:
+            misses.append(abs(drift.predict(j + 2) - canonical_phase(true_phase(j + 1))))
+        if j == drop - 1:
+            checks_before = len(local)
+            found_before = [p for p in local if p is not None]
+    assert drift.learnt and abs(drift.delta - 0.07) < 0.003
+    # the local checks ran (on most full-path frames after the learning), some found the phase within a step
+    # of the prediction (the others searched: one pick scatters by about 0.05, a step is 1/32), and the
+    # prediction held to the truth (on this stream's frames 0.014 from it in the median and 0.038 at most;
+    # with every check a search of the whole period, 0.028 and 0.047)
+    assert checks_before >= 3 and len(found_before) >= 1, local
+    assert np.median(misses) < 0.025 and max(misses) < 0.06, (np.median(misses), max(misses))
+    # the jump: the checks (a local one whose best lies a step away searches) took the prediction there
+    assert abs(drift.predict(n_learn + 97) - canonical_phase(true_phase(n_learn + 96))) < 0.05
 
 
 def test_track_and_estimate_say_the_drift_they_learnt(tmp_path, capsys):

@@ -565,11 +565,18 @@ class PhaseConfig:
     pick_sigma : float
         A pick's standard error (periods), for the filter. Default 0.05.
     check_sigma : float
-        Once learnt, a full-path frame searches its phase again when the
-        prediction's sigma exceeds this... Default 0.015.
+        Once learnt, a full-path frame checks its phase about the prediction
+        when the prediction's sigma exceeds this (on a stream it stays about
+        0.02, so nearly every full-path frame checks)... Default 0.015.
+    check_step : float
+        ...by fits at the prediction and ``check_step`` either side of it and
+        the parabola's vertex, on the frame's own fit; a best a step or more
+        away (a phase that jumped: a dropped frame) has the frame search the
+        whole period. A stream still learning its share searches at every
+        check. Default 1/32, the search's polish (``CamConfig.phase_polish``).
     check_every : int
-        ...or when this many full-path frames have passed since the last
-        check. Default 4: with ``StreamConfig.track_full_every`` 8, one frame
+        Every this many full-path frames the check is a search of the whole
+        period. Default 4: with ``StreamConfig.track_full_every`` 8, one frame
         in 32.
     phase_walk, drift_walk : float
         The random walk a frame of the phase (periods) and of the drift
@@ -591,6 +598,7 @@ class PhaseConfig:
     max_rms: float = 0.06
     pick_sigma: float = 0.05
     check_sigma: float = 0.015
+    check_step: float = 1.0 / 32
     check_every: int = 4
     phase_walk: float = 0.002
     drift_walk: float = 1e-5
@@ -602,9 +610,10 @@ class PhaseConfig:
         _positive_int("PhaseConfig", min_frames=self.min_frames, check_every=self.check_every, misses=self.misses)
         if not (self.min_frames >= 3 and 0 < self.inlier < 0.25 and 0 < self.min_inliers <= 1 and self.max_rms > 0
                 and self.pick_sigma > 0 and self.check_sigma > 0 and self.phase_walk >= 0 and self.drift_walk >= 0
-                and 0 <= self.edge < 0.25 and 0 < self.lost < 0.25):
+                and 0 <= self.edge < 0.25 and 0 < self.lost < 0.25 and 0 < self.check_step < 0.25):
             raise ValueError("PhaseConfig: need min_frames >= 3, 0 < inlier < 0.25, 0 < min_inliers <= 1, max_rms, "
-                             "pick_sigma and check_sigma > 0, phase_walk and drift_walk >= 0, 0 < lost < 0.25")
+                             "pick_sigma and check_sigma > 0, phase_walk and drift_walk >= 0, 0 < lost < 0.25, "
+                             "0 < check_step < 0.25")
 
 
 @dataclass(frozen=True)

@@ -411,21 +411,19 @@ class Estimator:
     def _full_path(self, spectrum: Spectrum, phase: float | None = None):
         """The ridge stage, then (spectral-fit) the model fit: a ridge stage's or a fit's outcome.
 
-        ``phase``: an unlocked cam's phase predicted by its drift, taken
-        unless this frame searches it again (:meth:`PhaseDrift.search_due`).
+        ``phase``: an unlocked cam's phase predicted by its drift, which the
+        frame is fitted at (and checks: :meth:`_check_phase`).
         """
         st = self.stream
         ridges = self.ridge_stage.run(spectrum.P, spectrum.band, self.vc, st.previous, st.sigma_gamma)
         if self.fit_stage is None or not ridges.result.valid:
             return ridges
         outcome = self.fit_stage.fit(ridges, spectrum.P, spectrum.band, self.vc, st.half_stroke, phase)
-        searched = outcome if phase is None else None
-        if phase is not None and self._phase.search_due(self._frame):
-            # the check of the drift: the phase searched as well (its fit may miss the sensor's H, so the
-            # estimate stays the predicted phase's)
-            searched = self.fit_stage.fit(ridges, spectrum.P, spectrum.band, self.vc, st.half_stroke)
-        if searched is not None and searched.pick is not None and self._phase is not None:
-            self._phase.add(self._frame, searched.pick[0])
+        if phase is None:
+            if outcome.pick is not None and self._phase is not None:
+                self._phase.add(self._frame, outcome.pick[0])
+        else:
+            self._check_phase(ridges, spectrum, outcome, phase)
         fallback = self._cam_stage is not None and self._learner is None
         z = self._check_turns(outcome, spectrum, ridges.med, always=fallback, phase=phase)
         if fallback and z is not None and z > self.config.cam.fallback_z:
@@ -434,6 +432,28 @@ class Estimator:
                 outcome = cam._replace(turn_samples=None, half_stroke=outcome.half_stroke)
         st.keep(outcome, self.config.stream.track_full_every - 1)
         return outcome
+
+    def _check_phase(self, ridges, spectrum: Spectrum, outcome: FitOutcome, phase: float) -> None:
+        """The check of a learnt drift on a full-path frame fitted at the predicted ``phase``: the phase about the
+        prediction (:meth:`SpectralFit.local_phase <mmbvel.estimator._fit.SpectralFit.local_phase>`), or searched
+        over the whole period when :meth:`PhaseDrift.check_due <mmbvel.estimator._phase.PhaseDrift.check_due>`
+        says so or the local check's best lies at its bracket's edge (a phase that jumped: a frame dropped).
+        The search's fit may miss the sensor's H, so the estimate stays the predicted phase's. A stream still
+        learning its share (not yet :attr:`ShareLearner.settled <mmbvel.estimator._learn.ShareLearner.settled>`)
+        searches at every check: its share is learnt at the predicted phases, and the local check, started from
+        the fit at the prediction, leans to it (an unlocked 0.15 cam learnt 0.09 that way)."""
+        check = self._phase.check_due(self._frame)
+        if check is None:
+            return
+        learning = self._learner is not None and not self._learner.settled
+        if check == "local" and not learning and outcome.turn_samples is not None:
+            pick = self.fit_stage.local_phase(*outcome.turn_samples, phase)
+            if pick is not None:
+                self._phase.add(self._frame, pick)
+                return
+        searched = self.fit_stage.fit(ridges, spectrum.P, spectrum.band, self.vc, self.stream.half_stroke)
+        if searched.pick is not None:
+            self._phase.add(self._frame, searched.pick[0])
 
     def _tracked(self, spectrum: Spectrum, phase: float | None = None) -> FitOutcome | None:
         """A frame fitted from the last frame's V (an unlocked cam's at ``phase``), or None (the full path decides)."""

@@ -460,6 +460,18 @@ class SpectralFit:
             return fit, samples, choice
         return again, resampled, choice._replace(pieces=pieces, uvh=(again.U, again.V, again.H), pick=(ph, share))
 
+    def local_phase(self, samples: Samples, uvh, phase: float) -> float | None:
+        """An unlocked cam's phase about ``phase`` (the stream's prediction) on a fit's ``samples`` and (U, V, H),
+        fitted as the search's pick is polished (:func:`~mmbvel.estimator._cam.best_phase`: three phases
+        ``PhaseConfig.check_step`` apart and the parabola's vertex); None when the best lies a step or more from
+        ``phase`` (the phase may have jumped: the caller searches the whole period)."""
+        step = self.config.phase.check_step
+        f, ph = best_phase(samples, self.stroke.turn_share, phase, uvh, self.fit_stroke_model, self.config.cam,
+                           self.config.fit.iterations, step)
+        if not (math.isfinite(f.deviance) and f.H > 1.0) or abs(ph - phase) >= 0.999 * step:
+            return None
+        return ph
+
     def _scan_half_stroke(self, fit: M.PsfFit, samples: Samples, pieces, P, band: Band, med, lines, h_prev=None):
         """An unlocked cam's fit moved to the best H along its ray (``CamConfig.h_scan``; and the stream's
         ``h_prev``, the sensor's, which one frame's search may miss), fitted again from there when that explains

@@ -154,18 +154,23 @@ class ShareLearner:
         self._sums = np.zeros(5)
         self._n = 0
 
+    @property
+    def settled(self) -> bool:
+        """Whether the share is measured finely (its frames' own sigma under a third of ``use_sigma``), or is the
+        triangle's with no share worth its cost within three sigmas: the frames' own sigma, since the model's
+        misfit of the share does not shrink with more of them."""
+        cfg = self.config
+        return self._stat_sigma is not None and self._n >= cfg.min_frames and (
+            self._stat_sigma < cfg.use_sigma / 3.0
+            or self.at == 0.0 and self._share + 3.0 * self._stat_sigma < 2.0 * cfg.min_share)
+
     def due(self) -> bool:
-        """Whether this fitted frame is scored (counts it)."""
+        """Whether this fitted frame is scored (counts it): every ``every``-th, or ``settled_every``-th once
+        :attr:`settled`."""
         if self._countdown > 0:
             self._countdown -= 1
             return False
-        cfg = self.config
-        # settled: a share measured finely, or the triangle's with no share worth its cost within three sigmas
-        # (the frames' own sigma: the model's misfit of the share does not shrink with more of them)
-        settled = self._stat_sigma is not None and self._n >= cfg.min_frames and (
-            self._stat_sigma < cfg.use_sigma / 3.0
-            or self.at == 0.0 and self._share + 3.0 * self._stat_sigma < 2.0 * cfg.min_share)
-        self._countdown = (cfg.settled_every if settled else cfg.every) - 1
+        self._countdown = (self.config.settled_every if self.settled else self.config.every) - 1
         return True
 
     def add(self, g: float, info: float, *, any_sign: bool = False) -> float | None:

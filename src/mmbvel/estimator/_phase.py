@@ -86,10 +86,12 @@ class PhaseDrift:
     (:meth:`add`); once ``config.min_frames`` picks are in, the drift is
     fitted to them (:func:`fit_phase_drift`), and it is :attr:`learnt` when
     most lie near it. From then the frames take the predicted phase
-    (:meth:`predict`), and a full-path frame searches its phase again to
-    check it whenever the prediction's sigma has grown past
-    ``config.check_sigma`` or ``config.check_every`` full frames have
-    passed: a Kalman filter of the phase and the drift takes each check in.
+    (:meth:`predict`), and a full-path frame checks it: every
+    ``config.check_every``-th by a search of the whole period, the others
+    about the prediction whenever its sigma has grown past
+    ``config.check_sigma`` (:meth:`check_due`; a check whose best phase
+    lies at the edge of its bracket searches too); a Kalman filter of the
+    phase and the drift takes each check in.
     Checks far from the prediction ``config.misses`` times in a row (a
     dropped frame, a cam that changed its rate) and the learning starts
     afresh.
@@ -109,7 +111,7 @@ class PhaseDrift:
         self.rms = math.inf
         self.learnt = False
         self._misses = 0
-        self._since_check = 0
+        self._since_search = 0
 
     def predict(self, k: int) -> float | None:
         """The canonical phase predicted for frame ``k``, or None while the drift is not learnt."""
@@ -124,13 +126,17 @@ class PhaseDrift:
         h = np.array([1.0, k - self.k_ref])
         return math.sqrt(max(float(h @ self.P @ h), 0.0))
 
-    def search_due(self, k: int) -> bool:
-        """Whether full-path frame ``k`` searches its phase: always while learning, else when the prediction's
-        sigma or the full frames since the last check call for it (counts the frame)."""
+    def check_due(self, k: int) -> str | None:
+        """How full-path frame ``k`` checks its phase (counts the frame): ``"search"`` (the whole period: always
+        while learning, and every ``check_every``-th full-path frame), ``"local"`` (about the prediction, when
+        its sigma exceeds ``check_sigma``) or None."""
         if not self.learnt:
-            return True
-        self._since_check += 1
-        return self._since_check >= self.config.check_every or self.sigma(k) > self.config.check_sigma
+            return "search"
+        self._since_search += 1
+        if self._since_search >= self.config.check_every:
+            self._since_search = 0
+            return "search"
+        return "local" if self.sigma(k) > self.config.check_sigma else None
 
     def add(self, k: int, phase: float) -> None:
         """Frame ``k``'s phase pick (any phase; folded to the canonical one)."""
@@ -155,12 +161,11 @@ class PhaseDrift:
         self.P = np.linalg.inv(J.T @ J) * sig2
         self.phi, self.delta, self.k_ref, self.rms = phi0, delta, int(k[0]), rms
         self.learnt = True
-        self._misses = self._since_check = 0
+        self._misses = self._since_search = 0
 
     def _check(self, k: int, c: float) -> None:
         """A check's pick into the phase and drift (an extended Kalman filter's step through the fold)."""
         cfg = self.config
-        self._since_check = 0
         dk = k - self.k_ref
         A = np.array([[1.0, dk], [0.0, 1.0]])
         phi = self.phi + self.delta * dk
