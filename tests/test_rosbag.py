@@ -183,6 +183,35 @@ def test_a_sqlite_bag_file_of_compressed_images(drive, tmp_path, capsys):
     assert "ROS 2 bag" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("kind", ["png", "jpeg"])
+def test_compressed_images_with_no_format_are_read_by_their_bytes(drive, tmp_path, capsys, kind):
+    """Some drivers leave CompressedImage.format empty: a PNG's or a JPEG's first bytes say what it is, and the
+    bag tracks as the same frames with the format given; a depth image's compressedDepth is refused by name."""
+    import cv2
+
+    frames = drive[1][:12]
+
+    def message(f, t, fmt):
+        ok, buf = cv2.imencode(".png" if kind == "png" else ".jpg", f)
+        return TS.types["sensor_msgs/msg/CompressedImage"](header=_header(t), format=fmt, data=buf.reshape(-1))
+
+    for name, fmt in (("blank", ""), ("named", kind)):
+        _write_bag(tmp_path / name, {"/cam/compressed": ("sensor_msgs/msg/CompressedImage",
+                                                         [(T0 + k / 30, message(f, T0 + k / 30, fmt))
+                                                          for k, f in enumerate(frames)])})
+    status, blank = _track(tmp_path, "blank_out", tmp_path / "blank")
+    assert status == 0
+    status, named = _track(tmp_path, "named_out", tmp_path / "named")
+    assert status == 0 and blank["valid"].sum() >= 10
+    np.testing.assert_array_equal(blank["u"], named["u"])
+    capsys.readouterr()
+    _write_bag(tmp_path / "depth", {"/cam/compressed": ("sensor_msgs/msg/CompressedImage",
+                                                        [(T0, message(frames[0], T0, "16UC1; compressedDepth png"))])})
+    status, _ = _track(tmp_path, "depth_out", tmp_path / "depth")
+    err = capsys.readouterr().err
+    assert status == 2 and "compresseddepth" in err and "is not supported" in err and "Traceback" not in err
+
+
 def test_zero_stamps_fall_back_to_the_receive_time(drive, tmp_path, capsys):
     frames = drive[1][:12]
     items = []

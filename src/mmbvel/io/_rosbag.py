@@ -140,8 +140,7 @@ def decode_image(msg, msgtype: str) -> np.ndarray:
     import cv2
 
     if msgtype.endswith("CompressedImage"):
-        fmt = str(msg.format).lower()
-        if not any(k in fmt for k in ("png", "jpeg", "jpg")):
+        if not _compressed_readable(msg):
             raise ValueError(f"compressed format {msg.format!r} is not png or jpeg")
         img = cv2.imdecode(np.frombuffer(bytes(msg.data), np.uint8), cv2.IMREAD_UNCHANGED)
         if img is None:
@@ -172,6 +171,23 @@ def decode_image(msg, msgtype: str) -> np.ndarray:
     if spec.kind == "bayer":
         return _bayer_grey(img, spec.code)
     return cv2.cvtColor(img.reshape(h, w, spec.row_bytes // spec.depth), spec.code)
+
+
+#: the first bytes of a PNG and of a JPEG file
+_MAGIC = (b"\x89PNG\r\n\x1a\n", b"\xff\xd8\xff")
+
+
+def _compressed_readable(msg) -> bool:
+    """Whether a CompressedImage holds png or jpeg data: its format says so (``"png"``, ``"jpeg"``, ``"bgr8; jpeg
+    compressed bgr8"``), or its format is empty or unknown (some drivers leave it so) and its bytes begin as a
+    PNG's or a JPEG's do. A depth image's ``compressedDepth`` (a header before the PNG) is not a camera frame."""
+    fmt = str(msg.format).lower()
+    if "compresseddepth" in fmt:
+        return False
+    if any(k in fmt for k in ("png", "jpeg", "jpg")):
+        return True
+    head = bytes(np.asarray(msg.data, dtype=np.uint8)[:8])
+    return any(head.startswith(m) for m in _MAGIC)
 
 
 def _bayer_grey(raw: np.ndarray, green: int) -> np.ndarray:
@@ -273,7 +289,7 @@ class RosbagSource(FrameSource):
     def _check_format(self, msg, msgtype: str) -> None:
         """An encoding or compressed format this reader does not take stops here, naming the topic."""
         fmt = str(msg.format).lower() if msgtype.endswith("CompressedImage") else str(msg.encoding).lower()
-        ok = any(k in fmt for k in ("png", "jpeg", "jpg")) if msgtype.endswith("CompressedImage") else fmt in ENCODINGS
+        ok = _compressed_readable(msg) if msgtype.endswith("CompressedImage") else fmt in ENCODINGS
         if not ok:
             kinds = "png or jpeg" if msgtype.endswith("CompressedImage") else _READ
             raise FrameSourceError(f"{self.topic} ({msgtype}): {'format' if 'Compressed' in msgtype else 'encoding'} "
