@@ -27,36 +27,35 @@ BAG_SUFFIXES = (".mcap", ".db3")
 IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
 IMU_TYPE = "sensor_msgs/msg/Imu"
 
+
 class _Encoding(NamedTuple):
     """How a ``sensor_msgs/msg/Image`` encoding's bytes become a grey frame: ``kind`` (``"grey"``, ``"colour"``,
-    ``"bayer"``, ``"luma"``), bytes a sample (1 or 2), the bytes a pixel takes in a row, and the OpenCV
-    conversion to grey (colour, Bayer) or the luma's byte offset in a pixel pair (YUV 4:2:2)."""
+    ``"bayer"``, ``"luma"``), bytes a sample (1 or 2) and the bytes a pixel takes in a row; ``convert`` a colour
+    one's OpenCV conversion to grey, by name (``cv2`` is imported when a frame is decoded); ``offset`` the luma's
+    byte in a pixel pair (YUV 4:2:2), or the parity of ``i + j`` at a Bayer cell's green sites."""
 
     kind: str
     depth: int
     row_bytes: int
-    code: int | None = None
+    convert: str | None = None
+    offset: int = 0
 
 
 def _encodings() -> dict:
-    import cv2
-
     out = {"mono8": _Encoding("grey", 1, 1), "8uc1": _Encoding("grey", 1, 1),
            "mono16": _Encoding("grey", 2, 2), "16uc1": _Encoding("grey", 2, 2)}
-    for name, code in (("rgb", cv2.COLOR_RGB2GRAY), ("bgr", cv2.COLOR_BGR2GRAY), ("rgba", cv2.COLOR_RGBA2GRAY),
-                       ("bgra", cv2.COLOR_BGRA2GRAY)):
+    for name in ("rgb", "bgr", "rgba", "bgra"):
         for depth in (1, 2):
-            out[f"{name}{8 * depth}"] = _Encoding("colour", depth, len(name) * depth, code)
+            out[f"{name}{8 * depth}"] = _Encoding("colour", depth, len(name) * depth, f"COLOR_{name.upper()}2GRAY")
     out["8uc3"], out["8uc4"] = out["bgr8"], out["bgra8"]  # OpenCV's own order
-    # a colour camera's raw Bayer mosaic, named by its 2 x 2 cell's colours row by row: the code is the parity
-    # of i + j at the cell's two green sites (see _bayer_grey)
+    # a colour camera's raw Bayer mosaic, named by its 2 x 2 cell's colours row by row (see _bayer_grey)
     for name in ("rggb", "bggr", "gbrg", "grbg"):
         for depth in (1, 2):
-            out[f"bayer_{name}{8 * depth}"] = _Encoding("bayer", depth, depth, 0 if name[0] == "g" else 1)
+            out[f"bayer_{name}{8 * depth}"] = _Encoding("bayer", depth, depth, offset=0 if name[0] == "g" else 1)
     # YUV 4:2:2, two bytes a pixel: the luma is the grey frame (UYVY: every second byte from the second; YUYV
     # from the first); NV21 and NV24: the luma plane's rows come first
     for name, offset in (("yuv422", 1), ("uyvy", 1), ("yuv422_yuy2", 0), ("yuyv", 0)):
-        out[name] = _Encoding("luma", 1, 2, offset)
+        out[name] = _Encoding("luma", 1, 2, offset=offset)
     for name in ("nv21", "nv24"):
         out[name] = _Encoding("grey", 1, 1)
     return out
@@ -161,7 +160,7 @@ def decode_image(msg, msgtype: str) -> np.ndarray:
         raise ValueError(f"a row of {step} bytes is too short for {w} pixels of {enc} ({need} bytes)")
     rows = data[: h * step].reshape(h, step)[:, :need]
     if spec.kind == "luma":
-        return np.ascontiguousarray(rows[:, spec.code::2])
+        return np.ascontiguousarray(rows[:, spec.offset::2])
     if spec.depth == 2:
         img = np.ascontiguousarray(rows).view(">u2" if msg.is_bigendian else "<u2").astype(np.uint16)
     else:
@@ -169,8 +168,8 @@ def decode_image(msg, msgtype: str) -> np.ndarray:
     if spec.kind == "grey":
         return img
     if spec.kind == "bayer":
-        return _bayer_grey(img, spec.code)
-    return cv2.cvtColor(img.reshape(h, w, spec.row_bytes // spec.depth), spec.code)
+        return _bayer_grey(img, spec.offset)
+    return cv2.cvtColor(img.reshape(h, w, spec.row_bytes // spec.depth), getattr(cv2, spec.convert))
 
 
 #: the first bytes of a PNG and of a JPEG file
@@ -199,17 +198,18 @@ def _bayer_grey(raw: np.ndarray, green: int) -> np.ndarray:
     would interpolate the texture the blur is measured on (on a rendered
     drive, u read 0.27-0.29 % off the grey frames' after OpenCV's
     demosaicing to grey, 0.16 % after this: single frames of sensor gains
-    0.55, 1 and 0.7, whose own error is about 0.3 %). Colour in view (a yellow line)
-    leaves a faint 2 x 2 pattern there.
+    0.55, 1 and 0.7, whose own error is about 0.3 %). Colour in view (a
+    yellow line) leaves a faint 2 x 2 pattern there.
     """
     x = raw.astype(np.float32)
-    sites = [(i, j) for i in (0, 1) for j in (0, 1)]
-    means = {ij: float(x[ij[0]::2, ij[1]::2].mean()) if x[ij[0]::2, ij[1]::2].size else 0.0 for ij in sites}
-    greens = [means[ij] for ij in sites if (ij[0] + ij[1]) % 2 == green and x[ij[0]::2, ij[1]::2].size]
+    sites = {(i, j): x[i::2, j::2] for i in (0, 1) for j in (0, 1)}  # views of x
+    means = {ij: float(site.mean()) for ij, site in sites.items() if site.size}
+    greens = [m for (i, j), m in means.items() if (i + j) % 2 == green]
     ref = float(np.mean(greens)) if greens else 0.0
-    for (i, j), m in means.items():
-        if m > 0 and ref > 0:
-            x[i::2, j::2] *= ref / m
+    if ref > 0:
+        for ij, m in means.items():
+            if m > 0:
+                sites[ij] *= ref / m
     top = float(np.iinfo(raw.dtype).max)
     return np.clip(np.rint(x), 0.0, top).astype(raw.dtype)
 
