@@ -60,9 +60,10 @@ def test_a_stream_learns_its_locked_cams_share(cam_drive):
     _, triangle = _errors(frames, us, stroke="triangle")
     _, known = _errors(frames, us, stroke=LockedCam(0.12))
     share = est.learnt_share
-    # measured: 0.135 after 8 s (12 pieces a turn; 6 read 0.128, 24 0.131), sigma about 0.008: within 2 sigma
+    # measured: 0.125 after 8 s on 44 scored frames (the sums carried across the learning's moves; restarted at
+    # each, 0.135 on 60), sigma 0.012 (0.01 of it the model's): within 2 sigma
     assert share.in_use and abs(share.turn_share - 0.12) < 2.5 * share.sigma, share
-    assert 0.004 < share.sigma < 0.02 and share.frames >= 60
+    assert 0.004 < share.sigma < 0.02 and share.frames >= 40
     assert isinstance(est.stroke_model, LockedCam) and est.stroke_model.turn_share == pytest.approx(share.turn_share,
                                                                                                   abs=3 * share.sigma)
     last = slice(len(us) // 2, None)
@@ -131,6 +132,26 @@ def test_the_learner_steps_to_the_share_its_scores_point_to():
     assert learner.at == pytest.approx(math.sqrt(0.05 * 0.08), rel=1e-6)
     # non-finite scores are skipped, never counted
     assert learner.add(math.nan, 1.0) is None and learner.add(1.0, -1.0) is None
+
+
+
+def test_a_short_move_keeps_the_frames_evidence_a_long_one_starts_afresh():
+    cfg = LearnConfig(every=1, min_frames=10, model_sigma=0.0)
+    learner = ShareLearner(cfg, start=0.1)
+    # a cam of 0.12, scores without noise: the 10th frame moves the learner there, the next 20 agree
+    for _ in range(30):
+        learner.add(3e4 * (0.12 - learner.at), 3e4)
+    share = learner.learnt
+    assert learner.at == pytest.approx(0.12) and share.turn_share == pytest.approx(0.12)
+    # its sigma is all 30 frames' (sums restarted at the move would hold 20)
+    assert share.frames == 30 and share.sigma == pytest.approx(1.0 / math.sqrt(30 * 3e4), rel=1e-9)
+    # a move longer than the secant (LearnConfig.step) starts afresh: too few frames to step again
+    learner = ShareLearner(cfg, start=0.1)
+    for _ in range(10):
+        learner.add(3e4 * 0.1, 3e4)
+    assert learner.at == pytest.approx(0.2)
+    assert all(learner.add(3e4 * (0.25 - learner.at), 3e4) is None for _ in range(9))
+    assert learner.add(3e4 * (0.25 - learner.at), 3e4) == pytest.approx(0.25)
 
 
 def test_learning_needs_a_locked_stroke_and_the_spectral_fit():

@@ -13,8 +13,9 @@ Fisher-scoring step from the share the frames were fitted with.
 
 Once the step's standard error is below ``LearnConfig.use_sigma``, the
 estimator takes the share (:class:`~mmbvel.estimator.LockedCam`) and the
-learning goes on from there, from fresh sums; the share it reports is the
-last step's (:class:`LearntShare`).
+learning goes on from there: the frames' sums carried to the new share when
+the move is shorter than the secant, afresh when it is longer or from the
+triangle; the share it reports is the last step's (:class:`LearntShare`).
 
 A cam need not be locked to the exposure. Once a share is in use, every
 ``LearnConfig.lock_every``-th fitted frame is also fitted with its phase
@@ -154,6 +155,20 @@ class ShareLearner:
         self._sums = np.zeros(5)
         self._n = 0
 
+    def _shift(self, delta: float) -> None:
+        """Carry the sums to a share ``delta`` from the one their frames were fitted with.
+
+        A frame's score is close to linear in the share about its fit's
+        (``g(s) = g - info (s - at)``) over a secant's length
+        (``LearnConfig.step``), so a move that short between two cams' shares
+        keeps the frames' evidence; a longer one, or one from or to the
+        triangle (share 0, where the model's change is quadratic in the
+        share), starts afresh.
+        """
+        sg, si, sgg, sgi, sii = self._sums
+        self._sums = np.array([sg - delta * si, si, sgg - 2.0 * delta * sgi + delta * delta * sii,
+                               sgi - delta * sii, sii])
+
     @property
     def settled(self) -> bool:
         """Whether the share is measured finely (its frames' own sigma under a third of ``use_sigma``), or is the
@@ -213,7 +228,8 @@ class ShareLearner:
         measures ``(share / step)^2`` of it: share = sqrt(step d). The
         estimator moves to the share when its sigma is below
         ``use_sigma`` and the share is more than two sigmas from the
-        current one; the sums then start afresh about it. An unlocked cam's
+        current one; the sums are then carried to it (:meth:`_shift`), or
+        start afresh about it. An unlocked cam's
         profile (:meth:`go_unlocked`) moves by at most twice
         ``profile_step`` at a time, after ``profile_frames`` scores, as soon
         as the step stands two sigmas clear of 0: far from the share its
@@ -244,9 +260,12 @@ class ShareLearner:
         target = share if share >= cfg.min_share else 0.0
         if target == self.at:
             return None
+        if self.at > 0.0 and target > 0.0 and abs(target - self.at) <= cfg.step:
+            self._shift(target - self.at)
+        else:
+            self._restart()
         self.at = target
         self.in_use = bool(target > 0.0)
-        self._restart()
         return target
 
     @property
