@@ -9,7 +9,8 @@ A recording is a sub-folder ROOT/NAME/ holding one input, which is
 
 with, beside it, an optional ``gyro.csv`` (the yaw rate), ``sensor.toml``
 (the sensor file) and ``truth.csv`` (a ground truth to score against).
-:func:`find_recordings` lists them; :func:`summarize_track` reads a track
+:func:`find_recordings` lists them (:func:`recording_at` reads one);
+:func:`summarize_track` reads a track
 output back and scores it with :mod:`mmbvel.evaluation`, the figures
 ``mmbvel evaluate`` prints for the MMB track; :func:`write_summary` writes
 the rows as CSV. Nothing here runs the tracker.
@@ -23,7 +24,8 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["SUMMARY_COLUMNS", "VIDEO_SUFFIXES", "Recording", "find_recordings", "summarize_track", "write_summary"]
+__all__ = ["SUMMARY_COLUMNS", "VIDEO_SUFFIXES", "Recording", "find_recordings", "recording_at", "summarize_track",
+           "write_summary"]
 
 #: file name endings taken as a recording's video (case-insensitive)
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mkv", ".mov", ".m4v", ".webm", ".mpg", ".mpeg", ".wmv", ".ts", ".mts", ".nut")
@@ -140,21 +142,43 @@ def find_recordings(root, *, exclude=()) -> tuple[list[Recording], list[str]]:
     for folder in sorted(root.iterdir(), key=lambda q: _natural_key(q.name)):
         if not folder.is_dir() or folder.name.startswith(".") or folder.resolve() in excluded:
             continue
-        inputs = _inputs(folder)
-        if not inputs:
+        recording = recording_at(folder)
+        if recording is None:
             skipped.append(folder.name)
-            continue
-        beside = {name: (folder / name if (folder / name).is_file() else None)
-                  for name in ("gyro.csv", "sensor.toml", "truth.csv")}
-        common = dict(gyro=beside["gyro.csv"], sensor=beside["sensor.toml"], truth=beside["truth.csv"])
-        if len(inputs) > 1:
-            names = ", ".join(p.name + ("/" if p.is_dir() else "") for p, _ in inputs)
-            recordings.append(Recording(folder.name, folder, None, **common,
-                                        error=f"{folder} holds more than one input ({names}); keep one"))
-            continue
-        path, kind = inputs[0]
-        recordings.append(Recording(folder.name, folder, path, kind, **common, size=_size(path)))
+        else:
+            recordings.append(recording)
     return recordings, skipped
+
+
+def recording_at(folder) -> Recording | None:
+    """The recording ``folder`` holds (as :func:`find_recordings` reads each sub-folder), or None when it holds no input.
+
+    A folder holding more than one input comes with ``input=None`` and its
+    ``error`` set.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     (Path(d) / "frames").mkdir()
+    ...     (Path(d) / "gyro.csv").touch()
+    ...     r = recording_at(d)
+    ...     print(r.input.name, r.kind, r.gyro.name, r.sensor)
+    frames folder gyro.csv None
+    """
+    folder = Path(folder)
+    inputs = _inputs(folder)
+    if not inputs:
+        return None
+    beside = {name: (folder / name if (folder / name).is_file() else None)
+              for name in ("gyro.csv", "sensor.toml", "truth.csv")}
+    common = dict(gyro=beside["gyro.csv"], sensor=beside["sensor.toml"], truth=beside["truth.csv"])
+    if len(inputs) > 1:
+        names = ", ".join(p.name + ("/" if p.is_dir() else "") for p, _ in inputs)
+        return Recording(folder.name, folder, None, **common,
+                         error=f"{folder} holds more than one input ({names}); keep one")
+    path, kind = inputs[0]
+    return Recording(folder.name, folder, path, kind, **common, size=_size(path))
 
 
 def summarize_track(out_dir, *, speed_unit: str = "m/s", truth=None, min_distance: float = 10.0) -> dict:

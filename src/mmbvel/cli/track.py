@@ -22,8 +22,11 @@ with a Kalman filter, and dead-reckon the path with the heading from a gyro
 name; frame k at t = k/fps), a video file (its own timestamps), a camera
 index (0, 1, ...), or a ROS 2 bag (a directory with metadata.yaml, or a
 .mcap / .db3 file: the frames of --image-topic, timed by their header
-stamps; --imu-topic for the yaw rate). Writes, flushed row by row
-so an interrupted run keeps what it did:
+stamps; --imu-topic for the yaw rate). A recording folder as `mmbvel batch`
+reads one (frames/, a video or a bag, with gyro.csv and sensor.toml beside
+it) is tracked with the files beside its input as --gyro and --config,
+unless they are given. Writes, flushed row by row so an interrupted run
+keeps what it did:
 
   DIR/velocity.csv    t,u,v,sigma_u,sigma_v,valid,slip_deg,distance_m,quality,
                       reason,nis: the CG's forward (u) and leftward (v)
@@ -103,7 +106,8 @@ _MAX_FRAME_WARNINGS = 100
 def add_parser(sub):
     p = sub.add_parser("track", help="velocity stream and dead-reckoned trajectory from frames, a video or a camera",
                        description=_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("input", metavar="INPUT", help="folder of frames, video file, or camera index")
+    p.add_argument("input", metavar="INPUT", help="folder of frames, video file, camera index, ROS 2 bag, or a "
+                   "recording folder (frames/, a video or a bag, with gyro.csv and sensor.toml beside it)")
     p.add_argument("-o", "--out", required=True, metavar="DIR", help="output folder for velocity.csv and trajectory.tum")
     add_tracking_options(p)
     p.add_argument("--rosbag-out", metavar="PATH", help="also write a ROS 2 bag: the twist (with covariance), the "
@@ -224,6 +228,7 @@ def _run(args, live) -> int:
     """The command, with the live view's state ``live`` (None without --serve) fed a row a frame."""
     from ..tracking import PoseCovariance, run_track
 
+    recording = _recording(args)
     apply_sensor(args, fps_default=None)
     vel_path, tum_path = _output_paths(args)
     source, tracker = _tracker(args)
@@ -245,6 +250,8 @@ def _run(args, live) -> int:
     t_first = getattr(source, "t0", 0.0)  # the CAN timestamp counts from it (the DBC's 48-bit microseconds)
     mps = SPEED_UNITS[args.speed_unit]
     say = _Messages(live=_live_info(live, args, source, tracker))
+    if recording:
+        say.note(recording)
     _notes(say, args, source, tracker, gyro, gyro_bias)
     _gyro_notes(say, cleaning)
     tracker.pose_covariance = PoseCovariance(_pose_noise(args, cleaning, t_first))
@@ -279,6 +286,34 @@ def _run(args, live) -> int:
             if extra is not None:
                 extra.close()
     return _finish(args, say, stats, tracker, gyro, elapsed, interrupted, status, (vel_path, tum_path))
+
+
+def _recording(args) -> str | None:
+    """A recording folder as INPUT (:func:`mmbvel.recordings.recording_at`): its input, and its gyro.csv and
+    sensor.toml as ``--gyro`` and ``--config`` where they are not given; the note saying so, else None."""
+    from ..io import IMAGE_EXTENSIONS, is_rosbag
+    from ..recordings import recording_at
+    from .main import UsageError
+
+    folder = Path(args.input)
+    if not folder.is_dir() or is_rosbag(folder) or any(
+            p.suffix.lower() in IMAGE_EXTENSIONS for p in folder.iterdir() if p.is_file()):
+        return None
+    found = recording_at(folder)
+    if found is None:
+        return None
+    if found.input is None:
+        raise UsageError(found.error)
+    args.input = str(found.input)
+    took = []
+    if found.gyro is not None and not args.gyro and not args.imu_topic:
+        args.gyro = str(found.gyro)
+        took.append(f"{found.gyro.name} as --gyro")
+    if found.sensor is not None and not args.config:
+        args.config = str(found.sensor)
+        took.append(f"{found.sensor.name} as --config")
+    return (f"{folder} is a recording: tracking its {found.input.name}{'/' if found.input.is_dir() else ''}"
+            + (" with " + " and ".join(took) if took else ""))
 
 
 def _live_info(live, args, source, tracker):
