@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import math
 import signal
 import sys
 import threading
@@ -11,9 +10,10 @@ import time
 from pathlib import Path
 
 from ..units import SPEED_UNITS
-from ._common import learnt_share_line, phase_drift_line, positive_float, progress, rounded_turn_warning
-from ._serve import add_serve_options
+from ._common import learnt_share_line, positive_float, progress, rounded_turn_warning
 from ._sensor import add_sensor_options, apply_sensor
+from ._serve import add_serve_options
+from ._track_report import MAX_FRAME_WARNINGS, Messages, Stats, count_and_warn, stroke_lines, summary
 
 _HELP = """\
 Estimate the velocity of every frame of INPUT with one estimator, smooth it
@@ -100,7 +100,6 @@ dropped, or a video that stopped short), 2 bad arguments or input, 130
 interrupted (Ctrl-C; the rows written are kept).
 """
 
-_MAX_FRAME_WARNINGS = 100
 
 
 def add_parser(sub):
@@ -249,13 +248,13 @@ def _run(args, live) -> int:
     can_log = _can_output(args, "--can-log", (source, logs, bag, can_bus))
     t_first = getattr(source, "t0", 0.0)  # the CAN timestamp counts from it (the DBC's 48-bit microseconds)
     mps = SPEED_UNITS[args.speed_unit]
-    say = _Messages(live=_live_info(live, args, source, tracker))
+    say = Messages(live=_live_info(live, args, source, tracker))
     if recording:
         say.note(recording)
     _notes(say, args, source, tracker, gyro, gyro_bias)
     _gyro_notes(say, cleaning)
     tracker.pose_covariance = PoseCovariance(_pose_noise(args, cleaning, t_first))
-    stats = _Stats()
+    stats = Stats()
     status = 0
     interrupted = False
     frames = source if args.no_prefetch else _prefetcher(source, tracker)
@@ -266,7 +265,7 @@ def _run(args, live) -> int:
     try:
         with _Stop() as stop:
             for step in run_track(tracker, bar, outputs, gyro=gyro, stationary_start=args.stationary_start):
-                if _count_and_warn(say, stats, step, source):
+                if count_and_warn(say, stats, step, source):
                     status = 1
                 if stop.requested:
                     interrupted = True
@@ -320,7 +319,7 @@ def _live_info(live, args, source, tracker):
     """The live view's state (None without --serve) told the run's unit, method, vc and frame rate, and its status."""
     if live is not None:
         live.info.update(speed_unit=args.speed_unit, method=args.method, vc=round(args.vc, 6), fps=source.fps)
-        live.status = lambda: _stroke_lines(tracker, live=True)  # read in the view's thread, once a second
+        live.status = lambda: stroke_lines(tracker, live=True)  # read in the view's thread, once a second
     return live
 
 
@@ -393,13 +392,13 @@ def _gyro_notes(say, cleaning) -> None:
     """A warning for each run of gyro samples dropped as not finite, beyond the limit, or a spike."""
     if cleaning is None:
         return
-    for first, last, why in cleaning.dropped[:_MAX_FRAME_WARNINGS]:
+    for first, last, why in cleaning.dropped[:MAX_FRAME_WARNINGS]:
         when = f"t = {first:.3f} s" if first == last else f"t = {first:.3f} to {last:.3f} s"
         if first != first:  # NaN: the time itself was not a number
             when = "a sample whose time is not a number"
         say.warn(f"gyro {when}: {why}; dropped, the yaw rate bridged by interpolation (the frames flagged)")
-    if len(cleaning.dropped) > _MAX_FRAME_WARNINGS:
-        say.note(f"{len(cleaning.dropped) - _MAX_FRAME_WARNINGS} further runs of dropped gyro samples")
+    if len(cleaning.dropped) > MAX_FRAME_WARNINGS:
+        say.note(f"{len(cleaning.dropped) - MAX_FRAME_WARNINGS} further runs of dropped gyro samples")
 
 
 def _stopped_note(say, source) -> None:
@@ -598,30 +597,12 @@ def _finish(args, say, stats, tracker, gyro, elapsed, interrupted, status, paths
         status = max(status, _save_stroke(args, learnt, say))
     if interrupted:
         print("mmbvel track: interrupted; the rows written so far are kept", file=sys.stderr)
-    summary = _summary(stats, tracker, args, gyro, elapsed, not args.no_prefetch, paths)
+    text = summary(stats, tracker, args, gyro, elapsed, not args.no_prefetch, paths)
     if say.live is not None:
-        say.live.finish(summary)
+        say.live.finish(text)
     if stats.frames == 0 and not interrupted:
         raise UsageError(f"no frames could be taken from {args.input!r}")
     return 130 if interrupted else status
-
-
-def _count_and_warn(say, stats, step, source) -> bool:
-    """A frame's counts in the summary and its warnings (a gyro gap, its timing, the first invalid frame of a run);
-    whether frames were lost."""
-    row = step.row
-    if step.gyro_gap is not None:
-        stats.gyro_frames += 1
-        if step.gyro_gap not in stats.gyro_gaps:
-            stats.gyro_gaps.add(step.gyro_gap)
-            say.warn(f"{source.label(step.index)} at t = {row.t:.3f} s is {step.gyro_gap.describe()}")
-    stats.add(row, step)
-    if step.timing is not None:
-        say.frame_warning(f"{source.label(step.index)} at t = {row.t:.3f} s: {step.timing.describe()}")
-    if not row.valid and stats.first_of_run(row, step, source):
-        say.frame_warning(f"{source.label(step.index)} at t = {row.t:.3f} s: {row.reason}"
-                          + (" (a camera stuck on its last buffer?)" if row.status == "repeated" else ""))
-    return stats.lost(row, step)
 
 
 def _save_stroke(args, learnt, say) -> int:
@@ -649,145 +630,3 @@ def _save_stroke(args, learnt, say) -> int:
     say.note(f"wrote {args.save_stroke}: {'an unlocked' if learnt.unlocked else 'a locked'} cam of turn share "
              f"{learnt.turn_share:.3f} +- {learnt.sigma:.3f}")
     return 0
-
-
-class _Messages:
-    """Warnings and notes on stderr, written through the progress bar when there is one."""
-
-    def __init__(self, live=None):
-        self.bar = None
-        self.live = live  # the live view's state, which lists the warnings too
-        self.count = 0
-        self.suppressed = 0
-
-    def _write(self, text: str) -> None:
-        write = getattr(self.bar, "write", None)
-        if write is not None:
-            write(text, file=sys.stderr)
-        else:
-            print(text, file=sys.stderr, flush=True)
-
-    def note(self, text: str) -> None:
-        self._write(f"mmbvel track: note: {text}")
-
-    def warn(self, text: str) -> None:
-        self._write(f"mmbvel track: warning: {text}")
-        if self.live is not None:
-            self.live.warn(text)
-
-    def frame_warning(self, text: str) -> None:
-        # one line per bad frame, but a dark tunnel must not bury the terminal
-        self.count += 1
-        if self.count <= _MAX_FRAME_WARNINGS:
-            self.warn(text)
-        else:
-            self.suppressed += 1
-
-
-class _Stats:
-    def __init__(self):
-        self.frames = 0
-        self.valid = 0
-        self.unreadable = 0
-        self.no_estimate = 0
-        self.rejected = 0
-        self.resets = 0
-        self.t_first = None
-        self.t_last = None
-        self.gyro_gaps = set()
-        self.gyro_frames = 0
-        self.repeated = 0
-        self.dropped = 0  # frames missing between timestamps
-        self.drop_gaps = 0
-        self.repeated_stamps = 0
-        self._last_status = None
-        self._run_start = True
-
-    def lost(self, row, step) -> bool:
-        """Whether frames were lost at this row: unreadable, repeated, or dropped before it."""
-        dropped = step.timing is not None and step.timing.kind == "dropped"
-        return not step.readable or row.status == "repeated" or dropped
-
-    def first_of_run(self, row, step, source) -> bool:
-        """Whether an invalid row is warned of: not a repeated frame after another (a stuck camera is warned once
-        a run), nor a stopped video's rows (warned once at the end)."""
-        stopped = getattr(source, "stopped_at", None)
-        if stopped is not None and step.index >= stopped:
-            return False
-        return self._run_start
-
-    def add(self, row, step=None) -> None:
-        self.frames += 1
-        self._run_start = not (row.status == "repeated" and self._last_status == "repeated")
-        self._last_status = row.status
-        self.repeated += row.status == "repeated"
-        timing = getattr(step, "timing", None)
-        if timing is not None:
-            if timing.kind == "dropped":
-                self.dropped += timing.missing
-                self.drop_gaps += 1
-            else:
-                self.repeated_stamps += 1
-        self.valid += row.valid
-        self.unreadable += row.status == "unreadable"
-        self.no_estimate += row.status == "invalid"
-        self.rejected += row.status == "rejected"
-        self.resets += row.status == "reset"
-        if self.t_first is None:
-            self.t_first = row.t
-        self.t_last = row.t
-
-
-def _stroke_lines(tracker, *, live: bool = False) -> list:
-    """The stroke check's verdict and the learnt turn share, as the summary (or, ``live``, the live view) says them."""
-    check = tracker.estimator.turn_check
-    learnt = tracker.estimator.learnt_share
-    lines = []
-    if check.checks and not (learnt is not None and learnt.in_use):  # the learnt share speaks for the stroke then
-        if check.rounded and live:
-            return [rounded_turn_warning(check, "track")] + ([learnt_share_line(learnt)] if learnt else [])
-        verdict = ("rounded turns (a cam): see the warning" if check.rounded else
-                   "no sign of rounded turns" if check.checks >= 10 else "too few checks for a verdict")
-        lines.append(f"stroke check: mean turn score {check.mean_z:.2f} over {check.checks} checks ({verdict})")
-    if learnt is not None:
-        lines.append(learnt_share_line(learnt))
-    if tracker.estimator.phase_drift is not None:
-        lines.append(phase_drift_line(tracker.estimator.phase_drift))
-    return lines
-
-
-def _summary(stats: _Stats, tracker, args, gyro, elapsed: float, prefetch: bool, paths) -> str:
-    """Print the closing summary; returns its text."""
-    unit = args.speed_unit
-    mps = SPEED_UNITS[unit]
-    n = stats.frames
-    duration = (stats.t_last - stats.t_first) if n > 1 else 0.0
-    distance = tracker.dead_reckoner.distance
-    pct = 100.0 * stats.valid / n if n else 0.0
-    lines = [f"mmbvel track: {n} frames over {duration:.3f} s, {stats.valid} valid ({pct:.1f} %): "
-             f"{stats.unreadable} unreadable, {stats.no_estimate} without an estimate, "
-             f"{stats.rejected} rejected by the filter, {stats.resets} filter resets",
-             f"  faults: {stats.repeated} repeated frames, {stats.dropped} dropped frames ({stats.drop_gaps} gaps), "
-             f"{stats.repeated_stamps} repeated timestamps"]
-    if gyro is None:
-        lines.append("  gyro: none, heading held at 0")
-    else:
-        lo, hi = gyro.span
-        inside = sum(g.kind == "gap" for g in stats.gyro_gaps)
-        outside = len(stats.gyro_gaps) - inside
-        lines.append(f"  gyro: {len(gyro.t)} samples over {lo:.3f}-{hi:.3f} s; {len(stats.gyro_gaps)} gaps bridged "
-                     f"({inside} inside the log, {outside} outside its time span; {stats.gyro_frames} frames flagged)")
-    if duration > 0:
-        mean = distance / duration
-        lines.append(f"  distance {distance:.3f} m, mean speed {mean:.4g} m/s ({mean / mps:.4g} {unit})")
-    else:
-        lines.append(f"  distance {distance:.3f} m")
-    x, y, heading = tracker.dead_reckoner.x, tracker.dead_reckoner.y, tracker.dead_reckoner.heading
-    lines.append(f"  final pose x = {x:.3f} m, y = {y:.3f} m, heading = {math.degrees(heading):.2f} deg")
-    lines += ["  " + line for line in _stroke_lines(tracker)]
-    fps = n / elapsed if elapsed > 0 else math.inf
-    lines.append(f"  processing {fps:.1f} frames/s ({'decoding ahead in a thread' if prefetch else 'no prefetch'})")
-    lines.append(f"  wrote {paths[0]} and {paths[1]}")
-    text = "\n".join(lines)
-    print(text, flush=True)
-    return text
