@@ -172,3 +172,20 @@ def test_a_bag_calibrates_on_its_stamps(drive, tmp_path, capsys):
     res = json.loads(capsys.readouterr().out)
     assert res["vc_scale"] == pytest.approx(TRUE_SCALE, rel=0.004)
     assert res["clock_offset_s"] == pytest.approx(OFFSET, abs=0.02)
+
+
+def test_a_recording_folder_is_calibrated_with_its_gyro_and_sensor_file(drive, capsys):
+    """``calibrate d/`` takes d/frames with d/gyro.csv and d/sensor.toml, as ``track d/`` does."""
+    d = drive / "d"
+    common = ["--reference", str(drive / "ref.csv"), "--share-frames", "20", "--force", "--json"]
+    assert main(["calibrate", str(d), "--out", str(drive / "from_folder.toml"), *common]) == 0
+    captured = capsys.readouterr()
+    assert f"{d} is a recording: taking its frames/ with gyro.csv as --gyro and sensor.toml as --config" in captured.err
+    folder = json.loads(captured.out)
+    assert main(["calibrate", str(d / "frames"), "--gyro", str(d / "gyro.csv"), "--config", str(d / "sensor.toml"),
+                 "--out", str(drive / "from_flags.toml"), *common]) == 0
+    flags = json.loads(capsys.readouterr().out)
+    for key in ("seconds", "out"):  # the run's time and the file it wrote differ, nothing else
+        folder.pop(key), flags.pop(key)
+    assert folder == flags
+    assert (drive / "from_folder.toml").read_bytes() == (drive / "from_flags.toml").read_bytes()

@@ -24,7 +24,7 @@ def _files(out):
 def test_a_recording_is_tracked_with_the_gyro_and_sensor_file_beside_its_frames(recording, tmp_path, capsys):
     assert main(["track", str(recording), "-o", str(tmp_path / "a")]) == 0
     err = capsys.readouterr().err
-    assert f"{recording} is a recording: tracking its frames/ with gyro.csv as --gyro and sensor.toml as --config" in err
+    assert f"{recording} is a recording: taking its frames/ with gyro.csv as --gyro and sensor.toml as --config" in err
     assert "heading stays 0" not in err and "sensor file" in err
     assert main(["track", str(recording / "frames"), "--gyro", str(recording / "gyro.csv"),
                  "--config", str(recording / "sensor.toml"), "-o", str(tmp_path / "b")]) == 0

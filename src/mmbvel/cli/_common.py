@@ -1,9 +1,10 @@
-"""Helpers shared by the subcommands: argument checks and an optional progress bar."""
+"""Helpers shared by the subcommands: argument checks, an optional progress bar, a recording folder as INPUT."""
 
 from __future__ import annotations
 
 import math
 import sys
+from pathlib import Path
 
 
 def _number(name: str, *, positive: bool):
@@ -148,3 +149,41 @@ def progress(iterable, *, desc: str = "", total=None, enabled=None):
     except ImportError:
         return iterable
     return tqdm(iterable, desc=desc, total=total, file=sys.stderr, leave=False)
+
+
+def recording_input(args) -> str | None:
+    """A recording folder as INPUT (:func:`mmbvel.recordings.recording_at`) for ``track`` and ``calibrate``.
+
+    ``args.input`` becomes the folder's input, and its gyro.csv and
+    sensor.toml ``args.gyro`` and ``args.config`` where those are not given
+    (nor ``--imu-topic``, for the gyro). Returns the note saying so, or None
+    when INPUT is not such a folder (a folder of frames, a bag, a video).
+
+    Raises
+    ------
+    UsageError
+        The folder holds more than one input.
+    """
+    from ..io import IMAGE_EXTENSIONS, is_rosbag
+    from ..recordings import recording_at
+    from .main import UsageError
+
+    folder = Path(args.input)
+    if not folder.is_dir() or is_rosbag(folder) or any(
+            p.suffix.lower() in IMAGE_EXTENSIONS for p in folder.iterdir() if p.is_file()):
+        return None
+    found = recording_at(folder)
+    if found is None:
+        return None
+    if found.input is None:
+        raise UsageError(found.error)
+    args.input = str(found.input)
+    took = []
+    if found.gyro is not None and not args.gyro and not getattr(args, "imu_topic", None):
+        args.gyro = str(found.gyro)
+        took.append(f"{found.gyro.name} as --gyro")
+    if found.sensor is not None and not args.config:
+        args.config = str(found.sensor)
+        took.append(f"{found.sensor.name} as --config")
+    return (f"{folder} is a recording: taking its {found.input.name}{'/' if found.input.is_dir() else ''}"
+            + (" with " + " and ".join(took) if took else ""))

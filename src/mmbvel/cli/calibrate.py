@@ -11,7 +11,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from ._common import finite_float, positive_float, progress
+from ._common import finite_float, positive_float, progress, recording_input
 from ._sensor import add_sensor_options, apply_sensor
 
 _HELP = """\
@@ -23,7 +23,8 @@ write them into the sensor file --out, the input file's other settings
 kept. Track with it: mmbvel track INPUT --config SENSOR.toml.
 
 INPUT and the sensor options are track's (a folder of frames, a video, a
-ROS 2 bag; --vc, --fps, --config, ...). REF.csv has the header t,vx or
+ROS 2 bag, or a recording folder with its gyro.csv and sensor.toml; --vc,
+--fps, --config, ...). REF.csv has the header t,vx or
 t,vx,vy: seconds on the frames' clock (a bag's: its images' stamps), the forward and leftward velocity at the sensor in m/s
 (a GNSS/INS, a rolling road), at any rate; --speed S instead for a run at
 one known forward speed S (m/s) without side-slip. A constant clock offset
@@ -65,7 +66,8 @@ def add_parser(sub):
     p = sub.add_parser("calibrate", help="vc's scale, the mount's rotation and the cam's turn share from a drive with "
                                          "a reference; writes the sensor file",
                        description=_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("input", metavar="INPUT", help="folder of frames or video file of the calibration drive")
+    p.add_argument("input", metavar="INPUT", help="folder of frames, video file, ROS 2 bag or recording folder of the "
+                   "calibration drive")
     ref = p.add_mutually_exclusive_group(required=True)
     ref.add_argument("--reference", metavar="REF.csv", help="reference velocity t,vx[,vy] (s; m/s at the sensor)")
     ref.add_argument("--speed", type=positive_float("--speed"), metavar="S",
@@ -92,6 +94,7 @@ def run(args) -> int:
     from .main import UsageError
 
     start = time.perf_counter()
+    recording = recording_input(args)
     apply_sensor(args, fps_default=None)
     out = Path(args.out)
     if out.is_dir():
@@ -102,6 +105,8 @@ def run(args) -> int:
         raise UsageError(f"--share-frames must be at least 10, got {args.share_frames}")
     turning = _gyro_turning(args)
     say = _say(args)
+    if recording:
+        say("note", recording)
     # a sample of the drive with the sensor file's settings: the frames for the turn share and the "before" errors
     before = _stream_pass(args, args.stroke, sample=args.share_frames, desc="sampling")
     ref = _reference(args, before)

@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 from ..units import SPEED_UNITS
-from ._common import learnt_share_line, positive_float, progress, rounded_turn_warning
+from ._common import learnt_share_line, positive_float, progress, recording_input, rounded_turn_warning
 from ._sensor import add_sensor_options, apply_sensor
 from ._serve import add_serve_options
 from ._track_report import MAX_FRAME_WARNINGS, Messages, Stats, count_and_warn, stroke_lines, summary
@@ -227,7 +227,7 @@ def _run(args, live) -> int:
     """The command, with the live view's state ``live`` (None without --serve) fed a row a frame."""
     from ..tracking import PoseCovariance, run_track
 
-    recording = _recording(args)
+    recording = recording_input(args)
     apply_sensor(args, fps_default=None)
     vel_path, tum_path = _output_paths(args)
     source, tracker = _tracker(args)
@@ -285,34 +285,6 @@ def _run(args, live) -> int:
             if extra is not None:
                 extra.close()
     return _finish(args, say, stats, tracker, gyro, elapsed, interrupted, status, (vel_path, tum_path))
-
-
-def _recording(args) -> str | None:
-    """A recording folder as INPUT (:func:`mmbvel.recordings.recording_at`): its input, and its gyro.csv and
-    sensor.toml as ``--gyro`` and ``--config`` where they are not given; the note saying so, else None."""
-    from ..io import IMAGE_EXTENSIONS, is_rosbag
-    from ..recordings import recording_at
-    from .main import UsageError
-
-    folder = Path(args.input)
-    if not folder.is_dir() or is_rosbag(folder) or any(
-            p.suffix.lower() in IMAGE_EXTENSIONS for p in folder.iterdir() if p.is_file()):
-        return None
-    found = recording_at(folder)
-    if found is None:
-        return None
-    if found.input is None:
-        raise UsageError(found.error)
-    args.input = str(found.input)
-    took = []
-    if found.gyro is not None and not args.gyro and not args.imu_topic:
-        args.gyro = str(found.gyro)
-        took.append(f"{found.gyro.name} as --gyro")
-    if found.sensor is not None and not args.config:
-        args.config = str(found.sensor)
-        took.append(f"{found.sensor.name} as --config")
-    return (f"{folder} is a recording: tracking its {found.input.name}{'/' if found.input.is_dir() else ''}"
-            + (" with " + " and ".join(took) if took else ""))
 
 
 def _live_info(live, args, source, tracker):
