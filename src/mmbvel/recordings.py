@@ -54,7 +54,8 @@ class Recording:
     gyro, sensor, truth : Path or None
         gyro.csv, sensor.toml and truth.csv beside the input, when present.
     size : int
-        Bytes of the input: a guess at its work, to start the largest first.
+        Bytes of the input: a guess at its work, to start the largest first
+        (0 when not measured: :func:`recording_at` with ``measure=False``).
     error : str or None
         Why the recording cannot be run.
     """
@@ -150,11 +151,12 @@ def find_recordings(root, *, exclude=()) -> tuple[list[Recording], list[str]]:
     return recordings, skipped
 
 
-def recording_at(folder) -> Recording | None:
+def recording_at(folder, *, measure: bool = True) -> Recording | None:
     """The recording ``folder`` holds (as :func:`find_recordings` reads each sub-folder), or None when it holds no input.
 
     A folder holding more than one input comes with ``input=None`` and its
-    ``error`` set.
+    ``error`` set. ``measure``: sum the input's bytes into ``size`` (a
+    frames folder's every file is looked at); without it ``size`` is 0.
 
     Examples
     --------
@@ -178,7 +180,7 @@ def recording_at(folder) -> Recording | None:
         return Recording(folder.name, folder, None, **common,
                          error=f"{folder} holds more than one input ({names}); keep one")
     path, kind = inputs[0]
-    return Recording(folder.name, folder, path, kind, **common, size=_size(path))
+    return Recording(folder.name, folder, path, kind, **common, size=_size(path) if measure else 0)
 
 
 def summarize_track(out_dir, *, speed_unit: str = "m/s", truth=None, min_distance: float = 10.0) -> dict:

@@ -172,7 +172,7 @@ def recording_input(args) -> str | None:
     if not folder.is_dir() or is_rosbag(folder) or any(
             p.suffix.lower() in IMAGE_EXTENSIONS for p in folder.iterdir() if p.is_file()):
         return None
-    found = recording_at(folder)
+    found = recording_at(folder, measure=False)  # (its size is a batch's scheduling guess: not needed here)
     if found is None:
         return None
     if found.input is None:
