@@ -135,38 +135,11 @@ def run_accuracy(cases, *, vc: float = 25.0, methods=METHODS, frames_per_case: i
     records = []
     it = progress(cases) if progress else cases
     for case in it:
-        key = (case.texture, case.feature, case.seed if case.feature else 0)
-        if key not in textures:
-            base = procedural_asphalt(seed=7) if case.texture == "procedural" else load_texture(case.texture)
-            textures[key] = add_feature(base, case.feature, seed=case.seed) if case.feature else base
-        tex = textures[key]
-        sensor = SensorConfig(
-            vc=vc,
-            noise_sigma=case.noise_sigma,
-            profile=case.profile,
-            turn_fraction=case.turn_fraction,
-            phase=case.phase,
-        ).with_half_stroke(case.half_stroke)
-        rng = np.random.default_rng(case.seed)
-        if case.feature:
-            # look at the feature: it is drawn about the texture's centre
-            th, tw = tex.shape
-            ox, oy = tw / 2 - 128 + rng.uniform(-40, 40), th / 2 - 96 + rng.uniform(-40, 40)
-        else:
-            ox, oy = rng.uniform(0, 1024, size=2)
         kw = dict(stroke) if isinstance(stroke, dict) else {"stroke": stroke}
         if calibrated_turn and kw["stroke"] == "cam":
             kw["turn_share"] = case.turn_fraction
         ests = {m: Estimator(vc, m, frame_interval=1.0 / fps, **(kw if m == "spectral-fit" else {})) for m in methods}
-        dx_frame = case.u / 3.6 * sensor.scale / fps  # ground travel between frames in px
-        dy_frame = case.v / 3.6 * sensor.scale / fps
-        for k in range(frames_per_case):
-            motion = MotionState(
-                u=case.u, v=case.v, origin=(ox - k * dx_frame, oy - k * dy_frame),
-                roll_amplitude_deg=case.roll_amplitude_deg, roll_frequency_hz=case.roll_frequency_hz,
-                roll_phase=float(rng.uniform(0, 2 * np.pi)),
-            )
-            frame = render_frame(tex, sensor, motion, rng=rng)
+        for k, frame in enumerate(case_frames(case, vc=vc, frames=frames_per_case, fps=fps, textures=textures)):
             for m, est in ests.items():
                 r = est.estimate(frame)
                 records.append(
@@ -189,6 +162,40 @@ def run_accuracy(cases, *, vc: float = 25.0, methods=METHODS, frames_per_case: i
                     )
                 )
     return records
+
+
+def case_frames(case: AccuracyCase, *, vc: float = 25.0, frames: int = 3, fps: float = 30.0, textures=None):
+    """The ``frames`` consecutive frames of ``case`` at ``fps`` (8-bit grey arrays), rendered as :func:`run_accuracy`
+    renders them; ``textures`` (a dict) keeps the textures for the next cases."""
+    textures = {} if textures is None else textures
+    key = (case.texture, case.feature, case.seed if case.feature else 0)
+    if key not in textures:
+        base = procedural_asphalt(seed=7) if case.texture == "procedural" else load_texture(case.texture)
+        textures[key] = add_feature(base, case.feature, seed=case.seed) if case.feature else base
+    tex = textures[key]
+    sensor = SensorConfig(
+        vc=vc,
+        noise_sigma=case.noise_sigma,
+        profile=case.profile,
+        turn_fraction=case.turn_fraction,
+        phase=case.phase,
+    ).with_half_stroke(case.half_stroke)
+    rng = np.random.default_rng(case.seed)
+    if case.feature:
+        # look at the feature: it is drawn about the texture's centre
+        th, tw = tex.shape
+        ox, oy = tw / 2 - 128 + rng.uniform(-40, 40), th / 2 - 96 + rng.uniform(-40, 40)
+    else:
+        ox, oy = rng.uniform(0, 1024, size=2)
+    dx_frame = case.u / 3.6 * sensor.scale / fps  # ground travel between frames in px
+    dy_frame = case.v / 3.6 * sensor.scale / fps
+    for k in range(frames):
+        motion = MotionState(
+            u=case.u, v=case.v, origin=(ox - k * dx_frame, oy - k * dy_frame),
+            roll_amplitude_deg=case.roll_amplitude_deg, roll_frequency_hz=case.roll_frequency_hz,
+            roll_phase=float(rng.uniform(0, 2 * np.pi)),
+        )
+        yield render_frame(tex, sensor, motion, rng=rng)
 
 
 def is_wrong(u: float, u_true: float) -> bool:

@@ -68,7 +68,9 @@ class FrontEndConfig:
     max_crawl_blockiness : float
         A crawl or standstill read by ``ridge`` or ``spectral-fit`` is
         refused on a frame this blocky: it lives on the omega_x axis, where
-        the block grid puts a line of its own. Default 6.0.
+        the block grid puts a line of its own; and ``spectral-fit`` does
+        not decide between rival directions there (the grid makes rivals
+        of its own, ``RidgeConfig.rival_fits``). Default 6.0.
     """
 
     jpeg_bands: tuple[tuple[float, float], ...] = ((4.0, 0.3), (1.5, 0.35))
@@ -118,6 +120,15 @@ class RidgeConfig:
         A rival direction this high (a share of a ridge's height above the
         median) on the ridge's side of the profile makes the frame
         ambiguous. Default 0.8.
+    rival_fits : bool
+        ``spectral-fit`` fits an ambiguous frame from its ridges and from
+        each rival in place of its ridge, and keeps the V that explains the
+        spectrum clearly best (``FitConfig.rival_margin``); False refuses
+        every ambiguous frame. Default True.
+    contested : float
+        With ``rival_fits``, a rival this high (below ``ambiguous``) makes
+        the frame contested: its ridges' V stands unless a rival's explains
+        the spectrum clearly better. Default 0.65.
     seed_max_theta_deg : float
         Seeds and ridges lie within this angle of the omega_x axis
         (degrees): beyond, u exceeds 9.5 vc, and painted edges along x put
@@ -151,6 +162,8 @@ class RidgeConfig:
     alt_relative: float = 0.1
     zero_line_deg: float = 8.0
     ambiguous: float = 0.8
+    rival_fits: bool = True
+    contested: float = 0.65
     seed_max_theta_deg: float = 84.0
     axis_deg: float = 87.0
     max_u_over_vc: float = 10.0
@@ -250,6 +263,14 @@ class FitConfig:
         The Fisher information's sigmas are scaled by this (what the model
         leaves out of the texture, its structure within a group and its
         anisotropy, adds to the error). Default 1.25.
+    rival_margin : float
+        Of the V's an ambiguous frame's ridges and rivals make
+        (``RidgeConfig.rival_fits``), the best must beat every other by
+        this deviance, both scored on the samples near either V's ridges.
+        Default 50.0.
+    rival_min_deviance : float
+        ...and a rival's V (or the ridges' V of an ambiguous frame) needs
+        this deviance a sample to be a candidate at all. Default 0.1.
     """
 
     half_width: float = 0.036
@@ -275,6 +296,8 @@ class FitConfig:
     flat_v: float = 2.0
     line_min_deviance: float = 0.3
     sigma_scale: float = 1.25
+    rival_margin: float = 50.0
+    rival_min_deviance: float = 0.1
 
     def __post_init__(self):
         _positive_int("FitConfig", groups=self.groups, plain_step=self.plain_step, coarse_step=self.coarse_step)

@@ -29,6 +29,7 @@ from ._methods import DEFAULT_METHOD, METHODS, MethodName, get_method
 from ._phase import PhaseDrift
 from ._result import EstimateResult, TurnCheck
 from ._ridge import RidgeStage
+from ._rivals import decide_rivals
 from ._stream import StreamState, TurnChecks, tracked_fit
 from ._stroke import TRIANGLE, LockedCam, Stroke, StrokeName, UnlockedCam, as_stroke
 from ._threads import one_blas_thread
@@ -349,6 +350,7 @@ class Estimator:
     def _estimate(self, frame) -> EstimateResult:
         """:meth:`estimate`'s work."""
         self._frame += 1
+        self.stream.age += 1
         spectrum = self.front_end.spectrum(frame)
         if spectrum.invalid is not None:
             return EstimateResult.invalid(spectrum.invalid, self.method)
@@ -416,9 +418,21 @@ class Estimator:
         """
         st = self.stream
         ridges = self.ridge_stage.run(spectrum.P, spectrum.band, self.vc, st.previous, st.sigma_gamma)
-        if self.fit_stage is None or not ridges.result.valid:
+        if self.fit_stage is None:
             return ridges
-        outcome = self.fit_stage.fit(ridges, spectrum.P, spectrum.band, self.vc, st.half_stroke, phase)
+        if ridges.rivals and self.front_end.blockiness < self.config.front_end.max_crawl_blockiness:
+            # rival directions: the V of its ridges' and their rivals' that the spectrum holds, if one does
+            # (not on a heavy JPEG, whose block grid makes rivals of its own)
+            prior = None if st.previous is None else (st.previous, st.age, self.ridge_stage.limits)
+            decided = decide_rivals(self.fit_stage, ridges, spectrum.P, spectrum.band, self.vc, st.half_stroke,
+                                    phase, prior)
+            if decided is None:
+                return ridges
+            ridges, outcome = decided
+        elif ridges.result.valid:
+            outcome = self.fit_stage.fit(ridges, spectrum.P, spectrum.band, self.vc, st.half_stroke, phase)
+        else:
+            return ridges
         if phase is None:
             if outcome.pick is not None and self._phase is not None:
                 self._phase.add(self._frame, outcome.pick[0])

@@ -104,6 +104,12 @@ class FitOutcome(NamedTuple):
     pick : (float, float) or None
         An unlocked cam's ``(phase, turn share)`` found by its search on this
         frame (None: no search, or the triangle stood).
+    pieces : tuple or None
+        The stroke pieces the V was fitted with (None: the ideal triangle).
+    uvh : (float, float, float) or None
+        The fitted V's (U, V, H) in pixels (None: no fit).
+    devn : float
+        The fit's deviance a sample (nan: no fit).
     """
 
     result: EstimateResult
@@ -113,6 +119,9 @@ class FitOutcome(NamedTuple):
     turn_samples: tuple | None = None
     track: Track | None = None
     pick: tuple | None = None
+    pieces: tuple | None = None
+    uvh: tuple | None = None
+    devn: float = math.nan
 
 
 def _v_holds(fit) -> bool:
@@ -269,6 +278,11 @@ class SpectralFit:
         self.selector = SampleSelector(shape, self.config)
         self._blur = _cubature(tuple(shape), tuple(kernel_widths))
 
+    @property
+    def blur(self):
+        """The window's cubature the model is averaged over (:func:`~mmbvel.estimator._model.window_blur`)."""
+        return self._blur
+
     # ------------------------------------------------------------------ the full path
     def fit(self, ridges, P: np.ndarray, band: Band, vc: float, h_prev: float | None,
             phase: float | None = None) -> FitOutcome:
@@ -358,7 +372,8 @@ class SpectralFit:
             track = Track(U, V, H, ridges.med, band.rho_max, devn, r.quality, choice.pieces, choice.variance,
                           ridges.crawl)
         result = replace(r, u=float(u), v=float(v), sigma_u=float(su), sigma_v=float(min(sv, 2 * vc)), **geometry)
-        return FitOutcome(result, sigma_gamma, ridges.crawl, half_stroke, turn, track, choice.pick)
+        return FitOutcome(result, sigma_gamma, ridges.crawl, half_stroke, turn, track, choice.pick, choice.pieces,
+                          (U, V, H), devn)
 
     def phase_pieces(self, phase: float):
         """The pieces of an unlocked cam of known turn share at ``phase`` (its model's, ``CamConfig.model_pieces``)."""

@@ -86,6 +86,8 @@ class FrontEnd:
         self._gray = None
         self._bands: dict = {}
         self._jpeg_check = 0
+        #: the last compression check's blockiness (spectral-fit; 0 before the first)
+        self.blockiness = 0.0
 
     def spectrum(self, frame) -> Spectrum:
         """The frame's power spectrum, or why the frame cannot hold a usable blur."""
@@ -195,7 +197,7 @@ class FrontEnd:
             self._jpeg_check -= 1
             return
         self._jpeg_check = self.config.jpeg_check_every - 1
-        b = S.blockiness(gray)
+        b = self.blockiness = S.blockiness(gray)
         rho = next((r for level, r in self.config.jpeg_bands if b >= level), self.rho_max)
         self._use_band(min(rho, self.rho_max))
 

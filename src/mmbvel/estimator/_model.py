@@ -48,6 +48,7 @@ __all__ = [
     "window_cubature",
     "best_half_stroke",
     "plain_blur_evidence",
+    "nll_at",
     "turn_score",
     "PsfFit",
     "fit_psf_power",
@@ -597,15 +598,30 @@ def plain_blur_evidence(p, kx, ky, group, n_groups: int, theta, *, shrink: float
     """
     pr = _Problem(p, kx, ky, group, n_groups, None, pieces, clip)
     U, V, H = (float(x) for x in theta)
-    nll = []
-    for h in (H, H / shrink):
-        w = np.ones_like(pr.p)
-        Mm = None
-        for k in range(rounds):
-            val, _, _, _, Mm, _ = pr.evaluate(np.array([U, V, h]), w, Mm, False, with_nll=k == rounds - 1)
-            w = 1.0 / (Mm * Mm)
-        nll.append(val)
-    return 2.0 * (nll[1] - nll[0])
+    return 2.0 * (_nll_at(pr, (U, V, H / shrink), rounds) - _nll_at(pr, (U, V, H), rounds))
+
+
+def nll_at(p, kx, ky, group, n_groups: int, theta, *, pieces=None, blur=None, clip: float = 8.0,
+           rounds: int = 3) -> float:
+    """Whittle's negative log-likelihood of the samples under the V ``theta = (U, V, H)`` (stroke ``pieces``).
+
+    The V is held; each group's level and background are solved by
+    ``rounds`` rounds of reweighted least squares (the fit's own weights
+    ``1 / M^2``). Two V's scored on the same samples compare by twice the
+    difference, a deviance.
+    """
+    return _nll_at(_Problem(p, kx, ky, group, n_groups, blur, pieces, clip), tuple(float(x) for x in theta), rounds)
+
+
+def _nll_at(pr: _Problem, theta, rounds: int) -> float:
+    """:func:`nll_at` on a prepared problem."""
+    w = np.ones_like(pr.p)
+    Mm = None
+    val = math.nan
+    for k in range(rounds):
+        val, _, _, _, Mm, _ = pr.evaluate(np.array(theta), w, Mm, False, with_nll=k == rounds - 1)
+        w = 1.0 / (Mm * Mm)
+    return val
 
 
 def best_half_stroke(p, kx, ky, group, n_groups: int, ratios, h_candidates, *, pieces=None,

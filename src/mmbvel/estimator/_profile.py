@@ -17,7 +17,7 @@ import numpy as np
 
 from ._config import RidgeConfig
 
-__all__ = ["Peaks", "profile_peaks", "profile_contrast", "seed_directions", "ambiguity", "profile_ridge", "median"]
+__all__ = ["Peaks", "profile_peaks", "profile_contrast", "seed_directions", "ambiguity", "rival_directions", "profile_ridge", "median"]
 
 
 _RIDGE_DEFAULTS = RidgeConfig()
@@ -134,18 +134,39 @@ def ambiguity(profile, theta: np.ndarray, ridges, *, cfg: RidgeConfig = _RIDGE_D
     degrees from theta = 0 (a line there is zebra stripes, which the seeds
     handle); heights above the profile's median.
     """
+    return max((rel for side in _rivals(profile, theta, ridges, cfg) for _, rel, _ in side), default=0.0)
+
+
+def rival_directions(profile, theta: np.ndarray, ridges, level: float, *, cfg: RidgeConfig = _RIDGE_DEFAULTS):
+    """The strongest rival direction on each ridge's side of the profile that stands ``level`` of that ridge's height.
+
+    Rivals as :func:`ambiguity` takes them. Returns one entry per ridge of
+    ``ridges`` (directions, radians): ``(theta, half_width)`` of the rival
+    (its peak's half-width at half height, radians), or None where no rival
+    stands that high.
+    """
+    out = []
+    for side in _rivals(profile, theta, ridges, cfg):
+        strong = [c for c in side if c[1] >= level]
+        best = max(strong, key=lambda c: c[1]) if strong else None
+        out.append(None if best is None else (best[0], best[2]))
+    return out
+
+
+def _rivals(profile, theta: np.ndarray, ridges, cfg: RidgeConfig):
+    """Per ridge, its rivals ``(theta, height over the ridge's, half-width)`` (see :func:`ambiguity`)."""
     pk = profile_peaks(profile, theta)
     sm, base, idx = pk.sm, pk.base, pk.maxima
     t_all = theta[idx]
     idx = idx[(np.abs(t_all) <= cfg.seed_max_theta) & (np.abs(t_all) > math.radians(3.0))]
-    worst = 0.0
+    sides = []
     for t in ridges:
         j = int(np.argmin(np.abs(theta - t)))
         h = float(sm[max(j - 2, 0):j + 3].max()) - base
         rivals = idx[(np.sign(theta[idx]) == np.sign(t)) & (np.abs(theta[idx] - t) > math.radians(3.0))]
-        if rivals.size and h > 0:
-            worst = max(worst, (float(sm[rivals].max()) - base) / h)
-    return worst
+        sides.append([(float(theta[i]), (float(sm[i]) - base) / h, _peak_halfwidth(sm, int(i), base) * pk.dth)
+                      for i in rivals] if h > 0 else [])
+    return sides
 
 
 def profile_ridge(peaks: Peaks, theta: np.ndarray, lo: float, hi: float, pw: np.ndarray, cfg: RidgeConfig):

@@ -30,6 +30,7 @@ from ._profile import (
     profile_contrast,
     profile_peaks,
     profile_ridge,
+    rival_directions,
     seed_directions,
 )
 from ._result import EstimateResult
@@ -53,6 +54,7 @@ class Ridges(NamedTuple):
     result: EstimateResult
     sigma_gamma: tuple[float, float] = _NO_SIGMA
     crawl: bool = False
+    rivals: tuple = ()
 
 
 class RidgeOutcome(NamedTuple):
@@ -71,6 +73,10 @@ class RidgeOutcome(NamedTuple):
     med : ndarray or None
         The rings' medians of the whole polar spectrum (None on the
         constraint windows' path).
+    rivals : tuple of Ridges
+        A frame refused as ambiguous (``spectral-fit``): the V's that the
+        ridges and their rivals make, the ridges' first, each valid, for the
+        model fit to decide between (:mod:`~mmbvel.estimator._rivals`).
     """
 
     result: EstimateResult
@@ -78,6 +84,11 @@ class RidgeOutcome(NamedTuple):
     crawl: bool
     lines: tuple
     med: np.ndarray | None
+    rivals: tuple = ()
+
+    def candidate(self, ridges: Ridges) -> RidgeOutcome:
+        """This outcome with the result of ``ridges`` (one of :attr:`rivals`) in place of its own."""
+        return self._replace(result=ridges.result, sigma_gamma=ridges.sigma_gamma, crawl=ridges.crawl, rivals=())
 
 
 class _Frame(NamedTuple):
@@ -120,7 +131,7 @@ class RidgeStage:
             # for the rings' medians), the full spectrum only if a ridge is lost
             windows = self.constraint_windows(vc, prev, prev_sigma_gamma)
             ridges = self._from_spectrum(WindowedSpectrum(P, band, windows), frame, windows=windows)
-            return RidgeOutcome(*ridges, lines=(), med=None)
+            return RidgeOutcome(*ridges[:3], lines=(), med=None)
         polar = S.polar_spectrum(P, band.grid)
         med = S.ring_medians(polar)
         white = S.whiten_rings(polar, out=polar, med=med)
@@ -128,7 +139,7 @@ class RidgeStage:
         lines = ()
         if not ridges.result.valid and self.method.model_fit:
             ridges, lines = self._without_fixed_lines(white, band, frame, ridges)
-        return RidgeOutcome(*ridges, lines=lines, med=med)
+        return RidgeOutcome(*ridges[:3], lines=lines, med=med, rivals=ridges.rivals)
 
     def constraint_windows(self, vc: float, prev: EstimateResult, prev_sigma_gamma) -> list:
         """The admissible ridge directions after ``prev`` (see :func:`~mmbvel.estimator._windowed.constraint_windows`)."""
@@ -184,12 +195,12 @@ class RidgeStage:
                            (max(alt[1][0] - alt[1][1], gap), min(alt[1][0] + alt[1][1], lim))]
             first = self._fit_windows(spec, frame, alt_windows, contrast, peaks, profile_seeds=False)
             if first.result.valid:
-                return self._unambiguous(first, peaks, theta)
+                return self._unambiguous(first, peaks, theta, frame.vc)
         if seeds is None:
             return self._invalid("only one blur direction found: no modulation in the frame (or |v| >= vc)")
         # painted edges along x put a line on the omega_y axis: the windows stop short of it
         windows = [(max(s - w, -lim), min(s + w, lim)) for s, w in seeds]
-        return self._unambiguous(self._fit_windows(spec, frame, windows, contrast, peaks), peaks, theta)
+        return self._unambiguous(self._fit_windows(spec, frame, windows, contrast, peaks), peaks, theta, frame.vc)
 
     def _without_fixed_lines(self, white: np.ndarray, band: Band, frame: _Frame, failed: Ridges):
         """A frame spoiled by a sharp straight line (a scratch on the lens, a wire): the V beside it.
@@ -241,22 +252,56 @@ class RidgeStage:
                 return r, tuple(lines)
         return failed, ()
 
-    def _unambiguous(self, r: Ridges, peaks, theta: np.ndarray) -> Ridges:
+    def _unambiguous(self, r: Ridges, peaks, theta: np.ndarray, vc: float) -> Ridges:
         """Invalid when another direction on a ridge's side of the profile is nearly as strong as that ridge.
 
         Painted grids (a manhole cover), zebra stripes or cracks add straight
         spectral lines; when one is within ``ambiguous`` of a ridge's height
         the frame cannot tell which is the ridge, and a wrong pick reads u
         off by 5-40 %. A crawl (both ridges in one window) is not checked.
+        With ``rival_fits`` (``spectral-fit``) the refusal, and a frame
+        whose rival stands ``contested`` of a ridge's height, carry the V's
+        the ridges and their strongest rivals make (:attr:`Ridges.rivals`),
+        for the model fit to decide between (:mod:`~mmbvel.estimator._rivals`).
         """
         if not r.result.valid or r.crawl:
             return r
         res = r.result
-        a = ambiguity(peaks, theta, (math.atan(res.gamma1), math.atan(res.gamma2)), cfg=self.config)
-        if a < self.config.ambiguous:
+        cfg = self.config
+        ridges = (math.atan(res.gamma1), math.atan(res.gamma2))
+        a = ambiguity(peaks, theta, ridges, cfg=cfg)
+        decide = cfg.rival_fits and self.method.model_fit
+        if a < (min(cfg.contested, cfg.ambiguous) if decide else cfg.ambiguous):
             return r
-        return self._invalid(f"ambiguous ridges: another direction is {100 * a:.0f}% as strong as a ridge "
-                             "(painted lines, a grid or a crack in view?)")
+        out = r if a < cfg.ambiguous else self._invalid(
+            f"ambiguous ridges: another direction is {100 * a:.0f}% as strong as a ridge "
+            "(painted lines, a grid or a crack in view?)")
+        if not decide:
+            return out
+        level = min(cfg.contested, cfg.ambiguous)
+        return out._replace(rivals=self._rival_vs(r, rival_directions(peaks, theta, ridges, level, cfg=cfg), vc))
+
+    def _rival_vs(self, r: Ridges, rivals, vc: float) -> tuple:
+        """The ridges' V ``r`` and the V's made by putting each rival (``(theta, half_width)`` or None, a ridge's
+        side each) in place of its ridge, one or both: those that make a measurable V."""
+        res = r.result
+        own = ((res.gamma1, r.sigma_gamma[0]), (res.gamma2, r.sigma_gamma[1]))
+        alt = [None if c is None else (math.tan(c[0]), (1.0 + math.tan(c[0]) ** 2) * max(c[1], math.radians(1.0)))
+               for c in rivals]
+        out = [r]
+        for pick in ((1, 0), (0, 1), (1, 1)):
+            if any(k and a is None for k, a in zip(pick, alt)):
+                continue
+            (g1, s1), (g2, s2) = (a if k else o for k, a, o in zip(pick, alt, own))
+            if not (g1 < 0.0 < g2):
+                continue
+            u, v, su, sv = velocity_and_sigma(g1, g2, s1, s2, vc)
+            if not (math.isfinite(u) and 0.0 < u <= self.config.max_u_over_vc * vc and abs(v) < vc):
+                continue
+            sv = min(sv, 2 * vc) if math.isfinite(sv) else 2 * vc
+            out.append(Ridges(replace(res, u=float(u), v=float(v), sigma_u=float(su), sigma_v=float(sv),
+                                      **v_geometry(g1, g2)), (s1, s2)))
+        return tuple(out) if len(out) > 1 else ()
 
     def _fit_windows(self, spec, frame: _Frame, windows, contrast: float, peaks, *,
                      profile_seeds: bool = True) -> Ridges:

@@ -42,10 +42,13 @@ class StreamState:
         What the next frame may be fitted from without the ridge stage.
     track_left : int
         Frames that may still skip the ridge stage before a full one.
+    age : int
+        Frames since :attr:`previous` (1: the last frame's).
     """
 
     def __init__(self):
         self.previous: EstimateResult | None = None
+        self.age = 0
         self.sigma_gamma = (math.inf, math.inf)
         self.half_stroke: float | None = None
         self.track: Track | None = None
@@ -80,6 +83,7 @@ class StreamState:
         """A valid estimate: the next frame's previous one."""
         self.previous = result
         self.sigma_gamma = sigma_gamma
+        self.age = 0
 
 
 class TurnChecks:
@@ -170,4 +174,5 @@ def tracked_fit(fit: SpectralFit, stream: StreamState, spectrum: Spectrum, vc: f
     result = replace(prev, u=float(u), v=float(v), sigma_u=float(su), sigma_v=float(min(sv, 2 * vc)),
                      quality=float(tr.quality * min(1.0, devn / tr.devn)), n_points=(0, 0), **geometry)
     turn = (samples, (U, V, H)) if not fit.stroke.unlocked or known_phase else None
-    return FitOutcome(result, sigma_gamma, tr.crawl, H, turn, tr._replace(U=U, V=V, H=H))
+    return FitOutcome(result, sigma_gamma, tr.crawl, H, turn, tr._replace(U=U, V=V, H=H), pieces=pieces,
+                      uvh=(U, V, H), devn=devn)

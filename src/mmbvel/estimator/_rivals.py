@@ -1,0 +1,116 @@
+"""A frame with rival directions decided by the model fit: of the V's its ridges and their rivals make, the one the
+spectrum holds.
+
+A painted grid, zebra stripes, a crack, or a cam's turn fanning a ridge put
+a direction in the angular profile nearly as strong as a ridge, and the
+ridge stage alone cannot tell which is the V's. It hands ``spectral-fit``
+the V's of the candidates (:attr:`RidgeOutcome.rivals
+<mmbvel.estimator._ridge.RidgeOutcome>`): its ridges', and each rival's in
+place of a ridge. Each is fitted as any frame is (its checks included); the
+fits that hold and agree within their sigmas are one V, and on a stream a V
+beyond the change from the last estimate that the vehicle's limits allow
+(paper eq. 28) is none. When more than one V remains, each is scored by
+Whittle's likelihood on one sample set, the samples near either V's ridges,
+with the V held and the texture's levels solved. A painted line fitted as a
+ridge explains only its own strip, the true V both of its ridges: the
+comparison on their union sees that. A V taken so must stand out of the
+texture, ``FitConfig.rival_min_deviance`` a sample (not a rolling
+camera's smeared V, or a JPEG's block grid).
+
+- A frame the ridges alone call ambiguous (``RidgeConfig.ambiguous``) takes
+  the best V when it beats every other by ``FitConfig.rival_margin`` in
+  deviance; or, on a stream, the one V that holds. A frame seen alone with
+  one V holding stays refused: a grid's lattice can pull every seed to one
+  wrong V, and only the stream's last estimate shows it.
+- A contested frame (a rival ``RidgeConfig.contested`` of a ridge's height)
+  keeps its ridges' V unless a rival's beats it, and every other, by that
+  margin.
+"""
+
+from __future__ import annotations
+
+import math
+
+from . import _model as M
+
+__all__ = ["decide_rivals"]
+
+
+def decide_rivals(fit_stage, ridges, P, band, vc: float, h_prev: float | None, phase: float | None = None,
+                  prior=None):
+    """The V of ``ridges.rivals`` that the spectrum holds, fitted by ``fit_stage`` (a
+    :class:`~mmbvel.estimator._fit.SpectralFit`).
+
+    ``ridges`` is a :class:`~mmbvel.estimator._ridge.RidgeOutcome` with
+    rivals: refused as ambiguous, or valid and contested. ``prior``, on a
+    stream, is ``(previous, frames, limits)``: the last valid estimate, the
+    frames since, and the admissible change of u and v a frame (``(du_up,
+    du_down, dv_max)`` in vc's unit of speed, paper eq. 28). A rival's V
+    beyond that change, widened by three of the two estimates' combined
+    sigmas, is not a candidate.
+
+    Returns
+    -------
+    (RidgeOutcome, FitOutcome) or None
+        The winning candidate as a ridge stage's outcome and its fit (a
+        contested frame's own ridges' fit, valid or not, when no rival wins);
+        None when an ambiguous frame stays refused.
+    """
+    fits = []
+    for cand in ridges.rivals:
+        seed = ridges.candidate(cand)
+        fits.append((seed, fit_stage.fit(seed, P, band, vc, h_prev, phase)))
+    contested = ridges.result.valid
+    cfg = fit_stage.config.fit
+    held = []  # the distinct V's that hold, the ridges' own first
+    for i, (seed, o) in enumerate(fits):
+        if o.result.valid and not o.crawl and o.uvh is not None and (i == 0 and contested or
+                                                                      _admissible(o.result, prior)):
+            if not any(_same(o.result, h.result) for _, h in held):
+                held.append((seed, o))
+    own = fits[0] if contested else None  # what stands when no rival wins
+    if contested and held and held[0][1] is fits[0][1]:
+        best = 0
+        if len(held) > 1:
+            best = _best(fit_stage, ridges, P, band, held)
+        return own if best in (0, None) else _clear(held[best], cfg, own)
+    if len(held) == 1:
+        return _clear(held[0], cfg, own) if prior is not None else own
+    best = _best(fit_stage, ridges, P, band, held) if held else None
+    return own if best is None else _clear(held[best], cfg, own)
+
+
+def _best(fit_stage, ridges, P, band, held) -> int | None:
+    """The index of the V of ``held`` (pairs of seed and fit) that explains the samples near all of them best, by
+    ``FitConfig.rival_margin`` in deviance over every other; None when none does."""
+    cfg = fit_stage.config.fit
+    strips = [s for _, o in held for s in fit_stage.fine_strips(o.uvh)]
+    samples = fit_stage.selector.select(P, band, strips, ridges.med, ridges.lines)
+    nll = [M.nll_at(*samples, cfg.groups, o.uvh, pieces=o.pieces, blur=fit_stage.blur, clip=cfg.clip)
+           for _, o in held]
+    best = min(range(len(nll)), key=nll.__getitem__)
+    margin = min(2.0 * (x - nll[best]) for i, x in enumerate(nll) if i != best)
+    return best if math.isfinite(margin) and margin >= cfg.rival_margin else None
+
+
+def _clear(pick, cfg, own):
+    """``pick`` when its V stands out of the texture (``FitConfig.rival_min_deviance`` a sample), else ``own``."""
+    return pick if pick[1].devn >= cfg.rival_min_deviance else own
+
+
+def _admissible(r, prior, z: float = 3.0) -> bool:
+    """Whether the result ``r`` lies within the change from the stream's last estimate that ``prior`` allows."""
+    if prior is None:
+        return True
+    prev, frames, (du_up, du_down, dv_max) = prior
+    n = max(int(frames), 1)
+    su, sv = z * math.hypot(r.sigma_u, prev.sigma_u), z * math.hypot(r.sigma_v, prev.sigma_v)
+    return prev.u - n * du_down - su <= r.u <= prev.u + n * du_up + su and abs(r.v - prev.v) <= n * dv_max + sv
+
+
+def _same(a, b, z: float = 3.0, rel: float = 0.01) -> bool:
+    """Whether two fitted results are one V: u and v within ``z`` of the larger sigma, or within ``rel`` of u (the
+    seeds of one V may stop a few sigma apart on a sharp frame)."""
+    tol = rel * max(a.u, b.u)
+    return (abs(a.u - b.u) <= max(z * max(a.sigma_u, b.sigma_u), tol)
+            and abs(a.v - b.v) <= max(z * max(a.sigma_v, b.sigma_v), tol))

@@ -1,0 +1,93 @@
+"""Rival directions decided by the model fit: the V the spectrum holds, not a refusal of every strong rival."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from mmbvel import Estimator
+from mmbvel.bench.accuracy import case_frames, make_cases
+from mmbvel.estimator import EstimatorConfig
+from mmbvel.estimator._profile import rival_directions
+from mmbvel.estimator._rivals import _admissible
+from mmbvel.estimator._result import EstimateResult
+
+_NO_RIVALS = dataclasses.replace(EstimatorConfig(), ridge=dataclasses.replace(EstimatorConfig().ridge,
+                                                                              rival_fits=False))
+
+
+def _case(texture: str, feature: str, u: float):
+    """The markings scenario's case (seed 2017) of ``texture`` and ``feature`` at about ``u`` km/h."""
+    cases = [c for c in make_cases(scenario="markings", seed=2017)
+             if c.texture == texture and c.feature == feature and abs(c.u - u) < 0.05]
+    assert len(cases) == 1
+    return cases[0]
+
+
+def test_rival_directions_are_the_strongest_rival_on_each_side_above_the_level():
+    theta = np.linspace(-np.pi / 2, np.pi / 2, 360, endpoint=False)
+
+    def bump(t0, h):
+        return h * np.exp(-0.5 * ((theta - t0) / math.radians(1.0)) ** 2)
+
+    ridges = (math.radians(-60.0), math.radians(55.0))
+    profile = 1.0 + bump(ridges[0], 5.0) + bump(ridges[1], 5.0)
+    profile += bump(math.radians(-40.0), 4.5) + bump(math.radians(-20.0), 3.6) + bump(math.radians(30.0), 2.0)
+    up, down = rival_directions(profile, theta, ridges, 0.65)
+    assert math.degrees(up[0]) == pytest.approx(-40.0, abs=0.6)  # the stronger of the two rivals beside it
+    assert 0.5 < math.degrees(up[1]) < 2.5  # its half-width at half height (1.18 deg for this bump, smoothed)
+    assert down is None  # 40 % of the ridge's height: below the level
+    assert rival_directions(profile, theta, ridges, 0.3)[1][0] == pytest.approx(math.radians(30.0), abs=0.01)
+
+
+def test_a_frame_alone_is_decided_when_one_v_explains_the_spectrum_clearly_best():
+    """A manhole cover's lattice puts a rival as strong as a ridge: the V fitted from the ridges beats the rival's
+    V on the samples near either, so the frame is valid (it was refused as ambiguous)."""
+    case = _case("polyhaven_asphalt_02", "manhole", 47.75)
+    frame = next(case_frames(case))
+    refused = Estimator(25.0, config=_NO_RIVALS).estimate(frame)
+    assert not refused.valid and refused.error.startswith("ambiguous ridges")
+    r = Estimator(25.0).estimate(frame)
+    assert r.valid, r.error
+    assert abs(r.u - case.u) < 0.01 * case.u
+    assert abs(r.u - case.u) < 3 * r.sigma_u
+
+
+def test_on_a_stream_the_v_that_holds_within_the_vehicles_limits_is_taken():
+    """A manhole cover's lattice: the seeds that hold within the change the vehicle allows from the last frame's
+    estimate fit one V, which is taken; seen alone (no last estimate) the same frame stays refused, since a
+    lattice can pull every seed to one wrong V."""
+    case = _case("polyhaven_brown_mud_rocks_01", "manhole", 49.49)
+    frames = list(case_frames(case))
+
+    def third(config=None):
+        est = Estimator(25.0, frame_interval=1 / 30, **({} if config is None else {"config": config}))
+        first = [est.estimate(f) for f in frames[:2]]
+        assert first[1].valid
+        return est.estimate(frames[2])
+
+    r = third()
+    assert r.valid, r.error
+    assert abs(r.u - case.u) < 0.05 * case.u  # not wrong (the bench's 5 %)
+    assert abs(r.u - case.u) < 3 * r.sigma_u
+    assert third(_NO_RIVALS).error.startswith("ambiguous ridges")
+    assert Estimator(25.0).estimate(frames[2]).error.startswith("ambiguous ridges")
+
+
+def test_a_v_beyond_the_vehicles_limits_from_the_last_estimate_is_no_candidate():
+    def result(u, v, su=0.2, sv=0.2):
+        return dataclasses.replace(EstimateResult.invalid("x", "spectral-fit"), u=u, v=v, sigma_u=su, sigma_v=sv,
+                                   valid=True, error=None)
+
+    limits = (0.35, 1.53, 1.53)  # km/h a frame at 30 frames/s: 0.3 g up, 1.3 g down, 1.3 g sideways
+    prev = result(50.0, 0.0)
+    assert _admissible(result(50.9, 0.5), (prev, 1, limits))  # 0.35 + 3 * 0.28
+    assert not _admissible(result(51.5, 0.0), (prev, 1, limits))
+    assert _admissible(result(51.5, 0.0), (prev, 3, limits))  # three frames since: 1.05 + 0.85
+    assert _admissible(result(47.8, 0.0), (prev, 1, limits))
+    assert not _admissible(result(36.0, 0.0), (prev, 1, limits))  # a lattice's V, 28 % slow
+    assert not _admissible(result(50.0, 2.5), (prev, 1, limits))
+    assert _admissible(result(36.0, 9.0), None)  # seen alone: no bound
