@@ -134,7 +134,8 @@ def ambiguity(profile, theta: np.ndarray, ridges, *, cfg: RidgeConfig = _RIDGE_D
     degrees from theta = 0 (a line there is zebra stripes, which the seeds
     handle); heights above the profile's median.
     """
-    return max((rel for side in _rivals(profile, theta, ridges, cfg) for _, rel, _ in side), default=0.0)
+    return max((rel for _, rel in _strongest_rivals(profile_peaks(profile, theta), theta, ridges, cfg)),
+               default=0.0)
 
 
 def rival_directions(profile, theta: np.ndarray, ridges, level: float, *, cfg: RidgeConfig = _RIDGE_DEFAULTS):
@@ -145,28 +146,29 @@ def rival_directions(profile, theta: np.ndarray, ridges, level: float, *, cfg: R
     (its peak's half-width at half height, radians), or None where no rival
     stands that high.
     """
+    pk = profile_peaks(profile, theta)
     out = []
-    for side in _rivals(profile, theta, ridges, cfg):
-        strong = [c for c in side if c[1] >= level]
-        best = max(strong, key=lambda c: c[1]) if strong else None
-        out.append(None if best is None else (best[0], best[2]))
+    for i, rel in _strongest_rivals(pk, theta, ridges, cfg):
+        out.append((float(theta[i]), _peak_halfwidth(pk.sm, i, pk.base) * pk.dth) if rel >= level else None)
     return out
 
 
-def _rivals(profile, theta: np.ndarray, ridges, cfg: RidgeConfig):
-    """Per ridge, its rivals ``(theta, height over the ridge's, half-width)`` (see :func:`ambiguity`)."""
-    pk = profile_peaks(profile, theta)
+def _strongest_rivals(pk: Peaks, theta: np.ndarray, ridges, cfg: RidgeConfig):
+    """Per ridge, its strongest rival's index in ``theta`` and height over the ridge's (-1 and 0 when none)."""
     sm, base, idx = pk.sm, pk.base, pk.maxima
     t_all = theta[idx]
     idx = idx[(np.abs(t_all) <= cfg.seed_max_theta) & (np.abs(t_all) > math.radians(3.0))]
-    sides = []
+    out = []
     for t in ridges:
         j = int(np.argmin(np.abs(theta - t)))
         h = float(sm[max(j - 2, 0):j + 3].max()) - base
         rivals = idx[(np.sign(theta[idx]) == np.sign(t)) & (np.abs(theta[idx] - t) > math.radians(3.0))]
-        sides.append([(float(theta[i]), (float(sm[i]) - base) / h, _peak_halfwidth(sm, int(i), base) * pk.dth)
-                      for i in rivals] if h > 0 else [])
-    return sides
+        if rivals.size and h > 0:
+            i = int(rivals[np.argmax(sm[rivals])])
+            out.append((i, (float(sm[i]) - base) / h))
+        else:
+            out.append((-1, 0.0))
+    return out
 
 
 def profile_ridge(peaks: Peaks, theta: np.ndarray, lo: float, hi: float, pw: np.ndarray, cfg: RidgeConfig):
