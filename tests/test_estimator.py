@@ -344,24 +344,36 @@ def test_ridge_points_windows_match_ridge_points(render):
     assert counts[0] >= 10 and counts[1] >= 10 and counts[2] == 0
 
 
+def _profile(theta, *bumps):
+    """An angular profile of 1 with a Gaussian bump (1 degree sigma) of height ``h`` at each ``(degrees, h)``."""
+    return 1.0 + sum(h * np.exp(-0.5 * ((theta - math.radians(t0)) / math.radians(1.0)) ** 2) for t0, h in bumps)
+
+
 def test_a_rival_direction_as_strong_as_a_ridge_makes_the_frame_ambiguous():
     """The ambiguity score is the strongest rival's height over the ridge's, on the ridge's side only."""
     from mmbvel.estimator._profile import ambiguity as _ambiguity
 
     theta = np.linspace(-np.pi / 2, np.pi / 2, 360, endpoint=False)
-
-    def bump(t0, h):
-        return h * np.exp(-0.5 * ((theta - t0) / math.radians(1.0)) ** 2)
-
     ridges = (math.radians(-60.0), math.radians(55.0))
-    clean = 1.0 + bump(ridges[0], 5.0) + bump(ridges[1], 5.0)
-    assert _ambiguity(clean, theta, ridges) < 0.05
+    clean = ((-60.0, 5.0), (55.0, 5.0))
+    assert _ambiguity(_profile(theta, *clean), theta, ridges) < 0.05
     # a grid line on the up-stroke's side, 90 % of the ridge's height: ambiguous
-    grid = clean + bump(math.radians(-40.0), 4.5)
-    assert _ambiguity(grid, theta, ridges) == pytest.approx(0.9, abs=0.05)
+    assert _ambiguity(_profile(theta, *clean, (-40.0, 4.5)), theta, ridges) == pytest.approx(0.9, abs=0.05)
     # zebra stripes (a line at theta = 0) are left to the seeds, not counted as a rival
-    zebra = clean + bump(0.0, 20.0)
-    assert _ambiguity(zebra, theta, ridges) < 0.05
+    assert _ambiguity(_profile(theta, *clean, (0.0, 20.0)), theta, ridges) < 0.05
+
+
+def test_rival_directions_are_the_strongest_rival_on_each_side_above_the_level():
+    from mmbvel.estimator._profile import rival_directions
+
+    theta = np.linspace(-np.pi / 2, np.pi / 2, 360, endpoint=False)
+    ridges = (math.radians(-60.0), math.radians(55.0))
+    profile = _profile(theta, (-60.0, 5.0), (55.0, 5.0), (-40.0, 4.5), (-20.0, 3.6), (30.0, 2.0))
+    up, down = rival_directions(profile, theta, ridges, 0.65)
+    assert math.degrees(up[0]) == pytest.approx(-40.0, abs=0.6)  # the stronger of the two rivals beside it
+    assert 0.5 < math.degrees(up[1]) < 2.5  # its half-width at half height (1.18 deg for this bump, smoothed)
+    assert down is None  # 40 % of the ridge's height: below the level
+    assert rival_directions(profile, theta, ridges, 0.3)[1][0] == pytest.approx(math.radians(30.0), abs=0.01)
 
 
 def test_cam_model_fits_an_unlocked_stroke(textures):

@@ -3,15 +3,10 @@
 from __future__ import annotations
 
 import dataclasses
-import math
-
-import numpy as np
-import pytest
 
 from mmbvel import Estimator
 from mmbvel.bench.accuracy import case_frames, make_cases
 from mmbvel.estimator import EstimatorConfig
-from mmbvel.estimator._profile import rival_directions
 from mmbvel.estimator._rivals import _admissible
 from mmbvel.estimator._result import EstimateResult
 
@@ -25,22 +20,6 @@ def _case(texture: str, feature: str, u: float):
              if c.texture == texture and c.feature == feature and abs(c.u - u) < 0.05]
     assert len(cases) == 1
     return cases[0]
-
-
-def test_rival_directions_are_the_strongest_rival_on_each_side_above_the_level():
-    theta = np.linspace(-np.pi / 2, np.pi / 2, 360, endpoint=False)
-
-    def bump(t0, h):
-        return h * np.exp(-0.5 * ((theta - t0) / math.radians(1.0)) ** 2)
-
-    ridges = (math.radians(-60.0), math.radians(55.0))
-    profile = 1.0 + bump(ridges[0], 5.0) + bump(ridges[1], 5.0)
-    profile += bump(math.radians(-40.0), 4.5) + bump(math.radians(-20.0), 3.6) + bump(math.radians(30.0), 2.0)
-    up, down = rival_directions(profile, theta, ridges, 0.65)
-    assert math.degrees(up[0]) == pytest.approx(-40.0, abs=0.6)  # the stronger of the two rivals beside it
-    assert 0.5 < math.degrees(up[1]) < 2.5  # its half-width at half height (1.18 deg for this bump, smoothed)
-    assert down is None  # 40 % of the ridge's height: below the level
-    assert rival_directions(profile, theta, ridges, 0.3)[1][0] == pytest.approx(math.radians(30.0), abs=0.01)
 
 
 def test_a_frame_alone_is_decided_when_one_v_explains_the_spectrum_clearly_best():
