@@ -56,6 +56,24 @@ def test_on_a_stream_the_v_that_holds_within_the_vehicles_limits_is_taken():
     assert Estimator(25.0).estimate(frames[2]).error.startswith("ambiguous ridges")
 
 
+def test_a_contested_frame_whose_v_breaks_the_vehicles_limits_is_refused_not_wrong():
+    """A manhole cover's lattice beside the return-stroke ridge (a rival 69 % as strong): its V reads 13 % slow one
+    frame after a right reading; as no rival's V holds within the vehicle's limits either, the frame is refused."""
+    case = _case("polyhaven_asphalt_05", "manhole", 95.30)
+    frames = list(case_frames(case))
+
+    def third(config):
+        est = Estimator(25.0, frame_interval=1 / 30, config=config)
+        first = [est.estimate(f) for f in frames[:2]]
+        assert all(r.valid and abs(r.u - case.u) < 0.02 * case.u for r in first)
+        return est.estimate(frames[2])
+
+    r = third(EstimatorConfig())
+    assert not r.valid and "beyond the vehicle's limits from the last estimate" in r.error
+    wrong = third(_NO_RIVALS)  # the ridges alone
+    assert wrong.valid and abs(wrong.u - case.u) > 0.1 * case.u
+
+
 def test_a_v_beyond_the_vehicles_limits_from_the_last_estimate_is_no_candidate():
     def result(u, v, su=0.2, sv=0.2):
         return dataclasses.replace(EstimateResult.invalid("x", "spectral-fit"), u=u, v=v, sigma_u=su, sigma_v=sv,

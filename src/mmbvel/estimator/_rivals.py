@@ -24,7 +24,8 @@ camera's smeared V, or a JPEG's block grid).
   wrong V, and only the stream's last estimate shows it.
 - A contested frame (a rival ``RidgeConfig.contested`` of a ridge's height)
   keeps its ridges' V unless a rival's beats it, and every other, by that
-  margin.
+  margin; on a stream, only while that V lies within the vehicle's limits
+  from the last estimate (else it is decided as an ambiguous frame).
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from __future__ import annotations
 import math
 
 from . import _model as M
+from ._result import EstimateResult
 
 __all__ = ["decide_rivals"]
 
@@ -62,13 +64,17 @@ def decide_rivals(fit_stage, ridges, P, band, vc: float, h_prev: float | None, p
         fits.append((seed, fit_stage.fit(seed, P, band, vc, h_prev, phase)))
     contested = ridges.result.valid
     cfg = fit_stage.config.fit
-    held = []  # the distinct V's that hold, the ridges' own first
-    for i, (seed, o) in enumerate(fits):
-        if o.result.valid and not o.crawl and o.uvh is not None and (i == 0 and contested or
-                                                                      _admissible(o.result, prior)):
-            if not any(_same(o.result, h.result) for _, h in held):
-                held.append((seed, o))
+    held = []  # the distinct V's that hold within the vehicle's limits, the ridges' own first
+    for seed, o in fits:
+        if _holds(o) and _admissible(o.result, prior) and not any(_same(o.result, h.result) for _, h in held):
+            held.append((seed, o))
     own = fits[0] if contested else None  # what stands when no rival wins
+    if contested and _holds(own[1]) and not _admissible(own[1].result, prior):
+        # its own V lies beyond the change the vehicle allows from the last estimate: it stands no more
+        prev = prior[0]
+        own = (own[0], own[1]._replace(result=EstimateResult.invalid(
+            f"ambiguous ridges: a rival direction stands beside a ridge, and the ridges' V (u {own[1].result.u:.3g}) "
+            f"lies beyond the vehicle's limits from the last estimate (u {prev.u:.3g})", own[1].result.method)))
     if contested and held and held[0][1] is fits[0][1]:
         best = 0
         if len(held) > 1:
@@ -78,6 +84,11 @@ def decide_rivals(fit_stage, ridges, P, band, vc: float, h_prev: float | None, p
         return _clear(held[0], cfg, own) if prior is not None else own
     best = _best(fit_stage, ridges, P, band, held) if held else None
     return own if best is None else _clear(held[best], cfg, own)
+
+
+def _holds(o) -> bool:
+    """Whether a fit's outcome is a V a candidate may be: valid, not a crawl, fitted."""
+    return o.result.valid and not o.crawl and o.uvh is not None
 
 
 def _best(fit_stage, ridges, P, band, held) -> int | None:
