@@ -35,6 +35,19 @@ def test_a_frame_alone_is_decided_when_one_v_explains_the_spectrum_clearly_best(
     assert abs(r.u - case.u) < 3 * r.sigma_u
 
 
+def test_a_decided_frame_reads_a_velocity_but_teaches_the_stream_nothing_of_its_cam():
+    """The learning of a cam's turn share scores a frame's own fit; a frame whose V a rival's decision gave could
+    be scored at a rival's V, so it is not (a clean frame is)."""
+    decided = next(case_frames(_case("polyhaven_asphalt_02", "manhole", 47.75)))
+    est = Estimator(25.0, learn_stroke=True)
+    assert est.estimate(decided).valid
+    assert est.learnt_share.frames == 0
+    clean = next(case_frames(make_cases(scenario="ideal", seed=2017)[5]))
+    est = Estimator(25.0, learn_stroke=True)
+    assert est.estimate(clean).valid
+    assert est.learnt_share.frames == 1
+
+
 def test_on_a_stream_the_v_that_holds_within_the_vehicles_limits_is_taken():
     """A manhole cover's lattice: the seeds that hold within the change the vehicle allows from the last frame's
     estimate fit one V, which is taken; seen alone (no last estimate) the same frame stays refused, since a

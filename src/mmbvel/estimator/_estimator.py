@@ -428,18 +428,21 @@ class Estimator:
                                     phase, prior)
             if decided is None:
                 return ridges
-            ridges, outcome = decided
+            ridges, outcome, own = decided
         elif ridges.result.valid:
             outcome = self.fit_stage.fit(ridges, spectrum.P, spectrum.band, self.vc, st.half_stroke, phase)
+            own = True
         else:
             return ridges
+        # (a frame whose V a rival's decision gave reads a velocity, but tells the stream nothing of its sensor:
+        # its phase pick and its scores could be a rival's)
         if phase is None:
-            if outcome.pick is not None and self._phase is not None:
+            if outcome.pick is not None and self._phase is not None and own:
                 self._phase.add(self._frame, outcome.pick[0])
-        else:
+        elif own:
             self._check_phase(ridges, spectrum, outcome, phase)
         fallback = self._cam_stage is not None and self._learner is None
-        z = self._check_turns(outcome, spectrum, ridges.med, always=fallback, phase=phase)
+        z = self._check_turns(outcome, spectrum, ridges.med, always=fallback, phase=phase, learn=own)
         if fallback and z is not None and z > self.config.cam.fallback_z:
             cam = self._cam_stage.fit(ridges, spectrum.P, spectrum.band, self.vc, st.half_stroke)
             if cam.result.valid:
@@ -479,7 +482,7 @@ class Estimator:
         return outcome
 
     def _check_turns(self, outcome: FitOutcome, spectrum: Spectrum, med, *, always: bool = False,
-                     phase: float | None = None) -> float | None:
+                     phase: float | None = None, learn: bool = True) -> float | None:
         """The score tests of a fit that may be tested: rounded turns (the triangle's), the share being learnt and
         the lock of a learnt cam's stroke.
 
@@ -487,19 +490,20 @@ class Estimator:
         which the learning takes its samples; ``phase`` an unlocked cam's, at
         which the frame was fitted (its drift known). Returns the score for
         rounded turns when it was computed: on the check's frames, or on
-        every one with ``always``.
+        every one with ``always``. Not ``learn``: the score with ``always``
+        alone, and nothing kept (a frame a rival's decision gave).
         """
         if outcome.turn_samples is None:
             return None
         z = None
         if self.stroke_model == TRIANGLE:
-            due = self._turn_checks.due()
+            due = learn and self._turn_checks.due()
             if due or always:
                 z = self.fit_stage.turn_score(*outcome.turn_samples)
             if due:
                 self._turn_checks.add(z)
         learner = self._learner
-        if learner is None or learner.unlocked and phase is None:
+        if learner is None or learner.unlocked and phase is None or not learn:
             return z
         if learner.due():
             uvh = outcome.turn_samples[1]

@@ -53,10 +53,11 @@ def decide_rivals(fit_stage, ridges, P, band, vc: float, h_prev: float | None, p
 
     Returns
     -------
-    (RidgeOutcome, FitOutcome) or None
-        The winning candidate as a ridge stage's outcome and its fit (a
-        contested frame's own ridges' fit, valid or not, when no rival wins);
-        None when an ambiguous frame stays refused.
+    (RidgeOutcome, FitOutcome, bool) or None
+        The winning candidate as a ridge stage's outcome, its fit, and
+        whether it is a contested frame's own ridges' (which stands, valid or
+        not, when no rival wins, as it would without rivals); None when an
+        ambiguous frame stays refused.
     """
     fits = []
     for cand in ridges.rivals:
@@ -76,14 +77,14 @@ def decide_rivals(fit_stage, ridges, P, band, vc: float, h_prev: float | None, p
             f"ambiguous ridges: a rival direction stands beside a ridge, and the ridges' V (u {own[1].result.u:.3g}) "
             f"lies beyond the vehicle's limits from the last estimate (u {prev.u:.3g})", own[1].result.method)))
     if contested and held and held[0][1] is fits[0][1]:
-        best = 0
-        if len(held) > 1:
-            best = _best(fit_stage, ridges, P, band, held)
-        return own if best in (0, None) else _clear(held[best], cfg, own)
-    if len(held) == 1:
-        return _clear(held[0], cfg, own) if prior is not None else own
-    best = _best(fit_stage, ridges, P, band, held) if held else None
-    return own if best is None else _clear(held[best], cfg, own)
+        best = _best(fit_stage, ridges, P, band, held) if len(held) > 1 else 0
+        pick = own if best in (0, None) else _clear(held[best], cfg, own)
+    elif len(held) == 1:
+        pick = _clear(held[0], cfg, own) if prior is not None else own
+    else:
+        best = _best(fit_stage, ridges, P, band, held) if held else None
+        pick = own if best is None else _clear(held[best], cfg, own)
+    return None if pick is None else (*pick, pick is fits[0])
 
 
 def _holds(o) -> bool:
