@@ -152,6 +152,15 @@ class SampleSelector:
         self._cache = None
 
     @property
+    def cache(self):
+        """What the next fine fit may reuse (opaque; None: nothing). Set it back to undo the fits made since."""
+        return self._cache
+
+    @cache.setter
+    def cache(self, state) -> None:
+        self._cache = state
+
+    @property
     def cached_indices(self) -> np.ndarray | None:
         """The flat spectrum indices of the last fine fit's samples (read-only), or None."""
         return None if self._cache is None else self._cache[2][0]

@@ -60,9 +60,12 @@ def decide_rivals(fit_stage, ridges, P, band, vc: float, h_prev: float | None, p
         ambiguous frame stays refused.
     """
     fits = []
+    before = cache = fit_stage.selector.cache
     for cand in ridges.rivals:
         seed = ridges.candidate(cand)
         fits.append((seed, fit_stage.fit(seed, P, band, vc, h_prev, phase)))
+        if len(fits) == 1:
+            cache = fit_stage.selector.cache  # what the ridges' own fit leaves the next frame
     contested = ridges.result.valid
     cfg = fit_stage.config.fit
     held = []  # the distinct V's that hold within the vehicle's limits, the ridges' own first
@@ -84,7 +87,13 @@ def decide_rivals(fit_stage, ridges, P, band, vc: float, h_prev: float | None, p
     else:
         best = _best(fit_stage, ridges, P, band, held) if held else None
         pick = own if best is None else _clear(held[best], cfg, own)
-    return None if pick is None else (*pick, pick is fits[0])
+    # the next frame starts as it would have without the rivals' fits: after the ridges' own fit, or (a frame
+    # refused) after none
+    if contested and pick is own:
+        fit_stage.selector.cache = cache
+    elif pick is None:
+        fit_stage.selector.cache = before
+    return None if pick is None else (*pick, contested and pick is fits[0])
 
 
 def _holds(o) -> bool:
