@@ -75,10 +75,12 @@ def decide_rivals(fit_stage, ridges, P, band, vc: float, h_prev: float | None, p
     own = fits[0] if contested else None  # what stands when no rival wins
     if contested and _holds(own[1]) and not _admissible(own[1].result, prior):
         # its own V lies beyond the change the vehicle allows from the last estimate: it stands no more
-        prev = prior[0]
+        prev, n = prior[0], max(int(prior[1]), 1)
+        when = "a frame" if n == 1 else f"{n} frames"
         own = (own[0], own[1]._replace(result=EstimateResult.invalid(
-            f"ambiguous ridges: a rival direction stands beside a ridge, and the ridges' V (u {own[1].result.u:.3g}) "
-            f"lies beyond the vehicle's limits from the last estimate (u {prev.u:.3g})", own[1].result.method)))
+            f"ambiguous ridges: a rival direction stands beside a ridge, and the ridges' V lies beyond the "
+            f"vehicle's limits from the last estimate (u {own[1].result.u:.3g} here, {prev.u:.3g} {when} before, "
+            "in vc's unit)", own[1].result.method)))
     if contested and held and held[0][1] is fits[0][1]:
         best = _best(fit_stage, ridges, P, band, held) if len(held) > 1 else 0
         pick = own if best in (0, None) else _clear(held[best], cfg, own)
