@@ -271,14 +271,14 @@ class RidgeStage:
         ridges = (math.atan(res.gamma1), math.atan(res.gamma2))
         a = ambiguity(peaks, theta, ridges, cfg=cfg)
         decide = cfg.rival_fits and self.method.model_fit
-        if a < (min(cfg.contested, cfg.ambiguous) if decide else cfg.ambiguous):
+        level = min(cfg.contested, cfg.ambiguous) if decide else cfg.ambiguous  # rivals from this height on
+        if a < level:
             return r
         out = r if a < cfg.ambiguous else self._invalid(
             f"ambiguous ridges: another direction is {100 * a:.0f}% as strong as a ridge "
             "(painted lines, a grid or a crack in view?)")
         if not decide:
             return out
-        level = min(cfg.contested, cfg.ambiguous)
         return out._replace(rivals=self._rival_vs(r, rival_directions(peaks, theta, ridges, level, cfg=cfg), vc))
 
     def _rival_vs(self, r: Ridges, rivals, vc: float) -> tuple:
@@ -298,9 +298,8 @@ class RidgeStage:
             u, v, su, sv = velocity_and_sigma(g1, g2, s1, s2, vc)
             if not (math.isfinite(u) and 0.0 < u <= self.config.max_u_over_vc * vc and abs(v) < vc):
                 continue
-            sv = min(sv, 2 * vc) if math.isfinite(sv) else 2 * vc
-            out.append(Ridges(replace(res, u=float(u), v=float(v), sigma_u=float(su), sigma_v=float(sv),
-                                      **v_geometry(g1, g2)), (s1, s2)))
+            out.append(Ridges(replace(res, u=float(u), v=float(v), sigma_u=float(su),
+                                      sigma_v=_capped_sigma_v(sv, vc), **v_geometry(g1, g2)), (s1, s2)))
         return tuple(out) if len(out) > 1 else ()
 
     def _fit_windows(self, spec, frame: _Frame, windows, contrast: float, peaks, *,
@@ -409,8 +408,7 @@ class RidgeStage:
         if d == 0.0:
             return self._standstill(math.radians(4.5), contrast, vc)
         u, v, sigma_u, sigma_v = velocity_and_sigma(g1, g2, s1, s2, vc)
-        # |v| < vc for a V: sigma_v beyond twice that says no more than "unknown"
-        sigma_v = min(sigma_v, 2 * vc) if math.isfinite(sigma_v) else 2 * vc
+        sigma_v = _capped_sigma_v(sigma_v, vc)
         near_axis = math.radians(cfg.axis_deg)
         if abs(math.atan(g1)) > near_axis and abs(math.atan(g2)) > near_axis:
             return self._invalid("only one blur direction: both ridges lie along the omega_y axis (no modulation, "
@@ -440,3 +438,9 @@ class RidgeStage:
 
     def _invalid(self, reason: str, sigma_gamma=_NO_SIGMA) -> Ridges:
         return Ridges(EstimateResult.invalid(reason, self.method.name), sigma_gamma)
+
+
+def _capped_sigma_v(sigma_v: float, vc: float) -> float:
+    """sigma_v at most 2 vc: |v| < vc for a V, so a sigma beyond twice that says no more than "unknown" (which a
+    non-finite one says too)."""
+    return float(min(sigma_v, 2 * vc)) if math.isfinite(sigma_v) else float(2 * vc)
