@@ -440,11 +440,12 @@ class _Problem:
             self.offsets = offsets
         # the compiled kernel takes the samples once and the cubature's shifts as numbers; the numpy path
         # their m shifted copies (kx, ky), made when first asked for
-        self._base = (kx, ky, [(0.0, 0.0)] if blur is None else [tuple(map(float, o)) for o in self.offsets])
+        self._base = (kx, ky, [(0.0, 0.0)] if blur is None else list(map(tuple, self.offsets.tolist())))
         self._shifted = None
         sizes_all = np.bincount(group, minlength=n_groups)
         self.sizes = sizes = sizes_all[sizes_all > 0]
-        self.starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+        # each group's first sample (the groups are sorted); [0] with no samples
+        self.starts = np.cumsum(sizes) - sizes if sizes.size else np.zeros(1, np.int64)
         self.pieces, self.clip = pieces, clip
 
     @property
@@ -680,14 +681,18 @@ def _fisher_step(theta, Si, g, shape: bool):
     ``shape``, else inf), and whether it was a whole step small enough to
     call converged.
     """
-    step = Si @ g
-    scale = _trust_scale(theta, step)
-    shape_z = _shape_step(theta, scale * step, Si) if shape else math.inf
-    theta = theta + scale * step
-    theta[2] = max(theta[2], 1.0)
-    step_z = max(abs(scale * float(step[j])) / math.sqrt(max(float(Si[j, j]), 1e-300)) for j in range(3))
-    converged = scale == 1.0 and abs(step[2]) < 1e-2 * theta[2] and math.hypot(step[0], step[1]) < 1e-3 * theta[2]
-    return theta, step_z, shape_z, converged
+    # in plain floats after the product (numpy's indexing of 3-vectors cost half the step), the same operations
+    s0, s1, s2 = (Si @ g).tolist()
+    t0, t1, t2 = theta.tolist()
+    scale = _trust_scale((t0, t1, t2), (s0, s1, s2))
+    d0, d1, d2 = scale * s0, scale * s1, scale * s2
+    shape_z = _shape_step((t0, t1, t2), (d0, d1, d2), Si) if shape else math.inf
+    n0, n1, n2 = t0 + d0, t1 + d1, max(t2 + d2, 1.0)
+    (c0, _, _), (_, c1, _), (_, _, c2) = Si.tolist()
+    step_z = max(abs(d0) / math.sqrt(max(c0, 1e-300)), abs(d1) / math.sqrt(max(c1, 1e-300)),
+                 abs(d2) / math.sqrt(max(c2, 1e-300)))
+    converged = scale == 1.0 and abs(s2) < 1e-2 * n2 and math.hypot(s0, s1) < 1e-3 * n2
+    return np.array([n0, n1, n2]), step_z, shape_z, converged
 
 
 def _trust_scale(theta, step) -> float:
