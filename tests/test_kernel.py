@@ -275,3 +275,35 @@ def test_the_block_checks_kernel_refuses_bad_buffers():
         KERNEL.edge_sums(g, 8, 8, np.empty(6), np.empty(7))
     with pytest.raises(ValueError, match="at least 2 x 2"):
         KERNEL.edge_sums(g[:1], 1, 8, np.empty(7), np.empty(0))
+
+
+@pytest.mark.parametrize("shape", [(192, 256), (31, 47), (3, 3)])
+def test_a_frames_inspection_in_one_pass_matches_the_opencv_path(numpy_path, shape):
+    """The decoding thread's checks of an 8-bit frame (noise sigma, lens-covered verdict) in one compiled pass and
+    through OpenCV's filters: the same sigma and verdict, on noise, an occluded frame, a flat one, and at extreme
+    thresholds (every difference sharp; none)."""
+    from mmbvel.tracking._faults import OcclusionCheck
+
+    rng = np.random.default_rng(11)
+    h, w = shape
+    noisy = np.clip(100 + rng.normal(0, 2.0, shape), 0, 255).astype(np.uint8)
+    covered = noisy.copy()
+    covered[h // 4: 3 * h // 4 + 1, w // 4: 3 * w // 4 + 1] = 5
+    frames = [noisy, covered, np.full(shape, 77, np.uint8), rng.integers(0, 256, shape).astype(np.uint8)]
+    checks = [OcclusionCheck(), OcclusionCheck(sigmas=1e-9, share=0.5), OcclusionCheck(sigmas=200.0, share=1e-4)]
+    fast = [c.inspect(f) for c in checks for f in frames]
+    numpy_path(True)
+    slow = [c.inspect(f) for c in checks for f in frames]
+    numpy_path(False)
+    assert fast == slow
+    if h > 16:
+        assert fast[0].occlusion is None and fast[1].occlusion is not None  # (the checks tell the two apart)
+        assert fast[0].sigma == pytest.approx(2.0, rel=0.15)
+
+
+def test_the_inspection_kernel_refuses_bad_buffers():
+    with pytest.raises(ValueError, match="uint8"):
+        KERNEL.frame_checks(np.zeros((8, 8), np.float32), 8, 8, 8.0, 2)
+    with pytest.raises(ValueError, match="at least 3 x 3"):
+        KERNEL.frame_checks(np.zeros((2, 8), np.uint8), 2, 8, 8.0, 2)
+    assert KERNEL.frame_checks(np.zeros((8, 8), np.uint8), 8, 8, float("inf"), 2) is None

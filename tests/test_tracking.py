@@ -522,6 +522,28 @@ def test_folder_source_orders_by_name_and_reports_bad_files(tmp_path):
     assert "not a readable image" in items[2][3] and "f3.png" in src.label(2)
 
 
+def test_folder_source_reads_pngs_as_read_frame_does_and_names_a_truncated_or_empty_one(tmp_path):
+    """A frames folder's PNGs come in one OpenCV call each: the arrays read_frame gives (8 and 16 bit, colour made
+    grey), and for a truncated or empty PNG read_frame's message; a JPEG beside them is read by read_frame."""
+    from mmbvel.io import read_frame
+
+    rng = np.random.default_rng(4)
+    cv2.imwrite(str(tmp_path / "a1.png"), rng.integers(0, 256, (24, 32), dtype=np.uint8))
+    cv2.imwrite(str(tmp_path / "a2.png"), rng.integers(0, 65536, (24, 32), dtype=np.uint16))
+    cv2.imwrite(str(tmp_path / "a3.png"), rng.integers(0, 256, (24, 32, 3), dtype=np.uint8))
+    cv2.imwrite(str(tmp_path / "a4.jpg"), rng.integers(0, 256, (24, 32), dtype=np.uint8))
+    whole = (tmp_path / "a1.png").read_bytes()
+    (tmp_path / "a5.png").write_bytes(whole[: len(whole) - 20])
+    (tmp_path / "a6.png").write_bytes(b"")
+    items = list(open_source(tmp_path, fps=10.0))
+    for k in range(4):
+        expected = read_frame(tmp_path / sorted(p.name for p in tmp_path.iterdir())[k])
+        assert items[k][2].dtype == expected.dtype and np.array_equal(items[k][2], expected)
+    assert items[1][2].dtype == np.uint16 and items[2][2].ndim == 2
+    assert items[4][2] is None and items[4][3].startswith("truncated PNG file") and "a5.png" in items[4][3]
+    assert items[5][2] is None and items[5][3].startswith("empty file")
+
+
 def test_sources_refuse_missing_and_empty_inputs(tmp_path):
     with pytest.raises(FrameSourceError, match="no frames"):
         open_source(tmp_path)

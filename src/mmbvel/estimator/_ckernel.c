@@ -1216,6 +1216,98 @@ static PyObject *edge_sums(PyObject *self, PyObject *args)
     Py_RETURN_NONE;
 }
 
+/* sum |x * N| over the interior of the 8-bit frame x (h x w): N the second difference along x, then along y */
+MMBVEL_CLONES
+static long long laplacian_l1(const unsigned char *restrict x, Py_ssize_t h, Py_ssize_t w)
+{
+    long long total = 0;
+    for (Py_ssize_t i = 1; i < h - 1; i++) {
+        const unsigned char *a = x + (i - 1) * w, *b = a + w, *c = b + w;
+        int row = 0; /* at most 2040 (w - 2) a row */
+        for (Py_ssize_t j = 1; j < w - 1; j++) {
+            int v = (a[j - 1] - 2 * a[j] + a[j + 1]) - 2 * (b[j - 1] - 2 * b[j] + b[j + 1]) +
+                    (c[j - 1] - 2 * c[j] + c[j + 1]);
+            row += abs(v);
+        }
+        total += row;
+    }
+    return total;
+}
+
+/* the central differences |x[i][j + 2] - x[i][j]| > t on every step-th row, and |x[i + 2][j] - x[i][j]| > t on every
+   step-th column (t in 0 .. 254) */
+MMBVEL_CLONES
+static void sharp_counts(const unsigned char *restrict x, Py_ssize_t h, Py_ssize_t w, Py_ssize_t step, int t,
+                         long long *nx, long long *ny)
+{
+    long long cx = 0, cy = 0;
+    for (Py_ssize_t i = 0; i < h; i += step) {
+        const unsigned char *r = x + i * w;
+        int n = 0;
+        for (Py_ssize_t j = 0; j < w - 2; j++)
+            n += abs(r[j + 2] - r[j]) > t;
+        cx += n;
+    }
+    for (Py_ssize_t i = 0; i < h - 2; i++) {
+        const unsigned char *r = x + i * w, *d = r + 2 * w;
+        int n = 0;
+        for (Py_ssize_t j = 0; j < w; j += step)
+            n += abs(d[j] - r[j]) > t;
+        cy += n;
+    }
+    *nx = cx;
+    *ny = cy;
+}
+
+/* frame_checks(x, h, w, sigmas, step) -> (total, nx, ny) or None: the checks of an 8-bit grey frame (h x w, h, w >= 3)
+   that need no other frame, in one call (tracking._faults: noise_sigma and OcclusionCheck, the same integers):
+   total = sum |x * N| over the interior (N the 3 x 3 difference of Laplacians); sigma = sqrt(pi / 2) total /
+   (6 (w - 2) (h - 2)); a difference is sharp when it exceeds t = floor(float32(2 sigmas max(sigma, 1/2))); nx is
+   step times the count of sharp central differences along x on every step-th row, ny down every step-th column.
+   None when t is not finite (the caller's own path decides). */
+static PyObject *frame_checks(PyObject *self, PyObject *args)
+{
+    PyObject *ox;
+    Py_ssize_t h, w, step;
+    double sigmas;
+    if (!PyArg_ParseTuple(args, "Onndn", &ox, &h, &w, &sigmas, &step))
+        return NULL;
+    if (h < 3 || w < 3 || step < 1) {
+        PyErr_SetString(PyExc_ValueError, "frame_checks needs a frame of at least 3 x 3 and a step >= 1");
+        return NULL;
+    }
+    Py_buffer bx;
+    if (get_typed(ox, &bx, 0, h * w, "x (uint8, h x w)", 'B') < 0)
+        return NULL;
+    const unsigned char *x = bx.buf;
+    long long total, nx = 0, ny = 0;
+    int finite = 1;
+    Py_BEGIN_ALLOW_THREADS
+    total = laplacian_l1(x, h, w);
+    /* as noise_sigma and OcclusionCheck compute them, in the same order */
+    double sigma = sqrt(3.14159265358979311600 / 2.0) * (double)total / (6.0 * (double)(w - 2) * (double)(h - 2));
+    double threshold = sigmas * (sigma >= 0.5 ? sigma : 0.5);
+    float t2 = (float)(2.0 * threshold);
+    if (!isfinite(t2)) {
+        finite = 0;
+    } else {
+        double t = floor((double)t2);
+        if (t < 0) {
+            nx = ((h + step - 1) / step) * (w - 2);
+            ny = ((w + step - 1) / step) * (h - 2);
+        } else if (t < 255) {
+            sharp_counts(x, h, w, step, (int)t, &nx, &ny);
+        }
+        nx *= step;
+        ny *= step;
+    }
+    Py_END_ALLOW_THREADS
+    PyBuffer_Release(&bx);
+    if (!finite)
+        Py_RETURN_NONE;
+    return Py_BuildValue("LLL", total, nx, ny);
+}
+
 static PyMethodDef methods[] = {
     {"lane_fits", lane_fits, METH_VARARGS,
      "lane_fits(m, n, wx, wy, peak, theta, keep, beta_prev, out)\n\n"
@@ -1253,6 +1345,10 @@ static PyMethodDef methods[] = {
      "v_power(kx, ky, offsets, U, V, H, G, dG)\n\n"
      "The ideal V's |K|^2 averaged over the cubature points ``offsets`` ((dx, dy) pairs, cycles/px) at the\n"
      "float32 samples (kx, ky), into G; with dG (float32, 3 x n) not None, its gradient in (U, V, H)."},
+    {"frame_checks", frame_checks, METH_VARARGS,
+     "frame_checks(x, h, w, sigmas, step) -> (total, nx, ny) or None\n\n"
+     "An 8-bit frame's noise sum (tracking._faults.noise_sigma) and its sharp-edge counts at the threshold\n"
+     "that noise gives (OcclusionCheck), in one pass each; None when the threshold is not finite."},
     {"edge_sums", edge_sums, METH_VARARGS,
      "edge_sums(x, h, w, cols, rows)\n\n"
      "The sums of |neighbour differences| of the float32 frame x (h x w) down each column pair (cols, w - 1)\n"

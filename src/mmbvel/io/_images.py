@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["FrameReadError", "read_frame", "write_frame"]
+__all__ = ["FrameReadError", "read_frame", "read_png", "write_frame"]
 
 
 class FrameReadError(Exception):
@@ -40,6 +40,33 @@ def read_frame(path) -> np.ndarray:
     img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
     if img is None or img.size == 0:
         raise FrameReadError(f"not a readable image (unknown format, truncated or corrupt): {str(p)!r}")
+    return _grey(img)
+
+
+def read_png(path: str) -> np.ndarray:
+    """:func:`read_frame` of a PNG file, read and decoded in one OpenCV call.
+
+    The same array as :func:`read_frame` gives, or its error. OpenCV
+    releases the interpreter's lock for the whole call: a thread decoding a
+    folder ahead of the estimator then takes the lock once a frame, and
+    each time it does the estimator's thread may wait for it (on a 2-core
+    machine, reading a frame's bytes in Python as well cost the estimator's
+    loop 6 % of its rate).
+    A truncated PNG fails to decode (libpng says so on stderr), and
+    :func:`read_frame` then names the fault.
+    """
+    import cv2
+
+    img = cv2.imread(path, cv2.IMREAD_UNCHANGED)
+    if img is None or img.size == 0:
+        return read_frame(path)
+    return _grey(img)
+
+
+def _grey(img: np.ndarray) -> np.ndarray:
+    """A decoded image as :func:`read_frame` returns it: grey, in its own bit depth (or float32)."""
+    import cv2
+
     if img.ndim == 3:
         if img.shape[2] == 4:
             img = cv2.cvtColor(img, cv2.COLOR_BGRA2GRAY)

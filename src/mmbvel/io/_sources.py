@@ -98,12 +98,16 @@ class _FolderSource(FrameSource):
         return f"frame {index} ({self.names[index]})"
 
     def __iter__(self):
-        from ._images import FrameReadError, read_frame
+        from ._images import FrameReadError, read_frame, read_png
 
+        folder = str(self.folder)
         for k, name in enumerate(self.names):
             t = k / self.fps
             try:
-                yield k, t, read_frame(self.folder / name), None
+                if name[-4:].lower() == ".png":  # (the commonest: one OpenCV call, see read_png)
+                    yield k, t, read_png(os.path.join(folder, name)), None
+                else:
+                    yield k, t, read_frame(self.folder / name), None
             except FrameReadError as exc:
                 yield k, t, None, str(exc)
 

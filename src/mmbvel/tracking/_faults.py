@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..estimator import _compiled
 from ._gyro import GyroInterpolator
 
 __all__ = [
@@ -110,6 +111,11 @@ def noise_sigma(frame) -> float:
         d2x = f[:, :-2] + f[:, 2:] - 2 * f[:, 1:-1]
         c = d2x[:-2] + d2x[2:] - 2 * d2x[1:-1]
         total = np.abs(c).sum(dtype=np.float64)
+    return _immerkaer(total, h, w)
+
+
+def _immerkaer(total, h: int, w: int) -> float:
+    """:func:`noise_sigma` from ``sum |frame * N|`` of an h x w frame."""
     return float(math.sqrt(math.pi / 2) * total / (6.0 * (w - 2) * (h - 2)))
 
 
@@ -290,8 +296,30 @@ class OcclusionCheck:
         """The reason the frame cannot be read, or None; ``sigma`` its noise if known."""
         f = np.asarray(frame)
         threshold = self.sigmas * max(noise_sigma(f) if sigma is None else sigma, 0.5 * _lsb(f))
-        nx, ny = sharp_edge_counts(f, threshold, step=2)
-        if min(nx, ny) >= self.share * f.size:
+        return self._verdict(*sharp_edge_counts(f, threshold, step=2), f.size)
+
+    def inspect(self, frame) -> FrameInspection:
+        """The frame's noise sigma (:func:`noise_sigma`) and this check's verdict at it, as a :class:`FrameInspection`.
+
+        An 8-bit frame is measured in one pass of the compiled kernel where
+        it is built (the same integers as OpenCV's filters give, so the same
+        sigma and verdict): a thread decoding ahead of the estimator then
+        takes the interpreter's lock once for it, not at each of the eight
+        OpenCV calls.
+        """
+        f = np.asarray(frame)
+        kernel = _compiled.KERNEL
+        if kernel is not None and f.dtype == np.uint8 and f.ndim == 2 and min(f.shape) > 2 and f.flags.c_contiguous:
+            h, w = f.shape
+            found = kernel.frame_checks(f, h, w, self.sigmas, 2)
+            if found is not None:
+                total, nx, ny = found
+                return FrameInspection(_immerkaer(total, h, w), self._verdict(nx, ny, f.size))
+        sigma = noise_sigma(f)
+        return FrameInspection(sigma, self(f, sigma=sigma))
+
+    def _verdict(self, nx: int, ny: int, size: int) -> str | None:
+        if min(nx, ny) >= self.share * size:
             return "a sharp outline across the frame (a lens partly covered?)"
         return None
 

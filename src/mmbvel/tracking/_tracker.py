@@ -301,8 +301,7 @@ class Tracker:
         """
         if self._occluded is None or frame is None or np.ndim(frame) != 2:
             return None
-        sigma = noise_sigma(frame)
-        return FrameInspection(sigma, self._occluded(frame, sigma=sigma))
+        return self._occluded.inspect(frame)
 
     def process(self, t: float, frame=None, yaw_rate: float = 0.0, *, error: str | None = None,
                 stationary: bool = False, inspection: FrameInspection | None = None,
