@@ -242,3 +242,10 @@ def test_the_learning_benchmark_tracks_a_cam_both_ways_and_judges_the_targets(ca
         assert "verdict: FAIL" in format_learn([bad])
     assert main(["bench", "learn", "--duration", "5"]) == 2
     assert "at least 12 s" in capsys.readouterr().err
+    # a case's drives make one row of their means and range; the targets count drives
+    second = dict(good, case=dict(good["case"], seed=1003), share_10s=0.135, u_pct=0.25)
+    text = format_learn([good, second])
+    assert text.count("unlocked ") == 1 and "2 drives: err +0.005 .. +0.015" in text
+    assert "1 of 2 drives" in text and "verdict: FAIL" in text
+    assert main(["bench", "learn", "--seeds", "0"]) == 2
+    assert "--seeds must be at least 1" in capsys.readouterr().err

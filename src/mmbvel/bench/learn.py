@@ -10,17 +10,24 @@ locked, :mod:`mmbvel.estimator._learn`), and with the true stroke given. The
 bench reports the share learnt after 10 s, the mean |u error| of the
 filtered output over the drive's last half, each way, and what the learning
 costs: the CPU time of the two runs over the same frames.
+
+One drive's figures move with anything that changes which samples a fit
+takes (a neutral change of the sample cache's tolerance moves a drive's
+mean |u error| by 0.2 %), so a case can be run over several drives
+(:func:`case_drives`: the same sensor and motion, other textures' and
+noise's seeds); the table then gives each case's mean and range, and the
+targets count drives.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-__all__ = ["LearnCase", "CASES", "TARGETS", "run_case", "format_learn"]
+__all__ = ["LearnCase", "CASES", "TARGETS", "case_drives", "run_case", "format_learn"]
 
 #: vc of every case, m/s (25 km/h)
 VC = 25.0 / 3.6
@@ -66,6 +73,18 @@ CASES = (
     LearnCase("unlocked-0.15", 0.15, 0.137, "straight", "polyhaven_asphalt_04", seed=6),
     LearnCase("unlocked-0.2", 0.2, 0.137, seed=13),
 )
+
+
+#: the seed step between a case's drives (:func:`case_drives`)
+SEED_STEP = 1000
+
+
+def case_drives(case: LearnCase, n: int) -> list[LearnCase]:
+    """``n`` drives of ``case``'s sensor and motion: the case itself, then its seed plus 1000, 2000, ... (another
+    draw of the texture and the noise)."""
+    if n < 1:
+        raise ValueError(f"a case needs at least one drive, got {n!r}")
+    return [case] + [replace(case, seed=case.seed + SEED_STEP * k) for k in range(1, n)]
 
 
 def render_case(case: LearnCase, *, duration: float = 20.0, shape=(192, 256)):
@@ -152,31 +171,56 @@ def _share_error(r) -> float:
 
 
 def format_learn(results) -> str:
-    """The bench's table, the targets and a verdict."""
+    """The bench's table, the targets and a verdict.
+
+    ``results`` are :func:`run_case`'s, one a drive; drives of one case (the
+    same name, :func:`case_drives`) make one row of their means, the range
+    in brackets where there are several. The share and accuracy targets
+    count drives; the cost target is the mean over every drive.
+    """
     T = TARGETS
+    groups: dict = {}
+    for r in results:
+        groups.setdefault(r["case"]["name"], []).append(r)
+    several = any(len(g) > 1 for g in groups.values())
     lines = ["case            share  at 10 s  err     final  locked  drift   | u % learnt  true stroke | cost %",
              "-" * 100]
-    ok = {"share": 0, "u": 0, "cost": 0}
-    for r in results:
-        c = r["case"]
-        err = _share_error(r)
-        lock = {True: "no", False: "yes", None: "-"}[r["unlocked"]]
-        drift = f"{r['drift']:.4f}" if r["drift"] is not None else "-"
-        final = r["share_final"] if r["share_final"] is not None else math.nan
-        lines.append(f"{c['name']:<15} {c['share']:5.2f} {r['share_10s']:8.3f} {err:+6.3f} {final:9.3f}  {lock:<6} "
-                     f"{drift:<7} | {r['u_pct']:10.3f} {r['u_pct_true_stroke']:12.3f} | {r['cost_pct']:+6.0f}")
-        ok["share"] += abs(err) <= T["share"]
-        ok["u"] += r["u_pct"] <= T["u_pct"]
-        ok["cost"] += r["cost_pct"] <= T["cost_pct"]
+    ok = {"share": 0, "u": 0}
+    for name, runs in groups.items():
+        c = runs[0]["case"]
+        errs = [_share_error(r) for r in runs]
+        verdicts = [r["unlocked"] for r in runs]
+        lock = {True: "no", False: "yes", None: "-"}[verdicts[0]] if len(set(verdicts)) == 1 else "mixed"
+        drifts = [r["drift"] for r in runs if r["drift"] is not None]
+        drift = f"{np.mean(drifts):.4f}" if drifts else "-"
+        finals = [r["share_final"] if r["share_final"] is not None else math.nan for r in runs]
+        u = [r["u_pct"] for r in runs]
+        lines.append(f"{name:<15} {c['share']:5.2f} {_mean(r['share_10s'] for r in runs):8.3f} {np.mean(errs):+6.3f} "
+                     f"{_mean(finals):9.3f}  {lock:<6} {drift:<7} | {_mean(u):10.3f} "
+                     f"{_mean(r['u_pct_true_stroke'] for r in runs):12.3f} | "
+                     f"{_mean(r['cost_pct'] for r in runs):+6.0f}")
+        if len(runs) > 1:
+            lines.append(f"{'':<15} {len(runs):>3} drives: err {min(errs):+.3f} .. {max(errs):+.3f}, "
+                         f"u % learnt {min(u):.3f} .. {max(u):.3f}")
+        ok["share"] += sum(abs(e) <= T["share"] for e in errs)
+        ok["u"] += sum(x <= T["u_pct"] for x in u)
     n = len(results)
+    unit = "drives" if several else ""
+    of = f"{n} {unit}".rstrip()
     mean_cost = float(np.mean([r["cost_pct"] for r in results])) if n else math.nan
     lines += ["", "locked: the lock test's verdict (- before it is in). u %: mean |u error| of track's filtered output "
-              "over the drive's last half; cost: CPU time with the learning against the true stroke given.",
+              "over the drive's last half; cost: CPU time with the learning against the true stroke given."
+              + (" Rows: the means of a case's drives." if several else ""),
               "Targets:"]
-    checks = [(f"share within {T['share']} after 10 s: {ok['share']} of {n}", ok["share"] == n),
-              (f"mean |u error| over the last half <= {T['u_pct']} %: {ok['u']} of {n}", ok["u"] == n),
-              (f"the learning's cost <= {T['cost_pct']:.0f} %: {ok['cost']} of {n} (mean {mean_cost:+.0f} %)",
+    checks = [(f"share within {T['share']} after 10 s: {ok['share']} of {of}", ok["share"] == n),
+              (f"mean |u error| over the last half <= {T['u_pct']} %: {ok['u']} of {of}", ok["u"] == n),
+              (f"the learning's cost <= {T['cost_pct']:.0f} % on average (mean {mean_cost:+.0f} %)",
                mean_cost <= T["cost_pct"])]
     lines += [f"  [{'PASS' if good else 'FAIL'}] {text}" for text, good in checks]
     lines.append(f"verdict: {'PASS' if all(g for _, g in checks) else 'FAIL'}")
     return "\n".join(lines)
+
+
+def _mean(values) -> float:
+    v = [float(x) for x in values]
+    return float(np.mean(v)) if v else math.nan

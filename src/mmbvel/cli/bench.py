@@ -84,6 +84,9 @@ def add_parser(sub):
     lp.add_argument("--quick", action="store_true", help="three cases (an ideal stroke, a locked and an unlocked cam)")
     lp.add_argument("--duration", type=positive_float("--duration"), default=20.0, metavar="S",
                     help="length of each drive, s (default 20; the share is read at 10 s)")
+    lp.add_argument("--seeds", type=int, default=1, metavar="N",
+                    help="drives of each sensor (other texture and noise seeds; default 1): the table gives each "
+                         "case's mean and range, the targets count drives")
     lp.add_argument("--json", metavar="FILE", help="also write every figure as JSON")
     lp.set_defaults(run=run_learn)
     fp = bsub.add_parser("faults", help="camera and gyro faults injected into a drive: flagged, never a wrong number",
@@ -254,7 +257,9 @@ share and whether the cam is locked) and with the true stroke given.
 Targets: the share the frames are fitted with after 10 s within 0.01 of the
 cam's, the mean |u error| of the filtered output over the last half <= 0.2 %,
 and the learning's cost (CPU time against the true stroke given) <= 20 % on
-average. About 4 minutes.
+average. About 4 minutes. A single drive's figures move with anything that
+changes which samples a fit takes: --seeds N runs N drives of each sensor
+(other texture and noise seeds) and gives each case's mean and range.
 """
 
 
@@ -315,14 +320,18 @@ def run_calibration(args) -> int:
 
 
 def run_learn(args) -> int:
-    from ..bench.learn import CASES, format_learn, run_case
+    from ..bench.learn import CASES, case_drives, format_learn, run_case
     from .main import UsageError
 
     if args.duration < 12.0:
         raise UsageError("--duration must be at least 12 s (the share is read at 10 s)")
+    if args.seeds < 1:
+        raise UsageError(f"--seeds must be at least 1, got {args.seeds}")
     cases = [c for c in CASES if c.name in ("ideal", "locked-0.1", "unlocked-0.1")] if args.quick else list(CASES)
-    print(f"learning benchmark: {len(cases)} sensors, {args.duration:g} s drives, no stroke given", flush=True)
-    results = [run_case(c, duration=args.duration) for c in progress(cases, desc="sensors", total=len(cases))]
+    drives = [d for c in cases for d in case_drives(c, args.seeds)]
+    each = f", {args.seeds} drives each" if args.seeds > 1 else ""
+    print(f"learning benchmark: {len(cases)} sensors{each}, {args.duration:g} s drives, no stroke given", flush=True)
+    results = [run_case(d, duration=args.duration) for d in progress(drives, desc="drives", total=len(drives))]
     print(format_learn(results))
     if args.json:
         _write_json(args.json, results)
