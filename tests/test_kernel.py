@@ -279,10 +279,10 @@ def test_the_block_checks_kernel_refuses_bad_buffers():
 
 @pytest.mark.parametrize("shape", [(192, 256), (31, 47), (3, 3)])
 def test_a_frames_inspection_in_one_pass_matches_the_opencv_path(numpy_path, shape):
-    """The decoding thread's checks of an 8-bit frame (noise sigma, lens-covered verdict) in one compiled pass and
-    through OpenCV's filters: the same sigma and verdict, on noise, an occluded frame, a flat one, and at extreme
-    thresholds (every difference sharp; none)."""
-    from mmbvel.tracking._faults import OcclusionCheck
+    """The decoding thread's checks of an 8-bit frame (noise sigma, lens-covered verdict, the repeat check's sample)
+    in one compiled pass and through OpenCV's filters: the same sigma, verdict and sample, on noise, an occluded
+    frame, a flat one, and at extreme thresholds (every difference sharp; none)."""
+    from mmbvel.tracking._faults import OcclusionCheck, inspect_frame
 
     rng = np.random.default_rng(11)
     h, w = shape
@@ -291,11 +291,14 @@ def test_a_frames_inspection_in_one_pass_matches_the_opencv_path(numpy_path, sha
     covered[h // 4: 3 * h // 4 + 1, w // 4: 3 * w // 4 + 1] = 5
     frames = [noisy, covered, np.full(shape, 77, np.uint8), rng.integers(0, 256, shape).astype(np.uint8)]
     checks = [OcclusionCheck(), OcclusionCheck(sigmas=1e-9, share=0.5), OcclusionCheck(sigmas=200.0, share=1e-4)]
-    fast = [c.inspect(f) for c in checks for f in frames]
+    fast = [inspect_frame(f, c) for c in checks for f in frames]
     numpy_path(True)
-    slow = [c.inspect(f) for c in checks for f in frames]
+    slow = [inspect_frame(f, c) for c in checks for f in frames]
     numpy_path(False)
     assert fast == slow
+    for a, b, f in zip(fast, slow, frames * len(checks)):
+        assert a.sample.flags.c_contiguous and np.array_equal(a.sample, f[::2, ::2])
+        assert np.array_equal(b.sample, a.sample)
     if h > 16:
         assert fast[0].occlusion is None and fast[1].occlusion is not None  # (the checks tell the two apart)
         assert fast[0].sigma == pytest.approx(2.0, rel=0.15)
@@ -307,3 +310,5 @@ def test_the_inspection_kernel_refuses_bad_buffers():
     with pytest.raises(ValueError, match="at least 3 x 3"):
         KERNEL.frame_checks(np.zeros((2, 8), np.uint8), 2, 8, 8.0, 2)
     assert KERNEL.frame_checks(np.zeros((8, 8), np.uint8), 8, 8, float("inf"), 2) is None
+    with pytest.raises(ValueError, match="sample"):
+        KERNEL.frame_checks(np.zeros((7, 9), np.uint8), 7, 9, 8.0, 2, np.empty((3, 5), np.uint8))

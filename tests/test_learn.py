@@ -250,6 +250,28 @@ def test_the_lock_test_weighs_what_the_phase_search_gains():
     assert t.add(2, 25.0, 0.7) is True and t.picks == [(0, 0.3), (1, 0.3), (2, 0.7)]
 
 
+def test_a_lock_test_in_doubt_goes_on_testing():
+    """A mean gain near the threshold (within lock_doubt of it) is no verdict: more tests, up to lock_max_frames,
+    where the mean decides; a mean that leaves the doubt decides at once."""
+    cfg = LearnConfig(lock_frames=3, lock_max_frames=5, lock_gain=8.0)  # in doubt: a mean of 5.3-12
+    t = LockTest(cfg)
+    for k, gain in enumerate((10.0, 0.0, 12.0)):  # mean 7.3
+        assert t.add(k, gain, 0.45) is None
+    assert t.add(3, 20.0, 0.55) is None  # 10.5: still in doubt
+    assert t.add(4, 0.0, 0.5) is True and len(t.gains) == 5  # the fifth test: 8.4 > 8
+    t.restart()
+    for k, gain in enumerate((10.0, 0.0, 12.0)):
+        t.add(k, gain, 0.45)
+    assert t.add(3, 40.0, 0.6) is True  # 15.5: out of doubt, unlocked
+    t.restart()
+    for k, gain in enumerate((10.0, 0.0, 8.0)):
+        t.add(k, gain, 0.45)
+    assert t.add(3, -4.0, 0.5) is False  # 3.5: out of doubt, locked
+    for bad, match in (({"lock_max_frames": 2}, "lock_max_frames"), ({"lock_doubt": 0.5}, "lock_doubt")):
+        with pytest.raises(ValueError, match=match):
+            LearnConfig(lock_frames=3, **bad)
+
+
 @pytest.mark.parametrize("drift", [0.0, 0.137])
 def test_a_stream_tells_a_locked_cam_from_an_unlocked_one_on_brute_force_frames(textures, drift):
     """Frames of a half-cosine cam written apart from the model and the simulator, its phase fixed at 0 (locked)

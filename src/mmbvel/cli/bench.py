@@ -257,7 +257,7 @@ share and whether the cam is locked) and with the true stroke given.
 Targets: the share the frames are fitted with after 10 s within 0.01 of the
 cam's, the mean |u error| of the filtered output over the last half <= 0.2 %,
 and the learning's cost (CPU time against the true stroke given) <= 20 % on
-average. About 4 minutes. A single drive's figures move with anything that
+average. About 2 minutes. A single drive's figures move with anything that
 changes which samples a fit takes: --seeds N runs N drives of each sensor
 (other texture and noise seeds) and gives each case's mean and range.
 """

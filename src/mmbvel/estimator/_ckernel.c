@@ -1259,30 +1259,44 @@ static void sharp_counts(const unsigned char *restrict x, Py_ssize_t h, Py_ssize
     *ny = cy;
 }
 
-/* frame_checks(x, h, w, sigmas, step) -> (total, nx, ny) or None: the checks of an 8-bit grey frame (h x w, h, w >= 3)
-   that need no other frame, in one call (tracking._faults: noise_sigma and OcclusionCheck, the same integers):
-   total = sum |x * N| over the interior (N the 3 x 3 difference of Laplacians); sigma = sqrt(pi / 2) total /
+/* frame_checks(x, h, w, sigmas, step[, sample]) -> (total, nx, ny) or None: the checks of an 8-bit grey frame
+   (h x w, h, w >= 3) that need no other frame, in one call (tracking._faults.inspect_frame: noise_sigma and
+   OcclusionCheck, the same integers): total = sum |x * N| over the interior (N the 3 x 3 difference of
+   Laplacians); sigma = sqrt(pi / 2) total /
    (6 (w - 2) (h - 2)); a difference is sharp when it exceeds t = floor(float32(2 sigmas max(sigma, 1/2))); nx is
    step times the count of sharp central differences along x on every step-th row, ny down every step-th column.
-   None when t is not finite (the caller's own path decides). */
+   None when t is not finite (the caller's own path decides). With sample (uint8, ceil(h / 2) x ceil(w / 2)), the
+   frame's every other row and column are copied into it too. */
 static PyObject *frame_checks(PyObject *self, PyObject *args)
 {
-    PyObject *ox;
+    PyObject *ox, *osample = Py_None;
     Py_ssize_t h, w, step;
     double sigmas;
-    if (!PyArg_ParseTuple(args, "Onndn", &ox, &h, &w, &sigmas, &step))
+    if (!PyArg_ParseTuple(args, "Onndn|O", &ox, &h, &w, &sigmas, &step, &osample))
         return NULL;
     if (h < 3 || w < 3 || step < 1) {
         PyErr_SetString(PyExc_ValueError, "frame_checks needs a frame of at least 3 x 3 and a step >= 1");
         return NULL;
     }
-    Py_buffer bx;
+    Py_buffer bx, bs;
+    int sampled = osample != Py_None;
+    Py_ssize_t sh = (h + 1) / 2, sw = (w + 1) / 2;
     if (get_typed(ox, &bx, 0, h * w, "x (uint8, h x w)", 'B') < 0)
         return NULL;
+    if (sampled && get_typed(osample, &bs, 1, sh * sw, "sample (uint8, ceil(h / 2) x ceil(w / 2))", 'B') < 0) {
+        PyBuffer_Release(&bx);
+        return NULL;
+    }
     const unsigned char *x = bx.buf;
     long long total, nx = 0, ny = 0;
     int finite = 1;
     Py_BEGIN_ALLOW_THREADS
+    if (sampled) { /* every other row and column, for the next frame's repeat check */
+        unsigned char *out = bs.buf;
+        for (Py_ssize_t i = 0; i < sh; i++)
+            for (Py_ssize_t j = 0; j < sw; j++)
+                out[i * sw + j] = x[2 * i * w + 2 * j];
+    }
     total = laplacian_l1(x, h, w);
     /* as noise_sigma and OcclusionCheck compute them, in the same order */
     double sigma = sqrt(3.14159265358979311600 / 2.0) * (double)total / (6.0 * (double)(w - 2) * (double)(h - 2));
@@ -1303,6 +1317,8 @@ static PyObject *frame_checks(PyObject *self, PyObject *args)
     }
     Py_END_ALLOW_THREADS
     PyBuffer_Release(&bx);
+    if (sampled)
+        PyBuffer_Release(&bs);
     if (!finite)
         Py_RETURN_NONE;
     return Py_BuildValue("LLL", total, nx, ny);
@@ -1346,9 +1362,10 @@ static PyMethodDef methods[] = {
      "The ideal V's |K|^2 averaged over the cubature points ``offsets`` ((dx, dy) pairs, cycles/px) at the\n"
      "float32 samples (kx, ky), into G; with dG (float32, 3 x n) not None, its gradient in (U, V, H)."},
     {"frame_checks", frame_checks, METH_VARARGS,
-     "frame_checks(x, h, w, sigmas, step) -> (total, nx, ny) or None\n\n"
+     "frame_checks(x, h, w, sigmas, step[, sample]) -> (total, nx, ny) or None\n\n"
      "An 8-bit frame's noise sum (tracking._faults.noise_sigma) and its sharp-edge counts at the threshold\n"
-     "that noise gives (OcclusionCheck), in one pass each; None when the threshold is not finite."},
+     "that noise gives (OcclusionCheck), in one pass each; None when the threshold is not finite. With\n"
+     "sample, the frame's every other row and column copied into it (the repeat check's)."},
     {"edge_sums", edge_sums, METH_VARARGS,
      "edge_sums(x, h, w, cols, rows)\n\n"
      "The sums of |neighbour differences| of the float32 frame x (h x w) down each column pair (cols, w - 1)\n"

@@ -523,6 +523,15 @@ class LearnConfig:
         as unlocked. Default 8: on 20 s drives a locked cam of share 0.1 or
         0.2 gained 0.6-1.1 a test, an unlocked one of 0.1 drifting 0.137
         periods a frame 47 (median 28).
+    lock_doubt : float
+        A mean within this factor of ``lock_gain`` (5.3-12 by default)
+        after ``lock_frames`` tests is no verdict yet: the tests go on...
+        Default 1.5. (An unlocked cam of 0.15 on a straight drive gained 7.9
+        over its first 8 tests, its phase near the locked one's at most of
+        them, and 15.6 over 14.)
+    lock_max_frames : int
+        ...up to this many, then the mean decides against ``lock_gain``.
+        Default 24.
     profile_step : float
         An unlocked cam's share is learnt from the likelihood's profile at
         the share in use and this far each side of it
@@ -548,6 +557,8 @@ class LearnConfig:
     lock_every: int = 5
     lock_frames: int = 8
     lock_gain: float = 8.0
+    lock_doubt: float = 1.5
+    lock_max_frames: int = 24
     profile_step: float = 0.02
     profile_iterations: int = 3
     profile_frames: int = 12
@@ -556,7 +567,12 @@ class LearnConfig:
         _positive_int("LearnConfig", every=self.every, settled_every=self.settled_every,
                       sample_step=self.sample_step, min_frames=self.min_frames, lock_every=self.lock_every,
                       lock_frames=self.lock_frames, profile_iterations=self.profile_iterations,
-                      profile_frames=self.profile_frames)
+                      profile_frames=self.profile_frames, lock_max_frames=self.lock_max_frames)
+        if self.lock_max_frames < self.lock_frames:
+            raise ValueError(f"LearnConfig.lock_max_frames must be at least lock_frames ({self.lock_frames}), "
+                             f"got {self.lock_max_frames!r}")
+        if not (self.lock_doubt >= 1.0 and math.isfinite(self.lock_doubt)):
+            raise ValueError(f"LearnConfig.lock_doubt must be a number >= 1, got {self.lock_doubt!r}")
         if not 0 < self.profile_step <= max(self.min_share, 1e-3):
             raise ValueError("LearnConfig: need 0 < profile_step <= min_share (the profile's lower share stays >= 0)")
         if not (0 < self.use_sigma and 0 < self.step < 0.2 and 0 < self.max_share < 0.45 and self.model_sigma >= 0

@@ -305,10 +305,17 @@ def lock_gain(samples, uvh, share: float, fit_model: Callable, cfg: CamConfig) -
 class LockTest:
     """Whether a learnt cam's stroke is locked to the exposure: the mean :func:`lock_gain` of a few frames.
 
+    After ``lock_frames`` tests the mean decides, unless it lies within a
+    factor ``lock_doubt`` of ``lock_gain``: then the tests go on, and the
+    mean decides at ``lock_max_frames``. An unlocked cam's phase drifts
+    through the locked one's, where a test gains nothing, so a few tests can
+    read low by the phases they fell on.
+
     Parameters
     ----------
     config : LearnConfig
-        ``lock_every``, ``lock_frames`` and ``lock_gain``.
+        ``lock_every``, ``lock_frames``, ``lock_gain``, ``lock_doubt`` and
+        ``lock_max_frames``.
     """
 
     def __init__(self, config: LearnConfig):
@@ -338,6 +345,11 @@ class LockTest:
             return self.verdict
         self.gains.append(gain)
         self.picks.append((k, phase))
-        if len(self.gains) >= self.config.lock_frames:
-            self.verdict = bool(np.mean(self.gains) > self.config.lock_gain)
+        cfg = self.config
+        n = len(self.gains)
+        if n >= cfg.lock_frames:
+            mean = float(np.mean(self.gains))
+            doubt = cfg.lock_gain / cfg.lock_doubt <= mean <= cfg.lock_gain * cfg.lock_doubt
+            if not doubt or n >= cfg.lock_max_frames:
+                self.verdict = bool(mean > cfg.lock_gain)
         return self.verdict

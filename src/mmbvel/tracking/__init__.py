@@ -41,6 +41,7 @@ from ._faults import (
     bridged_yaw_rate_sigma,
     clean_gyro,
     frame_change,
+    inspect_frame,
     noise_sigma,
     sharp_edge_counts,
 )
@@ -63,6 +64,7 @@ __all__ = [
     "bridged_yaw_rate_sigma",
     "clean_gyro",
     "frame_change",
+    "inspect_frame",
     "noise_sigma",
     "sharp_edge_counts",
     "DeadReckoner",

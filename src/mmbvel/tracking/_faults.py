@@ -26,7 +26,7 @@ Each check takes values and returns values (no files, no printing):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -44,6 +44,7 @@ __all__ = [
     "bridged_yaw_rate_sigma",
     "clean_gyro",
     "frame_change",
+    "inspect_frame",
     "noise_sigma",
     "sharp_edge_counts",
 ]
@@ -189,11 +190,13 @@ class RepeatedFrameCheck:
         self._previous = None
         self._previous_sample = None
 
-    def __call__(self, frame, *, sigma: float | None = None) -> bool:
-        """True when ``frame`` repeats the last frame given (which it then stays); ``sigma`` its noise if known."""
+    def __call__(self, frame, *, sigma: float | None = None, sample: np.ndarray | None = None) -> bool:
+        """True when ``frame`` repeats the last frame given (which it then stays); ``sigma`` its noise if known,
+        ``sample`` its :attr:`FrameInspection.sample` if made."""
         f = np.asarray(frame)
         # an 8-bit frame's every other row and column, kept for the next frame's comparison: made once a frame
-        sample = np.ascontiguousarray(f[::2, ::2]) if f.dtype == np.uint8 and f.ndim == 2 and f.size else None
+        if sample is None:
+            sample = _repeat_sample(f)
         previous, self._previous = self._previous, f
         previous_sample, self._previous_sample = self._previous_sample, sample
         if previous is None:
@@ -298,26 +301,6 @@ class OcclusionCheck:
         threshold = self.sigmas * max(noise_sigma(f) if sigma is None else sigma, 0.5 * _lsb(f))
         return self._verdict(*sharp_edge_counts(f, threshold, step=2), f.size)
 
-    def inspect(self, frame) -> FrameInspection:
-        """The frame's noise sigma (:func:`noise_sigma`) and this check's verdict at it, as a :class:`FrameInspection`.
-
-        An 8-bit frame is measured in one pass of the compiled kernel where
-        it is built (the same integers as OpenCV's filters give, so the same
-        sigma and verdict): a thread decoding ahead of the estimator then
-        takes the interpreter's lock once for it, not at each of the eight
-        OpenCV calls.
-        """
-        f = np.asarray(frame)
-        kernel = _compiled.KERNEL
-        if kernel is not None and f.dtype == np.uint8 and f.ndim == 2 and min(f.shape) > 2 and f.flags.c_contiguous:
-            h, w = f.shape
-            found = kernel.frame_checks(f, h, w, self.sigmas, 2)
-            if found is not None:
-                total, nx, ny = found
-                return FrameInspection(_immerkaer(total, h, w), self._verdict(nx, ny, f.size))
-        sigma = noise_sigma(f)
-        return FrameInspection(sigma, self(f, sigma=sigma))
-
     def _verdict(self, nx: int, ny: int, size: int) -> str | None:
         if min(nx, ny) >= self.share * size:
             return "a sharp outline across the frame (a lens partly covered?)"
@@ -334,10 +317,41 @@ class FrameInspection:
         Its noise sigma (:func:`noise_sigma`).
     occlusion : str or None
         :class:`OcclusionCheck`'s verdict at that sigma.
+    sample : ndarray or None
+        An 8-bit frame's every other row and column (contiguous), which
+        :class:`RepeatedFrameCheck` compares with the next frame's.
     """
 
     sigma: float
     occlusion: str | None
+    sample: np.ndarray | None = field(default=None, compare=False, repr=False)
+
+
+def inspect_frame(frame, occlusion: OcclusionCheck) -> FrameInspection:
+    """The checks of a frame that need no other: its noise sigma (:func:`noise_sigma`), ``occlusion``'s verdict at
+    it, and the sample the repeat check compares, as a :class:`FrameInspection`.
+
+    An 8-bit frame is measured in one pass of the compiled kernel where it
+    is built (the same integers as OpenCV's filters give, so the same sigma
+    and verdict): a thread decoding ahead of the estimator then takes the
+    interpreter's lock once for all three, not at each of nine calls.
+    """
+    f = np.asarray(frame)
+    kernel = _compiled.KERNEL
+    if kernel is not None and f.dtype == np.uint8 and f.ndim == 2 and min(f.shape) > 2 and f.flags.c_contiguous:
+        h, w = f.shape
+        sample = np.empty(((h + 1) // 2, (w + 1) // 2), np.uint8)
+        found = kernel.frame_checks(f, h, w, occlusion.sigmas, 2, sample)
+        if found is not None:
+            total, nx, ny = found
+            return FrameInspection(_immerkaer(total, h, w), occlusion._verdict(nx, ny, f.size), sample)
+    sigma = noise_sigma(f)
+    return FrameInspection(sigma, occlusion(f, sigma=sigma), _repeat_sample(f))
+
+
+def _repeat_sample(f: np.ndarray) -> np.ndarray | None:
+    """An 8-bit frame's every other row and column, contiguous (None for another frame)."""
+    return np.ascontiguousarray(f[::2, ::2]) if f.dtype == np.uint8 and f.ndim == 2 and f.size else None
 
 
 @dataclass(frozen=True)

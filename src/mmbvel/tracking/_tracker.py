@@ -14,7 +14,7 @@ import numpy as np
 from .. import physics
 from ..units import mps_per_unit
 from ._deadreckon import DeadReckoner, Mount
-from ._faults import FrameInspection, OcclusionCheck, RepeatedFrameCheck, noise_sigma
+from ._faults import FrameInspection, OcclusionCheck, RepeatedFrameCheck, inspect_frame, noise_sigma
 from ._kalman import VelocityFilter
 from ._posecov import PoseCovariance, PoseNoise
 
@@ -301,7 +301,7 @@ class Tracker:
         """
         if self._occluded is None or frame is None or np.ndim(frame) != 2:
             return None
-        return self._occluded.inspect(frame)
+        return inspect_frame(frame, self._occluded)
 
     def process(self, t: float, frame=None, yaw_rate: float = 0.0, *, error: str | None = None,
                 stationary: bool = False, inspection: FrameInspection | None = None,
@@ -428,7 +428,7 @@ class Tracker:
             return z, R, raw_u, raw_v, "unreadable", error or "no frame"
         if self._repeated is not None and np.ndim(frame) == 2:
             sigma = noise_sigma(frame) if inspection is None else inspection.sigma
-            if self._repeated(frame, sigma=sigma):
+            if self._repeated(frame, sigma=sigma, sample=None if inspection is None else inspection.sample):
                 return z, R, raw_u, raw_v, "repeated", "repeated frame"
             occluded = self._occluded(frame, sigma=sigma) if inspection is None else inspection.occlusion
             if occluded:
