@@ -174,9 +174,10 @@ def format_learn(results) -> str:
     """The bench's table, the targets and a verdict.
 
     ``results`` are :func:`run_case`'s, one a drive; drives of one case (the
-    same name, :func:`case_drives`) make one row of their means, the range
-    in brackets where there are several. The share and accuracy targets
-    count drives; the cost target is the mean over every drive.
+    same name, :func:`case_drives`) make one row of their means, and a line
+    under it with the range of the share's error and of u where there are
+    several. The share and accuracy targets count drives; the cost target is
+    the mean over every drive.
     """
     T = TARGETS
     groups: dict = {}

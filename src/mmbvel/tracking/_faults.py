@@ -289,6 +289,9 @@ class OcclusionCheck:
     'a sharp outline across the frame (a lens partly covered?)'
     """
 
+    #: the edges are counted on every ``step``-th row (along x) and column (along y)
+    step = 2
+
     def __init__(self, *, sigmas: float = 8.0, share: float = 1e-3):
         if not sigmas > 0 or not 0 < share < 1:
             raise ValueError(f"sigmas must be positive and share in (0, 1), got {sigmas!r}, {share!r}")
@@ -299,7 +302,7 @@ class OcclusionCheck:
         """The reason the frame cannot be read, or None; ``sigma`` its noise if known."""
         f = np.asarray(frame)
         threshold = self.sigmas * max(noise_sigma(f) if sigma is None else sigma, 0.5 * _lsb(f))
-        return self._verdict(*sharp_edge_counts(f, threshold, step=2), f.size)
+        return self._verdict(*sharp_edge_counts(f, threshold, step=self.step), f.size)
 
     def _verdict(self, nx: int, ny: int, size: int) -> str | None:
         if min(nx, ny) >= self.share * size:
@@ -341,7 +344,7 @@ def inspect_frame(frame, occlusion: OcclusionCheck) -> FrameInspection:
     if kernel is not None and f.dtype == np.uint8 and f.ndim == 2 and min(f.shape) > 2 and f.flags.c_contiguous:
         h, w = f.shape
         sample = np.empty(((h + 1) // 2, (w + 1) // 2), np.uint8)
-        found = kernel.frame_checks(f, h, w, occlusion.sigmas, 2, sample)
+        found = kernel.frame_checks(f, h, w, occlusion.sigmas, occlusion.step, sample)
         if found is not None:
             total, nx, ny = found
             return FrameInspection(_immerkaer(total, h, w), occlusion._verdict(nx, ny, f.size), sample)
