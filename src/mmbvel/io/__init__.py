@@ -1,7 +1,7 @@
 """File formats: reading frames, writing results, drive logs."""
 
 from ._can import CAN_LOG_SUFFIXES, CAN_STATUS, CanBusWriter, CanEncoder, CanLogWriter, dbc_text
-from ._images import FrameReadError, read_frame, write_frame
+from ._images import FrameReadError, read_frame, read_png, write_frame
 from ._logs import (
     LogFormatError,
     TimeSeries,
@@ -61,6 +61,7 @@ __all__ = [
     "read_encoder",
     "read_frame",
     "read_gyro",
+    "read_png",
     "read_reference",
     "read_truth",
     "read_tum",
