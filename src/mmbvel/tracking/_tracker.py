@@ -14,7 +14,7 @@ import numpy as np
 from .. import physics
 from ..units import mps_per_unit
 from ._deadreckon import DeadReckoner, Mount
-from ._faults import FrameInspection, OcclusionCheck, RepeatedFrameCheck, inspect_frame, noise_sigma
+from ._faults import FrameInspection, OcclusionCheck, RepeatedFrameCheck, inspect_frame
 from ._kalman import VelocityFilter
 from ._posecov import PoseCovariance, PoseNoise
 
@@ -427,12 +427,12 @@ class Tracker:
         if frame is None:
             return z, R, raw_u, raw_v, "unreadable", error or "no frame"
         if self._repeated is not None and np.ndim(frame) == 2:
-            sigma = noise_sigma(frame) if inspection is None else inspection.sigma
-            if self._repeated(frame, sigma=sigma, sample=None if inspection is None else inspection.sample):
+            if inspection is None:
+                inspection = self.inspect(frame)
+            if self._repeated(frame, sigma=inspection.sigma, sample=inspection.sample):
                 return z, R, raw_u, raw_v, "repeated", "repeated frame"
-            occluded = self._occluded(frame, sigma=sigma) if inspection is None else inspection.occlusion
-            if occluded:
-                return z, R, raw_u, raw_v, "invalid", occluded
+            if inspection.occlusion:
+                return z, R, raw_u, raw_v, "invalid", inspection.occlusion
         try:
             est = self.estimator.estimate(frame)
         except Exception as exc:  # an estimator bug must not stop the stream
