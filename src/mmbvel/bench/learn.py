@@ -206,8 +206,7 @@ def format_learn(results) -> str:
         ok["share"] += sum(abs(e) <= T["share"] for e in errs)
         ok["u"] += sum(x <= T["u_pct"] for x in u)
     n = len(results)
-    unit = "drives" if several else ""
-    of = f"{n} {unit}".rstrip()
+    of = f"{n} drives" if several else str(n)
     mean_cost = float(np.mean([r["cost_pct"] for r in results])) if n else math.nan
     lines += ["", "locked: the lock test's verdict (- before it is in). u %: mean |u error| of track's filtered output "
               "over the drive's last half; cost: CPU time with the learning against the true stroke given."

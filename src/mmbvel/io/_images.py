@@ -52,6 +52,7 @@ def read_png(path: str) -> np.ndarray:
     each time it does the estimator's thread may wait for it (on a 2-core
     machine, reading a frame's bytes in Python as well cost the estimator's
     loop 6 % of its rate).
+
     A truncated PNG fails to decode (libpng says so on stderr), and
     :func:`read_frame` then names the fault.
     """
