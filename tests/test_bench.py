@@ -10,6 +10,7 @@ from mmbvel.bench.speed import format_speed, make_frames, run_speed, time_interl
 from mmbvel.cli.main import main
 from mmbvel.estimator import METHODS, Estimator
 from mmbvel.estimator._fft import available_backends, make_rfft2
+from mmbvel.tracking import estimator_process_available
 
 
 def test_accuracy_benchmark_small_sample():
@@ -82,7 +83,9 @@ def test_speed_report_checks_the_targets_and_times_independent_frames():
     # track's loop against the bare estimator on the same frames, in the same run
     track = rep["track"]
     assert track["frames"] == 150 and len(track["pair_ratios"]) == 7 and track["bare"] > 0 and track["track"] > 0
-    assert 0 < track["ratio"] == pytest.approx(np.median(track["pair_ratios"])) and track["cpu_ratio"] > 0
+    assert 0 < track["ratio"] == pytest.approx(np.median(track["pair_ratios"])) and track["main_ms"] > 0
+    assert len(track["one_process_ratios"]) == 7 and track["one_process_ratio"] > 0
+    assert track["parallel"] == estimator_process_available() and (track["start_s"] is not None) == track["parallel"]
     assert checks[9][1] == (track["ratio"] >= 0.85) and "of the bare estimator's rate" in format_speed(rep)
     # track's loop with a ROS 2 bag and a CAN log beside it, against the bare loop, in the same run
     outs = rep["outputs"]

@@ -224,45 +224,56 @@ def _track_costs(frames, *, n: int = 150, blocks: int = 7) -> dict:
     with its defaults: the default method, the stream's frame interval,
     the cam's turn share learnt from the frames) calling ``estimate`` on
     each of the folder's frames, decoded beforehand and held in memory, in
-    order. Track's loop is :func:`_track_loop`: the folder decoded ahead in
-    a thread, the fault checks, the exposure correction, the filter, a
-    100 Hz gyro log, velocity.csv and trajectory.tum. Both start fresh for
-    each block, in interleaved pairs of blocks; the ratio (track over bare)
-    is the median of the pairs'. ``cpu_ratio`` compares the CPU time of the
-    main thread alone (the bare estimator's over track's, median of the
-    pairs'): the ratio track's loop reaches when a core of its own decodes.
+    order. Track's loop is :func:`_track_loop`: the estimator in a process
+    of its own where the machine has two cores
+    (:class:`~mmbvel.tracking.EstimatorProcess`, as track runs it) and the
+    folder decoded in the main thread, the fault checks, the exposure
+    correction, the filter, a 100 Hz gyro log, velocity.csv and
+    trajectory.tum; and the same loop all in one process
+    (``one_process``: the estimator in the main thread, the folder decoded
+    ahead in a thread, as track runs it on one core). All start fresh for
+    each block, in interleaved triples of blocks; each ratio (over bare) is
+    the median of the triples'. ``start_s`` is the median time the
+    estimator's process took to start (once a run, left out of the loop's
+    time, as the files' opening); ``main_ms`` the main thread's CPU time a
+    frame of track's loop.
     """
     import tempfile
     from pathlib import Path
 
     from ..io import read_frame
 
-    rates = {"bare": [], "track": []}
-    cpu = {"bare": [], "track": []}
+    rates = {"bare": [], "track": [], "one process": []}
+    cpu, starts = [], []
     with tempfile.TemporaryDirectory(prefix="mmbvel-speed-") as tmp:
         folder = _png_folder(Path(tmp) / "frames", frames, n)
         decoded = [read_frame(p) for p in sorted(folder.iterdir())]
-        for b in range(2 * blocks):
-            if b % 2 == 0:
+        for b in range(3 * blocks):
+            if b % 3 == 0:
                 estimator = _track_estimator()
-                t0, c0 = time.perf_counter(), time.thread_time()
+                t0 = time.perf_counter()
                 for frame in decoded:
                     estimator.estimate(frame)
-                cpu["bare"].append(time.thread_time() - c0)
                 rates["bare"].append(n / (time.perf_counter() - t0))
+            elif b % 3 == 1:
+                rates["track"].append(n / _track_loop(folder, Path(tmp) / f"out{b}", cpu=cpu, starts=starts))
             else:
-                rates["track"].append(n / _track_loop(folder, Path(tmp) / f"out{b}", cpu=cpu["track"]))
+                rates["one process"].append(n / _track_loop(folder, Path(tmp) / f"out{b}", parallel=False))
     out = _pair_rates(rates, "track", n)
-    out["cpu_ratio"] = float(np.median(np.divide(cpu["bare"], cpu["track"])))
+    out["one_process_ratios"] = [float(r) for r in np.divide(rates["one process"], rates["bare"])]
+    out["one_process_ratio"] = float(np.median(out["one_process_ratios"]))
+    out["parallel"] = bool(starts)
+    out["start_s"] = float(np.median(starts)) if starts else None
+    out["main_ms"] = 1e3 * float(np.median(cpu)) / n
     return out
 
 
 def _output_costs(frames, *, n: int = 150, blocks: int = 7) -> dict | None:
     """``mmbvel track``'s loop on a folder of PNG frames, bare and with a ROS 2 bag and a CAN log written beside it.
 
-    The loop is track's: the folder decoded ahead in a thread, the Tracker
-    (filter on), velocity.csv and trajectory.tum, in interleaved pairs of
-    blocks, the ratio the median of the pairs'; the writers' opening and
+    The loop is track's (:func:`_track_loop`: the estimator in a process of
+    its own where the machine has two cores), the Tracker (filter on),
+    velocity.csv and trajectory.tum, in interleaved pairs of blocks, the ratio the median of the pairs'; the writers' opening and
     closing (a fixed cost a run) are left out.
     None when rosbags or the CAN libraries are not installed.
     """
@@ -346,25 +357,39 @@ def _track_estimator() -> Estimator:
     return Estimator(25.0, DEFAULT_METHOD, speed_unit="km/h", frame_interval=1.0 / 30.0, learn_stroke=True)
 
 
-def _track_loop(folder, out, *, extra=(), live=None, cpu=None) -> float:
+def _track_loop(folder, out, *, extra=(), live=None, cpu=None, starts=None, parallel: bool = True) -> float:
     """The seconds of ``mmbvel track``'s loop over ``folder``, with the ``extra`` writers and the live view's
-    ``live`` state fed as track feeds them; the main thread's CPU seconds appended to the list ``cpu``, if given.
+    ``live`` state fed as track feeds them; the main thread's CPU seconds appended to the list ``cpu``, and the
+    estimator's process's start to ``starts``, if given.
 
     The loop is the command's (:func:`mmbvel.tracking.run_track`) with its
-    defaults and a sensor file's exposure: :func:`_track_estimator`, the
-    fault checks, the exposure correction (:func:`make_frames`' exposure),
-    the filter, a 100 Hz gyro log (yaw rate 0) on the frames' clock, the
-    folder decoded ahead in a thread (which also makes the checks of each
-    frame that need no other), velocity.csv and trajectory.tum into
-    ``out``. Opening and closing the files (a bag's cost about 0.1 s, once
-    a run) are left out.
+    defaults and a sensor file's exposure: :func:`_track_estimator`, in a
+    process of its own (:class:`~mmbvel.tracking.EstimatorProcess`) where
+    the machine has two cores and ``parallel``, the folder then decoded in
+    the main thread (else ahead in a thread, which also makes the checks of
+    each frame that need no other), the fault checks, the exposure
+    correction (:func:`make_frames`' exposure), the filter, a 100 Hz gyro
+    log (yaw rate 0) on the frames' clock, velocity.csv and trajectory.tum
+    into ``out``. Opening and
+    closing the files (a bag's cost about 0.1 s, once a run) and starting
+    the estimator's process (about 0.4 s, its set-up for the frames' size
+    built meanwhile, as the bare estimator's is by the blocks before) are
+    left out.
     """
-    from ..io import Prefetcher, TrackLogWriter, open_source
-    from ..tracking import GyroInterpolator, Tracker, inspect_ahead, run_track
+    from ..io import Prefetcher, TrackLogWriter, open_source, read_frame
+    from ..tracking import (EstimatorProcess, GyroInterpolator, Tracker, estimator_process_available,
+                            inspect_ahead, run_track)
 
     source = open_source(folder, 30.0)
     logs = TrackLogWriter(out / "velocity.csv", out / "trajectory.tum")
-    tracker = Tracker(_track_estimator(), exposure=_frames_sensor().exposure)
+    estimator = _track_estimator()
+    if parallel and estimator_process_available():
+        first = min(folder.iterdir())
+        estimator = EstimatorProcess(estimator, shape=read_frame(first).shape[:2])  # its set-up built as it starts
+        started = estimator.wait_ready()
+        if starts is not None:
+            starts.append(started)
+    tracker = Tracker(estimator, exposure=_frames_sensor().exposure)
     t_gyro = np.arange(0.0, source.total / source.fps + 1.0, 0.01)
     gyro = GyroInterpolator(t_gyro, np.zeros_like(t_gyro))
     outputs = [logs] + [(lambda step, w=w: w.write(step.row.t, step.row, mps=1 / 3.6)) for w in extra]
@@ -374,13 +399,21 @@ def _track_loop(folder, out, *, extra=(), live=None, cpu=None) -> float:
             live.add(row, step.frame, tracker.estimator.previous if row.raw_u is not None else None)
 
         outputs.append(view)
-    t0, c0 = time.perf_counter(), time.thread_time()
-    with Prefetcher(source, maxsize=8, prepare=inspect_ahead(tracker)) as items:
-        for _ in run_track(tracker, items, outputs, gyro=gyro):
-            pass
-    elapsed = time.perf_counter() - t0
-    if cpu is not None:
-        cpu.append(time.thread_time() - c0)
+    try:
+        t0, c0 = time.perf_counter(), time.thread_time()
+        if isinstance(estimator, EstimatorProcess):  # the main thread decodes, as track's does then
+            for _ in run_track(tracker, source, outputs, gyro=gyro):
+                pass
+        else:
+            with Prefetcher(source, maxsize=8, prepare=inspect_ahead(tracker)) as items:
+                for _ in run_track(tracker, items, outputs, gyro=gyro):
+                    pass
+        elapsed = time.perf_counter() - t0
+        if cpu is not None:
+            cpu.append(time.thread_time() - c0)
+    finally:
+        if isinstance(estimator, EstimatorProcess):
+            estimator.close()
     for w in [logs, *extra]:
         w.close()
     return elapsed
@@ -597,11 +630,13 @@ def format_speed(rep: dict) -> str:
     lines.append("")
     track = rep.get("track")
     if track:
-        lines.append(f"track's loop on {track['frames']} PNG frames: {track['track']:.0f} frames/s, the bare "
-                     f"estimator on them decoded {track['bare']:.0f} (medians; track's loop at "
-                     f"{100 * track['ratio']:.0f} % of the bare estimator's rate, the median of interleaved pairs' "
-                     f"ratios); by CPU time a frame of the main thread alone, {100 * track['cpu_ratio']:.0f} % "
-                     "(the ratio with a core of its own for the decoding)")
+        how = (f"the estimator in a process of its own, started in {track['start_s']:.2f} s"
+               if track.get("parallel") else "one core: the estimator in the main thread")
+        lines.append(f"track's loop on {track['frames']} PNG frames ({how}): {track['track']:.0f} frames/s, the "
+                     f"bare estimator on them decoded {track['bare']:.0f} (medians; track's loop at "
+                     f"{100 * track['ratio']:.0f} % of the bare estimator's rate, the median of interleaved "
+                     f"triples' ratios; all in one process {100 * track['one_process_ratio']:.0f} %); the main "
+                     f"thread's CPU {track['main_ms']:.2f} ms a frame")
     outs = rep.get("outputs")
     if outs:
         lines.append(f"track's loop on {outs['frames']} PNG frames: {outs['bare']:.0f} frames/s bare, "

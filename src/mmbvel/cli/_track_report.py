@@ -121,8 +121,8 @@ def stroke_lines(tracker, *, live: bool = False) -> list:
     return lines
 
 
-def summary(stats: Stats, tracker, args, gyro, elapsed: float, prefetch: bool, paths) -> str:
-    """Print the closing summary; returns its text."""
+def summary(stats: Stats, tracker, args, gyro, elapsed: float, how: str, paths) -> str:
+    """Print the closing summary (``how``: how the frames were processed); returns its text."""
     unit = args.speed_unit
     mps = SPEED_UNITS[unit]
     n = stats.frames
@@ -151,7 +151,7 @@ def summary(stats: Stats, tracker, args, gyro, elapsed: float, prefetch: bool, p
     lines.append(f"  final pose x = {x:.3f} m, y = {y:.3f} m, heading = {math.degrees(heading):.2f} deg")
     lines += ["  " + line for line in stroke_lines(tracker)]
     fps = n / elapsed if elapsed > 0 else math.inf
-    lines.append(f"  processing {fps:.1f} frames/s ({'decoding ahead in a thread' if prefetch else 'no prefetch'})")
+    lines.append(f"  processing {fps:.1f} frames/s ({how})")
     lines.append(f"  wrote {paths[0]} and {paths[1]}")
     text = "\n".join(lines)
     print(text, flush=True)

@@ -129,6 +129,11 @@ def add_parser(sub):
     return p
 
 
+#: The shortest input --estimator-process auto estimates in a process of its own: starting it (about 0.3 s)
+#: costs what it saves on about a thousand frames.
+ESTIMATOR_PROCESS_MIN_FRAMES = 1000
+
+
 def add_tracking_options(p, *, gyro: bool = True, prefetch: bool = True) -> None:
     """Add the sensor, gyro, topic, estimator and filter options of ``mmbvel track`` to the parser ``p``.
 
@@ -142,7 +147,9 @@ def add_tracking_options(p, *, gyro: bool = True, prefetch: bool = True) -> None
         Also ``--gyro`` (exclusive with ``--imu-topic``); without it only
         ``--imu-topic`` (a batch takes each recording's own gyro.csv).
     prefetch : bool
-        Also ``--no-prefetch`` (a batch always decodes in the task's thread).
+        Also ``--no-prefetch`` and ``--estimator-process`` (a batch's task
+        decodes and estimates in its own thread: the cluster's workers are
+        the parallelism).
     """
     from ..estimator import DEFAULT_METHOD, METHODS
 
@@ -175,7 +182,13 @@ def add_tracking_options(p, *, gyro: bool = True, prefetch: bool = True) -> None
     p.add_argument("--reset-after", type=positive_float("--reset-after"), default=1.0, metavar="S",
                    help="restart the filter after this many seconds without an accepted frame (default 1)")
     if prefetch:
-        p.add_argument("--no-prefetch", action="store_true", help="decode frames in the main thread (for comparison)")
+        p.add_argument("--no-prefetch", action="store_true",
+                       help="decode and estimate the frames in one thread, one process (for comparison)")
+        p.add_argument("--estimator-process", choices=("auto", "on", "off"), default="auto",
+                       help="estimate in a process of its own while the main thread decodes, tracks and writes: "
+                            "'auto' (default) with two cores or more and an input of at least "
+                            f"{ESTIMATOR_PROCESS_MIN_FRAMES} frames (or of unknown length; starting it takes about "
+                            "0.3 s); 'off' decodes ahead in a thread instead")
 
 
 class _Stop:
@@ -225,12 +238,21 @@ def run(args) -> int:
 
 def _run(args, live) -> int:
     """The command, with the live view's state ``live`` (None without --serve) fed a row a frame."""
-    from ..tracking import PoseCovariance, run_track
 
     recording = recording_input(args)
     apply_sensor(args, fps_default=None)
     vel_path, tum_path = _output_paths(args)
     source, tracker = _tracker(args)
+    try:
+        return _track(args, live, recording, vel_path, tum_path, source, tracker)
+    finally:
+        _close_estimator(tracker)  # (done before the summary on a run that got so far)
+
+
+def _track(args, live, recording, vel_path, tum_path, source, tracker) -> int:
+    """:func:`_run` from the source and the tracker on: the gyro, the outputs, the loop and the summary."""
+    from ..tracking import EstimatorProcess, EstimatorProcessError, PoseCovariance, run_track
+
     try:
         gyro, gyro_bias, cleaning = (_imu_gyro(args, source) if args.imu_topic
                                      else _gyro(args, start=getattr(source, "t0", 0.0)))
@@ -257,7 +279,10 @@ def _run(args, live) -> int:
     stats = Stats()
     status = 0
     interrupted = False
-    frames = source if args.no_prefetch else _prefetcher(source, tracker)
+    # a second core estimates (the estimator's process): the main thread then decodes, else a thread does
+    remote = isinstance(tracker.estimator, EstimatorProcess)
+    prefetch = not (args.no_prefetch or remote)
+    frames = _prefetcher(source, tracker) if prefetch else source
     bar = progress(frames, desc="track", total=source.total)
     say.bar = bar
     outputs = _outputs(logs, live, bag, (can_log, can_bus), tracker, mps=mps, t_first=t_first)
@@ -272,12 +297,17 @@ def _run(args, live) -> int:
                     break
     except KeyboardInterrupt:
         interrupted = True
+    except EstimatorProcessError as exc:  # (a crash of the child, not a user's mistake: the rows so far are kept)
+        say.warn(f"{exc}; tracking stopped, the rows written so far are kept (--estimator-process off estimates in this "
+                 "process)")
+        status = 1
     finally:
         elapsed = time.perf_counter() - t_wall
         if hasattr(bar, "close"):
             bar.close()
-        if not args.no_prefetch:
+        if prefetch:
             frames.close()
+        _close_estimator(tracker)
         source.close()
         logs.close()
         _stopped_note(say, source)
@@ -425,12 +455,42 @@ def _tracker(args):
                                      gate=args.gate or CHI2_2DOF_999, reset_after=args.reset_after,
                                      model=args.filter_model, accel_time=args.accel_time,
                                      lateral_accel_sigma=args.lateral_accel_sigma)
-        tracker = Tracker(estimator, mount=mount, velocity_filter=vfilter, reset_after=args.reset_after,
-                          exposure=args.exposure)
+        tracker = Tracker(_estimator_process(args, estimator, source.total), mount=mount, velocity_filter=vfilter,
+                          reset_after=args.reset_after, exposure=args.exposure)
     except ValueError as exc:
         source.close()
         raise UsageError(str(exc)) from None
     return source, tracker
+
+
+def _estimator_process(args, estimator, total):
+    """The estimator in a process of its own (an EstimatorProcess, starting while the run sets up) as
+    --estimator-process says for an input of ``total`` frames (None: not known); else the estimator itself, also
+    where the process cannot start (a warning says why)."""
+    from ..tracking import EstimatorProcess, EstimatorProcessError, estimator_process_available
+
+    mode = getattr(args, "estimator_process", "off")
+    if args.no_prefetch or mode == "off":
+        return estimator
+    if not estimator_process_available():
+        if mode == "on":
+            print("mmbvel track: warning: --estimator-process on: this process may run on one core only (or has no "
+                  "Unix sockets); estimating in it", file=sys.stderr)
+        return estimator
+    if mode == "auto" and total is not None and total < ESTIMATOR_PROCESS_MIN_FRAMES:
+        return estimator  # a short input: the process's start would cost more than it saves
+    try:
+        return EstimatorProcess(estimator)
+    except EstimatorProcessError as exc:
+        print(f"mmbvel track: warning: {exc}; estimating in this process", file=sys.stderr)
+        return estimator
+
+
+def _close_estimator(tracker) -> None:
+    """End the estimator's process, if it has one, taking the stream's final state (idempotent)."""
+    close = getattr(tracker.estimator, "close", None)
+    if close is not None:
+        close()
 
 
 def _writers(args, source, vel_path, tum_path):
@@ -569,7 +629,12 @@ def _finish(args, say, stats, tracker, gyro, elapsed, interrupted, status, paths
         status = max(status, _save_stroke(args, learnt, say))
     if interrupted:
         print("mmbvel track: interrupted; the rows written so far are kept", file=sys.stderr)
-    text = summary(stats, tracker, args, gyro, elapsed, not args.no_prefetch, paths)
+    how = "no prefetch"
+    if hasattr(tracker.estimator, "submit"):
+        how = "estimating in a process of its own, decoding in the main thread"
+    elif not args.no_prefetch:
+        how = "decoding ahead in a thread"
+    text = summary(stats, tracker, args, gyro, elapsed, how, paths)
     if say.live is not None:
         say.live.finish(text)
     if stats.frames == 0 and not interrupted:

@@ -181,6 +181,10 @@ class Estimator:
         config: EstimatorConfig | None = None,
         learn_stroke: bool = False,
     ):
+        settings = dict(vc=vc, method=method, speed_unit=speed_unit, frame_interval=frame_interval,
+                        max_accel=max_accel, max_decel=max_decel, max_lateral_accel=max_lateral_accel,
+                        rho_min=rho_min, rho_max=rho_max, fft_backend=fft_backend, highpass=highpass,
+                        stroke=stroke, turn_share=turn_share, config=config, learn_stroke=learn_stroke)
         vc = _check_vc(vc)
         spec = get_method(method)
         mps = mps_per_unit(speed_unit)
@@ -232,6 +236,31 @@ class Estimator:
         drifts = spec.model_fit and stroke_model.unlocked and stroke_model.turn_share is not None
         self._phase = PhaseDrift(config.phase) if drifts else None
         self._frame = 0  # frames seen (the cam turns on between them, valid or not)
+        settings["config"] = config
+        self._settings = settings
+
+    @property
+    def settings(self) -> dict:
+        """The keyword arguments this estimator was built with: ``Estimator(**est.settings)`` is a fresh one like it.
+
+        ``config`` is the configuration in force when it was built (the
+        default then, when none was given). What the stream has learnt since
+        (the previous estimate, a learnt turn share, a changed vc) is not in
+        them.
+
+        Examples
+        --------
+        >>> est = Estimator(25.0, speed_unit="m/s", stroke=0.1)
+        >>> twin = Estimator(**est.settings)
+        >>> twin.speed_unit, twin.stroke
+        ('m/s', 0.1)
+        """
+        return dict(self._settings)
+
+    @property
+    def fresh(self) -> bool:
+        """Whether the estimator is as it was built: no frame estimated, vc unchanged."""
+        return self._frame == 0 and self.vc == self._settings["vc"] and self.stream.previous is None
 
     # ---------------------------------------------------------------- state
     @property

@@ -49,8 +49,9 @@ from ._gyro import GyroGap, GyroInterpolator, find_gyro_gaps
 from ._kalman import (CHI2_2DOF_999, FILTER_MODELS, FilterStep, VelocityFilter, kf_predict, kf_update,
                       singer_transition, velocity_update)
 from ._posecov import PoseCovariance, PoseNoise
+from ._remote import EstimatorProcess, EstimatorProcessError, estimator_process_available
 from ._stream import TrackedFrame, inspect_ahead, run_track, track_frames
-from ._tracker import ExposureCorrector, Tracker, TrackRow
+from ._tracker import Estimated, ExposureCorrector, Tracker, TrackRow
 
 __all__ = [
     "CHI2_2DOF_999",
@@ -68,6 +69,9 @@ __all__ = [
     "noise_sigma",
     "sharp_edge_counts",
     "DeadReckoner",
+    "Estimated",
+    "EstimatorProcess",
+    "EstimatorProcessError",
     "ExposureCorrector",
     "FilterStep",
     "GyroGap",
@@ -89,6 +93,7 @@ __all__ = [
     "cg_velocity",
     "cumulative_trapezoid",
     "dead_reckon",
+    "estimator_process_available",
     "find_gyro_gaps",
     "heading_from_gyro",
     "inspect_ahead",

@@ -11,15 +11,18 @@ gives (callables; the files are theirs). Pure of files.
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
 from ..kinematics import unbiased_yaw_rate
 from ._faults import FrameInspection, TimestampCheck, TimingFault, bridged_yaw_rate_sigma
 from ._gyro import GyroGap, GyroInterpolator
-from ._tracker import Tracker, TrackRow
+from ._remote import EstimatorProcess, EstimatorProcessError
+from ._tracker import Estimated, Tracker, TrackRow
 
 __all__ = ["TrackedFrame", "inspect_ahead", "run_track", "track_frames"]
 
@@ -79,7 +82,11 @@ def track_frames(tracker: Tracker, frames: Iterable, *, gyro=None,
     ----------
     tracker : Tracker
         The tracker, fresh for the stream (its filter and dead reckoning
-        carry state from frame to frame).
+        carry state from frame to frame). With an
+        :class:`EstimatorProcess` for its estimator, the frames are
+        estimated up to its ``depth`` ahead in the child process while this
+        one tracks them: the same rows, each yielded once its frame's
+        estimate is back.
     frames : iterable
         ``(t, frame, error)`` tuples in time order, or ``(index, t, frame,
         error)`` as :func:`mmbvel.io.open_source` yields them: t in
@@ -132,7 +139,32 @@ def track_frames(tracker: Tracker, frames: Iterable, *, gyro=None,
 
 
 def _track(tracker, frames, rate_at, stationary_start):
-    t_first = None
+    """The frames through the tracker; with an :class:`EstimatorProcess`, a few estimated ahead (:func:`_pipelined`)."""
+    steps = _steps(tracker, frames, rate_at, stationary_start)
+    if isinstance(tracker.estimator, EstimatorProcess):
+        yield from _pipelined(tracker, steps)
+        return
+    for step in steps:
+        yield _processed(tracker, step)
+
+
+class _Step(NamedTuple):
+    """A frame on its way through :func:`_track`: what :meth:`Tracker.process` is given, and the row's extras."""
+
+    index: int
+    t: float
+    frame: object
+    error: str | None
+    inspection: FrameInspection | None
+    rate: float
+    gap: GyroGap | None
+    timing: TimingFault | None
+    stationary: bool
+
+
+def _steps(tracker, frames, rate_at, stationary_start):
+    """Each source item as a :class:`_Step`: its time held where a stamp repeats, its yaw rate, its stationarity."""
+    t_first = t_last = None
     timing = TimestampCheck(getattr(tracker.estimator, "frame_interval", 1.0 / 30.0))
     for k, item in enumerate(frames):
         inspection = None
@@ -143,13 +175,69 @@ def _track(tracker, frames, rate_at, stationary_start):
         if t_first is None:
             t_first = float(t)  # 0 on a folder's clock; a bag's first image stamp
         fault = timing(t)
-        if fault is not None and fault.kind == "repeated" and tracker.dead_reckoner.t is not None:
-            t = max(float(t), tracker.dead_reckoner.t)  # an earlier stamp is held at the last one: time never runs back
+        if fault is not None and fault.kind == "repeated" and t_last is not None:
+            t = max(float(t), t_last)  # an earlier stamp is held at the last one: time never runs back
+        t = float(t)
+        t_last = t
         rate, gap = rate_at(t)
-        row = tracker.process(t, frame, rate, error=error, inspection=inspection,
-                              stationary=0 < stationary_start and t - t_first <= stationary_start,
-                              yaw_rate_sigma=None if gap is None else bridged_yaw_rate_sigma(gap, t))
-        yield TrackedFrame(index, row, frame is not None, gap, fault, frame)
+        yield _Step(index, t, frame, error, inspection, rate, gap, fault,
+                    0 < stationary_start and t - t_first <= stationary_start)
+
+
+def _processed(tracker, step: _Step, estimated: Estimated | None = None) -> TrackedFrame:
+    """:meth:`Tracker.process` of a step, as a :class:`TrackedFrame`."""
+    t, gap = step.t, step.gap
+    row = tracker.process(t, step.frame, step.rate, error=step.error, inspection=step.inspection,
+                          stationary=step.stationary, estimated=estimated,
+                          yaw_rate_sigma=None if gap is None else bridged_yaw_rate_sigma(gap, t))
+    return TrackedFrame(step.index, row, step.frame is not None, gap, step.timing, step.frame)
+
+
+def _pipelined(tracker, steps):
+    """The steps with the tracker's :class:`EstimatorProcess` estimating up to its ``depth`` frames ahead.
+
+    Each frame is checked (:meth:`Tracker.check`) and handed to the estimator
+    in stream order, reset before it where :meth:`Tracker.reset_due` will
+    say so; where that depends on the rows of frames still in flight
+    (:meth:`Tracker.reset_certainly_not_due`: over ``reset_after`` s without
+    a valid row), they are processed first. So the estimator sees what it
+    would in one process, and the rows are the same.
+    """
+    remote = tracker.estimator
+    pending = deque()  # (step, checked, submitted, reset before it)
+    try:
+        for step in steps:
+            if pending and not tracker.reset_certainly_not_due(step.t, [(p[0].t, p[3]) for p in pending]):
+                while pending:
+                    yield _collected(tracker, remote, pending.popleft())
+            reset = not pending and tracker.reset_due(step.t)
+            if reset:
+                remote.reset()
+            checked = None if step.frame is None else tracker.check(step.frame, step.inspection)
+            submitted = step.frame is not None and checked is None
+            if submitted:
+                while remote.in_flight >= remote.depth:
+                    yield _collected(tracker, remote, pending.popleft())
+                remote.submit(step.frame)
+            pending.append((step, checked, submitted, reset))
+            while pending and not pending[0][2]:  # a frame not estimated waits for nothing
+                yield _collected(tracker, remote, pending.popleft())
+        while pending:
+            yield _collected(tracker, remote, pending.popleft())
+    finally:  # a caller that stops early: what the child estimated ahead is dropped, its state kept
+        try:
+            while remote.in_flight and not remote.closed:
+                remote.collect()
+        except EstimatorProcessError:
+            pass
+
+
+def _collected(tracker, remote, item) -> TrackedFrame:
+    step, checked, submitted, _ = item
+    if submitted:
+        result, failure = remote.collect()
+        return _processed(tracker, step, Estimated(None, result, failure))
+    return _processed(tracker, step, Estimated(checked))
 
 
 def run_track(tracker: Tracker, frames: Iterable, outputs=(), *, gyro=None,

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -18,7 +19,7 @@ from ._faults import FrameInspection, OcclusionCheck, RepeatedFrameCheck, inspec
 from ._kalman import VelocityFilter
 from ._posecov import PoseCovariance, PoseNoise
 
-__all__ = ["ExposureCorrector", "TrackRow", "Tracker"]
+__all__ = ["Estimated", "ExposureCorrector", "TrackRow", "Tracker"]
 
 _ACCEL_WINDOW = 0.3  # s of the frames' own (u, v) that give du/dt and dv/dt for the speed-change correction
 _ACCEL_MIN_FRAMES = 4
@@ -97,6 +98,25 @@ class TrackRow:
     sigma_y: float | None = None
     cov_xy: float | None = None
     sigma_heading: float | None = None
+
+
+class Estimated(NamedTuple):
+    """A frame checked and estimated ahead of :meth:`Tracker.process`, by a caller that runs its estimator elsewhere.
+
+    Attributes
+    ----------
+    checked : tuple of str or None
+        :meth:`Tracker.check`'s verdict, ``(status, reason)`` of a frame
+        that is not estimated; None for a frame that was.
+    result : EstimateResult or None
+        The estimator's result (None when not estimated, or it failed).
+    failure : str or None
+        ``"Type: message"`` of the exception the estimator raised.
+    """
+
+    checked: tuple[str, str] | None = None
+    result: object = None
+    failure: str | None = None
 
 
 class ExposureCorrector:
@@ -303,9 +323,55 @@ class Tracker:
             return None
         return inspect_frame(frame, self._occluded)
 
+    def check(self, frame, inspection: FrameInspection | None = None) -> tuple[str, str] | None:
+        """The checks of a frame before it is estimated, in stream order: ``(status, reason)`` of one that is not.
+
+        A frame the same as the one before (``"repeated"``) or a lens partly
+        covered (``"invalid"``); None for a frame to estimate (and for every
+        frame without fault checks). It remembers the frame for the next
+        call's repeat check: :meth:`process` calls it, unless given the
+        frame :class:`Estimated` by a caller that called it.
+        """
+        if self._repeated is None or np.ndim(frame) != 2:
+            return None
+        if inspection is None:
+            inspection = self.inspect(frame)
+        if self._repeated(frame, sigma=inspection.sigma, sample=inspection.sample):
+            return "repeated", "repeated frame"
+        if inspection.occlusion:
+            return "invalid", inspection.occlusion
+        return None
+
+    def reset_due(self, t: float) -> bool:
+        """Whether :meth:`process` at time t resets the estimator first: no valid row for over ``reset_after`` s."""
+        return (self._last_valid_t is not None and not self._estimator_stale
+                and float(t) - self._last_valid_t > self.reset_after)
+
+    def reset_certainly_not_due(self, t: float, pending) -> bool:
+        """Whether :meth:`reset_due` at t will be False whatever the rows of the frames still ``pending`` turn out.
+
+        For a caller that estimates frames ahead of :meth:`process`.
+
+        Parameters
+        ----------
+        t : float
+            The next frame's time, s.
+        pending : sequence of (float, bool)
+            The time of each frame handed out but not yet processed, in
+            order, and whether its estimator was reset before it.
+        """
+        t = float(t)
+        if not pending:
+            return not self.reset_due(t)
+        if t - pending[0][0] > self.reset_after:  # a valid row among them may still leave t too far
+            return False
+        # with none of them valid, the state stays this one (or stale, after a reset among them)
+        return (self._last_valid_t is None or self._estimator_stale or t - self._last_valid_t <= self.reset_after
+                or any(reset for _, reset in pending))
+
     def process(self, t: float, frame=None, yaw_rate: float = 0.0, *, error: str | None = None,
                 stationary: bool = False, inspection: FrameInspection | None = None,
-                yaw_rate_sigma: float | None = None) -> TrackRow:
+                yaw_rate_sigma: float | None = None, estimated: Estimated | None = None) -> TrackRow:
         """Track one frame.
 
         Parameters
@@ -329,6 +395,12 @@ class Tracker:
         yaw_rate_sigma : float, optional
             The yaw rate's uncertainty (rad/s) where a gyro gap was bridged,
             for the pose's covariance.
+        estimated : Estimated, optional
+            The frame checked (:meth:`check`) and estimated ahead by a caller
+            that runs the estimator elsewhere (:func:`track_frames` with an
+            :class:`EstimatorProcess`). The caller also reset the estimator
+            before it where :meth:`reset_due` said; this call then only
+            notes the reset.
 
         Returns
         -------
@@ -336,12 +408,12 @@ class Tracker:
         """
         t = float(t)
         yaw_rate = float(yaw_rate)
-        if (self._last_valid_t is not None and not self._estimator_stale
-                and t - self._last_valid_t > self.reset_after):
-            self.estimator.reset()
+        if self.reset_due(t):
+            if estimated is None:
+                self.estimator.reset()
             self._estimator_stale = True
 
-        z, R, raw_u, raw_v, status, reason = self._measure(t, frame, yaw_rate, error, inspection)
+        z, R, raw_u, raw_v, status, reason = self._measure(t, frame, yaw_rate, error, inspection, estimated)
         if stationary:
             z = np.zeros(2)
             R = np.eye(2) * self._sigma_floor**2
@@ -391,7 +463,7 @@ class Tracker:
         sx, sy, sh = pc.sigmas
         return sx, sy, pc.cov_xy, sh
 
-    def _measure(self, t: float, frame, yaw_rate: float, error: str | None, inspection=None):
+    def _measure(self, t: float, frame, yaw_rate: float, error: str | None, inspection=None, estimated=None):
         """Estimate the frame and turn it into a body-frame measurement.
 
         Parameters
@@ -406,6 +478,8 @@ class Tracker:
             Why the frame is None.
         inspection : FrameInspection or None
             The frame's :meth:`inspect`, if made ahead.
+        estimated : Estimated or None
+            The frame checked and estimated ahead.
 
         Returns
         -------
@@ -426,17 +500,19 @@ class Tracker:
         self._quality = None
         if frame is None:
             return z, R, raw_u, raw_v, "unreadable", error or "no frame"
-        if self._repeated is not None and np.ndim(frame) == 2:
-            if inspection is None:
-                inspection = self.inspect(frame)
-            if self._repeated(frame, sigma=inspection.sigma, sample=inspection.sample):
-                return z, R, raw_u, raw_v, "repeated", "repeated frame"
-            if inspection.occlusion:
-                return z, R, raw_u, raw_v, "invalid", inspection.occlusion
-        try:
-            est = self.estimator.estimate(frame)
-        except Exception as exc:  # an estimator bug must not stop the stream
-            return z, R, raw_u, raw_v, "invalid", f"internal error: {type(exc).__name__}: {exc}"
+        if estimated is None:
+            checked, est, failure = self.check(frame, inspection), None, None
+            if checked is None:
+                try:
+                    est = self.estimator.estimate(frame)
+                except Exception as exc:  # an estimator bug must not stop the stream
+                    failure = f"{type(exc).__name__}: {exc}"
+        else:
+            checked, est, failure = estimated
+        if checked is not None:
+            return z, R, raw_u, raw_v, checked[0], checked[1]
+        if failure is not None:
+            return z, R, raw_u, raw_v, "invalid", f"internal error: {failure}"
         if not est.valid:
             return z, R, raw_u, raw_v, "invalid", est.error or "no estimate"
         self._quality = float(est.quality)
