@@ -94,7 +94,9 @@ class EstimatorProcess:
         (default True, where this thread may run on two or more; undone by
         :meth:`close`). Left to the scheduler, each wake-up of one by the
         other may move it onto the other's core: on two cores, track's loop
-        measured 72 % of the bare estimator's rate unpinned, 87 % pinned.
+        (the main thread decoding) measured 72 % of the bare estimator's
+        rate unpinned, 84-87 % pinned. Close the process (or use it as a
+        context manager) to give this thread its CPUs back.
 
     Raises
     ------
