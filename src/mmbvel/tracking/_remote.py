@@ -19,10 +19,8 @@ The child is started with the running interpreter (``python -c``, the
 package's folder on its path), not by :mod:`multiprocessing`, so a script
 without an ``if __name__ == "__main__"`` guard does not run again in it;
 it ignores Ctrl-C (the parent stops it) and ends when the parent's end of
-its socket closes, a parent killed too. Between frames it polls its socket
-for 2 ms before it sleeps on it, and it sends its results in batches while
-frames are waiting: each wake-up of a sleeping process costs the other a
-cross-core interrupt.
+its socket closes, a parent killed too. It sends its results in batches
+while frames are waiting (each message may wake the other process).
 """
 
 from __future__ import annotations
@@ -44,7 +42,6 @@ import numpy as np
 
 __all__ = ["EstimatorProcess", "EstimatorProcessError", "estimator_process_available"]
 
-_SPIN = 0.002  # s the child polls for the next frame before it sleeps on its socket (see _serve)
 _STATE_EVERY = 15  # frames between the child's reports of what the stream has learnt (the live view's status)
 _START_TIMEOUT = 120.0  # s the child may take to import and build its estimator (a cold disk, a busy machine)
 
@@ -94,9 +91,10 @@ class EstimatorProcess:
         (default True, where this thread may run on two or more; undone by
         :meth:`close`). Left to the scheduler, each wake-up of one by the
         other may move it onto the other's core: on two cores, track's loop
-        (the main thread decoding) measured 72 % of the bare estimator's
-        rate unpinned, 84-87 % pinned. Close the process (or use it as a
-        context manager) to give this thread its CPUs back.
+        (the main thread decoding) measured 64 % of the bare estimator's
+        rate unpinned, 84 % pinned (medians of 30 interleaved pairs). Close
+        the process (or use it as a context manager) to give this thread
+        its CPUs back.
 
     Raises
     ------
@@ -149,7 +147,7 @@ class EstimatorProcess:
         self._ready = False
         self._closed = False
         warm = None if shape is None else tuple(int(n) for n in shape)
-        self._conn, self._child = _start_child((self.settings, warm, max(1, self.depth // 2), _SPIN))
+        self._conn, self._child = _start_child((self.settings, warm, max(1, self.depth // 2)))
         self._affinity = _pin(self._child.pid) if pin else None  # this thread's CPUs before, to give back
 
     # ------------------------------------------------------------- life
@@ -410,7 +408,7 @@ def _serve(fd: int) -> None:
 def _estimate_frames(conn) -> None:
     """:func:`_serve`'s work on the connection ``conn``."""
     try:
-        settings, warm, batch, spin = conn.recv()
+        settings, warm, batch = conn.recv()
         from ..estimator import Estimator
 
         est = Estimator(**settings)
@@ -430,13 +428,6 @@ def _estimate_frames(conn) -> None:
         if results and (len(results) >= batch or not conn.poll()):
             conn.send(("results", results))
             results = []
-        if spin and not conn.poll():
-            # waiting awake for a moment: waking a process that sleeps on its socket costs the sender a
-            # cross-core interrupt (dear on a virtual machine); on two cores it measured 82 % of the bare
-            # estimator's rate against 73 % (median of 24 interleaved pairs of blocks)
-            end = time.perf_counter() + spin
-            while not conn.poll() and time.perf_counter() < end:
-                pass
         msg = conn.recv()
         kind = msg[0]
         if kind == "ring":
