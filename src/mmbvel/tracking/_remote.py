@@ -51,13 +51,15 @@ class EstimatorProcessError(RuntimeError):
 
 
 def estimator_process_available() -> bool:
-    """Whether an :class:`EstimatorProcess` can run here and is worth it: two or more cores for this process, a
-    Unix socket that passes file descriptors, and a Python executable to start."""
+    """Whether an :class:`EstimatorProcess` can run here and is worth it: a POSIX system (a Unix socket that passes
+    file descriptors), two or more cores for this thread, and a Python executable to start."""
+    if os.name != "posix" or not hasattr(socket, "AF_UNIX") or not sys.executable:
+        return False
     try:
         cores = len(os.sched_getaffinity(0))
     except (AttributeError, OSError):
         cores = os.cpu_count() or 1
-    return cores >= 2 and hasattr(socket, "AF_UNIX") and bool(sys.executable)
+    return cores >= 2
 
 
 class EstimatorProcess:
@@ -376,7 +378,7 @@ def _start_child(settings):
     try:
         proc = subprocess.Popen([sys.executable, "-c", code], pass_fds=(child.fileno(),), env=env,
                                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
-    except OSError as exc:
+    except (OSError, ValueError) as exc:
         parent.close()
         raise EstimatorProcessError(f"the estimator's process could not start: {exc}") from None
     finally:
