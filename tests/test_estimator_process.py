@@ -1,6 +1,7 @@
 """The estimator in a process of its own: the same rows as in one process, its faults reported, nothing left running."""
 
 import os
+from collections import deque
 import signal
 import subprocess
 import sys
@@ -217,3 +218,77 @@ def test_estimator_process_on_with_one_core_warns_and_tracks_in_one_process(fram
     assert done.returncode == 0, done.stderr
     assert "--estimator-process on: this process may run on one core only" in done.stderr
     assert "(decoding ahead in a thread)" in done.stdout and len((tmp_path / "out" / "velocity.csv").read_text()) > 0
+
+
+class _Scripted:
+    """An estimator that returns the given results in turn and notes where it was reset (after how many frames)."""
+
+    vc, speed_unit, stroke, frame_interval, previous = VC, "m/s", "triangle", 1 / 30, None
+
+    def __init__(self, results):
+        self.results, self.n, self.resets = iter(results), 0, []
+
+    def reset(self):
+        self.resets.append(self.n)
+
+    def estimate(self, frame):
+        self.n += 1
+        return next(self.results)
+
+
+class _ScriptedProcess(EstimatorProcess):
+    """:class:`EstimatorProcess`'s interface over a script, with no child: the pipeline's decisions alone."""
+
+    def __init__(self, results, depth):
+        self.depth, self.stroke, self.previous = depth, "triangle", None
+        self.vc, self.speed_unit, self.frame_interval = VC, "m/s", 1 / 30
+        self._in_flight, self._results, self._reset, self._closed = deque(), iter(results), False, False
+        self._affinity, self.n, self.resets = None, 0, []
+
+    def submit(self, frame):
+        assert len(self._in_flight) < self.depth
+        if self._reset:
+            self.resets.append(self.n)
+            self._reset = False
+        self.n += 1
+        self._in_flight.append(next(self._results))
+
+    def collect(self):
+        return self._in_flight.popleft(), None
+
+    def close(self):
+        self._closed = True
+
+
+@pytest.mark.parametrize("seed", range(1, 13))
+def test_the_pipeline_resets_the_estimator_where_one_process_does(seed, frames):
+    """Random streams of valid, invalid and outlying estimates, gaps of up to 2 s, repeated and missing frames:
+    the rows and every reset of the estimator (before which frame) are those of one process, at any depth."""
+    from dataclasses import replace
+
+    from mmbvel.estimator import EstimateResult
+
+    rng = np.random.default_rng(seed)
+    good = Estimator(VC, speed_unit="m/s").estimate(frames[0])
+    n = 160
+    t = np.cumsum(np.where(rng.random(n) < 0.06, rng.uniform(0.3, 2.0, n), 1 / 30))
+    results, items = [], []
+    for k in range(n):
+        kind = rng.choice(["valid", "invalid", "outlier"], p=[0.7, 0.2, 0.1])
+        if kind == "invalid":
+            results.append(EstimateResult.invalid("no usable modulated blur", "spectral-fit"))
+        else:
+            u = good.u * (3.0 if kind == "outlier" else 1.0 + 0.01 * rng.standard_normal())
+            results.append(replace(good, u=u))
+        frame = frames[k % len(frames)] if rng.random() > 0.08 else (None if rng.random() < 0.5 else "repeat")
+        if isinstance(frame, str):
+            frame = items[-1][1] if items and items[-1][1] is not None else frames[0]
+        items.append((float(t[k]), frame, None if frame is not None else "unreadable"))
+    alone = _Scripted(results)
+    expected = [s.row for s in track_frames(Tracker(alone), items)]
+    for depth in (1, 3, 8):
+        ahead = _ScriptedProcess(results, depth)
+        got = [s.row for s in track_frames(Tracker(ahead), items)]
+        assert [repr(r) for r in got] == [repr(r) for r in expected]
+        assert ahead.resets + ([ahead.n] if ahead._reset else []) == alone.resets and ahead.n == alone.n
+    assert alone.resets and sum(r.valid for r in expected) > n // 3  # the streams do reset, and track
