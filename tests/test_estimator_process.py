@@ -242,19 +242,23 @@ class _ScriptedProcess(EstimatorProcess):
     def __init__(self, results, depth):
         self.depth, self.stroke, self.previous = depth, "triangle", None
         self.vc, self.speed_unit, self.frame_interval = VC, "m/s", 1 / 30
-        self._in_flight, self._results, self._reset, self._closed = deque(), iter(results), False, False
+        self._queue, self._results, self._reset, self._closed = deque(), iter(results), False, False
         self._affinity, self.n, self.resets = None, 0, []
 
+    @property
+    def in_flight(self):
+        return len(self._queue)
+
     def submit(self, frame):
-        assert len(self._in_flight) < self.depth
+        assert len(self._queue) < self.depth
         if self._reset:
             self.resets.append(self.n)
             self._reset = False
         self.n += 1
-        self._in_flight.append(next(self._results))
+        self._queue.append(next(self._results))
 
     def collect(self):
-        return self._in_flight.popleft(), None
+        return self._queue.popleft(), None
 
     def close(self):
         self._closed = True

@@ -314,7 +314,9 @@ def _track(args, live, recording, vel_path, tum_path, source, tracker) -> int:
         for extra in (bag, can_log, can_bus):
             if extra is not None:
                 extra.close()
-    return _finish(args, say, stats, tracker, gyro, elapsed, interrupted, status, (vel_path, tum_path))
+    how = ("estimating in a process of its own, decoding in the main thread" if remote
+           else "decoding ahead in a thread" if prefetch else "no prefetch")
+    return _finish(args, say, stats, tracker, gyro, elapsed, interrupted, status, (vel_path, tum_path), how)
 
 
 def _live_info(live, args, source, tracker):
@@ -469,7 +471,7 @@ def _estimator_process(args, estimator, total):
     where the process cannot start (a warning says why)."""
     from ..tracking import EstimatorProcess, EstimatorProcessError, estimator_process_available
 
-    mode = getattr(args, "estimator_process", "off")
+    mode = args.estimator_process
     if args.no_prefetch or mode == "off":
         return estimator
     if not estimator_process_available():
@@ -615,8 +617,8 @@ def _notes(say, args, source, tracker, gyro, gyro_bias) -> None:
                      "it must be on the frames' clock (frame k at k/fps)")
 
 
-def _finish(args, say, stats, tracker, gyro, elapsed, interrupted, status, paths) -> int:
-    """The closing notes and the summary; the exit status."""
+def _finish(args, say, stats, tracker, gyro, elapsed, interrupted, status, paths, how: str) -> int:
+    """The closing notes and the summary (``how``: how the frames were processed); the exit status."""
     from .main import UsageError
 
     if say.suppressed:
@@ -629,11 +631,6 @@ def _finish(args, say, stats, tracker, gyro, elapsed, interrupted, status, paths
         status = max(status, _save_stroke(args, learnt, say))
     if interrupted:
         print("mmbvel track: interrupted; the rows written so far are kept", file=sys.stderr)
-    how = "no prefetch"
-    if hasattr(tracker.estimator, "submit"):
-        how = "estimating in a process of its own, decoding in the main thread"
-    elif not args.no_prefetch:
-        how = "decoding ahead in a thread"
     text = summary(stats, tracker, args, gyro, elapsed, how, paths)
     if say.live is not None:
         say.live.finish(text)

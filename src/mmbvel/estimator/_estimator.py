@@ -181,10 +181,6 @@ class Estimator:
         config: EstimatorConfig | None = None,
         learn_stroke: bool = False,
     ):
-        settings = dict(vc=vc, method=method, speed_unit=speed_unit, frame_interval=frame_interval,
-                        max_accel=max_accel, max_decel=max_decel, max_lateral_accel=max_lateral_accel,
-                        rho_min=rho_min, rho_max=rho_max, fft_backend=fft_backend, highpass=highpass,
-                        stroke=stroke, turn_share=turn_share, config=config, learn_stroke=learn_stroke)
         vc = _check_vc(vc)
         spec = get_method(method)
         mps = mps_per_unit(speed_unit)
@@ -236,8 +232,11 @@ class Estimator:
         drifts = spec.model_fit and stroke_model.unlocked and stroke_model.turn_share is not None
         self._phase = PhaseDrift(config.phase) if drifts else None
         self._frame = 0  # frames seen (the cam turns on between them, valid or not)
-        settings["config"] = config
-        self._settings = settings
+        # the arguments as given (config as resolved): a twin's recipe
+        self._settings = dict(vc=vc, method=method, speed_unit=speed_unit, frame_interval=frame_interval,
+                              max_accel=max_accel, max_decel=max_decel, max_lateral_accel=max_lateral_accel,
+                              rho_min=rho_min, rho_max=rho_max, fft_backend=fft_backend, highpass=highpass,
+                              stroke=stroke, turn_share=turn_share, config=config, learn_stroke=learn_stroke)
 
     @property
     def settings(self) -> dict:

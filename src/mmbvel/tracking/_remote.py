@@ -142,7 +142,7 @@ class EstimatorProcess:
         self.learnt_share = estimator.learnt_share
         self.phase_drift = estimator.phase_drift
         self._reset = False
-        self._in_flight = deque()  # the slot of each frame submitted and not collected (None: sent inline)
+        self._in_flight = 0  # frames submitted and not collected
         self._results = deque()  # results received and not yet collected, oldest first
         self._ring = None  # (mmap, slot bytes, slots)
         self._submitted = 0
@@ -182,7 +182,7 @@ class EstimatorProcess:
         if self._closed:
             return
         try:
-            if self._ready or self._in_flight:
+            if self._ready:  # (a frame is submitted only once the child is ready)
                 while self._in_flight:
                     self.collect()
                 self._conn.send(("close", self._reset))
@@ -228,7 +228,7 @@ class EstimatorProcess:
     @property
     def in_flight(self) -> int:
         """Frames submitted and not yet collected."""
-        return len(self._in_flight)
+        return self._in_flight
 
     # ------------------------------------------------------------- the estimator's calls
     def reset(self) -> None:
@@ -253,7 +253,7 @@ class EstimatorProcess:
         """Hand the child a frame (after a :meth:`reset`, if one was asked); :meth:`collect` gives its result."""
         if self._closed:
             raise EstimatorProcessError("the estimator's process is closed")
-        if len(self._in_flight) >= self.depth:
+        if self._in_flight >= self.depth:
             raise RuntimeError(f"{self.depth} frames in flight (the depth): collect() one first")
         if not self._ready:
             self.wait_ready()
@@ -270,7 +270,7 @@ class EstimatorProcess:
         except OSError as exc:
             raise self._died(f"while handing it a frame ({exc})") from None
         self._reset = False
-        self._in_flight.append(slot)
+        self._in_flight += 1
         self._submitted += 1
 
     def collect(self):
@@ -281,7 +281,7 @@ class EstimatorProcess:
         if not self._results:
             msg = self._receive(None, "estimate")
             self._results.extend(msg[1])
-        self._in_flight.popleft()
+        self._in_flight -= 1
         kind, payload, previous, stroke, state = self._results.popleft()
         self.previous = previous
         self.stroke = stroke
