@@ -85,51 +85,73 @@ static void v_point_jac(const float *restrict kx, const float *restrict ky, Py_s
     }
 }
 
-/* One piece of a piecewise-linear stroke at one cubature point, added into the sums of K and its parts:
- * K = sum_j f_j sinc(a_j) exp(-i ph_j), a_j = omega . D_j, ph_j = 2 pi omega . c_j (psf_power in _model.py). */
-MMBVEL_CLONES
-static void piece_point(const float *restrict kx, const float *restrict ky, Py_ssize_t n, float ox, float oy,
-                        float dx, float dy, float cx2, float cy2, float fw, float wxa, float wya, float wxb,
-                        float wyb, int jac, float *restrict Kr, float *restrict Ki, float *restrict Ar,
-                        float *restrict Ai, float *restrict Br, float *restrict Bi)
-{
-    for (Py_ssize_t i = 0; i < n; i++) {
-        float x = kx[i] + ox, y = ky[i] + oy;
-        float a = x * dx + y * dy + 1e-30f;
-        float sa, ca, sp, cp;
-        sincospi(a, &sa, &ca);
-        sincospi(x * cx2 + y * cy2, &sp, &cp); /* ph / pi = 2 omega . c_j */
-        float pa = 3.14159265f * a;
-        float sn = sa / pa;
-        float snc = sn * cp, sns = sn * sp;
-        Kr[i] += fw * snc;
-        Ki[i] -= fw * sns;
-        if (jac) {
-            float ds = (ca - sn) / a; /* sinc'(a) */
-            float dsc = ds * cp, dss = ds * sp;
-            Ar[i] += wxa * dsc - wya * sns;
-            Ai[i] -= wxa * dss + wya * snc;
-            Br[i] += wxb * dsc - wyb * sns;
-            Bi[i] -= wxb * dss + wyb * snc;
-        }
-    }
-}
+/* The samples of one block of the pieces' loop: every piece is added to a block's six sums (K and the
+ * gradient's parts) before the next block is read, so a cubature point reads the samples once and the
+ * sums stay in the first-level cache; with n samples in arrays of their own, each piece would read and
+ * write all six from the second level (2.5 x slower with the gradient at 2500 samples and 27 pieces) */
+#define PIECE_BLOCK 32
 
-/* |K|^2 and its parts (gA, gB) at one point from the sums, added into G and the gradient (kx gA, ky gA, ky gB) */
+/* One piece's terms at lane b of a block: K = sum_j f_j sinc(a_j) exp(-i ph_j), a_j = omega . D_j,
+ * ph_j = 2 pi omega . c_j (psf_power in _model.py); with the gradient's parts A, B when jac */
+#define PIECE_TERMS(jac)                                                                                 \
+    float a = x[b] * c[0] + y[b] * c[1] + 1e-30f;                                                        \
+    float sa, ca, sp, cp;                                                                                \
+    sincospi(a, &sa, &ca);                                                                               \
+    sincospi(x[b] * c[2] + y[b] * c[3], &sp, &cp); /* ph / pi = 2 omega . c_j */                         \
+    float pa = 3.14159265f * a;                                                                          \
+    float sn = sa / pa;                                                                                  \
+    float snc = sn * cp, sns = sn * sp;                                                                  \
+    Kr[b] += c[4] * snc;                                                                                 \
+    Ki[b] -= c[4] * sns;                                                                                 \
+    if (jac) {                                                                                           \
+        float ds = (ca - sn) / a; /* sinc'(a) */                                                         \
+        float dsc = ds * cp, dss = ds * sp;                                                              \
+        Ar[b] += c[5] * dsc - c[6] * sns;                                                                \
+        Ai[b] -= c[5] * dss + c[6] * snc;                                                                \
+        Br[b] += c[7] * dsc - c[8] * sns;                                                                \
+        Bi[b] -= c[7] * dss + c[8] * snc;                                                                \
+    }
+
+/* One cubature point of a piecewise-linear stroke: its pieces (coef, 9 numbers each) summed into K and its
+ * parts a block of samples at a time, then |K|^2 added into G and (jac) the gradient (kx gA, ky gA, ky gB) */
 MMBVEL_CLONES
-static void pieces_finish(const float *restrict kx, const float *restrict ky, Py_ssize_t n, float ox, float oy,
-                          int jac, const float *restrict Kr, const float *restrict Ki, const float *restrict Ar,
-                          const float *restrict Ai, const float *restrict Br, const float *restrict Bi,
-                          float *restrict G, float *restrict d0, float *restrict d1, float *restrict d2)
+static void pieces_point(const float *restrict kx, const float *restrict ky, Py_ssize_t n, float ox, float oy,
+                         const float *restrict coef, Py_ssize_t np_, int jac, float *restrict G,
+                         float *restrict d0, float *restrict d1, float *restrict d2)
 {
-    for (Py_ssize_t i = 0; i < n; i++) {
-        G[i] += Kr[i] * Kr[i] + Ki[i] * Ki[i];
+    for (Py_ssize_t i0 = 0; i0 < n; i0 += PIECE_BLOCK) {
+        Py_ssize_t nb = n - i0 < PIECE_BLOCK ? n - i0 : PIECE_BLOCK;
+        float x[PIECE_BLOCK], y[PIECE_BLOCK];
+        float Kr[PIECE_BLOCK] = {0}, Ki[PIECE_BLOCK] = {0}, Ar[PIECE_BLOCK] = {0}, Ai[PIECE_BLOCK] = {0};
+        float Br[PIECE_BLOCK] = {0}, Bi[PIECE_BLOCK] = {0};
+        for (Py_ssize_t b = 0; b < PIECE_BLOCK; b++) { /* a short last block's spare lanes at omega = 0 */
+            x[b] = b < nb ? kx[i0 + b] + ox : 0.0f;
+            y[b] = b < nb ? ky[i0 + b] + oy : 0.0f;
+        }
         if (jac) {
-            float x = kx[i] + ox, y = ky[i] + oy;
-            float gA = 2.0f * (Kr[i] * Ar[i] + Ki[i] * Ai[i]), gB = 2.0f * (Kr[i] * Br[i] + Ki[i] * Bi[i]);
-            d0[i] += x * gA;
-            d1[i] += y * gA;
-            d2[i] += y * gB;
+            for (Py_ssize_t j = 0; j < np_; j++) {
+                const float *c = coef + 9 * j;
+                for (Py_ssize_t b = 0; b < PIECE_BLOCK; b++) {
+                    PIECE_TERMS(1)
+                }
+            }
+            for (Py_ssize_t b = 0; b < nb; b++) {
+                Py_ssize_t i = i0 + b;
+                G[i] += Kr[b] * Kr[b] + Ki[b] * Ki[b];
+                float gA = 2.0f * (Kr[b] * Ar[b] + Ki[b] * Ai[b]), gB = 2.0f * (Kr[b] * Br[b] + Ki[b] * Bi[b]);
+                d0[i] += x[b] * gA;
+                d1[i] += y[b] * gA;
+                d2[i] += y[b] * gB;
+            }
+        } else {
+            for (Py_ssize_t j = 0; j < np_; j++) {
+                const float *c = coef + 9 * j;
+                for (Py_ssize_t b = 0; b < PIECE_BLOCK; b++) {
+                    PIECE_TERMS(0)
+                }
+            }
+            for (Py_ssize_t b = 0; b < nb; b++)
+                G[i0 + b] += Kr[b] * Kr[b] + Ki[b] * Ki[b];
         }
     }
 }
@@ -299,12 +321,12 @@ static PyObject *pieces_power(PyObject *self, PyObject *args)
             ok = 0;
         }
     }
-    float *work = ok ? PyMem_Malloc(sizeof(float) * (6 * n + 2 * m + 9 * np_ + 1)) : NULL;
+    float *work = ok ? PyMem_Malloc(sizeof(float) * (2 * m + 9 * np_ + 1)) : NULL;
     if (ok && work == NULL) {
         PyErr_NoMemory();
         ok = 0;
     }
-    float *ox = work ? work + 6 * n : NULL, *oy = ox ? ox + m : NULL, *coef = oy ? oy + m : NULL;
+    float *ox = work, *oy = ox ? ox + m : NULL, *coef = oy ? oy + m : NULL;
     for (Py_ssize_t j = 0; ok && j < m; j++) {
         double dx, dy;
         if (!PyArg_ParseTuple(PySequence_Fast_GET_ITEM(offsets, j), "dd", &dx, &dy))
@@ -344,20 +366,12 @@ static PyObject *pieces_power(PyObject *self, PyObject *args)
     if (ok) {
         const float *kx = bkx.buf, *ky = bky.buf;
         float *G = bG.buf, *d0 = jac ? bdG.buf : NULL, *d1 = jac ? d0 + n : NULL, *d2 = jac ? d0 + 2 * n : NULL;
-        float *Kr = work, *Ki = Kr + n, *Ar = Ki + n, *Ai = Ar + n, *Br = Ai + n, *Bi = Br + n;
         Py_BEGIN_ALLOW_THREADS
         memset(G, 0, sizeof(float) * n);
         if (jac)
             memset(d0, 0, sizeof(float) * 3 * n);
-        for (Py_ssize_t q = 0; q < m; q++) {
-            memset(work, 0, sizeof(float) * 6 * n);
-            for (Py_ssize_t j = 0; j < np_; j++) {
-                const float *c = coef + 9 * j;
-                piece_point(kx, ky, n, ox[q], oy[q], c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], jac,
-                            Kr, Ki, Ar, Ai, Br, Bi);
-            }
-            pieces_finish(kx, ky, n, ox[q], oy[q], jac, Kr, Ki, Ar, Ai, Br, Bi, G, d0, d1, d2);
-        }
+        for (Py_ssize_t q = 0; q < m; q++)
+            pieces_point(kx, ky, n, ox[q], oy[q], coef, np_, jac, G, d0, d1, d2);
         scale_sums(G, d0, n, 1.0f / (float)m, 1.0f / (float)m);
         Py_END_ALLOW_THREADS
     }
