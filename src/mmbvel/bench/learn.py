@@ -87,8 +87,9 @@ def case_drives(case: LearnCase, n: int) -> list[LearnCase]:
     return [case] + [replace(case, seed=case.seed + SEED_STEP * k) for k in range(1, n)]
 
 
-def render_case(case: LearnCase, *, duration: float = 20.0, shape=(192, 256)):
-    """The case's drive: ``(frames, t, u, v, exposure)``, the truth (m/s) at each frame's time ``t``."""
+def render_case(case: LearnCase, *, duration: float = 20.0, shape=(192, 256), ground: str = "tiled"):
+    """The case's drive: ``(frames, t, u, v, exposure)``, the truth (m/s) at each frame's time ``t``; ``ground``
+    as :class:`~mmbvel.sim.DriveSimulator` takes it."""
     from ..sim import DriveSimulator, SensorConfig, load_texture, scenario_motion
 
     motion = scenario_motion(case.scenario, duration=duration)
@@ -97,7 +98,7 @@ def render_case(case: LearnCase, *, duration: float = 20.0, shape=(192, 256)):
                           profile="cam" if cam else "triangle", turn_fraction=case.share).with_half_stroke(
         40.0 * shape[1] / 256)
     sim = DriveSimulator(motion, load_texture(case.texture, seed=case.seed), sensor, fps=FPS, seed=case.seed,
-                         yaw_threshold_px=2.0, phase_drift=case.drift if cam else 0.0)
+                         yaw_threshold_px=2.0, phase_drift=case.drift if cam else 0.0, ground=ground)
     n = int(round(duration * FPS))
     frames = [f.frame for f in sim.frames(0, n)]
     t = np.arange(n) / FPS
@@ -138,9 +139,10 @@ def _last_half_error(rows, t, u) -> tuple[float, float]:
     return (100.0 * float(np.mean(e)) if e else math.nan), len(e) / max(int(half.sum()), 1)
 
 
-def run_case(case: LearnCase, *, duration: float = 20.0, shape=(192, 256)) -> dict:
-    """Render one case and track it with the stroke learnt and with the true stroke; the figures of the table."""
-    frames, t, u, v, exposure = render_case(case, duration=duration, shape=shape)
+def run_case(case: LearnCase, *, duration: float = 20.0, shape=(192, 256), ground: str = "tiled") -> dict:
+    """Render one case (over ``ground``) and track it with the stroke learnt and with the true stroke; the figures
+    of the table."""
+    frames, t, u, v, exposure = render_case(case, duration=duration, shape=shape, ground=ground)
     rows, est, at_10, cpu = _track(frames, t, exposure, learn=True)
     true_rows, _, _, true_cpu = _track(frames, t, exposure, learn=False, stroke=_true_stroke(case))
     learnt = est.learnt_share

@@ -87,6 +87,9 @@ def add_parser(sub):
     lp.add_argument("--seeds", type=int, default=1, metavar="N",
                     help="drives of each sensor (other texture and noise seeds; default 1): the table gives each "
                          "case's mean and range, the targets count drives")
+    lp.add_argument("--ground", choices=("tiled", "varied"), default="tiled",
+                    help="the drives' ground: the photo tiled (default; the ground repeats every 1.02 m) or laid in "
+                         "cells each shifted at random (a ground that does not repeat, as a road's does not)")
     lp.add_argument("--json", metavar="FILE", help="also write every figure as JSON")
     lp.set_defaults(run=run_learn)
     fp = bsub.add_parser("faults", help="camera and gyro faults injected into a drive: flagged, never a wrong number",
@@ -330,8 +333,10 @@ def run_learn(args) -> int:
     cases = [c for c in CASES if c.name in ("ideal", "locked-0.1", "unlocked-0.1")] if args.quick else list(CASES)
     drives = [d for c in cases for d in case_drives(c, args.seeds)]
     each = f", {args.seeds} drives each" if args.seeds > 1 else ""
-    print(f"learning benchmark: {len(cases)} sensors{each}, {args.duration:g} s drives, no stroke given", flush=True)
-    results = [run_case(d, duration=args.duration) for d in progress(drives, desc="drives", total=len(drives))]
+    print(f"learning benchmark: {len(cases)} sensors{each}, {args.duration:g} s drives, no stroke given, ground "
+          f"{args.ground}", flush=True)
+    results = [run_case(d, duration=args.duration, ground=args.ground)
+               for d in progress(drives, desc="drives", total=len(drives))]
     print(format_learn(results))
     if args.json:
         _write_json(args.json, results)

@@ -95,6 +95,10 @@ def add_parser(sub):
     p.add_argument("--mount-rotation", metavar="DEG", type=finite_float("--mount-rotation"), default=None,
                    help="the camera turned on its bracket, degrees counter-clockwise seen from above, as "
                         "mmbvel track --mount-rotation takes it (default 0: image +x = vehicle rear)")
+    p.add_argument("--ground", choices=("tiled", "varied"), default="tiled",
+                   help="the ground: the texture tiled over the plane (default; it repeats every texture's width, "
+                        "1.02 m for a bundled photo) or laid in cells each shifted at random and blended at the "
+                        "edges (a ground that does not repeat)")
     p.add_argument("--seed", metavar="N", type=int, default=0, help="seed of the texture start point and all noise (default 0)")
     p.add_argument("--gyro-rate", metavar="HZ", type=positive_float("--gyro-rate"), default=100.0, help="gyro sample rate, Hz (default 100)")
     p.add_argument("--gyro-bias", metavar="RAD/S", type=finite_float("--gyro-bias"), default=0.002, help="gyro bias, rad/s (default 0.002; removed by a --standstill)")
@@ -229,7 +233,8 @@ def _simulator(args, motion, shape):
         sim = DriveSimulator(motion, texture, sensor, fps=args.fps, camera_offset=tuple(args.camera_offset),
                              seed=args.seed, yaw_threshold_px=args.yaw_threshold,
                              baseline_exposure=args.baseline_exposure if args.baseline_frames else None,
-                             phase_drift=args.phase_drift, mount_rotation_deg=args.mount_rotation)
+                             phase_drift=args.phase_drift, mount_rotation_deg=args.mount_rotation,
+                             ground=args.ground)
         gyro = sim.gyro(rate=args.gyro_rate, bias=args.gyro_bias, noise=args.gyro_noise)
         encoder = sim.encoder(noise=args.encoder_noise)
     except ValueError as exc:

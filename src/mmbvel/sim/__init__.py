@@ -20,6 +20,7 @@ from ._render import (
 from ._texture import list_textures, load_texture, procedural_asphalt, texture_path
 from ..kinematics import camera_velocity
 from ._drive import DriveFrame, DriveSimulator, ground_patch, integrate_pose
+from ._ground import GROUNDS, VariedGround
 from ._motion import BUNDLED_MOTIONS, GRAVITY, DriveMotion, VehicleModel, bundled_motion_path, load_motion, motion_from_columns
 from ._scenarios import SCENARIOS, scenario_motion
 from ._sensors import GYRO_BIAS, GYRO_NOISE, SLIP_RANGE, encoder_samples, encoder_slip, gyro_samples
@@ -36,6 +37,8 @@ from ._weather import (
 )
 
 __all__ = [
+    "GROUNDS",
+    "VariedGround",
     "SPEED_UNITS",
     "MotionState",
     "SensorConfig",

@@ -67,6 +67,7 @@ import numpy as np
 
 from ..kinematics import camera_position, camera_velocity, integrate_motion
 from ..units import SPEED_UNITS
+from ._ground import GROUNDS, VariedGround
 from ._motion import DriveMotion
 from ._render import MotionState, SensorConfig, render_frame, stroke_centre
 from ._sensors import GYRO_BIAS, GYRO_NOISE, encoder_samples, gyro_samples
@@ -104,7 +105,8 @@ def integrate_pose(motion: DriveMotion, times, *, step: float = 1.0 / 300.0):
 
 
 # --------------------------------------------------------------------------- rendering
-def ground_patch(texture, camera_xy, heading, *, scale: float, shape, margin: int, texture_origin=(0.0, 0.0)):
+def ground_patch(texture, camera_xy, heading, *, scale: float, shape, margin: int, texture_origin=(0.0, 0.0),
+                 ground: VariedGround | None = None):
     """The ground under the camera as an image-aligned patch, for :func:`render_frame`.
 
     Parameters
@@ -123,6 +125,9 @@ def ground_patch(texture, camera_xy, heading, *, scale: float, shape, margin: in
         Extra pixels on every side.
     texture_origin : (float, float)
         Texture (column, row) of the world origin.
+    ground : VariedGround, optional
+        The ground to sample, in place of ``texture`` tiled (``texture``
+        is then not read): the photo laid in shifted cells.
 
     Returns
     -------
@@ -143,6 +148,10 @@ def ground_patch(texture, camera_xy, heading, *, scale: float, shape, margin: in
     c0, r0 = texture_origin
     # texture col = c0 + X_world s, row = r0 - Y_world s, with X_world = X - (c qx - s qy)/scale, ...
     a00, a01, a10, a11 = -c, s, s, c
+    if ground is not None:  # the texture coordinates, not wrapped: the cell a pixel lies in matters
+        b0 = c0 + X * scale - a00 * ox - a01 * oy
+        b1 = r0 - Y * scale - a10 * ox - a11 * oy
+        return ground.patch([[a00, a01, b0], [a10, a11, b1]], (W + 2 * margin, H + 2 * margin))
     b0 = (c0 + X * scale - a00 * ox - a01 * oy) % tw
     b1 = (r0 - Y * scale - a10 * ox - a11 * oy) % th
     A = np.array([[a00, a01, b0], [a10, a11, b1]], dtype=np.float64)
@@ -238,6 +247,13 @@ class DriveSimulator:
         ``R(-a) (u_cam, v_cam)``. 0 (the default mount) has image +x to
         the vehicle's rear and image +y to its right. The truth stays in
         the body frame.
+    ground : str
+        ``"tiled"`` (the default): the texture tiled over the plane, so the
+        ground repeats every texture's width; ``"varied"``: the texture laid
+        in cells, each shifted at random and blended at the edges
+        (:class:`~mmbvel.sim.VariedGround`), a ground that does not repeat,
+        as a road's does not: a drive's frames then see independent
+        patches of it.
 
     Notes
     -----
@@ -268,7 +284,7 @@ class DriveSimulator:
                  duration: float | None = None, camera_offset=(0.0, 0.0), seed: int = 0,
                  yaw_threshold_px: float = 0.25, baseline_exposure: float | None = None,
                  integration_step: float | None = None, phase_drift: float = 0.0,
-                 mount_rotation_deg: float = 0.0):
+                 mount_rotation_deg: float = 0.0, ground: str = "tiled"):
         if sensor.speed_unit != "m/s":
             raise ValueError(f"a drive's sensor works in m/s, got speed_unit {sensor.speed_unit!r}")
         if sensor.texture_px_per_m is not None and sensor.texture_px_per_m != sensor.scale:
@@ -281,6 +297,8 @@ class DriveSimulator:
             raise ValueError(f"phase_drift must be a finite number of periods a frame, got {phase_drift!r}")
         if not math.isfinite(mount_rotation_deg):
             raise ValueError(f"mount_rotation_deg must be a finite angle in degrees, got {mount_rotation_deg!r}")
+        if ground not in GROUNDS:
+            raise ValueError(f"unknown ground {ground!r}; choose one of: {', '.join(GROUNDS)}")
         if baseline_exposure is not None and not baseline_exposure > 0:
             raise ValueError(f"baseline exposure must be positive, got {baseline_exposure!r}")
         texture = np.asarray(texture, dtype=float)
@@ -290,6 +308,8 @@ class DriveSimulator:
             motion = motion.truncated(duration)
         self.motion = motion
         self.texture = texture.astype(np.float32)
+        self.ground = ground
+        self._ground = VariedGround(self.texture, seed=seed) if ground == "varied" else None
         self.sensor = sensor
         self.fps = float(fps)
         self.duration = motion.duration
@@ -401,7 +421,7 @@ class DriveSimulator:
     def _render(self, k, sensor, poses, rng):
         view, rendered = self._view(k, sensor, poses)
         patch = ground_patch(self.texture, (view.x, view.y), view.heading, scale=sensor.scale, shape=sensor.shape,
-                             margin=view.margin, texture_origin=self.texture_origin)
+                             margin=view.margin, texture_origin=self.texture_origin, ground=self._ground)
         return render_frame(patch, sensor, view.motion, rng=rng), rendered, view.motion
 
     def render(self, k: int) -> DriveFrame:
@@ -458,7 +478,11 @@ class DriveSimulator:
             "mount_rotation_deg": self.mount_rotation_deg,
             "mount": self._mount_description(),
             "texture_origin_px": list(self.texture_origin),
-            "texture_mapping": "texture column = c0 + X*scale, row = r0 - Y*scale (tiled)",
+            "texture_mapping": "texture column = c0 + X*scale, row = r0 - Y*scale (tiled)" if self._ground is None else
+                               "texture column = c0 + X*scale, row = r0 - Y*scale, in cells of the texture's size "
+                               f"each shifted at random (seed {self.seed}), blended over {self._ground.blend:g} of a "
+                               "cell at the edges",
+            "ground": self.ground,
             "yaw_threshold_px": self.yaw_threshold_px,
             "frames_with_rendered_turn": int(sum(self.rotation_px(k) > self.yaw_threshold_px and self._w[k] != 0
                                                  for k in range(len(self)))),
