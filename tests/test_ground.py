@@ -104,3 +104,18 @@ def test_bad_grounds_say_why():
         VariedGround(_white(), blend=0.7)
     with pytest.raises(ValueError, match="under 16 px: too sharp"):
         VariedGround(_white(n=64), blend=0.125)
+
+
+def test_simulate_drive_over_a_varied_ground(tmp_path, capsys):
+    from mmbvel.cli.main import main
+
+    out = tmp_path / "drive"
+    fast = ["--size", "64x48", "--half-stroke", "12"]
+    assert main(["simulate-drive", "--scenario", "straight", "--duration", "0.1", "--out", str(out), "--ground",
+                 "varied", *fast]) == 0
+    settings = json.loads((out / "drive.json").read_text())
+    assert settings["ground"] == "varied" and len(list((out / "frames").glob("*.png"))) == settings["n_frames"] == 3
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exc:
+        main(["simulate-drive", "--scenario", "straight", "--out", str(tmp_path / "x"), "--ground", "mosaic"])
+    assert exc.value.code == 2 and "invalid choice: 'mosaic'" in capsys.readouterr().err
