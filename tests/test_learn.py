@@ -346,7 +346,8 @@ def test_an_unlocked_cams_share_falling_to_the_triangle_brings_the_lock_test_bac
     est._lock_test.picks = [(3, 0.3), (8, 0.41)]
     est._go_unlocked()  # as after a verdict of "unlocked"
     assert est.stroke_model == UnlockedCam(0.1) and est.learnt_share.unlocked is True
-    assert est.phase_drift is not None and len(est.phase_drift.picks) == 2  # the tests' picks start the drift
+    # the drift is learnt from the unlocked cam's own picks: the lock test's lean to the locked phase
+    assert est.phase_drift is not None and len(est.phase_drift.picks) == 0
     est._use_learnt(0.0)
     assert est.stroke_model == TRIANGLE and est.phase_drift is None and est.learnt_share.unlocked is None
     est._use_learnt(0.12)  # a share learnt later is a locked cam's until tested again

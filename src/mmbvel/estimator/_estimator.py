@@ -563,14 +563,14 @@ class Estimator:
             self._use_stroke(UnlockedCam(share) if learner.unlocked else LockedCam(share))
 
     def _go_unlocked(self) -> None:
-        """The learnt cam's stroke is not locked: an unlocked cam of the share, learning its phase's drift from the
-        lock test's picks on."""
+        """The learnt cam's stroke is not locked: an unlocked cam of the share, learning its phase's drift from its
+        own fits' phase picks on. (Not from the lock test's: searched from the locked cam's fit, they lean to the
+        locked phase, and on one drive 20 of 24 lay at 0.44-0.56 whatever the true phase, which a drift of 0.5
+        periods a frame explains best.)"""
         learner = self._learner
         learner.go_unlocked()
         self._use_stroke(UnlockedCam(learner.at))
         self._phase = PhaseDrift(self.config.phase)
-        for k, phase in self._lock_test.picks:
-            self._phase.add(k, phase)
 
     def _use_stroke(self, stroke) -> None:
         """Fit the next frames with ``stroke`` (a learnt share): the stream's track holds the old stroke's pieces."""
