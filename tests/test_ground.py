@@ -107,7 +107,11 @@ def test_bad_grounds_say_why():
 
 
 def test_simulate_drive_over_a_varied_ground(tmp_path, capsys):
+    from mmbvel.cli._common import GROUND_CHOICES
     from mmbvel.cli.main import main
+    from mmbvel.sim import GROUNDS
+
+    assert GROUND_CHOICES == GROUNDS  # the command line's choices are the simulator's
 
     out = tmp_path / "drive"
     fast = ["--size", "64x48", "--half-stroke", "12"]

@@ -76,6 +76,10 @@ def stroke_name(kw) -> str:
     return "triangle" if kw["stroke"] is None else str(kw["stroke"])
 
 
+#: ``--ground``'s choices: :data:`mmbvel.sim.GROUNDS` (a test keeps them one), named here so that the command line
+#: does not import the simulator at start-up
+GROUND_CHOICES = ("tiled", "varied")
+
 STROKE_HELP = ("stroke the spectral-fit model assumes: triangle (default); cam (a cam's rounded turns and a stroke "
                "not locked to the exposure: the turn share and the phase fitted per frame, about 11 x slower on a "
                "frame seen alone); cam:SHARE (the same with the cam's turn share known, e.g. cam:0.12: more precise, "

@@ -7,7 +7,7 @@ import argparse
 import json
 import sys
 
-from ._common import STROKE_HELP, positive_float, positive_int, progress, stroke_arg, stroke_name
+from ._common import GROUND_CHOICES, STROKE_HELP, positive_float, positive_int, progress, stroke_arg, stroke_name
 
 _HELP = """\
 mmbvel bench accuracy: render frames of known velocity from every bundled real
@@ -87,7 +87,7 @@ def add_parser(sub):
     lp.add_argument("--seeds", type=int, default=1, metavar="N",
                     help="drives of each sensor (other texture and noise seeds; default 1): the table gives each "
                          "case's mean and range, the targets count drives")
-    lp.add_argument("--ground", choices=("tiled", "varied"), default="tiled",
+    lp.add_argument("--ground", choices=GROUND_CHOICES, default="tiled",
                     help="the drives' ground: the photo tiled (default; the ground repeats every 1.02 m) or laid in "
                          "cells each shifted at random (a ground that does not repeat, as a road's does not)")
     lp.add_argument("--json", metavar="FILE", help="also write every figure as JSON")

@@ -9,7 +9,7 @@ import sys
 import time
 from pathlib import Path
 
-from ._common import finite_float, positive_float, progress
+from ._common import GROUND_CHOICES, finite_float, positive_float, progress
 from ._sensor import apply_sensor_to_render
 
 _HELP = """\
@@ -95,7 +95,7 @@ def add_parser(sub):
     p.add_argument("--mount-rotation", metavar="DEG", type=finite_float("--mount-rotation"), default=None,
                    help="the camera turned on its bracket, degrees counter-clockwise seen from above, as "
                         "mmbvel track --mount-rotation takes it (default 0: image +x = vehicle rear)")
-    p.add_argument("--ground", choices=("tiled", "varied"), default="tiled",
+    p.add_argument("--ground", choices=GROUND_CHOICES, default="tiled",
                    help="the ground: the texture tiled over the plane (default; it repeats every texture's width, "
                         "1.02 m for a bundled photo) or laid in cells each shifted at random and blended at the "
                         "edges (a ground that does not repeat)")

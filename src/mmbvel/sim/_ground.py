@@ -67,7 +67,7 @@ class VariedGround:
             raise ValueError(f"blend must be in (0, 0.5], got {blend!r}")
         if blend * min(tex.shape) < 2 * _STEP:
             raise ValueError(f"blend {blend!r} of a {min(tex.shape)}-px cell is under {2 * _STEP} px: too sharp for "
-                             "the blend's weights, sampled every 8 px")
+                             f"the blend's weights, sampled every {_STEP} px")
         self.texture = tex
         self.mean = float(tex.mean())
         self.seed = int(seed)
@@ -140,7 +140,7 @@ class VariedGround:
         for e in range(int(edge.min()), int(edge.max()) + 1):  # (a few edges: no sort of every pixel)
             at = edge == e
             for cell, w in ((base + int(e) - 1, w_lo), (base + int(e), w_hi)):
-                part = np.where(at, w, np.float32(0.0)).astype(np.float32)
+                part = np.where(at, w, np.float32(0.0))
                 if part.any():
                     out[cell] = out[cell] + part if cell in out else part
         return out
