@@ -1,8 +1,9 @@
-"""The optional C extension of the fit's inner loop (the rest of the build is in pyproject.toml).
+"""The optional C extensions (the rest of the build is in pyproject.toml).
 
-``mmbvel.estimator._ckernel`` needs a C compiler and the Python headers; when
-the build fails the package installs without it and the numpy path runs
-(``mmbvel bench speed`` says which).
+``mmbvel.estimator._ckernel`` (the fit's inner loop) and ``mmbvel.io._cpng``
+(a grey PNG's scanlines unfiltered) need a C compiler and the Python
+headers; when a build fails the package installs without it, and the numpy
+path runs, or OpenCV decodes every PNG (``mmbvel bench speed`` says which).
 """
 
 from setuptools import Extension, setup
@@ -14,6 +15,12 @@ setup(
             sources=["src/mmbvel/estimator/_ckernel.c"],
             extra_compile_args=["-O3", "-fno-math-errno", "-fno-trapping-math", "-fopenmp-simd"],
             optional=True,
-        )
+        ),
+        Extension(
+            "mmbvel.io._cpng",
+            sources=["src/mmbvel/io/_cpng.c"],
+            extra_compile_args=["-O3"],
+            optional=True,
+        ),
     ]
 )

@@ -169,9 +169,11 @@ def machine_info() -> dict:
         pass
     from .. import __version__
     from ..estimator._model import compiled_kernel
+    from ..io._png import fast_png
 
     return {
         "fit_kernel": "compiled" if compiled_kernel() else "numpy (the compiled kernel was not built)",
+        "png_decoder": "mmbvel's (grey PNG)" if fast_png() else "OpenCV's (mmbvel's was not built)",
         "cpu": cpu,
         "cores": os.cpu_count(),
         "python": platform.python_version(),
@@ -601,7 +603,8 @@ def format_speed(rep: dict) -> str:
         f"machine: {m['cpu']} ({m['cores']} cores), {m['platform']}",
         f"python {m['python']}, numpy {m['numpy']}, scipy {m['scipy']}, opencv {m['opencv']}, mmbvel {m['mmbvel']}",
         f"single-threaded; frames {rep['frame_shape'][1]} x {rep['frame_shape'][0]}; {rep['repeats']} timed calls each; "
-        f"the fit's inner loop {m.get('fit_kernel', 'numpy')}",
+        f"the fit's inner loop {m.get('fit_kernel', 'numpy')}; PNG frames decoded by "
+        f"{m.get('png_decoder', 'OpenCV')}",
         "",
         f"{'':<42} {'median ms':>9} {'p99 ms':>8} {'frames/s':>9} {'x phaseCorr':>11} {'x rfft2':>8}",
     ]

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ._png import decode_grey_png, fast_png
+
 __all__ = ["FrameReadError", "read_frame", "read_png", "write_frame"]
 
 
@@ -37,6 +39,9 @@ def read_frame(path) -> np.ndarray:
     truncated = _looks_truncated(data)
     if truncated:
         raise FrameReadError(f"truncated {truncated} file: {str(p)!r}")
+    img = decode_grey_png(data)  # a grey PNG without OpenCV (see mmbvel.io._png); None: anything else
+    if img is not None:
+        return img
     img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
     if img is None or img.size == 0:
         raise FrameReadError(f"not a readable image (unknown format, truncated or corrupt): {str(p)!r}")
@@ -44,21 +49,35 @@ def read_frame(path) -> np.ndarray:
 
 
 def read_png(path: str) -> np.ndarray:
-    """:func:`read_frame` of a PNG file, read and decoded in one OpenCV call.
+    """:func:`read_frame` of a PNG file, in the fewest calls.
 
-    The same array as :func:`read_frame` gives, or its error. OpenCV
-    releases the interpreter's lock for the whole call: a thread decoding a
-    folder ahead of the estimator then takes the lock once a frame, and
-    each time it does the estimator's thread may wait for it (on a 2-core
-    machine, reading a frame's bytes in Python as well cost the estimator's
-    loop 6 % of its rate).
+    The same array as :func:`read_frame` gives, or its error. A grey PNG is
+    read in one call and decoded by :func:`~mmbvel.io._png.decode_grey_png`
+    (in 60 % of OpenCV's time; the interpreter's lock is let go while the
+    file is read and while it is inflated), any other by OpenCV from the
+    same bytes. Where the compiled part of the PNG decoder is not built,
+    OpenCV reads and decodes it in one call, which lets the lock go for the
+    whole call: a thread decoding a folder ahead of the estimator then
+    takes the lock once a frame, and each time it does the estimator's
+    thread may wait for it.
 
-    A truncated PNG fails to decode (libpng says so on stderr), and
+    A damaged PNG fails to decode (libpng may say so on stderr), and
     :func:`read_frame` then names the fault.
     """
     import cv2
 
-    img = cv2.imread(path, cv2.IMREAD_UNCHANGED)
+    if fast_png():
+        try:
+            with open(path, "rb") as fh:
+                data = fh.read()
+        except OSError:
+            return read_frame(path)
+        img = decode_grey_png(data)
+        if img is not None:
+            return img
+        img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED) if data else None
+    else:
+        img = cv2.imread(path, cv2.IMREAD_UNCHANGED)
     if img is None or img.size == 0:
         return read_frame(path)
     return _grey(img)

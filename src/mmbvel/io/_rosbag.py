@@ -18,6 +18,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ._png import decode_grey_png
 from ._sources import FrameSource, FrameSourceError
 
 __all__ = ["BAG_SUFFIXES", "ENCODINGS", "IMAGE_TYPES", "RosbagSource", "decode_image", "is_rosbag", "read_imu_yaw_rate"]
@@ -141,7 +142,11 @@ def decode_image(msg, msgtype: str) -> np.ndarray:
     if msgtype.endswith("CompressedImage"):
         if not _compressed_readable(msg):
             raise ValueError(f"compressed format {msg.format!r} is not png or jpeg")
-        img = cv2.imdecode(np.frombuffer(bytes(msg.data), np.uint8), cv2.IMREAD_UNCHANGED)
+        data = np.frombuffer(bytes(msg.data), np.uint8)
+        img = decode_grey_png(data)  # a grey PNG without OpenCV; None: anything else
+        if img is not None:
+            return img
+        img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
         if img is None:
             raise ValueError(f"the {msg.format} data does not decode")
         if img.ndim == 3:
