@@ -128,6 +128,10 @@ def test_files_it_does_not_take_go_to_opencv():
         "an unknown filter type": _make_png(img, types=(5,)),
         "not a PNG": b"GIF89a" + b"\x00" * 40,
     }
+    # an image stream that inflates past the header's size (a decompression bomb's shape) stops at the size
+    big = _make_png(np.zeros((400, 400), np.uint8), types=(0,))
+    header = struct.pack(">IIBBBBB", 9, 6, 8, 0, 0, 0, 0)
+    cases["inflating past its size"] = (_png.PNG_SIGNATURE + _chunk(b"IHDR", header) + big[33:])
     for name, data in cases.items():
         assert _png.decode_grey_png(data) is None, name
     # harmless chunks (text, physical size) are read past

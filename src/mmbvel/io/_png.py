@@ -101,12 +101,15 @@ def decode_grey_png(data) -> np.ndarray | None:
         return None
     bpp = depth // 8
     rowbytes = width * bpp
+    size = height * (rowbytes + 1)
     inflate = zlib.decompressobj()
     try:
-        raw = inflate.decompress(parts[0] if len(parts) == 1 else b"".join(parts))  # one call, one switch
+        # one call, one thread switch; inflated no further than the image's size (a stream that would inflate
+        # past it, a "decompression bomb" among them, stops there and goes to OpenCV)
+        raw = inflate.decompress(parts[0] if len(parts) == 1 else b"".join(parts), size)
     except zlib.error:
         return None
-    if not inflate.eof or inflate.unused_data or len(raw) != height * (rowbytes + 1):
+    if not inflate.eof or inflate.unused_data or inflate.unconsumed_tail or len(raw) != size:
         return None
     out = np.empty((height, rowbytes), np.uint8)
     if not _cpng.unfilter(raw, out, height, rowbytes, bpp):
