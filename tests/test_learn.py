@@ -247,7 +247,7 @@ def test_the_lock_test_weighs_what_the_phase_search_gains():
     t.restart()
     for k, gain in enumerate((30.0, -2.0)):
         assert t.add(k, gain, 0.3) is None
-    assert t.add(2, 25.0, 0.7) is True and t.picks == [(0, 0.3), (1, 0.3), (2, 0.7)]
+    assert t.add(2, 25.0, 0.7) is True and t.gains == [30.0, -2.0, 25.0]
 
 
 def test_a_lock_test_in_doubt_goes_on_testing():
@@ -343,10 +343,9 @@ def test_an_unlocked_cams_share_falling_to_the_triangle_brings_the_lock_test_bac
     from mmbvel.estimator import TRIANGLE
 
     est = mmbvel.Estimator(VC, stroke=0.1, learn_stroke=True)
-    est._lock_test.picks = [(3, 0.3), (8, 0.41)]
     est._go_unlocked()  # as after a verdict of "unlocked"
     assert est.stroke_model == UnlockedCam(0.1) and est.learnt_share.unlocked is True
-    # the drift is learnt from the unlocked cam's own picks: the lock test's lean to the locked phase
+    # the drift is learnt afresh, from the unlocked cam's own picks
     assert est.phase_drift is not None and len(est.phase_drift.picks) == 0
     est._use_learnt(0.0)
     assert est.stroke_model == TRIANGLE and est.phase_drift is None and est.learnt_share.unlocked is None

@@ -24,8 +24,9 @@ gains nothing; on an unlocked one most exposures start mid-stroke and the
 search gains tens of deviance units (:class:`LockTest`). An unlocked verdict
 makes the estimator an :class:`~mmbvel.estimator.UnlockedCam` of the share
 learnt so far, which learns its phase's drift (:mod:`~mmbvel.estimator._phase`,
-from the tests' picks on) and, once it predicts each frame's phase, the
-share on from there with each frame scored at its phase.
+from its own fits' phase picks: the tests', searched from the locked cam's
+fit, lean to the locked phase) and, once it predicts each frame's phase,
+the share on from there with each frame scored at its phase.
 """
 
 from __future__ import annotations
@@ -325,7 +326,6 @@ class LockTest:
     def restart(self) -> None:
         """Forget the tests (a new share, a new sensor)."""
         self.gains: list[float] = []
-        self.picks: list[tuple[int, float]] = []
         self.verdict: bool | None = None  # True: unlocked; False: locked; None: not yet known
         self._countdown = self.config.lock_every - 1
 
@@ -340,11 +340,11 @@ class LockTest:
         return True
 
     def add(self, k: int, gain: float, phase: float | None) -> bool | None:
-        """Frame ``k``'s gain and phase pick; the verdict once ``lock_frames`` frames are tested."""
+        """Frame ``k``'s gain (:func:`lock_gain`; not counted when its ``phase`` is None, no candidate's fit
+        held); the verdict once ``lock_frames`` frames are tested."""
         if not math.isfinite(gain) or phase is None:
             return self.verdict
         self.gains.append(gain)
-        self.picks.append((k, phase))
         cfg = self.config
         n = len(self.gains)
         if n >= cfg.lock_frames:
