@@ -1,8 +1,8 @@
 """The optional C extensions (the rest of the build is in pyproject.toml).
 
 ``mmbvel.estimator._ckernel`` (the fit's inner loop) and ``mmbvel.io._cpng``
-(a grey PNG's scanlines unfiltered) need a C compiler and the Python
-headers; when a build fails the package installs without it, and the numpy
+(a grey PNG decoded) need a C compiler and the Python headers, the second
+zlib's too; when a build fails the package installs without it, and the numpy
 path runs, or OpenCV decodes every PNG (``mmbvel bench speed`` says which).
 """
 
@@ -19,6 +19,7 @@ setup(
         Extension(
             "mmbvel.io._cpng",
             sources=["src/mmbvel/io/_cpng.c"],
+            libraries=["z"],
             extra_compile_args=["-O3"],
             optional=True,
         ),

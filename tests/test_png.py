@@ -134,7 +134,10 @@ def test_files_it_does_not_take_go_to_opencv():
     cases["inflating past its size"] = (_png.PNG_SIGNATURE + _chunk(b"IHDR", header) + big[33:])
     for name, data in cases.items():
         assert _png.decode_grey_png(data) is None, name
-    # harmless chunks (text, physical size) are read past
+    # an empty IDAT chunk among the others, and harmless chunks (text, physical size), are read past
+    split = _make_png(img, idat_size=20)
+    first = 33 + 12 + 20
+    np.testing.assert_array_equal(_png.decode_grey_png(split[:first] + _chunk(b"IDAT", b"") + split[first:]), img)
     text = _make_png(img, extra=[(b"tEXt", b"Comment\x00mmbvel"), (b"pHYs", struct.pack(">IIB", 3780, 3780, 1))])
     np.testing.assert_array_equal(_png.decode_grey_png(text), img)
 
@@ -168,13 +171,3 @@ def test_without_the_compiled_part_opencv_decodes_the_same(tmp_path, monkeypatch
     assert not _png.fast_png() and _png.decode_grey_png(p.read_bytes()) is None
     np.testing.assert_array_equal(read_png(str(p)), fast)
     np.testing.assert_array_equal(read_frame(p), img)
-
-
-def test_unfilter_refuses_wrong_sizes():
-    from mmbvel.io import _cpng
-
-    out = np.empty((2, 4), np.uint8)
-    with pytest.raises(ValueError, match="h \\* \\(rowbytes \\+ 1\\)"):
-        _cpng.unfilter(b"\x00" * 9, out, 2, 4, 1)
-    with pytest.raises(ValueError, match="bpp"):
-        _cpng.unfilter(b"\x00" * 10, out, 2, 4, 0)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._png import decode_grey_png, fast_png
+from ._png import decode_grey_png, read_grey_png
 
 __all__ = ["FrameReadError", "read_frame", "read_png", "write_frame"]
 
@@ -49,35 +49,24 @@ def read_frame(path) -> np.ndarray:
 
 
 def read_png(path: str) -> np.ndarray:
-    """:func:`read_frame` of a PNG file, in the fewest calls.
+    """:func:`read_frame` of a PNG file, in one call.
 
     The same array as :func:`read_frame` gives, or its error. A grey PNG is
-    read in one call and decoded by :func:`~mmbvel.io._png.decode_grey_png`
-    (in 60 % of OpenCV's time; the interpreter's lock is let go while the
-    file is read and while it is inflated), any other by OpenCV from the
-    same bytes. Where the compiled part of the PNG decoder is not built,
-    OpenCV reads and decodes it in one call, which lets the lock go for the
-    whole call: a thread decoding a folder ahead of the estimator then
-    takes the lock once a frame, and each time it does the estimator's
-    thread may wait for it.
+    read and decoded by :func:`~mmbvel.io._png.read_grey_png`, any other by
+    OpenCV's ``imread``; each lets the interpreter's lock go once for the
+    whole call, so that a thread decoding a folder ahead of the estimator
+    takes the lock once a frame (each time it does, the estimator's thread
+    may wait for it).
 
     A damaged PNG fails to decode (libpng may say so on stderr), and
     :func:`read_frame` then names the fault.
     """
     import cv2
 
-    if fast_png():
-        try:
-            with open(path, "rb") as fh:
-                data = fh.read()
-        except OSError:
-            return read_frame(path)
-        img = decode_grey_png(data)
-        if img is not None:
-            return img
-        img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED) if data else None
-    else:
-        img = cv2.imread(path, cv2.IMREAD_UNCHANGED)
+    img = read_grey_png(path)
+    if img is not None:
+        return img
+    img = cv2.imread(path, cv2.IMREAD_UNCHANGED)
     if img is None or img.size == 0:
         return read_frame(path)
     return _grey(img)
