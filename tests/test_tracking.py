@@ -752,6 +752,42 @@ def test_track_stationary_start_removes_gyro_bias(drive, tmp_path, capsys):
                  "--stationary-start", "-1"]) == 2
 
 
+def test_track_names_a_stationary_start_it_was_not_given(tmp_path, capsys):
+    """A run whose first 1.5 s stand still, tracked with a gyro but no --stationary-start: a note names the
+    standstill, the --stationary-start that would take the gyro's bias from it and that bias; none with one given,
+    nor without a gyro, nor on a run that starts moving."""
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    tex = load_texture("polyhaven_asphalt_floor")
+    sensor = SensorConfig(vc=VC, speed_unit="m/s", noise_sigma=2.0).with_half_stroke(40)
+    rng = np.random.default_rng(11)
+    px = sensor.scale / FPS
+    x = 300.0
+    for i in range(60):
+        u = 0.0 if i < 45 else 5.0  # 45 frames standing still, then moving off
+        x -= u * px
+        frame = render_frame(tex, sensor, MotionState(u=u, v=0.0, origin=(x, 500.0)), rng=rng)
+        cv2.imwrite(str(folder / f"frame_{i:03d}.png"), frame)
+    gyro = tmp_path / "gyro.csv"
+    t = np.round(np.arange(0.0, 2.1, 0.01), 6)
+    gyro.write_text("t,yaw_rate\n" + "".join(f"{x:.6f},0.01\n" for x in t))  # a bias, no turn
+    base = ["track", str(folder), "--vc", str(VC), "--speed-unit", "m/s"]
+    assert main(base + ["--out", str(tmp_path / "a"), "--gyro", str(gyro)]) == 0
+    err = capsys.readouterr().err
+    assert "the first 1.5 s read as standing still" in err and "--stationary-start 1.2 would take" in err, err
+    assert "+0.01000 rad/s" in err
+    for extra in (["--gyro", str(gyro), "--stationary-start", "1.2"], []):
+        assert main(base + ["--out", str(tmp_path / f"b{len(extra)}")] + extra) == 0
+        assert "standing still" not in capsys.readouterr().err
+    moving = tmp_path / "moving"
+    moving.mkdir()
+    for i in range(45, 60):
+        (moving / f"frame_{i:03d}.png").write_bytes((folder / f"frame_{i:03d}.png").read_bytes())
+    assert main(["track", str(moving), "--vc", str(VC), "--speed-unit", "m/s", "--out", str(tmp_path / "c"),
+                 "--gyro", str(gyro)]) == 0
+    assert "standing still" not in capsys.readouterr().err
+
+
 def test_track_filter_model_choices_are_the_filters():
     """`--filter-model` offers exactly the filter's models (the CLI spells them out to stay light at start-up)."""
     import argparse

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 import sys
 
+import numpy as np
+
 from ..units import SPEED_UNITS
 from ._common import learnt_share_line, phase_drift_line, rounded_turn_warning
 
@@ -47,10 +49,30 @@ class Messages:
             self.suppressed += 1
 
 
-class Stats:
-    """The run's counts for the summary: frames, valid ones, each kind of invalid row, the faults and gyro gaps."""
+#: a frame's own u under this (m/s) reads as standing still, for the note on a stationary start (at a true
+#: standstill the estimator reads u of 0.05-0.25 m/s: u >= 0, so its noise does not average out; v is not
+#: defined there, its sigma 1-2 m/s)
+STANDSTILL_MPS = 0.3
+#: the shortest leading standstill (s) the note names
+STANDSTILL_MIN_S = 1.0
+#: the note's --stationary-start stops this long (s) before the last frame read as standing still: the frames
+#: moving off read under STANDSTILL_MPS for a few frames more
+STANDSTILL_MARGIN_S = 0.2
 
-    def __init__(self):
+
+class Stats:
+    """The run's counts for the summary: frames, valid ones, each kind of invalid row, the faults and gyro gaps.
+
+    ``standstill``: the speed (the run's unit) under which a frame's own u
+    reads as standing still; ``still_until`` is then the time of the last
+    row of the run's leading standstill (None when the first valid row
+    already moves), for :func:`stationary_note`.
+    """
+
+    def __init__(self, standstill: float = 0.0):
+        self.standstill = float(standstill)
+        self.still_until = None
+        self._still = True
         self.frames = 0
         self.valid = 0
         self.unreadable = 0
@@ -93,6 +115,11 @@ class Stats:
                 self.drop_gaps += 1
             else:
                 self.repeated_stamps += 1
+        if self._still and row.valid and row.raw_u is not None:
+            if abs(row.raw_u) < self.standstill:
+                self.still_until = row.t
+            else:
+                self._still = False
         self.valid += row.valid
         self.unreadable += row.status == "unreadable"
         self.no_estimate += row.status == "invalid"
@@ -101,6 +128,26 @@ class Stats:
         if self.t_first is None:
             self.t_first = row.t
         self.t_last = row.t
+
+
+def stationary_note(stats: Stats, gyro, stationary_start: float) -> str | None:
+    """The note that a run whose first seconds read as standing still could take the gyro's bias from them
+    (``--stationary-start``), or None: no gyro, a stationary start given, or under ``STANDSTILL_MIN_S`` of it."""
+    if gyro is None or stationary_start > 0 or stats.still_until is None or stats.t_first is None:
+        return None
+    still = stats.still_until - stats.t_first
+    if still < STANDSTILL_MIN_S:
+        return None
+    t, rate = np.asarray(gyro.t), np.asarray(gyro.yaw_rate)
+    inside = (t >= stats.t_first) & (t <= stats.still_until)
+    if inside.sum() < 2:
+        return None
+    bias = float(rate[inside].mean())
+    run = (stats.t_last - stats.t_first) if stats.t_last is not None else 0.0
+    seconds = math.floor(10.0 * (still - STANDSTILL_MARGIN_S)) / 10.0
+    return (f"the first {still:.1f} s read as standing still (the frames' u under {STANDSTILL_MPS:g} m/s); "
+            f"--stationary-start {seconds:g} would take the gyro's bias out of the heading: its mean yaw rate then "
+            f"{bias:+.5f} rad/s, {math.degrees(bias * run):+.2f} deg of heading over this run's {run:.1f} s")
 
 
 def stroke_lines(tracker, *, live: bool = False) -> list:

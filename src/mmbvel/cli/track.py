@@ -13,7 +13,8 @@ from ..units import SPEED_UNITS
 from ._common import learnt_share_line, positive_float, progress, recording_input, rounded_turn_warning
 from ._sensor import add_sensor_options, apply_sensor
 from ._serve import add_serve_options
-from ._track_report import MAX_FRAME_WARNINGS, Messages, Stats, count_and_warn, stroke_lines, summary
+from ._track_report import (MAX_FRAME_WARNINGS, STANDSTILL_MPS, Messages, Stats, count_and_warn, stationary_note,
+                            stroke_lines, summary)
 
 _HELP = """\
 Estimate the velocity of every frame of INPUT with one estimator, smooth it
@@ -276,7 +277,7 @@ def _track(args, live, recording, vel_path, tum_path, source, tracker) -> int:
     _notes(say, args, source, tracker, gyro, gyro_bias)
     _gyro_notes(say, cleaning)
     tracker.pose_covariance = PoseCovariance(_pose_noise(args, cleaning, t_first))
-    stats = Stats()
+    stats = Stats(standstill=STANDSTILL_MPS / mps)
     status = 0
     interrupted = False
     # a second core estimates (the estimator's process): the main thread then decodes, else a thread does
@@ -629,6 +630,9 @@ def _finish(args, say, stats, tracker, gyro, elapsed, interrupted, status, paths
         say.warn(rounded_turn_warning(check, "track"))
     if args.save_stroke:
         status = max(status, _save_stroke(args, learnt, say))
+    still = stationary_note(stats, gyro, args.stationary_start)
+    if still:
+        say.note(still)
     if interrupted:
         print("mmbvel track: interrupted; the rows written so far are kept", file=sys.stderr)
     text = summary(stats, tracker, args, gyro, elapsed, how, paths)
