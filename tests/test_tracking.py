@@ -7,7 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
-from mmbvel import EstimateResult
+from mmbvel import EstimateResult, Estimator
 from mmbvel.cli.main import main
 from mmbvel.io import FrameSourceError, Prefetcher, open_source, read_tum, read_velocity
 from mmbvel.sim import MotionState, SensorConfig, load_texture, render_frame
@@ -774,7 +774,7 @@ def test_track_names_a_stationary_start_it_was_not_given(tmp_path, capsys):
     base = ["track", str(folder), "--vc", str(VC), "--speed-unit", "m/s"]
     assert main(base + ["--out", str(tmp_path / "a"), "--gyro", str(gyro)]) == 0
     err = capsys.readouterr().err
-    assert "the first 1.5 s read as standing still" in err and "--stationary-start 1.2 would take" in err, err
+    assert "the first 1.5 s read as standing still" in err and "--stationary-start 1.2 would hold" in err, err
     assert "+0.01000 rad/s" in err
     for extra in (["--gyro", str(gyro), "--stationary-start", "1.2"], []):
         assert main(base + ["--out", str(tmp_path / f"b{len(extra)}")] + extra) == 0
@@ -786,6 +786,74 @@ def test_track_names_a_stationary_start_it_was_not_given(tmp_path, capsys):
     assert main(["track", str(moving), "--vc", str(VC), "--speed-unit", "m/s", "--out", str(tmp_path / "c"),
                  "--gyro", str(gyro)]) == 0
     assert "standing still" not in capsys.readouterr().err
+
+
+def test_standstill_detector_needs_a_quiet_window_and_leaves_on_a_move():
+    from mmbvel.tracking import StandstillDetector
+
+    d = StandstillDetector(VC, frames=4)
+    quiet = [0.09, 0.12, 0.07, 0.1]  # a standstill's folded noise: about 1.5 sigma
+    assert [d.update(u, 0.06) for u in quiet] == [False, False, False, True]
+    assert d.update(0.11, 0.06) is True and d.update(0.5, 0.06) is False  # moving off: over 4 sigma
+    # back to quiet frames: a whole new window before a standstill again
+    assert [d.update(u, 0.06) for u in quiet] == [False, False, False, True]
+    # a crawl of 0.2 m/s reads over 3 sigma: never a standstill
+    crawl = StandstillDetector(VC, frames=4)
+    assert not any(crawl.update(u, 0.06) for u in (0.2, 0.18, 0.22, 0.21, 0.19, 0.2))
+    # frames whose sigma is wide (1 m/s at 1 m/s) are no standstill: u must be under 3 % of vc too
+    wide = StandstillDetector(VC, frames=4)
+    assert not any(wide.update(1.0, 1.0) for _ in range(8))
+    assert d.update(0.1, float("nan")) is True  # a frame with no sigma changes nothing
+    with pytest.raises(ValueError):
+        StandstillDetector(VC, ratio=3.0, leave=2.0)
+
+
+def _stop_and_go(tmp_path, speeds, seed=5):
+    """PNG frames of a straight drive at the given speed per frame (m/s), and their times."""
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    tex = load_texture("polyhaven_asphalt_floor")
+    sensor = SensorConfig(vc=VC, speed_unit="m/s", noise_sigma=2.0).with_half_stroke(40)
+    rng = np.random.default_rng(seed)
+    px = sensor.scale / FPS
+    x, frames = 300.0, []
+    for u in speeds:
+        x -= u * px
+        frames.append(render_frame(tex, sensor, MotionState(u=u, v=0.0, origin=(x, 500.0)), rng=rng))
+    return frames, np.arange(len(frames)) / FPS
+
+
+def test_a_stop_is_held_at_zero_and_its_yaw_rates_are_the_gyros_bias(tmp_path):
+    """Moving, a 2 s stop, moving again; the gyro reads only its bias (0.01 rad/s): during the stop the rows are
+    zero-velocity updates and the heading is held; after it the bias learnt there comes off the yaw rate."""
+    speeds = [5.0] * 30 + [0.0] * 60 + [5.0] * 30
+    frames, t = _stop_and_go(tmp_path, speeds)
+    rows = {}
+    for standstill in (True, False):
+        tracker = Tracker(Estimator(VC, speed_unit="m/s", frame_interval=1.0 / FPS), standstill=standstill)
+        rows[standstill] = [tracker.process(tk, f, 0.01) for tk, f in zip(t, frames)]
+        if standstill:
+            bias = tracker.gyro_bias
+    held, crept = rows[True], rows[False]
+    stop = slice(30 + 20, 90)  # the stop, after the detector's window of quiet frames
+    assert all(r.status == "stationary" and abs(r.u) < 1e-3 for r in held[stop])
+    assert not any(r.status == "stationary" for r in held[:30] + held[95:])
+    assert not any(r.status == "stationary" for r in crept)
+    # what the stop adds to the distance: a crawl's creep without the detector, next to nothing with it
+    gained = {k: r[89].distance - r[45].distance for k, r in rows.items()}
+    assert gained[True] < 0.01 < 0.05 < gained[False], gained
+    # the heading: held through the stop, and after it the bias learnt there is taken off (0.01 rad/s learnt)
+    assert held[89].heading == held[55].heading
+    assert abs(bias - 0.01) < 1e-9
+    assert abs(held[-1].heading - held[95].heading) < 1e-9 < abs(crept[-1].heading - crept[95].heading)
+
+
+def test_a_slow_crawl_is_not_taken_for_a_standstill(tmp_path):
+    frames, t = _stop_and_go(tmp_path, [0.4] * 60, seed=8)
+    tracker = Tracker(Estimator(VC, speed_unit="m/s", frame_interval=1.0 / FPS))
+    rows = [tracker.process(tk, f) for tk, f in zip(t, frames)]
+    assert sum(r.valid for r in rows) > 50 and not any(r.status == "stationary" for r in rows)
+    assert abs(rows[-1].distance - 0.4 * t[-1]) < 0.1 * 0.4 * t[-1]
 
 
 def test_track_filter_model_choices_are_the_filters():

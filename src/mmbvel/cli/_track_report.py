@@ -74,6 +74,7 @@ class Stats:
         self.still_until = None
         self._still = True
         self.frames = 0
+        self.standing = 0  # rows held at zero velocity (a stationary start, or a standstill told from the frames)
         self.valid = 0
         self.unreadable = 0
         self.no_estimate = 0
@@ -125,6 +126,7 @@ class Stats:
         self.no_estimate += row.status == "invalid"
         self.rejected += row.status == "rejected"
         self.resets += row.status == "reset"
+        self.standing += row.status == "stationary"
         if self.t_first is None:
             self.t_first = row.t
         self.t_last = row.t
@@ -143,11 +145,10 @@ def stationary_note(stats: Stats, gyro, stationary_start: float) -> str | None:
     if inside.sum() < 2:
         return None
     bias = float(rate[inside].mean())
-    run = (stats.t_last - stats.t_first) if stats.t_last is not None else 0.0
     seconds = math.floor(10.0 * (still - STANDSTILL_MARGIN_S)) / 10.0
     return (f"the first {still:.1f} s read as standing still (the frames' u under {STANDSTILL_MPS:g} m/s); "
-            f"--stationary-start {seconds:g} would take the gyro's bias out of the heading: its mean yaw rate then "
-            f"{bias:+.5f} rad/s, {math.degrees(bias * run):+.2f} deg of heading over this run's {run:.1f} s")
+            f"--stationary-start {seconds:g} would hold them at zero velocity from the first frame and take the "
+            f"gyro's bias from every gyro sample in them (their mean yaw rate {bias:+.5f} rad/s)")
 
 
 def stroke_lines(tracker, *, live: bool = False) -> list:
@@ -181,6 +182,10 @@ def summary(stats: Stats, tracker, args, gyro, elapsed: float, how: str, paths) 
              f"{stats.rejected} rejected by the filter, {stats.resets} filter resets",
              f"  faults: {stats.repeated} repeated frames, {stats.dropped} dropped frames ({stats.drop_gaps} gaps), "
              f"{stats.repeated_stamps} repeated timestamps"]
+    if stats.standing:
+        bias = tracker.gyro_bias
+        lines.append(f"  standing still: {stats.standing} frames held at zero velocity, the heading held"
+                     + (f"; the gyro's bias learnt there {bias:+.5f} rad/s" if gyro is not None and bias else ""))
     if gyro is None:
         lines.append("  gyro: none, heading held at 0")
     else:

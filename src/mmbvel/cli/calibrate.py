@@ -178,7 +178,7 @@ def _stream_pass(args, stroke, *, sample: int | None = None, desc: str) -> dict:
     try:
         est = Estimator(args.vc, args.method, speed_unit=args.speed_unit, frame_interval=every / source.fps, **stroke)
         mount = Mount(rotation_deg=args.mount_rotation, mirror=args.mount_mirror, speed_unit=args.speed_unit)
-        tracker = Tracker(est, mount=mount, velocity_filter=None, exposure=args.exposure)
+        tracker = Tracker(est, mount=mount, velocity_filter=None, exposure=args.exposure, standstill=False)
     except ValueError as exc:
         source.close()
         raise UsageError(str(exc)) from None

@@ -50,6 +50,7 @@ from ._kalman import (CHI2_2DOF_999, FILTER_MODELS, FilterStep, VelocityFilter, 
                       singer_transition, velocity_update)
 from ._posecov import PoseCovariance, PoseNoise
 from ._remote import EstimatorProcess, EstimatorProcessError, estimator_process_available
+from ._standstill import StandstillDetector
 from ._stream import TrackedFrame, inspect_ahead, run_track, track_frames
 from ._tracker import Estimated, ExposureCorrector, Tracker, TrackRow
 
@@ -84,6 +85,7 @@ __all__ = [
     "VelocityFilter",
     "PoseCovariance",
     "PoseNoise",
+    "StandstillDetector",
     "FILTER_MODELS",
     "singer_transition",
     "velocity_update",

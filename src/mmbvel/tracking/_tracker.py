@@ -18,6 +18,7 @@ from ._deadreckon import DeadReckoner, Mount
 from ._faults import FrameInspection, OcclusionCheck, RepeatedFrameCheck, inspect_frame
 from ._kalman import VelocityFilter
 from ._posecov import PoseCovariance, PoseNoise
+from ._standstill import StandstillDetector
 
 __all__ = ["Estimated", "ExposureCorrector", "TrackRow", "Tracker"]
 
@@ -52,7 +53,8 @@ class TrackRow:
         forward direction), carried through invalid frames by the filter's
         prediction.
     yaw_rate : float
-        Yaw rate used for this frame, rad/s.
+        Yaw rate used for this frame, rad/s: the one given less the gyro's bias learnt at standstills
+        (:attr:`Tracker.gyro_bias`); at a standstill the heading is held whatever it is.
     raw_u, raw_v : float or None
         The frame's own estimate after the mount transform, when it had
         one (also on rows the gate rejected).
@@ -210,6 +212,11 @@ def _median(values: list) -> float:
     return values[m // 2] if m % 2 else (values[m // 2 - 1] + values[m // 2]) / 2
 
 
+#: a yaw rate given at a standstill beyond this (rad/s) is not taken for the gyro's bias: the vehicle may be
+#: creeping round a corner (a MEMS gyro's bias is a few thousandths)
+STILL_YAW_MAX = 0.02
+
+
 class Tracker:
     """Velocity and dead-reckoned path from a stream of modulated-motion-blur frames.
 
@@ -251,6 +258,18 @@ class Tracker:
         never reaches the filter; a frame with a sharp outline across both
         axes (:class:`~mmbvel.tracking.OcclusionCheck`: a lens partly
         covered) is not valid.
+    standstill : bool
+        Tell a standstill from the frames themselves (default True):
+        :class:`~mmbvel.tracking.StandstillDetector` on each frame's own u
+        and sigma_u. While it holds, the frame is a zero-velocity update as
+        in a stationary start (the filter given (0, 0), the row's status
+        ``"stationary"``), and the heading is held: a vehicle standing still
+        does not turn, and the gyro's bias would turn the path. The yaw
+        rates given at the standstills it tells are the gyro's bias, and
+        their mean (of those under ``STILL_YAW_MAX`` rad/s) is taken from
+        every yaw rate after them (:attr:`gyro_bias`; a stationary start's
+        bias is its caller's to remove, as ``track`` does). Without it a standstill reads as a slow crawl
+        (u >= 0 folds the frames' noise onto u) and the path creeps on.
 
     Examples
     --------
@@ -267,7 +286,8 @@ class Tracker:
     """
 
     def __init__(self, estimator, *, mount: Mount | None = None, velocity_filter="auto", reset_after: float | None = None,
-                 exposure: float | None = None, fault_checks: bool = True, pose_noise: PoseNoise | None = None):
+                 exposure: float | None = None, fault_checks: bool = True, pose_noise: PoseNoise | None = None,
+                 standstill: bool = True):
         unit = estimator.speed_unit
         self.estimator = estimator
         self.mount = mount if mount is not None else Mount(speed_unit=unit)
@@ -296,6 +316,8 @@ class Tracker:
         # a zero sigma from a degenerate fit would make the filter trust one frame forever
         self._sigma_floor = 1e-3 * estimator.vc
         self._sigma_unknown = 2.0 * estimator.vc  # the estimator's own "unknown" for sigma_v
+        self.standstill = StandstillDetector(estimator.vc) if standstill else None
+        self._still_yaw = [0.0, 0]  # the sum and count of the yaw rates given at standstills
         self._last_valid_t = None
         self._estimator_stale = False
         self._raw_held = None
@@ -407,13 +429,23 @@ class Tracker:
         TrackRow
         """
         t = float(t)
-        yaw_rate = float(yaw_rate)
+        given = float(yaw_rate)
+        yaw_rate = given - self.gyro_bias
         if self.reset_due(t):
             if estimated is None:
                 self.estimator.reset()
             self._estimator_stale = True
+            if self.standstill is not None:
+                self.standstill.reset()
 
         z, R, raw_u, raw_v, status, reason = self._measure(t, frame, yaw_rate, error, inspection, estimated)
+        if not stationary and self.standstill is not None and z is not None and raw_u is not None:
+            stationary = self.standstill.update(raw_u, math.sqrt(max(float(R[0, 0]), 0.0)))
+            if stationary and abs(given - self.gyro_bias) < STILL_YAW_MAX:
+                # (not on a stationary start's frames: their yaw rates come with its bias removed, from all the
+                # gyro's samples then, which these few would only add their noise to)
+                self._still_yaw[0] += given
+                self._still_yaw[1] += 1
         if stationary:
             z = np.zeros(2)
             R = np.eye(2) * self._sigma_floor**2
@@ -423,19 +455,28 @@ class Tracker:
             cov_uv = float(R[0, 1]) if u is not None else None
         else:
             u, v, su, sv, dr_u, dr_v, status, reason, nis = self._filter_step(t, z, R, raw_u, raw_v, status, reason)
+            if stationary and u is not None:  # a zero-velocity update the filter took: the row says so
+                status = "stationary"
             cov_uv = float(self.filter.P[0, 1]) if u is not None else None
         valid = u is not None
         if valid:
             self._last_valid_t = t
             self._estimator_stale = False
         t_before = self.dead_reckoner.t
-        x, y, heading = self.dead_reckoner.step(t, dr_u, dr_v, yaw_rate)
+        # standing still, the vehicle does not turn: the heading held (the gyro's bias would turn it)
+        x, y, heading = self.dead_reckoner.step(t, dr_u, dr_v, 0.0 if stationary else yaw_rate)
         sx, sy, cxy, sh = self._pose_step(t - t_before if t_before is not None else 0.0, heading, valid, R,
                                           yaw_rate_sigma)
         return TrackRow(t=t, u=u, v=v, sigma_u=su, sigma_v=sv, valid=valid, reason=None if valid else reason,
                         x=x, y=y, heading=heading, yaw_rate=yaw_rate, raw_u=raw_u, raw_v=raw_v, status=status, nis=nis,
                         quality=self._quality, distance=self.dead_reckoner.distance, cov_uv=cov_uv,
                         sigma_x=sx, sigma_y=sy, cov_xy=cxy, sigma_heading=sh)
+
+    @property
+    def gyro_bias(self) -> float:
+        """The gyro's bias learnt at the standstills so far (rad/s; 0 before one, or without ``standstill``)."""
+        s, n = self._still_yaw
+        return s / n if n else 0.0
 
     def _pose_step(self, dt: float, heading: float, measured: bool, R, yaw_rate_sigma):
         """Grow the pose's covariance over the step the dead reckoning took: its sigmas and the x-y covariance.
