@@ -846,6 +846,11 @@ def test_a_stop_is_held_at_zero_and_its_yaw_rates_are_the_gyros_bias(tmp_path):
     assert held[89].heading == held[55].heading
     assert abs(bias - 0.01) < 1e-9
     assert abs(held[-1].heading - held[95].heading) < 1e-9 < abs(crept[-1].heading - crept[95].heading)
+    # without the filter (the raw estimates written) the stop is held at zero too
+    raw = Tracker(Estimator(VC, speed_unit="m/s", frame_interval=1.0 / FPS), velocity_filter=None)
+    rows = [raw.process(tk, f, 0.01) for tk, f in zip(t, frames)]
+    assert all(r.status == "stationary" and r.u == 0.0 and r.v == 0.0 for r in rows[stop])
+    assert all(r.status == "raw" and r.u > 4.0 for r in rows[:30])
 
 
 def test_a_slow_crawl_is_not_taken_for_a_standstill(tmp_path):

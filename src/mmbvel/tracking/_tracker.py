@@ -451,7 +451,7 @@ class Tracker:
             R = np.eye(2) * self._sigma_floor**2
             status, reason = "stationary", None
         if self.filter is None:
-            u, v, su, sv, dr_u, dr_v, status, nis = self._raw_step(z, R, raw_u, raw_v, status)
+            u, v, su, sv, dr_u, dr_v, status, nis = self._raw_step(z, R, raw_u, raw_v, status, stationary)
             cov_uv = float(R[0, 1]) if u is not None else None
         else:
             u, v, su, sv, dr_u, dr_v, status, reason, nis = self._filter_step(t, z, R, raw_u, raw_v, status, reason)
@@ -566,8 +566,9 @@ class Tracker:
         R = self.mount.covariance(self._sigma(est.sigma_u), self._sigma(est.sigma_v))
         return z, R, raw_u, raw_v, "measured", None
 
-    def _raw_step(self, z, R, raw_u, raw_v, status: str):
-        """Without a filter: the row's velocity is the measurement, and the last one is held for dead reckoning.
+    def _raw_step(self, z, R, raw_u, raw_v, status: str, stationary: bool = False):
+        """Without a filter: the row's velocity is the measurement, and the last one is held for dead reckoning;
+        standing still (``stationary``), zero.
 
         Returns
         -------
@@ -579,8 +580,8 @@ class Tracker:
         """
         u = v = su = sv = None
         if z is not None:
-            status = "raw"
-            u, v = raw_u, raw_v
+            status = "stationary" if stationary else "raw"
+            u, v = (0.0, 0.0) if stationary else (raw_u, raw_v)
             su, sv = math.sqrt(R[0, 0]), math.sqrt(R[1, 1])
             self._raw_held = (u, v)
         dr_u, dr_v = self._raw_held if self._raw_held is not None else (None, None)
