@@ -5,8 +5,7 @@ from __future__ import annotations
 import math
 import sys
 
-import numpy as np
-
+from ..kinematics import stationary_gyro_bias
 from ..units import SPEED_UNITS
 from ._common import learnt_share_line, phase_drift_line, rounded_turn_warning
 
@@ -140,11 +139,10 @@ def stationary_note(stats: Stats, gyro, stationary_start: float) -> str | None:
     still = stats.still_until - stats.t_first
     if still < STANDSTILL_MIN_S:
         return None
-    t, rate = np.asarray(gyro.t), np.asarray(gyro.yaw_rate)
-    inside = (t >= stats.t_first) & (t <= stats.still_until)
-    if inside.sum() < 2:
+    try:
+        bias = stationary_gyro_bias(gyro.t, gyro.yaw_rate, still, start=stats.t_first)
+    except ValueError:  # under two gyro samples in it
         return None
-    bias = float(rate[inside].mean())
     seconds = math.floor(10.0 * (still - STANDSTILL_MARGIN_S)) / 10.0
     return (f"the first {still:.1f} s read as standing still (the frames' u under {STANDSTILL_MPS:g} m/s); "
             f"--stationary-start {seconds:g} would hold them at zero velocity from the first frame and take the "

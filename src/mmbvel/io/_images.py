@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._png import decode_grey_png, read_grey_png
+from ._png import PNG_SIGNATURE, decode_grey_png, read_grey_png
 
 __all__ = ["FrameReadError", "read_frame", "read_png", "write_frame"]
 
@@ -118,7 +118,7 @@ def _looks_truncated(data: np.ndarray) -> str | None:
     """The format name if a PNG or JPEG lacks its end marker (decoders may return a partial image)."""
     head = data[:8].tobytes()
     tail = data[-16:].tobytes()
-    if head.startswith(b"\x89PNG\r\n\x1a\n") and b"IEND" not in tail:
+    if head.startswith(PNG_SIGNATURE) and b"IEND" not in tail:
         return "PNG"
     if head.startswith(b"\xff\xd8") and b"\xff\xd9" not in data[-64:].tobytes():
         return "JPEG"

@@ -18,7 +18,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ._png import decode_grey_png
+from ._png import PNG_SIGNATURE, decode_grey_png
 from ._sources import FrameSource, FrameSourceError
 
 __all__ = ["BAG_SUFFIXES", "ENCODINGS", "IMAGE_TYPES", "RosbagSource", "decode_image", "is_rosbag", "read_imu_yaw_rate"]
@@ -178,7 +178,7 @@ def decode_image(msg, msgtype: str) -> np.ndarray:
 
 
 #: the first bytes of a PNG and of a JPEG file
-_MAGIC = (b"\x89PNG\r\n\x1a\n", b"\xff\xd8\xff")
+_MAGIC = (PNG_SIGNATURE, b"\xff\xd8\xff")
 
 
 def _compressed_readable(msg) -> bool:

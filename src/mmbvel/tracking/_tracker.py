@@ -410,7 +410,8 @@ class Tracker:
         stationary : bool
             The vehicle is known to stand still (a zero-velocity update):
             the frame is still estimated for the record (raw_u, raw_v), but
-            the filter is given (0, 0) with a tight noise instead, as a
+            the filter is given (0, 0) with a tight noise instead (without a
+            filter the row reads (0, 0)), and the heading is held, as a
             stationary start lets an IMU do.
         inspection : FrameInspection, optional
             The frame's :meth:`inspect`, made ahead; made here without it.
