@@ -12,7 +12,8 @@ setup(
     ext_modules=[
         Extension(
             "mmbvel.estimator._ckernel",
-            sources=["src/mmbvel/estimator/_ckernel.c"],
+            sources=["src/mmbvel/estimator/_ckernel.c", "src/mmbvel/estimator/_cfit.c"],
+            depends=["src/mmbvel/estimator/_ckernel.h"],
             extra_compile_args=["-O3", "-fno-math-errno", "-fno-trapping-math", "-fopenmp-simd"],
             optional=True,
         ),

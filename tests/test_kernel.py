@@ -312,3 +312,141 @@ def test_the_inspection_kernel_refuses_bad_buffers():
     assert KERNEL.frame_checks(np.zeros((8, 8), np.uint8), 8, 8, float("inf"), 2) is None
     with pytest.raises(ValueError, match="sample"):
         KERNEL.frame_checks(np.zeros((7, 9), np.uint8), 7, 9, 8.0, 2, np.empty((3, 5), np.uint8))
+
+
+@pytest.fixture
+def python_loop(monkeypatch):
+    """Run the block with fit_psf_power's loop driven from Python (each evaluation compiled), not fused."""
+
+    def use(flag: bool):
+        monkeypatch.setattr(M, "FUSED_FIT", not flag)
+
+    return use
+
+
+def _v_samples(seed, theta, pieces=None, blur=True, n=1800):
+    """Samples of a V's power with exponential noise, a level and a background per group: a fit's input."""
+    rng = np.random.default_rng(seed)
+    U, V, H = theta
+    kx = rng.uniform(0.005, 0.3, n)
+    # strips about the two ridge lines (omega . (U, V +- H) = 0), as the fit's samples lie
+    slope = np.where(rng.random(n) < 0.5, -U / (V + H), -U / (V - H))
+    ky = (kx * slope + rng.uniform(-0.03, 0.03, n)).astype(np.float32)
+    kx = kx.astype(np.float32)
+    group = np.minimum((np.hypot(kx, ky) / 0.07).astype(int), 5)
+    off = M._four_point(0.0019, 0.0025) if blur else None
+    pr = M._Problem(np.ones(n, np.float32), kx, ky, np.zeros(n, int), 1, off, pieces, 8.0)  # (in their order)
+    G = pr.power(np.array(theta, float), pieces, False)[0]
+    p = ((3.0 * G + 0.5) * rng.exponential(1.0, n)).astype(np.float32)
+    return p, kx, ky, group
+
+
+_FIT_CASES = [
+    dict(),
+    dict(h_candidates=[30.0, 40.0, 56.0, 80.0]),
+    dict(iterations=0),
+    dict(iterations=1, covariance=False),
+    dict(iterations=6, settle=0.05),
+    dict(iterations=6, settle=0.05, settle_shape=True),
+    dict(pieces=M.stroke_pieces(0.3, 0.15, n_turn=3), h_candidates=[36.0, 50.0]),
+    dict(pieces=M.stroke_pieces(0.0, 0.1, n_turn=12), blur=None, iterations=3),
+    dict(clip=0.0, iterations=3),
+]
+
+
+@pytest.mark.parametrize("case", range(len(_FIT_CASES)))
+def test_the_fused_fit_loop_is_the_loop_driven_from_python(python_loop, case):
+    """fit_psf_power in one compiled call: the same fit as its loop driven from Python, to 1e-9 (the two differ
+    only in the 3 x 3 step's and the norms' rounding)."""
+    opts = dict(_FIT_CASES[case])
+    blur = opts.pop("blur", (0.0019, 0.0025))
+    truth = (24.0, -3.0, 41.0)
+    p, kx, ky, group = _v_samples(case, truth, opts.get("pieces"), blur is not None)
+    start = (22.0, -2.0, 38.0)
+    fits = {}
+    for loop in (False, True):
+        python_loop(loop)
+        fits[loop] = M.fit_psf_power(p, kx, ky, group, 6, start, blur=blur, **opts)
+    fast, slow = fits[False], fits[True]
+    assert (fast.U, fast.V, fast.H) == pytest.approx((slow.U, slow.V, slow.H), rel=1e-9)
+    assert fast.deviance == pytest.approx(slow.deviance, rel=1e-9) and fast.n == slow.n
+    assert fast.converged == slow.converged
+    for a, b in ((fast.last_step_z, slow.last_step_z), (fast.last_shape_z, slow.last_shape_z)):
+        assert a == b or a == pytest.approx(b, rel=1e-6)
+    np.testing.assert_allclose(fast.cov, slow.cov, rtol=1e-9)
+    if opts.get("iterations", 2) > 0:  # the fit found the V
+        assert abs(fast.U / fast.H - truth[0] / truth[2]) < 0.02
+
+
+def test_the_fused_fit_loop_gives_the_estimates_of_the_loop_driven_from_python(python_loop):
+    """A drive's frames (a cam, fast flat V's) estimated with no history and as a stream: the same to 1e-9."""
+    from mmbvel.bench._drive_speed import drive_frames
+
+    frames = drive_frames(12, shape=(96, 128))
+    out = {}
+    for loop in (False, True):
+        python_loop(loop)
+        for alone in (True, False):
+            e = Estimator(10.0, speed_unit="m/s")
+            rows = []
+            for f in frames:
+                if alone:
+                    e.reset()
+                r = e.estimate(f)
+                rows.append((r.valid,) + tuple(np.nan if x is None else x for x in (r.u, r.v, r.sigma_u, r.sigma_v)))
+            out[loop, alone] = rows
+    for alone in (True, False):
+        fast, slow = out[False, alone], out[True, alone]
+        assert [r[0] for r in fast] == [r[0] for r in slow] and sum(r[0] for r in fast) >= 8
+        np.testing.assert_allclose([r[1:] for r in fast], [r[1:] for r in slow], rtol=1e-9, equal_nan=True)
+
+
+def test_the_fused_fit_loop_refuses_bad_buffers():
+    kx = np.zeros(10, np.float32)
+    st = np.zeros(1, np.int64)
+    off = np.zeros((1, 2))
+    args = (kx, kx, off, kx, st, None, None, 1.0, 0.0, 2.0, 2, float("nan"), False, 8.0, None)
+    KERNEL.fit_steps(*args)  # well formed
+    bad = {0: kx.astype(np.float64), 1: np.zeros(9, np.float32), 2: np.zeros((0, 2)), 4: st.astype(np.int32),
+           5: np.array([0.5, 0.5])}
+    for i, value in bad.items():
+        a = list(args)
+        a[i] = value
+        with pytest.raises(ValueError):
+            KERNEL.fit_steps(*a)
+    with pytest.raises(ValueError, match="both"):
+        KERNEL.fit_steps(*args[:6], np.ones(2), *args[7:])
+
+
+@pytest.mark.parametrize("blur", [True, False])
+def test_the_compiled_score_tests_are_the_numpy_driven_ones(python_loop, blur):
+    """The score tests in one compiled call: the rounded-turn score and the turn share's score (a secant between
+    two shares, one of them the ideal V) as the numpy-driven path computes them."""
+    from mmbvel.estimator._learn import share_score
+
+    pieces = M.stroke_pieces(0.0, 0.12, n_turn=6)
+    p, kx, ky, group = _v_samples(11, (26.0, 2.0, 40.0), pieces, blur)
+    b = (0.0019, 0.0025) if blur else None
+    fit = M.fit_psf_power(p, kx, ky, group, 6, (25.0, 2.0, 39.0), blur=b, iterations=4)
+    th = (fit.U, fit.V, fit.H)
+    out = {}
+    for loop in (False, True):
+        python_loop(loop)
+        out[loop] = (M.turn_score(p, kx, ky, group, 6, th, blur=b),
+                     *share_score(p, kx, ky, group, 6, th, 0.1, blur=b),
+                     *share_score(p, kx, ky, group, 6, th, 0.02, step=0.05, blur=b))
+    assert np.isfinite(out[False]).all() and out[False][2] > 0 and out[False][4] > 0  # (the informations)
+    np.testing.assert_allclose(out[False], out[True], rtol=1e-9)
+
+
+def test_the_compiled_score_test_refuses_bad_buffers():
+    kx = np.zeros(10, np.float32)
+    st = np.zeros(1, np.int64)
+    args = [kx, kx, np.zeros((1, 2)), kx, st, None, None, 1.0, 0.0, 2.0, 2, 8.0, np.ones(2), np.ones(2), None,
+            None, 1.0, True]
+    with pytest.raises(ValueError, match="both"):
+        KERNEL.profiled_score(*args[:13], None, *args[14:])
+    with pytest.raises(ValueError):
+        KERNEL.profiled_score(*args[:13], np.ones(3), *args[14:])  # an s not as long as its f
+    with pytest.raises(ValueError, match="scale"):
+        KERNEL.profiled_score(*args[:16], 0.0, True)

@@ -154,6 +154,33 @@ def test_bad_serve_arguments_exit_2_without_a_traceback(tmp_path, capsys):
     assert "has no velocity.csv" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("finished", [0, 1, None])
+def test_a_ctrl_c_between_the_runs_end_and_the_serving_stops_the_view(tmp_path, monkeypatch, capsys, finished):
+    """Ctrl-C may come after the run has finished (the view says so) but before the serving began: the server
+    stops (no thread of it is left to keep the process alive) and the run's own exit status stands; before the
+    run has finished it is an interrupt (130)."""
+    import mmbvel.cli.track as track_cli
+
+    def run(args, live):
+        if finished is not None:
+            live.finish("done", finished)
+        raise KeyboardInterrupt  # (as if Ctrl-C came while the estimator's process closed)
+
+    monkeypatch.setattr(track_cli, "_run", run)
+    before = set(threading.enumerate())
+    code = main(["track", str(tmp_path), "--vc", "25", "-o", str(tmp_path / "out"), "--serve", "127.0.0.1:0"])
+    assert code == (130 if finished is None else finished)
+    assert "Traceback" not in capsys.readouterr().err
+    left = [t for t in set(threading.enumerate()) - before if t.is_alive() and not t.daemon]
+    assert not left
+
+
+def _ctrl_c_as_in_a_terminal():
+    """The child takes SIGINT as a command run in a terminal does (a test run in the background, as from a script,
+    would hand down SIGINT ignored)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.fixture(scope="module")
 def tracked(tmp_path_factory, frames):
     """A folder of 40 PNG frames and track's output folder for it (written by `track --serve` in a process)."""
@@ -166,7 +193,7 @@ def tracked(tmp_path_factory, frames):
                              "sys.exit(main(sys.argv[1:]))", "track", str(root / "frames"), "--vc", "25", "-o",
                              str(root / "out"), "--serve", "127.0.0.1:0"],
                             env={**os.environ, "PYTHONPATH": str(SRC)}, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+                            text=True, preexec_fn=_ctrl_c_as_in_a_terminal)
     try:
         url = None
         while url is None:

@@ -49,8 +49,8 @@ def start_server(args, state, command: str, *, window: float = 60.0):
 
 def serve_until_stopped(server, command: str) -> None:
     """Keep serving the finished run until Ctrl-C, then stop the server."""
-    print(f"mmbvel {command}: serving {server.url}; press Ctrl-C to stop serving", file=sys.stderr, flush=True)
     try:
+        print(f"mmbvel {command}: serving {server.url}; press Ctrl-C to stop serving", file=sys.stderr, flush=True)
         server.wait()
     except KeyboardInterrupt:
         pass

@@ -225,15 +225,20 @@ def run(args) -> int:
     from ._serve import serve_until_stopped, start_server
 
     server = start_server(args, LiveState(info={"mode": "live", "input": str(args.input)}), "track")
+    status = None
     try:
         status = _run(args, server.state)
-    except BaseException:
+        if status != 130:  # (Ctrl-C while tracking stops the view too)
+            serve_until_stopped(server, "track")
+    except KeyboardInterrupt:
+        # the Ctrl-C that stops the view may come after the run ended but before the serving began (while the
+        # estimator's process closes): the run's own status stands, and the server stops all the same
+        done = server.state.exit_status
+        if done is None or done == 130:
+            raise
+        status = done
+    finally:
         server.stop()
-        raise
-    if status == 130:  # Ctrl-C while tracking stops the view too
-        server.stop()
-        return status
-    serve_until_stopped(server, "track")
     return status
 
 
@@ -636,11 +641,13 @@ def _finish(args, say, stats, tracker, gyro, elapsed, interrupted, status, paths
     if interrupted:
         print("mmbvel track: interrupted; the rows written so far are kept", file=sys.stderr)
     text = summary(stats, tracker, args, gyro, elapsed, how, paths)
+    empty = stats.frames == 0 and not interrupted
+    code = 2 if empty else 130 if interrupted else status
     if say.live is not None:
-        say.live.finish(text)
-    if stats.frames == 0 and not interrupted:
+        say.live.finish(text, code)
+    if empty:
         raise UsageError(f"no frames could be taken from {args.input!r}")
-    return 130 if interrupted else status
+    return code
 
 
 def _save_stroke(args, learnt, say) -> int:

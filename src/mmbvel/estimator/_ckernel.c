@@ -16,6 +16,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "_ckernel.h"
+
 /* sin(pi x), cos(pi x): x = k + r with k = rint(x); (-1)^k (sin(pi r), cos(pi r)). Plain arithmetic and
  * integer bit operations (no libm call), so that every loop below vectorises on any x86-64 */
 static inline void sincospi(float x, float *s, float *c)
@@ -166,6 +168,62 @@ static void scale_sums(float *restrict G, float *restrict d, Py_ssize_t n, float
             d[i] *= cD;
 }
 
+void mm_v_power(const float *kx, const float *ky, Py_ssize_t n, const float *ox, const float *oy, Py_ssize_t m,
+                double U, double V, double H, float *G, float *dG)
+{
+    float *d0 = dG, *d1 = dG ? dG + n : NULL, *d2 = dG ? dG + 2 * n : NULL;
+    memset(G, 0, sizeof(float) * n);
+    if (dG)
+        memset(dG, 0, sizeof(float) * 3 * n);
+    for (Py_ssize_t j = 0; j < m; j++) {
+        if (dG)
+            v_point_jac(kx, ky, n, ox[j], oy[j], (float)U, (float)(V + H), (float)(V - H), G, d0, d1, d2);
+        else
+            v_point(kx, ky, n, ox[j], oy[j], (float)U, (float)(V + H), (float)(V - H), G);
+    }
+    /* |K|^2 = G / 4, its gradient (2 pi / 4) (kx A, ky A, ky B), each the cubature's mean */
+    scale_sums(G, d0, n, 0.25f / (float)m, (float)(0.5 * 3.14159265358979 / (double)m));
+}
+
+void mm_pieces_coefs(const double *fv, const double *sv, Py_ssize_t np_, double U, double V, double H, float *coef)
+{
+    /* the pieces' coefficients (as psf_power computes them, in float64): D_j, 2 c_j, f_j and the weights */
+    double cfx = 0.0, cfy = 0.0, cf = 0.0, cfs = 0.0;
+    for (Py_ssize_t j = 0; j < np_; j++) {
+        double f = fv[j], sj = sv[j];
+        double dx = 2.0 * f * U, dy = 2.0 * f * (V + H * sj);
+        double cx = cfx + 0.5 * dx, cy = cfy + 0.5 * dy; /* centre of the piece along the path */
+        double C = 2.0 * (cf + 0.5 * f), Cs = 2.0 * (cfs + 0.5 * f * sj);
+        cfx += dx;
+        cfy += dy;
+        cf += f;
+        cfs += f * sj;
+        float *c = coef + 9 * j;
+        c[0] = (float)dx;
+        c[1] = (float)dy;
+        c[2] = (float)(2.0 * cx);
+        c[3] = (float)(2.0 * cy);
+        c[4] = (float)f;
+        c[5] = (float)(2.0 * f * f);
+        c[6] = (float)(2.0 * 3.14159265358979 * f * C);
+        c[7] = (float)(2.0 * f * f * sj);
+        c[8] = (float)(2.0 * 3.14159265358979 * f * Cs);
+    }
+}
+
+void mm_pieces_power(const float *kx, const float *ky, Py_ssize_t n, const float *ox, const float *oy, Py_ssize_t m,
+                     const float *coef, Py_ssize_t np_, float *G, float *dG)
+{
+    int jac = dG != NULL;
+    float *d0 = dG, *d1 = jac ? d0 + n : NULL, *d2 = jac ? d0 + 2 * n : NULL;
+    memset(G, 0, sizeof(float) * n);
+    if (jac)
+        memset(d0, 0, sizeof(float) * 3 * n);
+    for (Py_ssize_t q = 0; q < m; q++)
+        pieces_point(kx, ky, n, ox[q], oy[q], coef, np_, jac, G, d0, d1, d2);
+    scale_sums(G, d0, n, 1.0f / (float)m, 1.0f / (float)m);
+}
+
 static int get_buffer(PyObject *obj, Py_buffer *view, int writable, Py_ssize_t n, const char *name)
 {
     if (PyObject_GetBuffer(obj, view, (writable ? PyBUF_WRITABLE : 0) | PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0)
@@ -180,7 +238,7 @@ static int get_buffer(PyObject *obj, Py_buffer *view, int writable, Py_ssize_t n
 }
 
 /* A buffer of n items of one type: format "f" (float32), "d" (float64), "q"/"l" (int64) or "B" (uint8) */
-static int get_typed(PyObject *obj, Py_buffer *view, int writable, Py_ssize_t n, const char *name, char type)
+int mm_get_typed(PyObject *obj, Py_buffer *view, int writable, Py_ssize_t n, const char *name, char type)
 {
     if (PyObject_GetBuffer(obj, view, (writable ? PyBUF_WRITABLE : 0) | PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0)
         return -1;
@@ -257,19 +315,8 @@ static PyObject *v_power(PyObject *self, PyObject *args)
     }
     if (ok) {
         float *kx = bkx.buf, *ky = bky.buf, *G = bG.buf;
-        float *d0 = jac ? bdG.buf : NULL, *d1 = jac ? d0 + n : NULL, *d2 = jac ? d0 + 2 * n : NULL;
         Py_BEGIN_ALLOW_THREADS
-        memset(G, 0, sizeof(float) * n);
-        if (jac)
-            memset(d0, 0, sizeof(float) * 3 * n);
-        for (Py_ssize_t j = 0; j < m; j++) {
-            if (jac)
-                v_point_jac(kx, ky, n, ox[j], oy[j], (float)U, (float)(V + H), (float)(V - H), G, d0, d1, d2);
-            else
-                v_point(kx, ky, n, ox[j], oy[j], (float)U, (float)(V + H), (float)(V - H), G);
-        }
-        /* |K|^2 = G / 4, its gradient (2 pi / 4) (kx A, ky A, ky B), each the cubature's mean */
-        scale_sums(G, d0, n, 0.25f / (float)m, (float)(0.5 * 3.14159265358979 / (double)m));
+        mm_v_power(kx, ky, n, ox, oy, m, U, V, H, G, jac ? bdG.buf : NULL);
         Py_END_ALLOW_THREADS
     }
     PyMem_Free(ox);
@@ -336,43 +383,24 @@ static PyObject *pieces_power(PyObject *self, PyObject *args)
             oy[j] = (float)dy;
         }
     }
-    /* the pieces' coefficients (as psf_power computes them, in float64): D_j, 2 c_j, f_j and the weights */
-    double cfx = 0.0, cfy = 0.0, cf = 0.0, cfs = 0.0;
-    for (Py_ssize_t j = 0; ok && j < np_; j++) {
-        double f = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(fs, j));
-        double sj = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(ss, j));
-        if (PyErr_Occurred()) {
-            ok = 0;
-            break;
-        }
-        double dx = 2.0 * f * U, dy = 2.0 * f * (V + H * sj);
-        double cx = cfx + 0.5 * dx, cy = cfy + 0.5 * dy; /* centre of the piece along the path */
-        double C = 2.0 * (cf + 0.5 * f), Cs = 2.0 * (cfs + 0.5 * f * sj);
-        cfx += dx;
-        cfy += dy;
-        cf += f;
-        cfs += f * sj;
-        float *c = coef + 9 * j;
-        c[0] = (float)dx;
-        c[1] = (float)dy;
-        c[2] = (float)(2.0 * cx);
-        c[3] = (float)(2.0 * cy);
-        c[4] = (float)f;
-        c[5] = (float)(2.0 * f * f);
-        c[6] = (float)(2.0 * 3.14159265358979 * f * C);
-        c[7] = (float)(2.0 * f * f * sj);
-        c[8] = (float)(2.0 * 3.14159265358979 * f * Cs);
+    /* the pieces' f and s, then their coefficients */
+    double *fsv = ok ? PyMem_Malloc(sizeof(double) * (2 * np_ + 1)) : NULL;
+    if (ok && fsv == NULL) {
+        PyErr_NoMemory();
+        ok = 0;
     }
+    for (Py_ssize_t j = 0; ok && j < np_; j++) {
+        fsv[j] = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(fs, j));
+        fsv[np_ + j] = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(ss, j));
+        if (PyErr_Occurred())
+            ok = 0;
+    }
+    if (ok)
+        mm_pieces_coefs(fsv, fsv + np_, np_, U, V, H, coef);
+    PyMem_Free(fsv);
     if (ok) {
-        const float *kx = bkx.buf, *ky = bky.buf;
-        float *G = bG.buf, *d0 = jac ? bdG.buf : NULL, *d1 = jac ? d0 + n : NULL, *d2 = jac ? d0 + 2 * n : NULL;
         Py_BEGIN_ALLOW_THREADS
-        memset(G, 0, sizeof(float) * n);
-        if (jac)
-            memset(d0, 0, sizeof(float) * 3 * n);
-        for (Py_ssize_t q = 0; q < m; q++)
-            pieces_point(kx, ky, n, ox[q], oy[q], coef, np_, jac, G, d0, d1, d2);
-        scale_sums(G, d0, n, 1.0f / (float)m, 1.0f / (float)m);
+        mm_pieces_power(bkx.buf, bky.buf, n, ox, oy, m, coef, np_, bG.buf, jac ? bdG.buf : NULL);
         Py_END_ALLOW_THREADS
     }
     PyMem_Free(work);
@@ -578,7 +606,7 @@ static PyObject *ridge_lanes(PyObject *self, PyObject *args)
     Py_ssize_t n_rho = -1;
     for (; got < 11; got++) {
         Py_ssize_t want = got == 0 ? -1 : (got <= 3 ? m : (got <= 5 ? n_rho : m * n_rho));
-        if (get_typed(o[got], &v[got], got >= 6, want, names[got], types[got]) < 0) {
+        if (mm_get_typed(o[got], &v[got], got >= 6, want, names[got], types[got]) < 0) {
             ok = 0;
             break;
         }
@@ -718,7 +746,7 @@ static PyObject *lane_fits(PyObject *self, PyObject *args)
     const char *names[6] = {"wx", "wy", "peak", "theta", "keep", "out"};
     int got = 0, ok = 1;
     for (; got < 6; got++) {
-        if (get_typed(o[got], &v[got], got == 5, got == 5 ? 5 * m : m * n, names[got], types[got]) < 0) {
+        if (mm_get_typed(o[got], &v[got], got == 5, got == 5 ? 5 * m : m * n, names[got], types[got]) < 0) {
             ok = 0;
             break;
         }
@@ -901,7 +929,7 @@ static PyObject *select_strips(PyObject *self, PyObject *args)
     Py_ssize_t n = -1, nt = 0;
     for (; ok && got < 13; got++) {
         Py_ssize_t want = (got <= 4 || got >= 8) ? n : -1;
-        if (get_typed(objs[got], &v[got], got >= 7, want, names[got], types[got]) < 0) {
+        if (mm_get_typed(objs[got], &v[got], got >= 7, want, names[got], types[got]) < 0) {
             ok = 0;
             break;
         }
@@ -955,7 +983,7 @@ static PyObject *select_strips(PyObject *self, PyObject *args)
  * where (Pb, Pc) are the rows of B D^-1 (0 for a group whose 2 x 2 block is singular). out: S (k x k),
  * then g (k). */
 MMBVEL_CLONES
-static void fisher_info(const float *restrict dG, int k, Py_ssize_t n, const float *restrict G,
+void mm_fisher_info(const float *restrict dG, int k, Py_ssize_t n, const float *restrict G,
                         const float *restrict b, const float *restrict w, const float *restrict r,
                         const long long *restrict starts, Py_ssize_t n_groups, double *restrict out)
 {
@@ -1063,7 +1091,7 @@ static PyObject *fisher(PyObject *self, PyObject *args)
     }
     int have_st = 0, have_out = 0;
     if (ok) {
-        if (get_typed(ost, &bst, 0, -1, "starts (int64)", 'q') == 0)
+        if (mm_get_typed(ost, &bst, 0, -1, "starts (int64)", 'q') == 0)
             have_st = 1;
         else
             ok = 0;
@@ -1080,7 +1108,7 @@ static PyObject *fisher(PyObject *self, PyObject *args)
     }
     if (ok) {
         Py_BEGIN_ALLOW_THREADS
-        fisher_info(v[4].buf, k, n, v[0].buf, v[1].buf, v[2].buf, v[3].buf, bst.buf, n_groups, bout.buf);
+        mm_fisher_info(v[4].buf, k, n, v[0].buf, v[1].buf, v[2].buf, v[3].buf, bst.buf, n_groups, bout.buf);
         Py_END_ALLOW_THREADS
     }
     for (int j = 0; j < got; j++)
@@ -1097,7 +1125,7 @@ static PyObject *fisher(PyObject *self, PyObject *args)
 /* The groups' levels by weighted least squares, the model M = b G + c, the clipped samples and Whittle's
  * negative log-likelihood (the tail of _Problem.evaluate in _model.py), in float64 sums. pc starts as
  * min(p, clip M_prev) (p where clip is 0 or there is no M_prev) and ends as min(p, clip M) with clip. */
-static double levels(const float *restrict G, const float *restrict p, const float *restrict w,
+double mm_levels(const float *restrict G, const float *restrict p, const float *restrict w,
                      const float *restrict Mprev, float clip, const long long *restrict starts, Py_ssize_t n_groups,
                      Py_ssize_t n, float *restrict bo, float *restrict Mo, float *restrict pco, int with_nll)
 {
@@ -1162,7 +1190,7 @@ static PyObject *py_levels(PyObject *self, PyObject *args)
             n = v[0].len / 4;
     }
     if (ok) {
-        if (get_typed(ost, &bst, 0, -1, "starts (int64)", 'q') == 0)
+        if (mm_get_typed(ost, &bst, 0, -1, "starts (int64)", 'q') == 0)
             have_st = 1;
         else
             ok = 0;
@@ -1170,7 +1198,7 @@ static PyObject *py_levels(PyObject *self, PyObject *args)
     double nll = NAN;
     if (ok) {
         Py_BEGIN_ALLOW_THREADS
-        nll = levels(v[0].buf, v[1].buf, v[2].buf, nbuf == 7 ? v[6].buf : NULL, clip, bst.buf, bst.len / 8, n,
+        nll = mm_levels(v[0].buf, v[1].buf, v[2].buf, nbuf == 7 ? v[6].buf : NULL, clip, bst.buf, bst.len / 8, n,
                      v[3].buf, v[4].buf, v[5].buf, with_nll);
         Py_END_ALLOW_THREADS
     }
@@ -1196,13 +1224,13 @@ static PyObject *edge_sums(PyObject *self, PyObject *args)
         return NULL;
     }
     Py_buffer bx, bc, br;
-    if (get_typed(ox, &bx, 0, h * w, "x (float32, h x w)", 'f') < 0)
+    if (mm_get_typed(ox, &bx, 0, h * w, "x (float32, h x w)", 'f') < 0)
         return NULL;
-    if (get_typed(oc, &bc, 1, w - 1, "cols (float64, w - 1)", 'd') < 0) {
+    if (mm_get_typed(oc, &bc, 1, w - 1, "cols (float64, w - 1)", 'd') < 0) {
         PyBuffer_Release(&bx);
         return NULL;
     }
-    if (get_typed(orow, &br, 1, h - 1, "rows (float64, h - 1)", 'd') < 0) {
+    if (mm_get_typed(orow, &br, 1, h - 1, "rows (float64, h - 1)", 'd') < 0) {
         PyBuffer_Release(&bx);
         PyBuffer_Release(&bc);
         return NULL;
@@ -1295,9 +1323,9 @@ static PyObject *frame_checks(PyObject *self, PyObject *args)
     Py_buffer bx, bs;
     int sampled = osample != Py_None;
     Py_ssize_t sh = (h + 1) / 2, sw = (w + 1) / 2;
-    if (get_typed(ox, &bx, 0, h * w, "x (uint8, h x w)", 'B') < 0)
+    if (mm_get_typed(ox, &bx, 0, h * w, "x (uint8, h x w)", 'B') < 0)
         return NULL;
-    if (sampled && get_typed(osample, &bs, 1, sh * sw, "sample (uint8, ceil(h / 2) x ceil(w / 2))", 'B') < 0) {
+    if (sampled && mm_get_typed(osample, &bs, 1, sh * sw, "sample (uint8, ceil(h / 2) x ceil(w / 2))", 'B') < 0) {
         PyBuffer_Release(&bx);
         return NULL;
     }
@@ -1375,6 +1403,8 @@ static PyMethodDef methods[] = {
      "v_power(kx, ky, offsets, U, V, H, G, dG)\n\n"
      "The ideal V's |K|^2 averaged over the cubature points ``offsets`` ((dx, dy) pairs, cycles/px) at the\n"
      "float32 samples (kx, ky), into G; with dG (float32, 3 x n) not None, its gradient in (U, V, H)."},
+    {"fit_steps", mm_fit_steps, METH_VARARGS, MM_FIT_STEPS_DOC},
+    {"profiled_score", mm_profiled_score, METH_VARARGS, MM_PROFILED_SCORE_DOC},
     {"frame_checks", frame_checks, METH_VARARGS,
      "frame_checks(x, h, w, sigmas, step[, sample]) -> (total, nx, ny) or None\n\n"
      "An 8-bit frame's noise sum (tracking._faults.noise_sigma) and its sharp-edge counts at the threshold\n"

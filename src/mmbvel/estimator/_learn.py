@@ -85,11 +85,7 @@ def share_score(p, kx, ky, group, n_groups: int, theta, share: float, *, blur=No
         return None if s <= 1e-9 else M.stroke_pieces(phase, s, n_turn=n_turn)
 
     lo = max(share - step / 2.0, 0.0)
-
-    def secant(pr, th, G):
-        G_lo, G_hi = (pr.power(th, pieces(s), False)[0] for s in (lo, lo + step))
-        return (G_hi - G_lo) / np.float32(step)
-
+    secant = M.PowerDifference(pieces(lo + step), pieces(lo), step)
     return M.profiled_score(p, kx, ky, group, n_groups, theta, pieces(share), secant, blur=blur, clip=clip,
                             rounds=rounds)
 

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -418,6 +419,11 @@ def _shape_step(theta, step, cov) -> float:
     return max(zu, zv)
 
 
+#: fit_psf_power's loop in one compiled call where the kernel is built (False: driven from Python, each model
+#: evaluation and information sum compiled; the tests compare the two)
+FUSED_FIT = True
+
+
 class _Problem:
     """The samples of one fit, sorted by group, with the cubature's shifted copies and the model evaluation."""
 
@@ -441,6 +447,9 @@ class _Problem:
         # the compiled kernel takes the samples once and the cubature's shifts as numbers; the numpy path
         # their m shifted copies (kx, ky), made when first asked for
         self._base = (kx, ky, [(0.0, 0.0)] if blur is None else list(map(tuple, self.offsets.tolist())))
+        self.base_kx, self.base_ky = kx, ky
+        #: the cubature's shifts as an m x 2 float64 array, one (0, 0) without blur (the fused loop's)
+        self.offsets2 = np.zeros((1, 2)) if self.offsets is None else np.ascontiguousarray(self.offsets, float)
         self._shifted = None
         sizes_all = np.bincount(group, minlength=n_groups)
         self.sizes = sizes = sizes_all[sizes_all > 0]
@@ -543,13 +552,39 @@ def turn_score(p, kx, ky, group, n_groups: int, theta, *, blur=None, clip: float
         ideal stroke's -0.4 to +0.9 on real photos); a stream's mean says
         more.
     """
-    def rounded_minus_ideal(pr, th, G):
-        # the rounded stroke's |K|^2 on the same (shifted) samples, less the ideal V's
-        return pr.power(th, stroke_pieces(0.0, turn, n_turn=n_turn), False)[0] - G
-
+    # the rounded stroke's |K|^2 on the same (shifted) samples, less the ideal V's
+    rounded_minus_ideal = PowerDifference(stroke_pieces(0.0, turn, n_turn=n_turn))
     g, info = profiled_score(p, kx, ky, group, n_groups, theta, None, rounded_minus_ideal, blur=blur, clip=clip,
                              rounds=rounds)
     return g / math.sqrt(info) if info > 0 else math.nan
+
+
+#: :class:`PowerDifference`'s second stroke when it is the model's own
+MODEL = "the model's own"
+
+
+class PowerDifference(NamedTuple):
+    """A direction of :func:`profiled_score`: ``(|K_a|^2 - |K_b|^2) / scale`` on the fit's samples.
+
+    ``a`` and ``b`` are strokes (``(f, s)`` of :func:`stroke_pieces`, or None
+    for the ideal V); ``b`` :data:`MODEL` is the model's own ``|K|^2`` at the
+    fit. The compiled kernel takes such a direction whole; any other callable
+    ``direction(problem, theta, G)`` runs the numpy-driven path.
+    """
+
+    a: object
+    b: object = MODEL
+    scale: float = 1.0
+
+    def __call__(self, pr: "_Problem", th, G):
+        A = pr.power(th, self.a, False)[0]
+        B = G if isinstance(self.b, str) else pr.power(th, self.b, False)[0]
+        return (A - B) / np.float32(self.scale)
+
+
+def _pieces_arrays(pieces):
+    """``(f, s)`` as float64 arrays for the kernel, or (None, None) for the ideal V."""
+    return (None, None) if pieces is None else (np.asarray(pieces[0], float), np.asarray(pieces[1], float))
 
 
 def profiled_score(p, kx, ky, group, n_groups: int, theta, pieces, direction, *, blur=None, clip: float = 8.0,
@@ -567,6 +602,15 @@ def profiled_score(p, kx, ky, group, n_groups: int, theta, pieces, direction, *,
     """
     pr = _Problem(p, kx, ky, group, n_groups, blur, pieces, clip)
     th = np.array(theta, dtype=float)
+    kernel = C.KERNEL
+    if kernel is not None and FUSED_FIT and isinstance(direction, PowerDifference) and pr.n > 0:
+        # the same in one compiled call (_cfit.c)
+        b_model = isinstance(direction.b, str)
+        return kernel.profiled_score(pr.base_kx, pr.base_ky, pr.offsets2, pr.p, pr.starts, *_pieces_arrays(pieces),
+                                     float(th[0]), float(th[1]), float(th[2]), int(rounds), float(clip or 0.0),
+                                     *_pieces_arrays(direction.a),
+                                     *_pieces_arrays(None if b_model else direction.b), float(direction.scale),
+                                     b_model)
     w = np.ones_like(pr.p)
     Mm = None
     for _ in range(max(rounds, 1)):
@@ -760,6 +804,22 @@ def fit_psf_power(p, kx, ky, group, n_groups: int, theta0, *, pieces=None, itera
     """
     theta = np.array(theta0, dtype=float)
     pr = _Problem(p, kx, ky, group, n_groups, blur, pieces, clip)
+    kernel = C.KERNEL
+    if kernel is not None and FUSED_FIT and pr.n > 0:
+        # the same loop in one compiled call (_cfit.c)
+        f, s = _pieces_arrays(pieces)
+        hc = None if h_candidates is None else np.asarray(h_candidates, float)
+        U, V, H, nll, nll0, converged, step_z, shape_z, S, Si = kernel.fit_steps(
+            pr.base_kx, pr.base_ky, pr.offsets2, pr.p, pr.starts, f, s, float(theta[0]), float(theta[1]),
+            float(theta[2]), int(iterations), math.nan if settle is None else float(settle), bool(settle_shape),
+            float(clip or 0.0), hc)
+        cov = np.full((3, 3), np.inf)
+        if covariance:
+            Si = _inv3(np.reshape(S, (3, 3))) if iterations == 0 else (None if Si is None else np.reshape(Si, (3, 3)))
+            if Si is not None:
+                cov = Si
+        return PsfFit(U=U, V=V, H=H, cov=cov, deviance=2.0 * (nll0 - nll), n=int(pr.n), converged=converged,
+                      last_step_z=step_z, last_shape_z=shape_z)
     if h_candidates is not None:
         theta = pr.with_best_h(theta, h_candidates)
     theta, nll, pc, S, Si, step_z, shape_z, converged = _scoring_steps(pr, theta, iterations, settle, settle_shape)

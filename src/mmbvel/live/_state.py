@@ -101,6 +101,8 @@ class LiveState:
         self._warnings = []
         self._more_warnings = 0
         self._finished = None
+        #: the command's exit status, once it has finished (None while running)
+        self.exit_status = None
 
     def add(self, row, frame=None, estimate=None) -> None:
         """Append one row, and the reference to its frame and estimate (None: none, or not valid).
@@ -128,10 +130,11 @@ class LiveState:
             else:
                 self._more_warnings += 1
 
-    def finish(self, summary: str = "") -> None:
-        """The input has ended (``summary``: the closing lines the command printed)."""
+    def finish(self, summary: str = "", status: int | None = None) -> None:
+        """The input has ended (``summary``: the closing lines the command printed; ``status``: its exit status)."""
         with self._lock:
             self._finished = str(summary)
+            self.exit_status = status
 
     def take(self) -> list:
         """The rows added since the last call, oldest first."""
