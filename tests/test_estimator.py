@@ -948,6 +948,26 @@ def test_a_stroke_value_and_its_older_spelling_give_the_same_estimate(render):
         Estimator(25.0, stroke=UnlockedCam(0.1), turn_share=0.1)
 
 
+def test_a_cam_a_quarter_period_off_falls_back_with_the_further_phases_score_tests():
+    """A cam whose exposure starts 0.35 of a period in: the phase-0 test for rounded turns misses it and the triangle
+    reads u 6 % fast; with CamConfig.fallback_phases its quarter-period test sends the frame to the cam's model."""
+    from dataclasses import replace
+
+    from mmbvel.bench.accuracy import AccuracyCase, case_frames
+    from mmbvel.estimator import EstimatorConfig
+
+    # (a case of the accuracy bench's mechanism scenario)
+    case = AccuracyCase(texture="polyhaven_asphalt_floor", u=95.4515, v=-3.8992, half_stroke=32.1123, noise_sigma=4.411,
+                        seed=1650934178, profile="cam", turn_fraction=0.18824, phase=0.35431, scenario="mechanism")
+    frame = next(iter(case_frames(case, frames=1)))
+    base = EstimatorConfig()
+    plain = Estimator(25.0, config=base).estimate(frame)
+    quarter = Estimator(25.0, config=replace(base, cam=replace(base.cam, fallback_phases=(0.25, 0.75))))
+    fell_back = quarter.estimate(frame)
+    assert plain.valid and plain.u / case.u - 1.0 > 0.04
+    assert fell_back.valid and abs(fell_back.u / case.u - 1.0) < 0.01
+
+
 def test_the_configuration_is_typed_frozen_and_reaches_every_estimator(render):
     """Estimator(config=...) and estimate(config=...) take it; config_context sets the default of Estimators built in it."""
     import dataclasses

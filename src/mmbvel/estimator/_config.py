@@ -362,6 +362,16 @@ class CamConfig:
         test for rounded turns exceeds this is fitted again as an unlocked
         cam of unknown share, the triangle competing, when the stream does
         not learn its share (``learn_stroke``). None: never. Default 3.0.
+    fallback_phases : tuple of float
+        Stroke phases of further score tests for rounded turns, taken when
+        the phase-0 test (the stream's stroke check) stays under
+        ``fallback_z``: the frame falls back when one of them exceeds
+        ``fallback_phases_z``. A cam whose exposure starts a quarter-period
+        off fans its ridges unlike one at phase 0, and the phase-0 test
+        misses it; painted lines set these tests off too (measured in
+        docs/design/estimator-constants.md). Default (): none.
+    fallback_phases_z : float
+        See ``fallback_phases``. Default 3.0.
     """
 
     turn_candidates: tuple[float, ...] = (0.05, 0.1, 0.15, 0.2)
@@ -378,6 +388,8 @@ class CamConfig:
     h_scan_step: float = 0.02
     phase_polish: float = 1.0 / 32
     fallback_z: float | None = 3.0
+    fallback_phases: tuple[float, ...] = ()
+    fallback_phases_z: float = 3.0
 
     def __post_init__(self):
         _positive_int("CamConfig", search_pieces=self.search_pieces, model_pieces=self.model_pieces)

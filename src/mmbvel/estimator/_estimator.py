@@ -471,6 +471,12 @@ class Estimator:
             self._check_phase(ridges, spectrum, outcome, phase)
         fallback = self._cam_stage is not None and self._learner is None
         z = self._check_turns(outcome, spectrum, ridges.med, always=fallback, phase=phase, learn=own)
+        if fallback and z is not None and not z > self.config.cam.fallback_z and outcome.turn_samples is not None:
+            for other in self.config.cam.fallback_phases:  # a cam a quarter-period off, which phase 0's test misses
+                z_other = self.fit_stage.turn_score(*outcome.turn_samples, phase=other)
+                if z_other > self.config.cam.fallback_phases_z:
+                    z = z_other
+                    break
         if fallback and z is not None and z > self.config.cam.fallback_z:
             cam = self._cam_stage.fit(ridges, spectrum.P, spectrum.band, self.vc, st.half_stroke)
             if cam.result.valid:

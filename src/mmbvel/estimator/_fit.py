@@ -679,10 +679,11 @@ class SpectralFit:
             d.append(f.deviance)
         return (d[2] - d[0]) / (4.0 * step), -(d[0] - 2.0 * d[1] + d[2]) / (2.0 * step * step)
 
-    def turn_score(self, samples: Samples, uvh) -> float:
-        """The score test for rounded turns on a fit's samples (:func:`~mmbvel.estimator._model.turn_score`)."""
+    def turn_score(self, samples: Samples, uvh, phase: float = 0.0) -> float:
+        """The score test for rounded turns on a fit's samples (:func:`~mmbvel.estimator._model.turn_score`), the
+        rounded stroke at ``phase``."""
         cfg = self.config.fit
-        return M.turn_score(*samples, cfg.groups, uvh, blur=self._blur, clip=cfg.clip)
+        return M.turn_score(*samples, cfg.groups, uvh, blur=self._blur, clip=cfg.clip, phase=phase)
 
     @staticmethod
     def _invalid(kept: FitOutcome, reason: str) -> FitOutcome:

@@ -532,12 +532,12 @@ class _Problem:
 
 
 def turn_score(p, kx, ky, group, n_groups: int, theta, *, blur=None, clip: float = 8.0, turn: float = 0.1,
-               n_turn: int = 3, rounds: int = 2) -> float:
+               n_turn: int = 3, rounds: int = 2, phase: float = 0.0) -> float:
     """Score test of the ideal V against a V whose turns are rounded (a cam), at the V's fit ``theta``.
 
     The Lagrange-multiplier test for adding ``lambda (|K_turn|^2 - |K|^2)``
     to the model, ``|K_turn|^2`` being the same path with its turns rounded
-    over ``turn`` of the period (:func:`stroke_pieces`, phase 0), with
+    over ``turn`` of the period (:func:`stroke_pieces`, at ``phase``), with
     (U, V, H) and every group's level and background as nuisance
     parameters, profiled out. The levels come from ``rounds`` rounds of
     reweighted least squares at ``theta`` (which should be the fit's).
@@ -553,7 +553,7 @@ def turn_score(p, kx, ky, group, n_groups: int, theta, *, blur=None, clip: float
         more.
     """
     # the rounded stroke's |K|^2 on the same (shifted) samples, less the ideal V's
-    rounded_minus_ideal = PowerDifference(stroke_pieces(0.0, turn, n_turn=n_turn))
+    rounded_minus_ideal = PowerDifference(stroke_pieces(phase, turn, n_turn=n_turn))
     g, info = profiled_score(p, kx, ky, group, n_groups, theta, None, rounded_minus_ideal, blur=blur, clip=clip,
                              rounds=rounds)
     return g / math.sqrt(info) if info > 0 else math.nan
