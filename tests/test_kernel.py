@@ -450,3 +450,34 @@ def test_the_compiled_score_test_refuses_bad_buffers():
         KERNEL.profiled_score(*args[:13], np.ones(3), *args[14:])  # an s not as long as its f
     with pytest.raises(ValueError, match="scale"):
         KERNEL.profiled_score(*args[:16], 0.0, True)
+
+
+def test_a_fits_samples_are_grouped_as_the_numpy_path_groups_them(python_loop):
+    """_Problem's set-up in one compiled pass: the same samples in the same order (a stable counting sort against
+    numpy's stable argsort), the same starts and sizes; groups outside [0, n_groups) and other dtypes go to numpy."""
+    rng = np.random.default_rng(17)
+    for n, groups, empty in ((1, 1, ()), (500, 8, (3,)), (2000, 24, (0, 23)), (300, 4, ())):
+        g = rng.integers(0, groups, n)
+        for e in empty:
+            g[g == e] = (e + 1) % groups
+        p, kx, ky = (rng.normal(size=n).astype(np.float32) for _ in range(3))
+        made = {}
+        for loop in (False, True):
+            python_loop(loop)
+            made[loop] = M._Problem(p, kx, ky, g, groups, None, None, 8.0)
+        fast, slow = made[False], made[True]
+        for name in ("p", "base_kx", "base_ky", "starts", "sizes"):
+            a, b = getattr(fast, name), getattr(slow, name)
+            assert a.dtype == b.dtype and np.array_equal(a, b), name
+        assert fast.n == slow.n == n
+    starts, sizes = np.empty(4, np.int64), np.empty(4, np.int64)
+    out = [np.empty(3, np.float32) for _ in range(3)]
+    x = np.zeros(3, np.float32)
+    assert KERNEL.group_samples(x, x, x, np.array([0, 4, 1]), 4, *out, starts, sizes) == -1
+    with pytest.raises(ValueError):
+        KERNEL.group_samples(x, x, x, np.array([0, 1, 1], np.int32), 4, *out, starts, sizes)
+    with pytest.raises(ValueError):
+        KERNEL.group_samples(x, x, x, np.array([0, 1, 1]), 4, *out, starts[:3], sizes)
+    # a group out of range falls back to numpy, which counts it
+    pr = M._Problem(x, x, x, np.array([0, 5, 5]), 4, None, None, 8.0)
+    assert list(pr.sizes) == [1, 2] and list(pr.starts) == [0, 1]

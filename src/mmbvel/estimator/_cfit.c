@@ -411,3 +411,86 @@ PyObject *mm_profiled_score(PyObject *self, PyObject *args)
         PyBuffer_Release(&v[j]);
     return Py_BuildValue("(dd)", out[0], out[1]);
 }
+
+/* group_samples(p, kx, ky, group, n_groups, out_p, out_kx, out_ky, starts, sizes) -> groups or -1: the samples
+ * sorted by group (a stable counting sort: the order of numpy's stable argsort) into the out arrays, and each
+ * non-empty group's first sample and size; -1 (nothing written that counts) when a group lies outside
+ * [0, n_groups). _Problem's set-up in one pass. */
+PyObject *mm_group_samples(PyObject *self, PyObject *args)
+{
+    PyObject *o[10];
+    Py_ssize_t n_groups;
+    if (!PyArg_ParseTuple(args, "OOOOnOOOOO", &o[0], &o[1], &o[2], &o[3], &n_groups, &o[5], &o[6], &o[7], &o[8],
+                          &o[9]))
+        return NULL;
+    if (n_groups < 1) {
+        PyErr_SetString(PyExc_ValueError, "n_groups must be at least 1");
+        return NULL;
+    }
+    const char types[10] = {'f', 'f', 'f', 'q', 0, 'f', 'f', 'f', 'q', 'q'};
+    const char *names[10] = {"p (float32)", "kx (float32)", "ky (float32)", "group (int64)", NULL,
+                             "out_p (float32)", "out_kx (float32)", "out_ky (float32)", "starts (int64, n_groups)",
+                             "sizes (int64, n_groups)"};
+    Py_buffer v[10];
+    int got[10] = {0}, ok = 1;
+    Py_ssize_t n = -1;
+    for (int j = 0; j < 10 && ok; j++) {
+        if (j == 4)
+            continue;
+        Py_ssize_t want = j == 0 ? -1 : (j >= 8 ? n_groups : n);
+        if (mm_get_typed(o[j], &v[j], j >= 5, want, names[j], types[j]) < 0)
+            ok = 0;
+        else {
+            got[j] = 1;
+            if (j == 0)
+                n = v[0].len / 4;
+        }
+    }
+    Py_ssize_t count = -1;
+    Py_ssize_t *pos = ok ? PyMem_Calloc((size_t)n_groups, sizeof(Py_ssize_t)) : NULL;
+    if (ok && pos == NULL) {
+        PyErr_NoMemory();
+        ok = 0;
+    }
+    if (ok) {
+        const float *p = v[0].buf, *kx = v[1].buf, *ky = v[2].buf;
+        const long long *g = v[3].buf;
+        float *op = v[5].buf, *okx = v[6].buf, *oky = v[7].buf;
+        long long *starts = v[8].buf, *sizes = v[9].buf;
+        Py_BEGIN_ALLOW_THREADS
+        int inside = 1;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            if (g[i] < 0 || g[i] >= n_groups) {
+                inside = 0;
+                break;
+            }
+            pos[g[i]]++;
+        }
+        if (inside) {
+            Py_ssize_t at = 0;
+            count = 0;
+            for (Py_ssize_t k = 0; k < n_groups; k++) {
+                Py_ssize_t size = pos[k];
+                pos[k] = at;
+                if (size > 0) {
+                    starts[count] = at;
+                    sizes[count] = size;
+                    count++;
+                }
+                at += size;
+            }
+            for (Py_ssize_t i = 0; i < n; i++) {
+                Py_ssize_t j = pos[g[i]]++;
+                op[j] = p[i], okx[j] = kx[i], oky[j] = ky[i];
+            }
+        }
+        Py_END_ALLOW_THREADS
+    }
+    PyMem_Free(pos);
+    for (int j = 0; j < 10; j++)
+        if (got[j])
+            PyBuffer_Release(&v[j]);
+    if (!ok)
+        return NULL;
+    return PyLong_FromSsize_t(count);
+}

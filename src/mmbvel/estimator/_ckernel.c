@@ -1405,6 +1405,7 @@ static PyMethodDef methods[] = {
      "float32 samples (kx, ky), into G; with dG (float32, 3 x n) not None, its gradient in (U, V, H)."},
     {"fit_steps", mm_fit_steps, METH_VARARGS, MM_FIT_STEPS_DOC},
     {"profiled_score", mm_profiled_score, METH_VARARGS, MM_PROFILED_SCORE_DOC},
+    {"group_samples", mm_group_samples, METH_VARARGS, MM_GROUP_SAMPLES_DOC},
     {"frame_checks", frame_checks, METH_VARARGS,
      "frame_checks(x, h, w, sigmas, step[, sample]) -> (total, nx, ny) or None\n\n"
      "An 8-bit frame's noise sum (tracking._faults.noise_sigma) and its sharp-edge counts at the threshold\n"

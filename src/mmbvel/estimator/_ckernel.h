@@ -35,6 +35,14 @@ PyObject *mm_fit_steps(PyObject *self, PyObject *args);
     "m x 2 float64 array, f and s the stroke's pieces (float64) or None for the ideal V, settle NaN for none,\n" \
     "h_candidates a float64 array or None; S and Si 9-tuples (Si None when not inverted)."
 
+/* _Problem's samples sorted by group and the groups' starts and sizes, in one pass (_cfit.c) */
+PyObject *mm_group_samples(PyObject *self, PyObject *args);
+#define MM_GROUP_SAMPLES_DOC                                                                                     \
+    "group_samples(p, kx, ky, group, n_groups, out_p, out_kx, out_ky, starts, sizes) -> groups\n\n"            \
+    "The samples (float32) sorted by group (int64; a stable counting sort) into the out arrays, and each\n"   \
+    "non-empty group's first sample and size into starts and sizes (n_groups long): their first `groups`.\n"  \
+    "-1 when a group lies outside [0, n_groups)."
+
 /* _model.profiled_score with a PowerDifference direction in one call (_cfit.c) */
 PyObject *mm_profiled_score(PyObject *self, PyObject *args);
 #define MM_PROFILED_SCORE_DOC                                                                                    \

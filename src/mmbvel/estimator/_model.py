@@ -428,16 +428,9 @@ class _Problem:
     """The samples of one fit, sorted by group, with the cubature's shifted copies and the model evaluation."""
 
     def __init__(self, p, kx, ky, group, n_groups, blur, pieces, clip):
-        group = np.asarray(group)
-        if group.size > 1 and not (group[1:] >= group[:-1]).all():
-            # radix sort on a small integer type (the groups are few)
-            order = np.argsort(group.astype(np.uint8 if n_groups <= 256 else np.int32), kind="stable")
-            group = group[order]
-            p, kx, ky = np.asarray(p)[order], np.asarray(kx)[order], np.asarray(ky)[order]
-        self.p = np.ascontiguousarray(p, dtype=np.float32)
-        kx = np.ascontiguousarray(kx, dtype=np.float32)
-        ky = np.ascontiguousarray(ky, dtype=np.float32)
-        self.n = self.p.size
+        if not self._group_compiled(p, kx, ky, group, n_groups):
+            self._group(p, kx, ky, group, n_groups)
+        kx, ky = self.base_kx, self.base_ky
         self.offsets = None
         if blur is not None:
             offsets = np.asarray(blur, dtype=float)
@@ -447,15 +440,49 @@ class _Problem:
         # the compiled kernel takes the samples once and the cubature's shifts as numbers; the numpy path
         # their m shifted copies (kx, ky), made when first asked for
         self._base = (kx, ky, [(0.0, 0.0)] if blur is None else list(map(tuple, self.offsets.tolist())))
-        self.base_kx, self.base_ky = kx, ky
         #: the cubature's shifts as an m x 2 float64 array, one (0, 0) without blur (the fused loop's)
         self.offsets2 = np.zeros((1, 2)) if self.offsets is None else np.ascontiguousarray(self.offsets, float)
         self._shifted = None
+        self.pieces, self.clip = pieces, clip
+
+    def _group(self, p, kx, ky, group, n_groups) -> None:
+        """The samples sorted by group (float32), each group's size and first sample (numpy)."""
+        group = np.asarray(group)
+        if group.size > 1 and not (group[1:] >= group[:-1]).all():
+            # radix sort on a small integer type (the groups are few)
+            order = np.argsort(group.astype(np.uint8 if n_groups <= 256 else np.int32), kind="stable")
+            group = group[order]
+            p, kx, ky = np.asarray(p)[order], np.asarray(kx)[order], np.asarray(ky)[order]
+        self.p = np.ascontiguousarray(p, dtype=np.float32)
+        self.base_kx = np.ascontiguousarray(kx, dtype=np.float32)
+        self.base_ky = np.ascontiguousarray(ky, dtype=np.float32)
+        self.n = self.p.size
         sizes_all = np.bincount(group, minlength=n_groups)
         self.sizes = sizes = sizes_all[sizes_all > 0]
         # each group's first sample (the groups are sorted); [0] with no samples
         self.starts = np.cumsum(sizes) - sizes if sizes.size else np.zeros(1, np.int64)
-        self.pieces, self.clip = pieces, clip
+
+    def _group_compiled(self, p, kx, ky, group, n_groups) -> bool:
+        """:meth:`_group` in one compiled pass (a stable counting sort: the same samples in the same order), where
+        the kernel is built and the samples are float32 with int64 groups in ``[0, n_groups)``; False otherwise."""
+        kernel = C.KERNEL
+        if kernel is None or not FUSED_FIT:
+            return False
+        arrays = (p, kx, ky)
+        if not all(isinstance(a, np.ndarray) and a.dtype == np.float32 and a.ndim == 1 for a in arrays) or \
+                not isinstance(group, np.ndarray) or group.dtype != np.int64 or not 0 < group.size == p.size:
+            return False
+        n = p.size
+        out = [np.empty(n, np.float32) for _ in range(3)]
+        starts, sizes = np.empty(n_groups, np.int64), np.empty(n_groups, np.int64)
+        k = kernel.group_samples(*(np.ascontiguousarray(a) for a in arrays), np.ascontiguousarray(group),
+                                 int(n_groups), *out, starts, sizes)
+        if k < 1:
+            return False
+        self.p, self.base_kx, self.base_ky = out
+        self.n = n
+        self.starts, self.sizes = starts[:k], sizes[:k]
+        return True
 
     @property
     def kx(self) -> np.ndarray:
