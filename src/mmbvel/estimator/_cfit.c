@@ -171,6 +171,31 @@ static PyObject *tuple9(const double *a)
     return Py_BuildValue("(ddddddddd)", a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8]);
 }
 
+/* The buffers of objs[0..count): entries from `optional` on may be None (slot -1); objs[1] and objs[2] as long as
+ * objs[0] (the samples'), objs[j] with same[j] >= 0 as long as objs[same[j]] (a stroke's s as its f). The views
+ * go to v[0..*nbuf), slot[j] the view of objs[j]; on an error those got are released and 0 is returned. */
+static int gather(PyObject **objs, int count, int optional, const char *types, const char **names, const int *same,
+                  Py_buffer *v, int *slot, int *nbuf, Py_ssize_t *n)
+{
+    *nbuf = 0;
+    *n = -1;
+    for (int j = 0; j < count; j++) {
+        slot[j] = -1;
+        if (objs[j] == Py_None && j >= optional)
+            continue;
+        Py_ssize_t want = j == 1 || j == 2 ? *n : (same[j] >= 0 ? v[slot[same[j]]].len / 8 : -1);
+        if (mm_get_typed(objs[j], &v[*nbuf], 0, want, names[j], types[j]) < 0) {
+            for (int k = 0; k < *nbuf; k++)
+                PyBuffer_Release(&v[k]);
+            return 0;
+        }
+        slot[j] = (*nbuf)++;
+        if (j == 0)
+            *n = v[0].len / 4;
+    }
+    return 1;
+}
+
 PyObject *mm_fit_steps(PyObject *self, PyObject *args)
 {
     PyObject *okx, *oky, *ooff, *op, *ost, *of, *os, *ohc;
@@ -180,7 +205,7 @@ PyObject *mm_fit_steps(PyObject *self, PyObject *args)
                           &settle, &settle_shape, &clip, &ohc))
         return NULL;
     Py_buffer v[8];
-    int got = 0, ok = 1;
+    int got = 0;
     Py_ssize_t n = -1;
     int pieces = of != Py_None;
     if (pieces != (os != Py_None)) {
@@ -191,22 +216,11 @@ PyObject *mm_fit_steps(PyObject *self, PyObject *args)
     const char *names[8] = {"kx (float32)", "ky (float32)", "p (float32)", "offsets (float64, m x 2)",
                             "starts (int64)", "h_candidates (float64)", "f (float64)", "s (float64)"};
     const char types[8] = {'f', 'f', 'f', 'd', 'q', 'd', 'd', 'd'};
+    const int same[8] = {-1, -1, -1, -1, -1, -1, -1, 6}; /* s as long as f */
     int slot[8];
-    int nb = 0;
-    for (int j = 0; j < 8; j++) {
-        slot[j] = -1;
-        if (objs[j] == Py_None && j >= 5)
-            continue;
-        Py_ssize_t want = j == 1 || j == 2 ? n : (j == 7 ? v[slot[6]].len / 8 : -1);
-        if (mm_get_typed(objs[j], &v[nb], 0, want, names[j], types[j]) < 0) {
-            ok = 0;
-            break;
-        }
-        slot[j] = nb++;
-        if (j == 0)
-            n = v[0].len / 4;
-    }
-    got = nb;
+    if (!gather(objs, 8, 5, types, names, same, v, slot, &got, &n))
+        return NULL;
+    int ok = 1;
     Problem q;
     memset(&q, 0, sizeof q);
     Py_ssize_t m = 0, n_h = 0;
@@ -342,22 +356,11 @@ PyObject *mm_profiled_score(PyObject *self, PyObject *args)
                              "the direction's s (float64)", "the direction's second f (float64)",
                              "the direction's second s (float64)"};
     Py_buffer v[11];
+    const int same[11] = {-1, -1, -1, -1, -1, -1, 5, -1, 7, -1, 9}; /* each s as long as its f */
     int slot[11], nbuf = 0, ok = 1;
     Py_ssize_t n = -1;
-    for (int j = 0; j < 11; j++) {
-        slot[j] = -1;
-        if (objs[j] == Py_None && j >= 5)
-            continue;
-        /* an s as long as its f */
-        Py_ssize_t want = j == 1 || j == 2 ? n : ((j == 6 || j == 8 || j == 10) ? v[slot[j - 1]].len / 8 : -1);
-        if (mm_get_typed(objs[j], &v[nbuf], 0, want, names[j], types[j]) < 0) {
-            ok = 0;
-            break;
-        }
-        slot[j] = nbuf++;
-        if (j == 0)
-            n = v[0].len / 4;
-    }
+    if (!gather(objs, 11, 5, types, names, same, v, slot, &nbuf, &n))
+        return NULL;
     Problem q;
     memset(&q, 0, sizeof q);
     Py_ssize_t m = 0, na = 0, nb = 0;
