@@ -6,6 +6,7 @@ import pytest
 from mmbvel.estimator import Estimator
 from mmbvel.estimator import _compiled as C
 from mmbvel.estimator import _model as M
+from mmbvel.estimator._score import turn_score
 from mmbvel.sim import MotionState, SensorConfig, load_texture, render_frame
 
 pytestmark = pytest.mark.skipif(not M.compiled_kernel(), reason="the compiled kernel was not built")
@@ -432,7 +433,7 @@ def test_the_compiled_score_tests_are_the_numpy_driven_ones(python_loop, blur):
     out = {}
     for loop in (False, True):
         python_loop(loop)
-        out[loop] = (M.turn_score(p, kx, ky, group, 6, th, blur=b),
+        out[loop] = (turn_score(p, kx, ky, group, 6, th, blur=b),
                      *share_score(p, kx, ky, group, 6, th, 0.1, blur=b),
                      *share_score(p, kx, ky, group, 6, th, 0.02, step=0.05, blur=b))
     assert np.isfinite(out[False]).all() and out[False][2] > 0 and out[False][4] > 0  # (the informations)

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from mmbvel.estimator import _model as M
+from mmbvel.estimator._score import turn_score
 from mmbvel.sim import MotionState, SensorConfig, modulation_displacement
 
 
@@ -194,7 +195,7 @@ def test_the_turn_score_is_standard_normal_for_an_ideal_v_and_large_for_rounded_
         for _ in range(16):
             p = Mtrue * rng.exponential(size=kx.size)
             fit = M.fit_psf_power(p, kx, ky, group, 6, theta, blur=blur, clip=8.0, iterations=4)
-            zs.append(M.turn_score(p, kx, ky, group, 6, (fit.U, fit.V, fit.H), blur=blur))
+            zs.append(turn_score(p, kx, ky, group, 6, (fit.U, fit.V, fit.H), blur=blur))
         means[label] = (float(np.mean(zs)), float(np.std(zs)))
     assert abs(means["ideal"][0]) < 0.6 and 0.5 < means["ideal"][1] < 1.6
     assert means["cam"][0] > 2.0  # (2.8 here)

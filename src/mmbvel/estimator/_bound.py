@@ -8,7 +8,7 @@ rendered one). This takes a frame through the estimator's own front end
 the fine stage would select about the true V, solves every radial group's
 level and background by reweighted least squares at the true (U, V, H), and
 returns the inverse of the information of (U, V, H) with the levels
-profiled out (:func:`~mmbvel.estimator._model.profiled_score`'s Schur
+profiled out (:func:`~mmbvel.estimator._score.profiled_score`'s Schur
 complement), propagated to (u, v). A cam's turn share and phase may be
 taken as unknown too (``free``): the bound of a sensor whose cam was never
 calibrated. No sigma scale is applied: it is the bound the model allows,

@@ -162,8 +162,7 @@ static void run(Problem *q, const double *theta0, const double *hc, Py_ssize_t n
         if (settling && (settle_shape ? o->shape_z : o->step_z) < settle)
             break;
     }
-    /* the clipped samples of the last evaluation */
-    memcpy(o->theta, t, sizeof t);
+    memcpy(o->theta, t, sizeof t); /* (q->pc holds the last evaluation's clipped samples) */
 }
 
 static PyObject *tuple9(const double *a)
@@ -223,17 +222,13 @@ PyObject *mm_fit_steps(PyObject *self, PyObject *args)
     int ok = 1;
     Problem q;
     memset(&q, 0, sizeof q);
-    Py_ssize_t m = 0, n_h = 0;
-    if (ok) {
-        m = v[slot[3]].len / 16;
-        q.n_groups = v[slot[4]].len / 8;
-        n_h = slot[5] >= 0 ? v[slot[5]].len / 8 : 0;
-        q.np_ = pieces ? v[slot[6]].len / 8 : 0;
-        if (m < 1 || v[slot[3]].len != 16 * m || n < 1 || q.n_groups < 1 || (pieces && q.np_ < 1)) {
-            PyErr_SetString(PyExc_ValueError, "fit_steps needs samples, at least one group and one (dx, dy) "
-                                              "offset, and with a stroke at least one piece");
-            ok = 0;
-        }
+    Py_ssize_t m = v[slot[3]].len / 16, n_h = slot[5] >= 0 ? v[slot[5]].len / 8 : 0;
+    q.n_groups = v[slot[4]].len / 8;
+    q.np_ = pieces ? v[slot[6]].len / 8 : 0;
+    if (m < 1 || v[slot[3]].len != 16 * m || n < 1 || q.n_groups < 1 || (pieces && q.np_ < 1)) {
+        PyErr_SetString(PyExc_ValueError, "fit_steps needs samples, at least one group and one (dx, dy) "
+                                          "offset, and with a stroke at least one piece");
+        ok = 0;
     }
     float *work = NULL;
     if (ok) {
@@ -363,19 +358,15 @@ PyObject *mm_profiled_score(PyObject *self, PyObject *args)
         return NULL;
     Problem q;
     memset(&q, 0, sizeof q);
-    Py_ssize_t m = 0, na = 0, nb = 0;
-    if (ok) {
-        m = v[slot[3]].len / 16;
-        q.n_groups = v[slot[4]].len / 8;
-        q.np_ = slot[5] >= 0 ? v[slot[5]].len / 8 : 0;
-        na = slot[7] >= 0 ? v[slot[7]].len / 8 : 0;
-        nb = slot[9] >= 0 ? v[slot[9]].len / 8 : 0;
-        if (m < 1 || v[slot[3]].len != 16 * m || n < 1 || q.n_groups < 1 || (slot[5] >= 0 && q.np_ < 1) ||
-            (slot[7] >= 0 && na < 1) || (slot[9] >= 0 && nb < 1) || !(scale != 0.0)) {
-            PyErr_SetString(PyExc_ValueError, "profiled_score needs samples, at least one group and one (dx, dy) "
-                                              "offset, at least one piece in each stroke given, and a scale");
-            ok = 0;
-        }
+    Py_ssize_t m = v[slot[3]].len / 16;
+    Py_ssize_t na = slot[7] >= 0 ? v[slot[7]].len / 8 : 0, nb = slot[9] >= 0 ? v[slot[9]].len / 8 : 0;
+    q.n_groups = v[slot[4]].len / 8;
+    q.np_ = slot[5] >= 0 ? v[slot[5]].len / 8 : 0;
+    if (m < 1 || v[slot[3]].len != 16 * m || n < 1 || q.n_groups < 1 || (slot[5] >= 0 && q.np_ < 1) ||
+        (slot[7] >= 0 && na < 1) || (slot[9] >= 0 && nb < 1) || !(scale != 0.0)) {
+        PyErr_SetString(PyExc_ValueError, "profiled_score needs samples, at least one group and one (dx, dy) "
+                                          "offset, at least one piece in each stroke given, and a scale");
+        ok = 0;
     }
     Py_ssize_t npmax = q.np_ > na ? q.np_ : na;
     npmax = npmax > nb ? npmax : nb;

@@ -39,6 +39,7 @@ from ._config import EstimatorConfig
 from ._frontend import Band
 from ._learn import share_score
 from ._result import EstimateResult
+from ._score import turn_score
 from ._slopes import ridge_slopes, v_geometry
 from ._stroke import TRIANGLE, Stroke
 
@@ -680,10 +681,10 @@ class SpectralFit:
         return (d[2] - d[0]) / (4.0 * step), -(d[0] - 2.0 * d[1] + d[2]) / (2.0 * step * step)
 
     def turn_score(self, samples: Samples, uvh, phase: float = 0.0) -> float:
-        """The score test for rounded turns on a fit's samples (:func:`~mmbvel.estimator._model.turn_score`), the
+        """The score test for rounded turns on a fit's samples (:func:`~mmbvel.estimator._score.turn_score`), the
         rounded stroke at ``phase``."""
         cfg = self.config.fit
-        return M.turn_score(*samples, cfg.groups, uvh, blur=self._blur, clip=cfg.clip, phase=phase)
+        return turn_score(*samples, cfg.groups, uvh, blur=self._blur, clip=cfg.clip, phase=phase)
 
     @staticmethod
     def _invalid(kept: FitOutcome, reason: str) -> FitOutcome:

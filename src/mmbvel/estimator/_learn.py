@@ -41,6 +41,7 @@ import numpy as np
 from . import _model as M
 from ._cam import cam_candidates, searching
 from ._config import CamConfig, LearnConfig
+from ._score import PowerDifference, profiled_score
 
 __all__ = ["LearntShare", "LockTest", "ShareLearner", "lock_gain", "share_score"]
 
@@ -85,8 +86,8 @@ def share_score(p, kx, ky, group, n_groups: int, theta, share: float, *, blur=No
         return None if s <= 1e-9 else M.stroke_pieces(phase, s, n_turn=n_turn)
 
     lo = max(share - step / 2.0, 0.0)
-    secant = M.PowerDifference(pieces(lo + step), pieces(lo), step)
-    return M.profiled_score(p, kx, ky, group, n_groups, theta, pieces(share), secant, blur=blur, clip=clip,
+    secant = PowerDifference(pieces(lo + step), pieces(lo), step)
+    return profiled_score(p, kx, ky, group, n_groups, theta, pieces(share), secant, blur=blur, clip=clip,
                             rounds=rounds)
 
 

@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 
@@ -50,7 +49,6 @@ __all__ = [
     "best_half_stroke",
     "plain_blur_evidence",
     "nll_at",
-    "turn_score",
     "PsfFit",
     "fit_psf_power",
     "HANN_BLUR_BINS",
@@ -430,18 +428,17 @@ class _Problem:
     def __init__(self, p, kx, ky, group, n_groups, blur, pieces, clip):
         if not self._group_compiled(p, kx, ky, group, n_groups):
             self._group(p, kx, ky, group, n_groups)
-        kx, ky = self.base_kx, self.base_ky
         self.offsets = None
         if blur is not None:
             offsets = np.asarray(blur, dtype=float)
             if offsets.shape == (2,):  # (bx, by): the 4-point rule
                 offsets = _four_point(*offsets)
             self.offsets = offsets
-        # the compiled kernel takes the samples once and the cubature's shifts as numbers; the numpy path
-        # their m shifted copies (kx, ky), made when first asked for
-        self._base = (kx, ky, [(0.0, 0.0)] if blur is None else list(map(tuple, self.offsets.tolist())))
+        # the compiled kernel takes the samples once (base_kx, base_ky) and the cubature's shifts as numbers; the
+        # numpy path their m shifted copies (kx, ky), made when first asked for
         #: the cubature's shifts as an m x 2 float64 array, one (0, 0) without blur (the fused loop's)
         self.offsets2 = np.zeros((1, 2)) if self.offsets is None else np.ascontiguousarray(self.offsets, float)
+        self._pairs = list(map(tuple, self.offsets2.tolist()))  # (dx, dy) pairs: the kernel's power calls'
         self._shifted = None
         self.pieces, self.clip = pieces, clip
 
@@ -496,7 +493,7 @@ class _Problem:
 
     def _copies(self):
         if self._shifted is None:
-            kx, ky, _ = self._base
+            kx, ky = self.base_kx, self.base_ky
             if self.offsets is None:
                 self._shifted = (kx, ky)
             else:
@@ -514,7 +511,7 @@ class _Problem:
             return out if jac else (out, None)
         G = np.empty(self.n, np.float32)
         dG = np.empty((3, self.n), np.float32) if jac else None
-        kx, ky, offsets = self._base
+        kx, ky, offsets = self.base_kx, self.base_ky, self._pairs
         U, V, H = float(th[0]), float(th[1]), float(th[2])
         if pieces is None:
             kernel.v_power(kx, ky, offsets, U, V, H, G, dG)
@@ -558,103 +555,9 @@ class _Problem:
         return best
 
 
-def turn_score(p, kx, ky, group, n_groups: int, theta, *, blur=None, clip: float = 8.0, turn: float = 0.1,
-               n_turn: int = 3, rounds: int = 2, phase: float = 0.0) -> float:
-    """Score test of the ideal V against a V whose turns are rounded (a cam), at the V's fit ``theta``.
-
-    The Lagrange-multiplier test for adding ``lambda (|K_turn|^2 - |K|^2)``
-    to the model, ``|K_turn|^2`` being the same path with its turns rounded
-    over ``turn`` of the period (:func:`stroke_pieces`, at ``phase``), with
-    (U, V, H) and every group's level and background as nuisance
-    parameters, profiled out. The levels come from ``rounds`` rounds of
-    reweighted least squares at ``theta`` (which should be the fit's).
-
-    Returns
-    -------
-    float
-        The signed statistic ``z = g / sqrt(I)`` (efficient score over the
-        square root of its information): about standard normal for an
-        ideal V's spectrum, positive when the samples ask for rounded
-        turns. One frame's z says little (a cam's frames average 1-6, an
-        ideal stroke's -0.4 to +0.9 on real photos); a stream's mean says
-        more.
-    """
-    # the rounded stroke's |K|^2 on the same (shifted) samples, less the ideal V's
-    rounded_minus_ideal = PowerDifference(stroke_pieces(phase, turn, n_turn=n_turn))
-    g, info = profiled_score(p, kx, ky, group, n_groups, theta, None, rounded_minus_ideal, blur=blur, clip=clip,
-                             rounds=rounds)
-    return g / math.sqrt(info) if info > 0 else math.nan
-
-
-#: :class:`PowerDifference`'s second stroke when it is the model's own
-MODEL = "the model's own"
-
-
-class PowerDifference(NamedTuple):
-    """A direction of :func:`profiled_score`: ``(|K_a|^2 - |K_b|^2) / scale`` on the fit's samples.
-
-    ``a`` and ``b`` are strokes (``(f, s)`` of :func:`stroke_pieces`, or None
-    for the ideal V); ``b`` :data:`MODEL` is the model's own ``|K|^2`` at the
-    fit. The compiled kernel takes such a direction whole; any other callable
-    ``direction(problem, theta, G)`` runs the numpy-driven path.
-    """
-
-    a: object
-    b: object = MODEL
-    scale: float = 1.0
-
-    def __call__(self, pr: "_Problem", th, G):
-        A = pr.power(th, self.a, False)[0]
-        B = G if isinstance(self.b, str) else pr.power(th, self.b, False)[0]
-        return (A - B) / np.float32(self.scale)
-
-
 def _pieces_arrays(pieces):
     """``(f, s)`` as float64 arrays for the kernel, or (None, None) for the ideal V."""
     return (None, None) if pieces is None else (np.asarray(pieces[0], float), np.asarray(pieces[1], float))
-
-
-def profiled_score(p, kx, ky, group, n_groups: int, theta, pieces, direction, *, blur=None, clip: float = 8.0,
-                   rounds: int = 2) -> tuple[float, float]:
-    """The efficient score and information of a step of the model ``|K|^2`` along ``direction``, at the fit ``theta``.
-
-    The model ``b (|K|^2 + lambda D) + c`` with ``D = direction(problem,
-    theta, |K|^2)`` (the change of ``|K|^2`` on the samples, per unit of
-    lambda), (U, V, H) and every group's level and background profiled out:
-    the score of lambda at 0 less its projection on (U, V, H), and the
-    Schur complement of its information. The levels come from ``rounds``
-    rounds of reweighted least squares at ``theta`` (which should be the
-    fit's, with the stroke ``pieces``). Returns ``(g, info)``, NaN when the
-    (U, V, H) block is singular or the information is not positive.
-    """
-    pr = _Problem(p, kx, ky, group, n_groups, blur, pieces, clip)
-    th = np.array(theta, dtype=float)
-    kernel = C.KERNEL
-    if kernel is not None and FUSED_FIT and isinstance(direction, PowerDifference) and pr.n > 0:
-        # the same in one compiled call (_cfit.c)
-        b_model = isinstance(direction.b, str)
-        return kernel.profiled_score(pr.base_kx, pr.base_ky, pr.offsets2, pr.p, pr.starts, *_pieces_arrays(pieces),
-                                     float(th[0]), float(th[1]), float(th[2]), int(rounds), float(clip or 0.0),
-                                     *_pieces_arrays(direction.a),
-                                     *_pieces_arrays(None if b_model else direction.b), float(direction.scale),
-                                     b_model)
-    w = np.ones_like(pr.p)
-    Mm = None
-    for _ in range(max(rounds, 1)):
-        _, G, dG, b, Mm, pc = pr.evaluate(th, w, Mm, True, with_nll=False)
-        w = 1.0 / (Mm * Mm)
-    # the model's derivative in lambda is b D: _scoring multiplies every row by the levels b
-    dG4 = np.vstack([dG, np.asarray(direction(pr, th, G), dtype=np.float32)[None]])
-    r = (pc - Mm) * w
-    S, g = _scoring(dG4, G, b, w, r, pr.starts)
-    S3i = _inv3(S[:3, :3])
-    if S3i is None:
-        return math.nan, math.nan
-    c = S[:3, 3]
-    info = float(S[3, 3] - c @ S3i @ c)
-    if not info > 0:
-        return math.nan, math.nan
-    return float(g[3] - c @ S3i @ g[:3]), info
 
 
 def plain_blur_evidence(p, kx, ky, group, n_groups: int, theta, *, shrink: float = 10.0, pieces=None,
@@ -834,22 +737,20 @@ def fit_psf_power(p, kx, ky, group, n_groups: int, theta0, *, pieces=None, itera
     kernel = C.KERNEL
     if kernel is not None and FUSED_FIT and pr.n > 0:
         # the same loop in one compiled call (_cfit.c)
-        f, s = _pieces_arrays(pieces)
         hc = None if h_candidates is None else np.asarray(h_candidates, float)
         U, V, H, nll, nll0, converged, step_z, shape_z, S, Si = kernel.fit_steps(
-            pr.base_kx, pr.base_ky, pr.offsets2, pr.p, pr.starts, f, s, float(theta[0]), float(theta[1]),
-            float(theta[2]), int(iterations), math.nan if settle is None else float(settle), bool(settle_shape),
-            float(clip or 0.0), hc)
-        cov = np.full((3, 3), np.inf)
-        if covariance:
-            Si = _inv3(np.reshape(S, (3, 3))) if iterations == 0 else (None if Si is None else np.reshape(Si, (3, 3)))
-            if Si is not None:
-                cov = Si
-        return PsfFit(U=U, V=V, H=H, cov=cov, deviance=2.0 * (nll0 - nll), n=int(pr.n), converged=converged,
-                      last_step_z=step_z, last_shape_z=shape_z)
-    if h_candidates is not None:
-        theta = pr.with_best_h(theta, h_candidates)
-    theta, nll, pc, S, Si, step_z, shape_z, converged = _scoring_steps(pr, theta, iterations, settle, settle_shape)
+            pr.base_kx, pr.base_ky, pr.offsets2, pr.p, pr.starts, *_pieces_arrays(pieces), float(theta[0]),
+            float(theta[1]), float(theta[2]), int(iterations), math.nan if settle is None else float(settle),
+            bool(settle_shape), float(clip or 0.0), hc)
+        theta = (U, V, H)
+        S = np.reshape(S, (3, 3))
+        Si = None if Si is None else np.reshape(Si, (3, 3))
+    else:
+        if h_candidates is not None:
+            theta = pr.with_best_h(theta, h_candidates)
+        theta, nll, pc, S, Si, step_z, shape_z, converged = _scoring_steps(pr, theta, iterations, settle,
+                                                                           settle_shape)
+        nll0 = _no_ridge_nll(pc, pr.starts, pr.sizes)
     # the covariance from the Fisher information of all parameters (the levels profiled out),
     # taken at the last evaluation (the final step moves the parameters by a fraction of their sigma)
     cov = np.full((3, 3), np.inf)
@@ -857,7 +758,5 @@ def fit_psf_power(p, kx, ky, group, n_groups: int, theta0, *, pieces=None, itera
         Si = _inv3(S) if iterations == 0 else Si  # (with no steps the loop stopped before inverting)
         if Si is not None:
             cov = Si
-    return PsfFit(U=float(theta[0]), V=float(theta[1]), H=float(theta[2]), cov=cov,
-                  deviance=2.0 * (_no_ridge_nll(pc, pr.starts, pr.sizes) - nll), n=int(pr.p.size),
-                  converged=bool(converged),
-                  last_step_z=step_z, last_shape_z=shape_z)
+    return PsfFit(U=float(theta[0]), V=float(theta[1]), H=float(theta[2]), cov=cov, deviance=2.0 * (nll0 - nll),
+                  n=int(pr.n), converged=bool(converged), last_step_z=step_z, last_shape_z=shape_z)

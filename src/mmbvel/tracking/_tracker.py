@@ -442,7 +442,7 @@ class Tracker:
         z, R, raw_u, raw_v, status, reason = self._measure(t, frame, yaw_rate, error, inspection, estimated)
         if not stationary and self.standstill is not None and z is not None and raw_u is not None:
             stationary = self.standstill.update(raw_u, math.sqrt(max(float(R[0, 0]), 0.0)))
-            if stationary and abs(given - self.gyro_bias) < STILL_YAW_MAX:
+            if stationary and abs(yaw_rate) < STILL_YAW_MAX:
                 # (not on a stationary start's frames: their yaw rates come with its bias removed, from all the
                 # gyro's samples then, which these few would only add their noise to)
                 self._still_yaw[0] += given
