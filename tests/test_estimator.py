@@ -968,6 +968,66 @@ def test_a_cam_a_quarter_period_off_falls_back_with_the_further_phases_score_tes
     assert fell_back.valid and abs(fell_back.u / case.u - 1.0) < 0.01
 
 
+def test_a_stream_fallen_back_to_an_off_phase_cam_goes_on_with_its_stroke():
+    """A cam locked a quarter-period off (0.28) with short turns: the first frame falls back to the cam's model; with
+    CamConfig.track_off_phase the next frames are fitted with the stroke it picked, from its V (no ridge stage: n_points (0, 0)), where the
+    triangle's full frames read u up to 2.6 % fast."""
+    from dataclasses import replace
+
+    from mmbvel.bench.accuracy import AccuracyCase, case_frames
+    from mmbvel.estimator import EstimatorConfig
+
+    # (a case of the accuracy bench's mechanism scenario)
+    case = AccuracyCase(texture="polyhaven_asphalt_floor", u=88.2422, v=1.7595, half_stroke=39.0500, noise_sigma=2.4815,
+                        seed=1069196023, profile="cam", turn_fraction=0.08721, phase=0.27528, scenario="mechanism")
+    frames = list(case_frames(case, frames=3))
+    base = EstimatorConfig()
+    est = Estimator(25.0, config=replace(base, cam=replace(base.cam, track_off_phase=0.1)))
+    alone = Estimator(25.0, config=base)
+    going_on = [est.estimate(f) for f in frames]
+    afresh = [alone.estimate(f) for f in frames]
+    assert going_on[0] == afresh[0] and abs(going_on[0].u / case.u - 1.0) < 0.01
+    for r in going_on[1:]:
+        assert r.valid and r.n_points == (0, 0) and abs(r.u / case.u - 1.0) < 0.004
+    assert afresh[1].valid and afresh[1].n_points != (0, 0)  # the triangle's full frame, and its track
+    assert afresh[2].valid and afresh[2].u / case.u - 1.0 > 0.02
+
+
+def test_an_ambiguous_frame_alone_is_taken_as_a_cam_whose_turns_explain_its_rivals(monkeypatch):
+    """A cam a quarter-period off fans its ridges into rival directions: seen alone, every candidate
+    fits one V and the frame is refused; with CamConfig.rival_z its cam explains the rivals' samples far better than
+    the triangle and is taken. A manhole cover's rivals explained by neither stay refused (its cam reads 8 % slow)."""
+    from dataclasses import replace
+
+    from mmbvel.bench.accuracy import AccuracyCase, case_frames
+    from mmbvel.estimator import EstimatorConfig
+    from mmbvel.estimator import _estimator as E
+
+    gains = []
+    explained = E.rivals_explained
+    monkeypatch.setattr(E, "rivals_explained", lambda *a: gains.append(explained(*a)) or gains[-1])
+    base = EstimatorConfig()
+    on = replace(base, cam=replace(base.cam, rival_z=1.0))
+    cam = AccuracyCase(texture="procedural", u=18.7293, v=3.3858, half_stroke=27.0808, noise_sigma=2.5943,
+                       seed=1375851476, profile="cam", turn_fraction=0.07241, phase=0.74466, scenario="mechanism")
+    manhole = AccuracyCase(texture="polyhaven_asphalt_04", u=25.1548020236971, v=3.8470539738207634,
+                           half_stroke=32.10293145850525, noise_sigma=2.0, seed=1680714601, feature="manhole",
+                           scenario="markings")
+    for case, taken in ((cam, True), (manhole, False)):
+        frame = next(iter(case_frames(case, frames=1)))
+        refused = Estimator(25.0, config=base).estimate(frame)
+        assert not refused.valid and "ambiguous ridges" in refused.error
+        gains.clear()
+        r = Estimator(25.0, config=on).estimate(frame)
+        assert len(gains) == 1
+        if taken:
+            assert gains[0] > 2 * on.cam.rival_gain
+            assert r.valid and abs(r.u / case.u - 1.0) < 0.01
+        else:
+            assert gains[0] < on.cam.rival_gain
+            assert r == refused
+
+
 def test_the_configuration_is_typed_frozen_and_reaches_every_estimator(render):
     """Estimator(config=...) and estimate(config=...) take it; config_context sets the default of Estimators built in it."""
     import dataclasses

@@ -372,6 +372,37 @@ class CamConfig:
         docs/design/estimator-constants.md). Default (): none.
     fallback_phases_z : float
         See ``fallback_phases``. Default 3.0.
+    track_off_phase : float or None
+        A frame fallen back to a cam whose picked phase lies at least this
+        far (in periods) from the phases of a cam locked to the exposure
+        (0 and 0.5, which fold onto each other) starts the stream's next
+        frames: they are fitted with its stroke from its V, without the
+        ridge stage, until the next full frame. Off the locked phases the
+        triangle reads u 5-10 % fast and its score test at phase 0 misses
+        the cam; near them the next full frame's test finds it again, and
+        painted lines that set the test off pick a cam there. None (the
+        default): the next frames start from the triangle. 0.1 reads the
+        mechanism scenario better, but the roll scenario's vibration, taken
+        for a cam, then carries wrong frames on (measured in
+        docs/design/estimator-constants.md).
+    rival_z : float or None
+        A frame seen alone that the ridges call ambiguous, and whose
+        candidates' fits all give one V (which a painted grid may pull
+        every seed to), is refused; unless the frame fallen back (none
+        learning the share) fits that V as an unlocked cam whose rounded
+        turns explain the rival directions: a score test for rounded turns
+        at phase 0 or one of ``rival_phases`` above this, and the cam's V
+        explaining the samples along the rival directions better than the
+        triangle's by ``rival_gain`` in deviance (a cam's turn fans its
+        ridges into rivals; a painted line is neither V's). None (the
+        default): such frames stay refused. 1.0 takes 2.5 % more of the
+        mechanism scenario's frames, and as many of the roll scenario's,
+        whose vibration fans a V that is not the ground's (measured in
+        docs/design/estimator-constants.md).
+    rival_phases : tuple of float
+        See ``rival_z``. Default (0.25, 0.75).
+    rival_gain : float
+        See ``rival_z``. Default 40.0.
     """
 
     turn_candidates: tuple[float, ...] = (0.05, 0.1, 0.15, 0.2)
@@ -390,6 +421,10 @@ class CamConfig:
     fallback_z: float | None = 3.0
     fallback_phases: tuple[float, ...] = ()
     fallback_phases_z: float = 3.0
+    track_off_phase: float | None = None
+    rival_z: float | None = None
+    rival_phases: tuple[float, ...] = (0.25, 0.75)
+    rival_gain: float = 40.0
 
     def __post_init__(self):
         _positive_int("CamConfig", search_pieces=self.search_pieces, model_pieces=self.model_pieces)

@@ -28,8 +28,9 @@ from ._learn import LearntShare, LockTest, ShareLearner, lock_gain
 from ._methods import DEFAULT_METHOD, METHODS, MethodName, get_method
 from ._phase import PhaseDrift
 from ._result import EstimateResult, TurnCheck
+from ._cam import canonical_phase
 from ._ridge import RidgeStage
-from ._rivals import decide_rivals
+from ._rivals import decide_rivals, rivals_explained
 from ._stream import StreamState, TurnChecks, tracked_fit
 from ._stroke import TRIANGLE, LockedCam, Stroke, StrokeName, UnlockedCam, as_stroke
 from ._threads import one_blas_thread
@@ -217,7 +218,8 @@ class Estimator:
         # (a quick one: without the scan of H and the phase's polish, which cost a third more on its frames and
         # move the default's mechanism scenario by under 0.01 km/h)
         quick = replace(config.cam, h_scan=0.0, phase_polish=0.0)
-        self._cam_stage = SpectralFit(UnlockedCam(), replace(config, cam=quick)) if fallback else None
+        self._cam_stage = SpectralFit(UnlockedCam(), replace(config, cam=quick), track_picks=True) \
+            if fallback else None
         self.stream = StreamState()
         self._spec = spec
         self._turn_checks = TurnChecks(config.turn_check)
@@ -452,8 +454,12 @@ class Estimator:
             # rival directions: the V of its ridges' and their rivals' that the spectrum holds, if one does
             # (not on a heavy JPEG, whose block grid makes rivals of its own)
             prior = None if st.previous is None else (st.previous, st.age, self.ridge_stage.limits)
+            as_cam = None
+            if self._cam_stage is not None and self._learner is None and self.config.cam.rival_z is not None:
+                def as_cam(seed, fit):
+                    return self._rivals_as_cam(seed, fit, ridges, spectrum)
             decided = decide_rivals(self.fit_stage, ridges, spectrum.P, spectrum.band, self.vc, st.half_stroke,
-                                    phase, prior)
+                                    phase, prior, as_cam)
             if decided is None:
                 return ridges
             ridges, outcome, own = decided
@@ -480,9 +486,32 @@ class Estimator:
         if fallback and z is not None and z > self.config.cam.fallback_z:
             cam = self._cam_stage.fit(ridges, spectrum.P, spectrum.band, self.vc, st.half_stroke)
             if cam.result.valid:
-                outcome = cam._replace(turn_samples=None, half_stroke=outcome.half_stroke)
+                outcome = self._fallen_back(cam, outcome)
         st.keep(outcome, self.config.stream.track_full_every - 1)
         return outcome
+
+    def _fallen_back(self, cam: FitOutcome, triangle: FitOutcome) -> FitOutcome:
+        """The outcome of a frame the triangle's fit ``triangle`` fell back from to the cam's fit ``cam``: the next
+        full frame starts from the triangle's half-stroke, the next tracked ones from the cam's V and stroke when
+        its phase lies off the locked ones (``CamConfig.track_off_phase``)."""
+        off = self.config.cam.track_off_phase
+        keep = off is not None and cam.pick is not None and abs(canonical_phase(cam.pick[0]) - 0.5) >= off
+        return cam._replace(turn_samples=None, half_stroke=triangle.half_stroke, track=cam.track if keep else None)
+
+    def _rivals_as_cam(self, seed, fit: FitOutcome, ridges, spectrum: Spectrum) -> FitOutcome | None:
+        """The one V ``fit`` (the triangle's, from ``seed``) of an ambiguous frame seen alone, fitted again as an
+        unlocked cam when its rounded turns explain the frame's rivals (``CamConfig.rival_z``), else None."""
+        cfg = self.config.cam
+        if fit.turn_samples is None:
+            return None
+        if not any(self.fit_stage.turn_score(*fit.turn_samples, phase=p) > cfg.rival_z
+                   for p in (0.0, *cfg.rival_phases)):
+            return None
+        cam = self._cam_stage.fit(seed, spectrum.P, spectrum.band, self.vc, self.stream.half_stroke)
+        if not cam.result.valid or cam.uvh is None:
+            return None
+        gain = rivals_explained(self.fit_stage, ridges, spectrum.P, spectrum.band, cam, fit)
+        return self._fallen_back(cam, fit) if gain > cfg.rival_gain else None
 
     def _check_phase(self, ridges, spectrum: Spectrum, outcome: FitOutcome, phase: float) -> None:
         """The check of a learnt drift on a full-path frame fitted at the predicted ``phase``: the phase about the

@@ -273,11 +273,17 @@ class SpectralFit:
     stroke : Stroke
         The stroke the model assumes (:mod:`mmbvel.estimator._stroke`).
     config : EstimatorConfig
+    track_picks : bool
+        An unlocked cam of unknown share keeps what the next frames may
+        start from (:attr:`FitOutcome.track`) when its search picked a cam:
+        the fallback's, whose stroke the stream may go on with. Default
+        False: without a share the triangle competes on every full frame.
     """
 
-    def __init__(self, stroke: Stroke, config: EstimatorConfig):
+    def __init__(self, stroke: Stroke, config: EstimatorConfig, *, track_picks: bool = False):
         self.stroke = stroke
         self.config = config
+        self.track_picks = track_picks
         self.shape = None
         self.selector: SampleSelector | None = None
         self._blur = None
@@ -374,8 +380,9 @@ class SpectralFit:
                 f"{devn:.2f} a sample)", r.method), ridges.sigma_gamma, ridges.crawl, half_stroke)
         geometry, sigma_gamma = self.geometry(U, V, H, u, su)
         # a cam with a calibrated share keeps its pick; without one, the triangle competes on every full frame
+        # (unless the pick is the fallback's, track_picks)
         trackable = not self.stroke.unlocked or self.stroke.turn_share is not None and (
-            choice.pick is not None or known_phase)
+            choice.pick is not None or known_phase) or self.track_picks and choice.pick is not None
         track = None
         if not from_crawl and not ridges.lines and trackable and u >= cfg.stream.track_min_u * vc:
             # a plain fit: the next frames may start from it (see _stream.tracked_fit); a cam's with its phase and turn

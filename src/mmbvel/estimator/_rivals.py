@@ -35,11 +35,11 @@ import math
 from . import _model as M
 from ._result import EstimateResult
 
-__all__ = ["decide_rivals"]
+__all__ = ["decide_rivals", "rivals_explained"]
 
 
 def decide_rivals(fit_stage, ridges, P, band, vc: float, h_prev: float | None, phase: float | None = None,
-                  prior=None):
+                  prior=None, as_cam=None):
     """The V of ``ridges.rivals`` that the spectrum holds, fitted by ``fit_stage`` (a
     :class:`~mmbvel.estimator._fit.SpectralFit`).
 
@@ -49,7 +49,10 @@ def decide_rivals(fit_stage, ridges, P, band, vc: float, h_prev: float | None, p
     frames since, and the admissible change of u and v a frame (``(du_up,
     du_down, dv_max)`` in vc's unit of speed, paper eq. 28). A rival's V
     beyond that change, widened by three of the two estimates' combined
-    sigmas, is not a candidate.
+    sigmas, is not a candidate. ``as_cam(seed, fit)``, when given, may
+    take the one V of an ambiguous frame seen alone (else refused): it
+    returns that V's fit as a cam whose turns explain the rivals
+    (:func:`rivals_explained`), or None.
 
     Returns
     -------
@@ -85,7 +88,11 @@ def decide_rivals(fit_stage, ridges, P, band, vc: float, h_prev: float | None, p
         best = _best(fit_stage, ridges, P, band, held) if len(held) > 1 else 0
         pick = own if best in (0, None) else _clear(held[best], cfg, own)
     elif len(held) == 1:
-        pick = _clear(held[0], cfg, own) if prior is not None else own
+        if prior is not None:
+            pick = _clear(held[0], cfg, own)
+        else:
+            cam = None if as_cam is None or contested else as_cam(*held[0])
+            pick = own if cam is None else (held[0][0], cam)
     else:
         best = _best(fit_stage, ridges, P, band, held) if held else None
         pick = own if best is None else _clear(held[best], cfg, own)
@@ -96,6 +103,33 @@ def decide_rivals(fit_stage, ridges, P, band, vc: float, h_prev: float | None, p
     elif pick is None:
         fit_stage.selector.cache = before
     return None if pick is None else (*pick, contested and pick is fits[0])
+
+
+def rivals_explained(fit_stage, ridges, P, band, cam, triangle) -> float:
+    """How much better the cam's V ``cam`` explains the samples along the rival directions of ``ridges`` than the
+    triangle's ``triangle`` (two fits' outcomes of one V): twice the difference of Whittle's likelihoods, a deviance.
+
+    A cam's rounded turn sweeps the blur's direction from one stroke's to
+    the other's: it fans each ridge, and the fan's edge reads as a rival
+    direction, whose power the cam's model holds and the triangle's lacks.
+    A painted line, a crack or a grid is in neither model. The samples are
+    those within each rival's width (1 degree at least) of its line, less
+    the masked lines; nan when no rival stands apart from the ridges.
+    """
+    own = ridges.result if ridges.result.valid else ridges.rivals[0].result
+    mine = (own.gamma1, own.gamma2)
+    strips = []
+    for cand in ridges.rivals:
+        for g, sg in zip((cand.result.gamma1, cand.result.gamma2), cand.sigma_gamma):
+            if not any(math.isclose(g, m, rel_tol=1e-9, abs_tol=1e-12) for m in mine):
+                strips.append((math.atan(g), min(max(sg / (1.0 + g * g), math.radians(1.0)), 0.1)))
+    if not strips:
+        return math.nan
+    cfg = fit_stage.config.fit
+    samples = fit_stage.selector.select(P, band, strips, ridges.med, ridges.lines)
+    nll = [M.nll_at(*samples, cfg.groups, o.uvh, pieces=o.pieces, blur=fit_stage.blur, clip=cfg.clip)
+           for o in (cam, triangle)]
+    return 2.0 * (nll[1] - nll[0])
 
 
 def _holds(o) -> bool:

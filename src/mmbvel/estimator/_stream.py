@@ -21,6 +21,7 @@ from ._config import EstimatorConfig, TurnCheckConfig
 from ._fit import FitOutcome, SpectralFit, Track
 from ._frontend import Spectrum
 from ._result import EstimateResult, TurnCheck
+from ._stroke import TRIANGLE
 
 __all__ = ["StreamState", "TurnChecks", "tracked_fit"]
 
@@ -137,7 +138,8 @@ def tracked_fit(fit: SpectralFit, stream: StreamState, spectrum: Spectrum, vc: f
     the full path, as every ``track_full_every``-th frame does.
 
     A cam with a known turn share tracks with the last full frame's phase
-    and share, and skips the candidates' search. An unlocked stroke's phase
+    and share, and skips the candidates' search; so does a frame the
+    triangle fell back from to a cam (``CamConfig.track_off_phase``). An unlocked stroke's phase
     drifts from frame to frame, but u depends little on it once U, V, H are
     fitted, and every ``track_full_every``-th frame searches it again. The
     candidates' spread stays in sigma. Once the stream knows the drift of
@@ -173,6 +175,8 @@ def tracked_fit(fit: SpectralFit, stream: StreamState, spectrum: Spectrum, vc: f
     # no ridge points this frame; the quality is the last full frame's, less as the V explains less
     result = replace(prev, u=float(u), v=float(v), sigma_u=float(su), sigma_v=float(min(sv, 2 * vc)),
                      quality=float(tr.quality * min(1.0, devn / tr.devn)), n_points=(0, 0), **geometry)
-    turn = (samples, (U, V, H)) if not fit.stroke.unlocked or known_phase else None
+    # (a frame the triangle fell back from is tracked with the cam's stroke: the triangle's tests do not apply)
+    fallen_back = fit.stroke == TRIANGLE and tr.pieces is not None
+    turn = (samples, (U, V, H)) if (not fit.stroke.unlocked or known_phase) and not fallen_back else None
     return FitOutcome(result, sigma_gamma, tr.crawl, H, turn, tr._replace(U=U, V=V, H=H), pieces=pieces,
                       uvh=(U, V, H), devn=devn)
