@@ -969,9 +969,9 @@ def test_a_cam_a_quarter_period_off_falls_back_with_the_further_phases_score_tes
 
 
 def test_a_stream_fallen_back_to_an_off_phase_cam_goes_on_with_its_stroke():
-    """A cam locked a quarter-period off (0.28) with short turns: the first frame falls back to the cam's model; with
-    CamConfig.track_off_phase the next frames are fitted with the stroke it picked, from its V (no ridge stage: n_points (0, 0)), where the
-    triangle's full frames read u up to 2.6 % fast."""
+    """A cam locked a quarter-period off (0.28) with short turns: the first frame falls back to the cam's model; the
+    next frames are fitted with the stroke it picked (CamConfig.track_off_phase), from its V (no ridge stage:
+    n_points (0, 0)), where the triangle's full frames read u up to 2.6 % fast."""
     from dataclasses import replace
 
     from mmbvel.bench.accuracy import AccuracyCase, case_frames
@@ -982,8 +982,8 @@ def test_a_stream_fallen_back_to_an_off_phase_cam_goes_on_with_its_stroke():
                         seed=1069196023, profile="cam", turn_fraction=0.08721, phase=0.27528, scenario="mechanism")
     frames = list(case_frames(case, frames=3))
     base = EstimatorConfig()
-    est = Estimator(25.0, config=replace(base, cam=replace(base.cam, track_off_phase=0.1)))
-    alone = Estimator(25.0, config=base)
+    est = Estimator(25.0, config=base)
+    alone = Estimator(25.0, config=replace(base, cam=replace(base.cam, track_off_phase=None)))
     going_on = [est.estimate(f) for f in frames]
     afresh = [alone.estimate(f) for f in frames]
     assert going_on[0] == afresh[0] and abs(going_on[0].u / case.u - 1.0) < 0.01
@@ -991,6 +991,29 @@ def test_a_stream_fallen_back_to_an_off_phase_cam_goes_on_with_its_stroke():
         assert r.valid and r.n_points == (0, 0) and abs(r.u / case.u - 1.0) < 0.004
     assert afresh[1].valid and afresh[1].n_points != (0, 0)  # the triangle's full frame, and its track
     assert afresh[2].valid and afresh[2].u / case.u - 1.0 > 0.02
+
+
+def test_a_roll_vibration_taken_for_a_cam_is_not_carried_on():
+    """A roll of 1.4 deg at 171 Hz within the exposure (the paper's Fig. 13; not modelled) bends the V: a frame falls
+    back to a cam and reads u at 15.5 km/h for 30. Its V barely stands out (quality under
+    CamConfig.track_min_quality), so the next frame is not fitted from its pick and stays refused."""
+    from dataclasses import replace
+
+    from mmbvel.bench.accuracy import AccuracyCase, case_frames
+    from mmbvel.estimator import EstimatorConfig
+
+    # (a case of the accuracy bench's roll scenario)
+    case = AccuracyCase(texture="polyhaven_aerial_asphalt_01", u=30.0, v=0.0, half_stroke=54.55773273368395,
+                        noise_sigma=2.0, seed=902934794, roll_amplitude_deg=1.4135553523888,
+                        roll_frequency_hz=170.7253742642332, scenario="roll")
+    frames = list(case_frames(case, frames=3))
+    base = EstimatorConfig()
+    gated = list(map(Estimator(25.0, config=base).estimate, frames))
+    ungated = Estimator(25.0, config=replace(base, cam=replace(base.cam, track_min_quality=0.0)))
+    carried = [ungated.estimate(f) for f in frames]
+    assert gated[1].valid and gated[1].quality < base.cam.track_min_quality and gated[1].u < 20.0
+    assert not gated[2].valid and "ambiguous ridges" in gated[2].error
+    assert carried[2].valid and carried[2].n_points == (0, 0) and carried[2].u < 20.0
 
 
 def test_an_ambiguous_frame_alone_is_taken_as_a_cam_whose_turns_explain_its_rivals(monkeypatch):

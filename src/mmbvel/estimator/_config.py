@@ -380,11 +380,13 @@ class CamConfig:
         ridge stage, until the next full frame. Off the locked phases the
         triangle reads u 5-10 % fast and its score test at phase 0 misses
         the cam; near them the next full frame's test finds it again, and
-        painted lines that set the test off pick a cam there. None (the
-        default): the next frames start from the triangle. 0.1 reads the
-        mechanism scenario better, but the roll scenario's vibration, taken
-        for a cam, then carries wrong frames on (measured in
-        docs/design/estimator-constants.md).
+        painted lines that set the test off pick a cam there. None: the
+        next frames start from the triangle. Default 0.1.
+    track_min_quality : float
+        ...and whose quality (:attr:`~mmbvel.EstimateResult.quality`) is at
+        least this: a V that barely stands out of the texture picks its cam
+        poorly (a roll vibration's, taken for a cam, at 0.01-0.04), and the
+        frames carried on from it would read as it does. Default 0.04.
     rival_z : float or None
         A frame seen alone that the ridges call ambiguous, and whose
         candidates' fits all give one V (which a painted grid may pull
@@ -421,7 +423,8 @@ class CamConfig:
     fallback_z: float | None = 3.0
     fallback_phases: tuple[float, ...] = ()
     fallback_phases_z: float = 3.0
-    track_off_phase: float | None = None
+    track_off_phase: float | None = 0.1
+    track_min_quality: float = 0.04
     rival_z: float | None = None
     rival_phases: tuple[float, ...] = (0.25, 0.75)
     rival_gain: float = 40.0

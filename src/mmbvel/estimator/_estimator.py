@@ -87,7 +87,9 @@ class Estimator:
         model's instant turns); None (the default) is the triangle, a
         frame whose score test asks for rounded turns fitted again as an
         unlocked cam (``CamConfig.fallback_z``; not on a stream that learns
-        its share); a number (a
+        its share), and a stream's next frames fitted with the cam it picked
+        when its phase lies off the locked ones (``track_off_phase``); a
+        number (a
         :class:`~mmbvel.estimator.LockedCam` whose turns last that share of
         the exposure, paper Fig. 11, with the stroke locked to the
         exposure); or ``"cam"`` (an :class:`~mmbvel.estimator.UnlockedCam`:
@@ -493,9 +495,11 @@ class Estimator:
     def _fallen_back(self, cam: FitOutcome, triangle: FitOutcome) -> FitOutcome:
         """The outcome of a frame the triangle's fit ``triangle`` fell back from to the cam's fit ``cam``: the next
         full frame starts from the triangle's half-stroke, the next tracked ones from the cam's V and stroke when
-        its phase lies off the locked ones (``CamConfig.track_off_phase``)."""
+        its phase lies off the locked ones and its V stands out (``CamConfig.track_off_phase``,
+        ``track_min_quality``)."""
         off = self.config.cam.track_off_phase
-        keep = off is not None and cam.pick is not None and abs(canonical_phase(cam.pick[0]) - 0.5) >= off
+        keep = off is not None and cam.pick is not None and abs(canonical_phase(cam.pick[0]) - 0.5) >= off \
+            and cam.result.quality >= self.config.cam.track_min_quality
         return cam._replace(turn_samples=None, half_stroke=triangle.half_stroke, track=cam.track if keep else None)
 
     def _rivals_as_cam(self, seed, fit: FitOutcome, ridges, spectrum: Spectrum) -> FitOutcome | None:

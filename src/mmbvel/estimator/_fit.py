@@ -611,7 +611,8 @@ class SpectralFit:
                     "the driving direction, a plain motion blur (no modulation?) or |v| too close to vc")
         return None
 
-    def sigmas(self, fit: M.PsfFit, vc: float, stroke_var=(0.0, 0.0), *, searched: bool = True) -> tuple[float, float]:
+    def sigmas(self, fit: M.PsfFit, vc: float, stroke_var=(0.0, 0.0), *, searched: bool = True,
+               cam: bool = False) -> tuple[float, float]:
         """sigma_u, sigma_v of ``u = vc U / H``, ``v = vc V / H``.
 
         The fit's covariance (the inverse Fisher information, every sample
@@ -620,10 +621,12 @@ class SpectralFit:
         an unlocked cam's ``CamConfig.sigma_scale``); for an unlocked cam the
         spread of u / vc, v / vc over its candidates (``stroke_var``) is added
         in quadrature. Not ``searched``: an unlocked cam fitted at a phase
-        the stream knows, whose sigmas are a locked cam's.
+        the stream knows, whose sigmas are a locked cam's. ``cam``: the
+        sigmas of an unlocked cam's search whatever this stage's stroke (a
+        frame tracked with the stroke the triangle's frame fell back to).
         """
         U, V, H = fit.U, fit.V, fit.H
-        unlocked = self.stroke.unlocked and searched
+        unlocked = (self.stroke.unlocked or cam) and searched
         scale = self.config.cam.sigma_scale if unlocked else self.config.fit.sigma_scale
         Jac = np.array([[vc / H, 0.0, -vc * abs(U) / H**2], [0.0, vc / H, -vc * V / H**2]])
         cov = Jac @ fit.cov @ Jac.T * scale**2

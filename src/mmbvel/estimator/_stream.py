@@ -168,15 +168,16 @@ def tracked_fit(fit: SpectralFit, stream: StreamState, spectrum: Spectrum, vc: f
     u, v = vc * abs(U) / H, vc * V / H
     if u < cfg.track_min_u * vc or fit.not_a_modulation(samples, (U, V, H), pieces, vc):
         return None
-    su, sv = fit.sigmas(found, vc, (0.0, 0.0) if known_phase else tr.stroke_var, searched=not known_phase)
+    # (a frame the triangle fell back from is tracked with the cam's stroke: its sigmas and tests are the cam's)
+    fallen_back = fit.stroke == TRIANGLE and tr.pieces is not None
+    su, sv = fit.sigmas(found, vc, (0.0, 0.0) if known_phase else tr.stroke_var, searched=not known_phase,
+                        cam=fallen_back)
     if not (math.isfinite(su) and math.isfinite(sv)):
         return None
     geometry, sigma_gamma = fit.geometry(U, V, H, u, su)
     # no ridge points this frame; the quality is the last full frame's, less as the V explains less
     result = replace(prev, u=float(u), v=float(v), sigma_u=float(su), sigma_v=float(min(sv, 2 * vc)),
                      quality=float(tr.quality * min(1.0, devn / tr.devn)), n_points=(0, 0), **geometry)
-    # (a frame the triangle fell back from is tracked with the cam's stroke: the triangle's tests do not apply)
-    fallen_back = fit.stroke == TRIANGLE and tr.pieces is not None
     turn = (samples, (U, V, H)) if (not fit.stroke.unlocked or known_phase) and not fallen_back else None
     return FitOutcome(result, sigma_gamma, tr.crawl, H, turn, tr._replace(U=U, V=V, H=H), pieces=pieces,
                       uvh=(U, V, H), devn=devn)
