@@ -949,23 +949,61 @@ def test_a_stroke_value_and_its_older_spelling_give_the_same_estimate(render):
 
 
 def test_a_cam_a_quarter_period_off_falls_back_with_the_further_phases_score_tests():
-    """A cam whose exposure starts 0.35 of a period in: the phase-0 test for rounded turns misses it and the triangle
-    reads u 6 % fast; with CamConfig.fallback_phases its quarter-period test sends the frame to the cam's model."""
+    """A cam whose exposure starts 0.28 of a period in: the phase-0 test for rounded turns misses it, and without
+    CamConfig.fallback_phases the triangle reads u 12 % fast; their quarter-period test sends the frame to the cam's
+    model (2 % fast). A painted lane line beside a triangle's V sets that test off too, but its cam takes the largest share
+    tried, and the triangle's reading stands."""
     from dataclasses import replace
 
     from mmbvel.bench.accuracy import AccuracyCase, case_frames
     from mmbvel.estimator import EstimatorConfig
 
-    # (a case of the accuracy bench's mechanism scenario)
-    case = AccuracyCase(texture="polyhaven_asphalt_floor", u=95.4515, v=-3.8992, half_stroke=32.1123, noise_sigma=4.411,
-                        seed=1650934178, profile="cam", turn_fraction=0.18824, phase=0.35431, scenario="mechanism")
-    frame = next(iter(case_frames(case, frames=1)))
+    # (cases of the accuracy bench's mechanism and markings scenarios)
+    case = AccuracyCase(texture="polyhaven_asphalt_04", u=24.894196626586297, v=3.225403143760891,
+                        half_stroke=30.100938824781693, noise_sigma=3.4121797136311174, seed=701723155, profile="cam",
+                        turn_fraction=0.15919417487530985, phase=0.2800365242852004, scenario="mechanism")
+    lane = AccuracyCase(texture="polyhaven_asphalt_track", u=52.137115750154, v=-3.606892996618326,
+                        half_stroke=23.951732480170943, noise_sigma=2.0, seed=465194933, feature="lane",
+                        scenario="markings")
     base = EstimatorConfig()
-    plain = Estimator(25.0, config=base).estimate(frame)
-    quarter = Estimator(25.0, config=replace(base, cam=replace(base.cam, fallback_phases=(0.25, 0.75))))
-    fell_back = quarter.estimate(frame)
-    assert plain.valid and plain.u / case.u - 1.0 > 0.04
-    assert fell_back.valid and abs(fell_back.u / case.u - 1.0) < 0.01
+    assert base.cam.fallback_phases == (0.25, 0.75)
+    phase_0 = replace(base, cam=replace(base.cam, fallback_phases=()))
+    frame = next(iter(case_frames(case, frames=1)))
+    plain = Estimator(25.0, config=phase_0).estimate(frame)
+    fell_back = Estimator(25.0, config=base).estimate(frame)
+    assert plain.valid and plain.u / case.u - 1.0 > 0.1
+    assert fell_back.valid and abs(fell_back.u / case.u - 1.0) < 0.03
+    frame = next(iter(case_frames(lane, frames=1)))
+    est = Estimator(25.0, config=base)
+    picks = []
+    fit = est._cam_stage.fit
+
+    def spy(*args, **kwargs):
+        outcome = fit(*args, **kwargs)
+        picks.append(outcome.pick)
+        return outcome
+
+    est._cam_stage.fit = spy
+    r = est.estimate(frame)
+    assert picks and picks[0][1] == max(base.cam.turn_candidates)
+    assert r == Estimator(25.0, config=phase_0).estimate(frame)
+    assert abs(r.u / lane.u - 1.0) < 0.01
+
+
+def test_a_frame_refused_beyond_the_vehicles_limits_is_not_fitted_again_as_a_cam():
+    """A roll vibration (not modelled) bends a stream's second V beyond the vehicle's limits from the first: the
+    frame is refused, and stays refused though its quarter-period test for rounded turns asks for a cam (whose V,
+    fitted without the limits, read 35 km/h for 30, v 12 for 0)."""
+    from mmbvel.bench.accuracy import AccuracyCase, case_frames
+
+    # (a case of the accuracy bench's roll scenario)
+    case = AccuracyCase(texture="polyhaven_brown_mud_rocks_01", u=30.0, v=0.0, half_stroke=34.432954791179846,
+                        noise_sigma=2.0, seed=1695928855, roll_amplitude_deg=2.5822660857247772,
+                        roll_frequency_hz=52.49963156104674, scenario="roll")
+    est = Estimator(25.0)
+    first, second = (est.estimate(f) for f in case_frames(case, frames=2))
+    assert first.valid
+    assert not second.valid and "beyond the vehicle's limits" in second.error
 
 
 def test_a_stream_fallen_back_to_an_off_phase_cam_goes_on_with_its_stroke():

@@ -361,17 +361,23 @@ class CamConfig:
         A frame fitted with the triangle (the default stroke) whose score
         test for rounded turns exceeds this is fitted again as an unlocked
         cam of unknown share, the triangle competing, when the stream does
-        not learn its share (``learn_stroke``). None: never. Default 3.0.
+        not learn its share (``learn_stroke``); not a frame refused (its V
+        beyond the vehicle's limits from the last estimate). None: never.
+        Default 3.0.
     fallback_phases : tuple of float
         Stroke phases of further score tests for rounded turns, taken when
         the phase-0 test (the stream's stroke check) stays under
         ``fallback_z``: the frame falls back when one of them exceeds
-        ``fallback_phases_z``. A cam whose exposure starts a quarter-period
+        ``fallback_phases_z``, and keeps the cam only when its fit found
+        what the test saw: a phase off the locked ones (by
+        ``track_off_phase``) and a share under the largest of
+        ``turn_candidates``. A cam whose exposure starts a quarter-period
         off fans its ridges unlike one at phase 0, and the phase-0 test
-        misses it; painted lines set these tests off too (measured in
-        docs/design/estimator-constants.md). Default (): none.
+        misses it; painted lines set these tests off too, and their cams
+        pick a locked phase or the largest share (measured in
+        docs/design/estimator-constants.md). Default (0.25, 0.75).
     fallback_phases_z : float
-        See ``fallback_phases``. Default 3.0.
+        See ``fallback_phases``. Default 5.0.
     track_off_phase : float or None
         A frame fallen back to a cam whose picked phase lies at least this
         far (in periods) from the phases of a cam locked to the exposure
@@ -421,8 +427,8 @@ class CamConfig:
     h_scan_step: float = 0.02
     phase_polish: float = 1.0 / 32
     fallback_z: float | None = 3.0
-    fallback_phases: tuple[float, ...] = ()
-    fallback_phases_z: float = 3.0
+    fallback_phases: tuple[float, ...] = (0.25, 0.75)
+    fallback_phases_z: float = 5.0
     track_off_phase: float | None = 0.1
     track_min_quality: float = 0.04
     rival_z: float | None = None

@@ -479,15 +479,17 @@ class Estimator:
             self._check_phase(ridges, spectrum, outcome, phase)
         fallback = self._cam_stage is not None and self._learner is None
         z = self._check_turns(outcome, spectrum, ridges.med, always=fallback, phase=phase, learn=own)
+        off_phase = False  # the fallback asked for by a test off phase 0 alone
         if fallback and z is not None and not z > self.config.cam.fallback_z and outcome.turn_samples is not None:
             for other in self.config.cam.fallback_phases:  # a cam a quarter-period off, which phase 0's test misses
                 z_other = self.fit_stage.turn_score(*outcome.turn_samples, phase=other)
                 if z_other > self.config.cam.fallback_phases_z:
-                    z = z_other
+                    z, off_phase = z_other, True
                     break
-        if fallback and z is not None and z > self.config.cam.fallback_z:
+        if fallback and z is not None and z > self.config.cam.fallback_z and outcome.result.valid:
+            # (a frame refused, its V beyond the vehicle's limits from the last estimate, is not fitted again)
             cam = self._cam_stage.fit(ridges, spectrum.P, spectrum.band, self.vc, st.half_stroke)
-            if cam.result.valid:
+            if cam.result.valid and (not off_phase or self._off_phase_cam(cam)):
                 outcome = self._fallen_back(cam, outcome)
         st.keep(outcome, self.config.stream.track_full_every - 1)
         return outcome
@@ -497,10 +499,20 @@ class Estimator:
         full frame starts from the triangle's half-stroke, the next tracked ones from the cam's V and stroke when
         its phase lies off the locked ones and its V stands out (``CamConfig.track_off_phase``,
         ``track_min_quality``)."""
-        off = self.config.cam.track_off_phase
-        keep = off is not None and cam.pick is not None and abs(canonical_phase(cam.pick[0]) - 0.5) >= off \
-            and cam.result.quality >= self.config.cam.track_min_quality
+        keep = self._off_locked(cam) and cam.result.quality >= self.config.cam.track_min_quality
         return cam._replace(turn_samples=None, half_stroke=triangle.half_stroke, track=cam.track if keep else None)
+
+    def _off_locked(self, cam: FitOutcome) -> bool:
+        """Whether a cam's fit picked a phase off the locked ones by ``CamConfig.track_off_phase`` (False: none, or
+        no pick)."""
+        off = self.config.cam.track_off_phase
+        return off is not None and cam.pick is not None and abs(canonical_phase(cam.pick[0]) - 0.5) >= off
+
+    def _off_phase_cam(self, cam: FitOutcome) -> bool:
+        """Whether a cam's fit, asked for by a score test off phase 0 alone (``CamConfig.fallback_phases``), found
+        what that test saw: a phase off the locked ones (near them the phase-0 test would have fired) and a share
+        under the largest candidate (a painted line along the road, taken for the turns' fan, picked it)."""
+        return self._off_locked(cam) and cam.pick[1] < max(self.config.cam.turn_candidates)
 
     def _rivals_as_cam(self, seed, fit: FitOutcome, ridges, spectrum: Spectrum) -> FitOutcome | None:
         """The one V ``fit`` (the triangle's, from ``seed``) of an ambiguous frame seen alone, fitted again as an
