@@ -440,6 +440,29 @@ def test_the_compiled_score_tests_are_the_numpy_driven_ones(python_loop, blur):
     np.testing.assert_allclose(out[False], out[True], rtol=1e-9)
 
 
+@pytest.mark.parametrize("blur", [True, False])
+def test_score_tests_at_several_phases_on_one_set_of_levels_are_each_phases_alone(python_loop, blur):
+    """turn_scores: the rounded-turn test at several stroke phases (strokes of different piece counts) in one call,
+    each z bit for bit the one turn_score gives at its phase, compiled or numpy-driven; and a cam's frame reads
+    larger at its own phase than a quarter-period away."""
+    from mmbvel.estimator._score import turn_scores
+
+    pieces = M.stroke_pieces(0.3, 0.15, n_turn=6)
+    p, kx, ky, group = _v_samples(12, (26.0, 2.0, 40.0), pieces, blur)
+    b = (0.0019, 0.0025) if blur else None
+    fit = M.fit_psf_power(p, kx, ky, group, 6, (25.0, 2.0, 39.0), blur=b, iterations=4)
+    th = (fit.U, fit.V, fit.H)
+    phases = (0.0, 0.3, 0.75)
+    assert len({len(M.stroke_pieces(ph, 0.1)[0]) for ph in phases}) > 1
+    out = {}
+    for loop in (False, True):
+        python_loop(loop)
+        out[loop] = turn_scores(p, kx, ky, group, 6, th, phases, blur=b)
+        assert out[loop] == [turn_score(p, kx, ky, group, 6, th, blur=b, phase=ph) for ph in phases]
+    np.testing.assert_allclose(out[False], out[True], rtol=1e-9)
+    assert out[False][1] > out[False][0] and out[False][1] > 3.0
+
+
 def test_the_compiled_score_test_refuses_bad_buffers():
     kx = np.zeros(10, np.float32)
     st = np.zeros(1, np.int64)
@@ -451,6 +474,13 @@ def test_the_compiled_score_test_refuses_bad_buffers():
         KERNEL.profiled_score(*args[:13], np.ones(3), *args[14:])  # an s not as long as its f
     with pytest.raises(ValueError, match="scale"):
         KERNEL.profiled_score(*args[:16], 0.0, True)
+    with pytest.raises(ValueError, match="counts"):
+        KERNEL.profiled_score(*args, np.array([1, 2], np.int64))  # counts not summing to fa's length
+    with pytest.raises(ValueError, match="counts"):
+        KERNEL.profiled_score(*args, np.array([2, 0], np.int64))
+    with pytest.raises(ValueError, match="counts"):
+        KERNEL.profiled_score(*args[:12], None, None, *args[14:], np.array([1], np.int64))
+    assert len(KERNEL.profiled_score(*args, np.array([1, 1], np.int64))) == 2
 
 
 def test_a_fits_samples_are_grouped_as_the_numpy_path_groups_them(python_loop):

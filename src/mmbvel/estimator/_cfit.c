@@ -284,17 +284,19 @@ static void stroke_power(const Problem *q, const double *f, const double *s, Py_
     }
 }
 
-/* _model.profiled_score with a PowerDifference direction: the levels from rounds of reweighted least squares
- * at theta, the direction (A - B) / scale (B the model's own power when fb is NULL and b_model), the 4 x 4
- * information and the Schur complement of the direction's; g and info into out (NaN when not defined) */
+/* _model.profiled_scores with PowerDifference directions: the levels from rounds of reweighted least squares at
+ * theta (once), then for each of the k directions (A_j - B) / scale (A_j the pieces fa, sa from the j-th start
+ * in counts, na of them when counts is NULL; B the model's own power when fb is NULL and b_model), the 4 x 4
+ * information and the Schur complement of the direction's; g and info of direction j into out[2 j], out[2 j + 1]
+ * (NaN when not defined) */
 static void score(Problem *q, const double *t, int rounds, const double *fa, const double *sa, Py_ssize_t na,
-                  const double *fb, const double *sb, Py_ssize_t nb, int b_model, float scale, float *A, float *B,
-                  double *out)
+                  const long long *counts, Py_ssize_t k, const double *fb, const double *sb, Py_ssize_t nb,
+                  int b_model, float scale, float *A, float *B, double *out)
 {
     const float *Mprev = NULL;
     for (Py_ssize_t i = 0; i < q->n; i++)
         q->w[i] = 1.0f;
-    for (int k = 0; k < (rounds > 1 ? rounds : 1); k++) {
+    for (int r = 0; r < (rounds > 1 ? rounds : 1); r++) {
         evaluate(q, t, Mprev, 1, 0);
         float *M = q->M;
         for (Py_ssize_t i = 0; i < q->n; i++)
@@ -305,81 +307,104 @@ static void score(Problem *q, const double *t, int rounds, const double *fa, con
     }
     const float *M = Mprev;
     float *D = q->dG + 3 * q->n; /* the direction: the gradient's fourth row */
-    stroke_power(q, fa, sa, na, t, q->coef, A);
     const float *Bv = B;
     if (b_model && fb == NULL)
         Bv = q->G;
     else
         stroke_power(q, fb, sb, nb, t, q->coef, B);
-    for (Py_ssize_t i = 0; i < q->n; i++) {
-        D[i] = (A[i] - Bv[i]) / scale;
-        q->r[i] = (q->pc[i] - M[i]) * q->w[i];
+    Py_ssize_t start = 0;
+    for (Py_ssize_t j = 0; j < k; j++) {
+        Py_ssize_t nj = counts != NULL ? (Py_ssize_t)counts[j] : na;
+        stroke_power(q, fa == NULL ? NULL : fa + start, sa == NULL ? NULL : sa + start, nj, t, q->coef, A);
+        start += nj;
+        for (Py_ssize_t i = 0; i < q->n; i++) {
+            D[i] = (A[i] - Bv[i]) / scale;
+            q->r[i] = (q->pc[i] - M[i]) * q->w[i];
+        }
+        double S[20];
+        mm_fisher_info(q->dG, 4, q->n, q->G, q->b, q->w, q->r, q->starts, q->n_groups, S);
+        double S3[9] = {S[0], S[1], S[2], S[4], S[5], S[6], S[8], S[9], S[10]}, S3i[9];
+        out[2 * j] = out[2 * j + 1] = NAN;
+        if (!inv3(S3, S3i))
+            continue;
+        double c[3] = {S[3], S[7], S[11]}, cS[3], *g = S + 16;
+        for (int i = 0; i < 3; i++)
+            cS[i] = c[0] * S3i[i] + c[1] * S3i[3 + i] + c[2] * S3i[6 + i];
+        double info = S[15] - (cS[0] * c[0] + cS[1] * c[1] + cS[2] * c[2]);
+        if (!(info > 0))
+            continue;
+        out[2 * j] = g[3] - (cS[0] * g[0] + cS[1] * g[1] + cS[2] * g[2]);
+        out[2 * j + 1] = info;
     }
-    double S[20];
-    mm_fisher_info(q->dG, 4, q->n, q->G, q->b, q->w, q->r, q->starts, q->n_groups, S);
-    double S3[9] = {S[0], S[1], S[2], S[4], S[5], S[6], S[8], S[9], S[10]}, S3i[9];
-    out[0] = out[1] = NAN;
-    if (!inv3(S3, S3i))
-        return;
-    double c[3] = {S[3], S[7], S[11]}, cS[3], *g = S + 16;
-    for (int j = 0; j < 3; j++)
-        cS[j] = c[0] * S3i[j] + c[1] * S3i[3 + j] + c[2] * S3i[6 + j];
-    double info = S[15] - (cS[0] * c[0] + cS[1] * c[1] + cS[2] * c[2]);
-    if (!(info > 0))
-        return;
-    out[0] = g[3] - (cS[0] * g[0] + cS[1] * g[1] + cS[2] * g[2]);
-    out[1] = info;
 }
 
 PyObject *mm_profiled_score(PyObject *self, PyObject *args)
 {
-    PyObject *okx, *oky, *ooff, *op, *ost, *of, *os, *ofa, *osa, *ofb, *osb;
+    PyObject *okx, *oky, *ooff, *op, *ost, *of, *os, *ofa, *osa, *ofb, *osb, *ocounts = Py_None;
     double U, V, H, clip, scale;
     int rounds, b_model;
-    if (!PyArg_ParseTuple(args, "OOOOOOOdddidOOOOdp", &okx, &oky, &ooff, &op, &ost, &of, &os, &U, &V, &H, &rounds,
-                          &clip, &ofa, &osa, &ofb, &osb, &scale, &b_model))
+    if (!PyArg_ParseTuple(args, "OOOOOOOdddidOOOOdp|O", &okx, &oky, &ooff, &op, &ost, &of, &os, &U, &V, &H, &rounds,
+                          &clip, &ofa, &osa, &ofb, &osb, &scale, &b_model, &ocounts))
         return NULL;
     if ((of == Py_None) != (os == Py_None) || (ofa == Py_None) != (osa == Py_None) ||
         (ofb == Py_None) != (osb == Py_None)) {
         PyErr_SetString(PyExc_ValueError, "each stroke's f and s must both be given, or both None");
         return NULL;
     }
-    PyObject *objs[11] = {okx, oky, op, ooff, ost, of, os, ofa, osa, ofb, osb};
-    const char types[11] = {'f', 'f', 'f', 'd', 'q', 'd', 'd', 'd', 'd', 'd', 'd'};
-    const char *names[11] = {"kx (float32)", "ky (float32)", "p (float32)", "offsets (float64, m x 2)",
+    if (ocounts != Py_None && ofa == Py_None) {
+        PyErr_SetString(PyExc_ValueError, "the directions' counts need their strokes fa and sa");
+        return NULL;
+    }
+    PyObject *objs[12] = {okx, oky, op, ooff, ost, of, os, ofa, osa, ofb, osb, ocounts};
+    const char types[12] = {'f', 'f', 'f', 'd', 'q', 'd', 'd', 'd', 'd', 'd', 'd', 'q'};
+    const char *names[12] = {"kx (float32)", "ky (float32)", "p (float32)", "offsets (float64, m x 2)",
                              "starts (int64)", "f (float64)", "s (float64)", "the direction's f (float64)",
                              "the direction's s (float64)", "the direction's second f (float64)",
-                             "the direction's second s (float64)"};
-    Py_buffer v[11];
-    const int same[11] = {-1, -1, -1, -1, -1, -1, 5, -1, 7, -1, 9}; /* each s as long as its f */
-    int slot[11], nbuf = 0, ok = 1;
+                             "the direction's second s (float64)", "the directions' counts (int64)"};
+    Py_buffer v[12];
+    const int same[12] = {-1, -1, -1, -1, -1, -1, 5, -1, 7, -1, 9, -1}; /* each s as long as its f */
+    int slot[12], nbuf = 0, ok = 1;
     Py_ssize_t n = -1;
-    if (!gather(objs, 11, 5, types, names, same, v, slot, &nbuf, &n))
+    if (!gather(objs, 12, 5, types, names, same, v, slot, &nbuf, &n))
         return NULL;
     Problem q;
     memset(&q, 0, sizeof q);
     Py_ssize_t m = v[slot[3]].len / 16;
     Py_ssize_t na = slot[7] >= 0 ? v[slot[7]].len / 8 : 0, nb = slot[9] >= 0 ? v[slot[9]].len / 8 : 0;
+    const long long *counts = slot[11] >= 0 ? v[slot[11]].buf : NULL;
+    Py_ssize_t k = counts != NULL ? v[slot[11]].len / 8 : 1, namax = na, total = 0;
+    for (Py_ssize_t j = 0; counts != NULL && j < k; j++) {
+        if (counts[j] < 1)
+            ok = 0;
+        total += counts[j];
+    }
+    if (counts != NULL && (k < 1 || total != na))
+        ok = 0;
     q.n_groups = v[slot[4]].len / 8;
     q.np_ = slot[5] >= 0 ? v[slot[5]].len / 8 : 0;
-    if (m < 1 || v[slot[3]].len != 16 * m || n < 1 || q.n_groups < 1 || (slot[5] >= 0 && q.np_ < 1) ||
+    if (!ok || m < 1 || v[slot[3]].len != 16 * m || n < 1 || q.n_groups < 1 || (slot[5] >= 0 && q.np_ < 1) ||
         (slot[7] >= 0 && na < 1) || (slot[9] >= 0 && nb < 1) || !(scale != 0.0)) {
         PyErr_SetString(PyExc_ValueError, "profiled_score needs samples, at least one group and one (dx, dy) "
-                                          "offset, at least one piece in each stroke given, and a scale");
+                                          "offset, at least one piece in each stroke given, and a scale; the "
+                                          "directions' counts at least one each, summing to fa's length");
         ok = 0;
     }
-    Py_ssize_t npmax = q.np_ > na ? q.np_ : na;
+    Py_ssize_t npmax = q.np_ > namax ? q.np_ : namax;
     npmax = npmax > nb ? npmax : nb;
     float *work = NULL;
+    double *out = NULL;
     if (ok) {
         /* G, dG and the direction (4 n), b, two M, pc, w, r, A, B; the offsets; the pieces' coefficients */
         work = PyMem_Malloc(sizeof(float) * (13 * n + 2 * m + 9 * npmax + 1));
-        if (work == NULL) {
+        out = PyMem_Malloc(sizeof(double) * 2 * k);
+        if (work == NULL || out == NULL) {
             PyErr_NoMemory();
             ok = 0;
         }
     }
     if (!ok) {
+        PyMem_Free(work);
+        PyMem_Free(out);
         for (int j = 0; j < nbuf; j++)
             PyBuffer_Release(&v[j]);
         return NULL;
@@ -396,14 +421,29 @@ PyObject *mm_profiled_score(PyObject *self, PyObject *args)
     q.ox = ox, q.oy = oy, q.coef = oy + m;
     const double *fa = slot[7] >= 0 ? v[slot[7]].buf : NULL, *sa = slot[8] >= 0 ? v[slot[8]].buf : NULL;
     const double *fb = slot[9] >= 0 ? v[slot[9]].buf : NULL, *sb = slot[10] >= 0 ? v[slot[10]].buf : NULL;
-    double t[3] = {U, V, H}, out[2];
+    double t[3] = {U, V, H};
     Py_BEGIN_ALLOW_THREADS
-    score(&q, t, rounds, fa, sa, na, fb, sb, nb, b_model, (float)scale, A, B, out);
+    score(&q, t, rounds, fa, sa, na, counts, k, fb, sb, nb, b_model, (float)scale, A, B, out);
     Py_END_ALLOW_THREADS
+    PyObject *res;
+    if (counts == NULL)
+        res = Py_BuildValue("(dd)", out[0], out[1]);
+    else {
+        res = PyTuple_New(k);
+        for (Py_ssize_t j = 0; res != NULL && j < k; j++) {
+            PyObject *pair = Py_BuildValue("(dd)", out[2 * j], out[2 * j + 1]);
+            if (pair == NULL) {
+                Py_CLEAR(res);
+                break;
+            }
+            PyTuple_SET_ITEM(res, j, pair);
+        }
+    }
     PyMem_Free(work);
+    PyMem_Free(out);
     for (int j = 0; j < nbuf; j++)
         PyBuffer_Release(&v[j]);
-    return Py_BuildValue("(dd)", out[0], out[1]);
+    return res;
 }
 
 /* group_samples(p, kx, ky, group, n_groups, out_p, out_kx, out_ky, starts, sizes) -> groups or -1: the samples

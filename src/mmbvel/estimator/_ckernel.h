@@ -46,10 +46,12 @@ PyObject *mm_group_samples(PyObject *self, PyObject *args);
 /* _model.profiled_score with a PowerDifference direction in one call (_cfit.c) */
 PyObject *mm_profiled_score(PyObject *self, PyObject *args);
 #define MM_PROFILED_SCORE_DOC                                                                                    \
-    "profiled_score(kx, ky, offsets, p, starts, f, s, U, V, H, rounds, clip, fa, sa, fb, sb, scale, b_model)\n"  \
-    "    -> (g, info)\n\n"                                                                                       \
+    "profiled_score(kx, ky, offsets, p, starts, f, s, U, V, H, rounds, clip, fa, sa, fb, sb, scale, b_model\n"   \
+    "               [, counts]) -> (g, info), or with counts a tuple of them\n\n"                                 \
     "The efficient score and information of the direction (|K_a|^2 - |K_b|^2) / scale at the fit (U, V, H)\n"   \
     "with the stroke (f, s) (None: the ideal V), the levels from rounds of reweighted least squares; b_model:\n" \
-    "K_b is the model's own (fb, sb None). NaN, NaN when not defined. See _model.profiled_score."
+    "K_b is the model's own (fb, sb None). counts (int64): fa and sa hold that many directions' strokes one\n"   \
+    "after another, each counts[j] pieces, scored on one set of levels. NaN, NaN when not defined. See\n"        \
+    "_score.profiled_scores."
 
 #endif

@@ -478,11 +478,15 @@ class Estimator:
         elif own:
             self._check_phase(ridges, spectrum, outcome, phase)
         fallback = self._cam_stage is not None and self._learner is None
-        z = self._check_turns(outcome, spectrum, ridges.med, always=fallback, phase=phase, learn=own)
+        further = ()  # the tests at the further phases, on the levels of phase 0's
+        if fallback and outcome.turn_samples is not None and self.stroke_model == TRIANGLE:
+            z, *further = self.fit_stage.turn_scores(*outcome.turn_samples, (0.0, *self.config.cam.fallback_phases))
+            self._check_turns(outcome, spectrum, ridges.med, phase=phase, learn=own, z=z)
+        else:
+            z = self._check_turns(outcome, spectrum, ridges.med, always=fallback, phase=phase, learn=own)
         off_phase = False  # the fallback asked for by a test off phase 0 alone
-        if fallback and z is not None and not z > self.config.cam.fallback_z and outcome.turn_samples is not None:
-            for other in self.config.cam.fallback_phases:  # a cam a quarter-period off, which phase 0's test misses
-                z_other = self.fit_stage.turn_score(*outcome.turn_samples, phase=other)
+        if fallback and z is not None and not z > self.config.cam.fallback_z:
+            for z_other in further:  # a cam a quarter-period off, which phase 0's test misses
                 if z_other > self.config.cam.fallback_phases_z:
                     z, off_phase = z_other, True
                     break
@@ -520,8 +524,7 @@ class Estimator:
         cfg = self.config.cam
         if fit.turn_samples is None:
             return None
-        if not any(self.fit_stage.turn_score(*fit.turn_samples, phase=p) > cfg.rival_z
-                   for p in (0.0, *cfg.rival_phases)):
+        if not any(z > cfg.rival_z for z in self.fit_stage.turn_scores(*fit.turn_samples, (0.0, *cfg.rival_phases))):
             return None
         cam = self._cam_stage.fit(seed, spectrum.P, spectrum.band, self.vc, self.stream.half_stroke)
         if not cam.result.valid or cam.uvh is None:
@@ -561,7 +564,7 @@ class Estimator:
         return outcome
 
     def _check_turns(self, outcome: FitOutcome, spectrum: Spectrum, med, *, always: bool = False,
-                     phase: float | None = None, learn: bool = True) -> float | None:
+                     phase: float | None = None, learn: bool = True, z: float | None = None) -> float | None:
         """The score tests of a fit that may be tested: rounded turns (the triangle's), the share being learnt and
         the lock of a learnt cam's stroke.
 
@@ -570,15 +573,16 @@ class Estimator:
         which the frame was fitted (its drift known). Returns the score for
         rounded turns when it was computed: on the check's frames, or on
         every one with ``always``. Not ``learn``: the score with ``always``
-        alone, and nothing kept (a frame a rival's decision gave).
+        alone, and nothing kept (a frame a rival's decision gave). ``z``:
+        the frame's score, computed already (the triangle's stroke).
         """
         if outcome.turn_samples is None:
             return None
-        z = None
+        given, z = z, None
         if self.stroke_model == TRIANGLE:
             due = learn and self._turn_checks.due()
-            if due or always:
-                z = self.fit_stage.turn_score(*outcome.turn_samples)
+            if due or always or given is not None:
+                z = self.fit_stage.turn_score(*outcome.turn_samples) if given is None else given
             if due:
                 self._turn_checks.add(z)
         learner = self._learner

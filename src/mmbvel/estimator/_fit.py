@@ -39,7 +39,7 @@ from ._config import EstimatorConfig
 from ._frontend import Band
 from ._learn import share_score
 from ._result import EstimateResult
-from ._score import turn_score
+from ._score import turn_score, turn_scores
 from ._slopes import ridge_slopes, v_geometry
 from ._stroke import TRIANGLE, Stroke
 
@@ -695,6 +695,11 @@ class SpectralFit:
         rounded stroke at ``phase``."""
         cfg = self.config.fit
         return turn_score(*samples, cfg.groups, uvh, blur=self._blur, clip=cfg.clip, phase=phase)
+
+    def turn_scores(self, samples: Samples, uvh, phases) -> list[float]:
+        """:meth:`turn_score` at each of ``phases``, on one set of levels (:func:`~mmbvel.estimator._score.turn_scores`)."""
+        cfg = self.config.fit
+        return turn_scores(*samples, cfg.groups, uvh, phases, blur=self._blur, clip=cfg.clip)
 
     @staticmethod
     def _invalid(kept: FitOutcome, reason: str) -> FitOutcome:

@@ -31,6 +31,7 @@ the camera and the exposure never enter.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -79,7 +80,13 @@ def stroke_pieces(phase: float = 0.0, turn_fraction: float = 0.0, *, n_turn: int
     s : ndarray
         Mean stroke speed of each piece in units of vc (+1 up, -1 back).
     """
-    w = min(max(float(turn_fraction), 0.0), 0.45)
+    return _stroke_pieces(float(phase) % 1.0, min(max(float(turn_fraction), 0.0), 0.45), int(n_turn))
+
+
+@functools.lru_cache(maxsize=1024)
+def _stroke_pieces(ph: float, w: float, n_turn: int):
+    """:func:`stroke_pieces` of a phase in [0, 1) and a share in [0, 0.45], cached (the fits ask for the same few
+    strokes frame after frame); the arrays read-only."""
     if w <= 1e-9:
         segs = [(0.0, 0.5, 1.0), (0.5, 1.0, -1.0)]
     else:
@@ -97,7 +104,6 @@ def stroke_pieces(phase: float = 0.0, turn_fraction: float = 0.0, *, n_turn: int
         segs.append((0.5 + h, 1.0 - h, -1.0))
         segs += [(1.0 - h + k * h / nb, 1.0 - h + (k + 1) * h / nb,
                   ramp(1.0 - h + k * h / nb, 1.0 - h + (k + 1) * h / nb, 1.0, 1.0)) for k in range(nb)]
-    ph = float(phase) % 1.0
     out = []
     for a, b, s in segs:
         for off in (0.0, 1.0):
@@ -105,7 +111,10 @@ def stroke_pieces(phase: float = 0.0, turn_fraction: float = 0.0, *, n_turn: int
             if hi > lo + 1e-12:
                 out.append((lo, hi - lo, s))
     out.sort()
-    return np.array([o[1] for o in out]), np.array([o[2] for o in out])
+    f, s = np.array([o[1] for o in out]), np.array([o[2] for o in out])
+    f.flags.writeable = False
+    s.flags.writeable = False
+    return f, s
 
 
 def psf_power(kx, ky, U: float, V: float, H: float, f, s, *, jacobian: bool = False, parts: bool = False):
