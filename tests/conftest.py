@@ -25,3 +25,24 @@ def render(textures):
         return render_frame(textures[name], sensor, MotionState(u=u, v=v, origin=origin), rng=rng)
 
     return _render
+
+
+@pytest.fixture
+def spy(monkeypatch):
+    """``spy(obj, name, keep=None)``: ``obj.name`` still called, and what ``keep`` takes of each call's result (the
+    result itself by default) appended to the list returned; undone after the test."""
+
+    def _spy(obj, name, keep=None):
+        seen = []
+        original = getattr(obj, name)
+
+        def wrapper(*args, **kwargs):
+            out = original(*args, **kwargs)
+            seen.append(out if keep is None else keep(out))
+            return out
+
+        monkeypatch.setattr(obj, name, wrapper)
+        return seen
+
+    return _spy
+

@@ -659,7 +659,7 @@ def test_sharp_frames_and_plain_blurs_are_not_a_v(textures):
                 assert r.error
 
 
-def test_cam_sigma_includes_the_stroke_choice(textures):
+def test_cam_sigma_includes_the_stroke_choice(textures, spy):
     """stroke='cam' picks a turn and phase among candidates; sigma_u carries the spread of their slopes."""
     from mmbvel.sim import MotionState, SensorConfig, render_frame
 
@@ -668,15 +668,7 @@ def test_cam_sigma_includes_the_stroke_choice(textures):
     frame = render_frame(textures["polyhaven_asphalt_02"], sensor,
                          MotionState(u=50.0, v=1.0, origin=tuple(rng.uniform(0, 900, 2))), rng=rng)
     est = Estimator(25.0, stroke="cam")
-    spreads = []
-    orig = est.fit_stage.fit_stroke
-
-    def spy(*a, **k):
-        out = orig(*a, **k)
-        spreads.append(out.variance)
-        return out
-
-    est.fit_stage.fit_stroke = spy
+    spreads = spy(est.fit_stage, "fit_stroke", lambda out: out.variance)
     r = est.estimate(frame)
     assert r.valid, r.error
     var_u, var_v = spreads[0]
@@ -948,7 +940,7 @@ def test_a_stroke_value_and_its_older_spelling_give_the_same_estimate(render):
         Estimator(25.0, stroke=UnlockedCam(0.1), turn_share=0.1)
 
 
-def test_a_cam_a_quarter_period_off_falls_back_with_the_further_phases_score_tests():
+def test_a_cam_a_quarter_period_off_falls_back_with_the_further_phases_score_tests(spy):
     """A cam whose exposure starts 0.28 of a period in: the phase-0 test for rounded turns misses it, and without
     CamConfig.fallback_phases the triangle reads u 12 % fast; their quarter-period test sends the frame to the cam's
     model (2 % fast). A painted lane line beside a triangle's V sets that test off too, but its cam takes the largest share
@@ -975,15 +967,7 @@ def test_a_cam_a_quarter_period_off_falls_back_with_the_further_phases_score_tes
     assert fell_back.valid and abs(fell_back.u / case.u - 1.0) < 0.03
     frame = next(iter(case_frames(lane, frames=1)))
     est = Estimator(25.0, config=base)
-    picks = []
-    fit = est._cam_stage.fit
-
-    def spy(*args, **kwargs):
-        outcome = fit(*args, **kwargs)
-        picks.append(outcome.pick)
-        return outcome
-
-    est._cam_stage.fit = spy
+    picks = spy(est._cam_stage, "fit", lambda outcome: outcome.pick)
     r = est.estimate(frame)
     assert picks and picks[0][1] == max(base.cam.turn_candidates)
     assert r == Estimator(25.0, config=phase_0).estimate(frame)
@@ -1054,7 +1038,7 @@ def test_a_roll_vibration_taken_for_a_cam_is_not_carried_on():
     assert carried[2].valid and carried[2].n_points == (0, 0) and carried[2].u < 20.0
 
 
-def test_an_ambiguous_frame_alone_is_taken_as_a_cam_whose_turns_explain_its_rivals(monkeypatch):
+def test_an_ambiguous_frame_alone_is_taken_as_a_cam_whose_turns_explain_its_rivals(spy):
     """A cam a quarter-period off fans its ridges into rival directions: seen alone, every candidate
     fits one V and the frame is refused; with CamConfig.rival_z its cam explains the rivals' samples far better than
     the triangle and is taken. A manhole cover's rivals explained by neither stay refused (its cam reads 8 % slow)."""
@@ -1064,9 +1048,7 @@ def test_an_ambiguous_frame_alone_is_taken_as_a_cam_whose_turns_explain_its_riva
     from mmbvel.estimator import EstimatorConfig
     from mmbvel.estimator import _estimator as E
 
-    gains = []
-    explained = E.rivals_explained
-    monkeypatch.setattr(E, "rivals_explained", lambda *a: gains.append(explained(*a)) or gains[-1])
+    gains = spy(E, "rivals_explained")
     base = EstimatorConfig()
     on = replace(base, cam=replace(base.cam, rival_z=1.0))
     cam = AccuracyCase(texture="procedural", u=18.7293, v=3.3858, half_stroke=27.0808, noise_sigma=2.5943,
