@@ -20,6 +20,7 @@ from dataclasses import replace
 from typing import Literal
 
 from ..units import mps_per_unit
+from ._cam import canonical_phase
 from ._config import EstimatorConfig, default_config
 from ._fft import DEFAULT_BACKEND, make_rfft2
 from ._fit import FitOutcome, SpectralFit
@@ -28,7 +29,6 @@ from ._learn import LearntShare, LockTest, ShareLearner, lock_gain
 from ._methods import DEFAULT_METHOD, METHODS, MethodName, get_method
 from ._phase import PhaseDrift
 from ._result import EstimateResult, TurnCheck
-from ._cam import canonical_phase
 from ._ridge import RidgeStage
 from ._rivals import decide_rivals, rivals_explained
 from ._stream import StreamState, TurnChecks, tracked_fit

@@ -21,7 +21,9 @@ camera's smeared V, or a JPEG's block grid).
   the best V when it beats every other by ``FitConfig.rival_margin`` in
   deviance; or, on a stream, the one V that holds. A frame seen alone with
   one V holding stays refused: a grid's lattice can pull every seed to one
-  wrong V, and only the stream's last estimate shows it.
+  wrong V, and only the stream's last estimate shows it (with
+  ``CamConfig.rival_z``, off by default, it is taken as a cam whose turns
+  explain the rivals: :func:`rivals_explained`).
 - A contested frame (a rival ``RidgeConfig.contested`` of a ridge's height)
   keeps its ridges' V unless a rival's beats it, and every other, by that
   margin; on a stream, only while that V lies within the vehicle's limits
