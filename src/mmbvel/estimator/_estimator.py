@@ -478,12 +478,10 @@ class Estimator:
         elif own:
             self._check_phase(ridges, spectrum, outcome, phase)
         fallback = self._cam_stage is not None and self._learner is None
-        further = ()  # the tests at the further phases, on the levels of phase 0's
-        if fallback and outcome.turn_samples is not None and self.stroke_model == TRIANGLE:
+        z, further = None, ()  # phase 0's test, and those at the further phases on its levels
+        if fallback and outcome.turn_samples is not None:  # (the triangle's fit: a fallback has no other stroke)
             z, *further = self.fit_stage.turn_scores(*outcome.turn_samples, (0.0, *self.config.cam.fallback_phases))
-            self._check_turns(outcome, spectrum, ridges.med, phase=phase, learn=own, z=z)
-        else:
-            z = self._check_turns(outcome, spectrum, ridges.med, always=fallback, phase=phase, learn=own)
+        self._check_turns(outcome, spectrum, ridges.med, phase=phase, learn=own, z=z)
         off_phase = False  # the fallback asked for by a test off phase 0 alone
         if fallback and z is not None and not z > self.config.cam.fallback_z:
             for z_other in further:  # a cam a quarter-period off, which phase 0's test misses
@@ -563,31 +561,25 @@ class Estimator:
             self._check_turns(outcome, spectrum, outcome.track.med, phase=phase)
         return outcome
 
-    def _check_turns(self, outcome: FitOutcome, spectrum: Spectrum, med, *, always: bool = False,
-                     phase: float | None = None, learn: bool = True, z: float | None = None) -> float | None:
+    def _check_turns(self, outcome: FitOutcome, spectrum: Spectrum, med, *, phase: float | None = None,
+                     learn: bool = True, z: float | None = None) -> None:
         """The score tests of a fit that may be tested: rounded turns (the triangle's), the share being learnt and
         the lock of a learnt cam's stroke.
 
         ``spectrum`` and ``med`` (its rings' medians) are the frame's, from
         which the learning takes its samples; ``phase`` an unlocked cam's, at
-        which the frame was fitted (its drift known). Returns the score for
-        rounded turns when it was computed: on the check's frames, or on
-        every one with ``always``. Not ``learn``: the score with ``always``
-        alone, and nothing kept (a frame a rival's decision gave). ``z``:
-        the frame's score, computed already (the triangle's stroke).
+        which the frame was fitted (its drift known). ``z``: the frame's
+        score for rounded turns when computed already (a fallback's), which
+        the stream's check then takes on its frames. Not ``learn``: nothing
+        kept (a frame a rival's decision gave).
         """
         if outcome.turn_samples is None:
-            return None
-        given, z = z, None
-        if self.stroke_model == TRIANGLE:
-            due = learn and self._turn_checks.due()
-            if due or always or given is not None:
-                z = self.fit_stage.turn_score(*outcome.turn_samples) if given is None else given
-            if due:
-                self._turn_checks.add(z)
+            return
+        if self.stroke_model == TRIANGLE and learn and self._turn_checks.due():
+            self._turn_checks.add(self.fit_stage.turn_score(*outcome.turn_samples) if z is None else z)
         learner = self._learner
         if learner is None or learner.unlocked and phase is None or not learn:
-            return z
+            return
         if learner.due():
             uvh = outcome.turn_samples[1]
             wide = self.fit_stage.wide_samples(spectrum.P, spectrum.band, uvh, med)
@@ -603,7 +595,6 @@ class Estimator:
                                    self.config.cam)
             if self._lock_test.add(self._frame, gain, pick):
                 self._go_unlocked()
-        return z
 
     def _use_learnt(self, share: float) -> None:
         """Fit with a share the learning took: a locked or an unlocked cam's, or the triangle again."""

@@ -118,7 +118,7 @@ def rivals_explained(fit_stage, ridges, P, band, cam, triangle) -> float:
     those within each rival's width (1 degree at least) of its line, less
     the masked lines; nan when no rival stands apart from the ridges.
     """
-    own = ridges.result if ridges.result.valid else ridges.rivals[0].result
+    own = ridges.rivals[0].result  # (the ridges' own V comes first, a valid frame's or a refused one's)
     mine = (own.gamma1, own.gamma2)
     strips = []
     for cand in ridges.rivals:
